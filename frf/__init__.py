@@ -1,0 +1,1 @@
+"""Non-parametric frequency-response estimation (numpy/scipy only)."""

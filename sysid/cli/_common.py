@@ -1,0 +1,91 @@
+"""Helpers shared by the CLI verbs: JSON output, progress on stderr, argument parsing."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections.abc import Iterable, Iterator
+from typing import Any, TypeVar
+
+import numpy as np
+
+T = TypeVar("T")
+
+
+def json_safe(obj: Any) -> Any:
+    """Convert numpy scalars/arrays and NaN/inf to JSON-safe Python values (NaN -> None)."""
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist())
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def print_json(obj: Any) -> None:
+    """Print ``obj`` as JSON on stdout (NaN and inf written as null)."""
+    sys.stdout.write(json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n")
+
+
+def parse_float_list(text: str, *, name: str) -> list[float]:
+    """Parse ``"0,0.03,0.1"`` into floats; raise ValueError naming the option otherwise."""
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise ValueError(f"{name}: expected comma-separated numbers, got {text!r}") from None
+    if not values or not all(math.isfinite(v) for v in values):
+        raise ValueError(f"{name}: expected finite comma-separated numbers, got {text!r}")
+    return values
+
+
+class Progress:
+    """A minimal progress bar on stderr, shown only when stderr is a terminal.
+
+    >>> with Progress(3, "demo", enabled=False) as bar:
+    ...     for _ in range(3):
+    ...         bar.advance()
+    """
+
+    def __init__(self, total: int, label: str, *, enabled: bool | None = None) -> None:
+        self.total = max(int(total), 1)
+        self.label = label
+        self.done = 0
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+
+    def __enter__(self) -> Progress:
+        self._draw()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.enabled:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+    def advance(self, n: int = 1, label: str | None = None) -> None:
+        self.done = min(self.done + n, self.total)
+        if label is not None:
+            self.label = label
+        self._draw()
+
+    def _draw(self) -> None:
+        if not self.enabled:
+            return
+        width = 30
+        filled = int(width * self.done / self.total)
+        bar = "#" * filled + "-" * (width - filled)
+        sys.stderr.write(f"\r[{bar}] {self.done}/{self.total} {self.label[:40]:<40}")
+        sys.stderr.flush()
+
+
+def track(items: Iterable[T], total: int, label: str) -> Iterator[T]:
+    """Iterate ``items`` while drawing a progress bar on stderr (if it is a terminal)."""
+    with Progress(total, label) as bar:
+        for item in items:
+            yield item
+            bar.advance()

@@ -1,0 +1,42 @@
+"""Typed errors of the steering-sysid toolkit.
+
+Every error carries what was expected and what was found, so that a CLI can
+print a one-line reason and a caller can react to the type.
+"""
+
+from __future__ import annotations
+
+
+class SysidError(Exception):
+    """Base class of every error raised by :mod:`sysid`."""
+
+
+class ParameterError(SysidError, ValueError):
+    """A physical parameter, gain or weight is invalid (not finite, not positive, unknown)."""
+
+
+class LogFormatError(SysidError):
+    """A log file is empty, corrupt, truncated beyond recovery or of an unknown encoding."""
+
+
+class MissingSignalError(SysidError, KeyError):
+    """A required signal, topic or field is not in the log."""
+
+    def __str__(self) -> str:  # KeyError would repr() the message
+        return str(self.args[0]) if self.args else ""
+
+
+class SignalMapError(SysidError, ValueError):
+    """A signal map is malformed."""
+
+
+class FitError(SysidError):
+    """The parametric fit cannot be carried out on the data given."""
+
+
+class InfeasibleError(SysidError):
+    """A synthesis problem has no solution, or the solver could not certify one."""
+
+
+class VerificationError(SysidError):
+    """A computed result failed its independent check (e.g. a controller's achieved norm)."""
