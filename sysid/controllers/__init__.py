@@ -1,0 +1,38 @@
+"""Position and torque controllers for the steering model, and H∞ synthesis.
+
+Classical designs (paper section II-C, III-A): :class:`ClassicalPosition`
+(eq. 3), :class:`StaticTorqueFeedback` (eq. 5), :class:`TorquePI`; any proper
+controller on [θp,ref, θp, ωp, M_tb]: :class:`StateSpaceController`.
+H∞ (section III-B): ``hinfsyn``, ``synthesize_hinf``, ``weights_from_classical``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_LAZY = {
+    "ClassicalPosition": "sysid.controllers.classical",
+    "StaticTorqueFeedback": "sysid.controllers.classical",
+    "TorquePI": "sysid.controllers.classical",
+    "StateSpaceController": "sysid.controllers.statespace",
+    "Controller": "sysid.controllers.base",
+    "Realization": "sysid.controllers.base",
+    "from_spec": "sysid.controllers.base",
+    "hinfsyn": "sysid.controllers.hinf",
+    "HinfResult": "sysid.controllers.hinf",
+    "synthesize_hinf": "sysid.controllers.synthesis",
+    "weights_from_classical": "sysid.controllers.weights",
+    "HinfWeights": "sysid.controllers.weights",
+    "EPAS_WEIGHTS": "sysid.controllers.weights",
+    "FFB_WEIGHTS": "sysid.controllers.weights",
+    "generalized_plant": "sysid.controllers.generalized_plant",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
