@@ -1,0 +1,271 @@
+"""Classical position PID (eq. 3), with static torque feedback (eq. 5), and the torque PI.
+
+Gains follow the paper's symbols (Table II): β0…β3 of K_θ(s) = β3 s² + β2 s +
+β1 + β0/s on the pinion-angle error e = θp,ref − θp, α1' on the measured
+torsion-bar torque, α0, α1 of the torque PI on e_M = M_tb,ref − M_tb.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from sysid.controllers.base import Controller, Realization
+from sysid.errors import ParameterError
+
+#: W_f time constant of Table IV (a 15 Hz first-order derivative filter), s.
+DEFAULT_REFERENCE_FILTER_T = 0.0106
+
+
+def _finite(name: str, value: Any) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name}: expected a number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise ParameterError(f"{name}: expected a finite number, got {value!r}")
+    return v
+
+
+def _spec_kwargs(cls, spec: Mapping[str, Any]) -> dict[str, Any]:
+    fields = cls.__dataclass_fields__
+    unknown = [k for k in spec if k != "type" and k not in fields]
+    if unknown:
+        raise ParameterError(
+            f"{cls.spec_type} spec: unknown keys {unknown}; expected {sorted(fields)}"
+        )
+    return {k: v for k, v in spec.items() if k != "type"}
+
+
+@dataclass(frozen=True, kw_only=True)
+class ClassicalPosition(Controller):
+    """Classical position controller K_θ(s) = β3 s² + β2 s + β1 + β0/s on e = θp,ref − θp (eq. 3).
+
+    Parameters
+    ----------
+    beta0 : float
+        Integral gain, N·m/(rad·s).
+    beta1 : float
+        Proportional gain, N·m/rad.
+    beta2 : float
+        Derivative gain, N·m·s/rad.
+    beta3 : float
+        Second-derivative (acceleration) gain, N·m·s²/rad.
+    omega_filter_hz : float or None
+        First-order low-pass on the measured ω_p used by the derivative terms
+        (the paper's FFb rig: 15 Hz). None: the ideal controller of the paper,
+        acting on exactly known error states.
+    reference_derivatives : {"ideal", "filtered"}
+        "ideal": θ̇p,ref and θ̈p,ref exactly known (feedforward); "filtered":
+        taken through W_f(s) = s/(1 + T s) and W_f², as the H∞ controller gets
+        them (a fair comparison, issue 7 item 7).
+    reference_filter_T : float
+        T of W_f, s (Table IV: 0.0106).
+
+    References
+    ----------
+    Eq. (3); Table II; stability bound eq. (4).
+
+    Examples
+    --------
+    >>> from sysid.presets import EPAS_GAINS
+    >>> c = ClassicalPosition.from_gains(EPAS_GAINS)
+    >>> c.is_proper
+    False
+    >>> ClassicalPosition.from_gains(EPAS_GAINS, omega_filter_hz=15.0,
+    ...                              reference_derivatives="filtered").is_proper
+    True
+    """
+
+    spec_type = "classical"
+
+    beta0: float
+    beta1: float
+    beta2: float
+    beta3: float
+    omega_filter_hz: float | None = None
+    reference_derivatives: str = "ideal"
+    reference_filter_T: float = DEFAULT_REFERENCE_FILTER_T
+
+    def __post_init__(self) -> None:
+        for name in ("beta0", "beta1", "beta2", "beta3"):
+            object.__setattr__(self, name, _finite(name, getattr(self, name)))
+        if self.omega_filter_hz is not None:
+            f = _finite("omega_filter_hz", self.omega_filter_hz)
+            if f <= 0:
+                raise ParameterError(f"omega_filter_hz: expected > 0 Hz or None, got {f}")
+            object.__setattr__(self, "omega_filter_hz", f)
+        if self.reference_derivatives not in ("ideal", "filtered"):
+            raise ParameterError(
+                "reference_derivatives: expected 'ideal' or 'filtered', got "
+                f"{self.reference_derivatives!r}"
+            )
+        T = _finite("reference_filter_T", self.reference_filter_T)
+        if T <= 0:
+            raise ParameterError(f"reference_filter_T: expected > 0 s, got {T}")
+        object.__setattr__(self, "reference_filter_T", T)
+
+    @property
+    def alpha1p_value(self) -> float:
+        return 0.0
+
+    @classmethod
+    def from_gains(cls, gains: Mapping[str, float], **options: Any):
+        """Build from a Table II gain dict (extra gains such as α0 are ignored)."""
+        keys = [k for k in cls.__dataclass_fields__ if k in gains]
+        return cls(**{k: gains[k] for k in keys}, **options)
+
+    @property
+    def label(self) -> str:
+        parts = []
+        if self.omega_filter_hz is not None:
+            parts.append(f"ω_p filter {self.omega_filter_hz:g} Hz")
+        if self.reference_derivatives == "filtered":
+            parts.append("ref. derivatives via W_f")
+        base = "classical" if type(self) is ClassicalPosition else "static torque feedback"
+        return base + (f" ({', '.join(parts)})" if parts else "")
+
+    def realization(self) -> Realization:
+        b0, b1, b2, b3 = self.beta0, self.beta1, self.beta2, self.beta3
+        names = ["int_e"]
+        filt = self.omega_filter_hz is not None
+        refilt = self.reference_derivatives == "filtered"
+        if filt:
+            names.append("omega_p_filt")
+        if refilt:
+            names += ["ref_filt1", "ref_filt2"]
+        n = len(names)
+        A = np.zeros((n, n))
+        B = np.zeros((n, 4))
+        C = np.zeros((1, n))
+        D0 = np.zeros((1, 4))
+        D1 = np.zeros((1, 4))
+        D2 = np.zeros((1, 4))
+        # integral of the error
+        B[0] = [1.0, -1.0, 0.0, 0.0]
+        C[0, 0] = b0
+        D0[0, :2] += [b1, -b1]
+        # feedback derivatives: -beta2 * omega_p_hat - beta3 * d/dt omega_p_hat
+        if filt:
+            i = names.index("omega_p_filt")
+            wf = 2.0 * np.pi * self.omega_filter_hz
+            A[i, i] = -wf
+            B[i, 2] = wf
+            C[0, i] += -b2 + b3 * wf
+            D0[0, 2] += -b3 * wf
+        else:
+            D0[0, 2] += -b2
+            D1[0, 2] += -b3
+        # reference derivatives
+        if refilt:
+            T = self.reference_filter_T
+            i1, i2 = names.index("ref_filt1"), names.index("ref_filt2")
+            A[i1, i1] = -1.0 / T
+            B[i1, 0] = 1.0 / T
+            A[i2, i1] = -1.0 / T**2
+            A[i2, i2] = -1.0 / T
+            B[i2, 0] = 1.0 / T**2
+            # r_dot_hat = (r - q1)/T ; r_ddot_hat = (r - q1)/T^2 - q2/T
+            D0[0, 0] += b2 / T + b3 / T**2
+            C[0, i1] += -b2 / T - b3 / T**2
+            C[0, i2] += -b3 / T
+        else:
+            D1[0, 0] += b2
+            D2[0, 0] += b3
+        D0[0, 3] += self.alpha1p_value
+        return Realization(A, B, C, D0, D1, D2, reference="theta_p_ref", state_names=tuple(names))
+
+    def K_theta(self, freq_hz: np.ndarray) -> np.ndarray:
+        """K_θ(jω) = β3 (jω)² + β2 jω + β1 + β0/(jω) of eq. (3) (ideal, unfiltered)."""
+        s = 2j * np.pi * np.asarray(freq_hz, dtype=float)
+        return self.beta3 * s**2 + self.beta2 * s + self.beta1 + self.beta0 / s
+
+    def to_spec(self) -> dict[str, Any]:
+        return {"type": self.spec_type, **asdict(self)}
+
+    @classmethod
+    def from_spec(cls, spec: Mapping[str, Any]):
+        return cls(**_spec_kwargs(cls, spec))
+
+
+@dataclass(frozen=True, kw_only=True)
+class StaticTorqueFeedback(ClassicalPosition):
+    """Classical position controller plus a static torque feedback α1'·M_tb (eq. 5).
+
+    ``alpha1p`` < 0 is the negative torque feedback of Proposition 3.1; the
+    stability bounds are eq. (6).
+
+    Examples
+    --------
+    >>> from sysid.presets import EPAS_GAINS
+    >>> StaticTorqueFeedback.from_gains(EPAS_GAINS).alpha1p
+    -0.0175
+    """
+
+    spec_type = "static_torque_feedback"
+
+    alpha1p: float
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        object.__setattr__(self, "alpha1p", _finite("alpha1p", self.alpha1p))
+
+    @property
+    def alpha1p_value(self) -> float:
+        return self.alpha1p
+
+
+@dataclass(frozen=True, kw_only=True)
+class TorquePI(Controller):
+    """Torque PI M_mot = (α1 + α0/s)(M_tb,ref − M_tb) (section II-C, from Chugh 2021).
+
+    Tracking is M_tb/M_tb,ref. The paper's gains are negative (Table II): more
+    motor torque turns the pinion towards the wheel and lowers M_tb.
+
+    Examples
+    --------
+    >>> from sysid.presets import FFB_GAINS
+    >>> TorquePI.from_gains(FFB_GAINS).alpha0
+    -15.0
+    """
+
+    spec_type = "torque_pi"
+    reference = "M_tb_ref"
+
+    alpha0: float
+    alpha1: float
+
+    def __post_init__(self) -> None:
+        for name in ("alpha0", "alpha1"):
+            object.__setattr__(self, name, _finite(name, getattr(self, name)))
+
+    @classmethod
+    def from_gains(cls, gains: Mapping[str, float]) -> TorquePI:
+        return cls(alpha0=gains["alpha0"], alpha1=gains["alpha1"])
+
+    @property
+    def label(self) -> str:
+        return "torque PI"
+
+    def realization(self) -> Realization:
+        return Realization(
+            A=np.zeros((1, 1)),
+            B=np.array([[1.0, 0.0, 0.0, -1.0]]),
+            C=np.array([[self.alpha0]]),
+            D0=np.array([[self.alpha1, 0.0, 0.0, -self.alpha1]]),
+            D1=np.zeros((1, 4)),
+            D2=np.zeros((1, 4)),
+            reference="M_tb_ref",
+            state_names=("int_e_M",),
+        )
+
+    def to_spec(self) -> dict[str, Any]:
+        return {"type": self.spec_type, **asdict(self)}
+
+    @classmethod
+    def from_spec(cls, spec: Mapping[str, Any]) -> TorquePI:
+        return cls(**_spec_kwargs(cls, spec))

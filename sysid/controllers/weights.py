@@ -1,0 +1,344 @@
+"""H∞ weighting functions of the paper (section III-B, Appendix C, Table IV).
+
+:class:`HinfWeights` holds the parameters of
+
+* ``W_f(s)  = s / (1 + T_f s)`` (reference derivative filter, 15 Hz),
+* ``W_zd(s) = w_zd (1 + T_zd s) / (1 + T_pd s)`` on ω_s,
+* ``W_z1(s) = w_z1 (1 + T_z1 s)² / (1 + T_p1 s)²`` on e_θ,
+* ``W_z2(s) = −w_z2 (1 + T_z2 s) / (1 + T_p2 s)`` on M_tb + d_2,
+* ``W_zu(s) = w_zu (1 + T_zu s) / (1 + T_pu s)`` on M_mot,
+* ``W_d1(s) = w_d1 s / (1 + T_d1 s)``, ``W_d2(s) = w_d2 s / (1 + T_d2 s)`` (sensor noise).
+
+``EPAS_WEIGHTS`` and ``FFB_WEIGHTS`` are Table IV as printed.
+:func:`weights_from_classical` is the paper's own procedure: targets from the
+classical closed-loop responses of eq. (17), weights = inverse targets.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from sysid.errors import FitError, ParameterError
+from sysid.parameters import SteeringParameters
+
+_TIME_FIELDS = ("T_f", "T_zd", "T_pd", "T_z1", "T_p1", "T_z2", "T_p2", "T_zu", "T_pu",
+                "T_d1", "T_d2")
+_GAIN_FIELDS = ("w_zd", "w_z1", "w_z2", "w_zu", "w_d1", "w_d2")
+
+
+@dataclass(frozen=True)
+class HinfWeights:
+    """Parameters of the H∞ weighting functions, Appendix C (time constants in s).
+
+    Parameters
+    ----------
+    T_f, T_zd, T_pd, T_z1, T_p1, T_z2, T_p2, T_zu, T_pu, T_d1, T_d2 : float
+        Time constants, s (all > 0).
+    w_zd : float
+        Gain of W_zd, 1/s (weights ω_s in rad/s, so z_d is in rad).
+    w_z1 : float
+        Gain of W_z1 (on e_θ, rad).
+    w_z2, w_zu : float
+        Gains of W_z2 and W_zu, rad/(N·m).
+    w_d1, w_d2 : float
+        Gains of the noise filters W_d1 (θ_p, rad) and W_d2 (M_tb, N·m).
+    name : str
+        Label used in reports and the CLI (``"paper"``, ``"classical"`` …).
+
+    References
+    ----------
+    Chugh et al., section III-B and Appendix C, Table IV.
+
+    Examples
+    --------
+    >>> w = EPAS_WEIGHTS.scaled(w_z1=5.0)
+    >>> round(w.w_z1 / EPAS_WEIGHTS.w_z1, 6)
+    5.0
+    """
+
+    T_f: float
+    T_zd: float
+    T_pd: float
+    T_z1: float
+    T_p1: float
+    T_z2: float
+    T_p2: float
+    T_zu: float
+    T_pu: float
+    T_d1: float
+    T_d2: float
+    w_zd: float
+    w_z1: float
+    w_z2: float
+    w_zu: float
+    w_d1: float
+    w_d2: float
+    name: str = "custom"
+
+    def __post_init__(self) -> None:
+        for key in _TIME_FIELDS + _GAIN_FIELDS:
+            value = getattr(self, key)
+            try:
+                value = float(value)
+            except (TypeError, ValueError):
+                raise ParameterError(f"{key}: expected a number, got {value!r}") from None
+            if not math.isfinite(value) or value <= 0:
+                raise ParameterError(f"{key}: expected a finite value > 0, got {value!r}")
+            object.__setattr__(self, key, value)
+
+    # -- construction ------------------------------------------------------------------------
+    def replace(self, **changes: Any) -> HinfWeights:
+        """A copy with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+    def scaled(self, name: str | None = None, **factors: float) -> HinfWeights:
+        """A copy with the named gains multiplied, e.g. ``scaled(w_z1=5, w_z2=0.3)``."""
+        changes: dict[str, Any] = {}
+        for key, factor in factors.items():
+            if key not in _GAIN_FIELDS + _TIME_FIELDS:
+                raise ParameterError(f"{key}: not a weight parameter")
+            changes[key] = getattr(self, key) * float(factor)
+        if name is not None:
+            changes["name"] = name
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-safe mapping of every field."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], *, name: str | None = None) -> HinfWeights:
+        """Build from a mapping with every field (extra keys are an error)."""
+        fields = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - fields
+        if unknown:
+            raise ParameterError(f"weights: unknown keys {sorted(unknown)}")
+        missing = set(_TIME_FIELDS + _GAIN_FIELDS) - set(data)
+        if missing:
+            raise ParameterError(f"weights: missing keys {sorted(missing)}")
+        kwargs = dict(data)
+        if name is not None:
+            kwargs["name"] = name
+        return cls(**kwargs)
+
+    # -- transfer functions ------------------------------------------------------------------
+    def tf(self, which: str):
+        """The named weight as a ``control.TransferFunction``.
+
+        ``which`` is one of ``"W_f", "W_zd", "W_z1", "W_z2", "W_zu", "W_d1", "W_d2"``.
+        """
+        import control
+
+        num, den = self.coefficients(which)
+        return control.tf(num, den)
+
+    def coefficients(self, which: str) -> tuple[list[float], list[float]]:
+        """(numerator, denominator) polynomial coefficients of a weight, highest power first."""
+        if which == "W_f":
+            return [1.0, 0.0], [self.T_f, 1.0]
+        if which == "W_zd":
+            return [self.w_zd * self.T_zd, self.w_zd], [self.T_pd, 1.0]
+        if which == "W_z1":
+            n = np.polymul([self.T_z1, 1.0], [self.T_z1, 1.0]) * self.w_z1
+            d = np.polymul([self.T_p1, 1.0], [self.T_p1, 1.0])
+            return list(n), list(d)
+        if which == "W_z2":
+            return [-self.w_z2 * self.T_z2, -self.w_z2], [self.T_p2, 1.0]
+        if which == "W_zu":
+            return [self.w_zu * self.T_zu, self.w_zu], [self.T_pu, 1.0]
+        if which == "W_d1":
+            return [self.w_d1, 0.0], [self.T_d1, 1.0]
+        if which == "W_d2":
+            return [self.w_d2, 0.0], [self.T_d2, 1.0]
+        raise ParameterError(f"weight: unknown name {which!r}")
+
+    def response(self, which: str, freq_hz: np.ndarray) -> np.ndarray:
+        """Complex response of a weight on a frequency grid (Hz)."""
+        num, den = self.coefficients(which)
+        s = 2j * np.pi * np.asarray(freq_hz, dtype=float)
+        return np.polyval(num, s) / np.polyval(den, s)
+
+
+#: Table IV, EPAS column, as printed.
+EPAS_WEIGHTS = HinfWeights(
+    T_f=0.0106, T_zd=0.0064, T_pd=1.0, T_z1=0.0064, T_p1=5.0, T_z2=0.0064, T_p2=5.0,
+    T_zu=0.002, T_pu=0.05, T_d1=0.005, T_d2=0.01,
+    w_zd=1.031, w_z1=10178.0, w_z2=9.15, w_zu=0.30, w_d1=0.0001, w_d2=0.0002, name="paper",
+)
+#: Table IV, FFb column, as printed.
+FFB_WEIGHTS = HinfWeights(
+    T_f=0.0106, T_zd=0.003, T_pd=0.50, T_z1=0.0064, T_p1=0.50, T_z2=0.003, T_p2=1.0,
+    T_zu=0.003, T_pu=0.50, T_d1=0.005, T_d2=0.01,
+    w_zd=0.50, w_z1=107.95, w_z2=1.0, w_zu=0.20, w_d1=0.0001, w_d2=0.0001, name="paper",
+)
+
+#: Tuned sets (documented in docs/hinf-reproduction.md): gains of Table IV rescaled.
+TUNED_FACTORS: Mapping[str, Mapping[str, float]] = {
+    "epas": {"w_z1": 5.0, "w_z2": 0.3},
+    "ffb": {"w_z1": 2.0},
+}
+
+
+def paper_weights(system: str) -> HinfWeights:
+    """Table IV weights of ``"epas"`` or ``"ffb"``."""
+    from sysid.presets import _check_system
+
+    return {"epas": EPAS_WEIGHTS, "ffb": FFB_WEIGHTS}[_check_system(system)]
+
+
+def tuned_weights(system: str) -> HinfWeights:
+    """The documented tuned set: Table IV with the gains of :data:`TUNED_FACTORS` rescaled."""
+    from sysid.presets import _check_system
+
+    key = _check_system(system)
+    return paper_weights(key).scaled(name="tuned", **TUNED_FACTORS[key])
+
+
+# ---------------------------------------------------------------------------------------------
+# weights from the classical design (the paper's procedure, section III-B, eq. 17)
+# ---------------------------------------------------------------------------------------------
+def classical_targets(params: SteeringParameters, gains: Mapping[str, float],
+                      freq_hz: np.ndarray, *, J_arm: float = 0.0) -> dict[str, np.ndarray]:
+    """Closed-loop responses of eq. (17) to θ_p,ref under the classical law (eq. 3).
+
+    Returns the complex responses of ω_s, e_θ, M_tb and M_mot per unit θ_p,ref, for the
+    classical controller (``"classical"``, Δ = 1) and the static torque feedback
+    (``"torque"``, eq. 5 with α1').
+    """
+    from sysid.model import SteeringModel
+
+    f = np.asarray(freq_hz, dtype=float)
+    s = 2j * np.pi * f
+    G = SteeringModel(params, J_arm=J_arm).response_matrix(f)
+    G13, G23, G43 = G[0, 2], G[1, 2], G[3, 2]
+    K_theta = gains["beta3"] * s**2 + gains["beta2"] * s + gains["beta1"] + gains["beta0"] / s
+    out: dict[str, np.ndarray] = {}
+    for label, a1p in (("classical", 0.0), ("torque", float(gains.get("alpha1p", 0.0)))):
+        delta = 1.0 / (1.0 - a1p * G43)
+        L = K_theta * G23 * delta
+        Gc = L / (1.0 + L)
+        out[f"{label}:omega_s"] = Gc / G23 * G13
+        out[f"{label}:e"] = Gc / G23 / (delta * K_theta)
+        out[f"{label}:M_tb"] = Gc / G23 * G43
+        out[f"{label}:M_mot"] = Gc / G23
+    return out
+
+
+def _fit_first_order(h: np.ndarray, s: np.ndarray, T_target: float) -> tuple[float, float, float]:
+    """Fit ``k (1 + a s)/(1 + b s)`` (b > 0) to |h| in the log-magnitude least-squares sense."""
+    from scipy.optimize import least_squares
+
+    mag = np.log(np.abs(h))
+
+    def resid(p: np.ndarray) -> np.ndarray:
+        k, a, b = np.exp(p)
+        return np.log(k * np.abs(1 + a * s) / np.abs(1 + b * s)) - mag
+
+    best = None
+    for a0 in (T_target, 10 * T_target, 0.1):
+        for b0 in (T_target, 0.01, 1.0):
+            x0 = np.log([np.abs(h[0]) + 1e-12, a0, b0])
+            sol = least_squares(resid, x0, method="lm")
+            if best is None or sol.cost < best.cost:
+                best = sol
+    k, a, b = np.exp(best.x)
+    return float(k), float(a), float(b)
+
+
+def weights_from_classical(params: SteeringParameters, gains: Mapping[str, float], *,
+                           cutoff_hz: float = 25.0, template: HinfWeights | None = None,
+                           name: str = "classical",
+                           band_hz: tuple[float, float] = (0.05, 25.0)) -> HinfWeights:
+    """Weights fitted to a plant's classical closed-loop responses (paper, section III-B).
+
+    The targets are the closed-loop responses of eq. (17) to θ_p,ref under the classical
+    law (eq. 3) and the static torque feedback (eq. 5): the weighted channel's target is
+    the larger of the two magnitudes, fitted over ``band_hz`` by a biproper function of
+    the order of the paper's weight; its high-frequency corner is the target cut-off
+    (25 Hz): ``T_z = 1/(2π·cutoff_hz)``. Each weight is the inverse target, so the
+    classical design weighted by them is near 1 in the band.
+
+    Parameters
+    ----------
+    params : SteeringParameters
+        The (fitted) plant.
+    gains : mapping
+        ``beta0..beta3`` and ``alpha1p`` (Table II layout).
+    cutoff_hz : float, default 25
+        Cut-off of the targets.
+    template : HinfWeights, optional
+        Supplies W_f, W_d1, W_d2 (noise filters are measured, not designed); default Table
+        IV of the system whose gear ratio is nearer.
+    name : str
+        Name of the weight set.
+    band_hz : (float, float)
+        Fit band.
+
+    Returns
+    -------
+    HinfWeights
+
+    Raises
+    ------
+    FitError
+        If a target cannot be fitted (non-finite response).
+
+    References
+    ----------
+    Chugh et al., eq. (17), Fig. 5 and Appendix C.
+    """
+    if template is None:
+        template = EPAS_WEIGHTS if params.i_mot > 10 else FFB_WEIGHTS
+    f = np.geomspace(band_hz[0], band_hz[1], 200)
+    s = 2j * np.pi * f
+    tg = classical_targets(params, gains, f)
+    T_c = 1.0 / (2 * np.pi * cutoff_hz)
+
+    def target(channel: str) -> np.ndarray:
+        h = np.maximum(np.abs(tg[f"classical:{channel}"]), np.abs(tg[f"torque:{channel}"]))
+        if not np.all(np.isfinite(h)) or np.any(h <= 0):
+            raise FitError(f"weights_from_classical: target {channel} is not finite")
+        return h
+
+    # W_zd, W_z2, W_zu: first order; fit k(1+a s)/(1+b s) to the target then invert with
+    # the target's pole as the weight zero limited to the 25 Hz cut-off.
+    out: dict[str, float] = {}
+    for channel, (wg, tz, tp) in {"omega_s": ("w_zd", "T_zd", "T_pd"),
+                                  "M_tb": ("w_z2", "T_z2", "T_p2"),
+                                  "M_mot": ("w_zu", "T_zu", "T_pu")}.items():
+        k, a, b = _fit_first_order(target(channel), s, T_c)
+        # target k (1 + a s)/(1 + b s)  ->  weight (1/k) (1 + b s)/(1 + a s); the weight's
+        # zero is the target's pole, its pole the target's zero, bounded below by the cut-off
+        out[wg] = 1.0 / k
+        out[tz] = max(min(b, 10.0), T_c)
+        out[tp] = max(a, T_c)
+        if out[tp] <= out[tz] * 1.0001 and channel != "M_mot":
+            out[tp] = max(out[tp], 2 * out[tz])
+    # W_z1 on e: second order, target ~ (s/ω_e)^2 at low frequency rising to a plateau.
+    h = target("e")
+    from scipy.optimize import least_squares
+
+    mag = np.log(h)
+
+    def resid(p: np.ndarray) -> np.ndarray:
+        k, a, b = np.exp(p)
+        return np.log(k * np.abs(1 + a * s) ** 2 / np.abs(1 + b * s) ** 2) - mag
+
+    best = None
+    for b0 in (0.5, 5.0, 0.05):
+        sol = least_squares(resid, np.log([h[0], T_c, b0]), method="lm")
+        if best is None or sol.cost < best.cost:
+            best = sol
+    k, a, b = np.exp(best.x)
+    out["w_z1"] = 1.0 / float(k)
+    out["T_z1"] = max(float(b), T_c)
+    out["T_p1"] = max(float(a), T_c)
+    w = template.replace(name=name, **out)
+    return w
+
