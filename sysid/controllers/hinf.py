@@ -1,0 +1,289 @@
+"""One interface to the H∞ synthesis engines: ``hinfsyn(P, nmeas, ncon, method=...)``.
+
+Engines
+-------
+``"riccati"``
+    SLICOT (via slycot): γ bisection over ``sb10fd`` (continuous) or ``sb10dd``
+    (discrete), each candidate accepted only after its closed loop is re-checked
+    (stable, ‖T_zw‖∞ ≤ γ by ``ab13dd``). With ``region=Disc(h)`` the problem is solved
+    exactly on the Euler image of the plant (see :mod:`sysid.controllers.regions`).
+``"lmi"``
+    Gahinet & Apkarian (1994) with cvxpy + Clarabel (:mod:`sysid.controllers.lmi`),
+    optionally with the disc region of Chilali & Gahinet (1996) in its congruent O(1) form.
+
+Every result is verified independently: the closed loop is formed again from the
+returned controller and the plant given in ``check_plant`` (default ``P``), its poles
+are computed and its H∞ norm is recomputed with SLICOT ``ab13dd``. A result that fails
+its check raises :class:`~sysid.errors.VerificationError`; it is never returned.
+
+Sign convention: the controller is ``u = K ν`` (positive feedback, as SLICOT and
+python-control ``hinfsyn``), the closed loop is the lower LFT ``F_l(P, K)``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sysid.errors import InfeasibleError, ParameterError, VerificationError
+
+
+@dataclass(frozen=True)
+class Disc:
+    """LMI region |1 + h λ| ≤ 1 (explicit-Euler stability at step ``h``, Remark 3.1).
+
+    Examples
+    --------
+    >>> Disc(1e-3).contains(np.array([0.0, -1.0, -2500.0]))
+    array([ True,  True, False])
+    """
+
+    h: float = 1e-3
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.h) and self.h > 0):
+            raise ParameterError(f"h: expected a finite step > 0 s, got {self.h!r}")
+
+    def distance(self, eigs: np.ndarray) -> np.ndarray:
+        """|1 + h λ| − 1 (≤ 0 inside)."""
+        return np.abs(1.0 + self.h * np.asarray(eigs)) - 1.0
+
+    def contains(self, eigs: np.ndarray, tol: float = 1e-12) -> np.ndarray:
+        return self.distance(eigs) <= tol
+
+
+@dataclass(frozen=True)
+class HinfResult:
+    """Verified result of :func:`hinfsyn`.
+
+    Attributes
+    ----------
+    controller : control.StateSpace
+        K with u = K ν (continuous unless ``discrete``).
+    gamma_design : float
+        γ the engine certified (bisection bound or LMI optimum).
+    gamma_achieved : float
+        ‖F_l(P_check, K)‖∞ recomputed by SLICOT ab13dd.
+    method, status : str
+    solve_time_s : float
+    closed_loop_poles, controller_poles : ndarray
+    region : Disc or None
+    discrete_dt : float or None
+        Sampling time if the problem was discrete.
+    info : dict
+        Engine details (bisection steps, solver statuses, recovery conditioning, …).
+    """
+
+    controller: Any
+    gamma_design: float
+    gamma_achieved: float
+    method: str
+    status: str
+    solve_time_s: float
+    closed_loop_poles: np.ndarray
+    controller_poles: np.ndarray
+    region: Disc | None = None
+    discrete_dt: float | None = None
+    info: dict = field(default_factory=dict)
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-safe summary."""
+        cl = self.closed_loop_poles
+        return {
+            "method": self.method, "status": self.status,
+            "gamma_design": float(self.gamma_design),
+            "gamma_achieved": float(self.gamma_achieved),
+            "solve_time_s": float(self.solve_time_s),
+            "order": int(self.controller.nstates),
+            "max_real_closed_loop": float(np.max(cl.real)) if cl.size else None,
+            "region": None if self.region is None else {"disc_h": self.region.h},
+            "info": {k: v for k, v in self.info.items() if _json_scalar(v)},
+        }
+
+
+def _json_scalar(v: Any) -> bool:
+    return isinstance(v, str | int | float | bool | type(None))
+
+
+# ---------------------------------------------------------------------------------------------
+# closed loop and norm
+# ---------------------------------------------------------------------------------------------
+def lft_matrices(P, K, nmeas: int, ncon: int) -> tuple[np.ndarray, ...]:
+    """(A, B, C, D) of the lower LFT F_l(P, K) with u = K ν (requires D22 = 0 or Dk = 0)."""
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (P.A, P.B, P.C, P.D))
+    Ak, Bk, Ck, Dk = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (K.A, K.B, K.C, K.D))
+    nw = B.shape[1] - ncon
+    nz = C.shape[0] - nmeas
+    B1, B2 = B[:, :nw], B[:, nw:]
+    C1, C2 = C[:nz], C[nz:]
+    D11, D12, D21, D22 = D[:nz, :nw], D[:nz, nw:], D[nz:, :nw], D[nz:, nw:]
+    nk = Ak.shape[0] if K.nstates else 0
+    if nk == 0:
+        Ak = np.zeros((0, 0))
+        Bk = np.zeros((0, nmeas))
+        Ck = np.zeros((ncon, 0))
+    M = np.eye(ncon) - Dk @ D22
+    if np.linalg.cond(M) > 1e12:
+        raise VerificationError("closed loop is ill-posed: I - Dk D22 is singular")
+    Mi = np.linalg.inv(M)
+    # u = Mi (Ck xk + Dk (C2 x + D21 w))
+    Nn = np.eye(nmeas) - D22 @ Dk
+    Ni = np.linalg.inv(Nn)
+    Acl = np.block([
+        [A + B2 @ Mi @ Dk @ C2, B2 @ Mi @ Ck],
+        [Bk @ Ni @ C2, Ak + Bk @ Ni @ D22 @ Ck],
+    ])
+    Bcl = np.vstack([B1 + B2 @ Mi @ Dk @ D21, Bk @ Ni @ D21])
+    Ccl = np.hstack([C1 + D12 @ Mi @ Dk @ C2, D12 @ Mi @ Ck])
+    Dcl = D11 + D12 @ Mi @ Dk @ D21
+    return Acl, Bcl, Ccl, Dcl
+
+
+def hinf_norm(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, *,
+              dt: float | None = None, tol: float = 1e-10) -> tuple[float, float]:
+    """H∞ norm and peak frequency (rad/s, or rad/sample if discrete) by SLICOT ab13dd.
+
+    The system must be stable (checked by the caller); ``inf`` for a pole on the boundary.
+    """
+    import slycot
+
+    n = A.shape[0]
+    m = B.shape[1]
+    p = C.shape[0]
+    if n == 0:
+        return float(np.linalg.norm(D, 2)), 0.0
+    dico = "C" if dt is None else "D"
+    gpeak, fpeak = slycot.ab13dd(dico, "I", "N", "D", n, m, p, A, np.eye(n), B, C, D, tol)
+    return float(np.ravel(gpeak)[0]), float(np.ravel(fpeak)[0])
+
+
+def closed_loop_check(P, K, nmeas: int, ncon: int, *, dt: float | None = None
+                      ) -> tuple[float, float, np.ndarray]:
+    """(‖F_l(P,K)‖∞, max real part (or max |z| − 1 if discrete), closed-loop poles)."""
+    Acl, Bcl, Ccl, Dcl = lft_matrices(P, K, nmeas, ncon)
+    poles = np.linalg.eigvals(Acl) if Acl.size else np.zeros(0, complex)
+    margin = float(np.max(poles.real)) if dt is None else float(np.max(np.abs(poles)) - 1.0)
+    if poles.size == 0:
+        margin = -np.inf
+    if margin >= 0:
+        return float("inf"), margin, poles
+    g, _ = hinf_norm(Acl, Bcl, Ccl, Dcl, dt=dt)
+    return g, margin, poles
+
+
+# ---------------------------------------------------------------------------------------------
+# the one interface
+# ---------------------------------------------------------------------------------------------
+def hinfsyn(P, nmeas: int, ncon: int, *, method: str = "lmi", region: Disc | None = None,
+            check_plant=None, gamma_rtol: float = 1e-4, gamma_max: float = 1e7,
+            verify_rtol: float = 1e-3, **options: Any) -> HinfResult:
+    """H∞ (sub)optimal output-feedback synthesis with an independent re-check.
+
+    Parameters
+    ----------
+    P : control.StateSpace
+        Generalized plant, inputs [w, u], outputs [z, ν]; continuous (``P.dt == 0``) or
+        discrete.
+    nmeas, ncon : int
+        Number of measurements ν (last outputs) and controls u (last inputs).
+    method : {"lmi", "riccati"}
+        Engine (see module docstring).
+    region : Disc, optional
+        Closed-loop pole region |1 + hλ| ≤ 1 (continuous plants only).
+    check_plant : control.StateSpace, optional
+        Plant on which γ achieved is recomputed (e.g. eq. 16 without regularization:
+        same states and control/measurement channels, a subset of w and z).
+        Default ``P``.
+    gamma_rtol : float
+        Relative accuracy of the γ search.
+    gamma_max : float
+        Largest γ tried before :class:`InfeasibleError`.
+    verify_rtol : float
+        Accept when γ achieved on ``P`` ≤ γ design·(1 + verify_rtol).
+    **options
+        Engine options (LMI: ``backoff``, ``scale``, ``solver_opts``; see
+        :func:`sysid.controllers.lmi.lmi_hinf`).
+
+    Returns
+    -------
+    HinfResult
+
+    Raises
+    ------
+    InfeasibleError
+        No stabilizing controller with γ ≤ ``gamma_max`` was found / the solver failed.
+    VerificationError
+        The controller failed its independent check (unstable, or norm above γ design).
+
+    References
+    ----------
+    Glover & Doyle (1988); Gahinet & Apkarian (1994); Chilali & Gahinet (1996).
+
+    Examples
+    --------
+    >>> import control
+    >>> g = control.tf([200], [0.025, 1.01, 10.1, 1])  # noqa: doctest small
+    >>> P = control.augw(g, control.tf([1/1.5, 10], [1, 1e-3]), control.tf([1], [1]))
+    >>> res = hinfsyn(P, 1, 1, method="riccati")
+    >>> round(res.gamma_achieved, 2) <= round(res.gamma_design, 2) + 0.01
+    True
+    """
+    from sysid.controllers import riccati
+
+    t0 = time.perf_counter()
+    dt = None if (P.dt in (0, None) or P.dt is False) else float(P.dt)
+    if dt is not None and P.dt is True:
+        raise ParameterError("P.dt: a discrete plant needs a numeric sampling time")
+    if region is not None and dt is not None:
+        raise ParameterError("region: only for continuous plants")
+    if method == "riccati":
+        K, gamma, info = riccati.riccati_hinf(P, nmeas, ncon, region=region, rtol=gamma_rtol,
+                                              gamma_max=gamma_max, **options)
+    elif method == "lmi":
+        from sysid.controllers import lmi
+
+        K, gamma, info = lmi.lmi_hinf(P, nmeas, ncon, region=region, gamma_max=gamma_max,
+                                      **options)
+    else:
+        raise ParameterError(f"method: expected 'lmi' or 'riccati', got {method!r}")
+    elapsed = time.perf_counter() - t0
+    # independent check on the synthesis plant
+    g_syn, margin, poles = closed_loop_check(P, K, nmeas, ncon, dt=dt)
+    if not margin < 0:
+        raise VerificationError(
+            f"{method}: closed loop not stable (max {'Re' if dt is None else '|z|-1'} "
+            f"{margin:.3g}); controller rejected")
+    if not g_syn <= gamma * (1 + verify_rtol):
+        raise VerificationError(
+            f"{method}: recomputed norm {g_syn:.6g} exceeds design gamma {gamma:.6g}")
+    if region is not None and not np.all(region.contains(poles, tol=1e-9)):
+        worst = float(np.max(region.distance(poles)))
+        raise VerificationError(f"{method}: closed-loop pole outside the disc by {worst:.3g}")
+    Pc = P if check_plant is None else check_plant
+    if Pc is P:
+        g_ach, poles_c = g_syn, poles
+    else:
+        g_ach, margin_c, poles_c = closed_loop_check(Pc, K, nmeas, ncon, dt=dt)
+        if not margin_c < 0:
+            raise VerificationError(
+                f"{method}: closed loop on check_plant not stable (max Re {margin_c:.3g})")
+        if not g_ach <= gamma * (1 + verify_rtol):
+            raise VerificationError(
+                f"{method}: norm on check_plant {g_ach:.6g} exceeds design gamma {gamma:.6g}")
+    info = dict(info)
+    info["gamma_on_synthesis_plant"] = g_syn
+    kp = np.linalg.eigvals(np.asarray(K.A)) if K.nstates else np.zeros(0, complex)
+    return HinfResult(
+        controller=K, gamma_design=float(gamma), gamma_achieved=float(g_ach), method=method,
+        status=str(info.get("status", "verified")), solve_time_s=elapsed,
+        closed_loop_poles=poles_c, controller_poles=kp, region=region, discrete_dt=dt,
+        info=info,
+    )
+
+
+def _ensure_feasible(ok: bool, message: str) -> None:
+    if not ok:
+        raise InfeasibleError(message)
