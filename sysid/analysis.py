@@ -1,0 +1,405 @@
+"""Closed-loop analysis of the steering controllers (paper sections II-C, III, IV).
+
+Definitions (DESIGN.md):
+
+- Tracking cut-off: the lowest frequency at which |θp/θp,ref| falls through
+  1/√2 (−3 dB), searched on a dense log grid from 0.1 Hz; resonant peaks above
+  0 dB before it are ignored and reported separately as the peak. For the
+  torque PI the same on |M_tb/M_tb,ref|. Free steering wheel, c_p = 0.
+- Margins: the loop broken at the plant input M_mot (all feedback paths cut
+  there); phase margin = the minimum over gain crossings; gain margin signed in
+  dB, the smallest in magnitude, None if there is no phase crossing.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from sysid.closed_loop import ClosedLoop, close_loop
+from sysid.controllers.base import Controller
+from sysid.errors import ParameterError
+from sysid.model import SteeringModel
+from sysid.parameters import SteeringParameters
+
+_HALF_POWER = 1.0 / math.sqrt(2.0)
+#: Dense search grid of the cut-off definition (Hz).
+CUTOFF_GRID_HZ = np.logspace(-1, np.log10(500.0), 6000)
+#: Grid on which margins are searched (Hz).
+MARGIN_GRID_HZ = np.logspace(-3, np.log10(2000.0), 40000)
+
+
+def _tracked_output(controller: Controller) -> str:
+    return "M_tb" if controller.reference == "M_tb_ref" else "theta_p"
+
+
+def tracking_response(model: SteeringModel, controller: Controller, freq_hz) -> np.ndarray:
+    """θp/θp,ref(jω) (M_tb/M_tb,ref for the torque PI), exact, shape (n_freq,)."""
+    cl = close_loop(model, controller)
+    return cl.frequency_response(freq_hz, _tracked_output(controller), controller.reference)[0, 0]
+
+
+def tracking(model: SteeringModel, controller: Controller):
+    """The tracking transfer θp/θp,ref (M_tb/M_tb,ref for the torque PI) as ``control.StateSpace``.
+
+    With the ideal PID of eq. (3) the loop gain K_θ·G23 is biproper, so the
+    tracking response is biproper too and has a state-space form (it levels off
+    at high frequency).
+
+    Examples
+    --------
+    >>> from sysid.presets import EPAS, EPAS_GAINS
+    >>> from sysid.controllers import ClassicalPosition
+    >>> T = tracking(SteeringModel(EPAS), ClassicalPosition.from_gains(EPAS_GAINS))
+    >>> round(float(abs(T(1e-6j))), 6)
+    1.0
+    """
+    cl = close_loop(model, controller)
+    return cl.to_statespace(_tracked_output(controller), controller.reference)
+
+
+@dataclass(frozen=True)
+class TrackingMetrics:
+    """Cut-off and peak of a tracking response (DESIGN.md definitions)."""
+
+    cutoff_hz: float
+    peak_db: float
+    peak_hz: float
+
+    def summary(self) -> dict[str, float]:
+        return asdict(self)
+
+
+def _as_response_function(system: Any) -> Callable[[np.ndarray], np.ndarray] | None:
+    """A callable f_hz -> complex SISO response for the kinds of input cutoff_hz accepts."""
+    if callable(getattr(system, "frequency_response", None)) and isinstance(system, ClosedLoop):
+        raise ParameterError("cutoff_hz: pass a SISO system, not a whole ClosedLoop")
+    try:
+        import control
+    except ImportError:  # pragma: no cover
+        control = None
+    if control is not None and isinstance(system, control.LTI):
+        if system.ninputs != 1 or system.noutputs != 1:
+            raise ParameterError(
+                f"cutoff_hz: expected a SISO system, got {system.noutputs}x{system.ninputs}"
+            )
+        if isinstance(system, control.FrequencyResponseData):
+            return None
+
+        def response(f: np.ndarray) -> np.ndarray:
+            return np.asarray(system(2j * np.pi * np.asarray(f)), dtype=complex).reshape(-1)
+
+        return response
+    if callable(system):
+        return lambda f: np.asarray(system(np.asarray(f)), dtype=complex).reshape(-1)
+    return None
+
+
+def tracking_metrics(system: Any, *, f_min_hz: float = 0.1) -> TrackingMetrics:
+    """Cut-off (first fall through −3 dB from ``f_min_hz``) and peak of a tracking response.
+
+    Parameters
+    ----------
+    system : control.LTI (SISO), frf.FRF (SISO), (freq_hz, response) tuple, or a
+        callable freq_hz -> complex response.
+
+    Returns
+    -------
+    TrackingMetrics
+        ``cutoff_hz`` is NaN if the response never falls through −3 dB on the
+        grid (or is already below it at ``f_min_hz``).
+    """
+    func = _as_response_function(system)
+    if func is not None:
+        f = CUTOFF_GRID_HZ[CUTOFF_GRID_HZ >= f_min_hz]
+        mag = np.abs(func(f))
+    else:
+        f, resp = _sampled_response(system)
+        keep = f >= f_min_hz
+        f, mag = f[keep], np.abs(resp[keep])
+        if f.size < 2:
+            raise ParameterError(f"cutoff_hz: fewer than 2 frequencies above {f_min_hz} Hz")
+    peak_i = int(np.argmax(mag))
+    peak_db, peak_hz = 20.0 * np.log10(mag[peak_i]), float(f[peak_i])
+    below = mag < _HALF_POWER
+    if below[0] or not below.any():
+        return TrackingMetrics(math.nan, float(peak_db), peak_hz)
+    i = int(np.argmax(below))  # first grid point below -3 dB; i >= 1
+    if func is not None:
+        from scipy.optimize import brentq
+
+        lf = brentq(
+            lambda x: abs(func(np.array([10.0**x]))[0]) - _HALF_POWER,
+            np.log10(f[i - 1]), np.log10(f[i]), xtol=1e-12,
+        )
+        cutoff = 10.0**lf
+    else:  # interpolate the magnitude in dB over log frequency
+        x0, x1 = np.log10(f[i - 1]), np.log10(f[i])
+        y0, y1 = 20 * np.log10(mag[i - 1]), 20 * np.log10(mag[i])
+        target = 20 * np.log10(_HALF_POWER)
+        cutoff = 10.0 ** (x0 + (target - y0) * (x1 - x0) / (y1 - y0))
+    return TrackingMetrics(float(cutoff), float(peak_db), peak_hz)
+
+
+def _sampled_response(system: Any) -> tuple[np.ndarray, np.ndarray]:
+    if isinstance(system, tuple) and len(system) == 2:
+        f, resp = (np.asarray(a) for a in system)
+        return f.astype(float).reshape(-1), resp.astype(complex).reshape(-1)
+    freq = getattr(system, "freq_hz", None)
+    resp = getattr(system, "response", None)
+    if freq is not None and resp is not None:  # frf.FRF
+        resp = np.asarray(resp)
+        if resp.ndim == 3 and resp.shape[:2] != (1, 1):
+            raise ParameterError(f"cutoff_hz: expected a SISO FRF, got shape {resp.shape[:2]}")
+        return np.asarray(freq, dtype=float), resp.reshape(-1)
+    try:
+        import control
+
+        if isinstance(system, control.FrequencyResponseData):
+            return system.omega / (2 * np.pi), np.asarray(system.fresp).reshape(-1)
+    except ImportError:  # pragma: no cover
+        pass
+    raise ParameterError(
+        f"cutoff_hz: expected a SISO control system, an FRF, (freq_hz, response) or a callable, "
+        f"got {type(system).__name__}"
+    )
+
+
+def cutoff_hz(system: Any, *, f_min_hz: float = 0.1) -> float:
+    """Tracking cut-off frequency in Hz (see :func:`tracking_metrics`).
+
+    Examples
+    --------
+    >>> import control
+    >>> round(cutoff_hz(control.tf([1.0], [1 / (2 * 3.14159265 * 5.0), 1.0])), 3)
+    5.0
+    """
+    return tracking_metrics(system, f_min_hz=f_min_hz).cutoff_hz
+
+
+def controller_metrics(model: SteeringModel, controller: Controller) -> TrackingMetrics:
+    """Cut-off and peak of ``controller`` on ``model`` (exact closed loop)."""
+    cl = close_loop(model, controller)
+    out, ref = _tracked_output(controller), controller.reference
+    return tracking_metrics(lambda f: cl.frequency_response(f, out, ref)[0, 0])
+
+
+# -- loop gains and margins ----------------------------------------------------------------
+def plant_input_loop_gain(model: SteeringModel, controller: Controller, freq_hz) -> np.ndarray:
+    """Loop gain broken at the plant input M_mot: L = −Σ_j (∂u/∂y_j) G_j3, shape (n_freq,).
+
+    Every feedback path (θp, ωp, M_tb) is cut at M_mot; 1 + L is the return difference.
+    """
+    H = controller.realization().response(freq_hz)  # u / [ref, theta_p, omega_p, M_tb]
+    G = model.frequency_response(freq_hz, ("G23", "G33", "G43"))
+    return -np.sum(H[1:] * G, axis=0)
+
+
+def loop_gains(model: SteeringModel, controller: Controller, freq_hz) -> dict[str, np.ndarray]:
+    """The position-loop gains of section III-A: L0 = K_θ G23, Δ, and L1 = L0 Δ.
+
+    For any controller u = H_r r + H_θ θp + H_ω ωp + H_M M_tb the position part is
+    K_θ G23 = −(H_θ G23 + H_ω G33) and the torque loop Δ = (1 − H_M G43)⁻¹
+    (eq. 7 and Appendix B for the static gain H_M = α1'); L1 = K_θ G23 Δ is
+    L1,H∞ for the H∞ controller (Fig. 6b–c).
+
+    Returns
+    -------
+    dict with keys "L0", "Delta", "L1", "L_input" (the plant-input loop gain).
+    """
+    H = controller.realization().response(freq_hz)
+    G23, G33, G43 = model.frequency_response(freq_hz, ("G23", "G33", "G43"))
+    L0 = -(H[1] * G23 + H[2] * G33)
+    delta = 1.0 / (1.0 - H[3] * G43)
+    return {"L0": L0, "Delta": delta, "L1": L0 * delta, "L_input": L0 - H[3] * G43}
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Stability margins at the plant input (DESIGN.md).
+
+    ``phase_margin_deg`` is 180° + ∠L wrapped to (−180°, 180°] at each gain
+    crossing, the one smallest in magnitude (None without a gain crossing);
+    ``gain_margin_db`` the phase-crossing margin smallest in magnitude, signed
+    (positive: the gain may rise by that much), None without a phase crossing.
+    """
+
+    phase_margin_deg: float | None
+    gain_margin_db: float | None
+    gain_crossover_hz: float | None
+    phase_crossover_hz: float | None
+
+    def summary(self) -> dict[str, float | None]:
+        return asdict(self)
+
+
+def _crossings(x: np.ndarray, g: np.ndarray) -> list[tuple[int, float]]:
+    """Sign changes of g on grid x: (index, linearly interpolated x)."""
+    idx = np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0]
+    return [(int(i), float(x[i] - g[i] * (x[i + 1] - x[i]) / (g[i + 1] - g[i]))) for i in idx]
+
+
+def margins(model: SteeringModel, controller: Controller) -> Margins:
+    """Phase and gain margins of the loop broken at the plant input M_mot.
+
+    Examples
+    --------
+    >>> from sysid.presets import EPAS, EPAS_GAINS
+    >>> from sysid.controllers import ClassicalPosition
+    >>> m = margins(SteeringModel(EPAS), ClassicalPosition.from_gains(EPAS_GAINS))
+    >>> m.phase_margin_deg > 0
+    True
+    """
+    f = MARGIN_GRID_HZ
+    L = plant_input_loop_gain(model, controller, f)
+    lf = np.log10(f)
+    mag = np.abs(L)
+    pms, wcs = [], []
+    for i, x in _crossings(lf, np.log(mag)):
+        # phase at the crossing from the interpolated complex value
+        w = (x - lf[i]) / (lf[i + 1] - lf[i])
+        Lc = L[i] * (1 - w) + L[i + 1] * w
+        pms.append(float(np.degrees(np.angle(-Lc))))  # 180° + ∠L, wrapped to (-180, 180]
+        wcs.append(10.0**x)
+    gms, wps = [], []
+    for i, x in _crossings(lf, L.imag):
+        w = (x - lf[i]) / (lf[i + 1] - lf[i])
+        Lc = L[i] * (1 - w) + L[i + 1] * w
+        if Lc.real < 0:
+            gms.append(float(-20.0 * np.log10(abs(Lc.real))))
+            wps.append(10.0**x)
+    pm = wc = gm = wp = None
+    if pms:
+        k = int(np.argmin(np.abs(pms)))
+        pm, wc = pms[k], wcs[k]
+    if gms:
+        k = int(np.argmin(np.abs(gms)))
+        gm, wp = gms[k], wps[k]
+    return Margins(pm, gm, wc, wp)
+
+
+# -- other closed-loop responses -----------------------------------------------------------
+def closed_loop_responses(
+    model: SteeringModel, controller: Controller, freq_hz,
+    outputs: Sequence[str] = ("omega_s", "e", "M_tb", "M_mot"),
+) -> dict[str, np.ndarray]:
+    """Responses of eq. (17) per unit reference: ωs, e_θ, M_tb, M_mot over θp,ref."""
+    cl = close_loop(model, controller)
+    H = cl.frequency_response(freq_hz, list(outputs), controller.reference)
+    return {name: H[k, 0] for k, name in enumerate(outputs)}
+
+
+def control_effort(model: SteeringModel, controller: Controller, freq_hz) -> np.ndarray:
+    """M_mot/θp,ref(jω): the motor torque per unit reference (check against a torque limit)."""
+    return closed_loop_responses(model, controller, freq_hz, ("M_mot",))["M_mot"]
+
+
+@dataclass(frozen=True)
+class StepResponse:
+    """A unit-step tracking response with its time-domain figures."""
+
+    time_s: np.ndarray
+    output: np.ndarray
+    rise_time_s: float
+    overshoot_pct: float
+    settling_time_s: float
+    final_value: float
+
+    def summary(self) -> dict[str, float]:
+        return {k: float(getattr(self, k)) for k in
+                ("rise_time_s", "overshoot_pct", "settling_time_s", "final_value")}
+
+
+def step_response(
+    model: SteeringModel, controller: Controller, *, t_end_s: float = 1.0, dt_s: float = 1e-4,
+    settling_band: float = 0.02,
+) -> StepResponse:
+    """Unit-step response of the tracking loop with rise (10–90 %), overshoot and settling time.
+
+    The ideal PID's exact reference derivatives make the response start with a
+    jump (its biproper tracking transfer function); a filtered controller starts at 0.
+    """
+    import control
+
+    T = tracking(model, controller)
+    t = np.arange(0.0, t_end_s + dt_s / 2, dt_s)
+    res = control.step_response(T, T=t)
+    y = np.asarray(res.outputs).reshape(-1)
+    final = float(np.real(T(0.0))) if np.isfinite(abs(T(0.0))) else 1.0
+    info = control.step_info(y, t, yfinal=final, SettlingTimeThreshold=settling_band)
+    return StepResponse(
+        time_s=t, output=y, rise_time_s=float(info["RiseTime"]),
+        overshoot_pct=float(info["Overshoot"]), settling_time_s=float(info["SettlingTime"]),
+        final_value=final,
+    )
+
+
+# -- sweeps over the uncertain couplings (Fig. 3) ------------------------------------------
+def _sweep(
+    params: SteeringParameters, controllers: Mapping[str, Controller], values: Sequence[float],
+    key: str,
+) -> pd.DataFrame:
+    rows = []
+    for name, ctrl in controllers.items():
+        base = None
+        for v in values:
+            model = SteeringModel(params, **{key: float(v)})
+            cl = close_loop(model, ctrl)
+            stable = cl.is_stable()
+            met = controller_metrics(model, ctrl) if stable else TrackingMetrics(
+                math.nan, math.nan, math.nan)
+            if base is None:
+                base = met.cutoff_hz
+            rows.append({
+                "controller": name, key: float(v), "cutoff_hz": met.cutoff_hz,
+                "peak_db": met.peak_db, "stable": stable,
+                "max_real_pole": cl.max_real_pole(),
+                "cutoff_change_pct": 100.0 * (met.cutoff_hz - base) / base,
+            })
+    return pd.DataFrame(rows)
+
+
+def sweep_arm_inertia(
+    params: SteeringParameters, controllers: Mapping[str, Controller],
+    J_arm: Sequence[float] = tuple(np.linspace(0.0, 0.1, 21)),
+) -> pd.DataFrame:
+    """%Δω_c/ω_c0 over J_arm (Fig. 3b) as a tidy DataFrame.
+
+    Columns: controller, J_arm, cutoff_hz, peak_db, stable, max_real_pole,
+    cutoff_change_pct (relative to the first J_arm of the grid).
+    """
+    return _sweep(params, controllers, J_arm, "J_arm")
+
+
+def sweep_rack_stiffness(
+    params: SteeringParameters, controllers: Mapping[str, Controller],
+    c_p: Sequence[float] = tuple(np.linspace(0.0, 200.0, 21)),
+) -> pd.DataFrame:
+    """%Δω_c/ω_c0 over the rack coupling stiffness c_p (Fig. 3a), tidy DataFrame."""
+    return _sweep(params, controllers, c_p, "c_p")
+
+
+def compare(
+    params: SteeringParameters, controllers: Mapping[str, Controller], J_arm: Sequence[float],
+) -> list[dict[str, Any]]:
+    """Cut-off, peak and margins per controller and J_arm (the rows of ``sysid compare``)."""
+    rows = []
+    for name, ctrl in controllers.items():
+        for j in J_arm:
+            model = SteeringModel(params, J_arm=float(j))
+            cl = close_loop(model, ctrl)
+            met = controller_metrics(model, ctrl)
+            mar = margins(model, ctrl)
+            rows.append({
+                "controller": name, "label": ctrl.label, "J_arm": float(j),
+                "cutoff_hz": met.cutoff_hz if cl.is_stable() else math.nan,
+                "peak_db": met.peak_db if cl.is_stable() else math.nan,
+                "phase_margin_deg": mar.phase_margin_deg, "gain_margin_db": mar.gain_margin_db,
+                "stable": cl.is_stable(),
+            })
+    return rows
