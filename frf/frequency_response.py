@@ -104,8 +104,8 @@ class FRF:
         frequency (see :func:`frf.uncertainty.effective_averages`).
     response_variance : array_like or None, shape (n_out, n_in, n_freq)
         Variance E|Ĥ − H|² of the complex estimate (first-order random error;
-        inf where the data carry no information), the canonical array behind :attr:`magnitude_rel_error` and
-        :attr:`phase_std_rad`.
+        inf where the data carry no information), the canonical array behind
+        :attr:`magnitude_rel_error` and :attr:`phase_std_rad`.
     excited : array_like of bool or None, shape (n_freq,)
         True where the excitation covered the frequency (see
         :func:`frf.excitation.sweep_band`); None when unknown.

@@ -84,7 +84,7 @@ def effective_averages(window: np.ndarray, noverlap: int, n_segments: int) -> fl
     >>> import scipy.signal
     >>> w = scipy.signal.get_window("hann", 1024)
     >>> round(effective_averages(w, 512, 100), 3)  # 100 / (1 + (1/18)(0.99))
-    94.781
+    94.787
     >>> effective_averages(w, 0, 100)
     100.0
     """
@@ -108,10 +108,10 @@ def bin_correlation(window: np.ndarray, max_lag: int = 16) -> np.ndarray:
     and |X_{k+d}|² is the square of that of X_k and X_{k+d}).
     """
     w2 = np.asarray(window, dtype=float) ** 2
-    n = w2.size
-    d = np.arange(1, max_lag + 1)
-    phase = np.exp(-2j * np.pi * np.outer(d, np.arange(n)) / n)
-    rho = np.abs(phase @ w2) / w2.sum()
+    spectrum = np.fft.rfft(w2)
+    rho = np.zeros(max_lag)
+    m = min(max_lag, spectrum.size - 1)
+    rho[:m] = np.abs(spectrum[1 : m + 1]) / w2.sum()
     rho[rho < 1e-12] = 0.0
     return rho**2
 

@@ -1,0 +1,181 @@
+"""Excitation band of a recorded sine sweep.
+
+The instantaneous frequency of a sweep is read from its zero crossings: a
+Schmitt trigger with thresholds ``±hysteresis · A`` (A the 99th percentile of
+``|u − mean(u)|``) turns the signal into alternating half cycles, immune to
+noise below the threshold. Successive crossings are half a period apart, so
+``f(t_i) = 1 / (t_{i+1} − t_{i−1})`` at crossing i. The start and stop
+frequencies are extrapolated to the first and last sample where the sweep
+exceeds the threshold, from a straight line fitted to log f over the first and
+last ``edge_cycles`` cycles (exact for an exponential sweep, and within a
+fraction of a cycle's frequency change for a linear one). Up- and down-sweeps
+are both recognized.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from frf.errors import ConstantInputError, ShapeError
+from frf.spectral import _as_input, _check_finite, _check_fs
+
+__all__ = ["ExcitationBand", "sweep_band"]
+
+
+@dataclass(frozen=True)
+class ExcitationBand:
+    """The frequency range a sweep covered.
+
+    Attributes
+    ----------
+    f_start_hz, f_stop_hz : float
+        Frequency at the start and at the end of the sweep.
+    t_start_s, t_stop_s : float
+        Time (from the first sample) of the first and last excited sample.
+    n_cycles : int
+        Full cycles counted.
+    """
+
+    f_start_hz: float
+    f_stop_hz: float
+    t_start_s: float
+    t_stop_s: float
+    n_cycles: int
+
+    @property
+    def f_lo_hz(self) -> float:
+        """Lower edge of the band."""
+        return min(self.f_start_hz, self.f_stop_hz)
+
+    @property
+    def f_hi_hz(self) -> float:
+        """Upper edge of the band."""
+        return max(self.f_start_hz, self.f_stop_hz)
+
+    @property
+    def direction(self) -> str:
+        """``"up"`` or ``"down"``."""
+        return "up" if self.f_stop_hz >= self.f_start_hz else "down"
+
+    def contains(self, freq_hz: Any, *, margin: float = 0.0) -> np.ndarray:
+        """Bool mask: ``f_lo·(1 + margin) <= f <= f_hi·(1 − margin)``."""
+        f = np.asarray(freq_hz, dtype=float)
+        return (f >= self.f_lo_hz * (1.0 + margin)) & (f <= self.f_hi_hz * (1.0 - margin))
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-safe summary."""
+        return {
+            "f_start_hz": self.f_start_hz,
+            "f_stop_hz": self.f_stop_hz,
+            "t_start_s": self.t_start_s,
+            "t_stop_s": self.t_stop_s,
+            "direction": self.direction,
+            "n_cycles": self.n_cycles,
+        }
+
+
+def _crossings(x: np.ndarray, thr: float) -> np.ndarray:
+    """Sample positions (interpolated) of the zero crossings between Schmitt flips."""
+    state = np.zeros(x.size, dtype=np.int8)
+    state[x > thr] = 1
+    state[x < -thr] = -1
+    idx = np.flatnonzero(state)
+    if idx.size < 2:
+        return np.zeros(0)
+    s = state[idx]
+    flips = np.flatnonzero(s[1:] != s[:-1])
+    # last sample beyond the old threshold and first beyond the new one bracket the crossing
+    a, b = idx[flips], idx[flips + 1]
+    out = np.empty(flips.size)
+    for n, (i, j) in enumerate(zip(a, b, strict=True)):
+        seg = x[i : j + 1]
+        sign = np.sign(seg)
+        k = np.flatnonzero(sign[1:] != sign[:-1])
+        if k.size == 0:
+            out[n] = 0.5 * (i + j)
+            continue
+        k0 = k[0]
+        x0, x1 = seg[k0], seg[k0 + 1]
+        frac = 0.0 if x1 == x0 else x0 / (x0 - x1)
+        out[n] = i + k0 + frac
+    return out
+
+
+def sweep_band(
+    u: Any,
+    fs: float,
+    *,
+    hysteresis: float = 0.1,
+    edge_cycles: int = 3,
+) -> ExcitationBand:
+    """Start and stop frequency of a sine sweep from the recorded input.
+
+    Parameters
+    ----------
+    u : array_like, shape (n,)
+        The recorded excitation (e.g. M_mot or θ_p,ref).
+    fs : float
+        Sampling rate in Hz.
+    hysteresis : float
+        Schmitt-trigger threshold as a fraction of the sweep amplitude; raise it
+        for noisy inputs, lower it when the amplitude varies strongly.
+    edge_cycles : int
+        Cycles at each end used to extrapolate the start and stop frequencies.
+
+    Returns
+    -------
+    ExcitationBand
+
+    Raises
+    ------
+    ConstantInputError
+        u is constant.
+    ShapeError
+        Fewer than ``2 · edge_cycles + 2`` cycles were found.
+
+    Examples
+    --------
+    >>> import numpy as np, scipy.signal
+    >>> fs = 200.0
+    >>> t = np.arange(0, 60, 1 / fs)
+    >>> u = scipy.signal.chirp(t, 0.5, 60, 20, method="logarithmic")
+    >>> b = sweep_band(u, fs)
+    >>> round(b.f_start_hz, 2), round(b.f_stop_hz, 1), b.direction
+    (0.5, 20.0, 'up')
+    """
+    x = _as_input(u, "u")
+    fs_ = _check_fs(fs)
+    _check_finite(x, "u")
+    if not 0.0 < hysteresis < 1.0:
+        raise ShapeError(f"hysteresis: expected a fraction in (0, 1), got {hysteresis}")
+    x = x - x.mean()
+    amp = float(np.percentile(np.abs(x), 99.0))
+    if amp == 0.0:
+        raise ConstantInputError("u is constant: no sweep to detect")
+    thr = hysteresis * amp
+    c = _crossings(x, thr)
+    need = 2 * int(edge_cycles) + 2
+    if c.size < 2 * need:
+        raise ShapeError(
+            f"sweep_band: found {c.size // 2} cycles, need at least {need} to read a sweep"
+        )
+    t = c / fs_
+    f_mid = 1.0 / (t[2:] - t[:-2])
+    t_mid = t[1:-1]
+    active = np.flatnonzero(np.abs(x) > thr)
+    t0, t1 = active[0] / fs_, active[-1] / fs_
+    m = 2 * int(edge_cycles)
+
+    def edge(sel: slice, at: float) -> float:
+        tt, ff = t_mid[sel], np.log(f_mid[sel])
+        p = np.polyfit(tt - at, ff, 1)
+        return float(np.exp(p[1]))
+
+    f0 = edge(slice(0, m), t0)
+    f1 = edge(slice(-m, None), t1)
+    return ExcitationBand(
+        f_start_hz=f0, f_stop_hz=f1, t_start_s=t0, t_stop_s=t1, n_cycles=int(c.size // 2)
+    )

@@ -1,0 +1,503 @@
+"""Welch auto/cross spectra and the H1/H2/Hv estimators that share them.
+
+Conventions are scipy's: ``scipy.signal.csd(x, y)`` is ``E[conj(X) Y]``, one-sided,
+``scaling="density"``, ``average="mean"``, segments of ``nperseg`` samples with
+``noverlap`` shared samples (default ``nperseg // 2``), each detrended and
+windowed (a named window is built by ``scipy.signal.get_window``, i.e. the
+periodic/DFT-even form). With u the input and y the outputs:
+
+* ``G_uu = welch(u)``, ``G_yy = welch(y)``, ``G_uy = csd(u, y)``,
+* H1 = G_uy / G_uu (unbiased under output noise),
+* H2 = G_yy / G_yu, G_yu = conj(G_uy) (unbiased under input noise),
+* Hv = (G_yy − G_uu + sqrt((G_uu − G_yy)² + 4 |G_uy|²)) / (2 G_yu), the total
+  least-squares estimate for equal noise on u and y,
+* γ² = |G_uy|² / (G_uu G_yy).
+
+Every segment FFT is computed once; u and all outputs are transformed in blocks
+of segments so that the working memory stays a small multiple of one block.
+"""
+
+from __future__ import annotations
+
+import numbers
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.fft
+import scipy.signal
+
+from frf.errors import (
+    ConstantInputError,
+    ConstantSignalError,
+    LengthMismatchError,
+    NonFiniteError,
+    SegmentLengthError,
+    ShapeError,
+)
+from frf.frequency_response import FRF
+from frf.uncertainty import bin_correlation, effective_averages, response_variance
+
+__all__ = ["Spectra", "cross_spectra", "estimate", "from_spectra", "ESTIMATORS"]
+
+ESTIMATORS = ("H1", "H2", "Hv")
+
+#: Target number of float64 samples per block of segments (u and all outputs).
+_BLOCK_SAMPLES = 1 << 20
+
+
+@dataclass(frozen=True, eq=False)
+class Spectra:
+    """One-sided auto and cross spectral densities of one input and k outputs.
+
+    Attributes
+    ----------
+    freq_hz : ndarray, shape (n_freq,)
+    G_uu : ndarray, shape (n_freq,)
+        Input auto-spectrum (``welch(u)``), in unit(u)²/Hz.
+    G_yy : ndarray, shape (k, n_freq)
+        Output auto-spectra.
+    G_uy : ndarray, shape (k, n_freq)
+        Cross spectra ``csd(u, y_i) = E[conj(U) Y_i]``.
+    n_segments : int
+        Segments averaged.
+    n_independent : ndarray, shape (n_freq,)
+        Equivalent independent averages n_d (overlap and merged bins counted).
+    bins_merged : ndarray of int, shape (n_freq,)
+        Raw DFT bins averaged into each frequency (1 on the linear grid).
+    fs : float
+        Sampling rate in Hz.
+    settings : dict
+        nperseg, noverlap, window, detrend (and the grid if merged).
+    bin_rho2 : ndarray
+        Squared correlation of neighbouring bins (used when merging bins).
+    """
+
+    freq_hz: np.ndarray
+    G_uu: np.ndarray
+    G_yy: np.ndarray
+    G_uy: np.ndarray
+    n_segments: int
+    n_independent: np.ndarray
+    bins_merged: np.ndarray
+    fs: float
+    settings: dict[str, Any] = field(default_factory=dict)
+    bin_rho2: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def G_yu(self) -> np.ndarray:
+        """``csd(y, u) = conj(G_uy)``."""
+        return np.conj(self.G_uy)
+
+    @property
+    def coherence(self) -> np.ndarray:
+        """Magnitude-squared coherence ``|G_uy|² / (G_uu G_yy)``, shape (k, n_freq)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            c = np.abs(self.G_uy) ** 2 / (self.G_uu[None, :] * self.G_yy)
+        return np.where(np.isfinite(c), c, np.nan)
+
+
+# ---------------------------------------------------------------- validation
+def _as_input(u: Any, name: str) -> np.ndarray:
+    a = np.asarray(u)
+    if a.ndim == 2 and a.shape[1] == 1:
+        a = a[:, 0]
+    if a.ndim != 1:
+        raise ShapeError(f"{name}: expected shape (n,), got {np.shape(u)}")
+    if np.iscomplexobj(a):
+        raise ShapeError(f"{name}: expected a real signal, got dtype {a.dtype}")
+    return np.ascontiguousarray(a, dtype=float)
+
+
+def _as_outputs(y: Any, name: str) -> np.ndarray:
+    a = np.asarray(y)
+    if a.ndim == 1:
+        a = a[:, None]
+    if a.ndim != 2:
+        raise ShapeError(f"{name}: expected shape (n,) or (n, k), got {np.shape(y)}")
+    if np.iscomplexobj(a):
+        raise ShapeError(f"{name}: expected real signals, got dtype {a.dtype}")
+    return np.asarray(a, dtype=float)
+
+
+def _check_finite(a: np.ndarray, name: str) -> None:
+    if not np.all(np.isfinite(a)):
+        bad = np.flatnonzero(~np.isfinite(a.reshape(a.shape[0], -1)).all(axis=1))
+        raise NonFiniteError(
+            f"{name}: contains NaN or inf ({bad.size} samples, first at index {bad[0]})"
+        )
+
+
+def _check_fs(fs: Any) -> float:
+    try:
+        value = float(fs)
+    except (TypeError, ValueError):
+        raise ShapeError(f"fs: expected a positive number, got {fs!r}") from None
+    if not np.isfinite(value) or value <= 0:
+        raise ShapeError(f"fs: expected a positive finite sampling rate, got {fs!r}")
+    return value
+
+
+def _segments(n: int, nperseg: Any, noverlap: Any) -> tuple[int, int, int]:
+    if isinstance(nperseg, bool) or not isinstance(nperseg, numbers.Integral):
+        raise SegmentLengthError(f"nperseg: expected an integer, got {nperseg!r}")
+    nperseg = int(nperseg)
+    if nperseg < 2:
+        raise SegmentLengthError(f"nperseg: expected >= 2, got {nperseg}")
+    if nperseg > n:
+        raise SegmentLengthError(
+            f"nperseg = {nperseg} is longer than the signal ({n} samples)"
+        )
+    if noverlap is None:
+        noverlap = nperseg // 2
+    if isinstance(noverlap, bool) or not isinstance(noverlap, numbers.Integral):
+        raise SegmentLengthError(f"noverlap: expected an integer, got {noverlap!r}")
+    noverlap = int(noverlap)
+    if not 0 <= noverlap < nperseg:
+        raise SegmentLengthError(f"noverlap = {noverlap} must be in [0, nperseg = {nperseg})")
+    step = nperseg - noverlap
+    n_seg = (n - nperseg) // step + 1
+    return nperseg, noverlap, n_seg
+
+
+def _window(window: Any, nperseg: int) -> tuple[np.ndarray, Any]:
+    if isinstance(window, str | tuple):
+        return scipy.signal.get_window(window, nperseg), window
+    w = np.asarray(window, dtype=float)
+    if w.ndim != 1 or w.size != nperseg:
+        raise SegmentLengthError(
+            f"window: an array window must have length nperseg = {nperseg}, got shape {w.shape}"
+        )
+    if not np.all(np.isfinite(w)) or not np.any(w):
+        raise NonFiniteError("window: must be finite and not all zero")
+    return w, "array"
+
+
+def _detrender(detrend: Any, nperseg: int) -> Callable[[np.ndarray], np.ndarray]:
+    if detrend is False or detrend is None:
+        return lambda seg: np.array(seg, dtype=float)
+    if detrend == "constant":
+        return lambda seg: seg - seg.mean(axis=-1, keepdims=True)
+    if detrend == "linear":
+        t = np.arange(nperseg, dtype=float)
+        t -= t.mean()
+        tt = float(t @ t)
+
+        def linear(seg: np.ndarray) -> np.ndarray:
+            out = seg - seg.mean(axis=-1, keepdims=True)
+            slope = (out @ t) / tt
+            out -= slope[..., None] * t
+            return out
+
+        return linear
+    if callable(detrend):
+        return lambda seg: np.asarray(detrend(np.array(seg)), dtype=float)
+    raise ShapeError(
+        f"detrend: expected 'constant', 'linear', False or a callable, got {detrend!r}"
+    )
+
+
+def _prepare(
+    u: Any, y: Any, fs: Any, nperseg: Any, noverlap: Any, input_name: str, output_names: Sequence
+) -> tuple[np.ndarray, np.ndarray, float, int, int, int]:
+    ua = _as_input(u, "u")
+    ya = _as_outputs(y, "y")
+    if ya.shape[0] != ua.size:
+        raise LengthMismatchError(
+            f"u has {ua.size} samples but y has {ya.shape[0]}; they must share one time grid"
+        )
+    fs_ = _check_fs(fs)
+    _check_finite(ua, f"u ({input_name})")
+    _check_finite(ya, "y")
+    nperseg_, noverlap_, n_seg = _segments(ua.size, nperseg, noverlap)
+    if np.ptp(ua) == 0:
+        raise ConstantInputError(
+            f"input {input_name!r} is constant ({ua[0]!r}): it carries no excitation"
+        )
+    const = np.flatnonzero(np.ptp(ya, axis=0) == 0)
+    if const.size:
+        name = output_names[const[0]] if output_names else f"y[:, {const[0]}]"
+        raise ConstantSignalError(f"output {name!r} is constant: its coherence is undefined")
+    return ua, ya, fs_, nperseg_, noverlap_, n_seg
+
+
+# ---------------------------------------------------------------- spectra
+def _welch_sums(
+    u: np.ndarray,
+    y: np.ndarray,
+    win: np.ndarray,
+    nperseg: int,
+    step: int,
+    n_seg: int,
+    detrend: Callable[[np.ndarray], np.ndarray],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    k = y.shape[1]
+    n_freq = nperseg // 2 + 1
+    s_uu = np.zeros(n_freq)
+    s_yy = np.zeros((k, n_freq))
+    s_uy = np.zeros((k, n_freq), dtype=complex)
+    view_u = np.lib.stride_tricks.sliding_window_view(u, nperseg)[::step]
+    view_y = np.lib.stride_tricks.sliding_window_view(y, nperseg, axis=0)[::step]
+    block = max(1, _BLOCK_SAMPLES // (nperseg * (k + 1)))
+    for start in range(0, n_seg, block):
+        stop = min(start + block, n_seg)
+        su = detrend(view_u[start:stop])
+        su *= win
+        fu = scipy.fft.rfft(su, axis=-1)
+        del su
+        sy = detrend(view_y[start:stop])
+        sy *= win
+        fy = scipy.fft.rfft(sy, axis=-1)
+        del sy
+        s_uu += np.einsum("cf,cf->f", fu.real, fu.real) + np.einsum("cf,cf->f", fu.imag, fu.imag)
+        s_yy += np.einsum("ckf,ckf->kf", fy.real, fy.real)
+        s_yy += np.einsum("ckf,ckf->kf", fy.imag, fy.imag)
+        np.conjugate(fu, out=fu)
+        s_uy += np.einsum("cf,ckf->kf", fu, fy)
+    return s_uu, s_yy, s_uy
+
+
+def cross_spectra(
+    u: Any,
+    y: Any,
+    fs: float,
+    *,
+    nperseg: int,
+    noverlap: int | None = None,
+    window: Any = "hann",
+    detrend: Any = "constant",
+    input_name: str = "u",
+    output_names: Sequence[str] | None = None,
+) -> Spectra:
+    """Welch auto and cross spectral densities of an input and several outputs.
+
+    Parameters
+    ----------
+    u : array_like, shape (n,)
+        Input (excitation) signal.
+    y : array_like, shape (n,) or (n, k)
+        Output signals on the same time grid.
+    fs : float
+        Sampling rate in Hz.
+    nperseg : int
+        Segment length in samples; resolution ``fs / nperseg``.
+    noverlap : int, optional
+        Overlap in samples, default ``nperseg // 2``.
+    window : str, tuple or array_like
+        Window as for ``scipy.signal.get_window`` or an array of length nperseg.
+    detrend : {"constant", "linear", False} or callable
+        Per-segment detrending, as in scipy.
+
+    Returns
+    -------
+    Spectra
+        ``G_uu``, ``G_yy``, ``G_uy`` equal to ``scipy.signal.welch``/``csd`` with
+        the same arguments.
+
+    Raises
+    ------
+    LengthMismatchError, NonFiniteError, SegmentLengthError, ConstantInputError,
+    ConstantSignalError, ShapeError
+    """
+    ua, ya, fs_, nperseg_, noverlap_, n_seg = _prepare(
+        u, y, fs, nperseg, noverlap, input_name, output_names or ()
+    )
+    win, win_desc = _window(window, nperseg_)
+    step = nperseg_ - noverlap_
+    s_uu, s_yy, s_uy = _welch_sums(ua, ya, win, nperseg_, step, n_seg, _detrender(detrend,
+                                                                                     nperseg_))
+    scale = np.full(nperseg_ // 2 + 1, 2.0 / (fs_ * float(win @ win) * n_seg))
+    scale[0] /= 2.0
+    if nperseg_ % 2 == 0:
+        scale[-1] /= 2.0
+    n_d = effective_averages(win, noverlap_, n_seg)
+    n_freq = scale.size
+    return Spectra(
+        freq_hz=scipy.fft.rfftfreq(nperseg_, 1.0 / fs_),
+        G_uu=s_uu * scale,
+        G_yy=s_yy * scale,
+        G_uy=s_uy * scale,
+        n_segments=n_seg,
+        n_independent=np.full(n_freq, n_d),
+        bins_merged=np.ones(n_freq, dtype=int),
+        fs=fs_,
+        settings={
+            "fs": fs_,
+            "nperseg": nperseg_,
+            "noverlap": noverlap_,
+            "window": win_desc if not isinstance(win_desc, tuple) else list(win_desc),
+            "detrend": detrend if isinstance(detrend, str) or detrend is False or detrend is None
+            else "callable",
+            "n_samples": int(ua.size),
+            "resolution_hz": fs_ / nperseg_,
+        },
+        bin_rho2=bin_correlation(win),
+    )
+
+
+# ---------------------------------------------------------------- estimators
+def _estimator(spectra: Spectra, estimator: str) -> np.ndarray:
+    g_uu = spectra.G_uu[None, :]
+    g_yy, g_uy = spectra.G_yy, spectra.G_uy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if estimator == "H1":
+            h = g_uy / g_uu
+        elif estimator == "H2":
+            h = g_yy / np.conj(g_uy)
+        elif estimator == "Hv":
+            d = g_yy - g_uu
+            h = (d + np.sqrt(d**2 + 4.0 * np.abs(g_uy) ** 2)) / (2.0 * np.conj(g_uy))
+        else:
+            raise ShapeError(f"estimator: expected one of {ESTIMATORS}, got {estimator!r}")
+    return np.where(np.isfinite(h), h, np.nan)
+
+
+def _band_mask(freq_hz: np.ndarray, band: Any) -> np.ndarray | None:
+    if band is None:
+        return None
+    if hasattr(band, "contains"):
+        return np.asarray(band.contains(freq_hz), dtype=bool)
+    lo, hi = band
+    return (freq_hz >= float(lo)) & (freq_hz <= float(hi))
+
+
+def from_spectra(
+    spectra: Spectra,
+    estimator: str = "H1",
+    *,
+    input_name: str | None = None,
+    output_names: Sequence[str] | None = None,
+    input_unit: str | None = None,
+    output_units: Sequence[str] | str | None = None,
+    band: Any = None,
+) -> FRF:
+    """The FRF (H1, H2 or Hv), coherence and random-error variance from spectra.
+
+    ``response_variance`` is Bendat & Piersol's ``|H|² (1 − γ²) / (γ² n_d)``
+    (:mod:`frf.uncertainty`), applied to H2 and Hv as well (it is derived for H1;
+    for high coherence all three agree).
+    """
+    h = _estimator(spectra, estimator)[:, None, :]
+    coh = spectra.coherence[:, None, :]
+    var = response_variance(h, coh, spectra.n_independent[None, None, :])
+    settings = dict(spectra.settings)
+    settings["estimator"] = estimator
+    return FRF(
+        spectra.freq_hz,
+        h,
+        coherence=coh,
+        n_averages=spectra.n_segments,
+        input_names=None if input_name is None else (input_name,),
+        output_names=output_names,
+        input_units=None if input_unit is None else (input_unit,),
+        output_units=output_units,
+        estimator=estimator,
+        settings=settings,
+        n_independent=spectra.n_independent,
+        response_variance=var,
+        excited=_band_mask(spectra.freq_hz, band),
+    )
+
+
+def estimate(
+    u: Any,
+    y: Any,
+    fs: float,
+    *,
+    nperseg: int,
+    noverlap: int | None = None,
+    window: Any = "hann",
+    detrend: Any = "constant",
+    estimator: str = "H1",
+    input_name: str | None = None,
+    output_names: Sequence[str] | None = None,
+    input_unit: str | None = None,
+    output_units: Sequence[str] | str | None = None,
+    points_per_decade: float | None = None,
+    f_min_hz: float | None = None,
+    f_max_hz: float | None = None,
+    band: Any = None,
+) -> FRF:
+    """Estimate the FRF from one input to one or several outputs (Welch averaging).
+
+    Parameters
+    ----------
+    u : array_like, shape (n,)
+        Input signal (e.g. the motor torque M_mot).
+    y : array_like, shape (n,) or (n, k)
+        Outputs (e.g. θ_p, ω_p, M_tb, giving G23, G33, G43 at once).
+    fs : float
+        Sampling rate in Hz.
+    nperseg, noverlap, window, detrend
+        As in ``scipy.signal.csd``; see :func:`frf.grid.segment_plan` for the
+        trade-off between resolution, lowest frequency and number of averages.
+    estimator : {"H1", "H2", "Hv"}
+        H1 for noise on the output, H2 for noise on the input, Hv (total least
+        squares) for equal noise on both.
+    input_name, output_names, input_unit, output_units
+        Signal names and units carried by the FRF.
+    points_per_decade : float, optional
+        Merge neighbouring bins onto a log-spaced grid with this density
+        (:func:`frf.grid.merge_log`); spectra are averaged, not the FRF.
+    f_min_hz, f_max_hz : float, optional
+        Range of the log grid (default: the first non-zero bin to Nyquist).
+    band : (f_lo, f_hi) or ExcitationBand, optional
+        Marks ``FRF.excited`` (e.g. from :func:`frf.excitation.sweep_band`).
+
+    Returns
+    -------
+    FRF
+        ``response`` of shape (k, 1, n_freq), coherence, ``n_averages`` (the
+        number of segments), ``n_independent`` and ``response_variance``.
+
+    Raises
+    ------
+    LengthMismatchError
+        u and y differ in length.
+    NonFiniteError
+        NaN or inf in u or y.
+    SegmentLengthError
+        nperseg longer than the signal, or an invalid noverlap.
+    ConstantInputError
+        u is constant.
+    ConstantSignalError
+        An output is constant (coherence undefined).
+
+    References
+    ----------
+    Bendat & Piersol, *Random Data*, 4th ed., §9.2 (H1, coherence), eq. 9.90
+    (random error). The steering sweep of the paper (sec. II-B) excites M_mot
+    from 0.01 to 20 Hz and records θ_p, ω_p and M_tb at 1 kHz.
+
+    Examples
+    --------
+    >>> import numpy as np, scipy.signal, frf
+    >>> rng = np.random.default_rng(0)
+    >>> u = rng.standard_normal(4096)
+    >>> y = scipy.signal.lfilter([0.5, 0.5], [1.0], u)     # known FIR
+    >>> h = frf.estimate(u, y, 100.0, nperseg=256).select(1.0, 45.0)   # DC is detrended away
+    >>> true = 0.5 + 0.5 * np.exp(-2j * np.pi * h.freq_hz / 100.0)
+    >>> bool(np.allclose(h.response[0, 0], true, atol=1e-2))
+    True
+    >>> float(h.coherence.min()) > 0.99
+    True
+    """
+    input_name = "u" if input_name is None else str(input_name)
+    names = None
+    if output_names is not None:
+        names = (output_names,) if isinstance(output_names, str) else tuple(output_names)
+    spectra = cross_spectra(
+        u, y, fs, nperseg=nperseg, noverlap=noverlap, window=window, detrend=detrend,
+        input_name=input_name, output_names=names,
+    )
+    if points_per_decade is not None:
+        from frf.grid import merge_log
+
+        spectra = merge_log(spectra, points_per_decade, f_min_hz=f_min_hz, f_max_hz=f_max_hz)
+    elif f_min_hz is not None or f_max_hz is not None:
+        raise ShapeError("f_min_hz/f_max_hz need points_per_decade; use FRF.select() otherwise")
+    return from_spectra(
+        spectra, estimator, input_name=input_name, output_names=names,
+        input_unit=input_unit, output_units=output_units, band=band,
+    )
