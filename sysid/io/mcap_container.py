@@ -1,0 +1,424 @@
+"""MCAP container access for bulk reading: channels, chunks, message positions.
+
+The official :mod:`mcap` library reads the summary (channels, schemas, chunk and message
+indexes, metadata index) and parses the small records (Channel, Schema, Metadata).  What it
+does per message in Python — iterate records, copy every payload into a ``Message`` object —
+is the bottleneck (≈0.12 M messages/s), so the bulk path is ours:
+
+* only chunks that hold a wanted channel are touched (chunk index ``message_index_offsets``);
+* a chunk is decompressed once with :mod:`lz4.frame` / :mod:`zstandard` into a numpy
+  ``uint8`` array, its CRC checked when the writer stored one;
+* the positions of the wanted messages come from the chunk's MessageIndex records, read with
+  ``np.frombuffer`` (no per-message Python); they are *checked*, not trusted: every position
+  must lie inside the chunk and hold a Message opcode with the expected channel id, otherwise
+  the chunk is scanned record by record;
+* without a usable summary (truncated file, missing footer, unchunked file) the data section is
+  scanned record by record; runs of equal-length records are skipped with one vectorised check.
+
+The result for each wanted channel is a list of :class:`Batch` (a buffer plus the offsets of
+its Message records), from which :mod:`sysid.io.mcap_decode` gathers stamps and payloads with
+numpy.
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+import mmap
+import os
+import struct
+import zlib
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sysid.errors import LogFormatError
+
+__all__ = ["Batch", "ChannelInfo", "McapContents", "read_mcap_contents"]
+
+log = logging.getLogger("sysid.io")
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
+OP_MESSAGE_INDEX, OP_METADATA, OP_DATA_END = 7, 0x0C, 0x0F
+#: Message record: opcode(1) length(8) channel(2) sequence(4) log_time(8) publish_time(8) data
+MSG_HEADER = 1 + 8 + 2 + 4 + 8 + 8
+#: Refuse chunks claiming more than this when decompressed (corrupt length fields).
+MAX_CHUNK_BYTES = 1 << 32
+
+
+@dataclass(frozen=True)
+class ChannelInfo:
+    """A channel and its schema."""
+
+    id: int
+    topic: str
+    message_encoding: str
+    schema_name: str
+    schema_encoding: str
+    schema_data: bytes
+
+
+@dataclass
+class Batch:
+    """Message records of one channel inside one buffer (a decompressed chunk or the file)."""
+
+    buf: np.ndarray  # uint8
+    offsets: np.ndarray  # int64, positions of the opcode byte of each Message record
+
+
+@dataclass
+class McapContents:
+    """What :func:`read_mcap_contents` found."""
+
+    channels: dict[int, ChannelInfo]
+    batches: dict[int, list[Batch]]
+    metadata: dict[str, dict[str, str]]
+    warnings: list[str] = field(default_factory=list)
+    counts: dict[int, int] = field(default_factory=dict)
+
+
+def _u64(buf: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    """Little-endian uint64 at each (unaligned) byte position, as int64."""
+    idx = pos[:, None] + np.arange(8, dtype=np.int64)
+    return buf[idx].view("<u8").reshape(-1).astype(np.int64)
+
+
+def _u16(buf: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    idx = pos[:, None] + np.arange(2, dtype=np.int64)
+    return buf[idx].view("<u2").reshape(-1).astype(np.int64)
+
+
+def _scan(buf, start: int, end: int, where: str):
+    """Walk the records of ``buf[start:end]``.
+
+    Returns ``(opcodes, offsets, truncated_at)``: arrays of every complete record's opcode and
+    position, and the position of an incomplete trailing record (or None).  Runs of records
+    with the same opcode and length (fixed-size messages) are validated and skipped in bulk.
+    """
+    ops: list[np.ndarray] = []
+    offs: list[np.ndarray] = []
+    one_op: list[int] = []
+    one_off: list[int] = []
+    arr = buf if isinstance(buf, np.ndarray) else np.frombuffer(buf, dtype=np.uint8)
+    mv = memoryview(arr)
+    unpack = struct.Struct("<BQ").unpack_from
+    pos = start
+    prev_len = -1
+    streak = 0
+    while pos < end:
+        if end - pos < 9:
+            return _finish(ops, offs, one_op, one_off), pos
+        op, length = unpack(mv, pos)
+        nxt = pos + 9 + length
+        if nxt > end:
+            return _finish(ops, offs, one_op, one_off), pos
+        one_op.append(op)
+        one_off.append(pos)
+        streak = streak + 1 if length == prev_len else 0
+        prev_len = length
+        pos = nxt
+        if streak >= 8:
+            # fixed-size records (e.g. CDR Float64 messages): validate a window of candidate
+            # positions at once, growing the window while every candidate matches
+            stride = 9 + length
+            window = 4096
+            while True:
+                n = min((end - pos) // stride, window)
+                if n < 1:
+                    break
+                cand = pos + stride * np.arange(n, dtype=np.int64)
+                same = (arr[cand] == op) & (_u64(arr, cand + 1) == length)
+                good = n if same.all() else int(np.argmin(same))
+                if good:
+                    ops.append(np.asarray(one_op, dtype=np.int64))
+                    offs.append(np.asarray(one_off, dtype=np.int64))
+                    one_op, one_off = [], []
+                    ops.append(np.full(good, op, dtype=np.int64))
+                    offs.append(cand[:good])
+                    pos += good * stride
+                if good < n:
+                    break
+                window *= 4
+            streak = 0
+    return _finish(ops, offs, one_op, one_off), None
+
+
+def _finish(ops, offs, one_op, one_off):
+    ops = ops + [np.asarray(one_op, dtype=np.int64)]
+    offs = offs + [np.asarray(one_off, dtype=np.int64)]
+    return np.concatenate(ops), np.concatenate(offs)
+
+
+def _stream(data: bytes):
+    from mcap.data_stream import ReadDataStream
+
+    return ReadDataStream(io.BytesIO(data))
+
+
+def _parse_small(op: int, body: bytes):
+    from mcap.records import Channel, Metadata, Schema
+
+    if op == OP_SCHEMA:
+        return Schema.read(_stream(body))
+    if op == OP_CHANNEL:
+        return Channel.read(_stream(body))
+    if op == OP_METADATA:
+        return Metadata.read(_stream(body))
+    return None
+
+
+class _Reader:
+    def __init__(self, path: str, wanted_topics: set[str] | None) -> None:
+        self.path = path
+        self.wanted_topics = wanted_topics
+        self.schemas: dict[int, object] = {}
+        self.raw_channels: dict[int, object] = {}
+        self.metadata: dict[str, dict[str, str]] = {}
+        self.batches: dict[int, list[Batch]] = {}
+        self.warnings: list[str] = []
+        self.counts: dict[int, int] = {}
+
+    # -- helpers -------------------------------------------------------------
+    def err(self, msg: str) -> LogFormatError:
+        return LogFormatError(f"{self.path}: {msg}")
+
+    def warn(self, msg: str) -> None:
+        msg = f"{self.path}: {msg}"
+        log.warning(msg)
+        self.warnings.append(msg)
+
+    def wanted(self, cid: int) -> bool:
+        ch = self.raw_channels.get(cid)
+        if ch is None:
+            return False
+        return self.wanted_topics is None or ch.topic in self.wanted_topics
+
+    def add_small(self, op: int, body: bytes) -> None:
+        rec = _parse_small(op, body)
+        if op == OP_SCHEMA:
+            self.schemas[rec.id] = rec
+        elif op == OP_CHANNEL:
+            self.raw_channels[rec.id] = rec
+        elif op == OP_METADATA:
+            self.metadata[rec.name] = dict(rec.metadata)
+
+    # -- chunks --------------------------------------------------------------
+    def decompress_chunk(self, fa: np.ndarray, pos: int, end: int) -> tuple[np.ndarray, int]:
+        """Decompress the Chunk record at ``pos``; return (records, message_start_time)."""
+        body = pos + 9
+        if body + 32 > end:
+            raise self.err(f"chunk at byte {pos} is cut short")
+        start_t, _end_t, usize, crc, clen = struct.unpack_from("<QQQII", fa, body)
+        cpos = body + 32
+        if cpos + clen + 8 > end:
+            raise self.err(f"chunk at byte {pos}: compression name runs past the record")
+        compression = bytes(fa[cpos:cpos + clen]).decode("ascii", errors="replace")
+        (rlen,) = struct.unpack_from("<Q", fa, cpos + clen)
+        rpos = cpos + clen + 8
+        if rpos + rlen > end:
+            raise self.err(f"chunk at byte {pos}: records run past the record "
+                           f"({rlen} bytes declared)")
+        if usize > MAX_CHUNK_BYTES:
+            raise self.err(f"chunk at byte {pos} claims {usize} uncompressed bytes")
+        raw = fa[rpos:rpos + rlen]
+        try:
+            if compression == "":
+                out = raw.copy()
+            elif compression == "lz4":
+                import lz4.frame
+
+                out = np.frombuffer(lz4.frame.decompress(raw.tobytes()), dtype=np.uint8)
+            elif compression == "zstd":
+                import zstandard
+
+                # streaming: never trusts a (possibly corrupt) frame content size
+                data = zstandard.ZstdDecompressor().decompressobj().decompress(raw.tobytes())
+                out = np.frombuffer(data, dtype=np.uint8)
+            else:
+                raise self.err(f"chunk at byte {pos}: unknown compression {compression!r}; "
+                               f"expected '', 'lz4' or 'zstd'")
+        except LogFormatError:
+            raise
+        except Exception as exc:  # lz4/zstd raise their own (RuntimeError, ZstdError)
+            raise self.err(f"chunk at byte {pos} ({compression}) does not decompress: "
+                           f"{exc}") from None
+        if out.size != usize:
+            raise self.err(f"chunk at byte {pos}: {out.size} bytes after decompression, "
+                           f"header says {usize}")
+        if crc and zlib.crc32(out) != crc:
+            raise self.err(f"chunk at byte {pos}: CRC mismatch (corrupt data)")
+        return out, start_t
+
+    def scan_chunk_records(self, recs: np.ndarray, where: int) -> None:
+        """Record-by-record pass over a decompressed chunk (no usable message index)."""
+        (ops, offs), trunc = _scan(recs, 0, recs.size, self.path)
+        if trunc is not None:
+            raise self.err(f"chunk at byte {where}: record at {trunc} runs past the chunk")
+        small = np.flatnonzero((ops == OP_SCHEMA) | (ops == OP_CHANNEL))
+        for i in small:
+            o = int(offs[i])
+            (length,) = struct.unpack_from("<Q", recs, o + 1)
+            self.add_small(int(ops[i]), recs[o + 9:o + 9 + length].tobytes())
+        msg = offs[ops == OP_MESSAGE]
+        self.add_messages(recs, msg)
+
+    def add_messages(self, buf: np.ndarray, msg_offsets: np.ndarray) -> None:
+        if msg_offsets.size == 0:
+            return
+        lengths = _u64(buf, msg_offsets + 1)
+        if (lengths < MSG_HEADER - 9).any():
+            raise self.err("message record shorter than its fixed header")
+        cids = _u16(buf, msg_offsets + 9)
+        for cid in np.unique(cids):
+            cid = int(cid)
+            sel = msg_offsets[cids == cid]
+            self.counts[cid] = self.counts.get(cid, 0) + sel.size
+            if self.wanted(cid):
+                self.batches.setdefault(cid, []).append(Batch(buf, sel))
+
+    def indexed_positions(self, fa, ci, cid: int, recs: np.ndarray) -> np.ndarray | None:
+        """Message offsets of channel ``cid`` in a chunk from its MessageIndex, checked."""
+        pos = ci.message_index_offsets.get(cid)
+        if pos is None:
+            return np.zeros(0, dtype=np.int64)
+        if pos + 15 > fa.size or fa[pos] != OP_MESSAGE_INDEX:
+            return None
+        length, ch, rlen = struct.unpack_from("<QHI", fa, pos + 1)
+        if ch != cid or rlen % 16 or pos + 15 + rlen > fa.size or rlen + 6 > length:
+            return None
+        entries = np.frombuffer(fa, dtype="<u8", count=rlen // 8, offset=pos + 15)
+        offs = entries[1::2].astype(np.int64)
+        if offs.size == 0:
+            return offs
+        if offs.min() < 0 or offs.max() + MSG_HEADER > recs.size:
+            return None
+        if not (recs[offs] == OP_MESSAGE).all() or not (_u16(recs, offs + 9) == cid).all():
+            return None
+        ends = offs + 9 + _u64(recs, offs + 1)
+        if ends.max() > recs.size:
+            return None
+        return offs
+
+    # -- whole file ----------------------------------------------------------
+    def read(self) -> McapContents:
+        try:
+            size = os.path.getsize(self.path)
+        except OSError as exc:
+            raise self.err(f"cannot read ({exc.strerror})") from None
+        if size == 0:
+            raise self.err("empty file; expected an MCAP recording")
+        with open(self.path, "rb") as f:
+            mm = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+        fa = np.frombuffer(mm, dtype=np.uint8)
+        if size < len(MAGIC) or bytes(fa[:8]) != MAGIC:
+            raise self.err("not an MCAP file (bad magic); expected b'\\x89MCAP0\\r\\n'")
+        summary = None
+        if size >= 8 + 29 + 8 and bytes(fa[-8:]) == MAGIC:
+            try:
+                from mcap.reader import SeekingReader
+
+                with open(self.path, "rb") as f:
+                    summary = SeekingReader(f, validate_crcs=False).get_summary()
+            except Exception as exc:  # library raises McapError, struct.error, EndOfFile...
+                self.warn(f"summary section unreadable ({type(exc).__name__}: {exc}); "
+                          f"scanning the data section")
+                summary = None
+        else:
+            self.warn("no footer (file truncated or still being written); scanning the data "
+                      "section and recovering every complete chunk")
+        if summary is not None and summary.chunk_indexes:
+            self.read_indexed(fa, summary)
+        else:
+            self.read_linear(fa, size)
+        return self.contents()
+
+    def read_indexed(self, fa: np.ndarray, summary) -> None:
+        self.schemas.update(summary.schemas)
+        self.raw_channels.update(summary.channels)
+        wanted = {cid for cid in self.raw_channels if self.wanted(cid)}
+        for cid, n in getattr(summary.statistics, "channel_message_counts", {}).items():
+            self.counts[cid] = n
+        for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+            has_index = bool(ci.message_index_offsets)
+            if has_index and not wanted & set(ci.message_index_offsets):
+                continue
+            pos = ci.chunk_start_offset
+            if pos + 9 > fa.size or fa[pos] != OP_CHUNK:
+                raise self.err(f"chunk index points at byte {pos}, which is not a chunk")
+            (length,) = struct.unpack_from("<Q", fa, pos + 1)
+            recs, _ = self.decompress_chunk(fa, pos, min(pos + 9 + length, fa.size))
+            positions = {}
+            if has_index:
+                for cid in wanted & set(ci.message_index_offsets):
+                    positions[cid] = self.indexed_positions(fa, ci, cid, recs)
+            if not has_index or any(p is None for p in positions.values()):
+                if has_index:
+                    self.warn(f"chunk at byte {pos}: message index inconsistent with the "
+                              f"chunk; scanning it")
+                saved = dict(self.counts)
+                self.scan_chunk_records(recs, pos)
+                self.counts = saved  # statistics already counted these
+                continue
+            for cid, offs in positions.items():
+                if offs.size:
+                    self.batches.setdefault(cid, []).append(Batch(recs, offs))
+        self.read_metadata(fa, summary)
+
+    def read_metadata(self, fa: np.ndarray, summary) -> None:
+        for mi in summary.metadata_indexes:
+            pos, length = mi.offset, mi.length
+            if pos + length > fa.size or length < 9 or fa[pos] != OP_METADATA:
+                self.warn(f"metadata index points at byte {pos}, which is not a metadata "
+                          f"record; ignored")
+                continue
+            self.add_small(OP_METADATA, fa[pos + 9:pos + length].tobytes())
+
+    def read_linear(self, fa: np.ndarray, size: int) -> None:
+        end = size
+        (ops, offs), trunc = _scan(fa, 8, end, self.path)
+        stop = np.flatnonzero((ops == OP_DATA_END) | (ops == OP_FOOTER))
+        if stop.size:
+            ops, offs = ops[:stop[0]], offs[:stop[0]]
+            trunc = None
+        if ops.size == 0 or ops[0] != OP_HEADER:
+            raise self.err("first record is not an MCAP Header")
+        n_chunks = 0
+        for op, o in zip(ops.tolist(), offs.tolist(), strict=True):
+            if op in (OP_SCHEMA, OP_CHANNEL, OP_METADATA):
+                (length,) = struct.unpack_from("<Q", fa, o + 1)
+                self.add_small(op, fa[o + 9:o + 9 + length].tobytes())
+            elif op == OP_CHUNK:
+                (length,) = struct.unpack_from("<Q", fa, o + 1)
+                recs, _ = self.decompress_chunk(fa, o, o + 9 + length)
+                self.scan_chunk_records(recs, o)
+                n_chunks += 1
+        top = offs[ops == OP_MESSAGE]
+        if top.size:
+            self.add_messages(fa, top)
+        if trunc is not None:
+            self.warn(f"truncated at byte {size}: recovered {n_chunks} complete chunks and "
+                      f"{top.size} top-level messages from the first {trunc} bytes "
+                      f"({100.0 * trunc / size:.1f} %); {size - trunc} trailing bytes of an "
+                      f"incomplete record dropped")
+
+    def contents(self) -> McapContents:
+        channels = {}
+        for cid, ch in self.raw_channels.items():
+            sc = self.schemas.get(ch.schema_id)
+            channels[cid] = ChannelInfo(
+                cid, ch.topic, ch.message_encoding,
+                sc.name if sc is not None else "", sc.encoding if sc is not None else "",
+                bytes(sc.data) if sc is not None else b"")
+        return McapContents(channels, self.batches, self.metadata, self.warnings, self.counts)
+
+
+def read_mcap_contents(path: str | os.PathLike, topics: set[str] | None) -> McapContents:
+    """Read the channels, metadata and positions of the messages on ``topics`` (None: all).
+
+    Raises
+    ------
+    LogFormatError
+        Empty, not MCAP, corrupt beyond the last complete chunk.
+    """
+    return _Reader(os.fspath(path), topics).read()
