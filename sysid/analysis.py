@@ -223,8 +223,9 @@ def loop_gains(model: SteeringModel, controller: Controller, freq_hz) -> dict[st
 class Margins:
     """Stability margins at the plant input (DESIGN.md).
 
-    ``phase_margin_deg`` is 180° + ∠L wrapped to (−180°, 180°] at each gain
-    crossing, the one smallest in magnitude (None without a gain crossing);
+    ``phase_margin_deg`` is, over all gain crossings, the smallest phase change
+    (lag or lead) that puts the Nyquist curve through −1: min |180° + ∠L| with
+    the angle wrapped to (−180°, 180°] (None without a gain crossing);
     ``gain_margin_db`` the phase-crossing margin smallest in magnitude, signed
     (positive: the gain may rise by that much), None without a phase crossing.
     """
@@ -264,7 +265,7 @@ def margins(model: SteeringModel, controller: Controller) -> Margins:
         # phase at the crossing from the interpolated complex value
         w = (x - lf[i]) / (lf[i + 1] - lf[i])
         Lc = L[i] * (1 - w) + L[i + 1] * w
-        pms.append(float(np.degrees(np.angle(-Lc))))  # 180° + ∠L, wrapped to (-180, 180]
+        pms.append(abs(float(np.degrees(np.angle(-Lc)))))  # |180° + ∠L| wrapped
         wcs.append(10.0**x)
     gms, wps = [], []
     for i, x in _crossings(lf, L.imag):
@@ -275,7 +276,7 @@ def margins(model: SteeringModel, controller: Controller) -> Margins:
             wps.append(10.0**x)
     pm = wc = gm = wp = None
     if pms:
-        k = int(np.argmin(np.abs(pms)))
+        k = int(np.argmin(pms))
         pm, wc = pms[k], wcs[k]
     if gms:
         k = int(np.argmin(np.abs(gms)))

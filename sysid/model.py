@@ -172,7 +172,10 @@ class SteeringModel:
         out[0] = s * theta[0]
         out[1] = theta[1]
         out[2] = s * theta[1]
-        out[3] = Z_tb * (theta[0] - theta[1])
+        # the twist θs − θp in closed form ([Z_p, −Z_s]/det per generalized force), not as a
+        # difference of two nearly equal angles: M_tb keeps its digits at low frequency
+        twist = (Z_p[None, :] * force[0][:, None] - Z_s[None, :] * force[1][:, None]) / det
+        out[3] = Z_tb * twist
         return out
 
     def frequency_response(

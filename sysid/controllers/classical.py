@@ -115,9 +115,12 @@ class ClassicalPosition(Controller):
 
     @classmethod
     def from_gains(cls, gains: Mapping[str, float], **options: Any):
-        """Build from a Table II gain dict (extra gains such as α0 are ignored)."""
-        keys = [k for k in cls.__dataclass_fields__ if k in gains]
-        return cls(**{k: gains[k] for k in keys}, **options)
+        """Build from a Table II gain dict (extra gains such as α0 are ignored).
+
+        Keyword ``options`` set the other fields and override gains of the dict.
+        """
+        values = {k: gains[k] for k in cls.__dataclass_fields__ if k in gains}
+        return cls(**{**values, **options})
 
     @property
     def label(self) -> str:
