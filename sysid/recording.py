@@ -260,10 +260,13 @@ class Recording:
         df = self._signals
         if not isinstance(df, pd.DataFrame):
             raise TypeError("signals must be a pandas DataFrame")
-        df = df.astype(np.float64, copy=True)
+        # pandas >= 3 is copy-on-write: this shallow copy is independent of the caller's frame
+        # (no data copied unless someone writes to either)
+        df = df.astype(np.float64)
         df.index = pd.Index(np.asarray(df.index, dtype=np.float64), name="time_s")
         if len(set(df.columns)) != len(df.columns):
-            raise LogFormatError(f"{self.metadata.source}: duplicate signal names {list(df.columns)}")
+            raise LogFormatError(
+                f"{self.metadata.source}: duplicate signal names {list(df.columns)}")
         idx = df.index.to_numpy()
         if idx.size > 1 and not np.all(np.diff(idx) > 0):
             raise LogFormatError(f"{self.metadata.source}: time index is not strictly increasing")

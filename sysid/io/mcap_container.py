@@ -15,9 +15,9 @@ is the bottleneck (≈0.12 M messages/s), so the bulk path is ours:
 * without a usable summary (truncated file, missing footer, unchunked file) the data section is
   scanned record by record; runs of equal-length records are skipped with one vectorised check.
 
-The result for each wanted channel is a list of :class:`Batch` (a buffer plus the offsets of
-its Message records), from which :mod:`sysid.io.mcap_decode` gathers stamps and payloads with
-numpy.
+Each chunk's messages of a wanted channel are handed over as a :class:`Batch` (the buffer plus
+the offsets of its Message records) and dropped after; from it :mod:`sysid.io.mcap_decode`
+gathers stamps and payloads with numpy.
 """
 
 from __future__ import annotations
@@ -72,7 +72,7 @@ class McapContents:
     """What :func:`read_mcap_contents` found."""
 
     channels: dict[int, ChannelInfo]
-    batches: dict[int, list[Batch]]
+    with_messages: set[int]
     metadata: dict[str, dict[str, str]]
     warnings: list[str] = field(default_factory=list)
     counts: dict[int, int] = field(default_factory=dict)
@@ -169,13 +169,14 @@ def _parse_small(op: int, body: bytes):
 
 
 class _Reader:
-    def __init__(self, path: str, wanted_topics: set[str] | None) -> None:
+    def __init__(self, path: str, wanted_topics: set[str] | None, on_batch) -> None:
         self.path = path
         self.wanted_topics = wanted_topics
+        self.on_batch = on_batch
         self.schemas: dict[int, object] = {}
         self.raw_channels: dict[int, object] = {}
         self.metadata: dict[str, dict[str, str]] = {}
-        self.batches: dict[int, list[Batch]] = {}
+        self.has_messages: set[int] = set()
         self.warnings: list[str] = []
         self.counts: dict[int, int] = {}
 
@@ -193,6 +194,18 @@ class _Reader:
         if ch is None:
             return False
         return self.wanted_topics is None or ch.topic in self.wanted_topics
+
+    def emit(self, cid: int, batch: Batch) -> None:
+        self.has_messages.add(cid)
+        self.on_batch(self.info(cid), batch)
+
+    def info(self, cid: int) -> ChannelInfo:
+        ch = self.raw_channels[cid]
+        sc = self.schemas.get(ch.schema_id)
+        return ChannelInfo(
+            cid, ch.topic, ch.message_encoding,
+            sc.name if sc is not None else "", sc.encoding if sc is not None else "",
+            bytes(sc.data) if sc is not None else b"")
 
     def add_small(self, op: int, body: bytes) -> None:
         rec = _parse_small(op, body)
@@ -275,7 +288,7 @@ class _Reader:
             sel = msg_offsets[cids == cid]
             self.counts[cid] = self.counts.get(cid, 0) + sel.size
             if self.wanted(cid):
-                self.batches.setdefault(cid, []).append(Batch(buf, sel))
+                self.emit(cid, Batch(buf, sel))
 
     def indexed_positions(self, fa, ci, cid: int, recs: np.ndarray) -> np.ndarray | None:
         """Message offsets of channel ``cid`` in a chunk from its MessageIndex, checked."""
@@ -362,7 +375,7 @@ class _Reader:
                 continue
             for cid, offs in positions.items():
                 if offs.size:
-                    self.batches.setdefault(cid, []).append(Batch(recs, offs))
+                    self.emit(cid, Batch(recs, offs))
         self.read_metadata(fa, summary)
 
     def read_metadata(self, fa: np.ndarray, summary) -> None:
@@ -403,22 +416,22 @@ class _Reader:
                       f"incomplete record dropped")
 
     def contents(self) -> McapContents:
-        channels = {}
-        for cid, ch in self.raw_channels.items():
-            sc = self.schemas.get(ch.schema_id)
-            channels[cid] = ChannelInfo(
-                cid, ch.topic, ch.message_encoding,
-                sc.name if sc is not None else "", sc.encoding if sc is not None else "",
-                bytes(sc.data) if sc is not None else b"")
-        return McapContents(channels, self.batches, self.metadata, self.warnings, self.counts)
+        channels = {cid: self.info(cid) for cid in self.raw_channels}
+        return McapContents(channels, self.has_messages, self.metadata, self.warnings,
+                            self.counts)
 
 
-def read_mcap_contents(path: str | os.PathLike, topics: set[str] | None) -> McapContents:
-    """Read the channels, metadata and positions of the messages on ``topics`` (None: all).
+def read_mcap_contents(path: str | os.PathLike, topics: set[str] | None,
+                       on_batch) -> McapContents:
+    """Read channels and metadata; hand the messages on ``topics`` (None: all) to ``on_batch``.
+
+    ``on_batch(channel_info, batch)`` is called once per chunk and wanted channel, in file
+    order, while the chunk's buffer is alive; nothing is kept after the call, so memory stays
+    at one decompressed chunk plus what the callback keeps.
 
     Raises
     ------
     LogFormatError
         Empty, not MCAP, corrupt beyond the last complete chunk.
     """
-    return _Reader(os.fspath(path), topics).read()
+    return _Reader(os.fspath(path), topics, on_batch).read()

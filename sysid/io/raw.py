@@ -84,3 +84,73 @@ def parse_project_metadata(md: dict[str, str], where: str) -> dict:
     if out["controller"] is not None and out["experiment"] is None:
         out["experiment"] = "closed_loop"
     return out
+
+
+#: Column / variable names the default map accepts as the time base, in order.
+DEFAULT_TIME_NAMES = ("time", "t", "time_s", "Time", "timestamp", "time_ns", "log_time")
+
+
+def default_time_scale(name: str) -> float:
+    """Seconds per unit implied by a time column's name (``*_ns``, ``*_us``, ``*_ms``)."""
+    low = name.lower()
+    for suffix, scale in (("_ns", 1e-9), ("_us", 1e-6), ("_ms", 1e-3)):
+        if low.endswith(suffix):
+            return scale
+    return 1e-9 if low == "log_time" else 1.0
+
+
+def time_to_ns(values: np.ndarray, scale: float, where: str) -> np.ndarray:
+    """Convert a time vector (``scale`` seconds per unit) to int64 ns.
+
+    Integer vectors whose unit is a whole number of ns are converted exactly in int64; float
+    vectors are rounded after scaling (float64 resolves 0.24 µs at epoch seconds, far better
+    for relative time).  datetime64 vectors are taken as they are.
+    """
+    v = np.asarray(values)
+    if v.dtype.kind == "M":
+        return v.astype("datetime64[ns]").view(np.int64)
+    if v.dtype.kind in "iu":
+        factor = scale * 1e9
+        if abs(factor - round(factor)) < 1e-9 and round(factor) >= 1:
+            return v.astype(np.int64) * int(round(factor))
+        v = v.astype(np.float64)
+    if v.dtype.kind not in "f":
+        raise LogFormatError(f"{where}: time values of type {v.dtype}; expected numbers")
+    v = v.astype(np.float64)
+    if not np.isfinite(v).all():
+        raise LogFormatError(f"{where}: time has NaN/inf entries; expected finite stamps")
+    ns = v * (scale * 1e9)
+    if np.abs(ns).max(initial=0) > 9.2e18:
+        raise LogFormatError(f"{where}: time values overflow int64 ns")
+    return np.round(ns).astype(np.int64)
+
+
+def pick(arr: np.ndarray, index: int | None, where: str, n_expected: int | None = None):
+    """A 1-D float64 signal from an array: vectors as they are, ``[i]`` picks a row/column.
+
+    For a 2-D array the index runs along the short axis (``Acceleration[0]`` of a 3 × N
+    array is its first row); with ``n_expected`` the long axis must have that length.
+    """
+    a = np.asarray(arr)
+    if a.dtype.kind not in "fiub":
+        raise LogFormatError(f"{where}: holds {a.dtype} data; expected numbers")
+    a = np.squeeze(a)
+    if a.ndim == 0:
+        raise LogFormatError(f"{where}: is a scalar; expected a signal vector")
+    if index is None:
+        if a.ndim != 1:
+            raise LogFormatError(f"{where}: has shape {np.shape(arr)}; pick a row/column with "
+                                 f"[i] in the signal map")
+        out = a
+    else:
+        if a.ndim != 2:
+            raise LogFormatError(f"{where}: has shape {np.shape(arr)}; [i] needs a 2-D array")
+        long_axis = 1 if a.shape[1] >= a.shape[0] else 0
+        if index >= a.shape[1 - long_axis]:
+            raise LogFormatError(f"{where}: index [{index}] out of range for shape {a.shape}")
+        out = a[index] if long_axis == 1 else a[:, index]
+    out = np.asarray(out, dtype=np.float64)
+    if n_expected is not None and out.size != n_expected:
+        raise LogFormatError(f"{where}: {out.size} samples; expected {n_expected} like the "
+                             f"time base")
+    return out

@@ -105,9 +105,12 @@ def clean_channel(name: str, t_ns: np.ndarray, values: np.ndarray, *, where: str
     if t.size < 2 or t[-1] == t[0]:
         raise LogFormatError(
             f"{where}: time stamps are constant ({t[0]} ns); expected increasing time")
-    period = float(np.median(d))
-    normal = d[d <= GAP_FACTOR * period]
-    jitter = float(np.sqrt(np.mean((normal - period) ** 2)) * 1e-9) if normal.size else 0.0
+    median = float(np.median(d))
+    normal = d[d <= GAP_FACTOR * median]
+    # the mean of the regular intervals is the better clock estimate (a median of
+    # float-rounded stamps can be off by ulps); gaps are excluded from both
+    period = float(normal.mean())
+    jitter = float(np.sqrt(np.mean((normal - period) ** 2)) * 1e-9)
     return Channel(name, t, v, period, jitter, where)
 
 

@@ -1,0 +1,145 @@
+"""CSV and Parquet logs: a time column (or ``fs``) and one column per signal."""
+
+from __future__ import annotations
+
+import io
+import os
+import re
+
+import numpy as np
+
+from sysid.errors import LogFormatError, MissingSignalError, SignalMapError
+from sysid.io.raw import (
+    DEFAULT_TIME_NAMES,
+    RawLog,
+    RawSignal,
+    default_time_scale,
+    time_to_ns,
+    uniform_stamps,
+)
+from sysid.io.signal_map import SignalMap
+
+__all__ = ["read_table", "sniff_csv"]
+
+_DECIMAL_COMMA = re.compile(r"(?:^|[;\t])\s*-?\d+,\d+\s*(?:[;\t]|$)")
+
+
+def sniff_csv(text: str) -> tuple[str, str]:
+    """Separator and decimal mark of a CSV text from its first lines.
+
+    >>> sniff_csv("t;x\\n0,1;2,5\\n")
+    (';', ',')
+    >>> sniff_csv("t,x\\n0.1,2.5\\n")
+    (',', '.')
+    """
+    lines = [ln for ln in text.splitlines() if ln.strip()][:50]
+    if not lines:
+        return ",", "."
+    header = lines[0]
+    counts = {sep: header.count(sep) for sep in (";", "\t", ",")}
+    if counts[";"]:
+        sep = ";"
+    elif counts["\t"]:
+        sep = "\t"
+    elif counts[","]:
+        sep = ","
+    else:
+        sep = r"\s+"
+    decimal = "."
+    if sep in (";", "\t") and any(_DECIMAL_COMMA.search(ln) for ln in lines[1:]):
+        decimal = ","
+    return sep, decimal
+
+
+def _read_columns(path: str, fmt: str, wanted: list[str] | None):
+    import pandas as pd
+
+    if fmt == "parquet":
+        import pyarrow.parquet as pq
+
+        pf = pq.ParquetFile(path)
+        names = list(pf.schema_arrow.names)
+        cols = [c for c in (wanted or names) if c in names]
+        table = pf.read(columns=cols) if cols else None
+        df = table.to_pandas() if table is not None else pd.DataFrame()
+        return df, names
+    with open(path, "rb") as f:
+        head = f.read(65536)
+    try:
+        text = head.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        text = head.decode("latin-1")
+    sep, decimal = sniff_csv(text)
+    try:
+        names = list(pd.read_csv(io.StringIO(text), sep=sep, nrows=0, engine="python"
+                                 if sep == r"\s+" else "c").columns)
+        names = [str(n).strip() for n in names]
+        df = pd.read_csv(path, sep=sep, decimal=decimal, encoding="utf-8-sig",
+                         engine="python" if sep == r"\s+" else "c",
+                         skipinitialspace=True)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise LogFormatError(f"{path}: not a readable CSV table ({exc})") from None
+    df.columns = [str(c).strip() for c in df.columns]
+    return df, names
+
+
+def read_table(path: str | os.PathLike, smap: SignalMap, fmt: str) -> RawLog:
+    """Read the mapped columns of a CSV or Parquet file.
+
+    Raises
+    ------
+    MissingSignalError
+        A mapped column is absent (lists the columns present).
+    LogFormatError
+        Unreadable table, non-numeric column, no time base.
+    """
+    path = os.fspath(path)
+    wanted = None
+    if not smap.is_default and fmt == "parquet":
+        wanted = [s.source for s in smap.specs] + ([smap.time] if smap.time else [])
+    df, names = _read_columns(path, fmt, wanted)
+    if df.shape[0] == 0:
+        raise LogFormatError(f"{path}: table has no rows")
+    listing = ", ".join(names[:60])
+    specs = []
+    for s in smap.specs:
+        if s.source in df.columns:
+            specs.append(s)
+        elif not smap.is_default:
+            raise MissingSignalError(
+                f"{path}: signal {s.name!r}: column {s.source!r} not in the table; it has "
+                f"columns {listing}")
+    if not specs:
+        raise MissingSignalError(f"{path}: none of the canonical signals is a column; the "
+                                 f"table has {listing}; pass a signal map")
+    n = df.shape[0]
+    if isinstance(smap.fs, str):
+        raise SignalMapError(f"{path}: fs must be a number for a table, got {smap.fs!r}")
+    if smap.fs is not None:
+        t_ns = uniform_stamps(n, smap.fs)
+        time_source = "fs"
+    else:
+        tname = smap.time
+        if tname is None:
+            tname = next((c for c in DEFAULT_TIME_NAMES if c in df.columns), None)
+            if tname is None:
+                raise LogFormatError(
+                    f"{path}: no time column (looked for {', '.join(DEFAULT_TIME_NAMES)}); "
+                    f"give time or fs in the signal map; the table has {listing}")
+        elif tname not in df.columns:
+            raise MissingSignalError(f"{path}: time column {tname!r} not in the table; it "
+                                     f"has {listing}")
+        scale = smap.time_scale if smap.time_scale is not None else default_time_scale(tname)
+        col = df[tname]
+        if col.dtype.kind == "O":
+            raise LogFormatError(f"{path}: time column {tname!r} is not numeric")
+        t_ns = time_to_ns(col.to_numpy(), scale, f"{path}: time column {tname!r}")
+        time_source = tname
+    signals = {}
+    for s in specs:
+        col = df[s.source]
+        if col.dtype.kind not in "fiub":
+            raise LogFormatError(f"{path}: column {s.source!r} holds {col.dtype} values; "
+                                 f"expected numbers")
+        signals[s.name] = RawSignal(t_ns, s.apply(col.to_numpy(dtype=np.float64)), s.source)
+    return RawLog(fmt, signals, time_source, sort=False)
