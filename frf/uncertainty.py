@@ -15,6 +15,11 @@ tangent, so the variance of the complex estimate is
 
 which is what :class:`frf.FRF` stores as ``response_variance``.
 
+The formula is first order: it holds for small errors (ε ≲ 0.1–0.2); beyond,
+|Ĥ| is biased upwards by about ε²/2 and its distribution is no longer normal.
+With the coherence itself estimated, a ±2σ band covers ≈ 95 % of estimates
+(checked by Monte Carlo in ``tests/frf/test_spectral.py``).
+
 How overlap counts in n_d
 -------------------------
 Overlapping segments are not independent. Welch (1967, eq. 12 there) gives the
