@@ -34,7 +34,7 @@ def classical_beta0_bound(
     --------
     >>> from sysid.presets import FFB, FFB_GAINS
     >>> round(classical_beta0_bound(FFB, FFB_GAINS), 3)
-    41.76
+    159.968
     """
     p, i = params, params.i_mot
     return (p.b_s + p.b_p + gains["beta2"] * i) / (

@@ -266,7 +266,7 @@ def two_dof_response(
     --------
     >>> from sysid.controllers import TorquePI
     >>> C_r, C_y = two_dof_response(TorquePI(alpha0=-6, alpha1=-0.35), [1.0])
-    >>> bool(np.allclose(C_r, -C_y[2]))
+    >>> bool(np.allclose(C_r, C_y[2]))  # u = K (r - M_tb)
     True
     """
     f = check_freq_hz(freq_hz)
