@@ -1,0 +1,400 @@
+"""The paper's H∞ position controller with torque feedback, end to end (section III-B).
+
+:func:`synthesize_hinf`: generalized plant (eq. 16, regularized for synthesis) → K0 of
+order 13 with every closed-loop *and controller* eigenvalue in the disc |1 + hλ| ≤ 1 →
+balanced residualization (DC matched) to ``order`` states → the implementable controller
+on [θp,ref, θp, ωp, M_tb] (integrator and W_f inside) → explicit Euler at h. Every
+candidate is verified: γ achieved on the unregularized plant (SLICOT ab13dd), the disc
+on the full, reduced and discrete controllers (the integrator exactly at 0 excepted),
+closed-loop stability of the full and reduced loops over a J_arm grid to 10 kg·m² and
+its p → 0 limit, and the discrete loop against the ZOH plant at h.
+
+The disc is imposed exactly: the problem is solved after λ = μ/(1 − hμ/2), which maps the
+disc onto the left half plane (see :mod:`sysid.controllers.riccati`). The closed loop is
+then in the disc by construction; the controller's own eigenvalues are not (the optimal
+controller of eq. 16 is unstable for FFb), so γ is backed off along a fixed ladder
+γ = f·γ*_disc until K0 and the reduced controller satisfy every check.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sysid.controllers.generalized_plant import Regularization, generalized_plant
+from sysid.controllers.hinf import Disc, HinfResult, hinf_norm, hinfsyn
+from sysid.controllers.reduction import euler, implementable, reduce
+from sysid.controllers.weights import HinfWeights
+from sysid.errors import InfeasibleError, SysidError
+from sysid.parameters import SteeringParameters
+
+log = logging.getLogger(__name__)
+
+#: γ back-off ladder (multiples of γ* with the disc).
+GAMMA_LADDER = (1.0, 1.02, 1.05, 1.1, 1.2, 1.35, 1.5, 1.75, 2.0, 2.5, 3.0, 4.0, 5.0, 7.0, 10.0)
+#: J_arm grid of the robust-stability check during synthesis (kg·m²), plus p → 0.
+J_ARM_CHECK = (0.0, 0.01, 0.03, 0.057, 0.1, 0.3, 1.0, 3.0, 10.0)
+
+
+@dataclass(frozen=True)
+class HinfSynthesis:
+    """Result of :func:`synthesize_hinf` (all fields verified before it is returned).
+
+    Attributes
+    ----------
+    controller : StateSpaceController
+        Reduced implementable controller (order + 2 states), continuous.
+    controller_full : StateSpaceController
+        Full-order implementable controller (13 + 2 states).
+    discrete : tuple of ndarray
+        (A_d, B_d, C_d, D_d) = Euler of ``controller`` at ``h``.
+    K0, K0_reduced : control.StateSpace
+        The H∞ controller on ν and its reduction.
+    gamma_star : float
+        γ* with the disc (bisection).
+    gamma_design, gamma_achieved : float
+        Design γ (= factor·γ*), and ‖F_l(P, K0)‖∞ on the plant without regularization.
+    gamma_achieved_reduced : float
+        Same for the reduced K0.
+    gamma_factor : float
+    reduction_error, reduction_error_hz : float
+        ‖G_c − G_c^a‖∞ of θp/θp,ref at J_arm = 0.03 kg·m² and its frequency (Hz).
+    h : float
+    weights : HinfWeights
+    eigenvalues : dict
+        ``"K0"``, ``"K0_reduced"``, ``"closed_loop"`` (J_arm = 0, full), ``"discrete"``.
+    stable_up_to : dict
+        Largest J_arm (of the check grid; inf = including p → 0) with stable loops,
+        ``"full"`` and ``"reduced"``.
+    hinf : HinfResult
+        The engine result at γ design.
+    solve_time_s : float
+    info : dict
+    """
+
+    controller: Any
+    controller_full: Any
+    discrete: tuple
+    K0: Any
+    K0_reduced: Any
+    gamma_star: float
+    gamma_design: float
+    gamma_achieved: float
+    gamma_achieved_reduced: float
+    gamma_factor: float
+    reduction_error: float
+    reduction_error_hz: float
+    h: float
+    weights: HinfWeights
+    eigenvalues: dict
+    stable_up_to: dict
+    hinf: HinfResult
+    solve_time_s: float
+    info: dict = field(default_factory=dict)
+
+    @property
+    def order(self) -> int:
+        return int(self.K0_reduced.nstates)
+
+    @property
+    def order_full(self) -> int:
+        return int(self.K0.nstates)
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-safe summary."""
+        return {
+            "weights": self.weights.name, "h": self.h, "order": self.order,
+            "order_full": self.order_full, "gamma_star": self.gamma_star,
+            "gamma_design": self.gamma_design, "gamma_achieved": self.gamma_achieved,
+            "gamma_achieved_reduced": self.gamma_achieved_reduced,
+            "gamma_factor": self.gamma_factor, "reduction_error": self.reduction_error,
+            "reduction_error_hz": self.reduction_error_hz,
+            "stable_up_to": self.stable_up_to, "solve_time_s": self.solve_time_s,
+            "engine": self.hinf.info.get("engine"),
+            "controller_max_disc_distance": float(np.max(
+                Disc(self.h).distance(self.eigenvalues["K0"]))),
+        }
+
+    def to_file_dict(self) -> dict[str, Any]:
+        """The ``sysid synth`` controller file (issue 7, item 8)."""
+        red, full = self.controller, self.controller_full
+        Ad, Bd, Cd, Dd = self.discrete
+        return {
+            "inputs": ["theta_p_ref", "theta_p", "omega_p", "M_tb"], "outputs": ["M_mot"],
+            "continuous": {k: np.asarray(getattr(red, k)).tolist() for k in "ABCD"},
+            "discrete": {"dt": self.h, "A": Ad.tolist(), "B": Bd.tolist(), "C": Cd.tolist(),
+                         "D": Dd.tolist()},
+            "full_order": {k: np.asarray(getattr(full, k)).tolist() for k in "ABCD"},
+            "gamma_design": self.gamma_design, "gamma_achieved": self.gamma_achieved,
+            "order_full": self.order_full, "order": self.order, "weights": self.weights.name,
+        }
+
+
+def _in_disc(eigs: np.ndarray, h: float, *, allow_zero: int = 0, tol: float = 1e-9) -> bool:
+    d = Disc(h).distance(eigs)
+    if allow_zero:
+        idx = np.argsort(np.abs(eigs))[:allow_zero]
+        mask = np.ones(eigs.size, bool)
+        mask[idx] = np.abs(eigs[idx]) > 1e-9  # exactly zero ones are allowed
+        d = d[mask]
+    return bool(np.all(d <= tol))
+
+
+def _tracking_ss(params: SteeringParameters, abcd: tuple, J_arm: float):
+    from sysid.robustness import closed_loop_p
+
+    Acl, Bref, _, Cth = closed_loop_p(params, abcd, 1.0 / (params.J_s + J_arm))
+    return Acl, Bref[:, None], Cth[None, :], np.zeros((1, 1))
+
+
+def reduction_error(params: SteeringParameters, full: tuple, reduced: tuple, *,
+                    J_arm: float = 0.03) -> tuple[float, float]:
+    """‖G_c − G_c^a‖∞ of θp/θp,ref at ``J_arm`` and its frequency in Hz (ab13dd)."""
+    A1, B1, C1, _ = _tracking_ss(params, full, J_arm)
+    A2, B2, C2, _ = _tracking_ss(params, reduced, J_arm)
+    n1, n2 = A1.shape[0], A2.shape[0]
+    A = np.block([[A1, np.zeros((n1, n2))], [np.zeros((n2, n1)), A2]])
+    B = np.vstack([B1, B2])
+    C = np.hstack([C1, -C2])
+    if max(np.linalg.eigvals(A).real) >= 0:
+        return float("inf"), float("nan")
+    g, w = hinf_norm(A, B, C, np.zeros((1, 1)))
+    return g, w / (2 * np.pi)
+
+
+def _zoh_check(params: SteeringParameters, disc: tuple, h: float) -> float:
+    """Spectral radius of the loop: ZOH plant at h with the discrete (Euler) controller."""
+    import scipy.signal
+
+    from sysid.model import SteeringModel
+    from sysid.robustness import _meas
+
+    Ap, Bp, _, _ = SteeringModel(params).matrices()
+    Cy = _meas(params)
+    Ad_p, Bd_p, *_ = scipy.signal.cont2discrete((Ap, Bp[:, 2:3], Cy, np.zeros((3, 1))), h,
+                                                 method="zoh")
+    Ac, Bc, Cc, Dc = disc
+    Dy = Dc[:, 1:]
+    nc = Ac.shape[0]
+    Acl = np.block([[Ad_p + Bd_p @ Dy @ Cy, Bd_p @ Cc], [Bc[:, 1:] @ Cy, Ac]])
+    del nc
+    return float(np.max(np.abs(np.linalg.eigvals(Acl))))
+
+
+def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: float = 1e-3,
+                    order: int = 5, regularization: Regularization | None = None,
+                    gamma_ladder: tuple[float, ...] = GAMMA_LADDER,
+                    J_arm_check: tuple[float, ...] = J_ARM_CHECK,
+                    require_robust: bool = False, max_reduction_error: float = 0.25,
+                    reductions: tuple[str, ...] = ("residualization", "truncation"),
+                    name: str = "hinf") -> HinfSynthesis:
+    """H∞ position controller with torque feedback (paper section III-B), verified.
+
+    Parameters
+    ----------
+    params : SteeringParameters
+    weights : HinfWeights
+    h : float, default 1e-3
+        Euler step of the disc |1 + hλ| ≤ 1 and of the discrete form, s.
+    order : int, default 5
+        Order of the reduced K0.
+    regularization : Regularization, optional
+        Synthesis-only regularization (default :class:`Regularization()`).
+    gamma_ladder : tuple of float
+        Back-off factors tried in order.
+    J_arm_check : tuple of float
+        Robust-stability grid (kg·m²); p → 0 is always added.
+    require_robust : bool, default False
+        If True, raise unless the full and reduced loops are stable on the whole grid and
+        its limit. If False, the first factor that holds the whole grid is taken, else the
+        one that holds the largest range (reported in ``stable_up_to``).
+    reductions : tuple of str
+        Reduction methods tried in order for each γ: balanced ``"residualization"``
+        (DC matched, the paper's) then ``"truncation"``.
+    max_reduction_error : float, default 0.25
+        Largest accepted ‖G_c − G_c^a‖∞ (tracking at J_arm = 0.03) of the reduction.
+    name : str
+        Name of the returned controllers.
+
+    Returns
+    -------
+    HinfSynthesis
+
+    Raises
+    ------
+    InfeasibleError
+        No factor of the ladder gives a controller that passes every check.
+
+    References
+    ----------
+    Chugh et al., eq. (16), Remarks 3.1 and 3.2, eq. (19); Skogestad & Postlethwaite
+    (2005) sec. 11.4 (balanced residualization).
+
+    Examples
+    --------
+    >>> from sysid.presets import EPAS
+    >>> from sysid.controllers.weights import tuned_weights
+    >>> res = synthesize_hinf(EPAS, tuned_weights("epas"))  # doctest: +SKIP
+    >>> res.order, res.order_full                           # doctest: +SKIP
+    (5, 13)
+    """
+    from sysid.controllers.statespace import StateSpaceController
+
+    t0 = time.perf_counter()
+    reg = Regularization() if regularization is None else regularization
+    P = generalized_plant(params, weights, regularization=reg)
+    P0 = generalized_plant(params, weights)
+    region = Disc(h)
+    star = hinfsyn(P, 3, 1, method="riccati", region=region, check_plant=P0)
+    gstar = star.gamma_design
+    failures: list[str] = []
+    best_partial = None
+    chosen = None
+    grid = np.asarray(J_arm_check, dtype=float)
+    for f in gamma_ladder:
+        try:
+            res = star if f == 1.0 else hinfsyn(P, 3, 1, method="riccati", region=region,
+                                                check_plant=P0, gamma=f * gstar)
+        except SysidError as exc:
+            failures.append(f"{f}: {exc}")
+            continue
+        K0 = res.controller
+        kp = np.linalg.eigvals(np.asarray(K0.A))
+        if not _in_disc(kp, h):
+            failures.append(f"{f}: K0 eigenvalue outside the disc "
+                            f"({np.max(Disc(h).distance(kp)):.3g})")
+            continue
+        for method in reductions:
+            tag = f"{f}/{method}"
+            cand = _candidate(params, weights, P0, res, K0, kp, order, method, h, grid,
+                              max_reduction_error, failures, tag)
+            if cand is None:
+                continue
+            cand["f"] = f
+            reach = min(cand["sw_full"].stable_up_to, cand["sw_red"].stable_up_to)
+            if cand["robust"]:
+                chosen = cand
+                break
+            if best_partial is None or reach > best_partial[0]:
+                best_partial = (reach, cand)
+        if chosen is not None:
+            break
+    if chosen is None and best_partial is not None and not require_robust:
+        chosen = best_partial[1]
+    if chosen is not None:
+        c = chosen
+        res, f, K0, Kr, kp, krp = c["res"], c["f"], c["K0"], c["Kr"], c["kp"], c["krp"]
+        full, red, disc, dp = c["full"], c["red"], c["disc"], c["dp"]
+        sw_full, sw_red, g_red, rho = c["sw_full"], c["sw_red"], c["g_red"], c["rho"]
+        err, err_hz = reduction_error(params, full, red)
+        cl0 = sw_full.eigenvalues[0]
+        label = f"H-inf ({weights.name} weights, {order} states)"
+        ctrl = StateSpaceController(A=red[0], B=red[1], C=red[2], D=red[3], name=name,
+                                    label=label)
+        ctrl_full = StateSpaceController(A=full[0], B=full[1], C=full[2], D=full[3],
+                                         name=f"{name}_full",
+                                         label=f"H-inf ({weights.name} weights, full order)")
+        return HinfSynthesis(
+            controller=ctrl, controller_full=ctrl_full, discrete=disc, K0=K0, K0_reduced=Kr,
+            gamma_star=float(gstar), gamma_design=res.gamma_design,
+            gamma_achieved=res.gamma_achieved, gamma_achieved_reduced=float(g_red),
+            gamma_factor=float(f), reduction_error=float(err),
+            reduction_error_hz=float(err_hz), h=float(h), weights=weights,
+            eigenvalues={"K0": kp, "K0_reduced": krp, "closed_loop": cl0, "discrete": dp},
+            stable_up_to={"full": sw_full.stable_up_to, "reduced": sw_red.stable_up_to},
+            hinf=res, solve_time_s=time.perf_counter() - t0,
+            info={"failures": failures, "zoh_spectral_radius": rho,
+                  "reduction_method": c["method"],
+                  "regularization": str(reg)},
+        )
+    raise InfeasibleError(
+        f"synthesize_hinf ({weights.name}): no gamma factor in {gamma_ladder} passed every "
+        f"check; gamma* = {gstar:.4g}; failures: {'; '.join(failures)}"
+        + (f"; best non-robust candidate stable up to J_arm = {best_partial[0]}"
+           if best_partial else ""))
+
+
+def _candidate(params, weights, P0, res, K0, kp, order, method, h, grid, max_err, failures,
+               tag):
+    """Reduce K0 and run every check; the candidate's data, or None (reason in failures)."""
+    from sysid.controllers.hinf import closed_loop_check
+    from sysid.robustness import arm_inertia_sweep
+
+    try:
+        Kr = reduce(K0, order, method)
+    except (SysidError, ValueError, np.linalg.LinAlgError) as exc:
+        failures.append(f"{tag}: reduction failed ({exc})")
+        return None
+    krp = np.linalg.eigvals(np.asarray(Kr.A))
+    if not _in_disc(krp, h):
+        failures.append(f"{tag}: reduced K0 eigenvalue outside the disc")
+        return None
+    full = implementable(K0, weights.T_f)
+    red = implementable(Kr, weights.T_f)
+    disc = euler(*red, h)
+    sw_full = arm_inertia_sweep(params, full, J_arm=grid)
+    sw_red = arm_inertia_sweep(params, red, J_arm=grid)
+    if not (sw_full.max_real[0] < 0 and sw_red.max_real[0] < 0):
+        failures.append(f"{tag}: loop unstable at J_arm = 0 (full {sw_full.max_real[0]:.3g}, "
+                        f"reduced {sw_red.max_real[0]:.3g})")
+        return None
+    g_red, m_red, _ = closed_loop_check(P0, Kr, 3, 1)
+    if not m_red < 0:
+        failures.append(f"{tag}: reduced K0 does not stabilize eq. 16")
+        return None
+    rho = _zoh_check(params, disc, h)
+    if not rho < 1:
+        failures.append(f"{tag}: discrete loop with the ZOH plant unstable (rho {rho:.6f})")
+        return None
+    dp = np.linalg.eigvals(disc[0])
+    if not np.all(np.abs(dp) <= 1 + 1e-12):
+        failures.append(f"{tag}: discrete controller eigenvalue outside the unit circle")
+        return None
+    err, _ = reduction_error(params, full, red)
+    if not err <= max_err:
+        failures.append(f"{tag}: reduction error {err:.3g} > {max_err}")
+        return None
+    robust = sw_full.robustly_stable and sw_red.robustly_stable
+    if not robust:
+        failures.append(f"{tag}: not stable over J_arm (full up to {sw_full.stable_up_to}, "
+                        f"reduced up to {sw_red.stable_up_to})")
+    return {"res": res, "f": res.gamma_design, "K0": K0, "Kr": Kr, "kp": kp, "krp": krp,
+            "full": full, "red": red, "disc": disc, "dp": dp, "sw_full": sw_full,
+            "sw_red": sw_red, "g_red": float(g_red), "rho": rho, "robust": robust,
+            "method": method}
+
+
+@functools.lru_cache(maxsize=8)
+def _cached(system: str, params: SteeringParameters, weights: HinfWeights) -> HinfSynthesis:
+    return synthesize_hinf(params, weights)
+
+
+def default_weights(system: str) -> HinfWeights:
+    """Default weights of ``sysid synth``/``compare``: the documented tuned set."""
+    from sysid.controllers.weights import tuned_weights
+
+    return tuned_weights(system)
+
+
+def default_hinf_controller(system: str, params: SteeringParameters | None = None):
+    """The reduced implementable H∞ controller with the default weights (cached per plant).
+
+    Parameters
+    ----------
+    system : {"epas", "ffb"}
+    params : SteeringParameters, optional
+        Default Table I of ``system``.
+
+    Returns
+    -------
+    StateSpaceController
+    """
+    from sysid.presets import parameters_for
+
+    p = parameters_for(system) if params is None else params
+    return _cached(system, p, default_weights(system)).controller

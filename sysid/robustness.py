@@ -1,0 +1,163 @@
+"""Robust stability over the coupled arm inertia (paper eq. 19, Remark 3.2, Fig. 6a).
+
+The plant's steering-wheel equation carries p = 1/(J_s + J_arm) ∈ [0, 1/J_s]; the
+closed-loop matrix A'_cl(p) of eq. (19) is formed with any linear controller on
+[θp,ref, θp, ωp, M_tb] given as matrices (A_c, B_c, C_c, D_c) or as an object with
+``.A .B .C .D`` (e.g. :class:`~sysid.controllers.StateSpaceController`).
+p = 0 is the limit J_arm → ∞ (the wheel stands still).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from sysid.parameters import SteeringParameters
+
+
+def plant_matrices_p(params: SteeringParameters, p: float) -> tuple[np.ndarray, np.ndarray]:
+    """(A(p), B_mot, B_arm) of eq. (2) with 1/(J_s + J_arm) replaced by p (p = 0 allowed)."""
+    c, k = params.c_tb, params.k_tb
+    A = np.array([
+        [0.0, 1.0, 0.0, 0.0],
+        [-c * p, -(params.b_s + k) * p, c * p, k * p],
+        [0.0, 0.0, 0.0, 1.0],
+        [c / params.J_p, k / params.J_p, -c / params.J_p, -(params.b_p + k) / params.J_p],
+    ])
+    B_mot = np.array([0.0, 0.0, 0.0, params.i_mot / params.J_p])
+    B_arm = np.array([0.0, p, 0.0, 0.0])
+    return A, B_mot, B_arm
+
+
+_C_MEAS = None
+
+
+def _meas(params: SteeringParameters) -> np.ndarray:
+    # rows theta_p, omega_p, M_tb
+    return np.array([[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0],
+                     [params.c_tb, params.k_tb, -params.c_tb, -params.k_tb]])
+
+
+def _abcd(controller: Any) -> tuple[np.ndarray, ...]:
+    if isinstance(controller, tuple):
+        return tuple(np.atleast_2d(np.asarray(m, dtype=float)) for m in controller)
+    return tuple(np.atleast_2d(np.asarray(getattr(controller, k), dtype=float)) for k in "ABCD")
+
+
+def closed_loop_p(params: SteeringParameters, controller: Any, p: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Closed loop (A, B, C) with inputs [θp,ref, M_arm] and outputs [θp, ω̇s-channel ωs].
+
+    Returns (A_cl, B_ref, B_arm, C_theta_p).
+    """
+    Ac, Bc, Cc, Dc = _abcd(controller)
+    A, Bm, Ba = plant_matrices_p(params, p)
+    Cy = _meas(params)
+    n, nc = 4, Ac.shape[0]
+    Dr, Dy = Dc[:, 0], Dc[:, 1:]
+    Acl = np.zeros((n + nc, n + nc))
+    Acl[:n, :n] = A + np.outer(Bm, Dy @ Cy)
+    Acl[:n, n:] = np.outer(Bm, Cc)
+    Acl[n:, :n] = Bc[:, 1:] @ Cy
+    Acl[n:, n:] = Ac
+    Bref = np.concatenate([Bm * Dr[0], Bc[:, 0]])
+    Barm = np.concatenate([Ba, np.zeros(nc)])
+    Cth = np.zeros(n + nc)
+    Cth[2] = 1.0
+    return Acl, Bref, Barm, Cth
+
+
+@dataclass(frozen=True)
+class ArmInertiaSweep:
+    """Closed-loop eigenvalues over J_arm (eq. 19).
+
+    Attributes
+    ----------
+    J_arm : ndarray
+        kg·m²; the last entry is ``inf`` (p = 0).
+    eigenvalues : ndarray
+        (len(J_arm), n_cl) complex.
+    max_real : ndarray
+    stable_up_to : float
+        Largest J_arm of the grid up to which every loop is stable (``inf`` if all,
+        including p = 0, are stable); NaN if unstable at J_arm = 0.
+    """
+
+    J_arm: np.ndarray
+    eigenvalues: np.ndarray
+    max_real: np.ndarray
+    stable_up_to: float
+
+    @property
+    def robustly_stable(self) -> bool:
+        return bool(np.all(self.max_real < 0))
+
+    def summary(self) -> dict[str, Any]:
+        return {"J_arm_max": float(self.J_arm[np.isfinite(self.J_arm)][-1]),
+                "stable_up_to": self.stable_up_to,
+                "robustly_stable": self.robustly_stable,
+                "worst_max_real": float(np.max(self.max_real))}
+
+
+def arm_inertia_sweep(params: SteeringParameters, controller: Any, *,
+                      J_arm: np.ndarray | None = None, include_limit: bool = True,
+                      tol: float = 0.0) -> ArmInertiaSweep:
+    """Closed-loop eigenvalues on a log grid of J_arm (default 0 and 1e-4 … 10 kg·m²).
+
+    A loop counts as stable if max Re λ < −``tol``; the controller's integrator is part
+    of the loop and must be stabilized too. At the limit p = 0 the two wheel eigenvalues
+    are at 0 for any controller (Remark 3.2: they converge to the origin); the limit is
+    judged by the remaining eigenvalues.
+
+    Examples
+    --------
+    >>> from sysid.presets import EPAS
+    >>> k = (np.zeros((1, 1)), np.array([[1.0, -1.0, 0, 0]]), np.array([[8.0]]),
+    ...      np.array([[5.0, -5.0, -0.48, 0.0]]))
+    >>> arm_inertia_sweep(EPAS, k, J_arm=np.array([0.0, 0.057])).max_real.shape
+    (3,)
+    """
+    grid = np.concatenate([[0.0], np.geomspace(1e-4, 10.0, 60)]) if J_arm is None else \
+        np.asarray(J_arm, dtype=float)
+    values = list(grid) + ([np.inf] if include_limit else [])
+    eigs = []
+    mr_list = []
+    for ja in values:
+        p = 0.0 if not np.isfinite(ja) else 1.0 / (params.J_s + ja)
+        Acl = closed_loop_p(params, controller, p)[0]
+        if p == 0.0:
+            # the wheel block decouples (theta_s' = omega_s, omega_s' = 0): its two
+            # eigenvalues sit at 0 for every controller; stability is that of the rest
+            rest = np.linalg.eigvals(Acl[2:, 2:])
+            eigs.append(np.concatenate([[0.0, 0.0], rest]))
+            mr_list.append(float(np.max(rest.real)))
+        else:
+            e = np.linalg.eigvals(Acl)
+            eigs.append(e)
+            mr_list.append(float(np.max(e.real)))
+    E = np.array(eigs)
+    mr = np.array(mr_list)
+    stable = mr < -tol
+    if not stable[0]:
+        up_to = float("nan")
+    elif stable.all():
+        up_to = float("inf")
+    else:
+        first_bad = int(np.argmin(stable))
+        up_to = float(values[first_bad - 1])
+    return ArmInertiaSweep(np.array(values), E, mr, up_to)
+
+
+def driver_port_root_locus(params: SteeringParameters, controller: Any, *,
+                           J_arm: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Root-locus data of the driver port ω̇s/M_s over J_arm ∈ [0, ∞) (Fig. 6a).
+
+    The closed-loop poles of the port are the eigenvalues of A'_cl(p); returned with the
+    J_arm grid (last entry ``inf``) as ``{"J_arm": (m,), "poles": (m, n) complex}``; the
+    branches are sorted per grid point by imaginary part then real part.
+    """
+    sweep = arm_inertia_sweep(params, controller, J_arm=J_arm)
+    poles = np.array([np.sort_complex(e) for e in sweep.eigenvalues])
+    return {"J_arm": sweep.J_arm, "poles": poles}
