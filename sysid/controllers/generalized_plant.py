@@ -107,7 +107,8 @@ def generalized_plant(params: SteeringParameters, weights: HinfWeights, *,
     regularization : Regularization, optional
         ``None`` (default): the plant exactly as eq. (16). Otherwise the extra inputs
         ``v1, v2, v3, d_arm, d_d`` are appended to w and, if ``integral_penalty > 0``,
-        the output ``z_i`` to z.
+        the output ``z_i`` to z. A weight set with ``w_int > 0`` always has ``z_i``
+        (weight max(w_int, integral_penalty)).
     J_arm : float, default 0
         Arm inertia coupled to the steering wheel, kg·m².
 
@@ -146,8 +147,10 @@ def generalized_plant(params: SteeringParameters, weights: HinfWeights, *,
     z1b = _first_order([wt.T_z1, 1.0], [wt.T_p1, 1.0])
 
     use_reg = reg.is_active
+    # the integral output: design weight w_int (always) or the regularization penalty
+    w_int = max(wt.w_int, reg.integral_penalty if use_reg else 0.0)
     n_w = 3 + (5 if use_reg else 0)
-    n_z = 4 + (1 if use_reg and reg.integral_penalty > 0 else 0)
+    n_z = 4 + (1 if w_int > 0 else 0)
     n = 13
     A = np.zeros((n, n))
     B = np.zeros((n, n_w + 1))
@@ -214,7 +217,7 @@ def generalized_plant(params: SteeringParameters, weights: HinfWeights, *,
     zu = add_filter(i_zu, blocks["W_zu"], zero_x, unit_w(iu))
     rows = [zd, z1, z2, zu]
     if n_z == 5:
-        rows.append((reg.integral_penalty * int_x, np.zeros(n_w + 1)))
+        rows.append((w_int * int_x, np.zeros(n_w + 1)))
     # measurements
     nu1 = (int_x, np.zeros(n_w + 1))
     nu2 = (rf_x - om_x, rf_w - om_w)
@@ -242,12 +245,3 @@ def partition(P, nmeas: int, ncon: int) -> dict[str, np.ndarray]:
     return {"A": A, "B1": B[:, :nw], "B2": B[:, nw:], "C1": C[:nz], "C2": C[nz:],
             "D11": D[:nz, :nw], "D12": D[:nz, nw:], "D21": D[nz:, :nw], "D22": D[nz:, nw:]}
 
-
-def regular_plant_for(P_reg, n_w: int = 3, n_z: int = 4):
-    """Strip the regularization inputs/outputs of a regularized plant (same A)."""
-    import control
-
-    A, B, C, D = (np.asarray(m, dtype=float) for m in (P_reg.A, P_reg.B, P_reg.C, P_reg.D))
-    cols = list(range(n_w)) + [B.shape[1] - 1]
-    rows = list(range(n_z)) + list(range(C.shape[0] - 3, C.shape[0]))
-    return control.ss(A, B[:, cols], C[rows], D[np.ix_(rows, cols)])

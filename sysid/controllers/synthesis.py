@@ -114,7 +114,9 @@ class HinfSynthesis:
             "gamma_achieved_reduced": self.gamma_achieved_reduced,
             "gamma_factor": self.gamma_factor, "reduction_error": self.reduction_error,
             "reduction_error_hz": self.reduction_error_hz,
-            "stable_up_to": self.stable_up_to, "solve_time_s": self.solve_time_s,
+            "stable_up_to": {k: ("inf (incl. J_arm -> infinity)" if v == float("inf") else v)
+                             for k, v in self.stable_up_to.items()},
+            "solve_time_s": self.solve_time_s,
             "engine": self.hinf.info.get("engine"),
             "controller_max_disc_distance": float(np.max(
                 Disc(self.h).distance(self.eigenvalues["K0"]))),
@@ -369,9 +371,14 @@ def _candidate(params, weights, P0, res, K0, kp, order, method, h, grid, max_err
             "method": method}
 
 
+#: Default reduced order of K0 per system: 5 as in the paper for EPAS; for FFb no 5-state
+#: reduction of a disc-constrained K0 passed the checks (docs/hinf-reproduction.md), 9 does.
+DEFAULT_ORDER = {"epas": 5, "ffb": 9}
+
+
 @functools.lru_cache(maxsize=8)
 def _cached(system: str, params: SteeringParameters, weights: HinfWeights) -> HinfSynthesis:
-    return synthesize_hinf(params, weights)
+    return synthesize_hinf(params, weights, order=DEFAULT_ORDER[system])
 
 
 def default_weights(system: str) -> HinfWeights:
@@ -396,5 +403,16 @@ def default_hinf_controller(system: str, params: SteeringParameters | None = Non
     """
     from sysid.presets import parameters_for
 
-    p = parameters_for(system) if params is None else params
-    return _cached(system, p, default_weights(system)).controller
+    key = str(system).lower()
+    p = parameters_for(key) if params is None else params
+    return _cached(key, p, default_weights(key)).controller
+
+
+def default_hinf_synthesis(system: str, params: SteeringParameters | None = None
+                           ) -> HinfSynthesis:
+    """The full :class:`HinfSynthesis` behind :func:`default_hinf_controller` (cached)."""
+    from sysid.presets import parameters_for
+
+    key = str(system).lower()
+    p = parameters_for(key) if params is None else params
+    return _cached(key, p, default_weights(key))

@@ -50,6 +50,10 @@ class HinfWeights:
         Gains of the noise filters W_d1 (θ_p, rad) and W_d2 (M_tb, N·m).
     name : str
         Label used in reports and the CLI (``"paper"``, ``"classical"`` …).
+    w_int : float, default 0
+        Optional design weight on ∫e (an extra output z_i = w_int·∫e, rad·s); 0 in the
+        paper. Not a regularization: it demands integral action (see
+        docs/hinf-reproduction.md).
 
     References
     ----------
@@ -80,6 +84,7 @@ class HinfWeights:
     w_d1: float
     w_d2: float
     name: str = "custom"
+    w_int: float = 0.0
 
     def __post_init__(self) -> None:
         for key in _TIME_FIELDS + _GAIN_FIELDS:
@@ -91,6 +96,10 @@ class HinfWeights:
             if not math.isfinite(value) or value <= 0:
                 raise ParameterError(f"{key}: expected a finite value > 0, got {value!r}")
             object.__setattr__(self, key, value)
+        w_int = float(self.w_int)
+        if not math.isfinite(w_int) or w_int < 0:
+            raise ParameterError(f"w_int: expected a finite value >= 0, got {self.w_int!r}")
+        object.__setattr__(self, "w_int", w_int)
 
     # -- construction ------------------------------------------------------------------------
     def replace(self, **changes: Any) -> HinfWeights:
@@ -101,7 +110,7 @@ class HinfWeights:
         """A copy with the named gains multiplied, e.g. ``scaled(w_z1=5, w_z2=0.3)``."""
         changes: dict[str, Any] = {}
         for key, factor in factors.items():
-            if key not in _GAIN_FIELDS + _TIME_FIELDS:
+            if key not in _GAIN_FIELDS + _TIME_FIELDS + ("w_int",):
                 raise ParameterError(f"{key}: not a weight parameter")
             changes[key] = getattr(self, key) * float(factor)
         if name is not None:
@@ -178,11 +187,13 @@ FFB_WEIGHTS = HinfWeights(
     w_zd=0.50, w_z1=107.95, w_z2=1.0, w_zu=0.20, w_d1=0.0001, w_d2=0.0001, name="paper",
 )
 
-#: Tuned sets (documented in docs/hinf-reproduction.md): gains of Table IV rescaled.
+#: Tuned sets (documented in docs/hinf-reproduction.md): gains of Table IV rescaled, and an
+#: integral-action weight w_int (0 in the paper).
 TUNED_FACTORS: Mapping[str, Mapping[str, float]] = {
     "epas": {"w_z1": 5.0, "w_z2": 0.3},
     "ffb": {"w_z1": 2.0},
 }
+TUNED_W_INT: Mapping[str, float] = {"epas": 100.0, "ffb": 0.0}
 
 
 def paper_weights(system: str) -> HinfWeights:
@@ -197,7 +208,8 @@ def tuned_weights(system: str) -> HinfWeights:
     from sysid.presets import _check_system
 
     key = _check_system(system)
-    return paper_weights(key).scaled(name="tuned", **TUNED_FACTORS[key])
+    return paper_weights(key).scaled(name="tuned", **TUNED_FACTORS[key]).replace(
+        w_int=TUNED_W_INT[key])
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,0 +1,119 @@
+"""``sysid synth``: the H∞ position controller with torque feedback from a parameter file."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from sysid.errors import ParameterError
+
+WEIGHT_NAMES = ("tuned", "paper", "classical")
+
+EPILOG = """examples:
+  sysid synth --system epas -o controller.json
+  sysid synth --system ffb --params fit-out/parameters.toml --weights classical -o k.json
+  sysid synth --system epas --weights paper -o k.json --mat k.mat --json
+  sysid synth --system epas --weights my_weights.json -o k.json
+
+weights: 'tuned' (default; Table IV rescaled, see docs/hinf-reproduction.md), 'paper'
+(Table IV as printed), 'classical' (fitted to the plant's classical closed loop, III-B),
+or a JSON/TOML file with every HinfWeights field.
+"""
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "synth", help="synthesize the H-infinity position controller (section III-B)",
+        description="H-infinity position controller with torque feedback: disc |1+h*lambda|<=1, "
+                    "13 -> 5 states, explicit Euler at h.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--system", required=True, choices=("epas", "ffb"))
+    p.add_argument("--params", help="parameter file (TOML, written by `sysid fit`); default "
+                                    "Table I of --system")
+    p.add_argument("--weights", default="tuned",
+                   help=f"one of {', '.join(WEIGHT_NAMES)} or a JSON/TOML file")
+    p.add_argument("-o", "--output", required=True, help="controller JSON file")
+    p.add_argument("--mat", help="also write a MATLAB .mat file (Simulink/dSPACE)")
+    p.add_argument("--h", type=float, default=1e-3, help="Euler step / disc, s (default 1e-3)")
+    p.add_argument("--order", type=int, default=None,
+                   help="reduced order of K0 (default 5 for epas, 9 for ffb)")
+    p.add_argument("--json", action="store_true", help="print the synthesis summary as JSON")
+    p.set_defaults(func=run)
+
+
+def _load_params(args):
+    from sysid.presets import parameters_for
+
+    if not args.params:
+        return parameters_for(args.system)
+    from sysid.paramfile import read_parameter_file
+
+    return read_parameter_file(args.params).parameters
+
+
+def load_weights(spec: str, system: str, params, gains=None):
+    """Weights by name or from a JSON/TOML file."""
+    from sysid.controllers import weights as W
+    from sysid.presets import gains_for
+
+    if spec == "paper":
+        return W.paper_weights(system)
+    if spec == "tuned":
+        return W.tuned_weights(system)
+    if spec == "classical":
+        return W.weights_from_classical(params, gains or gains_for(system))
+    path = Path(spec)
+    if not path.is_file():
+        raise ParameterError(f"--weights: expected one of {WEIGHT_NAMES} or a file, got {spec!r}")
+    if path.suffix.lower() == ".toml":
+        import tomllib
+
+        data = tomllib.loads(path.read_text())
+    else:
+        data = json.loads(path.read_text())
+    data = data.get("weights", data)
+    return W.HinfWeights.from_mapping(data, name=data.get("name", path.stem))
+
+
+def run(args: argparse.Namespace) -> int:
+    from sysid._atomic import atomic_path, write_text
+    from sysid.cli._common import json_safe, print_json
+    from sysid.controllers.synthesis import synthesize_hinf
+
+    params = _load_params(args)
+    weights = load_weights(args.weights, args.system, params)
+    from sysid.controllers.synthesis import DEFAULT_ORDER
+
+    order = DEFAULT_ORDER[args.system] if args.order is None else args.order
+    res = synthesize_hinf(params, weights, h=args.h, order=order)
+    doc = res.to_file_dict()
+    write_text(args.output, json.dumps(json_safe(doc), indent=2, allow_nan=False) + "\n")
+    if args.mat:
+        import numpy as np
+        import scipy.io
+
+        mat = {"A": np.asarray(res.controller.A), "B": np.asarray(res.controller.B),
+               "C": np.asarray(res.controller.C), "D": np.asarray(res.controller.D),
+               "Ad": res.discrete[0], "Bd": res.discrete[1], "Cd": res.discrete[2],
+               "Dd": res.discrete[3], "dt": res.h,
+               "A_full": np.asarray(res.controller_full.A),
+               "B_full": np.asarray(res.controller_full.B),
+               "C_full": np.asarray(res.controller_full.C),
+               "D_full": np.asarray(res.controller_full.D),
+               "gamma_design": res.gamma_design, "gamma_achieved": res.gamma_achieved,
+               "inputs": np.array(doc["inputs"], dtype=object), "weights": weights.name}
+        with atomic_path(args.mat) as tmp:
+            scipy.io.savemat(str(tmp), mat)
+    summary = res.summary()
+    summary["output"] = str(args.output)
+    if args.json:
+        print_json(summary)
+    else:
+        print(f"H-inf {args.system} ({weights.name} weights): gamma design "
+              f"{res.gamma_design:.4f}, achieved {res.gamma_achieved:.4f}; K0 "
+              f"{res.order_full} -> {res.order} states; reduction error "
+              f"{res.reduction_error:.4f} at {res.reduction_error_hz:.2f} Hz; stable up to "
+              f"J_arm = {res.stable_up_to['reduced']} kgm2; wrote {args.output}")
+    return 0
