@@ -155,11 +155,8 @@ def _json_fast(pos: _Positions, fields: Sequence[FieldPath]):
     out = {f: np.empty(pos.n, dtype=np.float64) for f in fields}
     i0 = 0
     for buf, start, dlen in pos.items:
-        mv = memoryview(buf)
-        joined = b",".join([mv[s:s + n] for s, n in zip(start.tolist(), dlen.tolist(),
-                                                           strict=True)])
         try:
-            objs = dec.decode(b"[" + joined + b"]")
+            objs = dec.decode(_json_array(buf, start, dlen))
         except msgspec.MsgspecError:
             return None
         m = len(objs)
@@ -169,6 +166,36 @@ def _json_fast(pos: _Positions, fields: Sequence[FieldPath]):
             out[f][i0:i0 + m] = np.fromiter(map(_attr(f"f{j}"), objs), np.float64, m)
         i0 += m
     return out
+
+
+def _json_array(buf: np.ndarray, start: np.ndarray, dlen: np.ndarray) -> bytes:
+    """One JSON array of the payloads ``buf[start[i]:start[i]+dlen[i]]`` (``start`` sorted).
+
+    When the payloads are separated by equal gaps (only this channel's record headers in
+    between: the bundled layout), the span from the first payload to the last is copied once
+    and the gaps overwritten with blanks and one comma (JSON ignores blanks), so no
+    per-message slicing happens in Python; otherwise the slices are joined.
+    """
+    if start.size == 0:
+        return b"[]"
+    ends = start + dlen
+    gap_len = start[1:] - ends[:-1]
+    if gap_len.size == 0 or not (gap_len == gap_len[0]).all():
+        # payloads interleaved with other channels' records: join slices
+        mv = memoryview(buf)
+        return b"[" + b",".join([mv[a:b] for a, b in zip(start.tolist(), ends.tolist(),
+                                                           strict=True)]) + b"]"
+    lo = int(start[0])
+    hi = int(ends[-1])
+    region = np.empty(hi - lo + 2, dtype=np.uint8)
+    region[1:-1] = buf[lo:hi]
+    region[0] = ord("[")
+    region[-1] = ord("]")
+    gap_lo = ends[:-1] - lo + 1
+    idx = gap_lo[:, None] + np.arange(int(gap_len[0]), dtype=np.int64)
+    region[idx] = ord(" ")
+    region[gap_lo] = ord(",")
+    return region.tobytes()
 
 
 def _attr(name):
@@ -182,7 +209,7 @@ def _decode_json(pos: _Positions, fields, header: bool, where: str):
     if simple and not header and pos.n:
         cols = _json_fast(pos, fields)
         if cols is not None:
-            return cols, None
+            return cols, None, True
 
     def objs():
         for i, p in enumerate(pos.payloads()):
@@ -191,7 +218,7 @@ def _decode_json(pos: _Positions, fields, header: bool, where: str):
             except (ValueError, UnicodeDecodeError) as exc:
                 raise LogFormatError(f"{where}: message {i} is not valid JSON ({exc})") from None
 
-    return _decode_objects(objs(), pos.n, fields, header, where)
+    return (*_decode_objects(objs(), pos.n, fields, header, where), False)
 
 
 # ----------------------------------------------------------------------------- CDR
@@ -377,8 +404,7 @@ def decode_channel(info: ChannelInfo, batches: list[Batch], fields: Sequence[Fie
     result = None
     enc = info.message_encoding
     if enc == "json":
-        cols, stamps = _decode_json(pos, fields, header, where)
-        result = (cols, stamps, True)
+        result = _decode_json(pos, fields, header, where)
     elif enc == "cdr" and info.schema_name in _FLOAT64_SCHEMAS and not header:
         r = _float64_fast(pos, fields)
         if r is not None:
