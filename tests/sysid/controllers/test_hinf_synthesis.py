@@ -1,0 +1,120 @@
+"""Full EPAS and FFb syntheses with the disc: verified, reduced, discretized, robust."""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+from sysid.controllers.hinf import Disc
+from sysid.controllers.synthesis import DEFAULT_ORDER, default_hinf_synthesis, synthesize_hinf
+from sysid.controllers.weights import paper_weights
+from sysid.errors import InfeasibleError
+from sysid.presets import EPAS, EPAS_GAINS, FFB, FFB_GAINS, parameters_for
+
+warnings.filterwarnings("ignore", category=FutureWarning)
+
+
+def _disc_ok(eigs, h, allow_zero=0):
+    d = Disc(h).distance(np.asarray(eigs))
+    zero = np.abs(eigs) < 1e-9
+    assert zero.sum() <= allow_zero
+    return bool(np.all(d[~zero] <= 1e-9))
+
+
+@pytest.fixture(scope="module", params=["epas", "ffb"])
+def synth(request):
+    return request.param, default_hinf_synthesis(request.param)
+
+
+def test_verified_and_orders(synth):
+    system, r = synth
+    assert r.order_full == 13
+    assert r.order == DEFAULT_ORDER[system]
+    assert r.controller.A.shape == (r.order + 2, r.order + 2)
+    assert r.controller_full.A.shape == (15, 15)
+    assert r.gamma_achieved <= r.gamma_design * (1 + 1e-3)
+    assert r.gamma_star <= r.gamma_design
+
+
+def test_every_eigenvalue_in_the_disc(synth):
+    _, r = synth
+    h = r.h
+    assert _disc_ok(r.eigenvalues["K0"], h)
+    assert _disc_ok(r.eigenvalues["K0_reduced"], h)
+    # implementable controllers: the integrator exactly at 0 is the one exception
+    assert _disc_ok(np.linalg.eigvals(r.controller.A), h, allow_zero=1)
+    assert _disc_ok(np.linalg.eigvals(r.controller_full.A), h, allow_zero=1)
+    assert np.all(np.abs(r.eigenvalues["discrete"]) <= 1 + 1e-12)
+    # discrete = Euler of continuous
+    n = r.controller.A.shape[0]
+    np.testing.assert_allclose(r.discrete[0], np.eye(n) + h * r.controller.A, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(r.discrete[1], h * r.controller.B, rtol=0, atol=1e-15)
+    assert r.info["zoh_spectral_radius"] < 1
+
+
+def test_robust_stability_range(synth):
+    from sysid.robustness import arm_inertia_sweep
+
+    system, r = synth
+    sw = arm_inertia_sweep(parameters_for(system), r.controller)
+    assert sw.max_real[0] < 0
+    # EPAS tuned holds to 3 kgm2 on the dense grid, FFb to the limit J_arm -> inf
+    need = 3.0 if system == "epas" else 10.0
+    assert np.all(sw.max_real[sw.J_arm <= need] < 0)
+
+
+def test_cutoff_above_ideal_classical(synth):
+    from sysid import analysis
+    from sysid.controllers import ClassicalPosition
+    from sysid.model import SteeringModel
+
+    system, r = synth
+    params, gains = (EPAS, EPAS_GAINS) if system == "epas" else (FFB, FFB_GAINS)
+    for J_arm in (0.0, 0.057):
+        m = SteeringModel(params, J_arm=J_arm)
+        hinf = analysis.controller_metrics(m, r.controller).cutoff_hz
+        classical = analysis.controller_metrics(m, ClassicalPosition.from_gains(gains)).cutoff_hz
+        assert hinf > classical
+
+
+def test_reduction_error_is_small_and_independent(synth):
+    """‖Gc − Gc^a‖∞ by ab13dd against a dense frequency grid of the same difference."""
+    from sysid.controllers.synthesis import _tracking_ss
+
+    system, r = synth
+    params = parameters_for(system)
+    full = tuple(np.asarray(getattr(r.controller_full, k)) for k in "ABCD")
+    red = tuple(np.asarray(getattr(r.controller, k)) for k in "ABCD")
+    f = np.geomspace(0.05, 200, 3000)
+    diffs = []
+    for abcd in (full, red):
+        A, B, C, _ = _tracking_ss(params, abcd, 0.03)
+        n = A.shape[0]
+        diffs.append(np.array([(C @ np.linalg.solve(2j * np.pi * fi * np.eye(n) - A, B))[0, 0]
+                               for fi in f]))
+    grid_max = np.max(np.abs(diffs[0] - diffs[1]))
+    assert grid_max <= r.reduction_error * (1 + 1e-6)
+    np.testing.assert_allclose(grid_max, r.reduction_error, rtol=2e-2)
+    assert r.reduction_error < 0.25
+
+
+def test_file_format(synth, tmp_path):
+    _, r = synth
+    doc = json.loads(json.dumps(r.to_file_dict()))
+    assert doc["inputs"] == ["theta_p_ref", "theta_p", "omega_p", "M_tb"]
+    assert doc["outputs"] == ["M_mot"]
+    assert doc["discrete"]["dt"] == 0.001
+    assert doc["order_full"] == 13 and doc["order"] == r.order
+    for key in ("continuous", "discrete", "full_order"):
+        assert set("ABCD") <= set(doc[key])
+    assert len(doc["full_order"]["A"]) == 15
+
+
+def test_ffb_five_states_is_refused_not_faked():
+    """For FFb no 5-state reduction passes the checks: a typed error, never a controller."""
+    with pytest.raises(InfeasibleError):
+        synthesize_hinf(FFB, paper_weights("ffb"), order=5,
+                        gamma_ladder=(1.0, 1.75, 2.0))
