@@ -84,7 +84,8 @@ def periodic_spectra(
     period: int,
     n_transient: int = 1,
     lines: Sequence[int] | None = None,
-    threshold_db: float = 20.0,
+    reference: Any = None,
+    threshold_db: float = 10.0,
     detrend: Any = "constant",
 ) -> PeriodicSpectra:
     """Per-line mean spectra and noise (co)variances over the periods of a record.
@@ -99,8 +100,15 @@ def periodic_spectra(
     n_transient : int
         Leading periods dropped (default 1).
     lines : sequence of int, optional
-        DFT lines to keep; default: every line whose mean input amplitude is
-        within ``threshold_db`` of the largest (DC excluded).
+        DFT lines to keep.
+    reference : array_like, shape (period,), optional
+        One period of the designed excitation (e.g. the multisine as
+        generated); its non-zero lines (above 1e-6 of its largest) are kept.
+    threshold_db : float
+        Without ``lines`` or ``reference``: keep every line whose mean measured
+        input amplitude is within ``threshold_db`` of the largest (DC excluded);
+        suits flat multisines, whose non-excited lines (distortion, noise) lie
+        well below.
     detrend : {"constant", "linear", False}
         Applied once to the kept record (a constant does not change any line
         but DC; "linear" removes a drift, at the price of a small change of the
@@ -138,7 +146,18 @@ def periodic_spectra(
     fu = scipy.fft.rfft(uu, axis=-1) / period  # (m, n_lines_all)
     fy = scipy.fft.rfft(yy, axis=-1) / period  # (k, m, n_lines_all)
     mean_u = fu.mean(axis=0)
-    if lines is None:
+    if lines is None and reference is not None:
+        ref = np.asarray(reference, dtype=float).reshape(-1)
+        if ref.size != period:
+            raise LengthMismatchError(
+                f"reference: expected one period of {period} samples, got {ref.size}"
+            )
+        mag = np.abs(scipy.fft.rfft(ref))
+        mag[0] = 0.0
+        sel = np.flatnonzero(mag > 1e-6 * mag.max())
+        if sel.size == 0:
+            raise ShapeError("reference: has no excited line besides DC")
+    elif lines is None:
         sel = _excited_lines(mean_u, threshold_db)
     else:
         sel = np.asarray(lines, dtype=int)
@@ -174,7 +193,8 @@ def periodic_spectra(
             "tail_samples_unused": int(ua.size - stop),
             "detrend": detrend if isinstance(detrend, str) or detrend in (False, None)
             else "callable",
-            "line_selection": "given" if lines is not None else f"within {threshold_db} dB",
+            "line_selection": "given" if lines is not None else "reference"
+            if reference is not None else f"within {threshold_db} dB of the largest",
             "resolution_hz": fs_ / period,
         },
     )
@@ -188,7 +208,8 @@ def estimate_periodic(
     period: int,
     n_transient: int = 1,
     lines: Sequence[int] | None = None,
-    threshold_db: float = 20.0,
+    reference: Any = None,
+    threshold_db: float = 10.0,
     detrend: Any = "constant",
     input_name: str | None = None,
     output_names: Sequence[str] | None = None,
@@ -216,7 +237,7 @@ def estimate_periodic(
     (7, 30)
     """
     ps = periodic_spectra(
-        u, y, fs, period=period, n_transient=n_transient, lines=lines,
+        u, y, fs, period=period, n_transient=n_transient, lines=lines, reference=reference,
         threshold_db=threshold_db, detrend=detrend,
     )
     m = ps.n_periods
