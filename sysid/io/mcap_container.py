@@ -392,7 +392,17 @@ class _Reader:
         (ops, offs), trunc = _scan(fa, 8, end, self.path)
         stop = np.flatnonzero((ops == OP_DATA_END) | (ops == OP_FOOTER))
         if stop.size:
-            ops, offs = ops[:stop[0]], offs[:stop[0]]
+            k = int(stop[0])
+            if ops[k] == OP_DATA_END:
+                # the DataEnd record's CRC covers every byte before it (incl. unchunked
+                # messages, which have no CRC of their own)
+                o = int(offs[k])
+                (length,) = struct.unpack_from("<Q", fa, o + 1)
+                if length >= 4:
+                    (crc,) = struct.unpack_from("<I", fa, o + 9)
+                    if crc and zlib.crc32(fa[:o]) != crc:
+                        raise self.err("data section CRC mismatch (corrupt data)")
+            ops, offs = ops[:k], offs[:k]
             trunc = None
         if ops.size == 0 or ops[0] != OP_HEADER:
             raise self.err("first record is not an MCAP Header")

@@ -157,7 +157,7 @@ def write_protobuf(path: Path, vals: dict, t=None, *, compression="zstd") -> Pat
     return path
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def mk():
     """The writers and constants above, as one namespace."""
     return types.SimpleNamespace(
