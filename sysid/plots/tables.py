@@ -1,0 +1,105 @@
+"""Tables and text blocks drawn on a figure (the report's parameter, gain and cut-off tables)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from sysid.errors import ParameterError
+from sysid.plots._drawn import Drawn, resolve_axes
+
+__all__ = ["plot_table", "plot_text"]
+
+
+def plot_table(
+    rows: Sequence[Sequence[str]], col_labels: Sequence[str], *, title: str | None = None,
+    col_widths: Sequence[float] | None = None, note: str | None = None, font_size: float = 9.0,
+    ax=None, fig=None,
+) -> Drawn:
+    """Draw a table of preformatted cells on an axis without frame.
+
+    Parameters
+    ----------
+    rows : sequence of sequences of str
+        Cell text, one inner sequence per row, ``len(col_labels)`` cells each.
+    col_labels : sequence of str
+        Column headers (put units here, e.g. ``"value [Nm/rad]"``).
+    title : str, optional
+        Drawn above the table.
+    col_widths : sequence of float, optional
+        Relative column widths (normalized to the axis width).
+    note : str, optional
+        A footnote below the table (sources, caveats).
+    font_size : float
+        Cell font size, points.
+    ax : Axes, optional
+
+    Returns
+    -------
+    Drawn
+        ``axes`` shape (1, 1); ``lines`` with ``"table"`` (the matplotlib Table) and
+        ``"note"`` if given.
+
+    Examples
+    --------
+    >>> d = plot_table([["J_s", "0.0337"]], ["name", "value [kg m^2]"])
+    >>> d.lines["table"][0].get_celld()[(1, 1)].get_text().get_text()
+    '0.0337'
+    """
+    n = len(col_labels)
+    body = [[str(c) for c in r] for r in rows]
+    for k, r in enumerate(body):
+        if len(r) != n:
+            raise ParameterError(f"rows[{k}]: expected {n} cells, got {len(r)}")
+    fig, axes = resolve_axes(ax, (1, 1), fig=fig, size=(8.0, 0.4 * (len(body) + 2) + 0.8))
+    a = axes[0, 0]
+    a.set_axis_off()
+    widths = None
+    if col_widths is not None:
+        w = np.asarray(col_widths, dtype=float)
+        if w.size != n or np.any(w <= 0):
+            raise ParameterError(f"col_widths: expected {n} positive numbers")
+        widths = list(w / w.sum())
+    table = a.table(cellText=body or [[""] * n], colLabels=list(col_labels), colWidths=widths,
+                    loc="upper center", cellLoc="left", colLoc="left")
+    table.auto_set_font_size(False)
+    table.set_fontsize(font_size)
+    table.scale(1.0, 1.35)
+    fractions = widths or [1.0 / n] * n
+    for (r, c), cell in table.get_celld().items():
+        cell.set_edgecolor("0.75")
+        # matplotlib pads by a fraction of the cell width: keep it ~1 % of the axis
+        cell.PAD = min(0.1, 0.012 / max(fractions[c], 1e-3))
+        if r == 0:
+            cell.set_facecolor("#e8eef6")
+            cell.get_text().set_fontweight("bold")
+    lines: dict[str, list] = {"table": [table]}
+    if title:
+        a.set_title(title, loc="left", fontsize=font_size + 2, fontweight="bold")
+    if note:
+        # directly below the table: its cells have heights in axes fractions
+        height = sum(cell.get_height() for (r, c), cell in table.get_celld().items() if c == 0)
+        lines["note"] = [a.text(0.0, max(1.0 - height - 0.03, 0.0), note, transform=a.transAxes,
+                                fontsize=font_size - 1, va="top", ha="left", wrap=True,
+                                color="0.25")]
+    return Drawn(fig, axes, lines)
+
+
+def plot_text(text: str, *, title: str | None = None, font_size: float = 10.0, ax=None,
+              fig=None) -> Drawn:
+    """Draw a block of (wrapped) text on an axis without frame, top left aligned.
+
+    Returns
+    -------
+    Drawn
+        ``lines`` with ``"text"``.
+    """
+    fig, axes = resolve_axes(ax, (1, 1), fig=fig, size=(8.0, 3.0))
+    a = axes[0, 0]
+    a.set_axis_off()
+    if title:
+        a.set_title(title, loc="left", fontsize=font_size + 2, fontweight="bold")
+    t = a.text(0.0, 1.0, text, transform=a.transAxes, fontsize=font_size, va="top", ha="left",
+               wrap=True, linespacing=1.35)
+    return Drawn(fig, axes, {"text": [t]})
