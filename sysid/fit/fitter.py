@@ -172,8 +172,10 @@ def _resolve_channels(channels, model: GreyBoxModel, datasets: list[FitData]):
     return chans, notes
 
 
-def _variance_shape(cd, H: np.ndarray) -> np.ndarray:
+def _variance_shape(cd, H: np.ndarray, noise: str = "frf") -> np.ndarray:
     """Per-real-component variance shape: from the FRF's variance or coherence, else 1."""
+    if noise == "constant":
+        return np.ones(H.size)
     if cd.variance is not None:
         v = np.asarray(cd.variance, dtype=float) / 2.0
     elif cd.coherence is not None:
@@ -188,7 +190,8 @@ def _variance_shape(cd, H: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(v), np.maximum(v, floor), np.max(pos) * 1e6)
 
 
-def _blocks(model, datasets, channels, band, weighting, min_coherence, min_points):
+def _blocks(model, datasets, channels, band, weighting, min_coherence, min_points,
+            noise="frf"):
     blocks = []
     for k, d in enumerate(datasets):
         if band is None:
@@ -239,8 +242,8 @@ def _blocks(model, datasets, channels, band, weighting, min_coherence, min_point
             norm = float(np.linalg.norm(w * H))
             if norm == 0:
                 raise FitError(f"{d.source}: {ch}: the measured response is zero in the band")
-            blocks.append(_Block(k, ch, np.asarray(c.freq_hz), H, w, _variance_shape(c, H),
-                                 norm, m))
+            blocks.append(_Block(k, ch, np.asarray(c.freq_hz), H, w,
+                                 _variance_shape(c, H, noise), norm, m))
     return blocks
 
 
@@ -333,6 +336,7 @@ def fit(
     max_nfev: int = 300,
     system: str | None = None,
     method: str | None = None,
+    noise: str = "frf",
 ) -> FitResult:
     """Fit a grey-box model to measured FRFs by minimizing the summed NRMSE (section II-B).
 
@@ -368,6 +372,10 @@ def fit(
         ``"epas"``/``"ffb"``, carried into the result and parameter file.
     method : str, optional
         Label of how the data were obtained (default from the data).
+    noise : {"frf", "constant"}
+        Shape of the noise variance across frequency behind the standard errors:
+        from the FRF's random error (variance, else coherence), or constant per
+        channel. Its scale is always the residual variance of the channel.
 
     Returns
     -------
@@ -407,7 +415,10 @@ def fit(
             raise FitError(f"band: expected 0 <= f0 < f1 Hz, got {band}")
     n_free = len(gb.free_names)
     min_points = max(6, n_free) if min_points is None else int(min_points)
-    blocks = _blocks(gb, datasets, chans, band, weighting, float(min_coherence), min_points)
+    if noise not in ("frf", "constant"):
+        raise ParameterError(f"noise: expected 'frf' or 'constant', got {noise!r}")
+    blocks = _blocks(gb, datasets, chans, band, weighting, float(min_coherence), min_points,
+                     noise)
     problem = _Problem(gb, blocks, len(datasets))
 
     rng = np.random.default_rng(seed)
