@@ -1,0 +1,206 @@
+"""``sysid simulate``: make a sine-sweep log (MCAP) of a simulated EPAS or FFb experiment."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+from sysid.cli._common import print_json
+
+EPILOG = """\
+examples:
+  sysid simulate --system epas -o epas.mcap
+      EPAS open loop, Table I parameters, 0.01-20 Hz, 0.4 N*m, 600 s, bundled JSON, zstd
+  sysid simulate --system ffb --layout per_topic_ros2 --compression lz4 -o ffb.mcap
+      FFb closed loop under the classical controller (15 Hz omega_p filter), ROS 2 Float64 topics
+  sysid simulate --system epas --perturb 7 --duration 120 --f-start 0.05 -o epas_p7.mcap
+      parameters scaled by seeded factors in [0.7, 1.4] (i_mot kept); truth in epas_p7.truth.toml
+  sysid simulate --system ffb --params fitted.toml --J-arm 0.02 --delay -o ffb_arm.mcap
+
+Beside LOG.mcap the true parameters are written to LOG.truth.toml (a parameter
+file with a [truth] table: c_p, J_arm, sweep, sensors, controller, seed).
+"""
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "simulate",
+        help="simulate a sine-sweep experiment and write it as an MCAP log",
+        description=(
+            "Simulate the sine-sweep experiments of the paper (section II-B) at 1 kHz: the EPAS "
+            "open-loop motor-torque sweep with a rack load, or the FFb closed-loop pinion-angle "
+            "reference sweep under the classical position controller. The plant is integrated "
+            "exactly between samples, the controller runs in discrete time (Euler, 1 ms)."
+        ),
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--system", required=True, choices=("epas", "ffb"))
+    p.add_argument("-o", "--output", required=True, help="output MCAP file")
+    p.add_argument("--params", help="parameter file (TOML) with the true plant (default: Table I)")
+    p.add_argument("--perturb", type=int, metavar="SEED",
+                   help="scale each parameter but i_mot by a seeded factor in [0.7, 1.4]")
+    p.add_argument("--seed", type=int, default=0, help="seed of the noise (default 0)")
+    g = p.add_argument_group("sweep")
+    g.add_argument("--duration", type=float, default=600.0, help="sweep length, s (default 600)")
+    g.add_argument("--f-start", type=float, default=0.01, help="start frequency, Hz (0.01)")
+    g.add_argument("--f-stop", type=float,
+                   help="stop frequency, Hz (default: 20 for epas, 15 for ffb)")
+    g.add_argument("--amplitude", type=float,
+                   help="peak value, SI: N*m of M_mot (epas, 0.4) or rad of theta_p_ref "
+                        "(ffb, 1 deg = 0.017453)")
+    g.add_argument("--sweep", choices=("log", "linear"), default="log")
+    g.add_argument("--taper", type=float, default=0.02,
+                   help="fraction of the sweep tapered at each end (0.02)")
+    g = p.add_argument_group("plant and load")
+    g.add_argument("--J-arm", type=float, default=0.0, help="coupled arm inertia, kg*m^2 (0)")
+    g.add_argument("--c-p", type=float, default=20.0,
+                   help="epas rack stiffness at the pinion, N*m/rad (20, the 10 km/h case)")
+    g.add_argument("--load-std", type=float, default=0.1,
+                   help="epas random rack load, std N*m at the pinion (0.1)")
+    g.add_argument("--load-bandwidth", type=float, default=2.0,
+                   help="corner of the random load's low-pass, Hz (2)")
+    g.add_argument("--friction", type=float, default=0.0,
+                   help="epas Coulomb friction on the motor, N*m (0: off)")
+    g = p.add_argument_group("sensors")
+    g.add_argument("--theta-quantum", type=float, default=1e-4, help="theta_p resolution, rad")
+    g.add_argument("--omega-quantum", type=float, default=1e-3,
+                   help="omega_p and omega_s resolution, rad/s")
+    g.add_argument("--torque-quantum", type=float, default=1e-3, help="M_tb resolution, N*m")
+    g.add_argument("--theta-noise", type=float, default=5e-5, help="theta_p noise std, rad")
+    g.add_argument("--torque-noise", type=float, default=5e-3, help="M_tb noise std, N*m")
+    g.add_argument("--delay", action="store_true", help="one-sample sensor delay")
+    g = p.add_argument_group("log")
+    g.add_argument("--layout", choices=("bundled", "per_topic_json", "per_topic_ros2"),
+                   default="bundled")
+    g.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd")
+    g.add_argument("--chunk-size", type=int, default=4 * 1024 * 1024, help="bytes (4 MiB)")
+    g.add_argument("--signals", help="comma-separated signals to log (default: all)")
+    g.add_argument("--no-message-index", action="store_true",
+                   help="omit the optional message-index records (smaller files)")
+    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+    p.set_defaults(func=run)
+
+
+def _generator(args: argparse.Namespace) -> str:
+    """The canonical command line: every setting explicit, in a fixed order."""
+    parts = ["sysid", "simulate", "--system", args.system]
+    if args.params:
+        parts += ["--params", str(args.params)]
+    if args.perturb is not None:
+        parts += ["--perturb", str(args.perturb)]
+    parts += ["--seed", str(args.seed)]
+    for opt in ("duration", "f_start", "f_stop", "amplitude"):
+        value = getattr(args, opt)
+        if value is not None:
+            parts += [f"--{opt.replace('_', '-')}", repr(float(value))]
+    parts += ["--sweep", args.sweep, "--taper", repr(args.taper), "--J-arm", repr(args.J_arm)]
+    if args.system == "epas":
+        parts += ["--c-p", repr(args.c_p), "--load-std", repr(args.load_std),
+                  "--load-bandwidth", repr(args.load_bandwidth), "--friction", repr(args.friction)]
+    parts += ["--theta-quantum", repr(args.theta_quantum), "--omega-quantum",
+              repr(args.omega_quantum), "--torque-quantum", repr(args.torque_quantum),
+              "--theta-noise", repr(args.theta_noise), "--torque-noise", repr(args.torque_noise)]
+    if args.delay:
+        parts.append("--delay")
+    parts += ["--layout", args.layout, "--compression", args.compression,
+              "--chunk-size", str(args.chunk_size)]
+    if args.signals:
+        parts += ["--signals", args.signals]
+    if args.no_message_index:
+        parts.append("--no-message-index")
+    parts += ["-o", str(args.output)]
+    return " ".join(parts)
+
+
+def truth_path(output: str | Path) -> Path:
+    """``LOG.mcap`` -> ``LOG.truth.toml`` beside it."""
+    out = Path(output)
+    stem = out.name[: -len(out.suffix)] if out.suffix else out.name
+    return out.with_name(f"{stem}.truth.toml")
+
+
+def run(args: argparse.Namespace) -> int:
+    from sysid.mcap_writer import write_mcap
+    from sysid.paramfile import read_parameter_file, write_parameter_file
+    from sysid.presets import parameters_for
+    from sysid.simulate import (
+        CoulombFriction,
+        RackLoad,
+        SensorSpec,
+        Sweep,
+        perturb_parameters,
+        simulate_epas_open_loop,
+        simulate_ffb_closed_loop,
+    )
+
+    if args.params:
+        pf = read_parameter_file(args.params)
+        if pf.system != args.system:
+            raise ValueError(
+                f"--params {args.params}: a {pf.system!r} parameter file, but --system is "
+                f"{args.system!r}"
+            )
+        params = pf.parameters
+    else:
+        params = parameters_for(args.system)
+    if args.perturb is not None:
+        params = perturb_parameters(params, args.perturb)
+    f_stop = args.f_stop if args.f_stop is not None else (20.0 if args.system == "epas" else 15.0)
+    amplitude = args.amplitude
+    if amplitude is None:
+        amplitude = 0.4 if args.system == "epas" else math.radians(1.0)
+    sweep = Sweep(args.f_start, f_stop, args.duration, amplitude, kind=args.sweep,
+                  taper_fraction=args.taper)
+    sensors = SensorSpec(
+        theta_p_quantum=args.theta_quantum, omega_p_quantum=args.omega_quantum,
+        omega_s_quantum=args.omega_quantum, M_tb_quantum=args.torque_quantum,
+        theta_p_noise_std=args.theta_noise, M_tb_noise_std=args.torque_noise,
+        delay_samples=1 if args.delay else 0,
+    )
+    generator = _generator(args)
+    t0 = time.perf_counter()
+    if args.system == "epas":
+        result = simulate_epas_open_loop(
+            params, sweep=sweep, sensors=sensors, J_arm=args.J_arm, seed=args.seed,
+            load=RackLoad(c_p=args.c_p, noise_std=args.load_std,
+                          noise_bandwidth_hz=args.load_bandwidth),
+            friction=CoulombFriction(torque=args.friction), generator=generator,
+        )
+    else:
+        result = simulate_ffb_closed_loop(
+            params, sweep=sweep, sensors=sensors, J_arm=args.J_arm, seed=args.seed,
+            generator=generator,
+        )
+    t_sim = time.perf_counter() - t0
+    signals = [s.strip() for s in args.signals.split(",") if s.strip()] if args.signals else None
+    out = write_mcap(
+        args.output, result, layout=args.layout, compression=args.compression,
+        chunk_size=args.chunk_size, signals=signals, message_index=not args.no_message_index,
+    )
+    truth = truth_path(out)
+    write_parameter_file(truth, result.parameter_file())
+    t_all = time.perf_counter() - t0
+    duration = result.n_samples / result.fs
+    summary = {
+        "output": str(out),
+        "truth_file": str(truth),
+        "bytes": out.stat().st_size,
+        "simulation_s": t_sim,
+        "total_s": t_all,
+        "realtime_ratio_simulation": duration / t_sim if t_sim > 0 else None,
+        **result.summary(),
+    }
+    if args.json:
+        print_json(summary)
+    else:
+        sys.stdout.write(
+            f"wrote {out} ({summary['bytes'] / 1e6:.2f} MB, {result.n_samples} samples, "
+            f"{len(signals or result.signals.columns)} signals) and {truth}; simulated "
+            f"{duration:.0f} s in {t_sim:.2f} s ({summary['realtime_ratio_simulation']:.0f}x "
+            f"real time)\n"
+        )
+    return 0
