@@ -1,4 +1,4 @@
-"""Generalized plant of eq. (16): order, blocks against eq. (16), rank properties, regularization."""
+"""Generalized plant of eq. (16): order, blocks, rank properties, regularization."""
 
 from __future__ import annotations
 
