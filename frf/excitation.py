@@ -1,15 +1,19 @@
 """Excitation band of a recorded sine sweep.
 
-The instantaneous frequency of a sweep is read from its zero crossings: a
-Schmitt trigger with thresholds ``±hysteresis · A`` (A the 99th percentile of
-``|u − mean(u)|``) turns the signal into alternating half cycles, immune to
-noise below the threshold. Successive crossings are half a period apart, so
-``f(t_i) = 1 / (t_{i+1} − t_{i−1})`` at crossing i. The start and stop
-frequencies are extrapolated to the first and last sample where the sweep
-exceeds the threshold, from a straight line fitted to log f over the first and
-last ``edge_cycles`` cycles (exact for an exponential sweep, and within a
-fraction of a cycle's frequency change for a linear one). Up- and down-sweeps
-are both recognized.
+The phase of a sweep is read from its zero crossings: a Schmitt trigger with
+thresholds ``±hysteresis · A`` (A the 99th percentile of ``|u − mean(u)|``)
+turns the signal into alternating half cycles, immune to noise below the
+threshold, and crossing i has phase i·π. The crossing phases are fitted with
+the two usual sweep laws, linear (φ quadratic in t) and exponential
+("logarithmic", φ = a + B e^{kt}); the better one, if no crossing is off by a
+quarter period (π/2), gives the instantaneous frequency at the first and last sample where the
+sweep exceeds the threshold. This stays right for slow log sweeps whose
+frequency changes a lot within their first cycle (0.01 Hz at the start of a
+10-minute 0.01–20 Hz sweep). If neither law fits (missed crossings, other
+sweep shapes), the edge frequencies are extrapolated from a straight line in
+log f through the local estimates ``f(t_i) = 1 / (t_{i+1} − t_{i−1})`` of the
+first and last ``edge_cycles`` cycles. Up- and down-sweeps are both
+recognized.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import scipy.optimize
 
 from frf.errors import ConstantInputError, ShapeError
 from frf.spectral import _as_input, _check_finite, _check_fs
@@ -37,6 +42,10 @@ class ExcitationBand:
         Time (from the first sample) of the first and last excited sample.
     n_cycles : int
         Full cycles counted.
+    law : str
+        ``"linear"`` or ``"exponential"`` when the crossing phases fit that sweep
+        law (then the edge frequencies come from the fitted law), ``"local"``
+        when neither fits and they were extrapolated from the edge cycles.
     """
 
     f_start_hz: float
@@ -44,6 +53,7 @@ class ExcitationBand:
     t_start_s: float
     t_stop_s: float
     n_cycles: int
+    law: str = "local"
 
     @property
     def f_lo_hz(self) -> float:
@@ -74,6 +84,7 @@ class ExcitationBand:
             "t_stop_s": self.t_stop_s,
             "direction": self.direction,
             "n_cycles": self.n_cycles,
+            "law": self.law,
         }
 
 
@@ -108,7 +119,7 @@ def sweep_band(
     u: Any,
     fs: float,
     *,
-    hysteresis: float = 0.1,
+    hysteresis: float = 0.2,
     edge_cycles: int = 3,
 ) -> ExcitationBand:
     """Start and stop frequency of a sine sweep from the recorded input.
@@ -163,19 +174,59 @@ def sweep_band(
             f"sweep_band: found {c.size // 2} cycles, need at least {need} to read a sweep"
         )
     t = c / fs_
-    f_mid = 1.0 / (t[2:] - t[:-2])
-    t_mid = t[1:-1]
+    phase = np.pi * np.arange(t.size)
     active = np.flatnonzero(np.abs(x) > thr)
     t0, t1 = active[0] / fs_, active[-1] / fs_
-    m = 2 * int(edge_cycles)
+    law, f0, f1 = _fit_law(t, phase, t0, t1)
+    if law == "local":
+        f_mid = 1.0 / (t[2:] - t[:-2])
+        t_mid = t[1:-1]
+        m = 2 * int(edge_cycles)
 
-    def edge(sel: slice, at: float) -> float:
-        tt, ff = t_mid[sel], np.log(f_mid[sel])
-        p = np.polyfit(tt - at, ff, 1)
-        return float(np.exp(p[1]))
+        def edge(sel: slice, at: float) -> float:
+            p = np.polyfit(t_mid[sel] - at, np.log(f_mid[sel]), 1)
+            return float(np.exp(p[1]))
 
-    f0 = edge(slice(0, m), t0)
-    f1 = edge(slice(-m, None), t1)
+        f0, f1 = edge(slice(0, m), t0), edge(slice(-m, None), t1)
     return ExcitationBand(
-        f_start_hz=f0, f_stop_hz=f1, t_start_s=t0, t_stop_s=t1, n_cycles=int(c.size // 2)
+        f_start_hz=f0, f_stop_hz=f1, t_start_s=float(t0), t_stop_s=float(t1),
+        n_cycles=int(c.size // 2), law=law,
     )
+
+
+def _fit_law(t: np.ndarray, phase: np.ndarray, t0: float, t1: float) -> tuple[str, float, float]:
+    """Fit the crossing phases with a linear and an exponential sweep; keep the better.
+
+    Linear: φ = a + b t + c t² (f = (b + 2 c t) / 2π). Exponential: φ = a + B e^{k t}
+    (f = B k e^{k t} / 2π), linear in (a, B) for fixed k, k found by a bounded scalar
+    search (minimizing the largest residual). A law is accepted if no crossing
+    is off by π/2 (a quarter period) or more; otherwise ``("local", nan, nan)``.
+    """
+    tc = t - t[0]
+    span = tc[-1]
+    lin = np.polyfit(tc, phase, 2)
+    res_lin = float(np.max(np.abs(np.polyval(lin, tc) - phase)))
+    f_lin = (lin[1] + 2.0 * lin[0] * (np.array([t0, t1]) - t[0])) / (2.0 * np.pi)
+
+    def fit_exp(k: float) -> tuple[float, np.ndarray]:
+        basis = np.column_stack([np.ones_like(tc), np.expm1(k * tc) / k])
+        coef, *_ = np.linalg.lstsq(basis, phase, rcond=None)
+        return float(np.max(np.abs(basis @ coef - phase))), coef
+
+    # initial rate from the mean frequencies of the first and last tenth of the crossings
+    n10 = max(2, t.size // 10)
+    fa = (phase[n10] - phase[0]) / (tc[n10] - tc[0])
+    fb = (phase[-1] - phase[-1 - n10]) / (tc[-1] - tc[-1 - n10])
+    res_exp, f_exp = np.inf, np.array([np.nan, np.nan])
+    if fa > 0 and fb > 0 and abs(np.log(fb / fa)) > 1e-6:
+        k0 = np.log(fb / fa) / max(span * 0.9, 1e-12)
+        lo, hi = sorted((k0 / 4.0, k0 * 4.0))
+        opt = scipy.optimize.minimize_scalar(lambda k: fit_exp(k)[0], bounds=(lo, hi),
+                                             method="bounded")
+        res_exp, coef = fit_exp(float(opt.x))
+        k = float(opt.x)
+        f_exp = coef[1] * np.exp(k * (np.array([t0, t1]) - t[0])) / (2.0 * np.pi)
+    best = min((res_lin, "linear", f_lin), (res_exp, "exponential", f_exp), key=lambda r: r[0])
+    if not best[0] < np.pi / 2 or not np.all(best[2] > 0):
+        return "local", float("nan"), float("nan")
+    return best[1], float(best[2][0]), float(best[2][1])
