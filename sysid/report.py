@@ -65,7 +65,7 @@ __all__ = [
 #: The arm inertia of the step responses, Fig. 9d/9f (Schenk 2021 estimate), kg·m².
 STEP_J_ARM = 0.057
 #: J_arm grid of Fig. 9a–b and of the cut-off table, kg·m².
-DEFAULT_J_ARM = tuple(np.round(np.linspace(0.0, 0.1, 11), 4))
+DEFAULT_J_ARM = tuple(np.round(np.linspace(0.0, 0.4, 21), 4))
 #: Rows of the cut-off table, kg·m².
 TABLE_J_ARM = (0.0, 0.01, 0.03, 0.057, 0.1, 0.2)
 #: Positive static torque feedback of section IV-B for the EPAS (Fig. 8a).
@@ -654,7 +654,6 @@ def compute_report(
     targets = _targets(weights, f)
     gains_L = {k: analysis.loop_gains(model0, c, f)["L1"] for k, c in controllers.items()
                if k != "torque_feedback_pos"}
-    margins = {k: analysis.margins(model0, c) for k, c in controllers.items()}
     step("root locus over J_arm")
     locus_key = "hinf" if "hinf" in controllers else "classical"
     locus = root_locus(params, controllers[locus_key], locus_key)
@@ -673,9 +672,13 @@ def compute_report(
         steps[j] = {}
         for k, c in controllers.items():
             if close_loop(m, c).is_stable():
-                steps[j][k] = analysis.step_response(m, c, t_end_s=0.6)
+                steps[j][k] = analysis.step_response(m, c, t_end_s=1.0, dt_s=5e-4)
     step("cut-off table")
-    table = tuple(analysis.compare(params, controllers, opt.table_J_arm))
+    table_J = tuple(sorted({0.0, *(float(j) for j in opt.table_J_arm)}))
+    table = tuple(analysis.compare(params, controllers, table_J))
+    margins = {r["controller"]: analysis.Margins(r["phase_margin_deg"], r["gain_margin_db"],
+                                                 None, None)
+               for r in table if r["J_arm"] == 0.0}
     sources = tuple(str(s) for s in sources)
     date = opt.date or _input_date(sources)
     return ReportData(
@@ -832,9 +835,9 @@ def _controller_page(data: ReportData):
     mrows = []
     for k, m in data.margins.items():
         mrows.append([textwrap.fill(_plain(data.labels[k]), 38), _fmt(m.phase_margin_deg, 3),
-                      _fmt(m.gain_margin_db, 3), _fmt(m.gain_crossover_hz, 3)])
-    plot_table(mrows, ["controller", "PM [deg]", "GM [dB]", "crossover [Hz]"],
-               col_widths=[0.52, 0.14, 0.14, 0.2], ax=left.add_subplot(lg[1]),
+                      _fmt(m.gain_margin_db, 3)])
+    plot_table(mrows, ["controller", "PM [deg]", "GM [dB]"],
+               col_widths=[0.6, 0.2, 0.2], ax=left.add_subplot(lg[1]),
                title="Stability margins", font_size=8.0)
     right = fig.add_subplot(gs[1])
     h = data.hinf
@@ -1089,22 +1092,9 @@ def synthesize_for_report(parameter_file: ParameterFile) -> tuple[HinfDesign | N
     except ImportError as exc:
         return None, f"H-infinity synthesis is not available in this installation ({exc.name})."
     system = parameter_file.system
-    weights = None
-    for name in ("default_weights", "weights_for"):
-        fn = getattr(synthesis, name, None)
-        if fn is not None:
-            try:
-                weights = fn(system, parameter_file.parameters)
-            except TypeError:
-                weights = fn(system)
-            break
-    if weights is None:
-        from sysid.controllers import weights as wmod
-
-        weights = wmod.tuned_weights(system) if hasattr(wmod, "tuned_weights") else \
-            wmod.paper_weights(system)
     try:
-        result = synthesis.synthesize_hinf(parameter_file.parameters, weights)
+        result = synthesis.default_hinf_synthesis(system, parameter_file.parameters)
     except SysidError as exc:
         return None, f"H-infinity synthesis failed: {str(exc).splitlines()[0]}"
+    weights = result.weights
     return hinf_from_result(result, weights=weights, source="synthesized for this report"), None

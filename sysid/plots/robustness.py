@@ -144,7 +144,7 @@ def plot_loop_gains(
         if L.size != f.size:
             raise ParameterError(f"gains[{key!r}]: {L.size} points, grid has {f.size}")
         lines[key] = axes[0, 0].plot(f, mag_db(L), **styles[key].kwargs()) + axes[1, 0].plot(
-            f, phase_deg(L), **styles[key].kwargs(label="_nolegend_"))
+            f, phase_deg(L, start=(-360.0, 0.0)), **styles[key].kwargs(label="_nolegend_"))
     axes[0, 0].axhline(0.0, color="0.5", linewidth=0.8, linestyle=":")
     axes[1, 0].axhline(-180.0, color="0.5", linewidth=0.8, linestyle=":")
     freq_axis(axes[0, 0], label=False)

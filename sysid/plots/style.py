@@ -151,8 +151,17 @@ def mag_db(response: np.ndarray) -> np.ndarray:
         return 20.0 * np.log10(np.abs(np.asarray(response)))
 
 
-def phase_deg(response: np.ndarray, *, unwrap: bool = True) -> np.ndarray:
-    """Phase in degrees, unwrapped along the frequency axis by default (NaN-safe)."""
+def phase_deg(response: np.ndarray, *, unwrap: bool = True,
+              start: tuple[float, float] | None = None) -> np.ndarray:
+    """Phase in degrees, unwrapped along the frequency axis by default (NaN-safe).
+
+    ``start`` = (lo, hi): shift the unwrapped phase by a multiple of 360° so that its
+    first finite value lies in (lo, hi] (e.g. (−360, 0] for loop gains, so curves of
+    several controllers start on the same branch).
+
+    >>> phase_deg(np.array([-1j, -1.0]), start=(-360.0, 0.0)).tolist()
+    [-90.0, -180.0]
+    """
     h = np.asarray(response, dtype=complex)
     ph = np.angle(h)
     if unwrap:
@@ -160,7 +169,16 @@ def phase_deg(response: np.ndarray, *, unwrap: bool = True) -> np.ndarray:
         if ok.any():
             ph = ph.copy()
             ph[ok] = np.unwrap(ph[ok])
-    return np.degrees(ph)
+    deg = np.degrees(ph)
+    if start is not None:
+        finite = deg[np.isfinite(deg)]
+        if finite.size:
+            lo, hi = start
+            k = np.ceil((lo - finite[0]) / 360.0)
+            if finite[0] + 360.0 * k <= lo:
+                k += 1
+            deg = deg + 360.0 * k
+    return deg
 
 
 # -- axes ----------------------------------------------------------------------------------

@@ -1,0 +1,169 @@
+"""``sysid report``: the multi-page PDF report from logs or from a parameter file."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from sysid.cli._common import Progress, print_json
+from sysid.errors import ParameterError
+
+log = logging.getLogger(__name__)
+
+EPILOG = """\
+examples:
+  sysid report datasets/epas_*.mcap -o report.pdf
+      load the logs, estimate the FRFs, fit the model, synthesize the H-infinity
+      controller once, and write the report (closed-loop logs add measured tracking)
+  sysid report --params fit-out/parameters.toml -o report.pdf
+      the same from a parameter file written by `sysid fit`
+  sysid report --params parameters.toml --controller controller.json -o report.pdf
+      use an H-infinity controller file written by `sysid synth` instead of synthesizing
+  sysid report --system ffb -o ffb-presets.pdf --no-hinf
+      the paper's Table I parameters, without H-infinity
+"""
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "report", help="write the PDF report (parameters, fit, controllers, comparison figures)",
+        description="Write a multi-page PDF: title page, parameter table with standard errors "
+                    "and RMSE, fit figures, controller gains and H-infinity results, the "
+                    "paper's comparison figures (Fig. 3, 5, 6, 8, 9) and a cut-off table.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("logs", nargs="*", metavar="LOG", help="sweep logs (MCAP, CSV, ...) to fit")
+    p.add_argument("--params", metavar="FILE", help="parameter file (TOML) from `sysid fit`")
+    p.add_argument("--system", choices=("epas", "ffb"),
+                   help="system; without logs or --params: the paper's Table I preset")
+    p.add_argument("--signals", metavar="MAP", help="signal map (TOML) for the logs")
+    p.add_argument("--controller", metavar="FILE",
+                   help="H-infinity controller file (JSON) from `sysid synth`")
+    p.add_argument("--no-hinf", action="store_true", help="leave the H-infinity design out")
+    p.add_argument("--alpha1p", type=float, metavar="X",
+                   help="negative static torque-feedback gain alpha1' (default: Table II for "
+                        "EPAS, chosen by Proposition 3.1 for FFb)")
+    p.add_argument("--date", help="date printed on the title page (default: from the inputs)")
+    p.add_argument("-o", "--output", required=True, metavar="PDF", help="output PDF path")
+    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+    p.set_defaults(func=run)
+
+
+def _controller_key(ctrl: Any) -> str:
+    from sysid.controllers.classical import ClassicalPosition, StaticTorqueFeedback
+
+    if isinstance(ctrl, StaticTorqueFeedback):
+        return "torque_feedback" if ctrl.alpha1p < 0 else "torque_feedback_pos"
+    if isinstance(ctrl, ClassicalPosition):
+        return "classical"
+    return "hinf"
+
+
+def _from_logs(args: argparse.Namespace, bar: Progress) -> tuple[Any, Any, dict, list[str]]:
+    """Load, estimate and fit the logs: (ParameterFile, FitResult, measured, notes)."""
+    from sysid.fit.pipeline import estimate_fit_data, fit_logs
+    from sysid.io import load
+
+    notes: list[str] = []
+    frfs = []
+    for path in args.logs:
+        bar.advance(0, f"load {Path(path).name}")
+        rec = load(path, signals=args.signals)
+        frfs.append(estimate_fit_data(rec, system=args.system))
+        bar.advance(1)
+    open_ = [f for f in frfs if f.closed is None]
+    closed = [f for f in frfs if f.closed is not None]
+    to_fit = open_ or closed
+    if open_ and closed:
+        notes.append(f"{len(open_)} open-loop log(s) fitted; {len(closed)} closed-loop log(s) "
+                     "used only for the measured tracking of Fig. 8.")
+    bar.advance(0, "fit")
+    result = fit_logs(to_fit)
+    bar.advance(1)
+    measured: dict[str, Any] = {}
+    for path, f in zip(args.logs, frfs, strict=True):
+        if f.closed is None or f.controller is None:
+            continue
+        if "theta_p/theta_p_ref" not in f.closed.channels:
+            continue
+        ch = f.closed.get("theta_p/theta_p_ref")
+        key = _controller_key(f.controller)
+        if key in measured:
+            notes.append(f"{Path(path).name}: a second closed-loop log of the {key} controller "
+                         "is not drawn in Fig. 8.")
+            continue
+        measured[key] = (ch.freq_hz, ch.response, ch.coherence)
+        notes.append(f"Fig. 8 measured '{key}': {Path(path).name}, controller in the log: "
+                     f"{getattr(f.controller, 'label', key)}.")
+    pf = result.to_parameter_file(to_fit[0].system)
+    for w in getattr(result, "warnings", ()):
+        notes.append(f"fit: {w}")
+    return pf, result, measured, notes
+
+
+def run(args: argparse.Namespace) -> int:
+    from sysid import report
+    from sysid.paramfile import ParameterFile, read_parameter_file
+    from sysid.presets import parameters_for
+
+    t0 = time.perf_counter()
+    if args.logs and args.params:
+        raise ParameterError("give either LOG files or --params, not both")
+    fit_result = None
+    measured: dict[str, Any] = {}
+    notes: list[str] = []
+    stages = len(args.logs) + 5
+    with Progress(stages, "report") as bar:
+        if args.logs:
+            pf, fit_result, measured, notes = _from_logs(args, bar)
+            sources = list(args.logs)
+        elif args.params:
+            pf = read_parameter_file(args.params)
+            if args.system and args.system != pf.system:
+                raise ParameterError(
+                    f"--system {args.system} disagrees with {args.params} (system {pf.system})")
+            sources = [args.params]
+        elif args.system:
+            pf = ParameterFile(args.system, parameters_for(args.system))
+            sources = []
+            notes.append("Parameters: the paper's Table I preset (no logs or parameter file).")
+        else:
+            raise ParameterError("give LOG files, --params FILE or --system {epas,ffb}")
+        hinf = None
+        bar.advance(1, "H-infinity")
+        if args.controller:
+            hinf = report.hinf_from_file(args.controller, pf.system)
+            sources.append(args.controller)
+        elif not args.no_hinf:
+            hinf, note = report.synthesize_for_report(pf)
+            if note:
+                notes.append(note)
+        else:
+            notes.append("H-infinity design left out (--no-hinf).")
+        options = report.ReportOptions(alpha1p_negative=args.alpha1p, date=args.date)
+
+        def stage(name: str) -> None:
+            bar.advance(0, name)
+
+        bar.advance(1, "compute")
+        data = report.compute_report(pf, hinf=hinf, fit=fit_result, measured=measured,
+                                     sources=sources, notes=notes, options=options,
+                                     progress=stage)
+        bar.advance(1, "render")
+        titles = report.render_report(data, args.output)
+        bar.advance(1, "done")
+    elapsed = time.perf_counter() - t0
+    if args.json:
+        out = data.summary()
+        out.update({"output": str(args.output), "pages": titles, "elapsed_s": elapsed})
+        print_json(out)
+    else:
+        sys.stderr.write(f"sysid report: wrote {args.output} ({len(titles)} pages, "
+                         f"{elapsed:.1f} s)\n")
+    return 0
+
+
+__all__ = ["register", "run"]
