@@ -38,6 +38,7 @@ _LAZY = {
     "analysis": "sysid.analysis",
     "controllers": "sysid.controllers",
     "theory": "sysid.theory",
+    "robustness": "sysid.robustness",
     "simulate": "sysid.simulate",
 }
 
