@@ -28,6 +28,8 @@ from pathlib import Path
 import mcap
 import numpy as np
 import orjson
+from mcap.decoder import DecoderFactory
+from mcap.records import Schema
 from mcap.writer import CompressionType, IndexType, Writer
 
 from sysid import __version__
@@ -216,6 +218,15 @@ def _write_ros2(stream, cols, values, times, meta, opts) -> None:
     writer.finish()
 
 
+class JsonDecoderFactory(DecoderFactory):
+    """mcap decoder factory for ``json`` messages (the mcap library ships none)."""
+
+    def decoder_for(self, message_encoding: str, schema: Schema | None):
+        if message_encoding == "json":
+            return orjson.loads
+        return None
+
+
 def read_metadata(path: str | Path) -> dict[str, str]:
     """The ``steering-sysid`` metadata record of an MCAP file (empty dict if absent)."""
     from mcap.reader import make_reader
@@ -234,11 +245,11 @@ def decoded_messages(path: str | Path) -> dict[str, np.ndarray]:
     Returns arrays keyed ``"<topic>:<field>"`` and ``"<topic>:log_time"``.
     """
     from mcap.reader import make_reader
-    from mcap_ros2.decoder import DecoderFactory
+    from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
     out: dict[str, list] = {}
     with open(path, "rb") as f:
-        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        reader = make_reader(f, decoder_factories=[JsonDecoderFactory(), Ros2DecoderFactory()])
         for _schema, channel, message, decoded in reader.iter_decoded_messages(
             log_time_order=False
         ):

@@ -25,7 +25,7 @@ import numpy as np
 import pandas as pd
 
 from sysid.controllers.base import Controller
-from sysid.errors import ParameterError
+from sysid.errors import ParameterError, SysidError
 from sysid.model import SteeringModel
 from sysid.parameters import SteeringParameters
 from sysid.paramfile import ParameterFile
@@ -48,6 +48,106 @@ START_TIME_NS = 1_700_000_000_000_000_000
 DISCRETIZATION = {"dt": 0.001, "method": "euler", "reference_derivatives": "exact"}
 
 MEASURED = ("omega_s", "theta_p", "omega_p", "M_tb")  # order of the plant outputs y
+
+
+class UnstableLoopError(SysidError):
+    """The sampled closed loop (ZOH plant, discrete controller, sensor delay) is unstable."""
+
+
+def sampled_closed_loop(
+    params: SteeringParameters,
+    controller: Controller,
+    *,
+    J_arm: float = 0.0,
+    c_p: float = 0.0,
+    fs: float = FS_HZ,
+    delay: bool = False,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The linear part of the simulated loop as one discrete system (no quantization, no noise).
+
+    States [x (plant, 4), x_k (controller), the delayed measurements (3, with
+    ``delay``)]; inputs [r, ṙ, r̈]; outputs [ωs, θp, ωp, M_tb, M_mot] at the
+    sample instants. This is exactly what :func:`simulate_ffb_closed_loop`
+    computes between its quantizers.
+
+    Returns
+    -------
+    A, B, C, D : numpy.ndarray
+    """
+    model = SteeringModel(params, J_arm=J_arm, c_p=c_p)
+    A, B, C, _ = model.matrices()
+    Ad, Bd = zoh(A, B, 1.0 / fs)
+    Bu = Bd[:, 2:3]
+    cd = controller.discrete(1.0 / fs, "euler", derivative_inputs=True)
+    nk = cd.nstates
+    Ak = np.asarray(cd.A, dtype=float).reshape(nk, nk)
+    Bk = np.asarray(cd.B, dtype=float).reshape(nk, 6)
+    Ck = np.asarray(cd.C, dtype=float).reshape(1, nk)
+    Dk = np.asarray(cd.D, dtype=float).reshape(1, 6)
+    Cm = C[1:]  # θp, ωp, M_tb
+    nd = 3 if delay else 0
+    n = 4 + nk + nd
+    # measurement seen by the controller: M z with z the full state
+    M = np.zeros((3, n))
+    if delay:
+        M[:, 4 + nk:] = np.eye(3)
+    else:
+        M[:, :4] = Cm
+    # u = Ck xk + Dk_r w + Dk_y M z
+    Ku = np.zeros((1, n))
+    Ku[:, 4:4 + nk] = Ck
+    Ku += Dk[:, 3:] @ M
+    Kw = Dk[:, :3]
+    Acl = np.zeros((n, n))
+    Bcl = np.zeros((n, 3))
+    Acl[:4, :4] = Ad
+    Acl[:4] += Bu @ Ku
+    Bcl[:4] = Bu @ Kw
+    Acl[4:4 + nk, 4:4 + nk] = Ak
+    Acl[4:4 + nk] += Bk[:, 3:] @ M
+    Bcl[4:4 + nk] = Bk[:, :3]
+    if delay:
+        Acl[4 + nk:, :4] = Cm
+    Ccl = np.zeros((5, n))
+    Ccl[:4, :4] = C
+    Ccl[4] = Ku[0]
+    Dcl = np.zeros((5, 3))
+    Dcl[4] = Kw[0]
+    return Acl, Bcl, Ccl, Dcl
+
+
+def sampled_tracking_response(
+    params: SteeringParameters,
+    controller: Controller,
+    freq_hz: np.ndarray,
+    *,
+    J_arm: float = 0.0,
+    fs: float = FS_HZ,
+    delay: bool = False,
+    output: str = "theta_p",
+) -> np.ndarray:
+    """Exact response of a sampled-loop output to θp,ref at z = e^{jωT} (exact derivatives jω, −ω²).
+
+    Parameters
+    ----------
+    output : {"omega_s", "theta_p", "omega_p", "M_tb", "M_mot"}
+
+    Returns
+    -------
+    complex numpy.ndarray, shape (n_freq,)
+    """
+    names = ("omega_s", "theta_p", "omega_p", "M_tb", "M_mot")
+    if output not in names:
+        raise ParameterError(f"output: expected one of {names}, got {output!r}")
+    A, B, C, D = sampled_closed_loop(params, controller, J_arm=J_arm, fs=fs, delay=delay)
+    f = np.asarray(freq_hz, dtype=float).reshape(-1)
+    s = 2j * np.pi * f
+    z = np.exp(s / fs)
+    w = np.stack([np.ones_like(s), s, s * s], axis=1)  # (n_freq, 3)
+    rhs = (B[None] @ w[:, :, None])  # (n_freq, n, 1)
+    X = np.linalg.solve(z[:, None, None] * np.eye(A.shape[0]) - A, rhs)[..., 0]
+    i = names.index(output)
+    return X @ C[i] + w @ D[i]
 
 
 def default_epas_sweep(duration_s: float = 600.0) -> Sweep:
@@ -508,6 +608,15 @@ def simulate_ffb_closed_loop(
             f"start_time_ns: expected > 0 (log_time is never 0), got {start_time_ns}"
         )
     model = SteeringModel(params, J_arm=J_arm)
+    A_cl = sampled_closed_loop(
+        params, controller, J_arm=J_arm, fs=fs, delay=bool(sensors.delay_samples)
+    )[0]
+    rho = float(np.max(np.abs(np.linalg.eigvals(A_cl))))
+    if rho >= 1.0:
+        raise UnstableLoopError(
+            f"the sampled closed loop of {controller.label} with this plant is unstable "
+            f"(spectral radius {rho:.6f} >= 1 at {fs:g} Hz); change the gains or parameters"
+        )
     ctrl_d = controller.discrete(1.0 / fs, "euler", derivative_inputs=True)
     n = _n_samples(sweep, fs)
     t = np.arange(n) / fs
