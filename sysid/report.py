@@ -276,6 +276,10 @@ class ReportOptions:
     alpha1p_negative : float or None
         α1' < 0 of the static torque feedback; None: Table II for the EPAS, chosen by
         :func:`choose_negative_alpha1p` for the FFb.
+    c_p, fig3_J_arm : tuple of float
+        Grids of Fig. 3a (N·m/rad) and 3b (kg·m²).
+    locus_J_arm : tuple of float
+        Grid of the root locus, kg·m² (``inf``: the limit J_arm → ∞).
     title : str
     date : str or None
         Date printed on the title page; None: ``SOURCE_DATE_EPOCH`` if set, else the
@@ -287,6 +291,9 @@ class ReportOptions:
     table_J_arm: tuple[float, ...] = TABLE_J_ARM
     step_J_arm: float = STEP_J_ARM
     alpha1p_negative: float | None = None
+    c_p: tuple[float, ...] = C_P_GRID
+    fig3_J_arm: tuple[float, ...] = J_ARM_GRID_FIG3
+    locus_J_arm: tuple[float, ...] = LOCUS_J_ARM
     title: str = "Steering identification and position-control report"
     date: str | None = None
 
@@ -656,15 +663,15 @@ def compute_report(
                if k != "torque_feedback_pos"}
     step("root locus over J_arm")
     locus_key = "hinf" if "hinf" in controllers else "classical"
-    locus = root_locus(params, controllers[locus_key], locus_key)
+    locus = root_locus(params, controllers[locus_key], locus_key, opt.locus_J_arm)
     step("J_arm sweeps")
     sweep = analysis.sweep_arm_inertia(params, controllers, J_arm=opt.J_arm)
     gains = gains_for(system)
     fig3_c = analysis.sweep_rack_stiffness(params, {"classical": controllers["classical"]},
-                                           c_p=C_P_GRID)
+                                           c_p=opt.c_p)
     fig3_j = analysis.sweep_arm_inertia(
         params, {"classical": controllers["classical"],
-                 "torque_pi": TorquePI.from_gains(gains)}, J_arm=J_ARM_GRID_FIG3)
+                 "torque_pi": TorquePI.from_gains(gains)}, J_arm=opt.fig3_J_arm)
     step("step responses")
     steps: dict[float, dict[str, Any]] = {}
     for j in (0.0, float(opt.step_J_arm)):
