@@ -13,7 +13,9 @@ frequency changes a lot within their first cycle (0.01 Hz at the start of a
 sweep shapes), the edge frequencies are extrapolated from a straight line in
 log f through the local estimates ``f(t_i) = 1 / (t_{i+1} − t_{i−1})`` of the
 first and last ``edge_cycles`` cycles. Up- and down-sweeps are both
-recognized.
+recognized. For a sweep with tapered ends the band is where the amplitude
+exceeds the threshold, slightly inside the nominal start and stop frequencies
+(the tapered ends are weakly excited anyway).
 """
 
 from __future__ import annotations

@@ -94,3 +94,13 @@ def test_bad_input():
         frf.estimate_periodic(u, y2, FS, period=P)
     with pytest.raises(LengthMismatchError, match="reference"):
         frf.estimate_periodic(u, y, FS, period=P, reference=np.ones(P - 1))
+
+
+def test_several_outputs_at_once():
+    u, y, _ = _run(4, noise_y=1e-4)
+    y2 = np.column_stack([y, -3.0 * y])
+    h = frf.estimate_periodic(u, y2, FS, period=P, output_names=["a", "b"])
+    assert h.response.shape == (2, 1, LINES.size)
+    np.testing.assert_allclose(h["b"].response, -3.0 * h["a"].response, rtol=1e-12)
+    np.testing.assert_allclose(h["b"].response_variance, 9.0 * h["a"].response_variance,
+                               rtol=1e-9)
