@@ -78,15 +78,25 @@ class McapContents:
     counts: dict[int, int] = field(default_factory=dict)
 
 
+def unaligned(buf: np.ndarray, dtype: str) -> np.ndarray:
+    """View of ``buf`` (uint8) with an element of ``dtype`` starting at *every* byte.
+
+    ``unaligned(buf, "<u8")[pos]`` reads the little-endian uint64 at each byte position in
+    one vectorised gather (numpy handles the unaligned loads); no index matrix is built.
+    """
+    width = np.dtype(dtype).itemsize
+    n = max(buf.size - width + 1, 0)
+    return np.ndarray(shape=(n,), dtype=dtype, buffer=buf, strides=(1,)) if n else \
+        np.zeros(0, dtype=dtype)
+
+
 def _u64(buf: np.ndarray, pos: np.ndarray) -> np.ndarray:
     """Little-endian uint64 at each (unaligned) byte position, as int64."""
-    idx = pos[:, None] + np.arange(8, dtype=np.int64)
-    return buf[idx].view("<u8").reshape(-1).astype(np.int64)
+    return unaligned(buf, "<u8")[pos].astype(np.int64)
 
 
 def _u16(buf: np.ndarray, pos: np.ndarray) -> np.ndarray:
-    idx = pos[:, None] + np.arange(2, dtype=np.int64)
-    return buf[idx].view("<u2").reshape(-1).astype(np.int64)
+    return unaligned(buf, "<u2")[pos].astype(np.int64)
 
 
 def _scan(buf, start: int, end: int, where: str):
@@ -166,6 +176,34 @@ def _parse_small(op: int, body: bytes):
     if op == OP_METADATA:
         return Metadata.read(_stream(body))
     return None
+
+
+def _prefetch(func, items, depth: int = 2):
+    """Yield ``func(item)`` in order, computing up to ``depth`` items ahead in a thread.
+
+    Decompression (lz4, zstandard) and CRC (zlib) release the GIL, so the next chunks are
+    inflated on a second core while the caller decodes the current one.
+    """
+    import concurrent.futures as cf
+
+    items = list(items)
+    if len(items) <= 1:
+        for it in items:
+            yield func(it)
+        return
+    with cf.ThreadPoolExecutor(max_workers=1, thread_name_prefix="sysid-mcap") as ex:
+        pending = [ex.submit(func, it) for it in items[:depth]]
+        nxt = depth
+        try:
+            while pending:
+                fut = pending.pop(0)
+                if nxt < len(items):
+                    pending.append(ex.submit(func, items[nxt]))
+                    nxt += 1
+                yield fut.result()
+        finally:
+            for fut in pending:
+                fut.cancel()
 
 
 class _Reader:
@@ -352,15 +390,19 @@ class _Reader:
         wanted = {cid for cid in self.raw_channels if self.wanted(cid)}
         for cid, n in getattr(summary.statistics, "channel_message_counts", {}).items():
             self.counts[cid] = n
-        for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
-            has_index = bool(ci.message_index_offsets)
-            if has_index and not wanted & set(ci.message_index_offsets):
-                continue
+        todo = [ci for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+                if not ci.message_index_offsets or wanted & set(ci.message_index_offsets)]
+
+        def fetch(ci):
             pos = ci.chunk_start_offset
             if pos + 9 > fa.size or fa[pos] != OP_CHUNK:
                 raise self.err(f"chunk index points at byte {pos}, which is not a chunk")
             (length,) = struct.unpack_from("<Q", fa, pos + 1)
-            recs, _ = self.decompress_chunk(fa, pos, min(pos + 9 + length, fa.size))
+            return self.decompress_chunk(fa, pos, min(pos + 9 + length, fa.size))
+
+        for ci, (recs, _) in zip(todo, _prefetch(fetch, todo), strict=True):
+            has_index = bool(ci.message_index_offsets)
+            pos = ci.chunk_start_offset
             positions = {}
             if has_index:
                 for cid in wanted & set(ci.message_index_offsets):
@@ -407,13 +449,20 @@ class _Reader:
         if ops.size == 0 or ops[0] != OP_HEADER:
             raise self.err("first record is not an MCAP Header")
         n_chunks = 0
+        chunk_at = [o for op, o in zip(ops.tolist(), offs.tolist(), strict=True)
+                    if op == OP_CHUNK]
+
+        def fetch(o):
+            (length,) = struct.unpack_from("<Q", fa, o + 1)
+            return self.decompress_chunk(fa, o, o + 9 + length)
+
+        chunks = _prefetch(fetch, chunk_at)
         for op, o in zip(ops.tolist(), offs.tolist(), strict=True):
             if op in (OP_SCHEMA, OP_CHANNEL, OP_METADATA):
                 (length,) = struct.unpack_from("<Q", fa, o + 1)
                 self.add_small(op, fa[o + 9:o + 9 + length].tobytes())
             elif op == OP_CHUNK:
-                (length,) = struct.unpack_from("<Q", fa, o + 1)
-                recs, _ = self.decompress_chunk(fa, o, o + 9 + length)
+                recs, _ = next(chunks)
                 self.scan_chunk_records(recs, o)
                 n_chunks += 1
         top = offs[ops == OP_MESSAGE]

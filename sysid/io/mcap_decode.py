@@ -21,6 +21,8 @@ through the library decoder message by message, which is slow but handles everyt
 
 from __future__ import annotations
 
+import functools
+import itertools
 import json
 import math
 import struct
@@ -29,7 +31,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from sysid.errors import LogFormatError, MissingSignalError
-from sysid.io.mcap_container import MSG_HEADER, Batch, ChannelInfo, _u64
+from sysid.io.mcap_container import MSG_HEADER, Batch, ChannelInfo, _u64, unaligned
 from sysid.io.signal_map import FieldPath, format_field_path
 
 __all__ = ["decode_channel"]
@@ -147,11 +149,7 @@ def _decode_objects(objs_iter, n: int, fields: Sequence[FieldPath], header: bool
 def _json_fast(pos: _Positions, fields: Sequence[FieldPath]):
     import msgspec
 
-    names = [f[0] for f in fields]
-    struct_t = msgspec.defstruct(
-        "_Wanted", [(f"f{i}", float) for i in range(len(names))],
-        rename={f"f{i}": k for i, k in enumerate(names)}, gc=False)
-    dec = msgspec.json.Decoder(list[struct_t])
+    dec = _json_decoder(tuple(f[0] for f in fields))
     out = {f: np.empty(pos.n, dtype=np.float64) for f in fields}
     i0 = 0
     for buf, start, dlen in pos.items:
@@ -162,13 +160,19 @@ def _json_fast(pos: _Positions, fields: Sequence[FieldPath]):
         m = len(objs)
         if m != start.size:
             return None
+        k = len(fields)
+        # one pass: (f0, f1, ...) per object, flattened straight into a float64 buffer
+        flat = np.fromiter(itertools.chain.from_iterable(map(_getter(k), objs)), np.float64,
+                           m * k) if k > 1 else np.fromiter(map(_getter(1), objs), np.float64, m)
+        del objs
+        flat = flat.reshape(m, k)
         for j, f in enumerate(fields):
-            out[f][i0:i0 + m] = np.fromiter(map(_attr(f"f{j}"), objs), np.float64, m)
+            out[f][i0:i0 + m] = flat[:, j]
         i0 += m
     return out
 
 
-def _json_array(buf: np.ndarray, start: np.ndarray, dlen: np.ndarray) -> bytes:
+def _json_array(buf: np.ndarray, start: np.ndarray, dlen: np.ndarray):
     """One JSON array of the payloads ``buf[start[i]:start[i]+dlen[i]]`` (``start`` sorted).
 
     When the payloads are separated by equal gaps (only this channel's record headers in
@@ -192,16 +196,31 @@ def _json_array(buf: np.ndarray, start: np.ndarray, dlen: np.ndarray) -> bytes:
     region[0] = ord("[")
     region[-1] = ord("]")
     gap_lo = ends[:-1] - lo + 1
-    idx = gap_lo[:, None] + np.arange(int(gap_len[0]), dtype=np.int64)
-    region[idx] = ord(" ")
+    g = int(gap_len[0])
+    # rows of g bytes starting at every byte: assigning rows gap_lo blanks each gap at once
+    windows = np.lib.stride_tricks.as_strided(region, shape=(region.size - g + 1, g),
+                                              strides=(1, 1))
+    windows[gap_lo] = ord(" ")
     region[gap_lo] = ord(",")
-    return region.tobytes()
+    return memoryview(region)
 
 
-def _attr(name):
+@functools.lru_cache(maxsize=64)
+def _json_decoder(names: tuple[str, ...]):
+    """msgspec decoder of a JSON array of objects holding (at least) ``names`` as numbers."""
+    import msgspec
+
+    struct_t = msgspec.defstruct(
+        "_Wanted", [(f"f{i}", float) for i in range(len(names))],
+        rename={f"f{i}": k for i, k in enumerate(names)}, gc=False)
+    return msgspec.json.Decoder(list[struct_t])
+
+
+@functools.lru_cache(maxsize=16)
+def _getter(k: int):
     import operator
 
-    return operator.attrgetter(name)
+    return operator.attrgetter(*[f"f{j}" for j in range(k)])
 
 
 def _decode_json(pos: _Positions, fields, header: bool, where: str):
@@ -242,7 +261,7 @@ def _float64_fast(pos: _Positions, fields):
         order = _cdr_endianness(enc)
         if order is None:
             return None
-        vals.append(_gather(buf, start + 4, 8).view(order + "f8").reshape(-1))
+        vals.append(unaligned(buf, order + "f8")[start + 4])
     v = np.concatenate(vals).astype(np.float64) if vals else np.zeros(0)
     return {("data",): v}, None
 
