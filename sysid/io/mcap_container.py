@@ -178,6 +178,19 @@ def _parse_small(op: int, body: bytes):
     return None
 
 
+def _share(chunk_indexes: list, i: int, k: int) -> list:
+    """Part ``i`` of ``k`` contiguous parts of the chunks, balanced by uncompressed size."""
+    sizes = np.array([c.uncompressed_size for c in chunk_indexes], dtype=np.float64)
+    if sizes.size == 0:
+        return []
+    edges = np.cumsum(sizes) - sizes / 2  # chunk midpoints
+    total = sizes.sum()
+    sel = (edges >= total * i / k) & (edges < total * (i + 1) / k)
+    if i == k - 1:
+        sel |= edges >= total
+    return [c for c, keep in zip(chunk_indexes, sel, strict=True) if keep]
+
+
 def _prefetch(func, items, depth: int = 2):
     """Yield ``func(item)`` in order, computing up to ``depth`` items ahead in a thread.
 
@@ -207,8 +220,10 @@ def _prefetch(func, items, depth: int = 2):
 
 
 class _Reader:
-    def __init__(self, path: str, wanted_topics: set[str] | None, on_batch) -> None:
+    def __init__(self, path: str, wanted_topics: set[str] | None, on_batch,
+                 part: tuple[int, int] | None = None) -> None:
         self.path = path
+        self.part = part
         self.wanted_topics = wanted_topics
         self.on_batch = on_batch
         self.schemas: dict[int, object] = {}
@@ -392,6 +407,8 @@ class _Reader:
             self.counts[cid] = n
         todo = [ci for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
                 if not ci.message_index_offsets or wanted & set(ci.message_index_offsets)]
+        if self.part is not None:
+            todo = _share(todo, *self.part)
 
         def fetch(ci):
             pos = ci.chunk_start_offset
@@ -430,6 +447,8 @@ class _Reader:
             self.add_small(OP_METADATA, fa[pos + 9:pos + length].tobytes())
 
     def read_linear(self, fa: np.ndarray, size: int) -> None:
+        if self.part is not None and self.part[0] != 0:
+            return  # no chunk index to share the work by: part 0 reads everything
         end = size
         (ops, offs), trunc = _scan(fa, 8, end, self.path)
         stop = np.flatnonzero((ops == OP_DATA_END) | (ops == OP_FOOTER))
@@ -481,16 +500,18 @@ class _Reader:
 
 
 def read_mcap_contents(path: str | os.PathLike, topics: set[str] | None,
-                       on_batch) -> McapContents:
+                       on_batch, part: tuple[int, int] | None = None) -> McapContents:
     """Read channels and metadata; hand the messages on ``topics`` (None: all) to ``on_batch``.
 
     ``on_batch(channel_info, batch)`` is called once per chunk and wanted channel, in file
     order, while the chunk's buffer is alive; nothing is kept after the call, so memory stays
-    at one decompressed chunk plus what the callback keeps.
+    at one decompressed chunk plus what the callback keeps.  ``part=(i, k)`` hands over only
+    the i-th of k contiguous shares of the chunks (files with a chunk index; otherwise part 0
+    gets everything and the others nothing).
 
     Raises
     ------
     LogFormatError
         Empty, not MCAP, corrupt beyond the last complete chunk.
     """
-    return _Reader(os.fspath(path), topics, on_batch).read()
+    return _Reader(os.fspath(path), topics, on_batch, part).read()

@@ -45,6 +45,7 @@ class _Collector:
         self.t: dict[int, list] = {}
         self.cols: dict[int, dict] = {}
         self.fast: dict[int, bool] = {}
+        self.child_warnings: list[str] = []
 
     def plan(self, info, batch) -> list[SignalSpec]:
         specs = []
@@ -83,6 +84,128 @@ class _Collector:
         self.fast[cid] = self.fast.get(cid, True) and fast
 
 
+#: Files at least this large are decoded by two processes (each half of the chunks).
+PARALLEL_MIN_BYTES = 16 << 20
+
+
+def _can_fork(path: str) -> bool:
+    import multiprocessing
+    import threading
+
+    return (hasattr(os, "fork") and (os.cpu_count() or 1) > 1
+            and os.path.getsize(path) >= PARALLEL_MIN_BYTES
+            and threading.active_count() == 1  # forking a threaded process is unsafe
+            and not multiprocessing.current_process().daemon)  # load_many workers: no
+
+
+def _read_collect(path: str, smap: SignalMap, time_source: str):
+    """Run the collector over the file, on two cores for large indexed files.
+
+    The child process (``os.fork``: no start-up cost, the file is shared through the page
+    cache) decodes the second half of the chunks and streams its arrays back through a pipe
+    straight into preallocated numpy buffers; the parent decodes the first half meanwhile.
+    Any failure in the child (or channels resolved differently) makes the parent read the
+    second half itself, so the result never depends on the split.
+    """
+    wanted = _wanted_topics(smap)
+    col = _Collector(path, smap, time_source)
+    if not _can_fork(path):
+        return col, read_mcap_contents(path, wanted, col)
+    import pickle
+
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # child: never returns
+        code = 0
+        try:
+            os.close(r)
+            child = _Collector(path, smap, time_source)
+            contents = read_mcap_contents(path, wanted, child, part=(1, 2))
+            arrays = []
+            layout = {}
+            for cid, ts in child.t.items():
+                t = np.concatenate(ts) if ts else np.zeros(0, np.int64)
+                cols = {f: np.concatenate(v) for f, v in child.cols[cid].items()}
+                layout[cid] = (t.size, list(cols))
+                arrays += [t, *cols.values()]
+            head = pickle.dumps((child.plans, child.infos, child.fast, layout,
+                                 contents.warnings))
+            with os.fdopen(w, "wb") as out:
+                out.write(len(head).to_bytes(8, "little") + head)
+                for a in arrays:
+                    out.write(memoryview(np.ascontiguousarray(a)).cast("B"))
+        except BaseException:  # noqa: BLE001 - reported as "no result"; parent reads itself
+            code = 1
+        finally:
+            os._exit(code)
+    os.close(w)
+    got = None
+    try:
+        contents = read_mcap_contents(path, wanted, col, part=(0, 2))
+        with os.fdopen(r, "rb") as inp:
+            got = _receive(inp)
+    finally:
+        _, status = os.waitpid(pid, 0)
+    if got is None or status != 0 or not _merge(col, *got):
+        contents = _second_half(path, wanted, col, contents)
+    return col, contents
+
+
+def _read_exact(inp, buf) -> bool:
+    mv = memoryview(buf).cast("B")
+    while mv.nbytes:
+        n = inp.readinto(mv)
+        if not n:
+            return False
+        mv = mv[n:]
+    return True
+
+
+def _receive(inp):
+    import pickle
+
+    size = inp.read(8)
+    if len(size) != 8:
+        return None
+    head = inp.read(int.from_bytes(size, "little"))
+    plans, infos, fast, layout, warnings = pickle.loads(head)
+    data = {}
+    for cid, (n, fields) in layout.items():
+        t = np.empty(n, dtype=np.int64)
+        cols = {f: np.empty(n, dtype=np.float64) for f in fields}
+        for a in (t, *cols.values()):
+            if not _read_exact(inp, a):
+                return None
+        data[cid] = (t, cols)
+    return plans, infos, fast, data, warnings
+
+
+def _merge(col: _Collector, plans, infos, fast, data, warnings) -> bool:
+    """Append the child's half after the parent's; False if the two resolved differently."""
+    for cid, specs in plans.items():
+        if cid in col.plans and col.plans[cid] != specs:
+            return False
+    for cid, specs in plans.items():
+        col.plans.setdefault(cid, specs)
+        col.infos.setdefault(cid, infos[cid])
+    for cid, (t, cols) in data.items():
+        col.t.setdefault(cid, []).append(t)
+        store = col.cols.setdefault(cid, {f: [] for f in cols})
+        for f, v in cols.items():
+            store[f].append(v)
+        col.fast[cid] = col.fast.get(cid, True) and fast.get(cid, True)
+    col.child_warnings = list(warnings)
+    return True
+
+
+def _second_half(path, wanted, col, contents):
+    """Fallback: read the child's share in this process."""
+    part2 = read_mcap_contents(path, wanted, col, part=(1, 2))
+    contents.warnings.extend(w for w in part2.warnings if w not in contents.warnings)
+    contents.with_messages |= part2.with_messages
+    return contents
+
+
 def read_mcap(path: str | os.PathLike, smap: SignalMap, time_source: str) -> RawLog:
     """Read the mapped signals of an MCAP file.
 
@@ -105,8 +228,7 @@ def read_mcap(path: str | os.PathLike, smap: SignalMap, time_source: str) -> Raw
     if smap.fs is not None:
         raise SignalMapError(f"{path}: fs in the signal map is for files without time "
                              f"stamps; MCAP messages carry their own")
-    col = _Collector(path, smap, time_source)
-    contents = read_mcap_contents(path, _wanted_topics(smap), col)
+    col, contents = _read_collect(path, smap, time_source)
 
     # which channel each signal came from (default map: first candidate layout found)
     found: dict[str, tuple[int, SignalSpec]] = {}
@@ -148,5 +270,7 @@ def read_mcap(path: str | os.PathLike, smap: SignalMap, time_source: str) -> Raw
     if not isinstance(md, dict):
         raise LogFormatError(f"{path}: malformed {METADATA_NAME} metadata")
     fast = {name: col.fast.get(cid, False) for name, (cid, _) in found.items()}
+    warnings = list(contents.warnings)
+    warnings += [w for w in col.child_warnings if w not in warnings]
     return RawLog("mcap", signals, time_source, sort=True,
-                  file_metadata=md, warnings=list(contents.warnings), fast_path=fast)
+                  file_metadata=md, warnings=warnings, fast_path=fast)

@@ -230,3 +230,39 @@ def test_per_topic_json_and_ros2_agree_with_bundled(tmp_path, mk):
     for r in recs[1:]:
         assert r.signals.equals(recs[0].signals)
         np.testing.assert_array_equal(r.time_ns, recs[0].time_ns)
+
+
+@pytest.mark.parametrize("layout", ["bundled", "per_topic_json", "per_topic_ros2"])
+def test_two_process_split_equals_serial(tmp_path, mk, monkeypatch, layout):
+    """Large files are decoded by two processes; the result must not depend on it."""
+    from sysid.io import mcap_load
+
+    vals = mk.values(900, ("M_mot", "theta_p", "omega_p"))
+    p = getattr(mk, layout)(tmp_path / "x.mcap", vals, chunk_size=2048)
+    serial = load(p)
+    monkeypatch.setattr(mcap_load, "PARALLEL_MIN_BYTES", 0)
+    assert mcap_load._can_fork(str(p))
+    split = load(p)
+    assert split.signals.equals(serial.signals)
+    np.testing.assert_array_equal(split.time_ns, serial.time_ns)
+    _assert_exact(split, vals, mk.stamps(900))
+
+
+def test_two_process_split_child_failure_falls_back(tmp_path, mk, monkeypatch):
+    import os
+
+    from sysid.io import mcap_load
+
+    vals = mk.values(900, ("theta_p",))
+    p = mk.bundled(tmp_path / "x.mcap", vals, chunk_size=2048)
+    parent = os.getpid()
+    real = mcap_load.read_mcap_contents
+
+    def failing_in_child(*args, **kw):
+        if os.getpid() != parent:
+            raise RuntimeError("child dies")
+        return real(*args, **kw)
+
+    monkeypatch.setattr(mcap_load, "PARALLEL_MIN_BYTES", 0)
+    monkeypatch.setattr(mcap_load, "read_mcap_contents", failing_in_child)
+    _assert_exact(load(p), vals, mk.stamps(900))
