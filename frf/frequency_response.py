@@ -26,8 +26,9 @@ __all__ = ["FRF", "load"]
 _FORMAT = "frf-npz/1"
 
 
-def _readonly(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, copy=True)
+def _readonly(a: np.ndarray, copied: bool = False) -> np.ndarray:
+    """A read-only array; copies unless ``copied`` says ``a`` is already a private copy."""
+    a = a if copied else np.array(a, copy=True)
     a.setflags(write=False)
     return a
 
@@ -157,14 +158,14 @@ class FRF:
             raise ShapeError(
                 f"response: expected shape (n_out, n_in, {f.size}), got {np.shape(self.response)}"
             )
-        r = r.astype(complex)
+        r = np.array(r, dtype=complex, copy=True)
         if np.any(np.isinf(r)):
             raise NonFiniteError("response: contains inf")
         n_out, n_in, _ = r.shape
         finite = np.isfinite(r)
         set_ = object.__setattr__
         set_(self, "freq_hz", _readonly(f))
-        set_(self, "response", _readonly(r))
+        set_(self, "response", _readonly(r, copied=True))
         if self.coherence is not None:
             c = np.asarray(self.coherence, dtype=float)
             if c.ndim == 1 and r.shape[:2] == (1, 1):

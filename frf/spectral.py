@@ -239,22 +239,26 @@ def _welch_sums(
     s_uy = np.zeros((k, n_freq), dtype=complex)
     view_u = np.lib.stride_tricks.sliding_window_view(u, nperseg)[::step]
     view_y = np.lib.stride_tricks.sliding_window_view(y, nperseg, axis=0)[::step]
-    block = max(1, _BLOCK_SAMPLES // (nperseg * (k + 1)))
+    # one block of segments of u and of one output at a time: the working memory is a few
+    # blocks (about 4 * _BLOCK_SAMPLES doubles), whatever nperseg and the number of outputs
+    block = max(1, _BLOCK_SAMPLES // (2 * nperseg))
     for start in range(0, n_seg, block):
         stop = min(start + block, n_seg)
         su = detrend(view_u[start:stop])
         su *= win
         fu = scipy.fft.rfft(su, axis=-1)
         del su
-        sy = detrend(view_y[start:stop])
-        sy *= win
-        fy = scipy.fft.rfft(sy, axis=-1)
-        del sy
         s_uu += np.einsum("cf,cf->f", fu.real, fu.real) + np.einsum("cf,cf->f", fu.imag, fu.imag)
-        s_yy += np.einsum("ckf,ckf->kf", fy.real, fy.real)
-        s_yy += np.einsum("ckf,ckf->kf", fy.imag, fy.imag)
         np.conjugate(fu, out=fu)
-        s_uy += np.einsum("cf,ckf->kf", fu, fy)
+        for i in range(k):
+            sy = detrend(view_y[start:stop, i])
+            sy *= win
+            fy = scipy.fft.rfft(sy, axis=-1)
+            del sy
+            s_yy[i] += np.einsum("cf,cf->f", fy.real, fy.real)
+            s_yy[i] += np.einsum("cf,cf->f", fy.imag, fy.imag)
+            s_uy[i] += np.einsum("cf,cf->f", fu, fy)
+            del fy
     return s_uu, s_yy, s_uy
 
 
@@ -313,11 +317,14 @@ def cross_spectra(
         scale[-1] /= 2.0
     n_d = effective_averages(win, noverlap_, n_seg)
     n_freq = scale.size
+    s_uu *= scale
+    s_yy *= scale
+    s_uy *= scale
     return Spectra(
         freq_hz=scipy.fft.rfftfreq(nperseg_, 1.0 / fs_),
-        G_uu=s_uu * scale,
-        G_yy=s_yy * scale,
-        G_uy=s_uy * scale,
+        G_uu=s_uu,
+        G_yy=s_yy,
+        G_uy=s_uy,
         n_segments=n_seg,
         n_independent=np.full(n_freq, n_d),
         bins_merged=np.ones(n_freq, dtype=int),
@@ -350,7 +357,8 @@ def _estimator(spectra: Spectra, estimator: str) -> np.ndarray:
             h = (d + np.sqrt(d**2 + 4.0 * np.abs(g_uy) ** 2)) / (2.0 * np.conj(g_uy))
         else:
             raise ShapeError(f"estimator: expected one of {ESTIMATORS}, got {estimator!r}")
-    return np.where(np.isfinite(h), h, np.nan)
+    h[~np.isfinite(h)] = np.nan
+    return h
 
 
 def _band_mask(freq_hz: np.ndarray, band: Any) -> np.ndarray | None:
