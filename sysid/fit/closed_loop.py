@@ -98,7 +98,7 @@ def indirect_fit_data(
 
     Every measurement the controller feeds back must be measured (its T
     channel present), on one common grid. The variance is propagated to first
-    order through G_k = T_k / S (the dominant term, |1/S|²·var T_k).
+    order by ``frf.closed_loop.indirect_from_frf``.
 
     Where the loop gain is high, S = u/r = C_r − C_y·T is a small difference of
     large terms and a relative error ε in T becomes ε·Σ|C_y T|/|S| in G: points
@@ -119,10 +119,11 @@ def indirect_fit_data(
             raise FitError(f"{closed.source}: the closed-loop responses are on different grids")
     T = np.stack([p.response for p in parts])
     C_r, C_y = pair(f)
+    C_y = np.atleast_2d(C_y)
     S = C_r - np.sum(C_y * T, axis=0)
-    G = T / S
+    G, var = _indirect(f, T, parts, C_r, C_y)
     amp = np.sum(np.abs(C_y * T), axis=0) / np.abs(S)
-    keep = np.isfinite(amp)
+    keep = np.isfinite(amp) & np.all(np.isfinite(G), axis=0)
     if max_amplification is not None:
         keep &= amp <= max_amplification
     if not keep.any():
@@ -133,14 +134,36 @@ def indirect_fit_data(
         )
     chans = []
     for k, (plant_ch, _) in enumerate(loop.items()):
-        var = None if parts[k].variance is None else parts[k].variance / np.abs(S) ** 2
-        chans.append(ChannelData(plant_ch, f, G[k], parts[k].coherence, var).mask(keep))
+        v = None if var is None else var[k]
+        if v is not None:
+            keep &= np.isfinite(v)
+        chans.append((plant_ch, G[k], parts[k].coherence, v))
+    chans = [ChannelData(ch, f, g, c, v).mask(keep) for ch, g, c, v in chans]
     info = dict(closed.info)
     info["route"] = "indirect: G = T / (C_r - C_y T)"
     info["indirect_max_amplification"] = max_amplification
     info["indirect_points_dropped"] = int(np.count_nonzero(~keep))
     return FitData(tuple(chans), closed.source, "indirect", closed.sampling,
                    closed.excited_band_hz, info)
+
+
+def _indirect(f, T, parts, C_r, C_y):
+    """G and its first-order variance through ``frf.closed_loop.indirect_from_frf``."""
+    import frf
+    from frf.closed_loop import indirect_from_frf
+
+    has_var = all(p.variance is not None for p in parts)
+    has_coh = all(p.coherence is not None for p in parts)
+    T_frf = frf.FRF(
+        f, T[:, None, :],
+        coherence=np.stack([p.coherence for p in parts])[:, None, :] if has_coh else None,
+        response_variance=np.stack([p.variance for p in parts])[:, None, :] if has_var
+        else None,
+        input_names=["r"], output_names=[f"y{k}" for k in range(T.shape[0])],
+    )
+    G = indirect_from_frf(T_frf, C_r, C_y, input_name="u")
+    var = None if G.response_variance is None else np.asarray(G.response_variance)[:, 0]
+    return np.asarray(G.response)[:, 0], var
 
 
 @dataclass(frozen=True)

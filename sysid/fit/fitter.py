@@ -31,7 +31,7 @@ from sysid.parameters import SteeringParameters
 __all__ = ["DEFAULT_CHANNELS", "fit"]
 
 DEFAULT_CHANNELS = ("G23", "G33", "G43")
-_WEIGHTINGS = (None, "none", "coherence", "error")
+_WEIGHTINGS = (None, "none", "coherence", "error", "relative")
 _LOG_STEP = 1e-6
 _CORR_LIMIT = 0.99
 _REL_STDERR_LIMIT = 0.25
@@ -224,6 +224,9 @@ def _blocks(model, datasets, channels, band, weighting, min_coherence, min_point
             c = cd.mask(keep)
             if weighting in (None, "none"):
                 w = np.ones(n)
+            elif weighting == "relative":
+                w = 1.0 / np.maximum(np.abs(np.asarray(c.response)), 1e-300)
+                w = w / np.max(w)
             elif weighting == "coherence":
                 if c.coherence is None:
                     raise FitError(f"{d.source}: {ch}: weighting='coherence' needs a coherence")
@@ -355,9 +358,11 @@ def fit(
         are used when it has none of these).
     band : (f0, f1) Hz, optional
         Fit band; default the data's excitation band, else all points.
-    weighting : {None, "coherence", "error"}
+    weighting : {None, "coherence", "error", "relative"}
         None: the plain NRMSE of DESIGN.md; "coherence": each point weighted by
-        γ²; "error": by the inverse random-error bound of the FRF.
+        γ²; "error": by the inverse random-error bound of the FRF; "relative":
+        by 1/|H_meas| (relative complex error, every frequency counts alike —
+        for responses spanning decades, e.g. angle per torque).
     min_coherence : float
         Points with a lower coherence are left out.
     min_points : int, optional

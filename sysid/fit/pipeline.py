@@ -8,7 +8,10 @@ taken out (indirect route, :mod:`sysid.fit.closed_loop`), and the closed-loop
 responses are also fitted directly.
 
 FRFs: Welch H1 (``frf.estimate``) with about eight 50 %-overlapping Hann
-segments on the linear DFT grid (merging onto a coarse log grid smears the
+segments, the record extended by half a segment of its end values on both
+sides (a sweep passes its highest frequencies in the last seconds, which would
+otherwise sit under the vanishing window edge of a single segment), on the
+linear DFT grid (merging onto a coarse log grid smears the
 torsion resonance and biases k_tb), fitted across the sweep band found from the
 recorded excitation (``frf.excitation.sweep_band``) without its first octave
 and last 5 %, where the taper and the segment start transients bias H1.
@@ -124,16 +127,59 @@ def _nperseg(n: int, nperseg: int | None) -> int:
     return min(int(nperseg), n) if nperseg is not None else max(64, int(n // 4.5))
 
 
+@dataclass(frozen=True)
+class _Spectral:
+    freq_hz: np.ndarray
+    response: np.ndarray
+    coherence: np.ndarray | None
+    response_variance: np.ndarray | None
+    output_names: tuple[str, ...]
+    settings: dict
+
+
+def _levels(n: int, fs: float, band, nperseg: int | None) -> list[tuple[int, float, float]]:
+    """Welch segment length and the range it serves (one level; see the module notes)."""
+    lo, hi = (fs / n, fs / 2) if band is None else band
+    nps = min(int(nperseg), n) if nperseg is not None else max(64, int(n // 4.5))
+    return [(nps, lo, hi)]
+
+
 def _estimate(u, Y, fs, names, band, nperseg, points_per_decade):
     import frf
 
-    lo = fs / nperseg if band is None else max(band[0], fs / nperseg)
-    hi = fs / 2 if band is None else min(band[1], fs / 2)
-    kw: dict[str, Any] = {}
-    if points_per_decade:
-        kw = {"points_per_decade": float(points_per_decade), "f_min_hz": lo * 0.999,
-              "f_max_hz": hi * 1.001}
-    return frf.estimate(u, Y, fs, nperseg=nperseg, output_names=list(names), **kw)
+    parts = []
+    levels = _levels(u.size, fs, band, nperseg)
+    for nps, f_lo, f_hi in levels:
+        kw: dict[str, Any] = {}
+        if points_per_decade:
+            kw = {"points_per_decade": float(points_per_decade),
+                  "f_min_hz": max(f_lo, fs / nps) * 0.999, "f_max_hz": f_hi * 1.001}
+        # half a segment of the end values before and after the record: the sweep's
+        # ends then sit mid-window instead of under the vanishing window edges
+        pad = nps // 2
+        uu = np.concatenate([np.full(pad, u[0]), u, np.full(pad, u[-1])])
+        YY = np.concatenate([np.repeat(Y[:1], pad, axis=0), Y, np.repeat(Y[-1:], pad, axis=0)])
+        H = frf.estimate(uu, YY, fs, nperseg=nps, output_names=list(names), **kw)
+        f = np.asarray(H.freq_hz)
+        last = (nps, f_lo, f_hi) == levels[-1]
+        sel = (f >= f_lo) & ((f <= f_hi) if last else (f < f_hi))
+        if band is None and len(levels) == 1:
+            sel = f > 0
+        parts.append((H, sel))
+    H0 = parts[0][0]
+
+    def cat(attr):
+        arrs = [getattr(H, attr) for H, _ in parts]
+        if any(a is None for a in arrs):
+            return None
+        return np.concatenate([np.asarray(a)[..., sel] for a, (_, sel) in zip(arrs, parts,
+                                                                                 strict=True)],
+                              axis=-1)
+
+    settings = dict(H0.settings)
+    settings["levels"] = [{"nperseg": nps, "f_min_hz": a, "f_max_hz": b} for nps, a, b in levels]
+    return _Spectral(cat("freq_hz"), cat("response"), cat("coherence"),
+                     cat("response_variance"), tuple(H0.output_names), settings)
 
 
 def _channels_from(H, ref: str | None, rename: dict[str, str]) -> tuple[ChannelData, ...]:
@@ -222,7 +268,7 @@ def estimate_fit_data(
         nps = _nperseg(u.size, nperseg)
         b = band or _usable(_band(_signal(recording, "M_mot"), fs), fs, nps)
         Y = np.column_stack([_signal(recording, n) for n in outs])
-        H = _estimate(u, Y, fs, outs, b, nps, points_per_decade)
+        H = _estimate(u, Y, fs, outs, b, nperseg, points_per_decade)
         rename = {"theta_p": "G23", "omega_p": "G33", "M_tb": "G43"}
         info["frf"] = dict(H.settings)
         plant = FitData(_channels_from(H, None, rename), meta.source, "open_loop", sampling, b,
@@ -252,11 +298,11 @@ def estimate_fit_data(
                        f"(reference theta_p_ref), got {ctrl.name} tracking {ref}")
     _require(recording, ["theta_p_ref", *PLANT_OUTPUTS], "the closed-loop (indirect) fit")
     r = _signal(recording, "theta_p_ref")
-    outs = list(PLANT_OUTPUTS) + (["M_mot"] if "M_mot" in recording.signals.columns else [])
+    outs = list(PLANT_OUTPUTS)
     nps = _nperseg(r.size, nperseg)
     b = band or _usable(_band(r, fs), fs, nps)
     Y = np.column_stack([_signal(recording, n) for n in outs])
-    H = _estimate(r, Y, fs, outs, b, nps, points_per_decade)
+    H = _estimate(r, Y, fs, outs, b, nperseg, points_per_decade)
     rename = {n: f"{n}/theta_p_ref" for n in outs}
     info.update({"frf": dict(H.settings), "controller": ctrl.to_spec(),
                  "controller_discretization": {"dt": dt_c, "method": method}})

@@ -1,0 +1,282 @@
+"""``sysid fit LOG...``: load sweep logs, estimate their FRFs, fit the 2-DOF steering model.
+
+Prints a table like the paper's Table I (values, standard errors, per-channel
+RMSE), writes ``DIR/parameters.toml`` (DESIGN.md) and the fit figures
+(``DIR/fit.png``: measured vs model magnitude/phase and coherence per channel).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from sysid.cli._common import Progress, parse_float_list, print_json
+from sysid.errors import ParameterError, SysidError
+
+EPILOG = """\
+examples:
+  sysid fit datasets/*.mcap                      # one fit per system found, into fit-out/
+  sysid fit logs/epas_*.mcap -o out --json       # machine-readable result
+  sysid fit run1.mcap run2.mcap --per-file       # one fit per log and the spread table
+  sysid fit rig.mcap --system ffb --closed-loop --gains gains.toml --band 0.2,14
+  sysid fit bench.csv --signals map.toml --system epas --i-mot 25
+
+--gains FILE: TOML or JSON holding a controller spec (e.g. type = "classical",
+beta0 = 15, beta1 = 5, beta2 = 0.325, beta3 = 0.00035, omega_filter_hz = 15),
+or just the Table II gains (a classical controller; alpha1p adds static torque
+feedback); the words "epas" or "ffb" take the paper's Table II gains (FFb with
+its 15 Hz omega_p filter). Closed-loop logs written by `sysid simulate` carry
+their controller and need no --gains.
+
+Several logs of one system are fitted together: the cost is the mean over the
+logs of each log's summed NRMSE. Logs of different systems are fitted
+separately (DIR/<system>/).
+"""
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "fit", help="fit the 2-DOF steering model to sweep logs",
+        description=__doc__.splitlines()[0], epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("logs", nargs="+", metavar="LOG",
+                   help="log files (MCAP, CSV, Parquet, MAT, MF4)")
+    p.add_argument("--signals", metavar="MAP", help="signal map (TOML file) for the logs")
+    p.add_argument("--system", choices=("epas", "ffb"), help="system (default: log metadata)")
+    p.add_argument("--i-mot", type=float, metavar="X", help="known gear ratio i_mot")
+    p.add_argument("--band", metavar="F0,F1", help="fit band in Hz (default: the sweep band)")
+    p.add_argument("--channels", default="G23,G33,G43", metavar="LIST",
+                   help="channels in the cost (default G23,G33,G43)")
+    p.add_argument("--closed-loop", action="store_true",
+                   help="closed-loop log: indirect identification (and the direct fit)")
+    p.add_argument("--gains", metavar="FILE", help="controller of a closed-loop log (see below)")
+    p.add_argument("--per-file", action="store_true", help="fit each log on its own")
+    p.add_argument("-o", "--output", default="fit-out", metavar="DIR",
+                   help="output directory (default: fit-out)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+    p.set_defaults(func=run)
+
+
+def _load_gains(text: str) -> Any:
+    from sysid.controllers import ClassicalPosition, StaticTorqueFeedback
+    from sysid.presets import FFB_OMEGA_FILTER_HZ, gains_for
+
+    if text.lower() in ("epas", "ffb"):
+        g = dict(gains_for(text.lower()))
+        opts = {"omega_filter_hz": FFB_OMEGA_FILTER_HZ} if text.lower() == "ffb" else {}
+        return ClassicalPosition.from_gains(g, **opts)
+    path = Path(text)
+    if not path.is_file():
+        raise FileNotFoundError(f"--gains: file not found: {path}")
+    raw = path.read_text(encoding="utf-8")
+    try:
+        doc = json.loads(raw) if path.suffix.lower() == ".json" else tomllib.loads(raw)
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ParameterError(f"--gains {path}: cannot parse ({exc})") from None
+    if "controller" in doc and isinstance(doc["controller"], dict):
+        doc = doc["controller"]
+    if "type" in doc:
+        return doc  # a spec, built by from_spec
+    if "gains" in doc and isinstance(doc["gains"], dict):
+        doc = {**doc["gains"], **{k: v for k, v in doc.items() if k != "gains"}}
+    betas = ("beta0", "beta1", "beta2", "beta3")
+    if not all(b in doc for b in betas):
+        raise ParameterError(
+            f"--gains {path}: expected a controller spec with 'type' or the gains {betas}, "
+            f"found keys {sorted(doc)}"
+        )
+    opts = {k: doc[k] for k in ("omega_filter_hz", "reference_derivatives") if k in doc}
+    if "alpha1p" in doc:
+        return StaticTorqueFeedback(**{b: doc[b] for b in betas}, alpha1p=doc["alpha1p"], **opts)
+    return ClassicalPosition(**{b: doc[b] for b in betas}, **opts)
+
+
+def _json_object(result) -> dict[str, Any]:
+    from sysid.parameters import SteeringParameters
+
+    s = result.summary()
+    out = {
+        "system": s["system"],
+        "parameters": {n: s["parameters"][n] for n in SteeringParameters.names()},
+        "rmse": s["rmse"],
+        "nrmse": s["nrmse"],
+        "band_hz": s["band_hz"],
+        "files": s["files"],
+        "method": s["method"],
+        "cost": s["cost"],
+        "warnings": s["warnings"],
+        "starts": {"tried": s["starts_tried"], "agreeing": s["starts_agreeing"]},
+        "sampling": s["sampling"],
+    }
+    if "c_p" in s["parameters"]:
+        out["c_p"] = s["parameters"]["c_p"]
+    if "direct_closed_loop" in s:
+        d = s["direct_closed_loop"]
+        out["direct_closed_loop"] = {
+            "parameters": {n: d["parameters"][n] for n in SteeringParameters.names()},
+            "rmse": d["rmse"], "nrmse": d["nrmse"], "cost": d["cost"],
+            "warnings": d["warnings"],
+        }
+    return out
+
+
+def _spread(results) -> dict[str, Any]:
+    from sysid.fit.pipeline import spread
+    from sysid.parameters import SteeringParameters
+
+    sp = spread(results)
+    return {n: sp[n] for n in SteeringParameters.names() if n in sp}
+
+
+def _write(result, directory: Path, stem: str = "fit") -> list[str]:
+    from sysid._atomic import atomic_path
+    from sysid.paramfile import write_parameter_file
+    from sysid.plots.fit import plot_fit
+
+    directory.mkdir(parents=True, exist_ok=True)
+    write_parameter_file(directory / "parameters.toml", result.to_parameter_file())
+    written = [str(directory / "parameters.toml")]
+    drawn = plot_fit(result)
+    target = directory / f"{stem}.png"
+    with atomic_path(target) as tmp:
+        drawn.fig.savefig(tmp, format="png", dpi=110)
+    written.append(str(target))
+    if result.direct is not None:
+        d = plot_fit(result.direct, title=f"{result.system} direct closed-loop fit")
+        target = directory / f"{stem}_closed_loop.png"
+        with atomic_path(target) as tmp:
+            d.fig.savefig(tmp, format="png", dpi=110)
+        written.append(str(target))
+    return written
+
+
+def _table(result, heading: str) -> str:
+    lines = [heading, "=" * len(heading), result.table()]
+    if result.direct is not None:
+        d = result.direct
+        lines.append("")
+        lines.append("direct closed-loop fit (model + known controller vs measured θp/θp,ref, "
+                     "M_tb/θp,ref):")
+        for n in result.free:
+            se = d.stderr.get(n)
+            se_txt = f"± {se:.3g}" if se is not None and math.isfinite(se) else ""
+            lines.append(f"  {n:<6} {d.values[n]:>12.5g} {se_txt}")
+        lines.append("  " + ", ".join(f"NRMSE {k} {v:.4f}" for k, v in d.nrmse.items()))
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    import sysid.io
+    from sysid.fit.pipeline import estimate_fit_data, fit_logs
+
+    band = None
+    if args.band:
+        b = parse_float_list(args.band, name="--band")
+        if len(b) != 2 or not 0 <= b[0] < b[1]:
+            raise ValueError(f"--band: expected F0,F1 with 0 <= F0 < F1 Hz, got {args.band!r}")
+        band = (b[0], b[1])
+    channels = tuple(c.strip() for c in args.channels.split(",") if c.strip())
+    if not channels:
+        raise ValueError("--channels: expected a comma-separated list such as G23,G33,G43")
+    from sysid.model import parse_channel
+
+    for c in channels:
+        parse_channel(c)
+    controller = _load_gains(args.gains) if args.gains else None
+    if controller is not None and not args.closed_loop:
+        args.closed_loop = True
+    if args.i_mot is not None and not (args.i_mot > 0 and math.isfinite(args.i_mot)):
+        raise ValueError(f"--i-mot: expected a positive gear ratio, got {args.i_mot}")
+    paths = [Path(p) for p in args.logs]
+    for p in paths:
+        if not p.exists():
+            raise FileNotFoundError(f"log not found: {p}")
+        if p.is_dir():
+            raise IsADirectoryError(f"{p} is a directory; give the log files (e.g. {p}/*.mcap)")
+
+    out_dir = Path(args.output)
+    total = 2 * len(paths) + (len(paths) if args.per_file else 1)
+    logs = []
+    with Progress(total, "loading") as bar:
+        for p in paths:
+            bar.advance(0, f"load {p.name}")
+            rec = sysid.io.load(p, signals=args.signals)
+            bar.advance(1, f"FRF {p.name}")
+            logs.append(estimate_fit_data(
+                rec, system=args.system, i_mot=args.i_mot, controller=controller,
+                closed_loop=True if args.closed_loop else None, band=band,
+            ))
+            bar.advance(1)
+        groups: dict[str, list] = {}
+        for lg in logs:
+            groups.setdefault(lg.system, []).append(lg)
+        results = []
+        if args.per_file:
+            for lg in logs:
+                bar.advance(0, f"fit {Path(lg.plant.source).name}")
+                results.append(fit_logs([lg], channels=channels, band=band))
+                bar.advance(1)
+        else:
+            for system, group in groups.items():
+                bar.advance(0, f"fit {system} ({len(group)} logs)")
+                results.append(fit_logs(group, channels=channels, band=band))
+            bar.advance(1)
+
+    written: list[str] = []
+    if args.per_file:
+        for r in results:
+            written += _write(r, out_dir / Path(r.files[0]).stem)
+    elif len(results) == 1:
+        written += _write(results[0], out_dir)
+    else:
+        for r in results:
+            written += _write(r, out_dir / r.system)
+
+    if args.json:
+        if args.per_file:
+            by_system: dict[str, list] = {}
+            for r in results:
+                by_system.setdefault(r.system, []).append(r)
+            spread = {s: _spread(rs) for s, rs in by_system.items()}
+            if len(spread) == 1:
+                spread = next(iter(spread.values()))
+            print_json({"fits": [_json_object(r) for r in results], "spread": spread})
+        elif len(results) == 1:
+            print_json(_json_object(results[0]))
+        else:
+            print_json({"fits": [_json_object(r) for r in results]})
+        return 0
+    out = sys.stdout
+    for r in results:
+        heading = f"{r.system}: {r.method} fit of {len(r.files)} log(s): " + ", ".join(
+            Path(f).name for f in r.files)
+        out.write(_table(r, heading) + "\n\n")
+    if args.per_file:
+        by_system = {}
+        for r in results:
+            by_system.setdefault(r.system, []).append(r)
+        for s, rs in by_system.items():
+            sp = _spread(rs)
+            out.write(f"{s}: spread over {len(rs)} logs\n")
+            out.write(f"{'symbol':<8} {'mean':>12} {'std':>11} {'rel std':>8} {'min':>11} "
+                      f"{'max':>11}\n")
+            for n, v in sp.items():
+                rel = v["rel_std"]
+                rel_txt = f"{100 * rel:.1f}%" if rel is not None and math.isfinite(rel) else "-"
+                std_txt = f"{v['std']:.4g}" if math.isfinite(v["std"]) else "-"
+                out.write(f"{n:<8} {v['mean']:>12.5g} {std_txt:>11} {rel_txt:>8} "
+                          f"{v['min']:>11.5g} {v['max']:>11.5g}\n")
+            out.write("\n")
+    out.write("wrote " + ", ".join(written) + "\n")
+    return 0
+
+
+__all__ = ["register", "run"]
+
+_ = SysidError  # re-exported for callers that catch the CLI's errors
