@@ -261,7 +261,11 @@ class _Reader:
             bytes(sc.data) if sc is not None else b"")
 
     def add_small(self, op: int, body: bytes) -> None:
-        rec = _parse_small(op, body)
+        try:
+            rec = _parse_small(op, body)
+        except Exception as exc:  # mcap raises EndOfFile, struct.error, UnicodeDecodeError
+            kind = {OP_SCHEMA: "Schema", OP_CHANNEL: "Channel"}.get(op, "Metadata")
+            raise self.err(f"corrupt {kind} record ({type(exc).__name__}: {exc})") from None
         if op == OP_SCHEMA:
             self.schemas[rec.id] = rec
         elif op == OP_CHANNEL:

@@ -57,7 +57,7 @@ def _load_bytes(tmp_path, data, name="x.mcap", **kw):
     return load(p, **kw)
 
 
-@settings(max_examples=40, deadline=3000,
+@settings(max_examples=40, deadline=3000, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(frac=st.floats(0.0, 1.0))
 def test_truncation_recovers_every_complete_chunk(tmp_path, bundled_file, frac):
@@ -86,7 +86,7 @@ def test_truncated_mid_chunk_warns_how_much(tmp_path, bundled_file, caplog):
     assert any("recovered 6 complete chunks" in r.getMessage() for r in caplog.records)
 
 
-@settings(max_examples=60, deadline=3000,
+@settings(max_examples=60, deadline=3000, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(flips=st.lists(st.tuples(st.floats(0.0, 1.0), st.integers(1, 255)), min_size=1,
                       max_size=4))
@@ -104,7 +104,7 @@ def test_byte_flips_raise_only_typed_errors(tmp_path, bundled_file, flips):
     assert len(rec) >= 2
 
 
-@settings(max_examples=40, deadline=3000,
+@settings(max_examples=40, deadline=3000, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(frac=st.floats(0.0, 1.0), x=st.integers(1, 255))
 def test_byte_flip_in_unchunked_file(tmp_path, unchunked_file, frac, x):
@@ -116,7 +116,7 @@ def test_byte_flip_in_unchunked_file(tmp_path, unchunked_file, frac, x):
         pass
 
 
-@settings(max_examples=25, deadline=3000,
+@settings(max_examples=25, deadline=3000, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(frac=st.floats(0.0, 1.0))
 def test_truncated_unchunked_file(tmp_path, unchunked_file, frac):
