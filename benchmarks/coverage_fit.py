@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 
-def run_seed(system: str, seed: int, duration_s: float, noise: str = "frf"):
+def run_seed(system: str, seed: int, duration_s: float, noise: str = "auto"):
     from sysid.fit.pipeline import estimate_fit_data, fit_logs
     from sysid.fit.testing import recording_from_simulation, simulate_for_fit
 
@@ -36,7 +36,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--first-seed", type=int, default=100)
     ap.add_argument("--duration", type=float, default=120.0, help="sweep length, s")
-    ap.add_argument("--noise", choices=("frf", "constant"), default="frf")
+    ap.add_argument("--noise", choices=("auto", "frf", "constant", "residual"), default="auto")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     z, rel = {}, {}

@@ -46,7 +46,7 @@ class _Block:
     freq_hz: np.ndarray
     H: np.ndarray
     w: np.ndarray  # real weights per point
-    v: np.ndarray  # variance shape per real component
+    v: np.ndarray | None  # variance shape per real component (None: residual-based)
     norm: float  # ‖w H‖
     model: GreyBoxModel
 
@@ -172,10 +172,15 @@ def _resolve_channels(channels, model: GreyBoxModel, datasets: list[FitData]):
     return chans, notes
 
 
-def _variance_shape(cd, H: np.ndarray, noise: str = "frf") -> np.ndarray:
-    """Per-real-component variance shape: from the FRF's variance or coherence, else 1."""
+def _variance_shape(cd, H: np.ndarray, noise: str = "auto") -> np.ndarray | None:
+    """Per-real-component variance shape: from the FRF's variance or coherence.
+
+    None means: use each point's own squared residual (heteroscedasticity-robust).
+    """
     if noise == "constant":
         return np.ones(H.size)
+    if noise == "residual" or (cd.variance is None and cd.coherence is None):
+        return None
     if cd.variance is not None:
         v = np.asarray(cd.variance, dtype=float) / 2.0
     elif cd.coherence is not None:
@@ -185,13 +190,13 @@ def _variance_shape(cd, H: np.ndarray, noise: str = "frf") -> np.ndarray:
         return np.ones(H.size)
     pos = v[np.isfinite(v) & (v > 0)]
     if pos.size == 0:
-        return np.ones(H.size)
+        return None
     floor = 1e-6 * float(np.median(pos))
     return np.where(np.isfinite(v), np.maximum(v, floor), np.max(pos) * 1e6)
 
 
 def _blocks(model, datasets, channels, band, weighting, min_coherence, min_points,
-            noise="frf"):
+            noise="auto"):
     blocks = []
     for k, d in enumerate(datasets):
         if band is None:
@@ -304,9 +309,12 @@ def _statistics(problem: _Problem, x: np.ndarray):
         W = 1.0 / problem._a(b, e)
         Jr = np.concatenate([d.real, d.imag], axis=1)  # (p, 2n)
         er = np.concatenate([e.real, e.imag])
-        shape = np.concatenate([b.v * b.w**2, b.v * b.w**2])
-        s2 = float(np.sum(er**2 / shape)) / er.size * (N / dof)
-        sigma2 = s2 * shape
+        if b.v is None:  # White's heteroscedasticity-consistent estimate
+            sigma2 = er**2 * (N / dof)
+        else:
+            shape = np.concatenate([b.v * b.w**2, b.v * b.w**2])
+            s2 = float(np.sum(er**2 / shape)) / er.size * (N / dof)
+            sigma2 = s2 * shape
         A += W * Jr @ Jr.T
         B += W**2 * (Jr * sigma2[None, :]) @ Jr.T
     scale = np.sqrt(np.maximum(np.diag(A), 1e-300))
@@ -339,7 +347,7 @@ def fit(
     max_nfev: int = 300,
     system: str | None = None,
     method: str | None = None,
-    noise: str = "frf",
+    noise: str = "auto",
 ) -> FitResult:
     """Fit a grey-box model to measured FRFs by minimizing the summed NRMSE (section II-B).
 
@@ -377,10 +385,13 @@ def fit(
         ``"epas"``/``"ffb"``, carried into the result and parameter file.
     method : str, optional
         Label of how the data were obtained (default from the data).
-    noise : {"frf", "constant"}
-        Shape of the noise variance across frequency behind the standard errors:
-        from the FRF's random error (variance, else coherence), or constant per
-        channel. Its scale is always the residual variance of the channel.
+    noise : {"auto", "frf", "constant", "residual"}
+        Noise model behind the standard errors. "frf": the shape across
+        frequency from the FRF's random error (variance, else coherence), scaled
+        per channel by the residual variance; "constant": constant per channel,
+        scaled likewise; "residual": each point's own squared residual (White's
+        heteroscedasticity-consistent sandwich); "auto": "frf" when the data
+        carry a variance or coherence, else "residual".
 
     Returns
     -------
@@ -420,8 +431,9 @@ def fit(
             raise FitError(f"band: expected 0 <= f0 < f1 Hz, got {band}")
     n_free = len(gb.free_names)
     min_points = max(6, n_free) if min_points is None else int(min_points)
-    if noise not in ("frf", "constant"):
-        raise ParameterError(f"noise: expected 'frf' or 'constant', got {noise!r}")
+    if noise not in ("auto", "frf", "constant", "residual"):
+        raise ParameterError(
+            f"noise: expected 'auto', 'frf', 'constant' or 'residual', got {noise!r}")
     blocks = _blocks(gb, datasets, chans, band, weighting, float(min_coherence), min_points,
                      noise)
     problem = _Problem(gb, blocks, len(datasets))
@@ -442,7 +454,7 @@ def fit(
     finals.sort(key=lambda t: t[0])
     best_c, best_x = finals[0]
     agreeing = sum(1 for c, x in finals
-                   if c <= best_c * (1 + 1e-3) + 1e-15 and np.max(np.abs(x - best_x)) < 0.02)
+                   if c <= best_c + max(1e-3 * best_c, 1e-6) and np.max(np.abs(x - best_x)) < 0.02)
 
     cov, corr, singular = _statistics(problem, best_x)
     values = dict(zip(gb.names, problem.full(best_x)[0].tolist(), strict=True))
@@ -497,11 +509,14 @@ def fit(
                 warnings.append(f"{n} is weakly identifiable: relative standard error "
                                 f"{se / values[n]:.0%}")
     char = gb.characteristic_frequencies(values)
+    sets = gb.characteristic_parameters()
     for key, fk in char.items():
         if not band_used[0] <= fk <= band_used[1]:
+            names = [n for n in sets.get(key, ()) if n in problem.free]
+            weak.update(names)
             warnings.append(f"{key.replace('_hz', '')} at {fk:.3g} Hz lies outside the fitted "
                             f"band {band_used[0]:.3g}–{band_used[1]:.3g} Hz: the parameters it "
-                            "sets are weakly identifiable")
+                            f"sets ({', '.join(names) or 'none free'}) are weakly identifiable")
     samp = blocks[0].model.sampling
     return FitResult(
         values=values,

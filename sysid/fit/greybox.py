@@ -171,6 +171,10 @@ class GreyBoxModel:
         """Named resonance/antiresonance frequencies in Hz (used for identifiability warnings)."""
         return {}
 
+    def characteristic_parameters(self) -> dict[str, tuple[str, ...]]:
+        """Which parameters each characteristic frequency mainly sets (for the warnings)."""
+        return {}
+
     # -- shared ------------------------------------------------------------------------------
     @property
     def names(self) -> tuple[str, ...]:
@@ -378,6 +382,11 @@ class SteeringGreyBox(GreyBoxModel):
             "resonance_hz": math.sqrt(c * (1 / J_s + 1 / J_p)) / (2 * math.pi),
         }
 
+    def characteristic_parameters(self):
+        # the antiresonance √(c_tb/J_s) and the low-frequency inertia line fix J_s, c_tb and
+        # J_s + J_p; the resonance is what separates J_p (and carries the k_tb damping)
+        return {"antiresonance_hz": ("J_s", "c_tb"), "resonance_hz": ("J_p", "k_tb")}
+
     def initial_guesses(self, data: Any) -> list[dict[str, float]]:
         """Starts from the measured FRFs: low-frequency inertia line, antiresonance, resonance.
 
@@ -568,6 +577,9 @@ class TwoInertia(GreyBoxModel):
             "antiresonance_hz": math.sqrt(c / J_l) / (2 * math.pi),
             "resonance_hz": math.sqrt(c * (1 / J_m + 1 / J_l)) / (2 * math.pi),
         }
+
+    def characteristic_parameters(self):
+        return {"antiresonance_hz": ("J_l", "c"), "resonance_hz": ("J_m", "k")}
 
     def initial_guesses(self, data):
         """Notch and peak of the motor channel, and its low-frequency inertia line."""
