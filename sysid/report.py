@@ -70,6 +70,8 @@ DEFAULT_J_ARM = tuple(np.round(np.linspace(0.0, 0.4, 21), 4))
 TABLE_J_ARM = (0.0, 0.01, 0.03, 0.057, 0.1, 0.2)
 #: Positive static torque feedback of section IV-B for the EPAS (Fig. 8a).
 EPAS_POSITIVE_ALPHA1P = 0.175
+#: Measured points of Fig. 8 with a lower coherence are left out.
+MIN_COHERENCE = 0.5
 #: Frequency grid of the Bode figures, Hz.
 FREQ_HZ = np.logspace(-1, 2, 500)
 #: c_p grid of Fig. 3a, N·m/rad.
@@ -715,6 +717,23 @@ def _fmt(v: Any, digits: int = 4) -> str:
     return f"{x:.{digits}g}"
 
 
+_PRETTY = (
+    ("H-infinity", "H∞"), ("Hinf", "H∞"), ("theta_p,ref", "θp,ref"), ("theta_p", "θp"),
+    ("theta_s", "θs"), ("omega_s", "ωs"), ("omega_p", "ωp"), ("alpha1'", "α1′"),
+    ("Delta0", "Δ0"), ("Delta", "Δ"), ("K_theta", "Kθ"), ("beta0", "β0"), ("beta1", "β1"),
+    ("beta2", "β2"), ("beta3", "β3"), ("alpha0", "α0"), ("alpha1p", "α1′"), ("alpha1", "α1"),
+    ("kg m^2", "kg·m²"), ("s^2", "s²"), ("-3 dB", "−3 dB"), ("to infinity", "to ∞"),
+    ("||Gc - Gc^a||inf", "‖Gc − Gc^a‖∞"), ("J_arm -> inf", "J_arm → ∞"), ("log10", "log₁₀"),
+)
+
+
+def _pretty(text: str) -> str:
+    """ASCII symbols of captions and notes as Unicode (θp, α1′, H∞, kg·m², …)."""
+    for a, b in _PRETTY:
+        text = text.replace(a, b)
+    return text
+
+
 def _page(title: str, caption: str | None = None, *, caption_lines: int = 4):
     """A new A4 landscape page with a title and room for a caption below the plots."""
     from matplotlib.figure import Figure
@@ -722,9 +741,9 @@ def _page(title: str, caption: str | None = None, *, caption_lines: int = 4):
     fig = Figure(figsize=_A4_LANDSCAPE)
     bottom = 0.04 + 0.022 * (caption_lines if caption else 0)
     fig.set_layout_engine("constrained", rect=(0.02, bottom, 0.96, 0.93 - bottom))
-    fig.text(0.03, 0.965, title, fontsize=15, fontweight="bold", va="top")
+    fig.text(0.03, 0.965, _pretty(title), fontsize=15, fontweight="bold", va="top")
     if caption:
-        wrapped = "\n".join(textwrap.fill(par, 150) for par in caption.split("\n"))
+        wrapped = "\n".join(textwrap.fill(_pretty(par), 150) for par in caption.split("\n"))
         fig.text(0.03, bottom - 0.01, wrapped, fontsize=9, va="top", ha="left",
                  linespacing=1.35, color="0.15")
     return fig
@@ -763,10 +782,11 @@ def _title_page(data: ReportData):
         "with the loop broken at the plant input M_mot; free steering wheel, c_p = 0, unless "
         "stated.",
     ]
-    wrapped = "\n".join(textwrap.fill(t, 130) if t else "" for t in lines)
+    wrapped = "\n".join(textwrap.fill(_pretty(t), 130) if t else "" for t in lines)
     plot_text(wrapped, ax=fig.add_subplot(gs[0]), font_size=10.5)
     notes = [data.alpha1p.sentence(data.system), *data.notes]
-    rows = [[str(k + 1), textwrap.fill(n, 140)] for k, n in enumerate(notes)]
+    rows = [[str(k + 1), textwrap.fill(_pretty(_clip(n, 330)), 140)]
+            for k, n in enumerate(notes)]
     d = plot_table(rows, ["#", "notes"], col_widths=[0.04, 0.96], ax=fig.add_subplot(gs[1]),
                    title="Notes", font_size=8.5)
     table = d.lines["table"][0]
@@ -775,6 +795,10 @@ def _title_page(data: ReportData):
             n_lines = rows[r - 1][1].count("\n") + 1
             cell.set_height(cell.get_height() * n_lines)
     return fig
+
+
+def _clip(text: str, n: int) -> str:
+    return text if len(text) <= n else text[: n - 1].rstrip() + "…"
 
 
 def _parameter_page(data: ReportData):
@@ -833,8 +857,8 @@ def _controller_page(data: ReportData):
     gs = fig.add_gridspec(1, 2, width_ratios=[1.0, 1.25])
     units = {"beta0": "Nm/(rad s)", "beta1": "Nm/rad", "beta2": "Nm s/rad",
              "beta3": "Nm s^2/rad", "alpha0": "1/s", "alpha1": "-", "alpha1p": "-"}
-    rows = [[k, _fmt(v), units.get(k, "")] for k, v in gains.items()]
-    rows.append(["alpha1' (< 0, used)", _fmt(data.alpha1p.value), "-"])
+    rows = [[_pretty(k), _fmt(v), _pretty(units.get(k, ""))] for k, v in gains.items()]
+    rows.append([_pretty("alpha1' (< 0, used)"), _fmt(data.alpha1p.value), "-"])
     left = fig.add_subfigure(gs[0])
     lg = left.add_gridspec(2, 1, height_ratios=[1.0, 1.0])
     plot_table(rows, ["gain", "value", "unit"], col_widths=[0.4, 0.3, 0.3],
@@ -864,8 +888,9 @@ def _controller_page(data: ReportData):
             ["stable over J_arm up to [kg m^2]",
              _fmt(data.locus.stable_up_to) if data.locus.controller == "hinf" else "–"],
         ]
-    plot_table(hrows, ["H-infinity design", "value"], col_widths=[0.55, 0.45], ax=right,
-               title="H-infinity design (section III-B)")
+    hrows = [[_pretty(a), _pretty(b)] for a, b in hrows]
+    plot_table(hrows, ["H∞ design", "value"], col_widths=[0.55, 0.45], ax=right,
+               title="H∞ design (section III-B)")
     return fig
 
 
@@ -951,8 +976,9 @@ def _fig6_page(data: ReportData):
 def _fig8_page(data: ReportData):
     from sysid.plots import plot_tracking
 
-    meas = ("Dots: FRF measured from the closed-loop log(s) "
-            + ", ".join(sorted(data.measured)) + "." if data.measured else
+    meas = ("Dots: FRF measured from the closed-loop log(s) ("
+            + ", ".join(sorted(data.measured)) + f"; within the sweep band, coherence ≥ "
+            f"{MIN_COHERENCE:g})." if data.measured else
             "No closed-loop log was given: model prediction only.")
     caption = ("Fig. 8. Tracking theta_p/theta_p,ref of the identified model with the classical "
                "controller (G_c0), static torque feedback with alpha1' < 0 and > 0 (G_c1) and "
@@ -962,6 +988,7 @@ def _fig8_page(data: ReportData):
     fig = _new_page(f"Fig. 8 - tracking ({data.system.upper()})", caption)
     plot_tracking(data.freq_hz, data.tracking, data.measured or None,
                   title=f"{data.system.upper()} tracking", labels=data.labels,
+                  min_coherence=MIN_COHERENCE,
                   ax=fig.subplots(2, 1, sharex=True, height_ratios=[1.4, 1.0]))
     return fig
 
@@ -1030,10 +1057,7 @@ def _fit_pages(data: ReportData) -> list:
     caption = ("Fig. 2. Measured (dots) against model (line) frequency responses of the fitted "
                "channels, magnitude, phase and coherence (section II-B).")
     fig = _new_page(f"Fig. 2 - identification ({data.system.upper()})", caption)
-    try:
-        func(data.fit, fig=fig)
-    except TypeError:
-        func(data.fit)
+    func(data.fit, fig=fig, title="")
     return [fig]
 
 

@@ -89,7 +89,11 @@ def _from_logs(args: argparse.Namespace, bar: Progress) -> tuple[Any, Any, dict,
             continue
         if "theta_p/theta_p_ref" not in f.closed.channels:
             continue
-        ch = f.closed.get("theta_p/theta_p_ref")
+        closed_data = f.closed
+        band = closed_data.excited_band_hz
+        if band is not None:  # outside the sweep band the estimate is noise
+            closed_data = closed_data.select(*band)
+        ch = closed_data.get("theta_p/theta_p_ref")
         key = _controller_key(f.controller)
         if key in measured:
             notes.append(f"{Path(path).name}: a second closed-loop log of the {key} controller "

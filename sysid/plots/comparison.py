@@ -199,7 +199,7 @@ def plot_closed_loop_targets(
 def plot_tracking(
     freq_hz, responses: Mapping[str, np.ndarray], measured: Mapping[str, Any] | None = None, *,
     title: str | None = None, labels: Mapping[str, str] | None = None,
-    show_coherence: bool = False, ax=None, fig=None,
+    show_coherence: bool = False, min_coherence: float | None = None, ax=None, fig=None,
 ) -> Drawn:
     """Fig. 8: tracking θp/θp,ref (magnitude in dB, phase in degrees) per controller.
 
@@ -219,6 +219,8 @@ def plot_tracking(
         Legend text per controller key.
     show_coherence : bool
         Add a third row with the measured coherence.
+    min_coherence : float, optional
+        Leave out measured points whose coherence is below this (where it is known).
     ax : Axes, optional
         Two (or three with coherence) axes, top to bottom.
 
@@ -249,6 +251,8 @@ def plot_tracking(
         lines[key] = lm + lp
     for key, m in (measured or {}).items():
         f, h, coh = _frf_siso(m, f"measured[{key!r}]")
+        if min_coherence is not None and coh is not None:
+            h = np.where(coh >= min_coherence, h, np.nan)
         st = styles[key]
         kw = {"color": st.color, "linestyle": "none", "marker": ".", "markersize": 3.5}
         lm = a_mag.plot(f, mag_db(h), label=f"{st.label} (measured)", **kw)
