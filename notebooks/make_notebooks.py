@@ -173,7 +173,7 @@ Eigenvalues of A′cl(p), p = 1/(J_s + J_arm) → 0 included (Remark 3.2), and L
     new_code_cell("""\
 from sysid.robustness import driver_port_root_locus
 
-fig, axes = plots.style.figure(2, 2, size=(12, 8))
+fig, axes = plots.style.figure(1, 2, size=(12, 4.4))
 for k, (name, (p, g)) in enumerate(systems.items()):
     loc = driver_port_root_locus(p, designs[name].controller)
     plots.plot_root_locus(loc["J_arm"], loc["poles"], title=f"{name.upper()} H∞ root locus",
@@ -184,7 +184,6 @@ for k, (name, (p, g)) in enumerate(systems.items()):
     m = SteeringModel(p)
     L = {key: analysis.loop_gains(m, c, f)["L1"] for key, c in controllers[name].items()}
     plots.plot_loop_gains(f, L, title=f"{name.upper()} loop gains", ax=axes2[:, k])
-axes[1, 0].set_visible(False); axes[1, 1].set_visible(False)
 fig"""),
     new_code_cell("fig2"),
     new_markdown_cell("## Fig. 9: cut-off over J_arm and step responses at J_arm = 0 and 0.057 kg·m²"),
