@@ -123,15 +123,17 @@ def reference_ros2(path: Path):
 
 def run_case(name: str, path: Path, n_messages: int, reference, repeat: int) -> dict:
     import sysid.io
+    from sysid.io import mcap_load
 
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     ref_vals, ref_stamps = reference()
-    t_ref = time.perf_counter() - t
-    times = []
+    t_ref, c_ref = time.perf_counter() - t, time.process_time() - c
+    times, cpus = [], []
     for _ in range(repeat):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         rec = sysid.io.load(path)
         times.append(time.perf_counter() - t)
+        cpus.append(time.process_time() - c)  # this process only (a forked helper not counted)
     t_fast = min(times)
     stamps = next(iter(ref_stamps.values()))
     assert np.array_equal(rec.time_ns, stamps), "stamps differ from the reference"
@@ -140,14 +142,22 @@ def run_case(name: str, path: Path, n_messages: int, reference, repeat: int) -> 
     decoded_bytes = (sum(v.nbytes for v in ref_vals.values())
                      + sum(v.nbytes for v in ref_stamps.values()))
     del rec
+    # memory: serial path, so that tracemalloc sees every buffer (a forked helper would not be)
+    saved = mcap_load.PARALLEL_MIN_BYTES
+    mcap_load.PARALLEL_MIN_BYTES = 1 << 62
+    t = time.perf_counter()
+    sysid.io.load(path)
+    t_serial = time.perf_counter() - t
     tracemalloc.start()
     rec = sysid.io.load(path)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
+    mcap_load.PARALLEL_MIN_BYTES = saved
     del rec
     return {"case": name, "messages": n_messages, "file_MB": path.stat().st_size / 1e6,
-            "reference_s": t_ref, "load_s": t_fast, "speedup": t_ref / t_fast,
-            "ref_Mmsg_s": n_messages / t_ref / 1e6, "load_Mmsg_s": n_messages / t_fast / 1e6,
+            "reference_s": t_ref, "reference_cpu_s": c_ref, "load_s": t_fast,
+            "load_cpu_s": min(cpus), "serial_s": t_serial, "speedup": t_ref / t_fast,
+            "speedup_serial": t_ref / t_serial,
             "peak_MB": peak / 1e6, "decoded_MB": decoded_bytes / 1e6,
             "peak_ratio": peak / decoded_bytes}
 
@@ -177,15 +187,22 @@ def main(argv=None) -> int:
                           lambda p=p: reference_ros2(p)))
         for name, p, n, ref in cases:
             rows.append(run_case(name, p, n, ref, args.repeat))
+    import os
+
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs (shared machine: "
+          f"wall-clock ratios move with other work)")
     print(f"{'case':<26}{'messages':>10}{'file MB':>9}{'ref s':>8}{'load s':>8}{'speedup':>9}"
-          f"{'target':>8}{'peak/decoded':>14}")
+          f"{'target':>8}{'serial':>9}{'peak/decoded':>14}")
     ok = True
     for r in rows:
         tgt = targets[r["case"]]
         ok &= r["speedup"] >= tgt and r["peak_ratio"] <= 3.0
         print(f"{r['case']:<26}{r['messages']:>10}{r['file_MB']:>9.1f}{r['reference_s']:>8.2f}"
-              f"{r['load_s']:>8.3f}{r['speedup']:>8.1f}x{tgt:>7.0f}x"
-              f"{r['peak_ratio']:>10.2f} ({r['peak_MB']:.0f}/{r['decoded_MB']:.0f} MB)")
+              f"{r['load_s']:>8.3f}{r['speedup']:>8.1f}x{tgt:>7.0f}x{r['speedup_serial']:>8.1f}x"
+              f"{r['peak_ratio']:>8.2f} ({r['peak_MB']:.0f}/{r['decoded_MB']:.0f} MB)")
+    print("cpu seconds (reference / load, this process): " + ", ".join(
+        f"{r['case']}: {r['reference_cpu_s']:.2f} / {r['load_cpu_s']:.3f}" for r in rows))
+    print("'serial': speedup with the two-process split disabled; peak memory measured serial")
     print("all targets met" if ok else "TARGET MISSED")
     return 0 if ok else 1
 

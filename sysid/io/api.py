@@ -199,7 +199,9 @@ def assemble(path: str, raw: RawLog, smap: SignalMap, rate_hz: float | None) -> 
     grid = build_grid(channels, rate_hz=rate_hz, where=path, warnings=warnings)
     start = int(grid.t_ns[0])
     index = (grid.t_ns - start) / 1e9
-    df = pd.DataFrame(grid.columns, index=index)
+    # no copy: the frame takes the grid's arrays (pandas >= 3 is copy-on-write, so nothing a
+    # caller does to a frame it gets from the Recording reaches them)
+    df = pd.DataFrame(grid.columns, index=index, copy=False)
     gaps = tuple(Gap((g0 - start) / 1e9, (g1 - start) / 1e9, name)
                  for g0, g1, name in grid.gaps)
     metadata = RecordingMetadata(
