@@ -30,6 +30,7 @@ import numpy as np
 import pytest
 
 from sysid.controllers.base import two_dof_response
+from sysid.mcap_writer import decoded_messages, write_mcap
 from sysid.model import SteeringModel
 from sysid.presets import EPAS, FFB
 from sysid.simulate import (
@@ -109,14 +110,16 @@ def test_epas_net_input_frf_matches_the_rigid_rack_free_model():
 
 
 @pytest.mark.parametrize("params", [FFB, perturb_parameters(FFB, 23)], ids=["preset", "p23"])
-def test_ffb_closed_loop_tracking_frf_matches_model_and_discrete_controller(params):
+def test_ffb_closed_loop_tracking_frf_matches_model_and_discrete_controller(params, tmp_path):
     ctrl = default_ffb_controller()
     res = simulate_ffb_closed_loop(
         params, controller=ctrl, sweep=Sweep(0.2, 15.0, 60.0, math.radians(1.0)),
         sensors=SensorSpec(theta_p_noise_std=1e-3), seed=0,
     )
-    s = res.signals
-    est = frf.estimate(s["theta_p_ref"].to_numpy(), s["theta_p"].to_numpy(), FS, nperseg=8192)
+    # through the log: write it, decode it with the mcap library, estimate from that
+    log = write_mcap(tmp_path / "ffb.mcap", res, signals=["theta_p_ref", "theta_p"])
+    d = decoded_messages(log)
+    est = frf.estimate(d["/steering:theta_p_ref"], d["/steering:theta_p"], FS, nperseg=8192)
     f = est.freq_hz
     band = (f >= 0.4) & (f <= 14.5)
     fb = f[band]
