@@ -148,3 +148,33 @@ def test_corrupt_chunk_names_file_and_offset(tmp_path, bundled_file):
     p.write_bytes(bytes(buf))
     with pytest.raises(LogFormatError, match=r"c\.mcap: chunk at byte \d+"):
         load(p)
+
+
+@pytest.fixture(scope="module", params=["ros2-lz4", "json-uncompressed", "ros2-zstd-small"])
+def other_file(request, tmp_path_factory, mk):
+    tmp = tmp_path_factory.mktemp("broken_o")
+    vals = mk.values(200, ("theta_p", "M_mot"))
+    if request.param == "ros2-lz4":
+        p = mk.per_topic_ros2(tmp / "r.mcap", vals, compression="lz4", chunk_size=1024)
+    elif request.param == "json-uncompressed":
+        p = mk.per_topic_json(tmp / "j.mcap", vals, compression="none", chunk_size=1024)
+    else:
+        p = mk.per_topic_ros2(tmp / "z.mcap", vals, compression="zstd", chunk_size=512)
+    return p.read_bytes(), vals
+
+
+@settings(max_examples=40, deadline=3000, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(flips=st.lists(st.tuples(st.floats(0.0, 1.0), st.integers(1, 255)), min_size=1,
+                      max_size=3), cut=st.floats(0.5, 1.0))
+def test_flips_and_cuts_other_layouts(tmp_path, other_file, flips, cut):
+    data, vals = other_file
+    buf = bytearray(data[:max(9, int(cut * len(data)))])
+    for frac, x in flips:
+        buf[int(frac * (len(buf) - 1))] ^= x
+    try:
+        rec = _load_bytes(tmp_path, bytes(buf))
+    except SysidError:
+        return
+    n = len(rec)
+    assert n >= 2 and set(rec.signals.columns) <= set(vals)
