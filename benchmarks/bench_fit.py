@@ -1,8 +1,9 @@
 """Benchmark: the same steering fit with the model evaluated by python-control vs vectorized.
 
 Baseline: every model evaluation (each residual and each Jacobian column of
-every least-squares iteration) builds the state space of eq. (2) and calls
-``control.StateSpace.frequency_response`` per parameter set — the usual way.
+every least-squares iteration) builds the state space of eq. (2)
+(``SteeringModel.state_space()``) and calls ``control.frequency_response`` per
+parameter set — the usual way.
 Ours: :class:`sysid.fit.SteeringGreyBox`, the closed-form response batched over
 all parameter sets of a Jacobian in one NumPy call. Same data (an EPAS sweep
 simulated with ``sysid.simulate``, parameters scaled by seeded factors), same
@@ -37,9 +38,8 @@ def make_control_model(base):
             for row in range(k):
                 params = SteeringParameters(**{n: float(p[n][row, 0])
                                                for n in SteeringParameters.names()})
-                A, B, C, D = SteeringModel(params).matrices()
-                sys_ = control.ss(A, B, C, D)
-                resp = sys_.frequency_response(w, squeeze=False).complex
+                sys_ = SteeringModel(params).state_space()
+                resp = control.frequency_response(sys_, w, squeeze=False).complex
                 for c, (i, j) in enumerate(idx):
                     out[row, c] = resp[i, j]
             return out
@@ -63,25 +63,24 @@ def main() -> int:
     n_points = sum(c.freq_hz.size for c in data.select(*data.excited_band_hz).channel_data)
 
     kw = dict(n_random=0, system="epas")
-    t0 = time.perf_counter()
-    r_vec = fit(data, model=ours, **kw)
-    t_vec = time.perf_counter() - t0
-    # the vectorized fit repeated, for a stable time
-    reps = 5
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        fit(data, model=ours, **kw)
-    t_vec = min(t_vec, (time.perf_counter() - t0) / reps)
-    t0 = time.perf_counter()
-    r_ctl = fit(data, model=baseline, **kw)
-    t_ctl = time.perf_counter() - t0
+
+    def timed(model):
+        w0, c0 = time.perf_counter(), time.process_time()
+        res = fit(data, model=model, **kw)
+        return res, time.perf_counter() - w0, time.process_time() - c0
+
+    runs = [timed(ours) for _ in range(3)]
+    r_vec = runs[0][0]
+    w_vec, t_vec = min(r[1] for r in runs), min(r[2] for r in runs)
+    r_ctl, w_ctl, t_ctl = timed(baseline)
 
     worst = max(abs(r_vec.values[n] / r_ctl.values[n] - 1) for n in r_vec.free)
     print(f"EPAS open-loop fit, {n_points} FRF points (G23, G33, G43), "
           f"{r_vec.starts_tried} starts, {r_vec.nfev} model calls (batched Jacobians)")
-    print(f"  python-control per evaluation : {t_ctl:8.3f} s")
-    print(f"  vectorized closed form        : {t_vec:8.3f} s")
-    print(f"  speed-up                      : {t_ctl / t_vec:8.1f} x   (target >= 20 x)")
+    print("                                  CPU time   wall time")
+    print(f"  python-control per evaluation : {t_ctl:8.3f} s  {w_ctl:8.3f} s")
+    print(f"  vectorized closed form        : {t_vec:8.3f} s  {w_vec:8.3f} s")
+    print(f"  speed-up (CPU time)           : {t_ctl / t_vec:8.1f} x   (target >= 20 x)")
     print(f"  largest relative difference of the fitted parameters: {worst:.2e}")
     print("  fitted vs true: " + ", ".join(
         f"{n} {100 * (r_vec.values[n] / getattr(true, n) - 1):+.1f}%" for n in r_vec.free))
