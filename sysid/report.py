@@ -723,7 +723,8 @@ _PRETTY = (
     ("Delta0", "Δ0"), ("Delta", "Δ"), ("K_theta", "Kθ"), ("beta0", "β0"), ("beta1", "β1"),
     ("beta2", "β2"), ("beta3", "β3"), ("alpha0", "α0"), ("alpha1p", "α1′"), ("alpha1", "α1"),
     ("kg m^2", "kg·m²"), ("s^2", "s²"), ("-3 dB", "−3 dB"), ("to infinity", "to ∞"),
-    ("||Gc - Gc^a||inf", "‖Gc − Gc^a‖∞"), ("J_arm -> inf", "J_arm → ∞"), ("log10", "log₁₀"),
+    ("||Gc - Gc^a||inf", "‖Gc − Gc^a‖∞"), ("gamma", "γ"), ("J_arm -> inf", "J_arm → ∞"),
+    ("log10", "log₁₀"),
 )
 
 
@@ -855,17 +856,18 @@ def _controller_page(data: ReportData):
                "at the plant input M_mot, J_arm = 0.")
     fig = _new_page("Controllers and H-infinity design", caption)
     gs = fig.add_gridspec(1, 2, width_ratios=[1.0, 1.25])
-    units = {"beta0": "Nm/(rad s)", "beta1": "Nm/rad", "beta2": "Nm s/rad",
-             "beta3": "Nm s^2/rad", "alpha0": "1/s", "alpha1": "-", "alpha1p": "-"}
+    units = {"beta0": "N·m/(rad·s)", "beta1": "N·m/rad", "beta2": "N·m·s/rad",
+             "beta3": "N·m·s²/rad", "alpha0": "1/s", "alpha1": "-", "alpha1p": "-"}
     rows = [[_pretty(k), _fmt(v), _pretty(units.get(k, ""))] for k, v in gains.items()]
-    rows.append([_pretty("alpha1' (< 0, used)"), _fmt(data.alpha1p.value), "-"])
+    rows[-1][0] = _pretty("alpha1' (Table II)")
+    rows.append([_pretty("alpha1' < 0 in the comparison"), _fmt(data.alpha1p.value), "-"])
     left = fig.add_subfigure(gs[0])
     lg = left.add_gridspec(2, 1, height_ratios=[1.0, 1.0])
     plot_table(rows, ["gain", "value", "unit"], col_widths=[0.4, 0.3, 0.3],
                ax=left.add_subplot(lg[0]), title="Table II gains")
     mrows = []
     for k, m in data.margins.items():
-        mrows.append([textwrap.fill(_plain(data.labels[k]), 38), _fmt(m.phase_margin_deg, 3),
+        mrows.append([_pretty(_plain(data.labels[k])), _fmt(m.phase_margin_deg, 3),
                       _fmt(m.gain_margin_db, 3)])
     plot_table(mrows, ["controller", "PM [deg]", "GM [dB]"],
                col_widths=[0.6, 0.2, 0.2], ax=left.add_subplot(lg[1]),
@@ -901,7 +903,7 @@ def _unit(unit: str) -> str:
 
 def _plain(label: str) -> str:
     """A legend label without TeX markup, for table cells."""
-    rep = {"$G_{c_0}$": "G_c0", "$G_{c_1}$": "G_c1", r"$H_\infty$": "H-inf",
+    rep = {"$G_{c_0}$": "G_c0", "$G_{c_1}$": "G_c1", r"$H_\infty$": "H∞",
            r"$G_{c_{1,H_\infty}}$": "G_c1,Hinf", r"$\alpha_1'$": "alpha1'", "$": ""}
     for a, b in rep.items():
         label = label.replace(a, b)
@@ -960,12 +962,11 @@ def _fig6_page(data: ReportData):
     fig = _new_page(f"Fig. 6 - robustness over J_arm ({data.system.upper()})", caption)
     gs = fig.add_gridspec(1, 2, width_ratios=[1.0, 1.0])
     finite = loc.poles[np.isfinite(loc.poles)]
-    # zoom on the slow (steering-wheel) part of the locus: the 8 slowest branches
-    mags = np.sort(np.abs(finite))
-    r = mags[min(len(mags) - 1, 4 * len(loc.J_arm))] if mags.size else 100.0
-    lim = float(min(max(r * 1.3, 30.0), 2000.0))
+    # zoom on the modes of the tracking band (|λ| below 2π·15 Hz): the steering-wheel pair
+    slow = np.abs(finite[np.abs(finite) < 2 * np.pi * 15.0])
+    lim = float(max(1.2 * slow.max(), 10.0)) if slow.size else 100.0
     plot_root_locus(loc.J_arm, loc.poles, title=f"(a) {data.system.upper()} root locus, "
-                    f"{'H-inf' if loc.controller == 'hinf' else 'classical'}",
+                    f"{'H∞' if loc.controller == 'hinf' else 'classical'}",
                     xlim=(-lim, 0.1 * lim), ylim=(-lim, lim), ax=fig.add_subplot(gs[0]))
     right = fig.add_subfigure(gs[1])
     plot_loop_gains(data.freq_hz, data.loop_gains, title=f"(b) {data.system.upper()} loop gains",

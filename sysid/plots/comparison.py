@@ -315,8 +315,7 @@ def plot_cutoff_vs_arm_inertia(sweep, *, title: str | None = None,
         if (~stable).any():
             j0 = J[~stable][0]
             art.append(a.scatter([j0], [0.0], marker="x", color=styles[key].color, zorder=5,
-                                 clip_on=False, label=f"{styles[key].label}: unstable from "
-                                 f"{j0:.3g} kg m$^2$"))
+                                 clip_on=False, label=f"unstable from {j0:.3g} kg m$^2$"))
         lines[key] = art
     a.set_xlabel(r"arm inertia $J_{arm}$ [kg m$^2$]")
     a.set_ylabel(r"tracking cut-off $f_c$ [Hz]")
@@ -324,7 +323,7 @@ def plot_cutoff_vs_arm_inertia(sweep, *, title: str | None = None,
     a.grid(True, alpha=0.4)
     if title:
         a.set_title(title)
-    legend(a)
+    legend(a, ncol=2 if len(keys) > 2 else 1)
     return Drawn(fig, axes, lines)
 
 

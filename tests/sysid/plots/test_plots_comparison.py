@@ -148,7 +148,7 @@ def test_cutoff_vs_arm_inertia_marks_instability(sweep_J):
     y = d.lines["torque_feedback"][0].get_ydata()
     assert np.isnan(y[2:]).all() and np.isfinite(y[:2]).all()
     assert len(d.lines["torque_feedback"]) == 2  # the line and the instability cross
-    assert any("unstable from 0.057" in lab for lab in d.labels)
+    assert "unstable from 0.057 kg m$^2$" in d.labels
     assert len(d.lines["classical"]) == 1
 
 
