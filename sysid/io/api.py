@@ -10,7 +10,7 @@ from typing import Any
 
 import pandas as pd
 
-from sysid.errors import LogFormatError, SysidError
+from sysid.errors import LogFormatError, ParameterError, SignalMapError, SysidError
 from sysid.io.raw import UNIT_TO_SI, RawLog, parse_project_metadata
 from sysid.io.signal_map import SignalMap, parse_signal_map, unit_of
 from sysid.io.timebase import build_grid, clean_channel
@@ -172,7 +172,15 @@ def load(path: str | os.PathLike, signals: Any = None, *, rate_hz: float | None 
     """
     path = os.path.abspath(os.fspath(path))
     smap = parse_signal_map(signals)
+    if rate_hz is not None:
+        try:
+            rate_hz = float(rate_hz)
+        except (TypeError, ValueError):
+            raise ParameterError(f"rate_hz must be a number, got {rate_hz!r}") from None
     fmt = detect_format(path)
+    if fmt != "mcap" and time_source != "log_time":
+        raise SignalMapError(f"{path}: time_source={time_source!r} applies to MCAP files; "
+                             f"for {fmt} name the time column with time = ... in the map")
     try:
         raw = _read_raw(path, fmt, smap, time_source)
     except SysidError:

@@ -20,6 +20,8 @@ UNIT_TO_SI = {
     "rad": 1.0, "rad/s": 1.0, "Nm": 1.0, "N m": 1.0, "N·m": 1.0,
     "deg": math.pi / 180.0, "deg/s": math.pi / 180.0, "rpm": 2.0 * math.pi / 60.0,
     "mNm": 1e-3, "m": 1.0, "m/s": 1.0, "N": 1.0, "V": 1.0, "A": 1.0,
+    "N*m": 1.0, "N.m": 1.0, "Nm/s": 1.0, "rad s^-1": 1.0, "1/s": 1.0, "s^-1": 1.0,
+    "mN*m": 1e-3, "mN.m": 1e-3, "deg s^-1": math.pi / 180.0, "rev/min": 2.0 * math.pi / 60.0,
 }
 
 

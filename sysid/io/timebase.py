@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sysid.errors import LogFormatError
+from sysid.errors import LogFormatError, ParameterError
 
 __all__ = ["Channel", "Grid", "build_grid", "clean_channel"]
 
@@ -169,7 +169,7 @@ def build_grid(channels: list[Channel], *, rate_hz: float | None, where: str,
     rates = np.array([c.rate_hz for c in channels])
     if rate_hz is not None:
         if not (np.isfinite(rate_hz) and rate_hz > 0):
-            raise LogFormatError(f"{where}: rate_hz must be positive, got {rate_hz}")
+            raise ParameterError(f"rate_hz must be a positive number, got {rate_hz!r}")
         fs = float(rate_hz)
     else:
         fs = float(rates.min())

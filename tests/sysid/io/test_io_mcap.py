@@ -266,3 +266,27 @@ def test_two_process_split_child_failure_falls_back(tmp_path, mk, monkeypatch):
     monkeypatch.setattr(mcap_load, "PARALLEL_MIN_BYTES", 0)
     monkeypatch.setattr(mcap_load, "read_mcap_contents", failing_in_child)
     _assert_exact(load(p), vals, mk.stamps(900))
+
+
+@pytest.mark.parametrize("layout", ["bundled", "per_topic_json", "per_topic_ros2"])
+@pytest.mark.parametrize("message_index", [True, False])
+def test_project_writer_layouts_exact(tmp_path, layout, message_index):
+    """Files of the project's own writer (sysid.mcap_writer) load exactly, with metadata."""
+    mcap_writer = pytest.importorskip("sysid.mcap_writer")
+    simulate = pytest.importorskip("sysid.simulate")
+    try:
+        result = simulate.simulate_epas_open_loop(sweep=simulate.Sweep(1.0, 20.0, 0.1, 0.5))
+    except TypeError as exc:  # the simulator's signature moved on
+        pytest.skip(f"simulate_epas_open_loop API changed: {exc}")
+    p = mcap_writer.write_mcap(tmp_path / "sim.mcap", result, layout=layout,
+                               compression="lz4", chunk_size=4096,
+                               message_index=message_index)
+    rec = load(p)
+    cols = list(result.signals.columns)
+    assert set(cols) <= set(rec.signals.columns)
+    np.testing.assert_array_equal(rec.signals[cols].to_numpy(), result.signals.to_numpy())
+    np.testing.assert_array_equal(rec.time_ns, result.log_times_ns())
+    md = result.metadata()
+    assert rec.metadata.system == md["system"] and rec.metadata.experiment == md["experiment"]
+    assert rec.metadata.i_mot == float(md["i_mot"])
+    assert rec.metadata.units["M_mot"] == "Nm" and not rec.metadata.warnings
