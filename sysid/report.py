@@ -1014,6 +1014,13 @@ def _fig9_page(data: ReportData):
     return fig
 
 
+def _short_name(key: str, ctrl: Any) -> str:
+    """A column header naming a controller in a few characters."""
+    if isinstance(ctrl, StaticTorqueFeedback):
+        return f"torque fb. α1′ = {ctrl.alpha1p:+.4g}"
+    return {"classical": "classical", "hinf": "H∞", "hinf_full": "H∞ full"}.get(key, key)
+
+
 def _short(label: str) -> str:
     return label.replace("static torque feedback", "torque fb.")
 
@@ -1022,24 +1029,43 @@ def _table_page(data: ReportData):
     from sysid.plots.tables import plot_table
 
     caption = ("Tracking cut-off f_c (first -3 dB crossing of |theta_p/theta_p,ref| from "
-               "0.1 Hz), resonant peak, and margins at the plant input per controller and "
-               "J_arm; – where the loop is unstable or a margin does not exist.")
+               "0.1 Hz) with its ratio to the classical controller at the same J_arm, the "
+               "resonant peak of |theta_p/theta_p,ref|, and the phase margin at the plant input, "
+               "per controller (columns) and arm inertia (rows); 'unstable' where the closed "
+               "loop is unstable, – where a value does not exist.")
     fig = _new_page(f"Cut-off frequencies over J_arm ({data.system.upper()})", caption)
-    base = {r["J_arm"]: r["cutoff_hz"] for r in data.cutoff_table if r["controller"] ==
-            "classical"}
-    rows = []
-    for r in data.cutoff_table:
-        b = base.get(r["J_arm"])
-        ratio = (r["cutoff_hz"] / b) if b and math.isfinite(b) and math.isfinite(
-            r["cutoff_hz"]) else math.nan
-        rows.append([_plain(data.labels.get(r["controller"], r["controller"])),
-                     _fmt(r["J_arm"], 3), _fmt(r["cutoff_hz"], 4), _fmt(ratio, 3),
-                     _fmt(r["peak_db"], 3), _fmt(r["phase_margin_deg"], 3),
-                     _fmt(r["gain_margin_db"], 3), "yes" if r["stable"] else "NO"])
-    plot_table(rows, ["controller", "J_arm [kg m^2]", "f_c [Hz]", "f_c / classical",
-                      "peak [dB]", "PM [deg]", "GM [dB]", "stable"],
-               col_widths=[0.34, 0.1, 0.09, 0.1, 0.09, 0.09, 0.09, 0.07], font_size=8.0,
-               ax=fig.add_subplot(1, 1, 1))
+    keys = list(dict.fromkeys(r["controller"] for r in data.cutoff_table))
+    J = sorted({float(r["J_arm"]) for r in data.cutoff_table})
+    by = {(r["controller"], float(r["J_arm"])): r for r in data.cutoff_table}
+    header = [_pretty("J_arm [kg m^2]")] + [_short_name(k, data.controllers.get(k))
+                                             for k in keys]
+
+    def cell(k: str, j: float, what: str) -> str:
+        r = by.get((k, j))
+        if r is None:
+            return "–"
+        if not r["stable"]:
+            return "unstable"
+        if what == "cutoff":
+            base = by.get(("classical", j))
+            txt = _fmt(r["cutoff_hz"], 4)
+            if k != "classical" and base is not None and base["stable"] and math.isfinite(
+                    base["cutoff_hz"]) and math.isfinite(r["cutoff_hz"]):
+                txt += f"  ({r['cutoff_hz'] / base['cutoff_hz']:.2f}×)"
+            return txt
+        if what == "peak":
+            return _fmt(r["peak_db"], 3)
+        return _fmt(r["phase_margin_deg"], 3)
+
+    gs = fig.add_gridspec(3, 1, height_ratios=[1.0, 1.0, 1.0])
+    widths = [0.12] + [0.88 / len(keys)] * len(keys)
+    for row, (what, title) in enumerate((("cutoff", "tracking cut-off f_c [Hz] (ratio to "
+                                                     "classical)"),
+                                         ("peak", "resonant peak [dB]"),
+                                         ("pm", "phase margin at the plant input [deg]"))):
+        rows = [[_fmt(j, 3)] + [cell(k, j, what) for k in keys] for j in J]
+        plot_table(rows, header, col_widths=widths, font_size=8.0, title=title,
+                   ax=fig.add_subplot(gs[row]))
     return fig
 
 
