@@ -178,16 +178,13 @@ def _parse_small(op: int, body: bytes):
     return None
 
 
-def _share(chunk_indexes: list, i: int, k: int) -> list:
-    """Part ``i`` of ``k`` contiguous parts of the chunks, balanced by uncompressed size."""
+def _share(chunk_indexes: list, lo: float, hi: float) -> list:
+    """The chunks whose midpoint (by cumulative uncompressed size) lies in ``[lo, hi)``."""
     sizes = np.array([c.uncompressed_size for c in chunk_indexes], dtype=np.float64)
     if sizes.size == 0:
         return []
-    edges = np.cumsum(sizes) - sizes / 2  # chunk midpoints
-    total = sizes.sum()
-    sel = (edges >= total * i / k) & (edges < total * (i + 1) / k)
-    if i == k - 1:
-        sel |= edges >= total
+    mid = (np.cumsum(sizes) - sizes / 2) / sizes.sum()
+    sel = (mid >= lo) & ((mid < hi) | (hi >= 1.0))
     return [c for c, keep in zip(chunk_indexes, sel, strict=True) if keep]
 
 
@@ -200,7 +197,7 @@ def _prefetch(func, items, depth: int = 2):
     import concurrent.futures as cf
 
     items = list(items)
-    if len(items) <= 1:
+    if len(items) <= 1 or depth < 1:
         for it in items:
             yield func(it)
         return
@@ -221,7 +218,7 @@ def _prefetch(func, items, depth: int = 2):
 
 class _Reader:
     def __init__(self, path: str, wanted_topics: set[str] | None, on_batch,
-                 part: tuple[int, int] | None = None) -> None:
+                 part: tuple[float, float] | None = None) -> None:
         self.path = path
         self.part = part
         self.wanted_topics = wanted_topics
@@ -421,7 +418,9 @@ class _Reader:
             (length,) = struct.unpack_from("<Q", fa, pos + 1)
             return self.decompress_chunk(fa, pos, min(pos + 9 + length, fa.size))
 
-        for ci, (recs, _) in zip(todo, _prefetch(fetch, todo), strict=True):
+        # two processes already keep both cores busy: no prefetch thread then
+        depth = 0 if self.part is not None else 2
+        for ci, (recs, _) in zip(todo, _prefetch(fetch, todo, depth), strict=True):
             has_index = bool(ci.message_index_offsets)
             pos = ci.chunk_start_offset
             positions = {}
@@ -451,8 +450,8 @@ class _Reader:
             self.add_small(OP_METADATA, fa[pos + 9:pos + length].tobytes())
 
     def read_linear(self, fa: np.ndarray, size: int) -> None:
-        if self.part is not None and self.part[0] != 0:
-            return  # no chunk index to share the work by: part 0 reads everything
+        if self.part is not None and self.part[0] > 0:
+            return  # no chunk index to share the work by: the first part reads everything
         end = size
         (ops, offs), trunc = _scan(fa, 8, end, self.path)
         stop = np.flatnonzero((ops == OP_DATA_END) | (ops == OP_FOOTER))
@@ -504,14 +503,14 @@ class _Reader:
 
 
 def read_mcap_contents(path: str | os.PathLike, topics: set[str] | None,
-                       on_batch, part: tuple[int, int] | None = None) -> McapContents:
+                       on_batch, part: tuple[float, float] | None = None) -> McapContents:
     """Read channels and metadata; hand the messages on ``topics`` (None: all) to ``on_batch``.
 
     ``on_batch(channel_info, batch)`` is called once per chunk and wanted channel, in file
     order, while the chunk's buffer is alive; nothing is kept after the call, so memory stays
-    at one decompressed chunk plus what the callback keeps.  ``part=(i, k)`` hands over only
-    the i-th of k contiguous shares of the chunks (files with a chunk index; otherwise part 0
-    gets everything and the others nothing).
+    at one decompressed chunk plus what the callback keeps.  ``part=(lo, hi)`` hands over only
+    the chunks in that fraction of the data (by uncompressed size; files with a chunk index;
+    otherwise the part starting at 0 gets everything and the others nothing).
 
     Raises
     ------

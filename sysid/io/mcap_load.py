@@ -86,6 +86,8 @@ class _Collector:
 
 #: Files at least this large are decoded by two processes (each half of the chunks).
 PARALLEL_MIN_BYTES = 16 << 20
+#: Share of the chunks the parent decodes (it also builds the Recording afterwards).
+PARENT_SHARE = 0.45
 
 
 def _can_fork(path: str) -> bool:
@@ -102,7 +104,7 @@ def _read_collect(path: str, smap: SignalMap, time_source: str):
     """Run the collector over the file, on two cores for large indexed files.
 
     The child process (``os.fork``: no start-up cost, the file is shared through the page
-    cache) decodes the second half of the chunks and streams its arrays back through a pipe
+    cache) decodes the last 55 % of the chunks and streams its arrays back through a pipe
     straight into preallocated numpy buffers; the parent decodes the first half meanwhile.
     Any failure in the child (or channels resolved differently) makes the parent read the
     second half itself, so the result never depends on the split.
@@ -120,7 +122,7 @@ def _read_collect(path: str, smap: SignalMap, time_source: str):
         try:
             os.close(r)
             child = _Collector(path, smap, time_source)
-            contents = read_mcap_contents(path, wanted, child, part=(1, 2))
+            contents = read_mcap_contents(path, wanted, child, part=(PARENT_SHARE, 1.0))
             arrays = []
             layout = {}
             for cid, ts in child.t.items():
@@ -141,7 +143,7 @@ def _read_collect(path: str, smap: SignalMap, time_source: str):
     os.close(w)
     got = None
     try:
-        contents = read_mcap_contents(path, wanted, col, part=(0, 2))
+        contents = read_mcap_contents(path, wanted, col, part=(0.0, PARENT_SHARE))
         with os.fdopen(r, "rb") as inp:
             got = _receive(inp)
     finally:
@@ -200,7 +202,7 @@ def _merge(col: _Collector, plans, infos, fast, data, warnings) -> bool:
 
 def _second_half(path, wanted, col, contents):
     """Fallback: read the child's share in this process."""
-    part2 = read_mcap_contents(path, wanted, col, part=(1, 2))
+    part2 = read_mcap_contents(path, wanted, col, part=(PARENT_SHARE, 1.0))
     contents.warnings.extend(w for w in part2.warnings if w not in contents.warnings)
     contents.with_messages |= part2.with_messages
     return contents
