@@ -158,8 +158,9 @@ def load(path: str | os.PathLike, signals: Any = None, *, rate_hz: float | None 
 
     References
     ----------
-    Signals and units follow the paper's model, section II, eq. (1)-(3) (θp, ωp, ωs in rad
-    and rad/s, M_mot, M_tb, M_d in Nm).
+    Signal names and SI units are those of the paper's plant model, section II-A, eq. (1)
+    (plant dynamics) and eq. (2) (state space: u = M_mot, d = [M_arm, M_d],
+    y = [ωs, θp, ωp, M_tb]); the logs are the sine-sweep experiments of section II-B.
 
     Examples
     --------
