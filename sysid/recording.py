@@ -224,7 +224,7 @@ class RecordingMetadata:
         return out
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, init=False)
 class Recording:
     """Named signals in SI units on one uniform time grid, with metadata.
 
@@ -256,7 +256,16 @@ class Recording:
     metadata: RecordingMetadata
     time_ns: np.ndarray | None = None
 
-    def __post_init__(self) -> None:
+    def __init__(self, signals: pd.DataFrame, metadata: RecordingMetadata,
+                 time_ns: np.ndarray | None = None) -> None:
+        object.__setattr__(self, "_signals", signals)
+        object.__setattr__(self, "metadata", metadata)
+        object.__setattr__(self, "time_ns", time_ns)
+        self._validate()
+
+    def _validate(self) -> None:
+        if not isinstance(self.metadata, RecordingMetadata):
+            raise TypeError("metadata must be a RecordingMetadata")
         df = self._signals
         if not isinstance(df, pd.DataFrame):
             raise TypeError("signals must be a pandas DataFrame")

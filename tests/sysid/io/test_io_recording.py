@@ -159,3 +159,19 @@ def test_units_from_file_metadata_converted_unless_map_says(tmp_path, mk):
     assert rec.metadata.units["theta_p"] == "rad"
     rec2 = load(p, {"theta_p": {"source": "/steering:theta_p", "scale": 1.0, "unit": "deg"}})
     np.testing.assert_array_equal(rec2.signals["theta_p"], vals["theta_p"])
+
+
+def test_recording_constructor_keywords_and_checks():
+    from sysid.recording import Recording, RecordingMetadata
+
+    md = RecordingMetadata(source="x", format="csv", time_source="fs", start_time_ns=5,
+                           fs_hz=100.0)
+    df = pd.DataFrame({"theta_p": [1.0, 2.0, 3.0]}, index=[0.0, 0.01, 0.02])
+    rec = Recording(signals=df, metadata=md)
+    np.testing.assert_array_equal(rec.time_ns, [5, 10_000_005, 20_000_005])
+    df.iloc[0, 0] = 9.0  # the caller's frame is not the recording's
+    assert rec.signals.iloc[0, 0] == 1.0
+    with pytest.raises(LogFormatError, match="not strictly increasing"):
+        Recording(pd.DataFrame({"a": [1.0, 2.0]}, index=[0.1, 0.0]), md)
+    with pytest.raises(LogFormatError, match="3 stamps for 2 rows"):
+        Recording(pd.DataFrame({"a": [1.0, 2.0]}, index=[0.0, 0.1]), md, np.arange(3))
