@@ -73,7 +73,7 @@ EPAS_POSITIVE_ALPHA1P = 0.175
 #: Measured points of Fig. 8 with a lower coherence are left out.
 MIN_COHERENCE = 0.5
 #: Frequency grid of the Bode figures, Hz.
-FREQ_HZ = np.logspace(-1, 2, 500)
+FREQ_HZ = np.logspace(-1, 2, 320)
 #: c_p grid of Fig. 3a, N·m/rad.
 C_P_GRID = tuple(np.linspace(0.0, 100.0, 21))
 #: J_arm grid of Fig. 3b, kg·m².
@@ -681,7 +681,7 @@ def compute_report(
         steps[j] = {}
         for k, c in controllers.items():
             if close_loop(m, c).is_stable():
-                steps[j][k] = analysis.step_response(m, c, t_end_s=1.0, dt_s=5e-4)
+                steps[j][k] = analysis.step_response(m, c, t_end_s=1.0, dt_s=1e-3)
     step("cut-off table")
     table_J = tuple(sorted({0.0, *(float(j) for j in opt.table_J_arm)}))
     table = tuple(analysis.compare(params, controllers, table_J))
@@ -979,7 +979,8 @@ def _fig8_page(data: ReportData):
 
     meas = ("Dots: FRF measured from the closed-loop log(s) ("
             + ", ".join(sorted(data.measured)) + f"; within the sweep band, coherence ≥ "
-            f"{MIN_COHERENCE:g})." if data.measured else
+            f"{MIN_COHERENCE:g}), with the controller as logged (named in the notes on the "
+            "title page)." if data.measured else
             "No closed-loop log was given: model prediction only.")
     caption = ("Fig. 8. Tracking theta_p/theta_p,ref of the identified model with the classical "
                "controller (G_c0), static torque feedback with alpha1' < 0 and > 0 (G_c1) and "

@@ -35,6 +35,7 @@ from sysid.plots.tables import plot_table
 
 __all__ = [
     "Drawn",
+    "plot_fit",
     "plot_closed_loop_targets",
     "plot_cutoff_change",
     "plot_cutoff_vs_arm_inertia",
@@ -44,3 +45,12 @@ __all__ = [
     "plot_table",
     "plot_tracking",
 ]
+
+
+def __getattr__(name: str):
+    # Fig. 2b–e lives in sysid.plots.fit (written with the fitter); imported on first use
+    if name == "plot_fit":
+        from sysid.plots.fit import plot_fit
+
+        return plot_fit
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -191,3 +191,25 @@ def test_input_date_is_from_the_inputs(tmp_path, monkeypatch):
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "0")
     assert report._input_date([str(f)]) == "1970-01-01 00:00 UTC"
     assert math.isnan(report._float("x"))
+
+
+@pytest.mark.slow
+def test_cli_from_a_closed_loop_log(tmp_path, capsys):
+    """`sysid report LOG`: load, FRF, indirect fit, H∞, measured tracking in Fig. 8."""
+    from pathlib import Path
+
+    log = Path(__file__).resolve().parents[2] / "datasets" / "ffb_closed_loop_p31_bundled_zstd.mcap"
+    if not log.is_file():
+        pytest.skip(f"{log.name} is not shipped")
+    pytest.importorskip("sysid.fit.pipeline")
+    pytest.importorskip("sysid.io")
+    out = tmp_path / "r.pdf"
+    assert main(["report", str(log), "-o", str(out), "--no-hinf", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["system"] == "ffb" and summary["sources"] == [str(log)]
+    assert any(n.startswith("Fig. 8 measured 'classical'") for n in summary["notes"])
+    assert len(summary["pages"]) == 10 and summary["pages"][2].startswith("Fig. 2")
+    # the fitted parameters, not the presets, are in the report
+    assert summary["parameters"] != FFB.as_dict()
+    text = _pdf_text(out.read_bytes(), tmp_path)
+    assert "measured" in text and log.name in text
