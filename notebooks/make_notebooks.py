@@ -188,7 +188,7 @@ fig"""),
     new_code_cell("fig2"),
     new_markdown_cell("## Fig. 9: cut-off over J_arm and step responses at J_arm = 0 and 0.057 kg·m²"),
     new_code_cell("""\
-J = np.round(np.linspace(0.0, 0.4, 17), 3)
+J = np.round(np.linspace(0.0, 0.4, 9), 3)
 fig, axes = plots.style.figure(2, 3, size=(15, 7))
 rows = []
 for k, (name, (p, g)) in enumerate(systems.items()):

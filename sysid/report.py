@@ -919,6 +919,13 @@ def _fig3_page(data: ReportData):
         extra = (f" Beyond c_p ~ {drop['c_p'].iloc[0]:.0f} Nm/rad the classical response dips "
                  "below -3 dB at low frequency (the slow integral action against the rack "
                  "stiffness), so its first -3 dB crossing moves to a fraction of a hertz.")
+    tpi = data.fig3_J_arm[data.fig3_J_arm["controller"] == "torque_pi"]
+    if len(tpi) > 1 and abs(float(tpi["cutoff_change_pct"].iloc[1])) > 100.0:
+        extra += (f" The torque PI's cut-off jumps from {tpi['cutoff_hz'].iloc[0]:.3g} Hz at "
+                  f"J_arm = {tpi['J_arm'].iloc[0]:g} to {tpi['cutoff_hz'].iloc[1]:.3g} Hz at "
+                  f"{tpi['J_arm'].iloc[1]:g} kg m^2: at the first point a dip of "
+                  "|M_tb/M_tb,ref| just reaches -3 dB, beyond it the response stays above -3 dB "
+                  "up to the torsion resonance.")
     caption = (f"Fig. 3. Relative change of the tracking cut-off of the {data.system.upper()} "
                "(a) over the rack coupling stiffness c_p at the theta_p/M_d port (classical "
                "controller) and (b) over the arm inertia J_arm at the theta_s/M_s port, position "
