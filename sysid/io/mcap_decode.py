@@ -178,17 +178,27 @@ def _json_array(buf: np.ndarray, start: np.ndarray, dlen: np.ndarray):
     When the payloads are separated by equal gaps (only this channel's record headers in
     between: the bundled layout), the span from the first payload to the last is copied once
     and the gaps overwritten with blanks and one comma (JSON ignores blanks), so no
-    per-message slicing happens in Python; otherwise the slices are joined.
+    per-message slicing happens in Python; otherwise the payloads are gathered with one
+    fancy index.
     """
     if start.size == 0:
         return b"[]"
     ends = start + dlen
     gap_len = start[1:] - ends[:-1]
     if gap_len.size == 0 or not (gap_len == gap_len[0]).all():
-        # payloads interleaved with other channels' records: join slices
-        mv = memoryview(buf)
-        return b"[" + b",".join([mv[a:b] for a, b in zip(start.tolist(), ends.tolist(),
-                                                           strict=True)]) + b"]"
+        # payloads interleaved with other channels' records: gather every payload plus one
+        # byte after it (then a comma) with one fancy index, no per-message Python
+        seg = dlen + 1
+        bounds = np.cumsum(seg)
+        total = int(bounds[-1])
+        src = np.repeat(start - (bounds - seg), seg) + np.arange(total, dtype=np.int64)
+        np.minimum(src, buf.size - 1, out=src)
+        region = np.empty(total + 1, dtype=np.uint8)
+        region[0] = ord("[")
+        region[1:] = buf[src]
+        region[bounds] = ord(",")
+        region[-1] = ord("]")
+        return memoryview(region)
     lo = int(start[0])
     hi = int(ends[-1])
     region = np.empty(hi - lo + 2, dtype=np.uint8)
