@@ -194,6 +194,7 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
                     J_arm_check: tuple[float, ...] = J_ARM_CHECK,
                     require_robust: bool = False, max_reduction_error: float = 0.25,
                     reductions: tuple[str, ...] = ("residualization", "truncation"),
+                    structured: str = "auto", structured_options: dict | None = None,
                     name: str = "hinf") -> HinfSynthesis:
     """H∞ position controller with torque feedback (paper section III-B), verified.
 
@@ -220,6 +221,15 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
         (DC matched, the paper's) then ``"truncation"``.
     max_reduction_error : float, default 0.25
         Largest accepted ‖G_c − G_c^a‖∞ (tracking at J_arm = 0.03) of the reduction.
+    structured : {"auto", "never", "always"}
+        Fixed-order design of K0 (:func:`sysid.controllers.structured.structured_hinf`):
+        ``"auto"`` runs it when no reduction of the ladder holds the whole J_arm grid,
+        starting from the balanced reductions of the full-order controllers; ``"always"``
+        also when one does (the better verified γ wins). Its result passes the same checks;
+        the reduction error is reported against the full-order controller it started from
+        but not bounded by ``max_reduction_error`` (it is a design, not an approximation).
+    structured_options : dict, optional
+        Keyword arguments of ``structured_hinf``.
     name : str
         Name of the returned controllers.
 
@@ -258,6 +268,7 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
     best_partial = None
     chosen = None
     grid = np.asarray(J_arm_check, dtype=float)
+    stable_K0: list[tuple[float, Any, Any]] = []   # (factor, HinfResult, K0) with K0 in the disc
     for f in gamma_ladder:
         try:
             res = star if f == 1.0 else hinfsyn(P, 3, 1, method="riccati", region=region,
@@ -271,6 +282,7 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
             failures.append(f"{f}: K0 eigenvalue outside the disc "
                             f"({np.max(Disc(h).distance(kp)):.3g})")
             continue
+        stable_K0.append((f, res, K0))
         for method in reductions:
             tag = f"{f}/{method}"
             cand = _candidate(params, weights, P0, res, K0, kp, order, method, h, grid,
@@ -286,6 +298,13 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
                 best_partial = (reach, cand)
         if chosen is not None:
             break
+    if structured not in ("auto", "never", "always"):
+        raise ValueError(f"structured: expected 'auto', 'never' or 'always', got {structured!r}")
+    if structured == "always" or (structured == "auto" and chosen is None):
+        cand = _structured_candidate(params, weights, P0, stable_K0, best_partial, order, h,
+                                     grid, failures, structured_options or {})
+        if cand is not None and (chosen is None or cand["g_red"] < chosen["g_red"]):
+            chosen = cand
     if chosen is None and best_partial is not None and not require_robust:
         chosen = best_partial[1]
     if chosen is not None:
@@ -301,17 +320,25 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
         ctrl_full = StateSpaceController(A=full[0], B=full[1], C=full[2], D=full[3],
                                          name=f"{name}_full",
                                          label=f"H-inf ({weights.name} weights, full order)")
+        design = c.get("design", "reduction")
+        if design == "structured":
+            # the implemented K0 is the fixed-order design: its γ is the verified exact norm
+            g_design, g_ach = c["gamma_structured"], float(g_red)
+        else:
+            g_design, g_ach = res.gamma_design, res.gamma_achieved
         return HinfSynthesis(
             controller=ctrl, controller_full=ctrl_full, discrete=disc, K0=K0, K0_reduced=Kr,
-            gamma_star=float(gstar), gamma_design=res.gamma_design,
-            gamma_achieved=res.gamma_achieved, gamma_achieved_reduced=float(g_red),
+            gamma_star=float(gstar), gamma_design=float(g_design),
+            gamma_achieved=float(g_ach), gamma_achieved_reduced=float(g_red),
             gamma_factor=float(f), reduction_error=float(err),
             reduction_error_hz=float(err_hz), h=float(h), weights=weights,
             eigenvalues={"K0": kp, "K0_reduced": krp, "closed_loop": cl0, "discrete": dp},
             stable_up_to={"full": sw_full.stable_up_to, "reduced": sw_red.stable_up_to},
             hinf=res, solve_time_s=time.perf_counter() - t0,
             info={"failures": failures, "zoh_spectral_radius": rho,
-                  "reduction_method": c["method"],
+                  "reduction_method": c["method"], "design": design,
+                  "gamma_full_order": res.gamma_achieved,
+                  "structured": c.get("structured_info", {}),
                   "regularization": str(reg)},
         )
     raise InfeasibleError(
@@ -324,14 +351,22 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
 def _candidate(params, weights, P0, res, K0, kp, order, method, h, grid, max_err, failures,
                tag):
     """Reduce K0 and run every check; the candidate's data, or None (reason in failures)."""
-    from sysid.controllers.hinf import closed_loop_check
-    from sysid.robustness import arm_inertia_sweep
 
     try:
         Kr = reduce(K0, order, method)
     except (SysidError, ValueError, np.linalg.LinAlgError) as exc:
         failures.append(f"{tag}: reduction failed ({exc})")
         return None
+    return _check_candidate(params, weights, P0, res, K0, kp, Kr, method, h, grid, max_err,
+                            failures, tag)
+
+
+def _check_candidate(params, weights, P0, res, K0, kp, Kr, method, h, grid, max_err, failures,
+                     tag, full_robust: bool = True):
+    """Every check of a (K0, reduced K0) pair; the candidate's data, or None."""
+    from sysid.controllers.hinf import closed_loop_check
+    from sysid.robustness import arm_inertia_sweep
+
     krp = np.linalg.eigvals(np.asarray(Kr.A))
     if not _in_disc(krp, h):
         failures.append(f"{tag}: reduced K0 eigenvalue outside the disc")
@@ -361,7 +396,9 @@ def _candidate(params, weights, P0, res, K0, kp, order, method, h, grid, max_err
     if not err <= max_err:
         failures.append(f"{tag}: reduction error {err:.3g} > {max_err}")
         return None
-    robust = sw_full.robustly_stable and sw_red.robustly_stable
+    # a structured K0 is a design of its own: the implemented (reduced) loop must be robust,
+    # the full-order controller it started from is only the reference of the reported error
+    robust = sw_red.robustly_stable and (sw_full.robustly_stable or not full_robust)
     if not robust:
         failures.append(f"{tag}: not stable over J_arm (full up to {sw_full.stable_up_to}, "
                         f"reduced up to {sw_red.stable_up_to})")
@@ -371,9 +408,56 @@ def _candidate(params, weights, P0, res, K0, kp, order, method, h, grid, max_err
             "method": method}
 
 
-#: Default reduced order of K0 per system: 5 as in the paper for EPAS; for FFb no 5-state
-#: reduction of a disc-constrained K0 passed the checks (docs/hinf-reproduction.md), 9 does.
-DEFAULT_ORDER = {"epas": 5, "ffb": 9}
+def _structured_candidate(params, weights, P0, stable_K0, best_partial, order, h, grid,
+                          failures, options):
+    """Fixed-order K0 from the balanced reductions of the full-order controllers."""
+    from sysid.controllers.structured import structured_hinf
+
+    starts = []
+    if best_partial is not None:
+        c = best_partial[1]
+        starts.append((c["f"], c["method"], c["res"], c["K0"], c["kp"], c["Kr"]))
+    for f, res, K0 in stable_K0:
+        kp = np.linalg.eigvals(np.asarray(K0.A))
+        if np.max(kp.real) >= 0:
+            continue
+        for method in ("truncation", "residualization"):
+            try:
+                starts.append((f, method, res, K0, kp, reduce(K0, order, method)))
+            except (SysidError, ValueError, np.linalg.LinAlgError):
+                continue
+    opts = dict(options)
+    max_starts = int(opts.pop("max_starts", 3))
+    tried = 0
+    for f, method, res, K0, kp, Kr0 in starts:
+        if tried >= max_starts:
+            break
+        tried += 1
+        tag = f"{f}/{method}"
+        try:
+            st = structured_hinf(params, weights, Kr0, h=h, **opts)
+        except SysidError as exc:
+            failures.append(f"structured from {tag}: {exc}")
+            continue
+        cand = _check_candidate(params, weights, P0, res, K0, kp, st.K0, "structured", h,
+                                grid, float("inf"), failures, f"structured from {tag}",
+                                full_robust=False)
+        if cand is None:
+            continue
+        if not cand["robust"]:
+            continue
+        cand.update(f=f, design="structured", gamma_structured=st.gamma,
+                    structured_info={"start": tag, "gamma": st.gamma, "peak_hz": st.peak_hz,
+                                     "iterations": st.iterations,
+                                     "solve_time_s": st.solve_time_s, "status": st.status})
+        return cand
+    return None
+
+
+#: Default reduced order of K0 per system: 5 as in the paper. For FFb no balanced reduction
+#: of a disc-constrained K0 to 5 states passes the checks; the structured fixed-order design
+#: (``structured="auto"``) does (docs/hinf-reproduction.md).
+DEFAULT_ORDER = {"epas": 5, "ffb": 5}
 
 
 @functools.lru_cache(maxsize=8)

@@ -61,9 +61,9 @@ def test_robust_stability_range(synth):
     system, r = synth
     sw = arm_inertia_sweep(parameters_for(system), r.controller)
     assert sw.max_real[0] < 0
-    # EPAS tuned holds to 3 kgm2 on the dense grid, FFb to the limit J_arm -> inf
-    need = 3.0 if system == "epas" else 10.0
-    assert np.all(sw.max_real[sw.J_arm <= need] < 0)
+    # both hold the dense grid to 10 kgm2 and the limit J_arm -> inf (p -> 0)
+    assert sw.robustly_stable
+    assert np.isinf(sw.J_arm[-1]) and sw.J_arm[-2] == 10.0
 
 
 def test_cutoff_above_ideal_classical(synth):
@@ -98,7 +98,12 @@ def test_reduction_error_is_small_and_independent(synth):
     grid_max = np.max(np.abs(diffs[0] - diffs[1]))
     assert grid_max <= r.reduction_error * (1 + 1e-6)
     np.testing.assert_allclose(grid_max, r.reduction_error, rtol=2e-2)
-    assert r.reduction_error < 0.25
+    if r.info["design"] == "reduction":
+        assert r.reduction_error < 0.25
+    else:
+        # a structured K0 is a design, not an approximation of the full-order controller:
+        # reported (docs/hinf-reproduction.md), finite, and the loops differ visibly
+        assert 0 < r.reduction_error < 2.0
 
 
 def test_file_format(synth, tmp_path):
@@ -113,8 +118,18 @@ def test_file_format(synth, tmp_path):
     assert len(doc["full_order"]["A"]) == 15
 
 
-def test_ffb_five_states_is_refused_not_faked():
-    """For FFb no 5-state reduction passes the checks: a typed error, never a controller."""
+def test_ffb_five_states_by_reduction_is_refused_not_faked():
+    """For FFb no balanced 5-state reduction passes the checks: a typed error, never a
+    controller (the structured design is what delivers 5 states)."""
     with pytest.raises(InfeasibleError):
-        synthesize_hinf(FFB, paper_weights("ffb"), order=5,
+        synthesize_hinf(FFB, paper_weights("ffb"), order=5, structured="never",
                         gamma_ladder=(1.0, 1.75, 2.0))
+
+
+def test_default_designs_are_structured_five_state(synth):
+    system, r = synth
+    assert r.info["design"] == "structured"
+    assert r.order == 5
+    # the 5-state K0 is verified on eq. 16 without regularization, and no better than the
+    # full-order optimum with the disc
+    assert r.gamma_design >= r.gamma_star * (1 - 1e-3)

@@ -1,0 +1,730 @@
+"""Structured fixed-order H∞ design of K0 (hinfstruct-like), section III-B.
+
+Where the full-order route (Riccati with the exact disc, then balanced reduction) cannot
+deliver a 5-state K0 with the reduced controller's properties (FFb: the disc-constrained
+optimal K0 reduces to controllers that destabilize the loop), the 5-state K0 is optimized
+directly:
+
+    minimize  max_ω σ̄(F_l(P0, K0)(jω))                       (eq. 16 without regularization)
+    subject to  every eigenvalue of K0 in the disc |1 + hλ| ≤ 1  (explicit in the modal form)
+                loop stable at every p = 1/(J_s + J_arm) of a grid and at p → 0 (eq. 19)
+                loop of the Euler controller with the ZOH plant at h Schur stable
+                optional: tracking peak max |θp/θp,ref| ≤ bound at given J_arm
+
+K0 is parametrized in real modal form (complex pairs as 2×2 blocks [[σ, ω], [−ω, σ]],
+real poles, C fixed to [1, 0] / 1 per mode so the parametrization has no redundant
+state-scaling directions; σ = −e^a, ω = e^b, real poles −e^c), so the disc is an explicit
+scalar constraint per mode. The max over the grid is written as an epigraph (min t,
+σ_k ≤ t) and solved by SLSQP with exact gradients: σ̄ by its singular vectors, every
+eigenvalue by its left and right eigenvectors (the closed-loop matrix is affine in the
+controller). After each solve the exact H∞ norm is recomputed by SLICOT ab13dd; its peak
+frequency is added to the grid and the solve repeated until the grid maximum is within
+``rtol`` of the exact norm.
+
+References
+----------
+Apkarian & Noll (2006), Nonsmooth H∞ synthesis, IEEE TAC 51(1); Chugh et al. eq. (16),
+(19), Remark 3.1.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sysid.controllers.generalized_plant import generalized_plant
+from sysid.controllers.weights import HinfWeights
+from sysid.errors import InfeasibleError, ParameterError
+from sysid.parameters import SteeringParameters
+
+#: J_arm grid (kg·m²) of the stability constraints; p → 0 is always added.
+J_ARM_CONSTRAINT = (0.0, 0.003, 0.01, 0.02, 0.03, 0.057, 0.1, 0.2, 0.3, 0.5, 1.0, 2.0, 3.0,
+                    5.0, 10.0)
+
+
+@dataclass(frozen=True)
+class ModalForm:
+    """Real modal parametrization of a K0 with ``n_complex`` pairs and ``n_real`` poles.
+
+    Parameter vector: per pair (log −σ, log ω, B rows 2×3), per real pole (log −a, B row),
+    then D (1×3). C is [1, 0] per pair and 1 per real pole.
+    """
+
+    n_complex: int
+    n_real: int
+    nmeas: int = 3
+
+    @property
+    def order(self) -> int:
+        return 2 * self.n_complex + self.n_real
+
+    @property
+    def size(self) -> int:
+        m = self.nmeas
+        return self.n_complex * (2 + 2 * m) + self.n_real * (1 + m) + m
+
+    def pole_slices(self) -> list[tuple[str, int]]:
+        """(kind, index of the first log parameter) per mode."""
+        out, i = [], 0
+        m = self.nmeas
+        for _ in range(self.n_complex):
+            out.append(("c", i))
+            i += 2 + 2 * m
+        for _ in range(self.n_real):
+            out.append(("r", i))
+            i += 1 + m
+        return out
+
+    def log_mask(self) -> np.ndarray:
+        mask = np.zeros(self.size, bool)
+        for kind, i in self.pole_slices():
+            mask[i] = True
+            if kind == "c":
+                mask[i + 1] = True
+        return mask
+
+    def matrices(self, theta: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(A, B, C, D) of K0."""
+        m, n = self.nmeas, self.order
+        A = np.zeros((n, n))
+        B = np.zeros((n, m))
+        C = np.zeros((1, n))
+        k = 0
+        for kind, i in self.pole_slices():
+            if kind == "c":
+                sg, om = -np.exp(theta[i]), np.exp(theta[i + 1])
+                A[k:k + 2, k:k + 2] = [[sg, om], [-om, sg]]
+                B[k] = theta[i + 2:i + 2 + m]
+                B[k + 1] = theta[i + 2 + m:i + 2 + 2 * m]
+                C[0, k] = 1.0
+                k += 2
+            else:
+                A[k, k] = -np.exp(theta[i])
+                B[k] = theta[i + 1:i + 1 + m]
+                C[0, k] = 1.0
+                k += 1
+        D = theta[-m:].reshape(1, m).copy()
+        return A, B, C, D
+
+    def matrix_derivatives(self, theta: np.ndarray) -> tuple[np.ndarray, ...]:
+        """dA (P, n, n), dB (P, n, m), dD (P, 1, m) with respect to each parameter."""
+        m, n, P = self.nmeas, self.order, self.size
+        dA = np.zeros((P, n, n))
+        dB = np.zeros((P, n, m))
+        dD = np.zeros((P, 1, m))
+        k = 0
+        for kind, i in self.pole_slices():
+            if kind == "c":
+                sg, om = -np.exp(theta[i]), np.exp(theta[i + 1])
+                dA[i, k, k] = dA[i, k + 1, k + 1] = sg
+                dA[i + 1, k, k + 1] = om
+                dA[i + 1, k + 1, k] = -om
+                for j in range(m):
+                    dB[i + 2 + j, k, j] = 1.0
+                    dB[i + 2 + m + j, k + 1, j] = 1.0
+                k += 2
+            else:
+                dA[i, k, k] = -np.exp(theta[i])
+                for j in range(m):
+                    dB[i + 1 + j, k, j] = 1.0
+                k += 1
+        for j in range(m):
+            dD[P - m + j, 0, j] = 1.0
+        return dA, dB, dD
+
+    def response(self, theta: np.ndarray, s: np.ndarray, *, grad: bool = False):
+        """K0(s) on a grid, shape (N, m); with ``grad`` also dK (N, m, P)."""
+        m, P = self.nmeas, self.size
+        N = s.size
+        K = np.tile(theta[-m:].astype(complex), (N, 1))
+        dK = np.zeros((N, m, P), complex) if grad else None
+        for kind, i in self.pole_slices():
+            if kind == "c":
+                sg, om = -np.exp(theta[i]), np.exp(theta[i + 1])
+                b1, b2 = theta[i + 2:i + 2 + m], theta[i + 2 + m:i + 2 + 2 * m]
+                q = s - sg
+                den = q * q + om * om
+                num = q[:, None] * b1 + om * b2
+                K += num / den[:, None]
+                if grad:
+                    dsg = (-b1[None, :] / den[:, None]
+                           + num * (2 * q / den ** 2)[:, None])
+                    dom = b2[None, :] / den[:, None] - num * (2 * om / den ** 2)[:, None]
+                    dK[:, :, i] = dsg * sg
+                    dK[:, :, i + 1] = dom * om
+                    for j in range(m):
+                        dK[:, j, i + 2 + j] = q / den
+                        dK[:, j, i + 2 + m + j] = om / den
+            else:
+                a = -np.exp(theta[i])
+                b = theta[i + 1:i + 1 + m]
+                r = 1.0 / (s - a)
+                K += r[:, None] * b
+                if grad:
+                    dK[:, :, i] = (r * r)[:, None] * b * a
+                    for j in range(m):
+                        dK[:, j, i + 1 + j] = r
+        if grad:
+            for j in range(m):
+                dK[:, j, P - m + j] = 1.0
+        return K, dK
+
+    def disc_margin(self, theta: np.ndarray, h: float, *, grad: bool = False):
+        """Per complex pair g = 1 − h|λ|²/(2|σ|) (> 0 ⇔ strictly inside the disc)."""
+        gs, dg = [], []
+        for kind, i in self.pole_slices():
+            if kind != "c":
+                continue
+            ea, eb = np.exp(theta[i]), np.exp(theta[i + 1])
+            g = 1.0 - h * (ea * ea + eb * eb) / (2 * ea)
+            gs.append(g)
+            if grad:
+                row = np.zeros(self.size)
+                # g = 1 - h/2 (e^a + e^{2b - a})
+                row[i] = -0.5 * h * (ea - eb * eb / ea)
+                row[i + 1] = -h * eb * eb / ea
+                dg.append(row)
+        g = np.array(gs)
+        if grad:
+            return g, (np.array(dg) if dg else np.zeros((0, self.size)))
+        return g
+
+    def from_statespace(self, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
+                        h: float) -> np.ndarray:
+        """Parameters of a K0 (A, B, C, D) with this structure; poles outside the disc
+        (or unstable) are moved just inside first."""
+        A, B, C, D = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (A, B, C, D))
+        lam, V = np.linalg.eig(A)
+        cpx = [i for i in range(lam.size) if lam[i].imag > 1e-9 * max(1.0, abs(lam[i]))]
+        real = [i for i in range(lam.size) if abs(lam[i].imag) <= 1e-9 * max(1.0, abs(lam[i]))]
+        if len(cpx) != self.n_complex or len(real) != self.n_real:
+            raise ParameterError(
+                f"modal form: K0 has {len(cpx)} pairs and {len(real)} real poles, expected "
+                f"{self.n_complex} and {self.n_real}")
+        cols, blocks = [], []
+        for i in cpx:
+            cols += [V[:, i].real, V[:, i].imag]
+            blocks.append(("c", lam[i]))
+        for i in real:
+            cols.append(V[:, i].real)
+            blocks.append(("r", lam[i].real))
+        T = np.column_stack(cols)
+        Bm = np.linalg.solve(T, B)
+        Cm = C @ T
+        theta = np.zeros(self.size)
+        m = self.nmeas
+        k = 0
+        # complex pairs first, then real poles, matching pole_slices()
+        for (kind, i), (_, lam_k) in zip(self.pole_slices(), blocks, strict=True):
+            if kind == "c":
+                lam_k = _into_disc(complex(lam_k), h)
+                c1, c2 = Cm[0, k], Cm[0, k + 1]
+                # M = [[a, b], [-b, a]] with [c1, c2] M = [1, 0]
+                ab = np.linalg.solve(np.array([[c1, -c2], [c2, c1]]), [1.0, 0.0])
+                M = np.array([[ab[0], ab[1]], [-ab[1], ab[0]]])
+                b = np.linalg.solve(M, Bm[k:k + 2])
+                theta[i] = np.log(-lam_k.real)
+                theta[i + 1] = np.log(abs(lam_k.imag))
+                theta[i + 2:i + 2 + m] = b[0]
+                theta[i + 2 + m:i + 2 + 2 * m] = b[1]
+                k += 2
+            else:
+                a = float(np.real(_into_disc(complex(lam_k), h)))
+                theta[i] = np.log(-a)
+                theta[i + 1:i + 1 + m] = Bm[k] * Cm[0, k]
+                k += 1
+        theta[-m:] = D.ravel()
+        return theta
+
+
+def _into_disc(lam: complex, h: float, g0: float = 2e-3, min_re: float = 1e-3) -> complex:
+    """λ itself if strictly inside the disc (margin g0), else a nearby point inside."""
+    sg, om = abs(lam.real) if lam.real < 0 else 0.0, abs(lam.imag)
+    if om <= 1e-12:
+        a = min(max(sg, min_re), (2.0 - g0) / h)
+        return complex(-a, 0.0)
+    if sg > 0 and 1.0 - h * (sg * sg + om * om) / (2 * sg) >= g0:
+        return lam
+    q = 1.0 - g0
+    om = min(om, 0.99 * q / h)
+    disc = np.sqrt(q * q - (h * om) ** 2)
+    r1, r2 = (q - disc) / h, (q + disc) / h
+    sg = min(max(sg, r1 * 1.0001), r2 / 1.0001)
+    return complex(-sg, om if lam.imag >= 0 else -om)
+
+
+# ---------------------------------------------------------------------------------------------
+# the problem data
+# ---------------------------------------------------------------------------------------------
+def _plant_response(P0, s: np.ndarray, nmeas: int, ncon: int) -> tuple[np.ndarray, ...]:
+    """P11 (N, nz, nw), P12 (N, nz, 1), P21 (N, m, nw), P22 (N, m, 1) on s."""
+    A, B, C, D = (np.asarray(x, dtype=float) for x in (P0.A, P0.B, P0.C, P0.D))
+    n = A.shape[0]
+    X = np.linalg.solve(s[:, None, None] * np.eye(n) - A, np.broadcast_to(B, (s.size,) +
+                                                                          B.shape))
+    G = C @ X + D
+    nz = C.shape[0] - nmeas
+    nw = B.shape[1] - ncon
+    return G[:, :nz, :nw], G[:, :nz, nw:], G[:, nz:, :nw], G[:, nz:, nw:]
+
+
+@dataclass
+class _Loop:
+    """Affine maps from K0 (A, B, C, D) to the closed loops with the implementable controller."""
+
+    params: SteeringParameters
+    T_f: float
+    h: float
+    p_grid: np.ndarray
+
+    def __post_init__(self) -> None:
+        import scipy.signal
+
+        from sysid.model import SteeringModel
+        from sysid.robustness import _meas, plant_matrices_p
+
+        self.Cy = _meas(self.params)
+        self.Ap = [plant_matrices_p(self.params, p)[0] for p in self.p_grid]
+        self.Bm = plant_matrices_p(self.params, 1.0)[1]
+        Ap0, Bp0, _, _ = SteeringModel(self.params).matrices()
+        Ad, Bd, *_ = scipy.signal.cont2discrete((Ap0, Bp0[:, 2:3], self.Cy, np.zeros((3, 1))),
+                                                self.h, method="zoh")
+        self.Ad, self.Bd = Ad, Bd[:, 0]
+
+    def implementable(self, A, B, C, D):
+        from types import SimpleNamespace
+
+        from sysid.controllers.reduction import implementable
+
+        return implementable(SimpleNamespace(A=A, B=B, C=C, D=D, nstates=A.shape[0]), self.T_f)
+
+    def cl(self, Ac, Bc, Cc, Dc, Ap, Bm):
+        n, nc = 4, Ac.shape[0]
+        Dy = Dc[0, 1:]
+        out = np.zeros((n + nc, n + nc))
+        out[:n, :n] = Ap + np.outer(Bm, Dy @ self.Cy)
+        out[:n, n:] = np.outer(Bm, Cc[0])
+        out[n:, :n] = Bc[:, 1:] @ self.Cy
+        out[n:, n:] = Ac
+        return out
+
+    def d_cl_all(self, dA, dB, dD):
+        """d(closed-loop matrix)/dθ for K0 derivatives dA (P,n,n), dB (P,n,m), dD (P,1,m)
+        (C of K0 fixed): the implementable controller and the loop are affine in K0."""
+        T_f = self.T_f
+        Cs = np.array([[1.0, 0.0], [0.0, -1.0 / T_f], [0.0, 0.0]])
+        Dn = np.array([[0.0, 0.0, 0.0, 0.0], [1.0 / T_f, 0.0, -1.0, 0.0],
+                       [0.0, 0.0, 0.0, -1.0]])
+        P, n = dA.shape[0], dA.shape[1]
+        nc = n + 2
+        out = np.zeros((P, 4 + nc, 4 + nc))
+        dBc = dB @ Dn                      # (P, n, 4)
+        dDc = dD @ Dn                      # (P, 1, 4)
+        dCc2 = dD @ Cs                     # (P, 1, 2): the integrator and W_f columns
+        out[:, :4, :4] = self.Bm[None, :, None] * (dDc[:, 0, 1:] @ self.Cy)[:, None, :]
+        out[:, :4, 4 + n:] = self.Bm[None, :, None] * dCc2[:, 0, None, :]
+        out[:, 4:4 + n, :4] = dBc[:, :, 1:] @ self.Cy
+        out[:, 4:4 + n, 4:4 + n] = dA
+        out[:, 4:4 + n, 4 + n:] = dB @ Cs
+        return out
+
+    def d_cl(self, dAc, dBc, dCc, dDc):
+        """Linear part (no plant terms): the same for every p."""
+        n, nc = 4, dAc.shape[0]
+        out = np.zeros((n + nc, n + nc))
+        out[:n, :n] = np.outer(self.Bm, dDc[0, 1:] @ self.Cy)
+        out[:n, n:] = np.outer(self.Bm, dCc[0])
+        out[n:, :n] = dBc[:, 1:] @ self.Cy
+        out[n:, n:] = dAc
+        return out
+
+
+class TrackingPeak:
+    """Constraint max_ω |θp/θp,ref(jω)| ≤ ``peak`` at given J_arm (smooth log-sum-exp bound).
+
+    With the implementable controller (integrator and W_f inside) the tracking response is
+    T = G23 (k1/s + k2 W_f) / (1 + G23 (k1/s + k2 s) + k3 G43), K0 = [k1, k2, k3].
+    """
+
+    def __init__(self, params: SteeringParameters, T_f: float, s: np.ndarray, peak: float,
+                 J_arm: tuple[float, ...] = (0.0, 0.057),
+                 band_hz: tuple[float, float] = (0.1, 100.0), sharpness: float = 200.0):
+        from sysid.model import SteeringModel
+
+        f = s.imag / (2 * np.pi)
+        self.idx = np.nonzero((f >= band_hz[0]) & (f <= band_hz[1]))[0]
+        ss = s[self.idx]
+        self.s, self.Wf, self.peak, self.beta = ss, ss / (1 + T_f * ss), float(peak), sharpness
+        self.G = []
+        for J in J_arm:
+            G = SteeringModel(params, J_arm=J).response_matrix(ss.imag / (2 * np.pi))
+            self.G.append((G[1, 2], G[3, 2]))
+
+    def __call__(self, theta, K, dK):
+        k, dk = K[self.idx], dK[self.idx]
+        vals, grads = [], []
+        s = self.s
+        for G23, G43 in self.G:
+            n = k[:, 0] / s + k[:, 1] * self.Wf
+            d = 1 + G23 * (k[:, 0] / s + k[:, 1] * s) + k[:, 2] * G43
+            T = G23 * n / d
+            dn = np.stack([1 / s, self.Wf, np.zeros_like(s)], axis=1)
+            dd = np.stack([G23 / s, G23 * s, G43], axis=1)
+            dT = (G23 / d ** 2)[:, None] * (dn * d[:, None] - n[:, None] * dd)   # (N, 3)
+            mag = np.abs(T)
+            # d|T|/dθ = Re(conj(T)/|T| · Σ_m ∂T/∂k_m · ∂k_m/∂θ)
+            g = np.real(np.einsum("n,nm,nmp->np", np.conj(T) / mag, dT, dk))
+            w = np.exp(self.beta * (mag - mag.max()))
+            lse = mag.max() + np.log(w.sum()) / self.beta
+            vals.append(lse)
+            grads.append((w / w.sum()) @ g)
+        return np.array(vals), np.array(grads)
+
+
+@dataclass(frozen=True)
+class StructuredResult:
+    """Result of :func:`structured_hinf` (verified: see :func:`structured_hinf`)."""
+
+    K0: Any
+    theta: np.ndarray
+    form: ModalForm
+    gamma: float
+    gamma_grid: float
+    peak_hz: float
+    iterations: int
+    solve_time_s: float
+    status: str
+    info: dict = field(default_factory=dict)
+
+
+class _Objective:
+    """Cached values and gradients of the epigraph problem in scaled variables."""
+
+    def __init__(self, form: ModalForm, s: np.ndarray, Pr: tuple, loop: _Loop, h: float,
+                 scale: np.ndarray, stab_eps: float, n_eig: int, disc_eps: float,
+                 track: list[tuple] | None = None):
+        self.form, self.s, self.Pr, self.loop, self.h = form, s, Pr, loop, h
+        self.scale, self.stab_eps, self.n_eig, self.disc_eps = scale, stab_eps, n_eig, disc_eps
+        self.track = track or []
+        self._key = None
+        self.best: tuple[float, np.ndarray] | None = None   # best feasible (grid γ, y)
+        self.active = np.arange(s.size)                      # frequencies in the epigraph
+        self.evaluations = 0
+
+    def theta(self, y: np.ndarray) -> np.ndarray:
+        return y[:-1] * self.scale
+
+    def _eval(self, y: np.ndarray) -> None:
+        key = y.tobytes()
+        if key == self._key:
+            return
+        self._key = key
+        form, th = self.form, self.theta(y)
+        P11, P12, P21, P22 = self.Pr
+        K, dK = form.response(th, self.s, grad=True)           # (N, m), (N, m, P)
+        a = np.einsum("nm,nmw->nw", K, P21)                   # K P21
+        b = np.einsum("nm,nm->n", K, P22[:, :, 0])            # K P22
+        den = 1.0 - b
+        T = P11 + P12 * (a / den[:, None])[:, None, :]        # (N, nz, nw)
+        U, S, Vh = np.linalg.svd(T)
+        u, v = U[:, :, 0], Vh[:, 0, :].conj()
+        sig = S[:, 0]
+        Sz = P12[:, :, 0] / den[:, None]                      # (N, nz)
+        Yw = P21 + P22 * (a / den[:, None])[:, None, :]       # (N, m, nw)
+        alpha = np.einsum("nz,nz->n", u.conj(), Sz)
+        beta = np.einsum("nmw,nw->nm", Yw, v)
+        dsig = np.real(np.einsum("n,nm,nmp->np", alpha, beta, dK))   # (N, P)
+        self.sig, self.dsig = sig, dsig * self.scale
+        # loops
+        A, B, C, D = form.matrices(th)
+        dA, dB, dD = form.matrix_derivatives(th)
+        Ac, Bc, Cc, Dc = self.loop.implementable(A, B, C, D)
+        dcl = self.loop.d_cl_all(dA, dB, dD)                  # (P, ncl, ncl)
+        vals, grads = [], []
+        Ms = np.array([self.loop.cl(Ac, Bc, Cc, Dc, Ap, self.loop.Bm)
+                       for Ap, p in zip(self.loop.Ap, self.loop.p_grid, strict=True) if p > 0])
+        re, g = _top_eigs_batch(Ms, dcl, self.n_eig)
+        vals.append(-re - self.stab_eps)
+        grads.append(-g)
+        if np.any(self.loop.p_grid == 0.0):
+            # p -> 0: the wheel block decouples with both eigenvalues at 0 (Remark 3.2)
+            M0 = self.loop.cl(Ac, Bc, Cc, Dc, self.loop.Ap[-1], self.loop.Bm)[2:, 2:]
+            re, g = _top_eigs_batch(M0[None], dcl[:, 2:, 2:], self.n_eig)
+            vals.append(-re - self.stab_eps)
+            grads.append(-g)
+        # Euler controller with the ZOH plant
+        nc = Ac.shape[0]
+        Md = np.zeros((4 + nc, 4 + nc))
+        Md[:4, :4] = self.loop.Ad + np.outer(self.loop.Bd, Dc[0, 1:] @ self.loop.Cy)
+        Md[:4, 4:] = np.outer(self.loop.Bd, Cc[0])
+        Md[4:, :4] = self.h * Bc[:, 1:] @ self.loop.Cy
+        Md[4:, 4:] = np.eye(nc) + self.h * Ac
+        dMd = np.zeros((form.size, 4 + nc, 4 + nc))
+        # dcl row 3 (ω_p') carries B_mot·(dD_y C_y, dC_c): reuse it for the ZOH input vector
+        dMd[:, :4, :4] = np.einsum("a,pb->pab", self.loop.Bd, dcl[:, 3, :4] / self.loop.Bm[3])
+        dMd[:, :4, 4:] = np.einsum("a,pb->pab", self.loop.Bd, dcl[:, 3, 4:] / self.loop.Bm[3])
+        dMd[:, 4:, :4] = self.h * dcl[:, 4:, :4]
+        dMd[:, 4:, 4:] = self.h * dcl[:, 4:, 4:]
+        mod, g = _top_eigs(Md, dMd, self.n_eig, np.abs,
+                           lambda lam, dl: np.real(np.conj(lam) * dl) / np.abs(lam))
+        vals.append((1.0 - mod) / self.h - self.stab_eps)
+        grads.append(-g / self.h)
+        gd, dgd = form.disc_margin(th, self.h, grad=True)
+        vals.append(gd - self.disc_eps)
+        grads.append(dgd)
+        for con in self.track:
+            fv, fg = con(th, K, dK)
+            vals.append(con.peak - fv)
+            grads.append(-fg)
+        self.cons = np.concatenate(vals)
+        self.dcons = np.vstack(grads) * self.scale[None, :]
+        self.evaluations += 1
+        gmax = float(np.max(sig))
+        if np.min(self.cons) >= 0 and (self.best is None or gmax < self.best[0]):
+            self.best = (gmax, y.copy())
+
+    # SLSQP callbacks: y = [scaled theta, t]
+    def f(self, y):
+        return y[-1]
+
+    def df(self, y):
+        g = np.zeros_like(y)
+        g[-1] = 1.0
+        return g
+
+    def c(self, y):
+        self._eval(y)
+        return np.concatenate([y[-1] - self.sig[self.active], self.cons])
+
+    def dc(self, y):
+        self._eval(y)
+        N = self.active.size
+        J1 = np.hstack([-self.dsig[self.active], np.ones((N, 1))])
+        J2 = np.hstack([self.dcons, np.zeros((self.dcons.shape[0], 1))])
+        return np.vstack([J1, J2])
+
+
+def _top_eigs_batch(Ms: np.ndarray, dM: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Real parts of the k rightmost eigenvalues (one per conjugate pair) of each matrix of
+    the stack Ms (L, n, n), with gradients through the common dM (P, n, n): (L·k,), (L·k, P)."""
+    lam, X = np.linalg.eig(Ms)
+    Xi = np.linalg.inv(X)
+    L, n = lam.shape
+    key = np.where(lam.imag >= -1e-12 * np.maximum(1.0, np.abs(lam)), lam.real, -np.inf)
+    order = np.argsort(-key, axis=1)[:, :k]
+    rows = np.arange(L)[:, None]
+    xs = X.transpose(0, 2, 1)[rows, order]          # (L, k, n) right eigenvectors
+    ys = Xi[rows, order]                             # (L, k, n) rows of X^-1
+    dl = np.einsum("lki,pij,lkj->lkp", ys, dM, xs)
+    vals = lam[rows, order].real
+    return vals.reshape(-1), dl.real.reshape(L * k, -1)
+
+
+def _top_eigs(M, dM, k, fval, fgrad):
+    """The k largest values fval(λ) (one per conjugate pair) and their gradients."""
+    import scipy.linalg
+
+    lam, Yl, Xr = scipy.linalg.eig(M, left=True, right=True)
+    keep = lam.imag >= -1e-12 * np.maximum(1.0, np.abs(lam))
+    idx = np.nonzero(keep)[0]
+    order = idx[np.argsort(-fval(lam[idx]))][:k]
+    vals = fval(lam[order])
+    grads = []
+    for j in order:
+        x, yv = Xr[:, j], Yl[:, j]
+        dl = np.einsum("i,pij,j->p", yv.conj(), dM, x) / (yv.conj() @ x)
+        grads.append(fgrad(lam[j], dl))
+    out_v = np.full(k, vals[-1] if vals.size else 0.0)
+    out_v[:vals.size] = vals
+    out_g = np.zeros((k, dM.shape[0]))
+    out_g[:len(grads)] = np.array(grads)
+    if len(grads) < k and grads:
+        out_g[len(grads):] = grads[-1]
+    return out_v, out_g
+
+
+def _phase_one(obj: _Objective, y: np.ndarray, bounds: list, maxiter: int
+               ) -> tuple[np.ndarray, int]:
+    """Maximize τ ≤ 0 subject to every non-γ constraint ≥ τ (a feasible start)."""
+    import scipy.optimize
+
+    obj._eval(y)
+    z = y.copy()
+    z[-1] = float(np.min(obj.cons))
+
+    def cons(zz):
+        yy = zz.copy()
+        obj._eval(yy)
+        return obj.cons - zz[-1]
+
+    def dcons(zz):
+        obj._eval(zz)
+        J = obj.dcons
+        return np.hstack([J, -np.ones((J.shape[0], 1))])
+
+    b = list(bounds[:-1]) + [(None, 0.0)]
+    sol = scipy.optimize.minimize(lambda zz: -zz[-1], z, jac=lambda zz: -np.eye(zz.size)[-1],
+                                  method="SLSQP", bounds=b,
+                                  constraints=[{"type": "ineq", "fun": cons, "jac": dcons}],
+                                  options={"maxiter": maxiter, "ftol": 1e-12})
+    out = sol.x.copy()
+    out[-1] = 0.0
+    return out, int(sol.nit)
+
+
+def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
+                    form: ModalForm | None = None, h: float = 1e-3,
+                    J_arm: tuple[float, ...] = J_ARM_CONSTRAINT,
+                    freq_hz: np.ndarray | None = None, stab_eps: float = 1e-6,
+                    disc_eps: float = 1e-3, n_eig: int = 3, maxiter: int = 60, restarts: int = 8,
+                    active_fraction: float = 0.6, time_budget_s: float = 30.0,
+                    rtol: float = 1e-3, max_refine: int = 4,
+                    tracking_peak: float | None = None,
+                    tracking_J_arm: tuple[float, ...] = (0.0, 0.057)) -> StructuredResult:
+    """Fixed-order H∞ design of K0 from a start controller (module docstring).
+
+    Parameters
+    ----------
+    params : SteeringParameters
+    weights : HinfWeights
+    start : control.StateSpace or (A, B, C, D)
+        Start K0 on ν (its pole structure fixes ``form`` unless given).
+    form : ModalForm, optional
+    h : float
+        Disc |1 + hλ| ≤ 1 and Euler/ZOH step, s.
+    J_arm : tuple of float
+        Stability-constraint grid, kg·m² (p → 0 added).
+    freq_hz : ndarray, optional
+        Initial frequency grid (default 150 points log-spaced 0.005 … 500 Hz).
+    stab_eps : float
+        Required stability margin −max Re λ (rad/s) at every grid point.
+    disc_eps : float
+        Required margin of the disc constraint g (see :meth:`ModalForm.disc_margin`).
+    n_eig : int
+        Number of rightmost eigenvalues constrained per loop.
+    maxiter, restarts : SLSQP iterations per run; runs (restarted from the best feasible
+        point while it improves).
+    rtol, max_refine : grid-vs-exact tolerance; number of grid refinements.
+    tracking_peak : float, optional
+        If given, max |θp/θp,ref| ≤ tracking_peak (linear) at every J_arm of
+        ``tracking_J_arm`` over 0.1–100 Hz (:class:`TrackingPeak`).
+
+    Returns
+    -------
+    StructuredResult
+        ``gamma`` is the exact ‖F_l(P0, K0)‖∞ (ab13dd). The caller still runs the full
+        verification (:func:`sysid.controllers.synthesis.synthesize_hinf`).
+
+    Raises
+    ------
+    InfeasibleError
+        SLSQP ends without a point satisfying the constraints, or the loop with P0 is
+        unstable.
+    """
+    import control
+    import scipy.optimize
+
+    from sysid.controllers.hinf import closed_loop_check, hinf_norm, lft_matrices
+
+    t0 = time.perf_counter()
+    if isinstance(start, tuple):
+        A0, B0, C0, D0 = start
+    else:
+        A0, B0, C0, D0 = (np.asarray(getattr(start, k), dtype=float) for k in "ABCD")
+    if form is None:
+        lam = np.linalg.eigvals(np.atleast_2d(A0))
+        ncp = int(np.sum(lam.imag > 1e-9 * np.maximum(1.0, np.abs(lam))))
+        form = ModalForm(ncp, lam.size - 2 * ncp)
+    theta0 = form.from_statespace(A0, B0, C0, D0, h)
+    P0 = generalized_plant(params, weights)
+    f = np.geomspace(0.005, 500.0, 150) if freq_hz is None else np.asarray(freq_hz, float)
+    p_grid = np.array([1.0 / (params.J_s + j) for j in J_arm] + [0.0])
+    loop = _Loop(params, weights.T_f, h, p_grid)
+    logm = form.log_mask()
+    scale = np.where(logm, 1.0, np.maximum(np.abs(theta0), 1e-6))
+    grp = np.abs(theta0[~logm])
+    scale[~logm] = np.maximum(scale[~logm], 0.05 * np.sqrt(np.mean(grp ** 2)))
+    y = np.append(theta0 / scale, 0.0)
+    bounds = [((np.log(1e-4), np.log(1.999 / h)) if lm else (None, None)) for lm in logm]
+    bounds.append((0.0, None))
+    status = "no solve"
+    it_total = 0
+    s = 2j * np.pi * f
+
+    def _track(s):
+        if tracking_peak is None:
+            return []
+        return [TrackingPeak(params, weights.T_f, s, tracking_peak, tracking_J_arm)]
+
+    obj = _Objective(form, s, _plant_response(P0, s, 3, 1), loop, h, scale, stab_eps, n_eig,
+                     disc_eps, _track(s))
+    obj._eval(y)
+    if np.min(obj.cons) < 0:
+        y, it = _phase_one(obj, y, bounds, maxiter)
+        it_total += it
+    obj._eval(y)
+    if np.min(obj.cons) < 0:
+        raise InfeasibleError(f"structured: no feasible start (min constraint "
+                              f"{np.min(obj.cons):.3g})")
+    cons = [{"type": "ineq", "fun": None, "jac": None}]
+    history: list[tuple[float, float]] = []
+    for _ in range(max_refine + 1):
+        s = 2j * np.pi * f
+        obj = _Objective(form, s, _plant_response(P0, s, 3, 1), loop, h, scale, stab_eps,
+                         n_eig, disc_eps, _track(s))
+        obj._eval(y)
+        prev = np.inf
+        stalls = 0
+        for _restart in range(restarts):
+            start_y = y.copy() if obj.best is None else obj.best[1].copy()
+            obj._eval(start_y)
+            # epigraph on the frequencies near the peak only (the others are far below)
+            near = np.nonzero(obj.sig >= active_fraction * np.max(obj.sig))[0]
+            obj.active = np.union1d(obj.active if _restart else near, near)
+            start_y[-1] = float(np.max(obj.sig)) * 1.001
+            cons[0]["fun"], cons[0]["jac"] = obj.c, obj.dc
+            sol = scipy.optimize.minimize(obj.f, start_y, jac=obj.df, method="SLSQP",
+                                          bounds=bounds, constraints=cons,
+                                          options={"maxiter": maxiter, "ftol": 1e-10})
+            it_total += int(sol.nit)
+            status = str(sol.message)
+            obj._eval(sol.x)
+            if obj.best is None:
+                break
+            history.append((time.perf_counter() - t0, obj.best[0]))
+            if obj.best[0] > prev * (1 - 1e-3):
+                stalls += 1
+                if stalls >= 2:
+                    break
+            else:
+                stalls = 0
+            prev = min(prev, obj.best[0])
+            if time.perf_counter() - t0 > time_budget_s:
+                break
+        if obj.best is None:
+            raise InfeasibleError(f"structured: SLSQP left the feasible set ({status})")
+        y = obj.best[1].copy()
+        obj._eval(y)
+        th = obj.theta(y)
+        A, B, C, D = form.matrices(th)
+        K = control.ss(A, B, C, D)
+        g, margin, _ = closed_loop_check(P0, K, 3, 1)
+        grid_max = float(np.max(obj.sig))
+        if not np.isfinite(g):
+            raise InfeasibleError(f"structured: loop with eq. 16 unstable ({margin:.3g}); "
+                                  f"SLSQP: {status}")
+        _, w_peak = hinf_norm(*lft_matrices(P0, K, 3, 1))
+        if g <= grid_max * (1 + rtol):
+            break
+        f = np.sort(np.append(f, w_peak / (2 * np.pi)))
+    viol = float(np.min(obj.cons))
+    if viol < 0:
+        raise InfeasibleError(f"structured: constraints violated ({viol:.3g}); SLSQP: {status}")
+    return StructuredResult(K0=K, theta=th, form=form, gamma=float(g), gamma_grid=grid_max,
+                            peak_hz=float(w_peak / (2 * np.pi)), iterations=it_total,
+                            solve_time_s=time.perf_counter() - t0, status=status,
+                            info={"grid_points": int(f.size), "min_constraint": viol,
+                                  "evaluations": obj.evaluations, "history": history})
