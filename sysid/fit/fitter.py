@@ -61,6 +61,15 @@ class _Problem:
         self.base = np.array([s.initial for s in model.parameters])
         self.lb = np.log([model.spec(n).lower for n in self.free])
         self.ub = np.log([model.spec(n).upper for n in self.free])
+        # blocks of one log on one grid are evaluated in a single model call
+        self.groups: list[tuple[GreyBoxModel, np.ndarray, list[int]]] = []
+        for i, b in enumerate(blocks):
+            g = self.groups[-1] if self.groups else None
+            if (g is not None and blocks[g[2][0]].index == b.index and g[1].size == b.freq_hz.size
+                    and np.array_equal(g[1], b.freq_hz)):
+                g[2].append(i)
+            else:
+                self.groups.append((b.model, b.freq_hz, [i]))
 
     def full(self, x: np.ndarray) -> np.ndarray:
         x = np.atleast_2d(x)
@@ -71,8 +80,12 @@ class _Problem:
     def predict(self, x: np.ndarray) -> list[np.ndarray]:
         """Model response per block, (k, n_b) for a batch x (k, n_free)."""
         vals = self.full(x)
-        return [b.model.frequency_response(vals, b.freq_hz, (b.channel,))[:, 0]
-                for b in self.blocks]
+        out: list[np.ndarray] = [None] * len(self.blocks)  # type: ignore[list-item]
+        for model, f, idx in self.groups:
+            H = model.frequency_response(vals, f, tuple(self.blocks[i].channel for i in idx))
+            for k, i in enumerate(idx):
+                out[i] = H[:, k]
+        return out
 
     def errors(self, x: np.ndarray) -> list[np.ndarray]:
         return [b.w * (Hm - b.H) for b, Hm in zip(self.blocks, self.predict(x), strict=True)]
@@ -274,7 +287,7 @@ def _starts(problem: _Problem, datasets, n_random: int, rng) -> list[np.ndarray]
         order = np.argsort(np.where(np.isfinite(cost), cost, np.inf))
         picked = 0
         for i in order:
-            if picked >= 3:
+            if picked >= 2:
                 break
             if not np.isfinite(cost[i]):
                 break
@@ -284,17 +297,43 @@ def _starts(problem: _Problem, datasets, n_random: int, rng) -> list[np.ndarray]
     return starts
 
 
-def _local(problem: _Problem, x0: np.ndarray, max_nfev: int):
-    lb, ub = problem.lb, problem.ub
-    kw = dict(bounds=(lb, ub), method="trf", x_scale="jac", xtol=1e-12, ftol=1e-12,
-              gtol=1e-12, max_nfev=max_nfev)
-    r1 = least_squares(problem.res_sq, x0, jac=problem.jac_sq, **kw)
-    x1 = np.clip(r1.x, lb, ub)
-    r2 = least_squares(problem.res_sum, x1, jac=problem.jac_sum, **kw)
-    x2 = np.clip(r2.x, lb, ub)
-    c1, c2 = problem.costs(x1[None])[0], problem.costs(x2[None])[0]
-    x = x2 if c2 <= c1 else x1
-    return x, float(min(c1, c2)), int(r1.nfev + r2.nfev)
+def _stage(problem: _Problem, x0: np.ndarray, max_nfev: int, summed: bool):
+    kw = dict(bounds=(problem.lb, problem.ub), method="trf", x_scale="jac", xtol=1e-10,
+              ftol=1e-10, gtol=1e-10, max_nfev=max_nfev)
+    fun, jac = (problem.res_sum, problem.jac_sum) if summed else (problem.res_sq, problem.jac_sq)
+    r = least_squares(fun, x0, jac=jac, **kw)
+    x = np.clip(r.x, problem.lb, problem.ub)
+    return x, float(problem.costs(x[None])[0]), int(r.nfev)
+
+
+def _search(problem: _Problem, starts: list[np.ndarray], max_nfev: int):
+    """Stage 1 (sum of squared NRMSE) from every start, stage 2 (summed NRMSE) from the best.
+
+    Returns the final (cost, x) of every start — stage-2 polished where it ran —
+    and the number of model evaluations.
+    """
+    stage1, nfev = [], 0
+    for x0 in starts:
+        try:
+            x, c, n = _stage(problem, x0, max_nfev, summed=False)
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+            continue
+        nfev += n
+        if np.isfinite(c):
+            stage1.append((c, x))
+    stage1.sort(key=lambda t: t[0])
+    finals = []
+    for k, (c, x) in enumerate(stage1):
+        if k < 2:
+            try:
+                x2, c2, n = _stage(problem, x, max_nfev, summed=True)
+                nfev += n
+                if np.isfinite(c2) and c2 <= c:
+                    c, x = c2, x2
+            except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+                pass
+        finals.append((c, x))
+    return finals, nfev
 
 
 def _statistics(problem: _Problem, x: np.ndarray):
@@ -344,7 +383,7 @@ def fit(
     min_points: int | None = None,
     n_random: int = 256,
     seed: int = 0,
-    max_nfev: int = 300,
+    max_nfev: int = 150,
     system: str | None = None,
     method: str | None = None,
     noise: str = "auto",
@@ -440,15 +479,7 @@ def fit(
 
     rng = np.random.default_rng(seed)
     starts = _starts(problem, datasets, int(n_random), rng)
-    finals, nfev = [], 0
-    for x0 in starts:
-        try:
-            x, c, n = _local(problem, x0, max_nfev)
-        except (ValueError, FloatingPointError, np.linalg.LinAlgError):
-            continue
-        nfev += n
-        if np.isfinite(c):
-            finals.append((c, x))
+    finals, nfev = _search(problem, starts, max_nfev)
     if not finals:
         raise FitError("fit: every local search failed (non-finite model response)")
     finals.sort(key=lambda t: t[0])
