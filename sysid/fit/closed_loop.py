@@ -80,8 +80,8 @@ def indirect_response(T: np.ndarray, C_r: np.ndarray, C_y: np.ndarray) -> np.nda
     --------
     >>> G = np.array([[2.0 + 0j]]); C = np.array([3.0 + 0j])
     >>> T = G * C / (1 + C * G[0])
-    >>> complex(indirect_response(T, C, C[None, :])[0, 0])
-    (2+0j)
+    >>> bool(np.isclose(indirect_response(T, C, C[None, :])[0, 0], 2.0))
+    True
     """
     S = C_r - np.sum(C_y * T, axis=0)
     return T / S

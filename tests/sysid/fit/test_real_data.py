@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import scipy.io
 
+from sysid.errors import FitError
 from sysid.fit import FitData, TwoInertia, fit
 
 REAL = Path("/work/shared/data/real")
@@ -49,3 +50,64 @@ def test_multisine_two_inertia_resonances():
     assert ch["resonance_hz"] == pytest.approx(f_res, rel=0.02)
     assert res.starts_agreeing >= 2
     assert max(res.nrmse.values()) < 0.2
+
+
+def _emps():
+    path = REAL / "DATA_EMPS.mat"
+    if not path.is_file():
+        pytest.skip(f"{path} not available")
+    d = scipy.io.loadmat(path)
+    sig = {k: d[k].ravel() for k in ("qg", "qm", "vir", "t")}
+    gains = {k: float(d[k].item()) for k in ("kp", "kv", "gtau")}
+    return sig, gains
+
+
+def test_emps_closed_loop_known_controller():
+    """EMPS (rigid mass, viscous + Coulomb friction) under vir = kv (kp (qg − qm) − dq).
+
+    The controller is known: C_r = kv·kp, C_y = kv·kp + kv·(1 − z⁻¹)/T (dq the
+    backward difference of qm, which reproduces the logged vir to 3 % rms). The
+    position loop is stiff, so the indirect route G = T/(C_r − C_y T) amplifies
+    every error in T by up to 3000× on most excited lines, which the
+    amplification guard refuses. Model + known controller fitted directly to the measured
+    u/r = vir/qg gives the mass within 10 % of the published 95.11 kg; the
+    viscous coefficient absorbs the Coulomb friction (published 203.5 N·s/m).
+    """
+    from scipy.signal import get_window
+
+    from sysid.fit import MassDamper, Sampling
+    from sysid.fit.closed_loop import ClosedLoopGreyBox, indirect_fit_data
+
+    sig, g = _emps()
+    Ts = float(np.median(np.diff(sig["t"])))
+    n = sig["qm"].size
+    win = get_window("hann", n)
+
+    def dft(x):
+        return np.fft.rfft((x - x.mean()) * win)
+
+    f = np.fft.rfftfreq(n, Ts)
+    R, Y, V = dft(sig["qg"]), dft(sig["qm"]), dft(sig["vir"])
+    lines = (f > 0.02) & (f <= 20.0) & (np.abs(R) > 1e-3 * np.abs(R[1:]).max())  # 60 dB
+    assert lines.sum() > 20
+
+    def pair(freq):
+        z = np.exp(2j * np.pi * freq * Ts)
+        return (np.full(freq.size, g["kv"] * g["kp"], dtype=complex),
+                (g["kv"] * g["kp"] + g["kv"] * (1 - 1 / z) / Ts)[None, :])
+
+    data = FitData.from_arrays(f[lines], {"x/ref": Y[lines] / R[lines],
+                                          "u/ref": V[lines] / R[lines]}, source="DATA_EMPS")
+    try:
+        kept = indirect_fit_data(data, pair, loop_channels={"x": "x/ref"})
+    except FitError as exc:
+        assert "amplifies" in str(exc)
+    else:  # most excited lines are refused by the amplification guard
+        assert kept.info["indirect_points_dropped"] > 0.6 * lines.sum()
+    plant = MassDamper.create(m=50.0, b=100.0, gain=g["gtau"], sampling=Sampling(Ts))
+    model = ClosedLoopGreyBox(plant=plant, pair=pair, measured=("x",),
+                              names_out=("x/ref", "u/ref"))
+    res = fit(data, model=model, channels=("u/ref",), min_points=3)
+    assert res.values["m"] == pytest.approx(95.11, rel=0.10)
+    assert 150.0 < res.values["b"] < 450.0
+    assert res.nrmse["u/ref"] < 0.2
