@@ -69,8 +69,9 @@ def test_emps_closed_loop_known_controller():
     backward difference of qm, which reproduces the logged vir to 3 % rms). The
     position loop is stiff, so the indirect route G = T/(C_r − C_y T) amplifies
     every error in T by up to 3000× on most excited lines, which the
-    amplification guard refuses. Model + known controller fitted directly to the measured
-    u/r = vir/qg gives the mass within 10 % of the published 95.11 kg; the
+    amplification guard refuses; the strongly excited lines it keeps give the
+    mass within 10 % of the published 95.11 kg (≈ 89.5 kg). Model + known
+    controller fitted directly to the measured u/r = vir/qg: ≈ 93.3 kg. The
     viscous coefficient absorbs the Coulomb friction (published 203.5 N·s/m).
     """
     from scipy.signal import get_window
@@ -98,13 +99,16 @@ def test_emps_closed_loop_known_controller():
 
     data = FitData.from_arrays(f[lines], {"x/ref": Y[lines] / R[lines],
                                           "u/ref": V[lines] / R[lines]}, source="DATA_EMPS")
-    try:
-        kept = indirect_fit_data(data, pair, loop_channels={"x": "x/ref"})
-    except FitError as exc:
-        assert "amplifies" in str(exc)
-    else:  # most excited lines are refused by the amplification guard
-        assert kept.info["indirect_points_dropped"] > 0.6 * lines.sum()
     plant = MassDamper.create(m=50.0, b=100.0, gain=g["gtau"], sampling=Sampling(Ts))
+    # indirect: most excited lines are refused by the amplification guard (≤ 30×); the
+    # few strongly excited lines left give the mass
+    kept = indirect_fit_data(data, pair, loop_channels={"x": "x/ref"})
+    assert kept.info["indirect_points_dropped"] > 0.6 * lines.sum()
+    ind = fit(kept, model=plant, channels=("x",))
+    assert ind.values["m"] == pytest.approx(95.11, rel=0.10)
+    assert ind.method == "indirect"
+    with pytest.raises(FitError, match="amplifies"):
+        indirect_fit_data(data, pair, loop_channels={"x": "x/ref"}, max_amplification=5.0)
     model = ClosedLoopGreyBox(plant=plant, pair=pair, measured=("x",),
                               names_out=("x/ref", "u/ref"))
     res = fit(data, model=model, channels=("u/ref",), min_points=3)
