@@ -35,7 +35,8 @@ __all__ = [
 ]
 
 #: Canonical signals the project's own logs may hold, in column order.
-PROJECT_SIGNALS = ("M_mot", "theta_p", "omega_p", "M_tb", "omega_s", "M_d", "theta_p_ref")
+PROJECT_SIGNALS = ("M_mot", "theta_p", "omega_p", "M_tb", "omega_s", "M_d", "theta_p_ref",
+                   "theta_s", "M_arm", "M_tb_ref")
 
 FieldPath = tuple[str | int, ...]
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
