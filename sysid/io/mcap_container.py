@@ -441,6 +441,14 @@ class _Reader:
         self.read_metadata(fa, summary)
 
     def read_metadata(self, fa: np.ndarray, summary) -> None:
+        stats = summary.statistics
+        if not summary.metadata_indexes and (stats is None or stats.metadata_count):
+            # written without a metadata index: find the records in the (short) top level
+            (ops, offs), _ = _scan(fa, 8, fa.size - 8, self.path)
+            for o in offs[ops == OP_METADATA].tolist():
+                (length,) = struct.unpack_from("<Q", fa, o + 1)
+                self.add_small(OP_METADATA, fa[o + 9:o + 9 + length].tobytes())
+            return
         for mi in summary.metadata_indexes:
             pos, length = mi.offset, mi.length
             if pos + length > fa.size or length < 9 or fa[pos] != OP_METADATA:

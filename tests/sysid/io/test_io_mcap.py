@@ -290,3 +290,22 @@ def test_project_writer_layouts_exact(tmp_path, layout, message_index):
     assert rec.metadata.system == md["system"] and rec.metadata.experiment == md["experiment"]
     assert rec.metadata.i_mot == float(md["i_mot"])
     assert rec.metadata.units["M_mot"] == "Nm" and not rec.metadata.warnings
+
+
+def test_metadata_found_without_metadata_index(tmp_path, mk):
+    from mcap.writer import IndexType, Writer
+
+    p = tmp_path / "nomi.mcap"
+    with open(p, "wb") as f:
+        w = Writer(f, index_types=IndexType.CHUNK)
+        w.start()
+        sid = w.register_schema("s", "jsonschema", b"{}")
+        cid = w.register_channel("/steering", "json", sid)
+        w.add_metadata("steering-sysid", mk.METADATA)
+        for i in range(50):
+            t = mk.T0 + i * mk.PERIOD
+            w.add_message(cid, t, json.dumps({"theta_p": i * 0.5}).encode(), t)
+        w.finish()
+    rec = load(p)
+    assert rec.metadata.system == "epas" and rec.metadata.controller_spec() == mk.CONTROLLER
+    np.testing.assert_array_equal(rec.signals["theta_p"], 0.5 * np.arange(50))
