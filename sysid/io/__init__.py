@@ -3,6 +3,19 @@
 ``load(path, signals=None, *, rate_hz=None, time_source="log_time")`` reads MCAP (JSON, ROS 2
 CDR, protobuf), CSV, Parquet, MATLAB .mat v5/v7.3 and ASAM MDF4 files through a signal map
 (DESIGN.md); ``load_many`` reads several with one progress bar.
+
+Modules
+-------
+``api``            load, load_many, format detection, assembling the Recording
+``signal_map``     the signal-map format (dict / TOML) and the default map
+``mcap_container`` MCAP container: summary via the mcap library, chunks, record scanning
+``mcap_decode``    batch decoders (CDR Float64 / JointState, JSON) and library fallbacks
+``mcap_load``      map resolution per channel, streaming decode, two-process split
+``tabular``        CSV (separator and decimal-comma detection) and Parquet
+``matlab``         .mat v4/v5 (scipy.io) and v7.3 (h5py)
+``mdf``            ASAM MDF4 (asammdf, optional)
+``timebase``       per-channel clean-up, rate and jitter, common grid, anti-alias, gaps
+``raw``            the intermediate between readers and the time base; units; metadata
 """
 
 from sysid.io.api import detect_format, load, load_many
