@@ -21,7 +21,6 @@ paper; :func:`choose_negative_alpha1p` picks it by Proposition 3.1 and eq. (6)
 from __future__ import annotations
 
 import datetime as _dt
-import io
 import json
 import logging
 import math
@@ -81,7 +80,6 @@ J_ARM_GRID_FIG3 = tuple(np.linspace(0.0, 0.1, 21))
 #: J_arm grid of the root locus (0, a log grid, and the limit J_arm → ∞), kg·m².
 LOCUS_J_ARM = (0.0, *np.geomspace(1e-3, 10.0, 60), math.inf)
 
-_A4_LANDSCAPE = (11.69, 8.27)
 
 
 # =========================================================================================
@@ -735,27 +733,14 @@ def _pretty(text: str) -> str:
     return text
 
 
-def _page(title: str, caption: str | None = None, *, caption_lines: int = 4):
-    """A new A4 landscape page with a title and room for a caption below the plots."""
-    from matplotlib.figure import Figure
+def _page(title: str, caption: str | None = None):
+    from sysid.plots.pages import page
 
-    fig = Figure(figsize=_A4_LANDSCAPE)
-    bottom = 0.04 + 0.022 * (caption_lines if caption else 0)
-    fig.set_layout_engine("constrained", rect=(0.02, bottom, 0.96, 0.93 - bottom))
-    fig.text(0.03, 0.965, _pretty(title), fontsize=15, fontweight="bold", va="top")
-    if caption:
-        wrapped = "\n".join(textwrap.fill(_pretty(par), 150) for par in caption.split("\n"))
-        fig.text(0.03, bottom - 0.01, wrapped, fontsize=9, va="top", ha="left",
-                 linespacing=1.35, color="0.15")
-    return fig
-
-
-def _caption_lines(caption: str) -> int:
-    return sum(len(textwrap.wrap(par, 150)) or 1 for par in caption.split("\n"))
+    return page(_pretty(title), _pretty(caption) if caption else None)
 
 
 def _new_page(title: str, caption: str):
-    return _page(title, caption, caption_lines=_caption_lines(caption))
+    return _page(title, caption)
 
 
 def _title_page(data: ReportData):
@@ -1114,27 +1099,15 @@ def render_report(data: ReportData, path: str | os.PathLike) -> list[str]:
 
 def render_report_bytes(data: ReportData) -> tuple[bytes, list[str]]:
     """The report PDF as bytes, and the page titles."""
-    import matplotlib
-    from matplotlib.backends.backend_pdf import PdfPages
+    from sysid.plots.pages import pdf_bytes
 
     builders = [_title_page, _parameter_page, _fit_pages, _controller_page, _fig3_page,
                 _fig5_page, _fig6_page, _fig8_page, _fig9_page, _table_page]
-    titles: list[str] = []
-    buf = io.BytesIO()
-    rc = {"font.size": 9.0, "axes.titlesize": 10.0, "axes.labelsize": 9.0,
-          "legend.fontsize": 8.0, "svg.hashsalt": "steering-sysid",
-          "path.simplify": True}
     meta = {"Title": f"{data.options.title} ({data.system.upper()})",
             "Author": "steering-sysid", "Subject": "system identification and control report",
             "Creator": f"steering-sysid {__version__}", "Producer": "steering-sysid (matplotlib)",
             "CreationDate": None, "ModDate": None}
-    with matplotlib.rc_context(rc), PdfPages(buf, metadata=meta) as pdf:
-        for build in builders:
-            figs = build(data)
-            for fig in figs if isinstance(figs, list) else [figs]:
-                titles.append(fig.texts[0].get_text() if fig.texts else build.__name__)
-                pdf.savefig(fig)
-    return buf.getvalue(), titles
+    return pdf_bytes([lambda b=b: b(data) for b in builders], meta)
 
 
 def write_report(parameter_file: ParameterFile, path: str | os.PathLike, **kwargs: Any

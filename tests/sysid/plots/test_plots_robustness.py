@@ -99,3 +99,23 @@ def test_table_and_text():
         plot_table([["a"]], ["a", "b", "c"])
     t = plot_text("hello", title="T")
     assert t.lines["text"][0].get_text() == "hello"
+
+
+def test_pages_and_deterministic_pdf():
+    from sysid.plots.pages import A4_LANDSCAPE, caption_lines, page, pdf_bytes
+
+    caption = "word " * 80
+    fig = page("Title", caption)
+    assert tuple(fig.get_size_inches()) == A4_LANDSCAPE
+    assert fig.texts[0].get_text() == "Title"
+    assert fig.texts[1].get_text().count("\n") + 1 == caption_lines(caption) == 3
+    meta = {"CreationDate": None, "ModDate": None, "Producer": "test"}
+
+    def build():
+        f = page("P1")
+        f.add_subplot().plot([0, 1], [1, 0], label="x")
+        return [f, page("P2")]
+
+    pdf1, titles = pdf_bytes([build], meta)
+    pdf2, _ = pdf_bytes([build], meta)
+    assert titles == ["P1", "P2"] and pdf1 == pdf2 and b"CreationDate" not in pdf1
