@@ -42,7 +42,8 @@ separately (DIR/<system>/).
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "fit", help="fit the 2-DOF steering model to sweep logs",
-        description=__doc__.splitlines()[0], epilog=EPILOG,
+        description="Load sweep logs, estimate their FRFs and fit the 2-DOF steering model "
+                    "(paper section II-B).", epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("logs", nargs="+", metavar="LOG",

@@ -325,11 +325,13 @@ def fit_logs(
     band: tuple[float, float] | None = None,
     weighting: str | None = None,
     direct: bool = True,
-    fit_c_p: bool = False,
+    fit_c_p: bool | None = None,
     **fit_kwargs: Any,
 ) -> FitResult:
     """One fit over several logs of one system (costs combined, see :func:`sysid.fit.fit`).
 
+    ``fit_c_p`` None (default): the rack stiffness c_p is fitted when open-loop
+    logs carry no rack torque M_d (otherwise the net input already holds it).
     Closed-loop logs are fitted through the indirect route; with ``direct``
     the closed-loop responses θp/θp,ref and M_tb/θp,ref are also fitted with
     model + known controller (started at the indirect optimum) and reported in
@@ -345,8 +347,11 @@ def fit_logs(
     if len(i_mots) != 1:
         raise FitError(f"fit_logs: the logs disagree on i_mot {sorted(i_mots)}")
     system, i_mot = systems.pop(), i_mots.pop()
-    fit_c_p = fit_c_p and all(lg.closed is None for lg in logs) and not any(
+    no_rack_torque = all(lg.closed is None for lg in logs) and not any(
         "M_d" in str(lg.plant.info.get("input", "")) for lg in logs)
+    if fit_c_p is None:
+        fit_c_p = no_rack_torque and system == "epas"
+    fit_c_p = bool(fit_c_p) and no_rack_torque
     model = _steering_model(system, i_mot, fit_c_p)
     kinds = {lg.closed is None for lg in logs}
     if len(kinds) != 1:

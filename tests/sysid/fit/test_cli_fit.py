@@ -50,16 +50,18 @@ def test_shipped_logs_json_keys_files_and_time(tmp_path, capsys):
 
 
 @needs_datasets
-def test_per_file_recovers_each_truth_and_reports_spread(tmp_path, capsys):
-    epas = [p for p in DATASETS if p.name.startswith("epas")]
-    code, out, _ = _run(capsys, *epas, "-o", tmp_path, "--json", "--per-file")
+@pytest.mark.parametrize("system, names", [("epas", ("J_s", "J_p", "c_tb")),
+                                           ("ffb", ("J_s", "c_tb"))])
+def test_per_file_recovers_each_truth_and_reports_spread(tmp_path, capsys, system, names):
+    logs = [p for p in DATASETS if p.name.startswith(system)]
+    code, out, _ = _run(capsys, *logs, "-o", tmp_path, "--json", "--per-file")
     assert code == 0
     doc = json.loads(out)
-    assert len(doc["fits"]) == len(epas)
+    assert len(doc["fits"]) == len(logs)
     assert set(doc["spread"]) == set(SteeringParameters.names())
     for f in doc["fits"]:
         truth = read_parameter_file(Path(f["files"][0]).with_suffix(".truth.toml")).parameters
-        for n in ("J_s", "J_p", "c_tb"):
+        for n in names:
             assert f["parameters"][n]["value"] == pytest.approx(getattr(truth, n), rel=0.05)
 
 
@@ -71,6 +73,25 @@ def test_table_output(tmp_path, capsys):
     assert "indirect" in out and "direct closed-loop fit" in out and "RMSE" in out
     assert (tmp_path / "fit_closed_loop.png").is_file()
     assert (tmp_path / "parameters.toml").is_file()
+
+
+@needs_datasets
+def test_gains_file_gives_the_same_fit_as_the_logged_controller(tmp_path, capsys):
+    ffb = [p for p in DATASETS if p.name.startswith("ffb_closed_loop_p23")] or \
+        [p for p in DATASETS if p.name.startswith("ffb")]
+    gains = tmp_path / "gains.toml"
+    gains.write_text("beta0 = 15.0\nbeta1 = 5.0\nbeta2 = 0.325\nbeta3 = 0.00035\n"
+                     "omega_filter_hz = 15.0\n")
+    runs = []
+    for extra in ([], ["--closed-loop", "--gains", gains], ["--gains", "ffb"]):
+        code, out, _ = _run(capsys, ffb[0], "-o", tmp_path / str(len(runs)), "--json", *extra)
+        assert code == 0
+        runs.append(json.loads(out))
+    for other in runs[1:]:
+        for n in SteeringParameters.names():
+            assert other["parameters"][n]["value"] == pytest.approx(
+                runs[0]["parameters"][n]["value"], rel=1e-9)
+    assert runs[0]["method"] == "indirect" and "direct_closed_loop" in runs[0]
 
 
 def _csv(path, columns, n=20_000, fs=1000.0):

@@ -67,3 +67,17 @@ def test_stderr_coverage_over_20_seeds(system):
         z += [(res.values[n] - getattr(true, n)) / res.stderr[n] for n in names]
     cover = float(np.mean(np.abs(np.array(z)) <= 1.96))
     assert cover >= 0.8, cover
+
+
+def test_epas_without_logged_rack_torque_fits_c_p():
+    """Without M_d the rack stiffness stays in the loop: c_p is fitted beside the rest."""
+    from sysid.recording import Recording
+
+    true, sim = simulate_for_fit("epas", 13, duration_s=120.0)
+    rec = recording_from_simulation(sim)
+    rec = Recording(rec.signals.drop(columns=["M_d"]), rec.metadata)
+    res = fit_logs([estimate_fit_data(rec)])
+    assert "c_p" in res.free
+    assert res.values["c_p"] == pytest.approx(sim.c_p, rel=0.15)
+    for n in ("J_s", "c_tb", "J_p"):
+        assert abs(_rel(res, true, n)) < 0.05, (n, _rel(res, true, n))
