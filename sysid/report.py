@@ -796,7 +796,7 @@ def _parameter_page(data: ReportData):
                "the fit (– for fixed or not given); Table I: the paper's value for the same "
                "system; change = value/Table I - 1.")
     fig = _new_page("Parameters of the 2-DOF steering model (eq. 1)", caption)
-    gs = fig.add_gridspec(2, 1, height_ratios=[1.5, 1.0])
+    gs = fig.add_gridspec(2, 1, height_ratios=[1.0, 1.0])
     rows = []
     for name in SteeringParameters.names():
         v = getattr(pf.parameters, name)
