@@ -128,12 +128,16 @@ def run_case(name: str, path: Path, n_messages: int, reference, repeat: int) -> 
     t, c = time.perf_counter(), time.process_time()
     ref_vals, ref_stamps = reference()
     t_ref, c_ref = time.perf_counter() - t, time.process_time() - c
+    import os
+
     times, cpus = [], []
     for _ in range(repeat):
-        t, c = time.perf_counter(), time.process_time()
+        t, c, k = time.perf_counter(), time.process_time(), os.times()
         rec = sysid.io.load(path)
         times.append(time.perf_counter() - t)
-        cpus.append(time.process_time() - c)  # this process only (a forked helper not counted)
+        k2 = os.times()  # + the forked helper's cpu (reaped inside load)
+        cpus.append(time.process_time() - c + (k2.children_user - k.children_user)
+                    + (k2.children_system - k.children_system))
     t_fast = min(times)
     stamps = next(iter(ref_stamps.values()))
     assert np.array_equal(rec.time_ns, stamps), "stamps differ from the reference"
@@ -200,8 +204,9 @@ def main(argv=None) -> int:
         print(f"{r['case']:<26}{r['messages']:>10}{r['file_MB']:>9.1f}{r['reference_s']:>8.2f}"
               f"{r['load_s']:>8.3f}{r['speedup']:>8.1f}x{tgt:>7.0f}x{r['speedup_serial']:>8.1f}x"
               f"{r['peak_ratio']:>8.2f} ({r['peak_MB']:.0f}/{r['decoded_MB']:.0f} MB)")
-    print("cpu seconds (reference / load, this process): " + ", ".join(
-        f"{r['case']}: {r['reference_cpu_s']:.2f} / {r['load_cpu_s']:.3f}" for r in rows))
+    print("cpu seconds, reference / load incl. helper process (ratio): " + "; ".join(
+        f"{r['case']}: {r['reference_cpu_s']:.2f} / {r['load_cpu_s']:.3f} "
+        f"({r['reference_cpu_s'] / r['load_cpu_s']:.1f}x)" for r in rows))
     print("'serial': speedup with the two-process split disabled; peak memory measured serial")
     print("all targets met" if ok else "TARGET MISSED")
     return 0 if ok else 1
