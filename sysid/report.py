@@ -436,6 +436,10 @@ def report_controllers(system: str, params: SteeringParameters, *,
     return out, choice
 
 
+def _plain_label(c: Controller) -> str:
+    return c.label.replace("ω_p", r"$\omega_p$")
+
+
 def controller_labels(controllers: Mapping[str, Controller]) -> dict[str, str]:
     """Legend labels naming each controller and its torque-feedback gain."""
     labels = {}
@@ -604,7 +608,8 @@ def _input_date(paths: Sequence[str]) -> str:
 
 def compute_report(
     parameter_file: ParameterFile, *, hinf: HinfDesign | None = None, fit: Any = None,
-    measured: Mapping[str, Any] | None = None, sources: Sequence[str] = (),
+    measured: Mapping[str, Any] | None = None,
+    measured_controllers: Mapping[str, Controller] | None = None, sources: Sequence[str] = (),
     notes: Sequence[str] = (), options: ReportOptions | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> ReportData:
@@ -621,6 +626,9 @@ def compute_report(
         The fit behind the parameter file (its figures are drawn).
     measured : mapping, optional
         Controller key -> measured θp/θp,ref FRF of a closed-loop log (Fig. 8).
+    measured_controllers : mapping, optional
+        Controller key -> the controller as it ran in that log; where it differs from the
+        report's controller of the key, its model tracking is added as ``"<key>:logged"``.
     sources : sequence of str
         Input files, listed on the title page (their newest mtime dates the report).
     notes : sequence of str
@@ -648,6 +656,10 @@ def compute_report(
     model0 = SteeringModel(params)
     step("tracking and closed-loop responses")
     tracking = {k: analysis.tracking_response(model0, c, f) for k, c in controllers.items()}
+    for k, c in (measured_controllers or {}).items():
+        if c is not None and c != controllers.get(k):
+            tracking[f"{k}:logged"] = analysis.tracking_response(model0, c, f)
+            labels[f"{k}:logged"] = f"{_plain_label(c)} as logged"
     closed = {k: analysis.closed_loop_responses(model0, c, f, ("omega_s", "e", "M_tb"))
               for k, c in controllers.items() if k != "torque_feedback_pos"}
     weights = hinf.weights if hinf is not None and hinf.weights is not None else None
@@ -971,8 +983,8 @@ def _fig8_page(data: ReportData):
 
     meas = ("Dots: FRF measured from the closed-loop log(s) ("
             + ", ".join(sorted(data.measured)) + f"; within the sweep band, coherence ≥ "
-            f"{MIN_COHERENCE:g}), with the controller as logged (named in the notes on the "
-            "title page)." if data.measured else
+            f"{MIN_COHERENCE:g}); dotted: the model with the controller as it ran in the log "
+            "(named in the notes on the title page), where it differs." if data.measured else
             "No closed-loop log was given: model prediction only.")
     caption = ("Fig. 8. Tracking theta_p/theta_p,ref of the identified model with the classical "
                "controller (G_c0), static torque feedback with alpha1' < 0 and > 0 (G_c1) and "

@@ -62,8 +62,10 @@ def _controller_key(ctrl: Any) -> str:
     return "hinf"
 
 
-def _from_logs(args: argparse.Namespace, bar: Progress) -> tuple[Any, Any, dict, list[str]]:
-    """Load, estimate and fit the logs: (ParameterFile, FitResult, measured, notes)."""
+def _from_logs(args: argparse.Namespace, bar: Progress
+               ) -> tuple[Any, Any, dict, dict, list[str]]:
+    """Load, estimate and fit the logs: (ParameterFile, FitResult, measured, their
+    controllers, notes)."""
     from sysid.fit.pipeline import estimate_fit_data, fit_logs
     from sysid.io import load
 
@@ -84,6 +86,7 @@ def _from_logs(args: argparse.Namespace, bar: Progress) -> tuple[Any, Any, dict,
     result = fit_logs(to_fit)
     bar.advance(1)
     measured: dict[str, Any] = {}
+    logged: dict[str, Any] = {}
     for path, f in zip(args.logs, frfs, strict=True):
         if f.closed is None or f.controller is None:
             continue
@@ -100,12 +103,13 @@ def _from_logs(args: argparse.Namespace, bar: Progress) -> tuple[Any, Any, dict,
                          "is not drawn in Fig. 8.")
             continue
         measured[key] = (ch.freq_hz, ch.response, ch.coherence)
+        logged[key] = f.controller
         notes.append(f"Fig. 8 measured '{key}': {Path(path).name}, controller in the log: "
                      f"{getattr(f.controller, 'label', key)}.")
     pf = result.to_parameter_file(to_fit[0].system)
     for w in getattr(result, "warnings", ()):
         notes.append(f"fit: {w}")
-    return pf, result, measured, notes
+    return pf, result, measured, logged, notes
 
 
 def run(args: argparse.Namespace) -> int:
@@ -118,11 +122,12 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError("give either LOG files or --params, not both")
     fit_result = None
     measured: dict[str, Any] = {}
+    logged: dict[str, Any] = {}
     notes: list[str] = []
     stages = len(args.logs) + 5
     with Progress(stages, "report") as bar:
         if args.logs:
-            pf, fit_result, measured, notes = _from_logs(args, bar)
+            pf, fit_result, measured, logged, notes = _from_logs(args, bar)
             sources = list(args.logs)
         elif args.params:
             pf = read_parameter_file(args.params)
@@ -154,8 +159,8 @@ def run(args: argparse.Namespace) -> int:
 
         bar.advance(1, "compute")
         data = report.compute_report(pf, hinf=hinf, fit=fit_result, measured=measured,
-                                     sources=sources, notes=notes, options=options,
-                                     progress=stage)
+                                     measured_controllers=logged, sources=sources,
+                                     notes=notes, options=options, progress=stage)
         bar.advance(1, "render")
         titles = report.render_report(data, args.output)
         bar.advance(1, "done")

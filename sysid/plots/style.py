@@ -31,6 +31,9 @@ figure (deterministic, no global state).
     A model response in a fit figure.
 ``"target"``
     An H∞ target (inverse weight).
+
+A key ``"<key>:<variant>"`` (e.g. ``"classical:logged"``, the controller as it ran in a
+log) takes the colour of ``<key>`` with a dotted line.
 """
 
 from __future__ import annotations
@@ -126,8 +129,13 @@ def styles_for(
     out: dict[str, LineStyle] = {}
     extra = 0
     for key in keys:
+        base, _, variant = str(key).partition(":")
         if key in CONTROLLER_STYLES:
             style = CONTROLLER_STYLES[key]
+        elif variant and base in CONTROLLER_STYLES:
+            # "<key>:<variant>" (e.g. "classical:logged"): the base colour, dotted
+            b = CONTROLLER_STYLES[base]
+            style = LineStyle(b.color, ":", b.linewidth, None, f"{b.label} ({variant})")
         else:
             style = LineStyle(EXTRA_COLOURS[extra % len(EXTRA_COLOURS)], "-", label=str(key))
             extra += 1

@@ -119,3 +119,11 @@ def test_pages_and_deterministic_pdf():
     pdf1, titles = pdf_bytes([build], meta)
     pdf2, _ = pdf_bytes([build], meta)
     assert titles == ["P1", "P2"] and pdf1 == pdf2 and b"CreationDate" not in pdf1
+
+
+def test_variant_keys_inherit_the_base_colour():
+    s = styles_for(["classical:logged", "hinf:full"])
+    assert s["classical:logged"].color == CONTROLLER_STYLES["classical"].color
+    assert s["classical:logged"].linestyle == ":"
+    assert s["classical:logged"].label.endswith("(logged)")
+    assert s["hinf:full"].color == CONTROLLER_STYLES["hinf"].color
