@@ -299,8 +299,15 @@ class _Reader:
             elif compression == "zstd":
                 import zstandard
 
-                # streaming: never trusts a (possibly corrupt) frame content size
-                data = zstandard.ZstdDecompressor().decompressobj().decompress(raw.tobytes())
+                frame = raw.tobytes()
+                # one-shot (2-3x faster than streaming), after checking the frame's own size
+                # field against the chunk header so a corrupt one cannot make us allocate
+                declared = zstandard.frame_content_size(frame)
+                if declared not in (-1, usize):
+                    raise self.err(f"chunk at byte {pos}: zstd frame holds {declared} bytes, "
+                                   f"chunk header says {usize}")
+                data = zstandard.ZstdDecompressor().decompress(
+                    frame, max_output_size=max(int(usize), 1))
                 out = np.frombuffer(data, dtype=np.uint8)
             else:
                 raise self.err(f"chunk at byte {pos}: unknown compression {compression!r}; "
