@@ -50,18 +50,24 @@ class _Positions:
 
     def __init__(self, batches: list[Batch]) -> None:
         self.items = []
-        log_t, pub_t = [], []
+        self._offsets = []
+        log_t = []
         for b in batches:
             offs = np.sort(b.offsets)
             length = _u64(b.buf, offs + 1)
             start = offs + MSG_HEADER
             dlen = length - (MSG_HEADER - 9)
             self.items.append((b.buf, start, dlen))
+            self._offsets.append((b.buf, offs))
             log_t.append(_u64(b.buf, offs + 15))
-            pub_t.append(_u64(b.buf, offs + 23))
         self.log_time = np.concatenate(log_t) if log_t else np.zeros(0, np.int64)
-        self.publish_time = np.concatenate(pub_t) if pub_t else np.zeros(0, np.int64)
         self.n = self.log_time.size
+
+    @property
+    def publish_time(self) -> np.ndarray:
+        """publish_time of every message (gathered only when asked for)."""
+        parts = [_u64(buf, offs + 23) for buf, offs in self._offsets]
+        return np.concatenate(parts) if parts else np.zeros(0, np.int64)
 
     def payloads(self):
         for buf, start, dlen in self.items:
