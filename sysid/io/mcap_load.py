@@ -1,4 +1,12 @@
-"""MCAP files: resolve the signal map against the channels, read and decode what it needs."""
+"""MCAP files: resolve the signal map against the channels, read and decode what it needs.
+
+Each channel is resolved against the map at its first chunk (the default map tries the
+project's layouts in order), then decoded chunk by chunk; only the decoded float64 columns
+and int64 stamps are kept, so peak memory stays near twice the decoded arrays.  Files of at
+least :data:`PARALLEL_MIN_BYTES` with a chunk index are decoded by two processes (a fork of
+this one takes the last 55 % of the chunks); the result never depends on the split, which is
+skipped in threaded processes and in ``load_many`` workers.
+"""
 
 from __future__ import annotations
 
