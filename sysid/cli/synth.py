@@ -38,7 +38,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--mat", help="also write a MATLAB .mat file (Simulink/dSPACE)")
     p.add_argument("--h", type=float, default=1e-3, help="Euler step / disc, s (default 1e-3)")
     p.add_argument("--order", type=int, default=None,
-                   help="reduced order of K0 (default 5 for epas, 9 for ffb)")
+                   help="reduced order of K0 (default 5)")
     p.add_argument("--json", action="store_true", help="print the synthesis summary as JSON")
     p.set_defaults(func=run)
 
@@ -87,7 +87,12 @@ def run(args: argparse.Namespace) -> int:
     from sysid.controllers.synthesis import DEFAULT_ORDER
 
     order = DEFAULT_ORDER[args.system] if args.order is None else args.order
-    res = synthesize_hinf(params, weights, h=args.h, order=order)
+    if args.h == 1e-3 and order == DEFAULT_ORDER[args.system]:
+        from sysid.controllers.synthesis import _cached
+
+        res = _cached(args.system, params, weights)    # shared with `sysid compare`
+    else:
+        res = synthesize_hinf(params, weights, h=args.h, order=order)
     doc = res.to_file_dict()
     write_text(args.output, json.dumps(json_safe(doc), indent=2, allow_nan=False) + "\n")
     if args.mat:

@@ -579,8 +579,8 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
                     form: ModalForm | None = None, h: float = 1e-3,
                     J_arm: tuple[float, ...] = J_ARM_CONSTRAINT,
                     freq_hz: np.ndarray | None = None, stab_eps: float = 1e-6,
-                    disc_eps: float = 1e-3, n_eig: int = 3, maxiter: int = 60, restarts: int = 8,
-                    active_fraction: float = 0.6, time_budget_s: float = 30.0,
+                    disc_eps: float = 1e-3, n_eig: int = 3, maxiter: int = 30, restarts: int = 20,
+                    active_fraction: float = 0.6, time_budget_s: float = float("inf"),
                     rtol: float = 1e-3, max_refine: int = 4,
                     tracking_peak: float | None = None,
                     tracking_J_arm: tuple[float, ...] = (0.0, 0.057)) -> StructuredResult:
@@ -598,7 +598,8 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
     J_arm : tuple of float
         Stability-constraint grid, kg·m² (p → 0 added).
     freq_hz : ndarray, optional
-        Initial frequency grid (default 150 points log-spaced 0.005 … 500 Hz).
+        Initial frequency grid (default 180 points log-spaced 1e-5 … 500 Hz: the near-cancelled
+        integrator makes the peak sit at very low frequency for some weights).
     stab_eps : float
         Required stability margin −max Re λ (rad/s) at every grid point.
     disc_eps : float
@@ -640,7 +641,7 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
         form = ModalForm(ncp, lam.size - 2 * ncp)
     theta0 = form.from_statespace(A0, B0, C0, D0, h)
     P0 = generalized_plant(params, weights)
-    f = np.geomspace(0.005, 500.0, 150) if freq_hz is None else np.asarray(freq_hz, float)
+    f = np.geomspace(1e-5, 500.0, 180) if freq_hz is None else np.asarray(freq_hz, float)
     p_grid = np.array([1.0 / (params.J_s + j) for j in J_arm] + [0.0])
     loop = _Loop(params, weights.T_f, h, p_grid)
     logm = form.log_mask()

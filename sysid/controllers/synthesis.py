@@ -37,6 +37,10 @@ log = logging.getLogger(__name__)
 
 #: γ back-off ladder (multiples of γ* with the disc).
 GAMMA_LADDER = (1.0, 1.02, 1.05, 1.1, 1.2, 1.35, 1.5, 1.75, 2.0, 2.5, 3.0, 4.0, 5.0, 7.0, 10.0)
+#: Options of the structured fixed-order design used by :func:`synthesize_hinf` unless given:
+#: the tracking peak max |θp/θp,ref| at J_arm = 0 and 0.057 kg·m² is held to 3 dB (without
+#: it the lowest-γ FFb design resonates, +8 dB; docs/hinf-reproduction.md).
+STRUCTURED_DEFAULTS = {"tracking_peak": 10 ** (3 / 20)}
 #: J_arm grid of the robust-stability check during synthesis (kg·m²), plus p → 0.
 J_ARM_CHECK = (0.0, 0.01, 0.03, 0.057, 0.1, 0.3, 1.0, 3.0, 10.0)
 
@@ -229,7 +233,8 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
         the reduction error is reported against the full-order controller it started from
         but not bounded by ``max_reduction_error`` (it is a design, not an approximation).
     structured_options : dict, optional
-        Keyword arguments of ``structured_hinf``.
+        Keyword arguments of ``structured_hinf`` (default :data:`STRUCTURED_DEFAULTS`),
+        plus ``max_starts`` (default 3).
     name : str
         Name of the returned controllers.
 
@@ -302,7 +307,8 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
         raise ValueError(f"structured: expected 'auto', 'never' or 'always', got {structured!r}")
     if structured == "always" or (structured == "auto" and chosen is None):
         cand = _structured_candidate(params, weights, P0, stable_K0, best_partial, order, h,
-                                     grid, failures, structured_options or {})
+                                     grid, failures, STRUCTURED_DEFAULTS
+                                     if structured_options is None else structured_options)
         if cand is not None and (chosen is None or cand["g_red"] < chosen["g_red"]):
             chosen = cand
     if chosen is None and best_partial is not None and not require_robust:

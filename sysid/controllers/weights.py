@@ -242,39 +242,73 @@ def classical_targets(params: SteeringParameters, gains: Mapping[str, float],
     return out
 
 
-def _fit_first_order(h: np.ndarray, s: np.ndarray, T_target: float) -> tuple[float, float, float]:
-    """Fit ``k (1 + a s)/(1 + b s)`` (b > 0) to |h| in the log-magnitude least-squares sense."""
+def fit_target(mag: np.ndarray, freq_hz: np.ndarray, order: int, *, cutoff_hz: float = 25.0,
+               corner_min_hz: float | None = None) -> tuple[float, float]:
+    """Fit the biproper target k·((1 + T_p s)/(1 + T_c s))^order to a magnitude response.
+
+    T_c = 1/(2π·cutoff_hz) is fixed (the paper's 25 Hz target cut-off); (k, T_p) minimize the
+    log-magnitude error over the grid. Where the response is ∝ s^order over the whole band,
+    only k·T_p^order is determined; T_p is then bounded by the lowest corner
+    ``corner_min_hz`` (default: the lowest grid frequency), T_p ≤ 1/(2π·corner_min_hz).
+
+    Returns
+    -------
+    (k, T_p)
+        The target's DC gain and its low-frequency time constant, s.
+
+    Examples
+    --------
+    >>> f = np.geomspace(0.05, 20, 100)
+    >>> s = 2j * np.pi * f
+    >>> h = np.abs(0.2 * ((1 + 0.5 * s) / (1 + s / (2 * np.pi * 25))) ** 2)
+    >>> k, T_p = fit_target(h, f, 2)
+    >>> round(k, 6), round(T_p, 6)
+    (0.2, 0.5)
+    """
     from scipy.optimize import least_squares
 
-    mag = np.log(np.abs(h))
+    f = np.asarray(freq_hz, dtype=float)
+    mag = np.asarray(mag, dtype=float)
+    if mag.shape != f.shape or not np.all(np.isfinite(mag)) or np.any(mag <= 0):
+        raise FitError("fit_target: expected finite magnitudes > 0 on the grid")
+    s = 2j * np.pi * f
+    T_c = 1.0 / (2 * np.pi * cutoff_hz)
+    T_max = 1.0 / (2 * np.pi * (f[0] if corner_min_hz is None else corner_min_hz))
+    T_min = T_c * 1.0001
+    logmag = np.log(mag)
 
-    def resid(p: np.ndarray) -> np.ndarray:
-        k, a, b = np.exp(p)
-        return np.log(k * np.abs(1 + a * s) / np.abs(1 + b * s)) - mag
+    def model(p: np.ndarray) -> np.ndarray:
+        logk, T_p = p
+        return logk + order * (np.log(np.abs(1 + T_p * s)) - np.log(np.abs(1 + T_c * s)))
 
     best = None
-    for a0 in (T_target, 10 * T_target, 0.1):
-        for b0 in (T_target, 0.01, 1.0):
-            x0 = np.log([np.abs(h[0]) + 1e-12, a0, b0])
-            sol = least_squares(resid, x0, method="lm")
-            if best is None or sol.cost < best.cost:
-                best = sol
-    k, a, b = np.exp(best.x)
-    return float(k), float(a), float(b)
+    for T0 in np.geomspace(T_min * 2, T_max, 6):
+        x0 = np.array([float(np.mean(logmag - model(np.array([0.0, T0])))), T0])
+        sol = least_squares(lambda p: model(p) - logmag, x0,
+                            bounds=([-np.inf, T_min], [np.inf, T_max]), x_scale=[1.0, T0])
+        if best is None or sol.cost < best.cost:
+            best = sol
+    return float(np.exp(best.x[0])), float(best.x[1])
+
+
+#: Orders of the paper's targets (Appendix C): W_zd, W_z2, W_zu first order, W_z1 second.
+_TARGETS = {"omega_s": ("w_zd", "T_zd", "T_pd", 1), "e": ("w_z1", "T_z1", "T_p1", 2),
+            "M_tb": ("w_z2", "T_z2", "T_p2", 1), "M_mot": ("w_zu", "T_zu", "T_pu", 1)}
 
 
 def weights_from_classical(params: SteeringParameters, gains: Mapping[str, float], *,
                            cutoff_hz: float = 25.0, template: HinfWeights | None = None,
                            name: str = "classical",
-                           band_hz: tuple[float, float] = (0.05, 25.0)) -> HinfWeights:
+                           band_hz: tuple[float, float] = (0.1, 10.0)) -> HinfWeights:
     """Weights fitted to a plant's classical closed-loop responses (paper, section III-B).
 
     The targets are the closed-loop responses of eq. (17) to θ_p,ref under the classical
-    law (eq. 3) and the static torque feedback (eq. 5): the weighted channel's target is
-    the larger of the two magnitudes, fitted over ``band_hz`` by a biproper function of
-    the order of the paper's weight; its high-frequency corner is the target cut-off
-    (25 Hz): ``T_z = 1/(2π·cutoff_hz)``. Each weight is the inverse target, so the
-    classical design weighted by them is near 1 in the band.
+    law (eq. 3, Δ = 1) and the static torque feedback (eq. 5): per channel the envelope
+    (the larger magnitude) of the two is fitted over ``band_hz`` by a biproper target of
+    the paper's order, k·((1 + T_p s)/(1 + T_c s))^n with n = 1 (ω_s, M_tb, M_mot) or
+    2 (e_θ) and the target cut-off T_c = 1/(2π·cutoff_hz) (:func:`fit_target`). Each
+    weight is the inverse target: w = 1/k, its zero time constant T_c, its pole T_p — so
+    the classical design weighted by them is ≈ 1 in the band.
 
     Parameters
     ----------
@@ -289,8 +323,8 @@ def weights_from_classical(params: SteeringParameters, gains: Mapping[str, float
         IV of the system whose gear ratio is nearer.
     name : str
         Name of the weight set.
-    band_hz : (float, float)
-        Fit band.
+    band_hz : (float, float), default (0.1, 10)
+        Fit band ("the relevant frequency range"); its lower edge bounds T_p.
 
     Returns
     -------
@@ -307,50 +341,15 @@ def weights_from_classical(params: SteeringParameters, gains: Mapping[str, float
     """
     if template is None:
         template = EPAS_WEIGHTS if params.i_mot > 10 else FFB_WEIGHTS
-    f = np.geomspace(band_hz[0], band_hz[1], 200)
-    s = 2j * np.pi * f
+    f = np.geomspace(band_hz[0], band_hz[1], 120)
     tg = classical_targets(params, gains, f)
-    T_c = 1.0 / (2 * np.pi * cutoff_hz)
-
-    def target(channel: str) -> np.ndarray:
+    out: dict[str, float] = {}
+    for channel, (wg, tz, tp, order) in _TARGETS.items():
         h = np.maximum(np.abs(tg[f"classical:{channel}"]), np.abs(tg[f"torque:{channel}"]))
         if not np.all(np.isfinite(h)) or np.any(h <= 0):
             raise FitError(f"weights_from_classical: target {channel} is not finite")
-        return h
-
-    # W_zd, W_z2, W_zu: first order; fit k(1+a s)/(1+b s) to the target then invert with
-    # the target's pole as the weight zero limited to the 25 Hz cut-off.
-    out: dict[str, float] = {}
-    for channel, (wg, tz, tp) in {"omega_s": ("w_zd", "T_zd", "T_pd"),
-                                  "M_tb": ("w_z2", "T_z2", "T_p2"),
-                                  "M_mot": ("w_zu", "T_zu", "T_pu")}.items():
-        k, a, b = _fit_first_order(target(channel), s, T_c)
-        # target k (1 + a s)/(1 + b s)  ->  weight (1/k) (1 + b s)/(1 + a s); the weight's
-        # zero is the target's pole, its pole the target's zero, bounded below by the cut-off
+        k, T_p = fit_target(h, f, order, cutoff_hz=cutoff_hz)
         out[wg] = 1.0 / k
-        out[tz] = max(min(b, 10.0), T_c)
-        out[tp] = max(a, T_c)
-        if out[tp] <= out[tz] * 1.0001 and channel != "M_mot":
-            out[tp] = max(out[tp], 2 * out[tz])
-    # W_z1 on e: second order, target ~ (s/ω_e)^2 at low frequency rising to a plateau.
-    h = target("e")
-    from scipy.optimize import least_squares
-
-    mag = np.log(h)
-
-    def resid(p: np.ndarray) -> np.ndarray:
-        k, a, b = np.exp(p)
-        return np.log(k * np.abs(1 + a * s) ** 2 / np.abs(1 + b * s) ** 2) - mag
-
-    best = None
-    for b0 in (0.5, 5.0, 0.05):
-        sol = least_squares(resid, np.log([h[0], T_c, b0]), method="lm")
-        if best is None or sol.cost < best.cost:
-            best = sol
-    k, a, b = np.exp(best.x)
-    out["w_z1"] = 1.0 / float(k)
-    out["T_z1"] = max(float(b), T_c)
-    out["T_p1"] = max(float(a), T_c)
-    w = template.replace(name=name, **out)
-    return w
-
+        out[tz] = 1.0 / (2 * np.pi * cutoff_hz)
+        out[tp] = T_p
+    return template.replace(name=name, w_int=0.0, **out)

@@ -130,6 +130,19 @@ def test_default_designs_are_structured_five_state(synth):
     system, r = synth
     assert r.info["design"] == "structured"
     assert r.order == 5
-    # the 5-state K0 is verified on eq. 16 without regularization, and no better than the
-    # full-order optimum with the disc
-    assert r.gamma_design >= r.gamma_star * (1 - 1e-3)
+    # γ of the 5-state K0 is its norm on eq. 16 without regularization, recomputed here
+    from sysid.controllers.generalized_plant import generalized_plant
+    from sysid.controllers.hinf import closed_loop_check
+
+    g, margin, _ = closed_loop_check(generalized_plant(parameters_for(system), r.weights),
+                                     r.K0_reduced, 3, 1)
+    assert margin < 0
+    np.testing.assert_allclose(g, r.gamma_design, rtol=1e-6)
+    # the default tracking-peak constraint (3 dB) holds at J_arm = 0 and 0.057
+    from sysid import analysis
+    from sysid.model import SteeringModel
+
+    for J_arm in (0.0, 0.057):
+        m = analysis.controller_metrics(SteeringModel(parameters_for(system), J_arm=J_arm),
+                                        r.controller)
+        assert m.peak_db <= 3.0 + 0.05

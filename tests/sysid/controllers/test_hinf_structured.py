@@ -1,0 +1,128 @@
+"""Structured fixed-order K0: modal parametrization, exact gradients, tracking constraint."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sysid.controllers.structured import (
+    J_ARM_CONSTRAINT,
+    ModalForm,
+    TrackingPeak,
+    _into_disc,
+    _Loop,
+    _Objective,
+    _plant_response,
+)
+from sysid.controllers.weights import tuned_weights
+from sysid.presets import FFB
+
+H = 1e-3
+
+
+def _random_k0(rng, n_complex, n_real):
+    """A stable K0 with the given pole structure in a random basis."""
+    n = 2 * n_complex + n_real
+    A = np.zeros((n, n))
+    k = 0
+    for _ in range(n_complex):
+        sg, om = -rng.uniform(1, 50), rng.uniform(1, 30)
+        A[k:k + 2, k:k + 2] = [[sg, om], [-om, sg]]
+        k += 2
+    for _ in range(n_real):
+        A[k, k] = -rng.uniform(0.5, 1500)
+        k += 1
+    T = rng.normal(size=(n, n))
+    return (T @ A @ np.linalg.inv(T), rng.normal(size=(n, 3)), rng.normal(size=(1, n)),
+            rng.normal(size=(1, 3)))
+
+
+def _resp(A, B, C, D, s):
+    n = A.shape[0]
+    return np.array([(C @ np.linalg.solve(si * np.eye(n) - A, B) + D)[0] for si in s])
+
+
+@pytest.mark.parametrize("nc, nr", [(2, 1), (1, 3), (0, 5)])
+def test_modal_form_roundtrip(nc, nr):
+    rng = np.random.default_rng(nc * 10 + nr)
+    K = _random_k0(rng, nc, nr)
+    form = ModalForm(nc, nr)
+    theta = form.from_statespace(*K, H)
+    s = 2j * np.pi * np.geomspace(0.01, 300, 40)
+    ref = _resp(*K, s)
+    np.testing.assert_allclose(_resp(*form.matrices(theta), s), ref, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(form.response(theta, s)[0], ref, rtol=1e-9, atol=1e-12)
+    assert theta.size == form.size
+
+
+def test_response_gradient_against_finite_differences():
+    rng = np.random.default_rng(3)
+    form = ModalForm(2, 1)
+    theta = form.from_statespace(*_random_k0(rng, 2, 1), H)
+    s = 2j * np.pi * np.geomspace(0.01, 300, 30)
+    K, dK = form.response(theta, s, grad=True)
+    for i in range(form.size):
+        step = 1e-6 * max(1.0, abs(theta[i]))
+        t2 = theta.copy()
+        t2[i] += step
+        fd = (form.response(t2, s)[0] - K) / step
+        np.testing.assert_allclose(dK[:, :, i], fd, rtol=1e-4, atol=1e-6 * np.abs(K).max())
+
+
+def test_disc_margin_and_projection():
+    lam_in = complex(-3.0, 40.0)         # |1 + hλ| < 1
+    assert _into_disc(lam_in, H) == lam_in
+    for lam in (complex(5.0, 10.0), complex(-100.0, 1200.0), complex(-3000.0, 0.0)):
+        moved = _into_disc(lam, H)
+        assert abs(1 + H * moved) < 1
+    form = ModalForm(1, 0)
+    for sg, om in ((-3.0, 40.0), (-1.0, 60.0)):
+        theta = np.array([np.log(-sg), np.log(om), 0, 0, 0, 0, 0, 0, 0, 0, 0])
+        g = form.disc_margin(theta, H)[0]
+        assert (g > 0) == (abs(1 + H * complex(sg, om)) < 1)
+
+
+def test_constraint_jacobian_against_finite_differences():
+    """σ̄ on the grid, loop eigenvalues over J_arm, ZOH moduli, disc: exact gradients."""
+    from sysid.controllers.generalized_plant import generalized_plant
+
+    w = tuned_weights("ffb")
+    rng = np.random.default_rng(7)
+    form = ModalForm(1, 3)
+    theta = form.from_statespace(*_random_k0(rng, 1, 3), H)
+    s = 2j * np.pi * np.geomspace(0.01, 300, 40)
+    P0 = generalized_plant(FFB, w)
+    p_grid = np.array([1 / (FFB.J_s + j) for j in J_ARM_CONSTRAINT[:4]] + [0.0])
+    obj = _Objective(form, s, _plant_response(P0, s, 3, 1), _Loop(FFB, w.T_f, H, p_grid), H,
+                     np.ones(form.size), 1e-6, 3, 1e-3)
+    y = np.append(theta, 3.0)
+    c0, J = obj.c(y).copy(), obj.dc(y).copy()
+    for i in range(form.size):
+        y2 = y.copy()
+        y2[i] += 1e-7 * max(1.0, abs(y[i]))
+        fd = (obj.c(y2) - c0) / (y2[i] - y[i])
+        np.testing.assert_allclose(J[:, i], fd, rtol=2e-3, atol=2e-4 * np.abs(J).max())
+
+
+def test_tracking_peak_against_state_space_loop():
+    """|θp/θp,ref| of TrackingPeak equals the closed loop of sysid.robustness (eq. 19)."""
+    from types import SimpleNamespace
+
+    from sysid.controllers.reduction import implementable
+    from sysid.controllers.synthesis import _tracking_ss
+
+    w = tuned_weights("ffb")
+    rng = np.random.default_rng(11)
+    form = ModalForm(1, 3)
+    theta = form.from_statespace(*_random_k0(rng, 1, 3), H)
+    s = 2j * np.pi * np.geomspace(0.1, 100, 60)
+    K, dK = form.response(theta, s, grad=True)
+    tp = TrackingPeak(FFB, w.T_f, s, 1.4, (0.0, 0.057), sharpness=1e9)
+    vals, _ = tp(theta, K, dK)
+    A, B, C, D = form.matrices(theta)
+    impl = implementable(SimpleNamespace(A=A, B=B, C=C, D=D, nstates=A.shape[0]), w.T_f)
+    for J_arm, v in zip((0.0, 0.057), vals, strict=True):
+        Acl, Bcl, Ccl, _ = _tracking_ss(FFB, impl, J_arm)
+        n = Acl.shape[0]
+        T = [(Ccl @ np.linalg.solve(si * np.eye(n) - Acl, Bcl))[0, 0] for si in s]
+        np.testing.assert_allclose(v, np.max(np.abs(T)), rtol=1e-9)
