@@ -277,7 +277,10 @@ def load_many(paths: Sequence[str | os.PathLike], signals: Any = None, *,
         import multiprocessing as mp
 
         ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-        with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
+        from sysid.io.mcap_load import _mark_pool_worker
+
+        with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                    initializer=_mark_pool_worker) as ex:
             futures = [ex.submit(_load_one, job) for job in jobs]
             for fut in cf.as_completed(futures):
                 fut.exception()  # wait without raising yet

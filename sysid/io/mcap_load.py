@@ -98,14 +98,23 @@ PARALLEL_MIN_BYTES = 16 << 20
 PARENT_SHARE = 0.45
 
 
+#: Set in ``load_many``'s worker processes, which already use every core.
+_IN_WORKER_POOL = False
+
+
+def _mark_pool_worker() -> None:
+    """ProcessPoolExecutor initializer of ``load_many``: no nested split in its workers."""
+    global _IN_WORKER_POOL
+    _IN_WORKER_POOL = True
+
+
 def _can_fork(path: str) -> bool:
-    import multiprocessing
     import threading
 
     return (hasattr(os, "fork") and (os.cpu_count() or 1) > 1
             and os.path.getsize(path) >= PARALLEL_MIN_BYTES
             and threading.active_count() == 1  # forking a threaded process is unsafe
-            and not multiprocessing.current_process().daemon)  # load_many workers: no
+            and not _IN_WORKER_POOL)
 
 
 def _read_collect(path: str, smap: SignalMap, time_source: str):
