@@ -24,7 +24,6 @@ from __future__ import annotations
 import functools
 import itertools
 import json
-import math
 import struct
 from collections.abc import Sequence
 
@@ -459,10 +458,6 @@ def decode_channel(info: ChannelInfo, batches: list[Batch], fields: Sequence[Fie
     else:
         t = stamps
     return t, cols, fast
-
-
-def finite_or_none(x: float) -> float | None:
-    return x if math.isfinite(x) else None
 
 
 def first_message(info: ChannelInfo, batches: list[Batch], where: str):
