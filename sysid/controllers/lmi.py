@@ -65,7 +65,7 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
              backoff: float = 0.005, bound: float | None = None, scale: bool = True,
              balance_passes: int = 3,
              conditioning: bool = True, solver_opts: dict[str, Any] | None = None,
-             strict: float = 1e-8) -> tuple[Any, float, dict]:
+             strict: float = 1e-8, freq_scale: float | None = None) -> tuple[Any, float, dict]:
     """LMI synthesis; returns (K, γ_design, info) with u = K ν (D22 handled by a loop shift).
 
     Parameters
@@ -88,6 +88,11 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
         Extra Clarabel settings.
     strict : float
         Relative strictness margin of the LMIs.
+    freq_scale : float, optional
+        Solve for G(ω0·s) instead of G(s), ω0 = ``freq_scale`` rad/s (A/ω0, B/√ω0,
+        C/√ω0: the H∞ norm is unchanged) and map the controller back. Brings the plant's
+        rates to O(1): what makes the FFb plant of eq. 16 solvable (ω0 = 300: γ 1.4232 vs
+        Riccati 1.3251; unscaled Clarabel fails; docs/hinf-reproduction.md).
 
     Raises
     ------
@@ -99,6 +104,21 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
     t0 = time.perf_counter()
     if P.dt not in (0, None):
         raise InfeasibleError("lmi: only continuous plants are supported")
+    if freq_scale is not None:
+        if region is not None:
+            raise InfeasibleError("lmi: freq_scale with a region is not supported")
+        w0 = float(freq_scale)
+        r0 = np.sqrt(w0)
+        A, B, C, D = (np.asarray(m, dtype=float) for m in (P.A, P.B, P.C, P.D))
+        Ks, gamma, info = lmi_hinf(control.ss(A / w0, B / r0, C / r0, D), nmeas, ncon,
+                                   gamma_max=gamma_max, backoff=backoff, bound=bound,
+                                   scale=scale, balance_passes=balance_passes,
+                                   conditioning=conditioning, solver_opts=solver_opts,
+                                   strict=strict)
+        Ak, Bk, Ck, Dk = (np.atleast_2d(np.asarray(m, dtype=float)) for m in
+                          (Ks.A, Ks.B, Ks.C, Ks.D))
+        info["freq_scale"] = w0
+        return control.ss(Ak * w0, Bk * r0, Ck * r0, Dk), gamma, info
     b = _blocks(P, nmeas, ncon)
     A, B1, B2, C1, C2 = b["A"], b["B1"], b["B2"], b["C1"], b["C2"]
     D11, D12, D21, D22 = b["D11"], b["D12"], b["D21"], b["D22"]

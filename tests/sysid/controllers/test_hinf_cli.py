@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 
 def test_synth_writes_the_file_format(tmp_path, capsys):
@@ -34,3 +35,22 @@ def test_synth_bad_weights_is_a_one_line_error(tmp_path, capsys):
     code = main(["synth", "--system", "epas", "--weights", "nope", "-o", str(tmp_path / "k")])
     assert code == 2
     assert "weights" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_synth_with_classical_weights(tmp_path, capsys):
+    """`--weights classical`: weights fitted to the plant's classical loop (III-B) give a
+    verified 5-state controller robust over J_arm."""
+    from sysid.cli import main
+    from sysid.presets import FFB
+    from sysid.robustness import arm_inertia_sweep
+
+    out = tmp_path / "k.json"
+    assert main(["synth", "--system", "ffb", "--weights", "classical", "-o", str(out),
+                 "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    doc = json.loads(out.read_text())
+    assert doc["weights"] == "classical" and doc["order"] == 5
+    assert summary["gamma_achieved"] <= summary["gamma_design"] * (1 + 1e-3)
+    k = tuple(np.array(doc["continuous"][key]) for key in "ABCD")
+    assert arm_inertia_sweep(FFB, k).robustly_stable

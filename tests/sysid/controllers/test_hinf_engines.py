@@ -95,3 +95,20 @@ def test_infeasible_raises():
     P = ex211()
     with pytest.raises(InfeasibleError):
         hinfsyn(P, 1, 1, method="riccati", gamma=0.5)
+
+
+@pytest.mark.slow
+def test_lmi_frequency_scaling_solves_the_ffb_plant():
+    """Regularized FFb eq. 16 without region: unscaled Clarabel fails; with ω0 = 300 rad/s
+    the LMI returns a verified controller within 10 % of the Riccati γ*."""
+    from sysid.controllers.generalized_plant import Regularization, generalized_plant
+    from sysid.controllers.hinf import hinfsyn
+    from sysid.controllers.weights import paper_weights
+    from sysid.presets import FFB
+
+    P = generalized_plant(FFB, paper_weights("ffb"), regularization=Regularization())
+    P0 = generalized_plant(FFB, paper_weights("ffb"))
+    ric = hinfsyn(P, 3, 1, method="riccati", check_plant=P0)
+    res = hinfsyn(P, 3, 1, method="lmi", check_plant=P0, freq_scale=300.0, verify_rtol=1e-2)
+    assert res.gamma_achieved >= ric.gamma_achieved * (1 - 1e-3)
+    assert res.gamma_achieved <= 1.10 * ric.gamma_design

@@ -53,3 +53,54 @@ def test_validation_and_mapping_roundtrip():
     d.pop("w_z1")
     with pytest.raises(ParameterError):
         HinfWeights.from_mapping(d)
+
+
+@pytest.mark.parametrize("order, k, T_p", [(1, 0.7, 0.8), (2, 2.5e-3, 0.3), (1, 40.0, 0.05)])
+def test_fit_target_recovers_a_known_target(order, k, T_p):
+    from sysid.controllers.weights import fit_target
+
+    f = np.geomspace(0.1, 10.0, 80)
+    s = 2j * np.pi * f
+    T_c = 1 / (2 * np.pi * 25.0)
+    h = np.abs(k * ((1 + T_p * s) / (1 + T_c * s)) ** order)
+    k_fit, T_fit = fit_target(h, f, order, corner_min_hz=0.01)
+    np.testing.assert_allclose([k_fit, T_fit], [k, T_p], rtol=1e-6)
+
+
+def test_fit_target_bounds_the_corner_of_a_pure_power():
+    """A response ∝ s over the whole band: the corner goes to the band edge, the mid-band
+    asymptote k·T_p is still exact."""
+    from sysid.controllers.weights import fit_target
+
+    f = np.geomspace(0.1, 10.0, 80)
+    h = 0.3 * 2 * np.pi * f
+    k, T_p = fit_target(h, f, 1, cutoff_hz=1e6)
+    np.testing.assert_allclose(T_p, 1 / (2 * np.pi * 0.1), rtol=1e-6)
+    # log-LS on 1 + (ωT)^2 vs (ωT)^2: k T_p within a few % of 0.3
+    np.testing.assert_allclose(k * T_p, 0.3, rtol=0.05)
+
+
+@pytest.mark.parametrize("system", ["epas", "ffb"])
+def test_weights_from_classical_invert_the_classical_responses(system):
+    """Weighted by the fitted weights the classical closed loop is ≈ 1 over the band, the
+    weights are biproper with the 25 Hz cut-off, and W_zd lands near Table IV."""
+    from sysid.controllers.weights import _TARGETS, classical_targets, weights_from_classical
+    from sysid.presets import gains_for, parameters_for
+
+    params, gains = parameters_for(system), gains_for(system)
+    w = weights_from_classical(params, gains)
+    assert w.name == "classical" and w.w_int == 0.0
+    f = np.geomspace(0.1, 10.0, 60)
+    tg = classical_targets(params, gains, f)
+    name = {"omega_s": "W_zd", "e": "W_z1", "M_tb": "W_z2", "M_mot": "W_zu"}
+    for channel, (gain, tz, tp, _order) in _TARGETS.items():
+        assert np.isfinite(getattr(w, gain)) and 1e-3 < getattr(w, gain) < 1e5
+        np.testing.assert_allclose(getattr(w, tz), 1 / (2 * np.pi * 25.0), rtol=1e-12)
+        assert getattr(w, tp) > getattr(w, tz)
+        env = np.maximum(np.abs(tg[f"classical:{channel}"]), np.abs(tg[f"torque:{channel}"]))
+        weighted = np.abs(w.response(name[channel], f)) * env
+        assert 0.6 < np.median(weighted) < 1.6
+    paper = paper_weights(system)
+    fz = np.array([1.0, 5.0, 20.0])
+    ratio = np.abs(w.response("W_zd", fz)) / np.abs(paper.response("W_zd", fz))
+    assert np.all((ratio > 0.7) & (ratio < 1.4))
