@@ -229,6 +229,20 @@ def assemble(path: str, raw: RawLog, smap: SignalMap, rate_hz: float | None) -> 
     return Recording(df, metadata, grid.t_ns)
 
 
+#: ``load_many`` uses worker processes only for at least this many bytes in total.
+PARALLEL_MIN_TOTAL_BYTES = 4 << 20
+
+
+def _total_bytes(paths) -> int:
+    total = 0
+    for p in paths:
+        try:
+            total += os.path.getsize(p)
+        except OSError:
+            pass  # reported by load()
+    return total
+
+
 def _load_one(args):
     path, signals, rate_hz, time_source = args
     return load(path, signals, rate_hz=rate_hz, time_source=time_source)
@@ -239,8 +253,9 @@ def load_many(paths: Sequence[str | os.PathLike], signals: Any = None, *,
               max_workers: int | None = None, progress: bool | None = None) -> list[Recording]:
     """Load several files with one progress bar (stderr, terminals only).
 
-    Files are read in worker processes when there are several files and more than one CPU
-    (the MCAP decode is CPU bound and holds the GIL); results come back in input order.
+    Files are read in worker processes when there are several files, more than one CPU and at
+    least 4 MB in total (the MCAP decode is CPU bound and holds the GIL); results come back in
+    input order.
 
     Parameters
     ----------
@@ -248,7 +263,8 @@ def load_many(paths: Sequence[str | os.PathLike], signals: Any = None, *,
     signals, rate_hz, time_source
         As for :func:`load`, applied to every file.
     max_workers : int, optional
-        Worker processes (default: CPUs, at most the number of files; 1 loads in-process).
+        Worker processes (default: CPUs, at most the number of files, 1 for small inputs;
+        1 loads in-process).
     progress : bool, optional
         Force the progress bar on or off (default: on when stderr is a terminal).
 
@@ -266,6 +282,8 @@ def load_many(paths: Sequence[str | os.PathLike], signals: Any = None, *,
     smap = parse_signal_map(signals)  # fail early, once
     jobs = [(p, smap, rate_hz, time_source) for p in paths]
     workers = max_workers or min(len(paths), os.cpu_count() or 1)
+    if max_workers is None and _total_bytes(paths) < PARALLEL_MIN_TOTAL_BYTES:
+        workers = 1  # worker start-up and pickling back would cost more than they save
     out: list[Recording] = []
     with Progress(len(paths), "loading", enabled=progress) as bar:
         if workers <= 1 or len(paths) <= 1:

@@ -138,7 +138,7 @@ def test_signal_map_forms(tmp_path):
 def test_load_many_parallel_in_order(tmp_path, mk):
     paths = [mk.bundled(tmp_path / f"{i}.mcap", mk.values(200 + 50 * i, ("theta_p",), seed=i))
              for i in range(3)]
-    recs = load_many(paths, progress=False)
+    recs = load_many(paths, progress=False, max_workers=2)  # forced: the files are small
     assert [len(r) for r in recs] == [200, 250, 300]
     assert [r.metadata.source for r in recs] == [str(p) for p in paths]
     serial = load_many(paths, max_workers=1, progress=False)
