@@ -135,24 +135,30 @@ def _spread(results) -> dict[str, Any]:
     return {n: sp[n] for n in SteeringParameters.names() if n in sp}
 
 
-def _write(result, directory: Path, stem: str = "fit") -> list[str]:
+def _save(drawn, target: Path) -> None:
+    """PNG with a fixed layout (the constrained layout costs more than the drawing)."""
     from sysid._atomic import atomic_path
+
+    fig = drawn.fig
+    fig.set_layout_engine(None)
+    fig.subplots_adjust(left=0.07, right=0.99, bottom=0.08, top=0.9, wspace=0.32, hspace=0.12)
+    with atomic_path(target) as tmp:
+        fig.savefig(tmp, format="png", dpi=100)
+
+
+def _write(result, directory: Path, stem: str = "fit") -> list[str]:
     from sysid.paramfile import write_parameter_file
     from sysid.plots.fit import plot_fit
 
     directory.mkdir(parents=True, exist_ok=True)
     write_parameter_file(directory / "parameters.toml", result.to_parameter_file())
     written = [str(directory / "parameters.toml")]
-    drawn = plot_fit(result)
     target = directory / f"{stem}.png"
-    with atomic_path(target) as tmp:
-        drawn.fig.savefig(tmp, format="png", dpi=110)
+    _save(plot_fit(result), target)
     written.append(str(target))
     if result.direct is not None:
-        d = plot_fit(result.direct, title=f"{result.system} direct closed-loop fit")
         target = directory / f"{stem}_closed_loop.png"
-        with atomic_path(target) as tmp:
-            d.fig.savefig(tmp, format="png", dpi=110)
+        _save(plot_fit(result.direct, title=f"{result.system} direct closed-loop fit"), target)
         written.append(str(target))
     return written
 

@@ -297,9 +297,9 @@ def _starts(problem: _Problem, datasets, n_random: int, rng) -> list[np.ndarray]
     return starts
 
 
-def _stage(problem: _Problem, x0: np.ndarray, max_nfev: int, summed: bool):
-    kw = dict(bounds=(problem.lb, problem.ub), method="trf", x_scale="jac", xtol=1e-10,
-              ftol=1e-10, gtol=1e-10, max_nfev=max_nfev)
+def _stage(problem: _Problem, x0: np.ndarray, max_nfev: int, summed: bool, tol: float = 1e-10):
+    kw = dict(bounds=(problem.lb, problem.ub), method="trf", x_scale="jac", xtol=tol,
+              ftol=tol, gtol=tol, max_nfev=max_nfev)
     fun, jac = (problem.res_sum, problem.jac_sum) if summed else (problem.res_sq, problem.jac_sq)
     r = least_squares(fun, x0, jac=jac, **kw)
     x = np.clip(r.x, problem.lb, problem.ub)
@@ -307,32 +307,35 @@ def _stage(problem: _Problem, x0: np.ndarray, max_nfev: int, summed: bool):
 
 
 def _search(problem: _Problem, starts: list[np.ndarray], max_nfev: int):
-    """Stage 1 (sum of squared NRMSE) from every start, stage 2 (summed NRMSE) from the best.
+    """Screen every start (sum of squared NRMSE, loose tolerance), then converge the best two.
 
-    Returns the final (cost, x) of every start — stage-2 polished where it ran —
-    and the number of model evaluations.
+    The two best are run to tight tolerance on the sum of squared NRMSE (stage 1)
+    and then on the summed NRMSE itself (stage 2). Returns the final (cost, x) of
+    every start and the number of model evaluations.
     """
-    stage1, nfev = [], 0
+    screened, nfev = [], 0
     for x0 in starts:
         try:
-            x, c, n = _stage(problem, x0, max_nfev, summed=False)
+            x, c, n = _stage(problem, x0, max(20, max_nfev // 3), summed=False, tol=1e-6)
         except (ValueError, FloatingPointError, np.linalg.LinAlgError):
             continue
         nfev += n
         if np.isfinite(c):
-            stage1.append((c, x))
-    stage1.sort(key=lambda t: t[0])
+            screened.append((c, x))
+    screened.sort(key=lambda t: t[0])
     finals = []
-    for k, (c, x) in enumerate(stage1):
+    for k, (c, x) in enumerate(screened):
         if k < 2:
-            try:
-                x2, c2, n = _stage(problem, x, max_nfev, summed=True)
+            for summed in (False, True):
+                try:
+                    x2, c2, n = _stage(problem, x, max_nfev, summed=summed)
+                except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+                    continue
                 nfev += n
                 if np.isfinite(c2) and c2 <= c:
                     c, x = c2, x2
-            except (ValueError, FloatingPointError, np.linalg.LinAlgError):
-                pass
         finals.append((c, x))
+    finals.sort(key=lambda t: t[0])
     return finals, nfev
 
 
@@ -383,7 +386,7 @@ def fit(
     min_points: int | None = None,
     n_random: int = 256,
     seed: int = 0,
-    max_nfev: int = 150,
+    max_nfev: int = 80,
     system: str | None = None,
     method: str | None = None,
     noise: str = "auto",
@@ -510,6 +513,13 @@ def fit(
     band_used = (float(f_all.min()), float(f_all.max()))
 
     warnings = list(notes)
+    per_file = np.zeros(len(datasets))
+    for b, Hm in zip(blocks, preds, strict=True):
+        per_file[b.index] += float(np.linalg.norm(b.w * (Hm[0] - b.H))) / b.norm
+    if len(datasets) > 1 and per_file.min() > 0 and per_file.max() > 2.0 * per_file.min():
+        warnings.append(
+            "the logs disagree (summed NRMSE per log " + ", ".join(f"{c:.3g}" for c in per_file)
+            + "): they may not be of one plant; compare them with --per-file")
     at_bound = []
     for i, n in enumerate(problem.free):
         if best_x[i] - problem.lb[i] < 1e-3:
@@ -576,6 +586,8 @@ def fit(
         nfev=nfev,
         system=system or datasets[0].info.get("system"),
         characteristic_hz=char,
+        extra={"cost_per_file": dict(zip((d.source for d in datasets), per_file.tolist(),
+                                         strict=True))},
     )
 
 

@@ -168,6 +168,8 @@ class FitResult:
             "sampling": self.sampling,
             "characteristic_hz": {k: _finite_or_none(v) for k, v in self.characteristic_hz.items()},
             "files": list(self.files),
+            "cost_per_file": {k: _finite_or_none(v)
+                              for k, v in self.extra.get("cost_per_file", {}).items()},
         }
         if self.direct is not None:
             out["direct_closed_loop"] = self.direct.summary()

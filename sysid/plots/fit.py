@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -70,7 +71,8 @@ def plot_fit(result: Any, *, channels: Sequence[str] | None = None, n_model: int
             if ch not in d.channels:
                 continue
             cd = d.get(ch)
-            lab = st["measured"].label if len(result.data) == 1 else f"measured: {d.source}"
+            lab = st["measured"].label if len(result.data) == 1 else \
+                f"measured: {Path(str(d.source)).name}"
             kw = st["measured"].kwargs(label=lab if c == 0 else "_nolegend_")
             if len(result.data) > 1:
                 kw["alpha"] = 0.8
@@ -105,7 +107,7 @@ def plot_fit(result: Any, *, channels: Sequence[str] | None = None, n_model: int
             axes[2, c].set_ylim(0.0, 1.05)
         for r in range(rows):
             freq_axis(axes[r, c], label=(r == rows - 1))
-    legend(axes[0, 0], loc="best")
+    legend(axes[0, 0], loc="lower left", fontsize="x-small")
     if title is None:
         title = f"{result.system or ''} {result.method} fit, cost {result.cost:.3g}".strip()
     fig.suptitle(title, fontsize="medium")
