@@ -309,3 +309,26 @@ def test_metadata_found_without_metadata_index(tmp_path, mk):
     rec = load(p)
     assert rec.metadata.system == "epas" and rec.metadata.controller_spec() == mk.CONTROLLER
     np.testing.assert_array_equal(rec.signals["theta_p"], 0.5 * np.arange(50))
+
+
+@pytest.mark.parametrize("order", ["<", ">"])
+def test_cdr_float64_either_byte_order(tmp_path, mk, order):
+    """The encapsulation header decides the byte order (00 01 little, 00 00 big endian)."""
+    import struct
+
+    from mcap.writer import Writer
+
+    vals = mk.values(300, ("theta_p",))["theta_p"]
+    p = tmp_path / "be.mcap"
+    header = b"\x00\x01\x00\x00" if order == "<" else b"\x00\x00\x00\x00"
+    with open(p, "wb") as f:
+        w = Writer(f)
+        w.start(profile="ros2")
+        sid = w.register_schema("std_msgs/msg/Float64", "ros2msg", b"float64 data")
+        cid = w.register_channel("/steering/theta_p", "cdr", sid)
+        for i, v in enumerate(vals.tolist()):
+            t = mk.T0 + i * mk.PERIOD
+            w.add_message(cid, t, header + struct.pack(order + "d", v), t)
+        w.finish()
+    np.testing.assert_array_equal(load(p).signals["theta_p"].to_numpy(), vals)
+    assert _fast(p) == {"theta_p": True}
