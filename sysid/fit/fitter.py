@@ -531,6 +531,7 @@ def fit(
             warnings.append(f"{n} ended on its upper bound {gb.spec(n).upper:g}: the fit is "
                             "constrained there, the value is not an interior optimum")
     weak = set()
+    correlated: list[tuple[str, str]] = []
     if singular:
         weak.update(problem.free)
         warnings.append("the Jacobian is singular at the optimum: the parameters are not "
@@ -540,7 +541,7 @@ def fit(
             for j in range(i + 1, len(problem.free)):
                 if abs(corr[i, j]) > _CORR_LIMIT:
                     b_ = problem.free[j]
-                    weak.update((a, b_))
+                    correlated.append((a, b_))
                     warnings.append(f"{a} and {b_} are correlated ({corr[i, j]:+.3f}): only a "
                                     "combination of them is well identified")
         for n in problem.free:
@@ -577,6 +578,7 @@ def fit(
         warnings=tuple(warnings),
         at_bound=tuple(at_bound),
         weakly_identifiable=tuple(n for n in problem.free if n in weak),
+        correlated=tuple(correlated),
         method=method or datasets[0].method,
         sampling=None if samp is None else samp.describe(),
         files=tuple(d.source for d in datasets),

@@ -54,7 +54,10 @@ class FitResult:
         Poor identifiability (|correlation| > 0.99, relative stderr > 25 %, a
         resonance outside the band), a parameter ending on a bound.
     at_bound, weakly_identifiable : tuple of str
-        Parameter names behind those warnings.
+        Parameters on a bound; parameters with a relative stderr above 25 % or
+        set by a resonance outside the band.
+    correlated : tuple of (str, str)
+        Pairs with |correlation| > 0.99 (only a combination is well identified).
     method : str
         ``"open_loop"``, ``"indirect"``, ``"closed_loop_direct"`` or ``"given"``.
     sampling : mapping or None
@@ -90,6 +93,7 @@ class FitResult:
     model: GreyBoxModel = field(repr=False)
     data: tuple[Any, ...] = field(repr=False)
     weighting: str | None = None
+    correlated: tuple[tuple[str, str], ...] = ()
     nfev: int = 0
     system: str | None = None
     characteristic_hz: Mapping[str, float] = field(default_factory=dict)
@@ -161,6 +165,7 @@ class FitResult:
             "warnings": list(self.warnings),
             "at_bound": list(self.at_bound),
             "weakly_identifiable": list(self.weakly_identifiable),
+            "correlated": [list(p) for p in self.correlated],
             "correlation": {
                 "names": list(self.free),
                 "matrix": [[_finite_or_none(v) for v in row] for row in self.correlation],
