@@ -26,9 +26,9 @@ def _run(capsys, *argv):
 
 @needs_datasets
 def test_shipped_logs_json_keys_files_and_time(tmp_path, capsys):
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     code, out, _ = _run(capsys, *DATASETS, "-o", tmp_path, "--json")
-    elapsed = time.perf_counter() - t0
+    cpu_s = time.process_time() - t0
     assert code == 0
     doc = json.loads(out)
     fits = doc["fits"] if "fits" in doc else [doc]
@@ -46,7 +46,7 @@ def test_shipped_logs_json_keys_files_and_time(tmp_path, capsys):
         assert pf.system == f["system"]
         assert math.isclose(pf.parameters.J_s, f["parameters"]["J_s"]["value"], rel_tol=1e-12)
         assert (tmp_path / f["system"] / "fit.png").stat().st_size > 10_000
-    assert elapsed < 40.0  # ~5 s CPU on an idle machine; margin for a loaded, shared runner
+    assert cpu_s < 15.0  # ≈ 5–9 s of CPU here (load, FRFs, fits, three figures)
 
 
 @needs_datasets
