@@ -2,7 +2,8 @@
 
 Side by side: our ``hinfsyn(method="lmi")`` (cvxpy + Clarabel), our ``method="riccati"``
 (SLICOT bisection) and dkpy ``HinfSynLmi`` (cvxpy + Clarabel). For each: wall time
-(best of ``--repeat``), γ achieved recomputed by SLICOT ab13dd on the plant *without*
+(best of ``--repeat``; the LMI also with the frequency scaling ω0 = 300 rad/s), γ
+achieved recomputed by SLICOT ab13dd on the plant *without*
 regularization, or the failure. Prints ratios against dkpy.
 
 Run: python benchmarks/bench_hinf.py [--repeat 3] [--system epas]
@@ -54,6 +55,8 @@ def main() -> int:
         rows.append((name, best, out, err))
 
     bench("sysid lmi", lambda: hinfsyn(P, 3, 1, method="lmi", check_plant=P0).gamma_achieved)
+    bench("sysid lmi w0=300", lambda: hinfsyn(P, 3, 1, method="lmi", check_plant=P0,
+                                              freq_scale=300.0).gamma_achieved)
     bench("sysid riccati", lambda: hinfsyn(P, 3, 1, method="riccati",
                                            check_plant=P0).gamma_achieved)
 

@@ -118,7 +118,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(f"H-inf {args.system} ({weights.name} weights): gamma design "
               f"{res.gamma_design:.4f}, achieved {res.gamma_achieved:.4f}; K0 "
-              f"{res.order_full} -> {res.order} states; reduction error "
+              f"{res.order_full} -> {res.order} states ({res.info.get('design')}); "
+              f"reduction error "
               f"{res.reduction_error:.4f} at {res.reduction_error_hz:.2f} Hz; stable up to "
               f"J_arm = {res.stable_up_to['reduced']} kgm2; wrote {args.output}")
     return 0

@@ -698,7 +698,7 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
             history.append((time.perf_counter() - t0, obj.best[0]))
             if obj.best[0] > prev * (1 - 1e-3):
                 stalls += 1
-                if stalls >= 2:
+                if stalls >= 1:
                     break
             else:
                 stalls = 0

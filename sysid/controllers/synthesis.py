@@ -121,6 +121,8 @@ class HinfSynthesis:
             "stable_up_to": {k: ("inf (incl. J_arm -> infinity)" if v == float("inf") else v)
                              for k, v in self.stable_up_to.items()},
             "solve_time_s": self.solve_time_s,
+            "design": self.info.get("design", "reduction"),
+            "reduction_method": self.info.get("reduction_method"),
             "engine": self.hinf.info.get("engine"),
             "controller_max_disc_distance": float(np.max(
                 Disc(self.h).distance(self.eigenvalues["K0"]))),
