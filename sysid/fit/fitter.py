@@ -298,8 +298,10 @@ def _starts(problem: _Problem, datasets, n_random: int, rng) -> list[np.ndarray]
 
 
 def _stage(problem: _Problem, x0: np.ndarray, max_nfev: int, summed: bool, tol: float = 1e-10):
+    # LSMR trust-region steps: the Jacobian is tall and thin (2·n_points × n_free), and a
+    # dense SVD of it per iteration costs more than the model itself
     kw = dict(bounds=(problem.lb, problem.ub), method="trf", x_scale="jac", xtol=tol,
-              ftol=tol, gtol=tol, max_nfev=max_nfev)
+              ftol=tol, gtol=tol, max_nfev=max_nfev, tr_solver="lsmr")
     fun, jac = (problem.res_sum, problem.jac_sum) if summed else (problem.res_sq, problem.jac_sq)
     r = least_squares(fun, x0, jac=jac, **kw)
     x = np.clip(r.x, problem.lb, problem.ub)
