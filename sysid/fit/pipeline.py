@@ -7,14 +7,14 @@ torque. Closed loop (FFb): FRFs from θp,ref, then the known controller is
 taken out (indirect route, :mod:`sysid.fit.closed_loop`), and the closed-loop
 responses are also fitted directly.
 
-FRFs: Welch H1 (``frf.estimate``) with about eight 50 %-overlapping Hann
-segments, the record extended by half a segment of its end values on both
-sides (a sweep passes its highest frequencies in the last seconds, which would
-otherwise sit under the vanishing window edge of a single segment), on the
-linear DFT grid (merging onto a coarse log grid smears the
-torsion resonance and biases k_tb), fitted across the sweep band found from the
-recorded excitation (``frf.excitation.sweep_band``) without its first octave
-and last 5 %, where the taper and the segment start transients bias H1.
+FRFs: Welch H1 (``frf.estimate``) with Hann segments of a third of the
+record, 50 % overlap (seven segments), the record extended by half a segment
+of its end values on both sides (a sweep passes its highest frequencies in
+its last seconds, which would otherwise sit under the vanishing window edge of
+a single segment), on the linear DFT grid (merging onto a coarse log grid
+smears the torsion resonance and biases k_tb), fitted across the sweep band
+found from the recorded excitation (``frf.excitation.sweep_band``) without its
+first octave and last 5 %, where the taper and the start transients bias H1.
 """
 
 from __future__ import annotations
@@ -45,6 +45,11 @@ from sysid.fit.result import FitResult
 __all__ = ["LogFRFs", "estimate_fit_data", "fit_logs"]
 
 log = logging.getLogger(__name__)
+
+#: Default Welch segment: a third of the record. Shorter segments bias H1 on a sweep
+#: (each passes through the response's transients); n/3 keeps that bias at a few
+#: tenths of a percent on the inertias of the simulated sweeps.
+_SEGMENT_DIVISOR = 3.0
 
 PLANT_OUTPUTS = ("theta_p", "omega_p", "M_tb")
 DIRECT_CHANNELS = ("theta_p/theta_p_ref", "M_tb/theta_p_ref")
@@ -124,7 +129,7 @@ def _usable(band, fs: float, nperseg: int) -> tuple[float, float] | None:
 
 
 def _nperseg(n: int, nperseg: int | None) -> int:
-    return min(int(nperseg), n) if nperseg is not None else max(64, int(n // 4.5))
+    return min(int(nperseg), n) if nperseg is not None else max(64, int(n // _SEGMENT_DIVISOR))
 
 
 @dataclass(frozen=True)
@@ -140,7 +145,7 @@ class _Spectral:
 def _levels(n: int, fs: float, band, nperseg: int | None) -> list[tuple[int, float, float]]:
     """Welch segment length and the range it serves (one level; see the module notes)."""
     lo, hi = (fs / n, fs / 2) if band is None else band
-    nps = min(int(nperseg), n) if nperseg is not None else max(64, int(n // 4.5))
+    nps = min(int(nperseg), n) if nperseg is not None else max(64, int(n // _SEGMENT_DIVISOR))
     return [(nps, lo, hi)]
 
 
@@ -224,8 +229,8 @@ def estimate_fit_data(
         The controller in the loop (closed loop); default the metadata's spec.
     closed_loop : bool, optional
         Default: the metadata's experiment, else whether θp,ref was logged.
-    nperseg, points_per_decade : Welch segment length (default ≈ n/4.5, eight
-        averages) and the log-grid density (None: the linear grid).
+    nperseg, points_per_decade : Welch segment length (default n/3, seven
+        averages with the padding) and the log-grid density (None: the linear grid).
     band : (f0, f1), optional
         Default: detected from the recorded excitation.
     zoh, delay_s :
