@@ -444,7 +444,8 @@ def _structured_candidate(params, weights, P0, stable_K0, best_partial, order, h
         tag = f"{f}/{method}"
         try:
             st = structured_hinf(params, weights, Kr0, h=h, **opts)
-        except SysidError as exc:
+        except (SysidError, ValueError, np.linalg.LinAlgError) as exc:
+            # a degenerate start (defective modes, failed solve) is skipped, never returned
             failures.append(f"structured from {tag}: {exc}")
             continue
         cand = _check_candidate(params, weights, P0, res, K0, kp, st.K0, "structured", h,
