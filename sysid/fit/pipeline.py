@@ -187,6 +187,26 @@ def _estimate(u, Y, fs, names, band, nperseg, points_per_decade):
                      cat("response_variance"), tuple(H0.output_names), settings)
 
 
+def _hold_correction(H: _Spectral, sampling: Sampling) -> _Spectral:
+    """Account for the rack torque acting continuously while M_mot is held.
+
+    With u = M_mot − M_d/i_mot and θ = G (Z·M_mot − M_d/i_mot) (Z the ZOH factor,
+    M_d not held), the measured θ/u is G·(Z (1 + H_d) − H_d) with H_d = (M_d/i_mot)/u,
+    so G·Z — what the model with ZOH gives — is θ/u · Z / (Z + (Z − 1) H_d). Without
+    it the sampled rack stiffness looks like extra pinion damping c_p·T/2.
+    """
+    names = list(H.output_names)
+    k = names.index("_M_d_net")
+    keep = [i for i in range(len(names)) if i != k]
+    Z = Sampling(sampling.dt, zoh=True).factor(H.freq_hz)
+    kappa = Z / (Z + (Z - 1.0) * H.response[k, 0])
+    R = H.response[keep] * kappa[None, None, :]
+    var = None if H.response_variance is None else \
+        H.response_variance[keep] * np.abs(kappa)[None, None, :] ** 2
+    coh = None if H.coherence is None else H.coherence[keep]
+    return _Spectral(H.freq_hz, R, coh, var, tuple(names[i] for i in keep), H.settings)
+
+
 def _channels_from(H, ref: str | None, rename: dict[str, str]) -> tuple[ChannelData, ...]:
     f = np.asarray(H.freq_hz)
     R = np.asarray(H.response)
@@ -265,15 +285,25 @@ def estimate_fit_data(
         if not outs:
             _require(recording, PLANT_OUTPUTS, "the open-loop fit")
         u = _signal(recording, "M_mot")
-        if "M_d" in recording.signals.columns:
-            u = u - _signal(recording, "M_d") / i_mot
+        has_md = "M_d" in recording.signals.columns
+        cols = [_signal(recording, n) for n in outs]
+        names = list(outs)
+        if has_md:
+            m_d = _signal(recording, "M_d") / i_mot
+            u = u - m_d
+            cols.append(m_d)
+            names.append("_M_d_net")
             info["input"] = "M_mot - M_d/i_mot (net pinion input / i_mot)"
         else:
             info["input"] = "M_mot"
         nps = _nperseg(u.size, nperseg)
         b = band or _usable(_band(_signal(recording, "M_mot"), fs), fs, nps)
-        Y = np.column_stack([_signal(recording, n) for n in outs])
-        H = _estimate(u, Y, fs, outs, b, nperseg, points_per_decade)
+        H = _estimate(u, np.column_stack(cols), fs, names, b, nperseg, points_per_decade)
+        if has_md:
+            H = _hold_correction(H, sampling)
+            info["hold_correction"] = (
+                "M_mot is held (ZOH) but M_d acts continuously: the net-input FRFs are "
+                "multiplied by Z / (Z + (Z - 1) H_d), H_d = (M_d/i_mot)/u, Z the ZOH factor")
         rename = {"theta_p": "G23", "omega_p": "G33", "M_tb": "G43"}
         info["frf"] = dict(H.settings)
         plant = FitData(_channels_from(H, None, rename), meta.source, "open_loop", sampling, b,
