@@ -35,6 +35,7 @@ _WEIGHTINGS = (None, "none", "coherence", "error", "relative")
 _LOG_STEP = 1e-6
 _CORR_LIMIT = 0.99
 _REL_STDERR_LIMIT = 0.25
+_CHI2_1_MEDIAN = 0.4549364231195724  # median of the chi-squared distribution, 1 dof
 
 
 @dataclass(frozen=True, eq=False)
@@ -357,7 +358,9 @@ def _statistics(problem: _Problem, x: np.ndarray):
             sigma2 = er**2 * (N / dof)
         else:
             shape = np.concatenate([b.v * b.w**2, b.v * b.w**2])
-            s2 = float(np.sum(er**2 / shape)) / er.size * (N / dof)
+            # robust scale: the median of the normalized squared residuals over the
+            # χ²(1) median, so a few systematically misfit frequencies do not inflate it
+            s2 = float(np.median(er**2 / shape)) / _CHI2_1_MEDIAN * (N / dof)
             sigma2 = s2 * shape
         A += W * Jr @ Jr.T
         B += W**2 * (Jr * sigma2[None, :]) @ Jr.T
@@ -432,8 +435,9 @@ def fit(
     noise : {"auto", "frf", "constant", "residual"}
         Noise model behind the standard errors. "frf": the shape across
         frequency from the FRF's random error (variance, else coherence), scaled
-        per channel by the residual variance; "constant": constant per channel,
-        scaled likewise; "residual": each point's own squared residual (White's
+        per channel by the residual variance (robustly: the median of the
+        normalized squared residuals); "constant": constant per channel, scaled
+        likewise; "residual": each point's own squared residual (White's
         heteroscedasticity-consistent sandwich); "auto": "frf" when the data
         carry a variance or coherence, else "residual".
 

@@ -36,7 +36,8 @@ class FitResult:
         Standard error of each free parameter (None for fixed ones; inf when
         not identifiable): the sandwich covariance of the estimating equations
         at the optimum, the per-channel noise scaled by the residual variance
-        (shape from the FRF's random error when known).
+        (robust median scale; shape across frequency from the FRF's random error
+        when known, else each point's own residual).
     correlation : ndarray (n_free, n_free)
         Correlation of the free parameters (order of :attr:`free`).
     rmse, nrmse : mapping channel -> float
