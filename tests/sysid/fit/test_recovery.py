@@ -55,18 +55,19 @@ def test_ffb_closed_loop_indirect_recovery(seed):
 @pytest.mark.slow
 @pytest.mark.parametrize("system", ["epas", "ffb"])
 def test_stderr_coverage_over_20_seeds(system):
-    """|estimate − truth| <= 1.96·stderr for roughly 95 % of (seed, parameter) pairs.
+    """Pooled over every free parameter and 20 seeds, |estimate − truth| <= 1.96·stderr.
 
-    Over-coverage is allowed up to 100 %: the FRF random-error model of a single
-    sweep is conservative; under-coverage below 80 % fails.
+    Measured here (60 s sweeps): EPAS 0.93, FFb 1.00 (the FFb stderr is still
+    conservative); the test fails below 0.85, and if not even the 1·stderr
+    band reaches 0.5.
     """
     z = []
-    names = ("J_s", "c_tb", "J_p") if system == "epas" else ("J_s", "c_tb")
     for seed in range(300, 320):
         true, res = _fit(system, seed, duration_s=60.0, direct=False)
-        z += [(res.values[n] - getattr(true, n)) / res.stderr[n] for n in names]
-    cover = float(np.mean(np.abs(np.array(z)) <= 1.96))
-    assert cover >= 0.8, cover
+        z += [(res.values[n] - getattr(true, n)) / res.stderr[n] for n in res.free]
+    z = np.abs(np.array(z))
+    assert np.mean(z <= 1.96) >= 0.85, np.mean(z <= 1.96)
+    assert np.mean(z <= 1.0) >= 0.5, np.mean(z <= 1.0)
 
 
 def test_epas_without_logged_rack_torque_fits_c_p():
