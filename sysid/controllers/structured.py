@@ -422,6 +422,24 @@ class _Objective:
         if key == self._key:
             return
         self._key = key
+        try:
+            with np.errstate(all="ignore"):
+                self._eval_raw(y)
+            ok = all(np.all(np.isfinite(x)) for x in (self.sig, self.dsig, self.cons,
+                                                       self.dcons))
+        except (np.linalg.LinAlgError, ValueError, FloatingPointError):
+            ok = False
+        if not ok:
+            # a wild trial point of the line search: report it as very bad, never feasible
+            if not hasattr(self, "cons"):
+                raise InfeasibleError("structured: the start point cannot be evaluated")
+            n_p = self.scale.size
+            self.sig = np.full(self.s.size, 1e10)
+            self.dsig = np.zeros((self.s.size, n_p))
+            self.cons = np.full(self.cons.size, -1e10)
+            self.dcons = np.zeros((self.cons.size, n_p))
+
+    def _eval_raw(self, y: np.ndarray) -> None:
         form, th = self.form, self.theta(y)
         P11, P12, P21, P22 = self.Pr
         K, dK = form.response(th, self.s, grad=True)           # (N, m), (N, m, P)
@@ -483,7 +501,8 @@ class _Objective:
         self.dcons = np.vstack(grads) * self.scale[None, :]
         self.evaluations += 1
         gmax = float(np.max(sig))
-        if np.min(self.cons) >= 0 and (self.best is None or gmax < self.best[0]):
+        if (np.all(np.isfinite(self.cons)) and np.all(np.isfinite(sig))
+                and np.min(self.cons) >= 0 and (self.best is None or gmax < self.best[0])):
             self.best = (gmax, y.copy())
 
     # SLSQP callbacks: y = [scaled theta, t]
@@ -546,9 +565,10 @@ def _top_eigs(M, dM, k, fval, fgrad):
     return out_v, out_g
 
 
-def _phase_one(obj: _Objective, y: np.ndarray, bounds: list, maxiter: int
-               ) -> tuple[np.ndarray, int]:
-    """Maximize τ ≤ 0 subject to every non-γ constraint ≥ τ (a feasible start)."""
+def _phase_one(obj: _Objective, y: np.ndarray, bounds: list, maxiter: int,
+               margin: float = 1e-7) -> tuple[np.ndarray, int]:
+    """Maximize τ ≤ ``margin`` subject to every non-γ constraint ≥ τ (a strictly feasible
+    start when τ reaches the margin)."""
     import scipy.optimize
 
     obj._eval(y)
@@ -565,7 +585,7 @@ def _phase_one(obj: _Objective, y: np.ndarray, bounds: list, maxiter: int
         J = obj.dcons
         return np.hstack([J, -np.ones((J.shape[0], 1))])
 
-    b = list(bounds[:-1]) + [(None, 0.0)]
+    b = list(bounds[:-1]) + [(None, margin)]
     sol = scipy.optimize.minimize(lambda zz: -zz[-1], z, jac=lambda zz: -np.eye(zz.size)[-1],
                                   method="SLSQP", bounds=b,
                                   constraints=[{"type": "ineq", "fun": cons, "jac": dcons}],
@@ -720,7 +740,12 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
         _, w_peak = hinf_norm(*lft_matrices(P0, K, 3, 1))
         if g <= grid_max * (1 + rtol):
             break
-        f = np.sort(np.append(f, w_peak / (2 * np.pi)))
+        # the exact peak may sit at (or numerically near) DC, where P0 has its integrators:
+        # add a point just below the grid instead of s = 0
+        f_new = max(w_peak / (2 * np.pi), 0.1 * f[0])
+        if not np.isfinite(f_new) or np.min(np.abs(f - f_new)) <= 1e-9 * f_new:
+            break    # peak at ω → ∞ (feedthrough) or already on the grid: γ is exact anyway
+        f = np.sort(np.append(f, f_new))
     viol = float(np.min(obj.cons))
     if viol < 0:
         raise InfeasibleError(f"structured: constraints violated ({viol:.3g}); SLSQP: {status}")
