@@ -126,3 +126,16 @@ def test_tracking_peak_against_state_space_loop():
         n = Acl.shape[0]
         T = [(Ccl @ np.linalg.solve(si * np.eye(n) - Acl, Bcl))[0, 0] for si in s]
         np.testing.assert_allclose(v, np.max(np.abs(T)), rtol=1e-9)
+
+
+def test_impossible_constraints_raise_instead_of_returning():
+    """A tracking peak below the DC gain (|T| → 1 at 0.1 Hz) cannot be met: a typed
+    error, never a controller."""
+    from sysid.controllers.structured import structured_hinf
+    from sysid.controllers.synthesis import default_hinf_synthesis
+    from sysid.errors import InfeasibleError
+
+    r = default_hinf_synthesis("ffb")
+    with pytest.raises(InfeasibleError):
+        structured_hinf(FFB, tuned_weights("ffb"), r.K0_reduced, tracking_peak=0.5,
+                        restarts=2, maxiter=20)
