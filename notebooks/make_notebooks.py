@@ -42,7 +42,7 @@ import sysid
 from sysid.io import load
 from sysid.fit.pipeline import estimate_fit_data, fit_logs
 
-log_file = DATASETS / "epas_open_loop_preset_per_topic_json_zstd.mcap"
+log_file = DATASETS / "epas_open_loop_p11_per_topic_json_zstd.mcap"
 rec = load(log_file)
 print(rec.metadata.system, rec.metadata.experiment, f"{rec.duration_s:.0f} s at {rec.fs:g} Hz")
 rec.signals.head()"""),
@@ -97,7 +97,7 @@ from sysid.controllers import from_spec
 from sysid.model import SteeringModel
 from sysid.plots import plot_tracking
 
-ffb_log = DATASETS / "ffb_closed_loop_p31_bundled_zstd.mcap"
+ffb_log = DATASETS / "ffb_closed_loop_p23_bundled_zstd.mcap"
 ffb = estimate_fit_data(load(ffb_log))
 ffb_fit = fit_logs([ffb], direct=False)
 print(ffb_fit.table())

@@ -22,8 +22,8 @@ REAL = (REPO / "datasets" / "real", REPO.parent / "shared" / "data" / "real")
 NEEDS = {
     "01_identification.ipynb": {
         "modules": ("sysid.io", "sysid.fit.pipeline", "sysid.plots.fit", "frf"),
-        "files": ((REPO / "datasets" / "epas_open_loop_preset_per_topic_json_zstd.mcap",),
-                  (REPO / "datasets" / "ffb_closed_loop_p31_bundled_zstd.mcap",),
+        "files": ((REPO / "datasets" / "epas_open_loop_p11_per_topic_json_zstd.mcap",),
+                  (REPO / "datasets" / "ffb_closed_loop_p23_bundled_zstd.mcap",),
                   (REPO / "datasets" / "manifest.toml",)),
         "budget_s": 90.0,
     },

@@ -198,7 +198,7 @@ def test_cli_from_a_closed_loop_log(tmp_path, capsys):
     """`sysid report LOG`: load, FRF, indirect fit, H∞, measured tracking in Fig. 8."""
     from pathlib import Path
 
-    log = Path(__file__).resolve().parents[2] / "datasets" / "ffb_closed_loop_p31_bundled_zstd.mcap"
+    log = Path(__file__).resolve().parents[2] / "datasets" / "ffb_closed_loop_p23_bundled_zstd.mcap"
     if not log.is_file():
         pytest.skip(f"{log.name} is not shipped")
     pytest.importorskip("sysid.fit.pipeline")
