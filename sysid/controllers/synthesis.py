@@ -276,6 +276,7 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
     chosen = None
     grid = np.asarray(J_arm_check, dtype=float)
     stable_K0: list[tuple[float, Any, Any]] = []   # (factor, HinfResult, K0) with K0 in the disc
+    other_K0: list[tuple[float, Any, Any]] = []    # the others (structured starts of last resort)
     for f in gamma_ladder:
         try:
             res = star if f == 1.0 else hinfsyn(P, 3, 1, method="riccati", region=region,
@@ -286,6 +287,7 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
         K0 = res.controller
         kp = np.linalg.eigvals(np.asarray(K0.A))
         if not _in_disc(kp, h):
+            other_K0.append((f, res, K0))
             failures.append(f"{f}: K0 eigenvalue outside the disc "
                             f"({np.max(Disc(h).distance(kp)):.3g})")
             continue
@@ -308,8 +310,8 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
     if structured not in ("auto", "never", "always"):
         raise ValueError(f"structured: expected 'auto', 'never' or 'always', got {structured!r}")
     if structured == "always" or (structured == "auto" and chosen is None):
-        cand = _structured_candidate(params, weights, P0, stable_K0, best_partial, order, h,
-                                     grid, failures, STRUCTURED_DEFAULTS
+        cand = _structured_candidate(params, weights, P0, stable_K0, other_K0, best_partial,
+                                     order, h, grid, failures, STRUCTURED_DEFAULTS
                                      if structured_options is None else structured_options)
         if cand is not None and (chosen is None or cand["g_red"] < chosen["g_red"]):
             chosen = cand
@@ -347,6 +349,7 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
                   "reduction_method": c["method"], "design": design,
                   "gamma_full_order": res.gamma_achieved,
                   "structured": c.get("structured_info", {}),
+                  "full_order_in_disc": c.get("full_order_in_disc", True),
                   "regularization": str(reg)},
         )
     raise InfeasibleError(
@@ -416,9 +419,18 @@ def _check_candidate(params, weights, P0, res, K0, kp, Kr, method, h, grid, max_
             "method": method}
 
 
-def _structured_candidate(params, weights, P0, stable_K0, best_partial, order, h, grid,
-                          failures, options):
-    """Fixed-order K0 from the balanced reductions of the full-order controllers."""
+def _structured_candidate(params, weights, P0, stable_K0, other_K0, best_partial, order, h,
+                          grid, failures, options):
+    """Fixed-order K0 from the balanced reductions of the full-order controllers.
+
+    Starts, in order: the best non-robust reduction of the ladder; balanced truncation and
+    residualization of every full-order K0 in the disc; then, as a last resort, of the
+    others (K0 with eigenvalues outside the disc: stable ones directly, unstable ones with
+    their unstable part kept, python-control ``balred``/SLICOT ab09md) — the modal form
+    moves any start pole outside the disc just inside it.
+    """
+    import control
+
     from sysid.controllers.structured import structured_hinf
 
     starts = []
@@ -434,6 +446,18 @@ def _structured_candidate(params, weights, P0, stable_K0, best_partial, order, h
                 starts.append((f, method, res, K0, kp, reduce(K0, order, method)))
             except (SysidError, ValueError, np.linalg.LinAlgError):
                 continue
+    for f, res, K0 in other_K0[::-1]:          # the larger γ, the nearer the disc
+        kp = np.linalg.eigvals(np.asarray(K0.A))
+        for method in ("truncation", "residualization"):
+            try:
+                if np.max(kp.real) < 0:
+                    Kr0 = reduce(K0, order, method)
+                else:
+                    Kr0 = control.balred(K0, order, method="truncate" if method == "truncation"
+                                         else "matchdc")
+            except Exception:  # noqa: BLE001 - a start that cannot be formed is skipped
+                continue
+            starts.append((f, method, res, K0, kp, Kr0))
     opts = dict(options)
     max_starts = int(opts.pop("max_starts", 3))
     tried = 0
@@ -455,7 +479,8 @@ def _structured_candidate(params, weights, P0, stable_K0, best_partial, order, h
             continue
         if not cand["robust"]:
             continue
-        cand.update(f=f, design="structured", gamma_structured=st.gamma,
+        cand.update(f=f, design="structured", full_order_in_disc=bool(_in_disc(kp, h)),
+                    gamma_structured=st.gamma,
                     structured_info={"start": tag, "gamma": st.gamma, "peak_hz": st.peak_hz,
                                      "iterations": st.iterations,
                                      "solve_time_s": st.solve_time_s, "status": st.status})

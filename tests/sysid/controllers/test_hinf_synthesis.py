@@ -146,3 +146,23 @@ def test_default_designs_are_structured_five_state(synth):
         m = analysis.controller_metrics(SteeringModel(parameters_for(system), J_arm=J_arm),
                                         r.controller)
         assert m.peak_db <= 3.0 + 0.05
+
+
+@pytest.mark.slow
+def test_fitted_plant_without_a_disc_full_order_controller():
+    """A perturbed FFb plant (J_s +20 %, c_tb −10 %, b_p +30 %) has no full-order K0 in the
+    disc at any γ of the ladder; the structured design still delivers a verified 5-state
+    controller (from the balanced reduction of one outside the disc), flagged as such."""
+    import dataclasses
+
+    from sysid.controllers.weights import tuned_weights
+    from sysid.robustness import arm_inertia_sweep
+
+    p = dataclasses.replace(FFB, J_s=FFB.J_s * 1.2, c_tb=FFB.c_tb * 0.9, b_p=FFB.b_p * 1.3)
+    r = synthesize_hinf(p, tuned_weights("ffb"))
+    assert r.info["design"] == "structured" and r.order == 5
+    assert r.info["full_order_in_disc"] is False
+    assert _disc_ok(r.eigenvalues["K0_reduced"], r.h)
+    assert _disc_ok(np.linalg.eigvals(r.controller.A), r.h, allow_zero=1)
+    assert arm_inertia_sweep(p, r.controller).robustly_stable
+    assert r.info["zoh_spectral_radius"] < 1
