@@ -6,6 +6,9 @@ Models: :class:`SteeringGreyBox` (2-DOF model, i_mot fixed, optional c_p),
 :class:`MassDamper`, :class:`TwoInertia`, or any :class:`GreyBoxModel` subclass.
 """
 
+import sys
+import types
+
 from sysid.fit.data import ChannelData, FitData
 from sysid.fit.fitter import DEFAULT_CHANNELS, fit
 from sysid.fit.greybox import (
@@ -31,3 +34,17 @@ __all__ = [
     "TwoInertia",
     "fit",
 ]
+
+
+class _CallableModule(types.ModuleType):
+    """``sysid.fit`` is both this package and, as DESIGN.md names it, the fit function.
+
+    ``sysid.fit(data, ...)`` calls :func:`sysid.fit.fitter.fit`; ``sysid.fit.FitResult``
+    and ``from sysid.fit import ...`` keep working.
+    """
+
+    def __call__(self, *args, **kwargs):
+        return fit(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule
