@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from sysid.plots._drawn import Drawn, resolve_axes
-from sysid.plots.style import freq_axis, legend, mag_db, phase_deg, styles_for
+from sysid.plots.style import EXTRA_COLOURS, freq_axis, legend, mag_db, phase_deg, styles_for
 
 __all__ = ["plot_fit"]
 
@@ -74,9 +74,9 @@ def plot_fit(result: Any, *, channels: Sequence[str] | None = None, n_model: int
             lab = st["measured"].label if len(result.data) == 1 else \
                 f"measured: {Path(str(d.source)).name}"
             kw = st["measured"].kwargs(label=lab if c == 0 else "_nolegend_")
-            if len(result.data) > 1:
+            if len(result.data) > 1:  # one colour per log, apart from the controller colours
                 kw["alpha"] = 0.8
-                kw["color"] = f"C{k % 10}"
+                kw["color"] = EXTRA_COLOURS[k % len(EXTRA_COLOURS)]
             art += a_mag.plot(cd.freq_hz, mag_db(cd.response), **kw)
             kw = dict(kw, label="_nolegend_")
             art += a_ph.plot(cd.freq_hz, phase_deg(cd.response), **kw)
@@ -110,7 +110,8 @@ def plot_fit(result: Any, *, channels: Sequence[str] | None = None, n_model: int
     legend(axes[0, 0], loc="lower left", fontsize="x-small")
     if title is None:
         title = f"{result.system or ''} {result.method} fit, cost {result.cost:.3g}".strip()
-    fig.suptitle(title, fontsize="medium")
+    if title:
+        fig.suptitle(title, fontsize="medium")
     return Drawn(fig, axes, lines)
 
 
@@ -119,6 +120,6 @@ def _unit(channel: str) -> str:
     from sysid.model import channel_units
 
     try:
-        return channel_units(channel)
+        return channel_units(channel).replace("N*m", "N·m")
     except ParameterError:
         return ""
