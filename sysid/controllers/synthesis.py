@@ -14,6 +14,10 @@ disc onto the left half plane (see :mod:`sysid.controllers.riccati`). The closed
 then in the disc by construction; the controller's own eigenvalues are not (the optimal
 controller of eq. 16 is unstable for FFb), so γ is backed off along a fixed ladder
 γ = f·γ*_disc until K0 and the reduced controller satisfy every check.
+
+Where no balanced reduction holds the whole J_arm range (FFb at 5 states; EPAS over
+[0, 10] kg·m²), the 5-state K0 is designed directly by the structured fixed-order engine
+(:mod:`sysid.controllers.structured`) from those reductions, and verified the same way.
 """
 
 from __future__ import annotations
@@ -63,11 +67,15 @@ class HinfSynthesis:
         γ* with the disc (bisection).
     gamma_design, gamma_achieved : float
         Design γ (= factor·γ*), and ‖F_l(P, K0)‖∞ on the plant without regularization.
+        For a structured design (``info["design"] == "structured"``) both are the exact
+        norm of the implemented 5-state K0 on the plant without regularization (the
+        full-order controller's is ``info["gamma_full_order"]``).
     gamma_achieved_reduced : float
         Same for the reduced K0.
     gamma_factor : float
     reduction_error, reduction_error_hz : float
-        ‖G_c − G_c^a‖∞ of θp/θp,ref at J_arm = 0.03 kg·m² and its frequency (Hz).
+        ‖G_c − G_c^a‖∞ of θp/θp,ref at J_arm = 0.03 kg·m² and its frequency (Hz), against
+        the full-order controller (for a structured design: the one its start came from).
     h : float
     weights : HinfWeights
     eigenvalues : dict
