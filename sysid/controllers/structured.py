@@ -331,16 +331,6 @@ class _Loop:
         out[:, 4:4 + n, 4 + n:] = dB @ Cs
         return out
 
-    def d_cl(self, dAc, dBc, dCc, dDc):
-        """Linear part (no plant terms): the same for every p."""
-        n, nc = 4, dAc.shape[0]
-        out = np.zeros((n + nc, n + nc))
-        out[:n, :n] = np.outer(self.Bm, dDc[0, 1:] @ self.Cy)
-        out[:n, n:] = np.outer(self.Bm, dCc[0])
-        out[n:, :n] = dBc[:, 1:] @ self.Cy
-        out[n:, n:] = dAc
-        return out
-
 
 class TrackingPeak:
     """Constraint max_ω |θp/θp,ref(jω)| ≤ ``peak`` at given J_arm (smooth log-sum-exp bound).
