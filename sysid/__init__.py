@@ -23,8 +23,8 @@ from sysid.errors import (
     VerificationError,
 )
 from sysid.model import SteeringModel
-from sysid.paramfile import ParameterFile, read_parameter_file, write_parameter_file
 from sysid.parameters import SteeringParameters
+from sysid.paramfile import ParameterFile, read_parameter_file, write_parameter_file
 
 __version__ = "0.1.0"
 
