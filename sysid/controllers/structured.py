@@ -339,14 +339,24 @@ class TrackingPeak:
     T = G23 (k1/s + k2 W_f) / (1 + G23 (k1/s + k2 s) + k3 G43), K0 = [k1, k2, k3].
     """
 
-    def __init__(self, params: SteeringParameters, T_f: float, s: np.ndarray, peak: float,
-                 J_arm: tuple[float, ...] = (0.0, 0.057),
-                 band_hz: tuple[float, float] = (0.1, 100.0), sharpness: float = 200.0):
+    def __init__(self, params: SteeringParameters, T_f: float, s: np.ndarray | None,
+                 peak: float, J_arm: tuple[float, ...] = (0.0, 0.057),
+                 band_hz: tuple[float, float] = (0.1, 100.0), sharpness: float = 200.0,
+                 form: ModalForm | None = None, n_points: int = 400):
+        """With ``form`` the constraint has its own grid (``n_points`` log-spaced over
+        ``band_hz``, dense enough for the resonances) and evaluates K0 on it itself;
+        otherwise it uses the points of ``s`` inside the band and the K0 response passed
+        to :meth:`__call__`."""
         from sysid.model import SteeringModel
 
-        f = s.imag / (2 * np.pi)
-        self.idx = np.nonzero((f >= band_hz[0]) & (f <= band_hz[1]))[0]
-        ss = s[self.idx]
+        self.form = form
+        if form is not None:
+            ss = 2j * np.pi * np.geomspace(band_hz[0], band_hz[1], n_points)
+            self.idx = None
+        else:
+            f = s.imag / (2 * np.pi)
+            self.idx = np.nonzero((f >= band_hz[0]) & (f <= band_hz[1]))[0]
+            ss = s[self.idx]
         self.s, self.Wf, self.peak, self.beta = ss, ss / (1 + T_f * ss), float(peak), sharpness
         self.G = []
         for J in J_arm:
@@ -354,7 +364,10 @@ class TrackingPeak:
             self.G.append((G[1, 2], G[3, 2]))
 
     def __call__(self, theta, K, dK):
-        k, dk = K[self.idx], dK[self.idx]
+        if self.form is not None:
+            k, dk = self.form.response(theta, self.s, grad=True)
+        else:
+            k, dk = K[self.idx], dK[self.idx]
         vals, grads = [], []
         s = self.s
         for G23, G43 in self.G:
@@ -668,7 +681,8 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
     def _track(s):
         if tracking_peak is None:
             return []
-        return [TrackingPeak(params, weights.T_f, s, tracking_peak, tracking_J_arm)]
+        return [TrackingPeak(params, weights.T_f, None, tracking_peak, tracking_J_arm,
+                             form=form)]
 
     obj = _Objective(form, s, _plant_response(P0, s, 3, 1), loop, h, scale, stab_eps, n_eig,
                      disc_eps, _track(s))

@@ -393,8 +393,12 @@ def _check_candidate(params, weights, P0, res, K0, kp, Kr, method, h, grid, max_
     full = implementable(K0, weights.T_f)
     red = implementable(Kr, weights.T_f)
     disc = euler(*red, h)
-    sw_full = arm_inertia_sweep(params, full, J_arm=grid)
-    sw_red = arm_inertia_sweep(params, red, J_arm=grid)
+    # the check grid plus the dense default sweep (0, 1e-4 … 10 kg·m², 61 points): a
+    # loop can be stable on a coarse grid and not between its points
+    dense = np.union1d(grid, np.concatenate([[0.0], np.geomspace(1e-4, 10.0, 60)]))
+    dense = dense[dense <= max(10.0, float(np.max(grid)))]
+    sw_full = arm_inertia_sweep(params, full, J_arm=dense)
+    sw_red = arm_inertia_sweep(params, red, J_arm=dense)
     if not (sw_full.max_real[0] < 0 and sw_red.max_real[0] < 0):
         failures.append(f"{tag}: loop unstable at J_arm = 0 (full {sw_full.max_real[0]:.3g}, "
                         f"reduced {sw_red.max_real[0]:.3g})")
