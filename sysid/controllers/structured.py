@@ -10,6 +10,7 @@ directly:
                 loop stable at every p = 1/(J_s + J_arm) of a grid and at p → 0 (eq. 19)
                 loop of the Euler controller with the ZOH plant at h Schur stable
                 optional: tracking peak max |θp/θp,ref| ≤ bound at given J_arm
+                optional: input-sensitivity peak max |1/(1 + L)| ≤ bound (margins)
 
 K0 is parametrized in real modal form (complex pairs as 2×2 blocks [[σ, ω], [−ω, σ]],
 real poles, C fixed to [1, 0] / 1 per mode so the parametrization has no redundant
@@ -333,22 +334,31 @@ class _Loop:
 
 
 class TrackingPeak:
-    """Constraint max_ω |θp/θp,ref(jω)| ≤ ``peak`` at given J_arm (smooth log-sum-exp bound).
+    """Constraint max_ω |F(jω)| ≤ ``peak`` at given J_arm (smooth log-sum-exp bound).
 
-    With the implementable controller (integrator and W_f inside) the tracking response is
-    T = G23 (k1/s + k2 W_f) / (1 + G23 (k1/s + k2 s) + k3 G43), K0 = [k1, k2, k3].
+    With the implementable controller (integrator and W_f inside), K0 = [k1, k2, k3] and
+    d = 1 + G23 (k1/s + k2 s) + k3 G43 (the return difference at the plant input M_mot):
+
+    * ``quantity="tracking"``: F = θp/θp,ref = G23 (k1/s + k2 W_f)/d;
+    * ``quantity="input_sensitivity"``: F = 1/d, the input sensitivity; max |1/d| ≤ M
+      guarantees the gain margins [M/(M+1), M/(M−1)] and a phase margin 2·asin(1/(2M)).
     """
 
     def __init__(self, params: SteeringParameters, T_f: float, s: np.ndarray | None,
                  peak: float, J_arm: tuple[float, ...] = (0.0, 0.057),
                  band_hz: tuple[float, float] = (0.1, 100.0), sharpness: float = 200.0,
-                 form: ModalForm | None = None, n_points: int = 400):
+                 form: ModalForm | None = None, n_points: int = 400,
+                 quantity: str = "tracking"):
         """With ``form`` the constraint has its own grid (``n_points`` log-spaced over
         ``band_hz``, dense enough for the resonances) and evaluates K0 on it itself;
         otherwise it uses the points of ``s`` inside the band and the K0 response passed
         to :meth:`__call__`."""
         from sysid.model import SteeringModel
 
+        if quantity not in ("tracking", "input_sensitivity"):
+            raise ParameterError(f"quantity: expected 'tracking' or 'input_sensitivity', got "
+                                 f"{quantity!r}")
+        self.quantity = quantity
         self.form = form
         if form is not None:
             ss = 2j * np.pi * np.geomspace(band_hz[0], band_hz[1], n_points)
@@ -371,12 +381,16 @@ class TrackingPeak:
         vals, grads = [], []
         s = self.s
         for G23, G43 in self.G:
-            n = k[:, 0] / s + k[:, 1] * self.Wf
             d = 1 + G23 * (k[:, 0] / s + k[:, 1] * s) + k[:, 2] * G43
-            T = G23 * n / d
-            dn = np.stack([1 / s, self.Wf, np.zeros_like(s)], axis=1)
             dd = np.stack([G23 / s, G23 * s, G43], axis=1)
-            dT = (G23 / d ** 2)[:, None] * (dn * d[:, None] - n[:, None] * dd)   # (N, 3)
+            if self.quantity == "tracking":
+                n = k[:, 0] / s + k[:, 1] * self.Wf
+                T = G23 * n / d
+                dn = np.stack([1 / s, self.Wf, np.zeros_like(s)], axis=1)
+                dT = (G23 / d ** 2)[:, None] * (dn * d[:, None] - n[:, None] * dd)  # (N, 3)
+            else:
+                T = 1.0 / d
+                dT = -dd / (d ** 2)[:, None]
             mag = np.abs(T)
             # d|T|/dθ = Re(conj(T)/|T| · Σ_m ∂T/∂k_m · ∂k_m/∂θ)
             g = np.real(np.einsum("n,nm,nmp->np", np.conj(T) / mag, dT, dk))
@@ -606,7 +620,9 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
                     active_fraction: float = 0.6, time_budget_s: float = float("inf"),
                     rtol: float = 1e-3, max_refine: int = 4,
                     tracking_peak: float | None = None,
-                    tracking_J_arm: tuple[float, ...] = (0.0, 0.057)) -> StructuredResult:
+                    tracking_J_arm: tuple[float, ...] = (0.0, 0.057),
+                    sensitivity_peak: float | None = None,
+                    sensitivity_J_arm: tuple[float, ...] = (0.0, 0.057)) -> StructuredResult:
     """Fixed-order H∞ design of K0 from a start controller (module docstring).
 
     Parameters
@@ -635,6 +651,9 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
     tracking_peak : float, optional
         If given, max |θp/θp,ref| ≤ tracking_peak (linear) at every J_arm of
         ``tracking_J_arm`` over 0.1–100 Hz (:class:`TrackingPeak`).
+    sensitivity_peak : float, optional
+        If given, max |1/(1 + L)| ≤ sensitivity_peak for the loop broken at the motor
+        torque, at every J_arm of ``sensitivity_J_arm`` (margins; :class:`TrackingPeak`).
 
     Returns
     -------
@@ -679,10 +698,15 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
     s = 2j * np.pi * f
 
     def _track(s):
-        if tracking_peak is None:
-            return []
-        return [TrackingPeak(params, weights.T_f, None, tracking_peak, tracking_J_arm,
-                             form=form)]
+        out = []
+        if tracking_peak is not None:
+            out.append(TrackingPeak(params, weights.T_f, None, tracking_peak, tracking_J_arm,
+                                    form=form))
+        if sensitivity_peak is not None:
+            out.append(TrackingPeak(params, weights.T_f, None, sensitivity_peak,
+                                    sensitivity_J_arm, form=form,
+                                    quantity="input_sensitivity"))
+        return out
 
     obj = _Objective(form, s, _plant_response(P0, s, 3, 1), loop, h, scale, stab_eps, n_eig,
                      disc_eps, _track(s))

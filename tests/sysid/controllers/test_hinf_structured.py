@@ -139,3 +139,37 @@ def test_impossible_constraints_raise_instead_of_returning():
     with pytest.raises(InfeasibleError):
         structured_hinf(FFB, tuned_weights("ffb"), r.K0_reduced, tracking_peak=0.5,
                         restarts=2, maxiter=20)
+
+
+def test_input_sensitivity_against_the_loop_gain_of_sysid_analysis():
+    """1/(1 + L) of the constraint equals the plant-input loop gain of sysid.analysis, and
+    its gradient matches finite differences."""
+    from types import SimpleNamespace
+
+    from sysid import analysis
+    from sysid.controllers.reduction import implementable
+    from sysid.controllers.statespace import StateSpaceController
+    from sysid.model import SteeringModel
+
+    w = tuned_weights("ffb")
+    rng = np.random.default_rng(5)
+    form = ModalForm(1, 3)
+    theta = form.from_statespace(*_random_k0(rng, 1, 3), H)
+    sp = TrackingPeak(FFB, w.T_f, None, 2.0, (0.0, 0.057), form=form, n_points=200,
+                      quantity="input_sensitivity", sharpness=1e9)
+    vals, grads = sp(theta, None, None)
+    A, B, C, D = form.matrices(theta)
+    impl = implementable(SimpleNamespace(A=A, B=B, C=C, D=D, nstates=A.shape[0]), w.T_f)
+    ctrl = StateSpaceController(A=impl[0], B=impl[1], C=impl[2], D=impl[3])
+    f = sp.s.imag / (2 * np.pi)
+    for J_arm, v in zip((0.0, 0.057), vals, strict=True):
+        L = analysis.plant_input_loop_gain(SteeringModel(FFB, J_arm=J_arm), ctrl, f)
+        np.testing.assert_allclose(v, np.max(np.abs(1 / (1 + L))), rtol=1e-9)
+    soft = TrackingPeak(FFB, w.T_f, None, 2.0, (0.0, 0.057), form=form, n_points=200,
+                        quantity="input_sensitivity")
+    v0, g0 = soft(theta, None, None)
+    for i in range(form.size):
+        t2 = theta.copy()
+        t2[i] += 1e-6 * max(1.0, abs(theta[i]))
+        fd = (soft(t2, None, None)[0] - v0) / (t2[i] - theta[i])
+        np.testing.assert_allclose(g0[:, i], fd, rtol=1e-3, atol=1e-6 * np.abs(g0).max())

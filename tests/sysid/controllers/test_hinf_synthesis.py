@@ -143,9 +143,13 @@ def test_default_designs_are_structured_five_state(synth):
     from sysid.model import SteeringModel
 
     for J_arm in (0.0, 0.057):
-        m = analysis.controller_metrics(SteeringModel(parameters_for(system), J_arm=J_arm),
-                                        r.controller)
+        model = SteeringModel(parameters_for(system), J_arm=J_arm)
+        m = analysis.controller_metrics(model, r.controller)
         assert m.peak_db <= 3.0 + 0.05
+        # and the input-sensitivity bound 2 (6 dB) of the loop broken at M_mot
+        f = np.geomspace(0.1, 100.0, 4000)
+        L = analysis.plant_input_loop_gain(model, r.controller, f)
+        assert np.max(np.abs(1 / (1 + L))) <= 2.0 * 1.01
 
 
 @pytest.mark.slow

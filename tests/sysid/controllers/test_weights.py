@@ -40,7 +40,10 @@ def test_tuned_sets_are_rescaled_table_iv():
     np.testing.assert_allclose(t.w_z1, 5 * EPAS_WEIGHTS.w_z1, rtol=1e-15)
     np.testing.assert_allclose(t.w_z2, 0.3 * EPAS_WEIGHTS.w_z2, rtol=1e-15)
     assert t.w_int == 100.0 and t.name == "tuned"
-    assert tuned_weights("ffb").w_int == 0.0
+    f = tuned_weights("ffb")
+    np.testing.assert_allclose([f.w_z1, f.w_z2], [2 * FFB_WEIGHTS.w_z1, FFB_WEIGHTS.w_z2],
+                               rtol=1e-15)
+    assert f.w_int == 0.0
 
 
 def test_validation_and_mapping_roundtrip():
