@@ -482,13 +482,16 @@ class _Objective:
         Ms = np.array([self.loop.cl(Ac, Bc, Cc, Dc, Ap, self.loop.Bm)
                        for Ap, p in zip(self.loop.Ap, self.loop.p_grid, strict=True) if p > 0])
         re, g = _top_eigs_batch(Ms, dcl, self.n_eig)
-        vals.append(-re - self.stab_eps)
+        # required decay per p > 0 point (scalar, or one value per point)
+        eps = np.repeat(np.broadcast_to(np.asarray(self.stab_eps, dtype=float),
+                                        (Ms.shape[0],)), self.n_eig)
+        vals.append(-re - eps)
         grads.append(-g)
         if np.any(self.loop.p_grid == 0.0):
             # p -> 0: the wheel block decouples with both eigenvalues at 0 (Remark 3.2)
             M0 = self.loop.cl(Ac, Bc, Cc, Dc, self.loop.Ap[-1], self.loop.Bm)[2:, 2:]
             re, g = _top_eigs_batch(M0[None], dcl[:, 2:, 2:], self.n_eig)
-            vals.append(-re - self.stab_eps)
+            vals.append(-re - float(np.min(self.stab_eps)))
             grads.append(-g)
         # Euler controller with the ZOH plant
         nc = Ac.shape[0]
@@ -505,7 +508,7 @@ class _Objective:
         dMd[:, 4:, 4:] = self.h * dcl[:, 4:, 4:]
         mod, g = _top_eigs(Md, dMd, self.n_eig, np.abs,
                            lambda lam, dl: np.real(np.conj(lam) * dl) / np.abs(lam))
-        vals.append((1.0 - mod) / self.h - self.stab_eps)
+        vals.append((1.0 - mod) / self.h - float(np.min(self.stab_eps)))
         grads.append(-g / self.h)
         gd, dgd = form.disc_margin(th, self.h, grad=True)
         vals.append(gd - self.disc_eps)
@@ -616,6 +619,7 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
                     form: ModalForm | None = None, h: float = 1e-3,
                     J_arm: tuple[float, ...] = J_ARM_CONSTRAINT,
                     freq_hz: np.ndarray | None = None, stab_eps: float = 1e-6,
+                    decay_rate: float = 0.0, decay_J_max: float = 1.0,
                     disc_eps: float = 1e-3, n_eig: int = 3, maxiter: int = 30, restarts: int = 20,
                     active_fraction: float = 0.6, time_budget_s: float = float("inf"),
                     rtol: float = 1e-3, max_refine: int = 4,
@@ -639,6 +643,10 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
     freq_hz : ndarray, optional
         Initial frequency grid (default 180 points log-spaced 1e-5 … 500 Hz: the near-cancelled
         integrator makes the peak sit at very low frequency for some weights).
+    decay_rate, decay_J_max : float
+        Required decay −max Re λ ≥ decay_rate (rad/s) of the loop at the grid points with
+        J_arm ≤ decay_J_max (real integral action: without it the optimum nearly cancels
+        the integrator, a closed-loop pole at ≈ −5e-5 rad/s for EPAS). Default off.
     stab_eps : float
         Required stability margin −max Re λ (rad/s) at every grid point.
     disc_eps : float
@@ -685,6 +693,8 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
     P0 = generalized_plant(params, weights)
     f = np.geomspace(1e-5, 500.0, 180) if freq_hz is None else np.asarray(freq_hz, float)
     p_grid = np.array([1.0 / (params.J_s + j) for j in J_arm] + [0.0])
+    eps_p = np.array([max(stab_eps, decay_rate) if j <= decay_J_max else stab_eps
+                      for j in J_arm])
     loop = _Loop(params, weights.T_f, h, p_grid)
     logm = form.log_mask()
     scale = np.where(logm, 1.0, np.maximum(np.abs(theta0), 1e-6))
@@ -708,7 +718,7 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
                                     quantity="input_sensitivity"))
         return out
 
-    obj = _Objective(form, s, _plant_response(P0, s, 3, 1), loop, h, scale, stab_eps, n_eig,
+    obj = _Objective(form, s, _plant_response(P0, s, 3, 1), loop, h, scale, eps_p, n_eig,
                      disc_eps, _track(s))
     obj._eval(y)
     if np.min(obj.cons) < 0:
@@ -722,7 +732,7 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
     history: list[tuple[float, float]] = []
     for _ in range(max_refine + 1):
         s = 2j * np.pi * f
-        obj = _Objective(form, s, _plant_response(P0, s, 3, 1), loop, h, scale, stab_eps,
+        obj = _Objective(form, s, _plant_response(P0, s, 3, 1), loop, h, scale, eps_p,
                          n_eig, disc_eps, _track(s))
         obj._eval(y)
         prev = np.inf

@@ -45,9 +45,12 @@ GAMMA_LADDER = (1.0, 1.02, 1.05, 1.1, 1.2, 1.35, 1.5, 1.75, 2.0, 2.5, 3.0, 4.0, 
 #: at J_arm = 0 and 0.057 kg·m² the tracking peak max |θp/θp,ref| is held to 3 dB (without
 #: it the lowest-γ FFb design resonates, +8 dB) and the input sensitivity max |1/(1 + L)|
 #: of the loop broken at M_mot to 2 (6 dB: gain margin ≥ 6 dB up / 3.5 dB down, phase
-#: margin ≥ 29°; without it FFb designs with higher cut-offs had gain margins < 1 dB).
+#: margin ≥ 29°; without it FFb designs with higher cut-offs had gain margins < 1 dB);
+#: and every loop with J_arm ≤ 1 kg·m² decays at ≥ 0.3 rad/s (real integral action:
+#: without it the optimum nearly cancels the integrator, a pole at −5e-5 rad/s for EPAS).
 #: See docs/hinf-reproduction.md.
-STRUCTURED_DEFAULTS = {"tracking_peak": 10 ** (3 / 20), "sensitivity_peak": 2.0}
+STRUCTURED_DEFAULTS = {"tracking_peak": 10 ** (3 / 20), "sensitivity_peak": 2.0,
+                       "decay_rate": 0.3, "decay_J_max": 1.0}
 #: J_arm grid of the robust-stability check during synthesis (kg·m²), plus p → 0.
 J_ARM_CHECK = (0.0, 0.01, 0.03, 0.057, 0.1, 0.3, 1.0, 3.0, 10.0)
 

@@ -150,6 +150,12 @@ def test_default_designs_are_structured_five_state(synth):
         f = np.geomspace(0.1, 100.0, 4000)
         L = analysis.plant_input_loop_gain(model, r.controller, f)
         assert np.max(np.abs(1 / (1 + L))) <= 2.0 * 1.01
+    # real integral action: every loop up to J_arm = 1 kgm2 decays at >= 0.3 rad/s
+    from sysid.robustness import arm_inertia_sweep
+
+    sw = arm_inertia_sweep(parameters_for(system), r.controller,
+                           J_arm=np.array([0.0, 0.057, 0.3, 1.0]), include_limit=False)
+    assert np.all(sw.max_real <= -0.3 * (1 - 1e-6))
 
 
 @pytest.mark.slow
