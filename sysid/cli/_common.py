@@ -89,3 +89,21 @@ def track(items: Iterable[T], total: int, label: str) -> Iterator[T]:
         for item in items:
             yield item
             bar.advance()
+
+
+def resolve_system(system: str | None, params_file: str | None):
+    """(system, SteeringParameters) from --system and/or --params; a clash is an error."""
+    from sysid import presets
+    from sysid.errors import ParameterError
+    from sysid.paramfile import read_parameter_file
+
+    if params_file:
+        pf = read_parameter_file(params_file)
+        if system and system != pf.system:
+            raise ParameterError(
+                f"--system {system} contradicts the parameter file's system {pf.system!r}"
+            )
+        return pf.system, pf.parameters
+    if not system:
+        raise ParameterError("give --system {epas,ffb} or --params FILE")
+    return system, presets.parameters_for(system)

@@ -9,10 +9,9 @@ import sys
 from typing import Any
 
 from sysid import analysis, presets
-from sysid.cli._common import Progress, parse_float_list, print_json
+from sysid.cli._common import Progress, parse_float_list, print_json, resolve_system
 from sysid.controllers import ClassicalPosition, StaticTorqueFeedback, TorquePI
 from sysid.errors import ParameterError
-from sysid.paramfile import read_parameter_file
 
 log = logging.getLogger(__name__)
 
@@ -42,20 +41,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-hinf", action="store_true", help="skip the H-infinity controller")
     p.add_argument("--json", action="store_true", help="machine-readable output on stdout")
     p.set_defaults(func=run)
-
-
-def resolve_system(system: str | None, params_file: str | None):
-    """(system, SteeringParameters) from --system and/or --params."""
-    if params_file:
-        pf = read_parameter_file(params_file)
-        if system and system != pf.system:
-            raise ParameterError(
-                f"--system {system} contradicts the parameter file's system {pf.system!r}"
-            )
-        return pf.system, pf.parameters
-    if not system:
-        raise ParameterError("give --system {epas,ffb} or --params FILE")
-    return system, presets.parameters_for(system)
 
 
 def controllers_for(system: str, params, *, hinf: bool = True) -> dict[str, Any]:

@@ -13,7 +13,7 @@ WEIGHT_NAMES = ("tuned", "paper", "classical")
 
 EPILOG = """examples:
   sysid synth --system epas -o controller.json
-  sysid synth --system ffb --params fit-out/parameters.toml --weights classical -o k.json
+  sysid synth --params fit-out/ffb/parameters.toml --weights classical -o k.json
   sysid synth --system epas --weights paper -o k.json --mat k.mat --json
   sysid synth --system epas --weights my_weights.json -o k.json
 
@@ -29,7 +29,8 @@ def register(subparsers: Any) -> None:
         description="H-infinity position controller with torque feedback: disc |1+h*lambda|<=1, "
                     "13 -> 5 states, explicit Euler at h.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--system", required=True, choices=("epas", "ffb"))
+    p.add_argument("--system", choices=("epas", "ffb"),
+                   help="system (default: the parameter file's)")
     p.add_argument("--params", help="parameter file (TOML, written by `sysid fit`); default "
                                     "Table I of --system")
     p.add_argument("--weights", default="tuned",
@@ -41,16 +42,6 @@ def register(subparsers: Any) -> None:
                    help="reduced order of K0 (default 5)")
     p.add_argument("--json", action="store_true", help="print the synthesis summary as JSON")
     p.set_defaults(func=run)
-
-
-def _load_params(args):
-    from sysid.presets import parameters_for
-
-    if not args.params:
-        return parameters_for(args.system)
-    from sysid.paramfile import read_parameter_file
-
-    return read_parameter_file(args.params).parameters
 
 
 def load_weights(spec: str, system: str, params, gains=None):
@@ -79,10 +70,10 @@ def load_weights(spec: str, system: str, params, gains=None):
 
 def run(args: argparse.Namespace) -> int:
     from sysid._atomic import atomic_path, write_text
-    from sysid.cli._common import json_safe, print_json
+    from sysid.cli._common import json_safe, print_json, resolve_system
     from sysid.controllers.synthesis import synthesize_hinf
 
-    params = _load_params(args)
+    args.system, params = resolve_system(args.system, args.params)
     weights = load_weights(args.weights, args.system, params)
     from sysid.controllers.synthesis import DEFAULT_ORDER
 

@@ -59,3 +59,19 @@ def test_system_contradicting_params_file(tmp_path, capsys):
     write_parameter_file(path, ParameterFile("ffb", FFB))
     assert main(["compare", "--system", "epas", "--params", str(path)]) == 2
     assert "contradicts" in capsys.readouterr().err
+
+
+def test_synth_takes_the_system_from_the_parameter_file(tmp_path, capsys):
+    import json as _json
+
+    from sysid.paramfile import ParameterFile, write_parameter_file
+    from sysid.presets import FFB
+
+    path = tmp_path / "p.toml"
+    write_parameter_file(path, ParameterFile("ffb", FFB))
+    out = tmp_path / "k.json"
+    assert main(["synth", "--params", str(path), "-o", str(out)]) == 0
+    doc = _json.loads(out.read_text())
+    assert doc["inputs"] == ["theta_p_ref", "theta_p", "omega_p", "M_tb"] and doc["order"] == 5
+    assert main(["synth", "-o", str(out)]) == 2
+    assert "--system" in capsys.readouterr().err
