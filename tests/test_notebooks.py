@@ -44,15 +44,6 @@ def _missing(name: str) -> str | None:
     for mod in ("nbformat", "nbclient", "ipykernel"):
         if importlib.util.find_spec(mod) is None:
             return f"{mod} is not installed (pip install steering-sysid[notebooks])"
-    need = NEEDS[name]
-    for mod in need["modules"]:
-        try:
-            importlib.import_module(mod)
-        except ImportError as exc:
-            return f"{name} needs {mod}, which has not landed ({exc})"
-    for alternatives in need["files"]:
-        if not any(p.is_file() for p in alternatives):
-            return f"{name} needs {alternatives[0].name}, which is not shipped"
     from jupyter_client.kernelspec import KernelSpecManager
 
     if "python3" not in KernelSpecManager().find_kernel_specs():
@@ -68,6 +59,11 @@ def test_notebook_runs_top_to_bottom(name):
     reason = _missing(name)
     if reason:
         pytest.skip(reason)
+    # everything a notebook needs is part of the project: a missing piece is a failure
+    for mod in NEEDS[name]["modules"]:
+        importlib.import_module(mod)
+    for alternatives in NEEDS[name]["files"]:
+        assert any(p.is_file() for p in alternatives), f"{name} needs {alternatives[0]}"
     import nbformat
     from nbclient import NotebookClient
 
