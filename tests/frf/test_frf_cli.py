@@ -9,11 +9,7 @@ import pytest
 import scipy.signal
 
 import frf
-
-sysid = pytest.importorskip("sysid")
-if not hasattr(sysid, "load"):  # pragma: no cover - while sysid/io is being written
-    pytest.skip("sysid.load is not available yet", allow_module_level=True)
-from sysid.cli import main  # noqa: E402
+from sysid.cli import main
 
 FS = 1000.0
 

@@ -199,10 +199,7 @@ def test_cli_from_a_closed_loop_log(tmp_path, capsys):
     from pathlib import Path
 
     log = Path(__file__).resolve().parents[2] / "datasets" / "ffb_closed_loop_p23_bundled_zstd.mcap"
-    if not log.is_file():
-        pytest.skip(f"{log.name} is not shipped")
-    pytest.importorskip("sysid.fit.pipeline")
-    pytest.importorskip("sysid.io")
+    assert log.is_file(), f"{log} is shipped in datasets/"
     out = tmp_path / "r.pdf"
     assert main(["report", str(log), "-o", str(out), "--no-hinf", "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)

@@ -29,6 +29,7 @@ import math
 import numpy as np
 import pytest
 
+import frf  # noqa: E402
 from sysid.controllers.base import two_dof_response
 from sysid.mcap_writer import decoded_messages, write_mcap
 from sysid.model import SteeringModel
@@ -42,10 +43,6 @@ from sysid.simulate import (
     simulate_epas_open_loop,
     simulate_ffb_closed_loop,
 )
-
-frf = pytest.importorskip("frf")
-if not hasattr(frf, "estimate"):  # pragma: no cover - the frf issue is not merged yet
-    pytest.skip("frf.estimate is not available yet (FRF issue)", allow_module_level=True)
 
 FS = 1000.0
 

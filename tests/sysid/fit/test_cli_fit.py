@@ -15,7 +15,7 @@ from sysid.paramfile import read_parameter_file
 
 ROOT = Path(__file__).resolve().parents[3]
 DATASETS = sorted((ROOT / "datasets").glob("*.mcap"))
-needs_datasets = pytest.mark.skipif(not DATASETS, reason="datasets/*.mcap not available")
+assert DATASETS, "datasets/*.mcap are shipped with the project"
 
 
 def _run(capsys, *argv):
@@ -24,7 +24,6 @@ def _run(capsys, *argv):
     return code, out.out, out.err
 
 
-@needs_datasets
 def test_shipped_logs_json_keys_files_and_time(tmp_path, capsys):
     t0 = time.process_time()
     code, out, _ = _run(capsys, *DATASETS, "-o", tmp_path, "--json")
@@ -49,7 +48,6 @@ def test_shipped_logs_json_keys_files_and_time(tmp_path, capsys):
     assert cpu_s < 15.0  # ≈ 5–9 s of CPU here (load, FRFs, fits, three figures)
 
 
-@needs_datasets
 @pytest.mark.parametrize("system, names", [("epas", ("J_s", "J_p", "c_tb")),
                                            ("ffb", ("J_s", "c_tb"))])
 def test_per_file_recovers_each_truth_and_reports_spread(tmp_path, capsys, system, names):
@@ -65,7 +63,6 @@ def test_per_file_recovers_each_truth_and_reports_spread(tmp_path, capsys, syste
             assert f["parameters"][n]["value"] == pytest.approx(getattr(truth, n), rel=0.05)
 
 
-@needs_datasets
 def test_table_output(tmp_path, capsys):
     ffb = [p for p in DATASETS if p.name.startswith("ffb")][:1]
     code, out, _ = _run(capsys, *ffb, "-o", tmp_path, "--band", "0.5,13")
@@ -75,7 +72,6 @@ def test_table_output(tmp_path, capsys):
     assert (tmp_path / "parameters.toml").is_file()
 
 
-@needs_datasets
 def test_gains_file_gives_the_same_fit_as_the_logged_controller(tmp_path, capsys):
     ffb = [p for p in DATASETS if p.name.startswith("ffb_closed_loop_p23")] or \
         [p for p in DATASETS if p.name.startswith("ffb")]

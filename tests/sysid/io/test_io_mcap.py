@@ -272,12 +272,9 @@ def test_two_process_split_child_failure_falls_back(tmp_path, mk, monkeypatch):
 @pytest.mark.parametrize("message_index", [True, False])
 def test_project_writer_layouts_exact(tmp_path, layout, message_index):
     """Files of the project's own writer (sysid.mcap_writer) load exactly, with metadata."""
-    mcap_writer = pytest.importorskip("sysid.mcap_writer")
-    simulate = pytest.importorskip("sysid.simulate")
-    try:
-        result = simulate.simulate_epas_open_loop(sweep=simulate.Sweep(1.0, 20.0, 0.1, 0.5))
-    except TypeError as exc:  # the simulator's signature moved on
-        pytest.skip(f"simulate_epas_open_loop API changed: {exc}")
+    from sysid import mcap_writer, simulate
+
+    result = simulate.simulate_epas_open_loop(sweep=simulate.Sweep(1.0, 20.0, 0.1, 0.5))
     p = mcap_writer.write_mcap(tmp_path / "sim.mcap", result, layout=layout,
                                compression="lz4", chunk_size=4096,
                                message_index=message_index)

@@ -5,9 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-fitmod = pytest.importorskip("sysid.fit")
-plotfit = pytest.importorskip("sysid.plots.fit")
-
+import sysid.fit as fitmod
+import sysid.plots.fit as plotfit
 from sysid.model import SteeringModel  # noqa: E402
 from sysid.plots.style import mag_db  # noqa: E402
 from sysid.presets import EPAS  # noqa: E402
