@@ -63,6 +63,41 @@ def check_freq_hz(freq_hz: object) -> np.ndarray:
     return f
 
 
+def plant_matrices(
+    params: SteeringParameters, p: float, *, c_p: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of eq. (2) with the wheel-side inertia given as p = 1/(J_s + J_arm).
+
+    p = 0 is the limit J_arm → ∞ of Remark 3.2 (the wheel held by the driver's
+    inertia); B has the columns [M_arm, M_d, M_mot].
+    """
+    c, k = params.c_tb, params.k_tb
+    A = np.array(
+        [
+            [0.0, 1.0, 0.0, 0.0],
+            [-c * p, -(params.b_s + k) * p, c * p, k * p],
+            [0.0, 0.0, 0.0, 1.0],
+            [c / params.J_p, k / params.J_p, -(c + c_p) / params.J_p,
+             -(params.b_p + k) / params.J_p],
+        ]
+    )
+    B = np.array(
+        [
+            [0.0, 0.0, 0.0],
+            [p, 0.0, 0.0],
+            [0.0, 0.0, 0.0],
+            [0.0, -1.0 / params.J_p, params.i_mot / params.J_p],
+        ]
+    )
+    return A, B
+
+
+def measurement_matrix(params: SteeringParameters) -> np.ndarray:
+    """Rows of the measured outputs [θp, ωp, M_tb] over x = [θs, ωs, θp, ωp]."""
+    c, k = params.c_tb, params.k_tb
+    return np.array([[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0], [c, k, -c, -k]])
+
+
 @dataclass(frozen=True)
 class SteeringModel:
     """The linear 2-DOF steering model, eq. (1)–(2), with a coupled arm inertia and rack stiffness.
@@ -103,35 +138,9 @@ class SteeringModel:
     # -- matrices ---------------------------------------------------------------------------
     def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(A, B, C, D) of eq. (2): x = [θs, ωs, θp, ωp], u = [M_arm, M_d, M_mot]."""
-        p = self.params
-        J_s = p.J_s + self.J_arm
-        c, k = p.c_tb, p.k_tb
-        A = np.array(
-            [
-                [0.0, 1.0, 0.0, 0.0],
-                [-c / J_s, -(p.b_s + k) / J_s, c / J_s, k / J_s],
-                [0.0, 0.0, 0.0, 1.0],
-                [c / p.J_p, k / p.J_p, -(c + self.c_p) / p.J_p, -(p.b_p + k) / p.J_p],
-            ]
-        )
-        B = np.array(
-            [
-                [0.0, 0.0, 0.0],
-                [1.0 / J_s, 0.0, 0.0],
-                [0.0, 0.0, 0.0],
-                [0.0, -1.0 / p.J_p, p.i_mot / p.J_p],
-            ]
-        )
-        C = np.array(
-            [
-                [0.0, 1.0, 0.0, 0.0],
-                [0.0, 0.0, 1.0, 0.0],
-                [0.0, 0.0, 0.0, 1.0],
-                [c, k, -c, -k],
-            ]
-        )
-        D = np.zeros((4, 3))
-        return A, B, C, D
+        A, B = plant_matrices(self.params, 1.0 / (self.params.J_s + self.J_arm), c_p=self.c_p)
+        C = np.vstack([[0.0, 1.0, 0.0, 0.0], measurement_matrix(self.params)])
+        return A, B, C, np.zeros((4, 3))
 
     def state_space(self):
         """The model as a ``control.StateSpace`` with named states, inputs and outputs."""

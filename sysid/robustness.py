@@ -14,30 +14,19 @@ from typing import Any
 
 import numpy as np
 
+from sysid.model import measurement_matrix, plant_matrices
 from sysid.parameters import SteeringParameters
 
 
 def plant_matrices_p(params: SteeringParameters, p: float) -> tuple[np.ndarray, np.ndarray]:
     """(A(p), B_mot, B_arm) of eq. (2) with 1/(J_s + J_arm) replaced by p (p = 0 allowed)."""
-    c, k = params.c_tb, params.k_tb
-    A = np.array([
-        [0.0, 1.0, 0.0, 0.0],
-        [-c * p, -(params.b_s + k) * p, c * p, k * p],
-        [0.0, 0.0, 0.0, 1.0],
-        [c / params.J_p, k / params.J_p, -c / params.J_p, -(params.b_p + k) / params.J_p],
-    ])
-    B_mot = np.array([0.0, 0.0, 0.0, params.i_mot / params.J_p])
-    B_arm = np.array([0.0, p, 0.0, 0.0])
-    return A, B_mot, B_arm
-
-
-_C_MEAS = None
+    A, B = plant_matrices(params, p)
+    return A, B[:, 2].copy(), B[:, 0].copy()
 
 
 def _meas(params: SteeringParameters) -> np.ndarray:
     # rows theta_p, omega_p, M_tb
-    return np.array([[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0],
-                     [params.c_tb, params.k_tb, -params.c_tb, -params.k_tb]])
+    return measurement_matrix(params)
 
 
 def _abcd(controller: Any) -> tuple[np.ndarray, ...]:
