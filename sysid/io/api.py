@@ -202,8 +202,9 @@ def assemble(path: str, raw: RawLog, smap: SignalMap, rate_hz: float | None) -> 
     warnings = list(raw.warnings)
     md = parse_project_metadata(raw.file_metadata, path)
     units = _to_si(raw, smap, md["units"], path, warnings)
+    stamps: dict = {}  # fields of one channel share their stamps: clean those once
     channels = [clean_channel(name, s.t_ns, s.values, where=f"{path}: {name} ({s.source})",
-                              sort=raw.sort, warnings=warnings)
+                              sort=raw.sort, warnings=warnings, stamp_cache=stamps)
                 for name, s in raw.signals.items()]
     grid = build_grid(channels, rate_hz=rate_hz, where=path, warnings=warnings)
     start = int(grid.t_ns[0])

@@ -47,7 +47,7 @@ def _nan_runs(values: np.ndarray) -> tuple[int, int, int]:
 
 
 def clean_channel(name: str, t_ns: np.ndarray, values: np.ndarray, *, where: str,
-                  sort: bool, warnings: list[str]) -> Channel:
+                  sort: bool, warnings: list[str], stamp_cache: dict | None = None) -> Channel:
     """Sort (if allowed), drop duplicate stamps, check values, measure rate and jitter.
 
     Parameters
@@ -63,6 +63,9 @@ def clean_channel(name: str, t_ns: np.ndarray, values: np.ndarray, *, where: str
         non-monotonic stamps are an error (a table's row order is its time order).
     warnings : list of str
         Appended to (and logged) for every repair.
+    stamp_cache : dict, optional
+        Shared by the calls of one load: signals that share one stamp array (the fields of
+        one MCAP channel) have their stamps sorted, de-duplicated and measured once.
 
     Raises
     ------
@@ -80,6 +83,20 @@ def clean_channel(name: str, t_ns: np.ndarray, values: np.ndarray, *, where: str
         raise LogFormatError(
             f"{where}: {n} NaN/inf values (first run of {run} from sample {first}); "
             f"expected finite numbers")
+    key = id(t_ns)
+    cached = None if stamp_cache is None else stamp_cache.get(key)
+    if cached is not None and cached[0] is t_ns:  # same stamps: same repairs, same messages
+        _, order, n_out, dup, t, period, jitter = cached
+        if order is not None:
+            v = v[order]
+            _warn(warnings, f"{where}: {n_out} out-of-order samples sorted by time")
+        if dup is not None:
+            differ = int((v[1:][dup] != v[:-1][dup]).sum())
+            _warn(warnings, f"{where}: {int(dup.sum())} samples with duplicate stamps dropped "
+                            f"(first kept; {differ} with differing values)")
+            v = v[np.concatenate(([True], ~dup))]
+        return Channel(name, t, v, period, jitter, where)
+    order, n_out, dup_kept = None, 0, None
     d = np.diff(t)
     if (d < 0).any():
         if not sort:
@@ -95,6 +112,7 @@ def clean_channel(name: str, t_ns: np.ndarray, values: np.ndarray, *, where: str
         d = np.diff(t)
     dup = d == 0
     if dup.any():
+        dup_kept = dup
         keep = np.concatenate(([True], ~dup))
         differ = int((v[1:][dup] != v[:-1][dup]).sum())
         _warn(warnings, f"{where}: {int(dup.sum())} samples with duplicate stamps dropped "
@@ -111,6 +129,8 @@ def clean_channel(name: str, t_ns: np.ndarray, values: np.ndarray, *, where: str
     # float-rounded stamps can be off by ulps); gaps are excluded from both
     period = float(normal.mean())
     jitter = float(np.sqrt(np.mean((normal - period) ** 2)) * 1e-9)
+    if stamp_cache is not None:
+        stamp_cache[key] = (t_ns, order, n_out, dup_kept, t, period, jitter)
     return Channel(name, t, v, period, jitter, where)
 
 
