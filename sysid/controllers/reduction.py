@@ -19,15 +19,20 @@ def balanced_truncation(K, order: int):
     """Balanced truncation of a stable ``control.StateSpace`` (square-root algorithm)."""
     import control
 
+    if order >= _check_stable(K, "balanced truncation"):
+        return K
+    D = np.atleast_2d(np.asarray(K.D, dtype=float))
+    Ab, Bb, Cb, _ = _balance(*(np.atleast_2d(np.asarray(m, dtype=float)) for m in (K.A, K.B, K.C)))
+    return control.ss(Ab[:order, :order], Bb[:order], Cb[:, :order], D)
+
+
+def _check_stable(K, what: str) -> int:
+    """K's order; VerificationError if K is not stable (balanced reduction needs it)."""
     poles = np.linalg.eigvals(np.asarray(K.A))
     if np.max(poles.real) >= 0:
         raise VerificationError(
-            f"balanced truncation: controller not stable (max Re {np.max(poles.real):.3g})")
-    if order >= K.nstates:
-        return K
-    A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (K.A, K.B, K.C, K.D))
-    Ab, Bb, Cb, _ = _balance(A, B, C)
-    return control.ss(Ab[:order, :order], Bb[:order], Cb[:, :order], D)
+            f"{what}: controller not stable (max Re {np.max(poles.real):.3g})")
+    return K.nstates
 
 
 def reduce(K, order: int, method: str = "residualization"):
@@ -50,11 +55,7 @@ def balanced_residualization(K, order: int):
     """
     import control
 
-    poles = np.linalg.eigvals(np.asarray(K.A))
-    if np.max(poles.real) >= 0:
-        raise VerificationError(
-            f"balanced residualization: controller not stable (max Re {np.max(poles.real):.3g})")
-    if order >= K.nstates:
+    if order >= _check_stable(K, "balanced residualization"):
         return K
     A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (K.A, K.B, K.C, K.D))
     Ab, Bb, Cb, hsv = _balance(A, B, C)
