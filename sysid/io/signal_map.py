@@ -97,25 +97,24 @@ class SignalSpec:
     offset: float = 0.0
     unit: str | None = None
 
-    @property
-    def topic(self) -> str:
-        """MCAP topic (the part before the last ``:``)."""
-        topic, sep, _ = self.source.rpartition(":")
+    def _mcap_parts(self) -> tuple[str, str]:
+        """(topic, field path text) of an MCAP source ``"<topic>:<field path>"``."""
+        topic, sep, path = self.source.rpartition(":")
         if not sep:
             raise SignalMapError(
                 f"signal {self.name!r}: MCAP source {self.source!r} must be "
                 f"'<topic>:<field path>'")
-        return topic
+        return topic, path
+
+    @property
+    def topic(self) -> str:
+        """MCAP topic (the part before the last ``:``)."""
+        return self._mcap_parts()[0]
 
     @property
     def field(self) -> FieldPath:
         """Field path inside an MCAP message."""
-        _, sep, path = self.source.rpartition(":")
-        if not sep:
-            raise SignalMapError(
-                f"signal {self.name!r}: MCAP source {self.source!r} must be "
-                f"'<topic>:<field path>'")
-        return parse_field_path(path)
+        return parse_field_path(self._mcap_parts()[1])
 
     def apply(self, raw):
         """Return ``scale * raw + offset`` (no arithmetic at all for the identity)."""
