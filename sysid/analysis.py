@@ -184,7 +184,10 @@ def cutoff_hz(system: Any, *, f_min_hz: float = 0.1) -> float:
 
 def controller_metrics(model: SteeringModel, controller: Controller) -> TrackingMetrics:
     """Cut-off and peak of ``controller`` on ``model`` (exact closed loop)."""
-    cl = close_loop(model, controller)
+    return _closed_loop_metrics(close_loop(model, controller), controller)
+
+
+def _closed_loop_metrics(cl: ClosedLoop, controller: Controller) -> TrackingMetrics:
     out, ref = _tracked_output(controller), controller.reference
     return tracking_metrics(lambda f: cl.frequency_response(f, out, ref)[0, 0])
 
@@ -352,7 +355,7 @@ def _sweep(
             model = SteeringModel(params, **{key: float(v)})
             cl = close_loop(model, ctrl)
             stable = cl.is_stable()
-            met = controller_metrics(model, ctrl) if stable else TrackingMetrics(
+            met = _closed_loop_metrics(cl, ctrl) if stable else TrackingMetrics(
                 math.nan, math.nan, math.nan)
             if base is None:
                 base = met.cutoff_hz
@@ -394,13 +397,14 @@ def compare(
         for j in J_arm:
             model = SteeringModel(params, J_arm=float(j))
             cl = close_loop(model, ctrl)
-            met = controller_metrics(model, ctrl)
+            stable = cl.is_stable()
+            met = _closed_loop_metrics(cl, ctrl)
             mar = margins(model, ctrl)
             rows.append({
                 "controller": name, "label": ctrl.label, "J_arm": float(j),
-                "cutoff_hz": met.cutoff_hz if cl.is_stable() else math.nan,
-                "peak_db": met.peak_db if cl.is_stable() else math.nan,
+                "cutoff_hz": met.cutoff_hz if stable else math.nan,
+                "peak_db": met.peak_db if stable else math.nan,
                 "phase_margin_deg": mar.phase_margin_deg, "gain_margin_db": mar.gain_margin_db,
-                "stable": cl.is_stable(),
+                "stable": stable,
             })
     return rows
