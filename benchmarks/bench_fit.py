@@ -6,7 +6,7 @@ every least-squares iteration) builds the state space of eq. (2)
 parameter set — the usual way.
 Ours: :class:`sysid.fit.SteeringGreyBox`, the closed-form response batched over
 all parameter sets of a Jacobian in one NumPy call. Same data (an EPAS sweep
-simulated with ``sysid.simulate``, parameters scaled by seeded factors), same
+simulated with ``sysid.simulation``, parameters scaled by seeded factors), same
 starts, same optimizer settings; the two fits must agree.
 
     python benchmarks/bench_fit.py            # prints both times and the ratio
@@ -24,9 +24,9 @@ import numpy as np
 def make_control_model(base):
     import control
 
-    from sysid.fit import SteeringGreyBox
-    from sysid.model import SteeringModel, parse_channel
-    from sysid.parameters import SteeringParameters
+    from sysid.identification import SteeringGreyBox
+    from sysid.system.model import SteeringModel, parse_channel
+    from sysid.system.parameters import SteeringParameters
 
     @dataclasses.dataclass(frozen=True)
     class ControlSteeringGreyBox(SteeringGreyBox):
@@ -50,10 +50,10 @@ def make_control_model(base):
 def main() -> int:
     import logging
 
-    from sysid.fit import SteeringGreyBox, fit
-    from sysid.fit.pipeline import estimate_fit_data
-    from sysid.fit.testing import recording_from_simulation, simulate_for_fit
-    from sysid.presets import EPAS
+    from sysid.identification import SteeringGreyBox, fit
+    from sysid.identification.pipeline import estimate_fit_data
+    from sysid.simulation import recording_from_simulation, simulate_for_fit
+    from sysid.system.presets import EPAS
 
     logging.disable(logging.WARNING)
     true, sim = simulate_for_fit("epas", 5, duration_s=120.0)

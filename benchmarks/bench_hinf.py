@@ -28,10 +28,10 @@ def _achieved(P0, K, nmeas=3, ncon=1):
 
 
 def main() -> int:
-    from sysid.controllers.generalized_plant import Regularization, generalized_plant
+    from sysid.controllers.augmentation import Regularization, generalized_plant
     from sysid.controllers.hinf import hinfsyn
     from sysid.controllers.weights import paper_weights
-    from sysid.presets import parameters_for
+    from sysid.system.presets import parameters_for
 
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeat", type=int, default=3)

@@ -1,7 +1,7 @@
 """Coverage of the fit's standard errors over seeded simulations (issue 6, tier c).
 
 For each seed the plant is the preset scaled by random factors in [0.7, 1.4]
-(``sysid.simulate.perturb_parameters``), the sweep is simulated with the
+(``sysid.simulation.perturb_parameters``), the sweep is simulated with the
 project's simulator (noise and quantization of ``SensorSpec()``), the FRFs are
 estimated and fitted; the script prints per parameter the fraction of seeds
 with |estimate − truth| <= 1.96·stderr (nominal 95 %) and <= 1·stderr
@@ -21,8 +21,8 @@ import numpy as np
 
 
 def run_seed(system: str, seed: int, duration_s: float, noise: str = "auto"):
-    from sysid.fit.pipeline import estimate_fit_data, fit_logs
-    from sysid.fit.testing import recording_from_simulation, simulate_for_fit
+    from sysid.identification.pipeline import estimate_fit_data, fit_logs
+    from sysid.simulation import recording_from_simulation, simulate_for_fit
 
     true, sim = simulate_for_fit(system, seed, duration_s=duration_s)
     res = fit_logs([estimate_fit_data(recording_from_simulation(sim))], direct=False,

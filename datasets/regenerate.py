@@ -18,7 +18,7 @@ from pathlib import Path
 import tomli_w
 
 from sysid.cli import main
-from sysid.paramfile import read_parameter_file
+from sysid.io.paramfile import read_parameter_file
 
 HERE = Path(__file__).resolve().parent
 

@@ -40,7 +40,7 @@ estimate the frequency responses (Welch H1 with coherence), fit the 2-DOF steeri
 import tomllib
 import sysid
 from sysid.io import load
-from sysid.fit.pipeline import estimate_fit_data, fit_logs
+from sysid.identification.pipeline import estimate_fit_data, fit_logs
 
 log_file = DATASETS / "epas_open_loop_p11_per_topic_json_zstd.mcap"
 rec = load(log_file)
@@ -94,7 +94,7 @@ The measured θp/θp,ref is drawn against the prediction of the fitted model."""
     new_code_cell("""\
 from sysid import analysis
 from sysid.controllers import from_spec
-from sysid.model import SteeringModel
+from sysid.system.model import SteeringModel
 from sysid.plots import plot_tracking
 
 ffb_log = DATASETS / "ffb_closed_loop_p23_bundled_zstd.mcap"
@@ -123,8 +123,8 @@ import pandas as pd
 from sysid import analysis, report
 from sysid.controllers import ClassicalPosition, StaticTorqueFeedback, TorquePI
 from sysid.controllers.synthesis import default_hinf_synthesis
-from sysid.model import SteeringModel
-from sysid.presets import EPAS, FFB, EPAS_GAINS, FFB_GAINS
+from sysid.system.model import SteeringModel
+from sysid.system.presets import EPAS, FFB, EPAS_GAINS, FFB_GAINS
 from sysid import plots
 
 systems = {"epas": (EPAS, EPAS_GAINS), "ffb": (FFB, FFB_GAINS)}
@@ -234,7 +234,7 @@ and `../shared/data/real/README.md`):
     new_code_cell("""\
 import scipy.io as sio
 import frf
-from sysid.fit import fit, TwoInertia, MassDamper
+from sysid.identification import fit, TwoInertia, MassDamper
 from sysid.plots.style import bode_axes, mag_db, phase_deg, legend
 
 

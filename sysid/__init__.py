@@ -2,8 +2,9 @@
 
 The pipeline of the paper "Robust H∞ Position Controller for Steering Systems"
 (Chugh, Bruzelius, Kulcsár): logs → :func:`load` → :class:`Recording` →
-``frf.estimate`` → :func:`fit` → :class:`SteeringParameters` → controllers
+:func:`estimate` → :func:`fit` → :class:`SteeringParameters` → controllers
 (:mod:`sysid.controllers`) → :mod:`sysid.analysis` → figures and report.
+``docs/architecture.md`` draws the stages and where each lives.
 """
 
 from __future__ import annotations
@@ -11,7 +12,6 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from sysid import presets
 from sysid.errors import (
     FitError,
     InfeasibleError,
@@ -22,24 +22,25 @@ from sysid.errors import (
     SysidError,
     VerificationError,
 )
-from sysid.model import SteeringModel
-from sysid.parameters import SteeringParameters
-from sysid.paramfile import ParameterFile, read_parameter_file, write_parameter_file
+from sysid.io.paramfile import ParameterFile, read_parameter_file, write_parameter_file
+from sysid.system import presets
+from sysid.system.model import SteeringModel
+from sysid.system.parameters import SteeringParameters
 
 __version__ = "0.1.0"
 
-# Heavier parts are imported on first use.
+# Heavier parts are imported on first use: name -> module that defines it.
 _LAZY = {
     "load": "sysid.io",
     "load_many": "sysid.io",
     "Recording": "sysid.recording",
-    "fit": "sysid.fit",
-    "FitResult": "sysid.fit",
+    "fit": "sysid.identification",
+    "FitResult": "sysid.identification",
     "analysis": "sysid.analysis",
     "controllers": "sysid.controllers",
     "theory": "sysid.theory",
     "robustness": "sysid.robustness",
-    "simulate": "sysid.simulate",
+    "simulation": "sysid.simulation",
 }
 
 __all__ = [

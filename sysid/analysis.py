@@ -21,11 +21,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from sysid.closed_loop import ClosedLoop, close_loop
 from sysid.controllers.base import Controller
 from sysid.errors import ParameterError
-from sysid.model import SteeringModel
-from sysid.parameters import SteeringParameters
+from sysid.system.loops import ClosedLoop, close_loop
+from sysid.system.model import SteeringModel
+from sysid.system.parameters import SteeringParameters
 
 _HALF_POWER = 1.0 / math.sqrt(2.0)
 #: Dense search grid of the cut-off definition (Hz).
@@ -53,7 +53,7 @@ def tracking(model: SteeringModel, controller: Controller):
 
     Examples
     --------
-    >>> from sysid.presets import EPAS, EPAS_GAINS
+    >>> from sysid.system.presets import EPAS, EPAS_GAINS
     >>> from sysid.controllers import ClassicalPosition
     >>> T = tracking(SteeringModel(EPAS), ClassicalPosition.from_gains(EPAS_GAINS))
     >>> round(float(abs(T(1e-6j))), 6)
@@ -253,7 +253,7 @@ def margins(model: SteeringModel, controller: Controller) -> Margins:
 
     Examples
     --------
-    >>> from sysid.presets import EPAS, EPAS_GAINS
+    >>> from sysid.system.presets import EPAS, EPAS_GAINS
     >>> from sysid.controllers import ClassicalPosition
     >>> m = margins(SteeringModel(EPAS), ClassicalPosition.from_gains(EPAS_GAINS))
     >>> m.phase_margin_deg > 0

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from sysid.model import measurement_matrix, plant_matrices
-from sysid.parameters import SteeringParameters
+from sysid.system.model import measurement_matrix, plant_matrices
+from sysid.system.parameters import SteeringParameters
 
 
 def plant_matrices_p(params: SteeringParameters, p: float) -> tuple[np.ndarray, np.ndarray]:
@@ -102,7 +102,7 @@ def arm_inertia_sweep(params: SteeringParameters, controller: Any, *,
 
     Examples
     --------
-    >>> from sysid.presets import EPAS
+    >>> from sysid.system.presets import EPAS
     >>> k = (np.zeros((1, 1)), np.array([[1.0, -1.0, 0, 0]]), np.array([[8.0]]),
     ...      np.array([[5.0, -5.0, -0.48, 0.0]]))
     >>> arm_inertia_sweep(EPAS, k, J_arm=np.array([0.0, 0.057])).max_real.shape

@@ -1,6 +1,6 @@
 """Analytic results of the paper's section II-C and III-A, as functions.
 
-Each is checked against the exact numerics of :mod:`sysid.closed_loop` in the tests.
+Each is checked against the exact numerics of :mod:`sysid.system.loops` in the tests.
 Gains use the paper's symbols (Table II); ``J_arm`` adds to J_s.
 """
 
@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sysid.errors import ParameterError
-from sysid.parameters import SteeringParameters
+from sysid.system.parameters import SteeringParameters
 
 
 def _s(freq_hz) -> np.ndarray:
@@ -32,7 +32,7 @@ def classical_beta0_bound(
 
     Examples
     --------
-    >>> from sysid.presets import FFB, FFB_GAINS
+    >>> from sysid.system.presets import FFB, FFB_GAINS
     >>> round(classical_beta0_bound(FFB, FFB_GAINS), 3)
     159.968
     """

@@ -21,7 +21,7 @@ REAL = (REPO / "datasets" / "real", REPO.parent / "shared" / "data" / "real")
 #: What each notebook needs: modules, files (any of the alternatives), time budget in s.
 NEEDS = {
     "01_identification.ipynb": {
-        "modules": ("sysid.io", "sysid.fit.pipeline", "sysid.plots.fit", "frf"),
+        "modules": ("sysid.io", "sysid.identification.pipeline", "sysid.plots.fit", "frf"),
         "files": ((REPO / "datasets" / "epas_open_loop_p11_per_topic_json_zstd.mcap",),
                   (REPO / "datasets" / "ffb_closed_loop_p23_bundled_zstd.mcap",),
                   (REPO / "datasets" / "manifest.toml",)),
@@ -33,7 +33,7 @@ NEEDS = {
         "budget_s": 90.0,
     },
     "03_real_data.ipynb": {
-        "modules": ("frf", "sysid.fit", "scipy.io"),
+        "modules": ("frf", "sysid.identification", "scipy.io"),
         "files": (tuple(d / "MultisineTypeA.mat" for d in REAL),),
         "budget_s": 60.0,
     },

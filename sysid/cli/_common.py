@@ -93,9 +93,9 @@ def track(items: Iterable[T], total: int, label: str) -> Iterator[T]:
 
 def resolve_system(system: str | None, params_file: str | None):
     """(system, SteeringParameters) from --system and/or --params; a clash is an error."""
-    from sysid import presets
     from sysid.errors import ParameterError
-    from sysid.paramfile import read_parameter_file
+    from sysid.io.paramfile import read_parameter_file
+    from sysid.system import presets
 
     if params_file:
         pf = read_parameter_file(params_file)

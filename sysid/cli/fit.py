@@ -66,7 +66,7 @@ def register(subparsers: Any) -> None:
 
 def _load_gains(text: str) -> Any:
     from sysid.controllers import ClassicalPosition, StaticTorqueFeedback
-    from sysid.presets import FFB_OMEGA_FILTER_HZ, gains_for
+    from sysid.system.presets import FFB_OMEGA_FILTER_HZ, gains_for
 
     if text.lower() in ("epas", "ffb"):
         g = dict(gains_for(text.lower()))
@@ -99,7 +99,7 @@ def _load_gains(text: str) -> Any:
 
 
 def _json_object(result) -> dict[str, Any]:
-    from sysid.parameters import SteeringParameters
+    from sysid.system.parameters import SteeringParameters
 
     s = result.summary()
     out = {
@@ -128,8 +128,8 @@ def _json_object(result) -> dict[str, Any]:
 
 
 def _spread(results) -> dict[str, Any]:
-    from sysid.fit.pipeline import spread
-    from sysid.parameters import SteeringParameters
+    from sysid.identification.pipeline import spread
+    from sysid.system.parameters import SteeringParameters
 
     sp = spread(results)
     return {n: sp[n] for n in SteeringParameters.names() if n in sp}
@@ -137,7 +137,7 @@ def _spread(results) -> dict[str, Any]:
 
 def _save(drawn, target: Path) -> None:
     """PNG with a fixed layout (the constrained layout costs more than the drawing)."""
-    from sysid._atomic import atomic_path
+    from sysid.io.atomic import atomic_path
 
     fig = drawn.fig
     fig.set_layout_engine(None)
@@ -147,7 +147,7 @@ def _save(drawn, target: Path) -> None:
 
 
 def _write(result, directory: Path, stem: str = "fit") -> list[str]:
-    from sysid.paramfile import write_parameter_file
+    from sysid.io.paramfile import write_parameter_file
     from sysid.plots.fit import plot_fit
 
     directory.mkdir(parents=True, exist_ok=True)
@@ -180,7 +180,7 @@ def _table(result, heading: str) -> str:
 
 def run(args: argparse.Namespace) -> int:
     import sysid.io
-    from sysid.fit.pipeline import estimate_fit_data, fit_logs
+    from sysid.identification.pipeline import estimate_fit_data, fit_logs
 
     band = None
     if args.band:
@@ -191,7 +191,7 @@ def run(args: argparse.Namespace) -> int:
     channels = tuple(c.strip() for c in args.channels.split(",") if c.strip())
     if not channels:
         raise ValueError("--channels: expected a comma-separated list such as G23,G33,G43")
-    from sysid.model import parse_channel
+    from sysid.system.model import parse_channel
 
     for c in channels:
         parse_channel(c)

@@ -185,7 +185,7 @@ def _plot(h: Any, path: Path) -> str | None:
     except ImportError:
         log.warning("--plot: sysid.plots.frf.plot_frf is not available; no figure written")
         return None
-    from sysid._atomic import atomic_path
+    from sysid.io.atomic import atomic_path
 
     drawn = plot_frf(h)
     fig = getattr(drawn, "figure", None) or getattr(drawn, "fig", None) or drawn

@@ -66,7 +66,7 @@ def _from_logs(args: argparse.Namespace, bar: Progress
                ) -> tuple[Any, Any, dict, dict, list[str]]:
     """Load, estimate and fit the logs: (ParameterFile, FitResult, measured, their
     controllers, notes)."""
-    from sysid.fit.pipeline import estimate_fit_data, fit_logs
+    from sysid.identification.pipeline import estimate_fit_data, fit_logs
     from sysid.io import load
 
     notes: list[str] = []
@@ -114,8 +114,8 @@ def _from_logs(args: argparse.Namespace, bar: Progress
 
 def run(args: argparse.Namespace) -> int:
     from sysid import report
-    from sysid.paramfile import ParameterFile, read_parameter_file
-    from sysid.presets import parameters_for
+    from sysid.io.paramfile import ParameterFile, read_parameter_file
+    from sysid.system.presets import parameters_for
 
     t0 = time.perf_counter()
     if args.logs and args.params:

@@ -124,10 +124,9 @@ def truth_path(output: str | Path) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sysid.mcap_writer import write_mcap
-    from sysid.paramfile import read_parameter_file, write_parameter_file
-    from sysid.presets import parameters_for
-    from sysid.simulate import (
+    from sysid.io.mcap_writer import write_mcap
+    from sysid.io.paramfile import read_parameter_file, write_parameter_file
+    from sysid.simulation import (
         CoulombFriction,
         RackLoad,
         SensorSpec,
@@ -136,6 +135,7 @@ def run(args: argparse.Namespace) -> int:
         simulate_epas_open_loop,
         simulate_ffb_closed_loop,
     )
+    from sysid.system.presets import parameters_for
 
     if args.params:
         pf = read_parameter_file(args.params)

@@ -47,7 +47,7 @@ def register(subparsers: Any) -> None:
 def load_weights(spec: str, system: str, params, gains=None):
     """Weights by name or from a JSON/TOML file."""
     from sysid.controllers import weights as W
-    from sysid.presets import gains_for
+    from sysid.system.presets import gains_for
 
     if spec == "paper":
         return W.paper_weights(system)
@@ -69,9 +69,9 @@ def load_weights(spec: str, system: str, params, gains=None):
 
 
 def run(args: argparse.Namespace) -> int:
-    from sysid._atomic import atomic_path, write_text
     from sysid.cli._common import json_safe, print_json, resolve_system
     from sysid.controllers.synthesis import synthesize_hinf
+    from sysid.io.atomic import atomic_path, write_text
 
     args.system, params = resolve_system(args.system, args.params)
     weights = load_weights(args.weights, args.system, params)

@@ -25,12 +25,12 @@ _LAZY = {
     "HinfSynthesis": "sysid.controllers.synthesis",
     "default_hinf_controller": "sysid.controllers.synthesis",
     "Disc": "sysid.controllers.hinf",
-    "Regularization": "sysid.controllers.generalized_plant",
+    "Regularization": "sysid.controllers.augmentation",
     "weights_from_classical": "sysid.controllers.weights",
     "HinfWeights": "sysid.controllers.weights",
     "EPAS_WEIGHTS": "sysid.controllers.weights",
     "FFB_WEIGHTS": "sysid.controllers.weights",
-    "generalized_plant": "sysid.controllers.generalized_plant",
+    "generalized_plant": "sysid.controllers.augmentation",
 }
 
 __all__ = sorted(_LAZY)

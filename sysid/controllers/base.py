@@ -9,7 +9,7 @@ where the derivative terms D1, D2 exist only for the ideal classical PID of the
 paper (eq. 3), which acts on exactly known error states: D2 only on the
 reference, D1 on the reference and on measured outputs (the β3·ω̇p term). Such
 a controller has no state-space form of its own, but the closed loop with the
-plant is formed exactly (:func:`sysid.closed_loop.close_loop`): β3 then adds
+plant is formed exactly (:func:`sysid.system.loops.close_loop`): β3 then adds
 β3·i_mot to the pinion inertia and the reference derivatives enter as
 feedforward. A controller whose D1 and D2 vanish is proper and has a
 state-space and a discrete form.
@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from sysid.errors import ParameterError
-from sysid.model import check_freq_hz
+from sysid.system.model import check_freq_hz
 
 #: The measured plant outputs a controller may use, in the order of v[1:].
 MEASUREMENTS = ("theta_p", "omega_p", "M_tb")

@@ -72,7 +72,7 @@ class ClassicalPosition(Controller):
 
     Examples
     --------
-    >>> from sysid.presets import EPAS_GAINS
+    >>> from sysid.system.presets import EPAS_GAINS
     >>> c = ClassicalPosition.from_gains(EPAS_GAINS)
     >>> c.is_proper
     False
@@ -204,7 +204,7 @@ class StaticTorqueFeedback(ClassicalPosition):
 
     Examples
     --------
-    >>> from sysid.presets import EPAS_GAINS
+    >>> from sysid.system.presets import EPAS_GAINS
     >>> StaticTorqueFeedback.from_gains(EPAS_GAINS).alpha1p
     -0.0175
     """
@@ -231,7 +231,7 @@ class TorquePI(Controller):
 
     Examples
     --------
-    >>> from sysid.presets import FFB_GAINS
+    >>> from sysid.system.presets import FFB_GAINS
     >>> TorquePI.from_gains(FFB_GAINS).alpha0
     -15.0
     """

@@ -36,7 +36,7 @@ def _sym(M):
 
 
 def _blocks(P, nmeas: int, ncon: int) -> dict[str, np.ndarray]:
-    from sysid.controllers.generalized_plant import partition
+    from sysid.controllers.augmentation import partition
 
     return partition(P, nmeas, ncon)
 

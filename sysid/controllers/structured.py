@@ -36,10 +36,10 @@ from typing import Any
 
 import numpy as np
 
-from sysid.controllers.generalized_plant import generalized_plant
+from sysid.controllers.augmentation import generalized_plant
 from sysid.controllers.weights import HinfWeights
 from sysid.errors import InfeasibleError, ParameterError
-from sysid.parameters import SteeringParameters
+from sysid.system.parameters import SteeringParameters
 
 #: J_arm grid (kg·m²) of the stability constraints; p → 0 is always added.
 J_ARM_CONSTRAINT = (0.0, 0.003, 0.01, 0.02, 0.03, 0.057, 0.1, 0.2, 0.3, 0.5, 1.0, 2.0, 3.0,
@@ -284,8 +284,8 @@ class _Loop:
     def __post_init__(self) -> None:
         import scipy.signal
 
-        from sysid.model import SteeringModel
         from sysid.robustness import _meas, plant_matrices_p
+        from sysid.system.model import SteeringModel
 
         self.Cy = _meas(self.params)
         self.Ap = [plant_matrices_p(self.params, p)[0] for p in self.p_grid]
@@ -353,7 +353,7 @@ class TrackingPeak:
         ``band_hz``, dense enough for the resonances) and evaluates K0 on it itself;
         otherwise it uses the points of ``s`` inside the band and the K0 response passed
         to :meth:`__call__`."""
-        from sysid.model import SteeringModel
+        from sysid.system.model import SteeringModel
 
         if quantity not in ("tracking", "input_sensitivity"):
             raise ParameterError(f"quantity: expected 'tracking' or 'input_sensitivity', got "

@@ -30,12 +30,12 @@ from typing import Any
 
 import numpy as np
 
-from sysid.controllers.generalized_plant import Regularization, generalized_plant
+from sysid.controllers.augmentation import Regularization, generalized_plant
 from sysid.controllers.hinf import Disc, HinfResult, hinf_norm, hinfsyn
 from sysid.controllers.reduction import euler, implementable, reduce
 from sysid.controllers.weights import HinfWeights
 from sysid.errors import InfeasibleError, SysidError
-from sysid.parameters import SteeringParameters
+from sysid.system.parameters import SteeringParameters
 
 log = logging.getLogger(__name__)
 
@@ -193,8 +193,8 @@ def _zoh_check(params: SteeringParameters, disc: tuple, h: float) -> float:
     """Spectral radius of the loop: ZOH plant at h with the discrete (Euler) controller."""
     import scipy.signal
 
-    from sysid.model import SteeringModel
     from sysid.robustness import _meas
+    from sysid.system.model import SteeringModel
 
     Ap, Bp, _, _ = SteeringModel(params).matrices()
     Cy = _meas(params)
@@ -270,7 +270,7 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
 
     Examples
     --------
-    >>> from sysid.presets import EPAS
+    >>> from sysid.system.presets import EPAS
     >>> from sysid.controllers.weights import tuned_weights
     >>> res = synthesize_hinf(EPAS, tuned_weights("epas"))  # doctest: +SKIP
     >>> res.order, res.order_full                           # doctest: +SKIP
@@ -537,7 +537,7 @@ def default_hinf_controller(system: str, params: SteeringParameters | None = Non
     -------
     StateSpaceController
     """
-    from sysid.presets import parameters_for
+    from sysid.system.presets import parameters_for
 
     key = str(system).lower()
     p = parameters_for(key) if params is None else params
@@ -547,7 +547,7 @@ def default_hinf_controller(system: str, params: SteeringParameters | None = Non
 def default_hinf_synthesis(system: str, params: SteeringParameters | None = None
                            ) -> HinfSynthesis:
     """The full :class:`HinfSynthesis` behind :func:`default_hinf_controller` (cached)."""
-    from sysid.presets import parameters_for
+    from sysid.system.presets import parameters_for
 
     key = str(system).lower()
     p = parameters_for(key) if params is None else params

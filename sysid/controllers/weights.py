@@ -25,7 +25,8 @@ from typing import Any
 import numpy as np
 
 from sysid.errors import FitError, ParameterError
-from sysid.parameters import SteeringParameters
+from sysid.system.parameters import SteeringParameters
+from sysid.system.presets import EPAS_WEIGHT_VALUES, FFB_WEIGHT_VALUES, check_system
 
 _TIME_FIELDS = ("T_f", "T_zd", "T_pd", "T_z1", "T_p1", "T_z2", "T_p2", "T_zu", "T_pu",
                 "T_d1", "T_d2")
@@ -175,17 +176,9 @@ class HinfWeights:
 
 
 #: Table IV, EPAS column, as printed.
-EPAS_WEIGHTS = HinfWeights(
-    T_f=0.0106, T_zd=0.0064, T_pd=1.0, T_z1=0.0064, T_p1=5.0, T_z2=0.0064, T_p2=5.0,
-    T_zu=0.002, T_pu=0.05, T_d1=0.005, T_d2=0.01,
-    w_zd=1.031, w_z1=10178.0, w_z2=9.15, w_zu=0.30, w_d1=0.0001, w_d2=0.0002, name="paper",
-)
+EPAS_WEIGHTS = HinfWeights(**EPAS_WEIGHT_VALUES, name="paper")
 #: Table IV, FFb column, as printed.
-FFB_WEIGHTS = HinfWeights(
-    T_f=0.0106, T_zd=0.003, T_pd=0.50, T_z1=0.0064, T_p1=0.50, T_z2=0.003, T_p2=1.0,
-    T_zu=0.003, T_pu=0.50, T_d1=0.005, T_d2=0.01,
-    w_zd=0.50, w_z1=107.95, w_z2=1.0, w_zu=0.20, w_d1=0.0001, w_d2=0.0001, name="paper",
-)
+FFB_WEIGHTS = HinfWeights(**FFB_WEIGHT_VALUES, name="paper")
 
 #: Tuned sets (documented in docs/hinf-reproduction.md): gains of Table IV rescaled, and an
 #: integral-action weight w_int (0 in the paper).
@@ -198,16 +191,12 @@ TUNED_W_INT: Mapping[str, float] = {"epas": 100.0, "ffb": 0.0}
 
 def paper_weights(system: str) -> HinfWeights:
     """Table IV weights of ``"epas"`` or ``"ffb"``."""
-    from sysid.presets import _check_system
-
-    return {"epas": EPAS_WEIGHTS, "ffb": FFB_WEIGHTS}[_check_system(system)]
+    return {"epas": EPAS_WEIGHTS, "ffb": FFB_WEIGHTS}[check_system(system)]
 
 
 def tuned_weights(system: str) -> HinfWeights:
     """The documented tuned set: Table IV with the gains of :data:`TUNED_FACTORS` rescaled."""
-    from sysid.presets import _check_system
-
-    key = _check_system(system)
+    key = check_system(system)
     return paper_weights(key).scaled(name="tuned", **TUNED_FACTORS[key]).replace(
         w_int=TUNED_W_INT[key])
 
@@ -223,7 +212,7 @@ def classical_targets(params: SteeringParameters, gains: Mapping[str, float],
     classical controller (``"classical"``, Δ = 1) and the static torque feedback
     (``"torque"``, eq. 5 with α1').
     """
-    from sysid.model import SteeringModel
+    from sysid.system.model import SteeringModel
 
     f = np.asarray(freq_hz, dtype=float)
     s = 2j * np.pi * f

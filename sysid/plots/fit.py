@@ -117,7 +117,7 @@ def plot_fit(result: Any, *, channels: Sequence[str] | None = None, n_model: int
 
 def _unit(channel: str) -> str:
     from sysid.errors import ParameterError
-    from sysid.model import channel_units
+    from sysid.system.model import channel_units
 
     try:
         return channel_units(channel).replace("N*m", "N·m")

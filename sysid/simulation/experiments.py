@@ -26,10 +26,7 @@ import pandas as pd
 
 from sysid.controllers.base import Controller
 from sysid.errors import ParameterError, SysidError
-from sysid.model import SteeringModel
-from sysid.parameters import SteeringParameters
-from sysid.paramfile import ParameterFile
-from sysid.presets import EPAS, FFB, FFB_GAINS, FFB_OMEGA_FILTER_HZ
+from sysid.io.paramfile import ParameterFile
 from sysid.simulation.discrete import LoopSpec, build_kernel, lsim_modal, zoh
 from sysid.simulation.sensors import (
     SIGNAL_UNITS,
@@ -39,6 +36,9 @@ from sysid.simulation.sensors import (
     quantize,
 )
 from sysid.simulation.sweep import Sweep
+from sysid.system.model import SteeringModel
+from sysid.system.parameters import SteeringParameters
+from sysid.system.presets import EPAS, FFB, FFB_GAINS, FFB_OMEGA_FILTER_HZ
 
 #: Sample rate of the paper's rigs, Hz.
 FS_HZ = 1000.0
@@ -180,7 +180,7 @@ def perturb_parameters(
     ``i_mot`` is kept by default: it is a gear ratio known from the design and
     written in every log's metadata, not something the fit estimates.
 
-    >>> from sysid.presets import EPAS
+    >>> from sysid.system.presets import EPAS
     >>> p = perturb_parameters(EPAS, 3)
     >>> p.i_mot == EPAS.i_mot and 0.7 <= p.J_s / EPAS.J_s <= 1.4
     True

@@ -8,8 +8,8 @@ import pytest
 
 from sysid import analysis as an
 from sysid.controllers import ClassicalPosition, StaticTorqueFeedback, TorquePI
-from sysid.model import SteeringModel
-from sysid.presets import EPAS, EPAS_GAINS, FFB, FFB_GAINS
+from sysid.system.model import SteeringModel
+from sysid.system.presets import EPAS, EPAS_GAINS, FFB, FFB_GAINS
 
 
 def test_cutoff_of_first_order_lag_by_hand():

@@ -5,10 +5,10 @@ import pytest
 from scipy.optimize import brentq
 
 from sysid import theory as th
-from sysid.closed_loop import close_loop
 from sysid.controllers import ClassicalPosition, StaticTorqueFeedback
-from sysid.model import SteeringModel
-from sysid.presets import EPAS, EPAS_GAINS, FFB, FFB_GAINS
+from sysid.system.loops import close_loop
+from sysid.system.model import SteeringModel
+from sysid.system.presets import EPAS, EPAS_GAINS, FFB, FFB_GAINS
 
 SYSTEMS = [(EPAS, EPAS_GAINS), (FFB, FFB_GAINS)]
 IDS = ["epas", "ffb"]

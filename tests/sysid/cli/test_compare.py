@@ -27,8 +27,8 @@ def test_json_output(capsys):
 
 
 def test_table_output(capsys, tmp_path):
-    from sysid.paramfile import ParameterFile, write_parameter_file
-    from sysid.presets import EPAS
+    from sysid.io.paramfile import ParameterFile, write_parameter_file
+    from sysid.system.presets import EPAS
 
     path = tmp_path / "p.toml"
     write_parameter_file(path, ParameterFile("epas", EPAS.replace(J_s=0.04)))
@@ -52,8 +52,8 @@ def test_bad_arguments_exit_nonzero_with_one_line(argv, reason):
 
 
 def test_system_contradicting_params_file(tmp_path, capsys):
-    from sysid.paramfile import ParameterFile, write_parameter_file
-    from sysid.presets import FFB
+    from sysid.io.paramfile import ParameterFile, write_parameter_file
+    from sysid.system.presets import FFB
 
     path = tmp_path / "p.toml"
     write_parameter_file(path, ParameterFile("ffb", FFB))
@@ -64,8 +64,8 @@ def test_system_contradicting_params_file(tmp_path, capsys):
 def test_synth_takes_the_system_from_the_parameter_file(tmp_path, capsys):
     import json as _json
 
-    from sysid.paramfile import ParameterFile, write_parameter_file
-    from sysid.presets import FFB
+    from sysid.io.paramfile import ParameterFile, write_parameter_file
+    from sysid.system.presets import FFB
 
     path = tmp_path / "p.toml"
     write_parameter_file(path, ParameterFile("ffb", FFB))

@@ -4,7 +4,6 @@ import control
 import numpy as np
 import pytest
 
-from sysid.closed_loop import close_loop
 from sysid.controllers import (
     ClassicalPosition,
     StateSpaceController,
@@ -14,8 +13,9 @@ from sysid.controllers import (
 )
 from sysid.controllers.base import two_dof_response
 from sysid.errors import ParameterError
-from sysid.model import SteeringModel
-from sysid.presets import EPAS, EPAS_GAINS, FFB, FFB_GAINS
+from sysid.system.loops import close_loop
+from sysid.system.model import SteeringModel
+from sysid.system.presets import EPAS, EPAS_GAINS, FFB, FFB_GAINS
 
 F = np.logspace(-2, 2, 300)
 SYSTEMS = [(EPAS, EPAS_GAINS), (FFB, FFB_GAINS)]

@@ -101,10 +101,10 @@ def test_infeasible_raises():
 def test_lmi_frequency_scaling_solves_the_ffb_plant():
     """Regularized FFb eq. 16 without region: unscaled Clarabel fails; with ω0 = 300 rad/s
     the LMI returns a verified controller within 10 % of the Riccati γ*."""
-    from sysid.controllers.generalized_plant import Regularization, generalized_plant
+    from sysid.controllers.augmentation import Regularization, generalized_plant
     from sysid.controllers.hinf import hinfsyn
     from sysid.controllers.weights import paper_weights
-    from sysid.presets import FFB
+    from sysid.system.presets import FFB
 
     P = generalized_plant(FFB, paper_weights("ffb"), regularization=Regularization())
     P0 = generalized_plant(FFB, paper_weights("ffb"))

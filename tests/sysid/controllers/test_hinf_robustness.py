@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from sysid.presets import FFB, FFB_GAINS
 from sysid.robustness import arm_inertia_sweep, driver_port_root_locus
+from sysid.system.presets import FFB, FFB_GAINS
 
 
 def _classical_filtered_pid(params, gains):

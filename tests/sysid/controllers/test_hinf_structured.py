@@ -15,7 +15,7 @@ from sysid.controllers.structured import (
     _plant_response,
 )
 from sysid.controllers.weights import tuned_weights
-from sysid.presets import FFB
+from sysid.system.presets import FFB
 
 H = 1e-3
 
@@ -84,7 +84,7 @@ def test_disc_margin_and_projection():
 
 def test_constraint_jacobian_against_finite_differences():
     """σ̄ on the grid, loop eigenvalues over J_arm, ZOH moduli, disc: exact gradients."""
-    from sysid.controllers.generalized_plant import generalized_plant
+    from sysid.controllers.augmentation import generalized_plant
 
     w = tuned_weights("ffb")
     rng = np.random.default_rng(7)
@@ -149,7 +149,7 @@ def test_input_sensitivity_against_the_loop_gain_of_sysid_analysis():
     from sysid import analysis
     from sysid.controllers.reduction import implementable
     from sysid.controllers.statespace import StateSpaceController
-    from sysid.model import SteeringModel
+    from sysid.system.model import SteeringModel
 
     w = tuned_weights("ffb")
     rng = np.random.default_rng(5)

@@ -12,7 +12,7 @@ from sysid.controllers.hinf import Disc
 from sysid.controllers.synthesis import DEFAULT_ORDER, default_hinf_synthesis, synthesize_hinf
 from sysid.controllers.weights import paper_weights
 from sysid.errors import InfeasibleError
-from sysid.presets import EPAS, EPAS_GAINS, FFB, FFB_GAINS, parameters_for
+from sysid.system.presets import EPAS, EPAS_GAINS, FFB, FFB_GAINS, parameters_for
 
 warnings.filterwarnings("ignore", category=FutureWarning)
 
@@ -69,7 +69,7 @@ def test_robust_stability_range(synth):
 def test_cutoff_above_ideal_classical(synth):
     from sysid import analysis
     from sysid.controllers import ClassicalPosition
-    from sysid.model import SteeringModel
+    from sysid.system.model import SteeringModel
 
     system, r = synth
     params, gains = (EPAS, EPAS_GAINS) if system == "epas" else (FFB, FFB_GAINS)
@@ -131,7 +131,7 @@ def test_default_designs_are_structured_five_state(synth):
     assert r.info["design"] == "structured"
     assert r.order == 5
     # γ of the 5-state K0 is its norm on eq. 16 without regularization, recomputed here
-    from sysid.controllers.generalized_plant import generalized_plant
+    from sysid.controllers.augmentation import generalized_plant
     from sysid.controllers.hinf import closed_loop_check
 
     g, margin, _ = closed_loop_check(generalized_plant(parameters_for(system), r.weights),
@@ -140,7 +140,7 @@ def test_default_designs_are_structured_five_state(synth):
     np.testing.assert_allclose(g, r.gamma_design, rtol=1e-6)
     # the default tracking-peak constraint (3 dB) holds at J_arm = 0 and 0.057
     from sysid import analysis
-    from sysid.model import SteeringModel
+    from sysid.system.model import SteeringModel
 
     for J_arm in (0.0, 0.057):
         model = SteeringModel(parameters_for(system), J_arm=J_arm)

@@ -88,7 +88,7 @@ def test_weights_from_classical_invert_the_classical_responses(system):
     """Weighted by the fitted weights the classical closed loop is ≈ 1 over the band, the
     weights are biproper with the 25 Hz cut-off, and W_zd lands near Table IV."""
     from sysid.controllers.weights import _TARGETS, classical_targets, weights_from_classical
-    from sysid.presets import gains_for, parameters_for
+    from sysid.system.presets import gains_for, parameters_for
 
     params, gains = parameters_for(system), gains_for(system)
     w = weights_from_classical(params, gains)

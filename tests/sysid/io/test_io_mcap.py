@@ -271,10 +271,11 @@ def test_two_process_split_child_failure_falls_back(tmp_path, mk, monkeypatch):
 @pytest.mark.parametrize("layout", ["bundled", "per_topic_json", "per_topic_ros2"])
 @pytest.mark.parametrize("message_index", [True, False])
 def test_project_writer_layouts_exact(tmp_path, layout, message_index):
-    """Files of the project's own writer (sysid.mcap_writer) load exactly, with metadata."""
-    from sysid import mcap_writer, simulate
+    """Files of the project's own writer (sysid.io.mcap_writer) load exactly, with metadata."""
+    from sysid import simulation
+    from sysid.io import mcap_writer
 
-    result = simulate.simulate_epas_open_loop(sweep=simulate.Sweep(1.0, 20.0, 0.1, 0.5))
+    result = simulation.simulate_epas_open_loop(sweep=simulation.Sweep(1.0, 20.0, 0.1, 0.5))
     p = mcap_writer.write_mcap(tmp_path / "sim.mcap", result, layout=layout,
                                compression="lz4", chunk_size=4096,
                                message_index=message_index)

@@ -10,8 +10,8 @@ matplotlib.use("Agg")
 
 from sysid import analysis  # noqa: E402
 from sysid.controllers import ClassicalPosition, StaticTorqueFeedback, TorquePI  # noqa: E402
-from sysid.model import SteeringModel  # noqa: E402
-from sysid.presets import EPAS, EPAS_GAINS  # noqa: E402
+from sysid.system.model import SteeringModel  # noqa: E402
+from sysid.system.presets import EPAS, EPAS_GAINS  # noqa: E402
 
 F_HZ = np.logspace(-1, 2, 60)
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import sysid.fit as fitmod
+import sysid.identification as fitmod
 import sysid.plots.fit as plotfit
-from sysid.model import SteeringModel  # noqa: E402
 from sysid.plots.style import mag_db  # noqa: E402
-from sysid.presets import EPAS  # noqa: E402
+from sysid.system.model import SteeringModel  # noqa: E402
+from sysid.system.presets import EPAS  # noqa: E402
 
 CHANNELS = ("G23", "G33", "G43")
 

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 from sysid import analysis
-from sysid.closed_loop import close_loop
 from sysid.errors import ParameterError
-from sysid.model import SteeringModel
 from sysid.plots import plot_loop_gains, plot_root_locus, plot_table
 from sysid.plots.style import CONTROLLER_STYLES, mag_db, phase_deg, styles_for
 from sysid.plots.tables import plot_text
-from sysid.presets import EPAS
+from sysid.system.loops import close_loop
+from sysid.system.model import SteeringModel
+from sysid.system.presets import EPAS
 
 
 @pytest.fixture(scope="module")

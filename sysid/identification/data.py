@@ -1,0 +1,249 @@
+"""Measured frequency responses prepared for the fit: one :class:`FitData` per log.
+
+A :class:`FitData` holds, per channel (``"G33"``, or a user model's channel
+name), the frequency grid, the complex response, and — when the estimator gave
+them — the coherence and the variance of the complex estimate. It is built from
+an ``frf.FRF`` (:meth:`FitData.from_frf`), from plain arrays
+(:meth:`FitData.from_arrays`), or by the closed-loop routes of
+:mod:`sysid.identification.routes`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sysid.errors import FitError
+from sysid.identification.greybox import Sampling
+from sysid.system.model import INPUTS, OUTPUTS
+
+__all__ = ["ChannelData", "FitData", "steering_channel"]
+
+
+def _ro(a: np.ndarray | None) -> np.ndarray | None:
+    if a is None:
+        return None
+    a = np.array(a)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class ChannelData:
+    """One measured channel: ``freq_hz`` (n,), complex ``response`` (n,), optional extras.
+
+    ``variance`` is E|Ĥ − H|² of the complex estimate (inf where uninformative);
+    ``coherence`` the magnitude-squared coherence behind it.
+    """
+
+    channel: str
+    freq_hz: np.ndarray
+    response: np.ndarray
+    coherence: np.ndarray | None = None
+    variance: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        f = np.asarray(self.freq_hz, dtype=float).ravel()
+        H = np.asarray(self.response, dtype=complex).ravel()
+        if f.shape != H.shape:
+            raise FitError(f"{self.channel}: freq_hz {f.shape} and response {H.shape} differ")
+        for name in ("coherence", "variance"):
+            v = getattr(self, name)
+            if v is not None:
+                v = np.asarray(v, dtype=float).ravel()
+                if v.shape != f.shape:
+                    raise FitError(f"{self.channel}: {name} shape {v.shape} != {f.shape}")
+                object.__setattr__(self, name, _ro(v))
+        object.__setattr__(self, "freq_hz", _ro(f))
+        object.__setattr__(self, "response", _ro(H))
+
+    def mask(self, keep: np.ndarray) -> ChannelData:
+        return ChannelData(
+            self.channel, self.freq_hz[keep], self.response[keep],
+            None if self.coherence is None else self.coherence[keep],
+            None if self.variance is None else self.variance[keep],
+        )
+
+
+def steering_channel(output: str, input: str) -> str | None:
+    """``("omega_p", "M_mot")`` -> ``"G33"``; None if the names are not the model's."""
+    if output in OUTPUTS and input in INPUTS:
+        return f"G{OUTPUTS.index(output) + 1}{INPUTS.index(input) + 1}"
+    return None
+
+
+@dataclass(frozen=True)
+class FitData:
+    """Measured FRFs of one log, by channel, with how they were obtained.
+
+    Parameters
+    ----------
+    channel_data : tuple of ChannelData
+    source : str
+        File or label, for reports.
+    method : str
+        ``"open_loop"``, ``"indirect"`` (closed loop, known controller taken out),
+        ``"closed_loop"`` (closed-loop responses, for the direct fit) or ``"given"``.
+    sampling : Sampling or None
+        Sampling effects the model should include for these data (from the log).
+    excited_band_hz : (float, float) or None
+        The excitation band, when known; the fit's default band.
+    info : mapping
+        JSON-safe notes (estimator settings, controller spec, ...).
+
+    Examples
+    --------
+    >>> d = FitData.from_arrays([1.0, 2.0], {"G33": [1 + 1j, 2 + 0j]})
+    >>> d.channels, d.response("G33").shape
+    (('G33',), (2,))
+    """
+
+    channel_data: tuple[ChannelData, ...]
+    source: str = "<data>"
+    method: str = "given"
+    sampling: Sampling | None = None
+    excited_band_hz: tuple[float, float] | None = None
+    info: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        names = [c.channel for c in self.channel_data]
+        if not names:
+            raise FitError(f"{self.source}: no measured channels")
+        if len(set(names)) != len(names):
+            raise FitError(f"{self.source}: duplicate channels {names}")
+        object.__setattr__(self, "channel_data", tuple(self.channel_data))
+        object.__setattr__(self, "info", dict(self.info))
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        return tuple(c.channel for c in self.channel_data)
+
+    def get(self, channel: str) -> ChannelData:
+        for c in self.channel_data:
+            if c.channel == channel:
+                return c
+        raise FitError(f"{self.source}: channel {channel!r} not measured; has {self.channels}")
+
+    def freq_hz(self, channel: str) -> np.ndarray:
+        return self.get(channel).freq_hz
+
+    def response(self, channel: str) -> np.ndarray:
+        return self.get(channel).response
+
+    def subset(self, channels: Sequence[str]) -> FitData:
+        return FitData(tuple(self.get(c) for c in channels), self.source, self.method,
+                       self.sampling, self.excited_band_hz, self.info)
+
+    def select(self, f_min: float, f_max: float) -> FitData:
+        """Keep the points with f_min <= f <= f_max (Hz)."""
+        out = []
+        for c in self.channel_data:
+            out.append(c.mask((c.freq_hz >= f_min) & (c.freq_hz <= f_max)))
+        return FitData(tuple(out), self.source, self.method, self.sampling,
+                       self.excited_band_hz, self.info)
+
+    def replace(self, **changes: Any) -> FitData:
+        import dataclasses
+
+        return dataclasses.replace(self, **changes)
+
+    # -- builders ------------------------------------------------------------------------------
+    @classmethod
+    def from_arrays(
+        cls,
+        freq_hz: Any,
+        responses: Mapping[str, Any],
+        *,
+        coherence: Mapping[str, Any] | None = None,
+        variance: Mapping[str, Any] | None = None,
+        **kwargs: Any,
+    ) -> FitData:
+        """From one grid and ``{channel: complex response}`` (optional coherence/variance maps)."""
+        f = np.asarray(freq_hz, dtype=float)
+        chans = tuple(
+            ChannelData(ch, f, H, None if coherence is None else coherence.get(ch),
+                        None if variance is None else variance.get(ch))
+            for ch, H in responses.items()
+        )
+        return cls(chans, **kwargs)
+
+    @classmethod
+    def from_frf(
+        cls,
+        frf_obj: Any,
+        channel_map: Mapping[tuple[str, str], str] | None = None,
+        **kwargs: Any,
+    ) -> FitData:
+        """From an ``frf.FRF``: each (output, input) pair becomes a channel.
+
+        Steering signal names map to ``G_ij`` (``omega_p`` per ``M_mot`` -> ``"G33"``);
+        other names give the channel ``output`` (single input) or ``output/input``,
+        unless ``channel_map`` names them. Bins with a NaN response or infinite
+        variance are left out. ``FRF.excited`` gives the default band.
+        """
+        f = np.asarray(frf_obj.freq_hz, dtype=float)
+        R = np.asarray(frf_obj.response)
+        coh = getattr(frf_obj, "coherence", None)
+        var = getattr(frf_obj, "response_variance", None)
+        outs = tuple(getattr(frf_obj, "output_names", None) or
+                     [f"y{i}" for i in range(R.shape[0])])
+        ins = tuple(getattr(frf_obj, "input_names", None) or [f"u{j}" for j in range(R.shape[1])])
+        chans = []
+        for i, o in enumerate(outs):
+            for j, u in enumerate(ins):
+                name = None
+                if channel_map is not None:
+                    name = channel_map.get((o, u))
+                    if name is None:
+                        continue
+                name = name or steering_channel(o, u) or (o if len(ins) == 1 else f"{o}/{u}")
+                H = R[i, j]
+                c = None if coh is None else np.asarray(coh)[i, j]
+                v = None if var is None else np.asarray(var)[i, j]
+                keep = np.isfinite(H) & (f > 0)
+                if v is not None:
+                    keep &= np.isfinite(v)
+                chd = ChannelData(name, f, H, c, v)
+                chans.append(chd.mask(keep))
+        excited = getattr(frf_obj, "excited", None)
+        if excited is not None and "excited_band_hz" not in kwargs:
+            ex = np.asarray(excited, dtype=bool)
+            if ex.any():
+                kwargs["excited_band_hz"] = (float(f[ex].min()), float(f[ex].max()))
+        kwargs.setdefault("info", {"estimator": getattr(frf_obj, "estimator", None),
+                                   "settings": dict(getattr(frf_obj, "settings", {}) or {})})
+        return cls(tuple(chans), **kwargs)
+
+
+def as_fit_data(data: Any) -> list[FitData]:
+    """Normalize what :func:`sysid.fit.fit` accepts into a list of :class:`FitData`."""
+    if isinstance(data, FitData):
+        return [data]
+    if hasattr(data, "response") and hasattr(data, "freq_hz"):
+        return [FitData.from_frf(data)]
+    if isinstance(data, Mapping):
+        # {channel: (freq, H)}
+        chans = []
+        for ch, val in data.items():
+            try:
+                f, H = val
+            except (TypeError, ValueError):
+                raise FitError(
+                    f"data[{ch!r}]: expected a (freq_hz, response) pair, got {type(val).__name__}"
+                ) from None
+            chans.append(ChannelData(str(ch), f, H))
+        return [FitData(tuple(chans))]
+    if isinstance(data, Sequence) and not isinstance(data, str | bytes):
+        out: list[FitData] = []
+        for d in data:
+            out.extend(as_fit_data(d))
+        if not out:
+            raise FitError("data: an empty list of measurements")
+        return out
+    raise FitError(
+        "data: expected FitData, an frf.FRF, a {channel: (freq_hz, response)} mapping or a list "
+        f"of them, got {type(data).__name__}"
+    )

@@ -1,0 +1,607 @@
+"""The parametric frequency-domain fit (paper section II-B): summed NRMSE, log parameters.
+
+:func:`fit` minimizes the sum over channels of the NRMSE of DESIGN.md,
+‖H_model − H_meas‖₂ / ‖H_meas‖₂ (complex, so phase counts), with
+``scipy.optimize.least_squares`` in log-parameters within physical bounds,
+from several starts (physically derived guesses and the best points of a
+vectorized random search around them). The Jacobian is a central difference
+in log-parameters, evaluated for all parameters in one batched model call.
+
+Several logs: the cost is the mean over logs of each log's summed NRMSE
+(residuals stacked, each log normalized by its own measured response), so one
+parameter set explains all logs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from sysid.errors import FitError, ParameterError
+from sysid.identification.data import FitData, as_fit_data
+from sysid.identification.greybox import GreyBoxModel, Sampling, SteeringGreyBox
+from sysid.identification.result import FitResult
+from sysid.system.parameters import SteeringParameters
+
+__all__ = ["DEFAULT_CHANNELS", "fit"]
+
+DEFAULT_CHANNELS = ("G23", "G33", "G43")
+_WEIGHTINGS = (None, "none", "coherence", "error", "relative")
+_LOG_STEP = 1e-6
+_CORR_LIMIT = 0.99
+_REL_STDERR_LIMIT = 0.25
+_CHI2_1_MEDIAN = 0.4549364231195724  # median of the chi-squared distribution, 1 dof
+
+
+@dataclass(frozen=True, eq=False)
+class _Block:
+    """One log's channel on its fit grid, with weights and noise-variance shape."""
+
+    index: int
+    channel: str
+    freq_hz: np.ndarray
+    H: np.ndarray
+    w: np.ndarray  # real weights per point
+    v: np.ndarray | None  # variance shape per real component (None: residual-based)
+    norm: float  # ‖w H‖
+    model: GreyBoxModel
+
+
+class _Problem:
+    def __init__(self, model: GreyBoxModel, blocks: list[_Block], n_files: int) -> None:
+        self.model = model
+        self.blocks = blocks
+        self.n_files = n_files
+        self.free = model.free_names
+        self.free_idx = np.array([model.names.index(n) for n in self.free])
+        self.base = np.array([s.initial for s in model.parameters])
+        self.lb = np.log([model.spec(n).lower for n in self.free])
+        self.ub = np.log([model.spec(n).upper for n in self.free])
+        # blocks of one log on one grid are evaluated in a single model call
+        self.groups: list[tuple[GreyBoxModel, np.ndarray, list[int]]] = []
+        for i, b in enumerate(blocks):
+            g = self.groups[-1] if self.groups else None
+            if (g is not None and blocks[g[2][0]].index == b.index and g[1].size == b.freq_hz.size
+                    and np.array_equal(g[1], b.freq_hz)):
+                g[2].append(i)
+            else:
+                self.groups.append((b.model, b.freq_hz, [i]))
+
+    def full(self, x: np.ndarray) -> np.ndarray:
+        x = np.atleast_2d(x)
+        out = np.repeat(self.base[None, :], x.shape[0], axis=0)
+        out[:, self.free_idx] = np.exp(x)
+        return out
+
+    def predict(self, x: np.ndarray) -> list[np.ndarray]:
+        """Model response per block, (k, n_b) for a batch x (k, n_free)."""
+        vals = self.full(x)
+        out: list[np.ndarray] = [None] * len(self.blocks)  # type: ignore[list-item]
+        for model, f, idx in self.groups:
+            H = model.frequency_response(vals, f, tuple(self.blocks[i].channel for i in idx))
+            for k, i in enumerate(idx):
+                out[i] = H[:, k]
+        return out
+
+    def errors(self, x: np.ndarray) -> list[np.ndarray]:
+        return [b.w * (Hm - b.H) for b, Hm in zip(self.blocks, self.predict(x), strict=True)]
+
+    def costs(self, x: np.ndarray) -> np.ndarray:
+        """Summed NRMSE (mean over logs) for a batch x (k, n_free)."""
+        total = 0.0
+        for b, e in zip(self.blocks, self.errors(x), strict=True):
+            total = total + np.sqrt(np.sum(np.abs(e) ** 2, axis=-1)) / b.norm
+        return total / self.n_files
+
+    def d_errors(self, x: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """Errors at x and their central-difference derivatives (n_free, n_b) in log-parameters."""
+        p = x.size
+        X = np.concatenate([x[None, :], x + _LOG_STEP * np.eye(p), x - _LOG_STEP * np.eye(p)])
+        E = self.errors(X)
+        e0 = [Eb[0] for Eb in E]
+        dE = [(Eb[1 : p + 1] - Eb[p + 1 :]) / (2 * _LOG_STEP) for Eb in E]
+        return e0, dE
+
+    # -- stage 1: sum of squared NRMSE (smooth, robust start) --------------------------------
+    def res_sq(self, x):
+        out = [e / (b.norm * math.sqrt(self.n_files))
+               for b, e in zip(self.blocks, self.errors(x[None, :]), strict=True)]
+        z = np.concatenate([o[0] for o in out])
+        return np.concatenate([z.real, z.imag])
+
+    def jac_sq(self, x):
+        _, dE = self.d_errors(x)
+        J = np.concatenate([d / (b.norm * math.sqrt(self.n_files))
+                            for b, d in zip(self.blocks, dE, strict=True)], axis=1)
+        return np.concatenate([J.real, J.imag], axis=1).T
+
+    # -- stage 2: the summed NRMSE itself, r_b = e_b / sqrt(n_files ‖e_b‖ ‖wH‖_b) ---------------
+    def _a(self, b: _Block, e: np.ndarray) -> float:
+        return self.n_files * max(float(np.linalg.norm(e)), 1e-12 * b.norm) * b.norm
+
+    def res_sum(self, x):
+        z = np.concatenate([e[0] / math.sqrt(self._a(b, e[0]))
+                            for b, e in zip(self.blocks, self.errors(x[None, :]), strict=True)])
+        return np.concatenate([z.real, z.imag])
+
+    def jac_sum(self, x):
+        e0, dE = self.d_errors(x)
+        cols = []
+        for b, e, d in zip(self.blocks, e0, dE, strict=True):
+            a = self._a(b, e)
+            ne = max(float(np.linalg.norm(e)), 1e-12 * b.norm)
+            da = self.n_files * b.norm * (np.real(np.conj(e)[None, :] * d).sum(axis=1)) / ne
+            cols.append(d / math.sqrt(a) - 0.5 * e[None, :] * (da[:, None] / a**1.5))
+        J = np.concatenate(cols, axis=1)
+        return np.concatenate([J.real, J.imag], axis=1).T
+
+
+def _resolve_model(model: Any, datasets: list[FitData]) -> GreyBoxModel:
+    if isinstance(model, GreyBoxModel):
+        return model
+    if isinstance(model, SteeringParameters):
+        return SteeringGreyBox.create(model)
+    if model is None:
+        info = datasets[0].info
+        if "i_mot" in info and "system" in info:
+            from sysid.system.presets import parameters_for
+
+            return SteeringGreyBox.create(
+                parameters_for(info["system"]).replace(i_mot=float(info["i_mot"]))
+            )
+        raise FitError(
+            "fit: give model= (a GreyBoxModel, or SteeringParameters with the known i_mot)"
+        )
+    raise FitError(
+        f"model: expected a GreyBoxModel or SteeringParameters, got {type(model).__name__}"
+    )
+
+
+def _resolve_channels(channels, model: GreyBoxModel, datasets: list[FitData]):
+    notes = []
+    if channels is None or tuple(channels) == DEFAULT_CHANNELS:
+        wanted = tuple(c for c in (channels or DEFAULT_CHANNELS) if c in model.channels)
+        if not wanted:  # a user model: every measured channel it knows
+            wanted = tuple(c for c in datasets[0].channels if c in model.channels)
+        have = tuple(c for c in wanted if all(c in d.channels for d in datasets))
+        if not have:
+            raise FitError(
+                f"fit: none of the channels {wanted or DEFAULT_CHANNELS} are in the data "
+                f"(it has {datasets[0].channels})"
+            )
+        if len(have) < len(wanted):
+            notes.append(f"channels {sorted(set(wanted) - set(have))} not measured; fitted {have}")
+        return have, notes
+    chans = (channels,) if isinstance(channels, str) else tuple(channels)
+    model.check_channels(chans)
+    for d in datasets:
+        missing = [c for c in chans if c not in d.channels]
+        if missing:
+            raise FitError(f"{d.source}: channels {missing} not measured (it has {d.channels})")
+    return chans, notes
+
+
+def _variance_shape(cd, H: np.ndarray, noise: str = "auto") -> np.ndarray | None:
+    """Per-real-component variance shape: from the FRF's variance or coherence.
+
+    None means: use each point's own squared residual (heteroscedasticity-robust).
+    """
+    if noise == "constant":
+        return np.ones(H.size)
+    if noise == "residual" or (cd.variance is None and cd.coherence is None):
+        return None
+    if cd.variance is not None:
+        v = np.asarray(cd.variance, dtype=float) / 2.0
+    elif cd.coherence is not None:
+        g2 = np.clip(np.asarray(cd.coherence, dtype=float), 1e-6, 1.0)
+        v = np.abs(H) ** 2 * (1.0 - g2) / g2
+    else:
+        return np.ones(H.size)
+    pos = v[np.isfinite(v) & (v > 0)]
+    if pos.size == 0:
+        return None
+    floor = 1e-6 * float(np.median(pos))
+    return np.where(np.isfinite(v), np.maximum(v, floor), np.max(pos) * 1e6)
+
+
+def _blocks(model, datasets, channels, band, weighting, min_coherence, min_points,
+            noise="auto"):
+    blocks = []
+    for k, d in enumerate(datasets):
+        if band is None:
+            lo, hi = d.excited_band_hz or (-np.inf, np.inf)
+        else:
+            lo, hi = band
+        m = model
+        if model.sampling is None and d.sampling is not None:
+            m = model.with_sampling(d.sampling)
+        for ch in channels:
+            cd = d.get(ch)
+            keep = (cd.freq_hz >= lo) & (cd.freq_hz <= hi) & np.isfinite(cd.response)
+            n_band = int(np.count_nonzero(keep))
+            if n_band and cd.coherence is not None and min_coherence > 0:
+                good = keep & (np.asarray(cd.coherence) >= min_coherence)
+                if not good.any():
+                    raise FitError(
+                        f"{d.source}: {ch}: coherence below {min_coherence:g} everywhere in the "
+                        f"band ({n_band} points, max {np.max(cd.coherence[keep]):.3g}); the log "
+                        "holds no usable excitation for this channel"
+                    )
+                keep = good
+            n = int(np.count_nonzero(keep))
+            if n < min_points:
+                raise FitError(
+                    f"{d.source}: {ch}: only {n} frequency points in the band "
+                    f"[{lo:g}, {hi:g}] Hz (need >= {min_points} for {len(model.free_names)} "
+                    "free parameters); widen the band or use a finer frequency grid"
+                )
+            c = cd.mask(keep)
+            if weighting in (None, "none"):
+                w = np.ones(n)
+            elif weighting == "relative":
+                w = 1.0 / np.maximum(np.abs(np.asarray(c.response)), 1e-300)
+                w = w / np.max(w)
+            elif weighting == "coherence":
+                if c.coherence is None:
+                    raise FitError(f"{d.source}: {ch}: weighting='coherence' needs a coherence")
+                w = np.clip(np.asarray(c.coherence), 0.0, 1.0)
+            else:
+                if c.variance is None:
+                    raise FitError(f"{d.source}: {ch}: weighting='error' needs the FRF's variance")
+                var = np.asarray(c.variance)
+                pos = var[np.isfinite(var) & (var > 0)]
+                if pos.size == 0:
+                    raise FitError(f"{d.source}: {ch}: no finite error bound in the band")
+                var = np.where(np.isfinite(var), np.maximum(var, 1e-6 * np.median(pos)), np.inf)
+                w = 1.0 / np.sqrt(var)
+                w = w / np.max(w)
+            H = np.asarray(c.response)
+            norm = float(np.linalg.norm(w * H))
+            if norm == 0:
+                raise FitError(f"{d.source}: {ch}: the measured response is zero in the band")
+            blocks.append(_Block(k, ch, np.asarray(c.freq_hz), H, w,
+                                 _variance_shape(c, H, noise), norm, m))
+    return blocks
+
+
+def _starts(problem: _Problem, datasets, n_random: int, rng) -> list[np.ndarray]:
+    guesses: list[np.ndarray] = []
+    for d in datasets[:3]:
+        for g in problem.model.initial_guesses(d):
+            x = np.log([g[n] for n in problem.free])
+            x = np.clip(x, problem.lb + 1e-6, problem.ub - 1e-6)
+            if not any(np.allclose(x, y, atol=1e-3) for y in guesses):
+                guesses.append(x)
+    starts = list(guesses)
+    if n_random > 0:
+        span = math.log(3.0)
+        pts = np.concatenate([
+            g + rng.uniform(-span, span, size=(n_random, g.size)) for g in guesses
+        ])
+        pts = np.clip(pts, problem.lb + 1e-6, problem.ub - 1e-6)
+        cost = problem.costs(pts)
+        order = np.argsort(np.where(np.isfinite(cost), cost, np.inf))
+        picked = 0
+        for i in order:
+            if picked >= 2:
+                break
+            if not np.isfinite(cost[i]):
+                break
+            if all(np.max(np.abs(pts[i] - s)) > 0.05 for s in starts):
+                starts.append(pts[i])
+                picked += 1
+    return starts
+
+
+def _stage(problem: _Problem, x0: np.ndarray, max_nfev: int, summed: bool, tol: float = 1e-10):
+    # LSMR trust-region steps: the Jacobian is tall and thin (2·n_points × n_free), and a
+    # dense SVD of it per iteration costs more than the model itself
+    kw = dict(bounds=(problem.lb, problem.ub), method="trf", x_scale="jac", xtol=tol,
+              ftol=tol, gtol=tol, max_nfev=max_nfev, tr_solver="lsmr")
+    fun, jac = (problem.res_sum, problem.jac_sum) if summed else (problem.res_sq, problem.jac_sq)
+    r = least_squares(fun, x0, jac=jac, **kw)
+    x = np.clip(r.x, problem.lb, problem.ub)
+    return x, float(problem.costs(x[None])[0]), int(r.nfev)
+
+
+def _search(problem: _Problem, starts: list[np.ndarray], max_nfev: int):
+    """Screen every start (sum of squared NRMSE, loose tolerance), then converge the best two.
+
+    The two best are run to tight tolerance on the sum of squared NRMSE (stage 1)
+    and then on the summed NRMSE itself (stage 2). Returns the final (cost, x) of
+    every start and the number of model evaluations.
+    """
+    screened, nfev = [], 0
+    for x0 in starts:
+        try:
+            x, c, n = _stage(problem, x0, max(20, max_nfev // 3), summed=False, tol=1e-6)
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+            continue
+        nfev += n
+        if np.isfinite(c):
+            screened.append((c, x))
+    screened.sort(key=lambda t: t[0])
+    finals = []
+    for k, (c, x) in enumerate(screened):
+        if k < 2:
+            for summed in (False, True):
+                try:
+                    x2, c2, n = _stage(problem, x, max_nfev, summed=summed)
+                except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+                    continue
+                nfev += n
+                if np.isfinite(c2) and c2 <= c:
+                    c, x = c2, x2
+        finals.append((c, x))
+    finals.sort(key=lambda t: t[0])
+    return finals, nfev
+
+
+def _statistics(problem: _Problem, x: np.ndarray):
+    """Sandwich covariance of the log-parameters at the optimum (see FitResult.stderr)."""
+    e0, dE = problem.d_errors(x)
+    p = x.size
+    N = sum(2 * b.H.size for b in problem.blocks)
+    dof = max(N - p, 1)
+    A = np.zeros((p, p))
+    B = np.zeros((p, p))
+    for b, e, d in zip(problem.blocks, e0, dE, strict=True):
+        W = 1.0 / problem._a(b, e)
+        Jr = np.concatenate([d.real, d.imag], axis=1)  # (p, 2n)
+        er = np.concatenate([e.real, e.imag])
+        if b.v is None:  # White's heteroscedasticity-consistent estimate
+            sigma2 = er**2 * (N / dof)
+        else:
+            shape = np.concatenate([b.v * b.w**2, b.v * b.w**2])
+            # robust scale: the median of the normalized squared residuals over the
+            # χ²(1) median, so a few systematically misfit frequencies do not inflate it
+            s2 = float(np.median(er**2 / shape)) / _CHI2_1_MEDIAN * (N / dof)
+            sigma2 = s2 * shape
+        A += W * Jr @ Jr.T
+        B += W**2 * (Jr * sigma2[None, :]) @ Jr.T
+    scale = np.sqrt(np.maximum(np.diag(A), 1e-300))
+    As = A / np.outer(scale, scale)
+    singular = np.linalg.cond(As) > 1e12
+    if singular:
+        cov = np.full((p, p), np.inf)
+        corr = np.full((p, p), np.nan)
+        np.fill_diagonal(corr, 1.0)
+        return cov, corr, True
+    Ainv = np.linalg.inv(As) / np.outer(scale, scale)
+    cov = Ainv @ B @ Ainv
+    sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        corr = cov / np.outer(sd, sd)
+    return cov, corr, False
+
+
+def fit(
+    data: Any,
+    model: GreyBoxModel | SteeringParameters | None = None,
+    channels: Sequence[str] | None = DEFAULT_CHANNELS,
+    band: tuple[float, float] | None = None,
+    weighting: str | None = None,
+    *,
+    min_coherence: float = 0.2,
+    min_points: int | None = None,
+    n_random: int = 256,
+    seed: int = 0,
+    max_nfev: int = 80,
+    system: str | None = None,
+    method: str | None = None,
+    noise: str = "auto",
+) -> FitResult:
+    """Fit a grey-box model to measured FRFs by minimizing the summed NRMSE (section II-B).
+
+    Parameters
+    ----------
+    data : FitData, frf.FRF, mapping or list of them
+        Measured FRFs: :class:`~sysid.identification.data.FitData` (e.g. from
+        :func:`sysid.fit.estimate_fit_data`), an ``frf.FRF`` with steering signal
+        names, ``{channel: (freq_hz, response)}``, or a list (several logs of one
+        system, fitted together).
+    model : GreyBoxModel or SteeringParameters
+        The model; ``SteeringParameters`` (with the known i_mot) means
+        :class:`SteeringGreyBox` started there. Its specs are never changed.
+    channels : sequence of str
+        Channels in the cost (default G23, G33, G43; a user model's own channels
+        are used when it has none of these).
+    band : (f0, f1) Hz, optional
+        Fit band; default the data's excitation band, else all points.
+    weighting : {None, "coherence", "error", "relative"}
+        None: the plain NRMSE of DESIGN.md; "coherence": each point weighted by
+        γ²; "error": by the inverse random-error bound of the FRF; "relative":
+        by 1/|H_meas| (relative complex error, every frequency counts alike —
+        for responses spanning decades, e.g. angle per torque).
+    min_coherence : float
+        Points with a lower coherence are left out.
+    min_points : int, optional
+        Fewest points per channel (default max(6, number of free parameters)).
+    n_random : int
+        Random-search samples around each physical guess (0: guesses only).
+    seed : int
+        Seed of the random search (the fit is deterministic).
+    max_nfev : int
+        Evaluations per local search.
+    system : str, optional
+        ``"epas"``/``"ffb"``, carried into the result and parameter file.
+    method : str, optional
+        Label of how the data were obtained (default from the data).
+    noise : {"auto", "frf", "constant", "residual"}
+        Noise model behind the standard errors. "frf": the shape across
+        frequency from the FRF's random error (variance, else coherence), scaled
+        per channel by the residual variance (robustly: the median of the
+        normalized squared residuals); "constant": constant per channel, scaled
+        likewise; "residual": each point's own squared residual (White's
+        heteroscedasticity-consistent sandwich); "auto": "frf" when the data
+        carry a variance or coherence, else "residual".
+
+    Returns
+    -------
+    FitResult
+
+    Raises
+    ------
+    FitError
+        Too few frequency points in the band, coherence below the threshold
+        everywhere, channels not measured, nothing finite to fit.
+
+    References
+    ----------
+    Paper section II-B (summed NRMSE of G23, G33, G43); eq. (1)–(2).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sysid.identification import MassDamper, fit
+    >>> md = MassDamper.create(m=1.0, b=1.0)
+    >>> f = np.logspace(-1, 1, 40)
+    >>> H = md.frequency_response({"m": 2.5, "b": 4.0}, f, ("x",))[0]
+    >>> r = fit({"x": (f, H)}, model=md)
+    >>> round(r.values["m"], 6), round(r.values["b"], 6)
+    (2.5, 4.0)
+    """
+    if weighting not in _WEIGHTINGS:
+        raise ParameterError(f"weighting: expected one of {_WEIGHTINGS}, got {weighting!r}")
+    datasets = as_fit_data(data)
+    gb = _resolve_model(model, datasets)
+    if not gb.free_names:
+        raise FitError(f"{type(gb).__name__}: every parameter is fixed; nothing to fit")
+    chans, notes = _resolve_channels(channels, gb, datasets)
+    if band is not None:
+        band = (float(band[0]), float(band[1]))
+        if not 0 <= band[0] < band[1]:
+            raise FitError(f"band: expected 0 <= f0 < f1 Hz, got {band}")
+    n_free = len(gb.free_names)
+    min_points = max(6, n_free) if min_points is None else int(min_points)
+    if noise not in ("auto", "frf", "constant", "residual"):
+        raise ParameterError(
+            f"noise: expected 'auto', 'frf', 'constant' or 'residual', got {noise!r}")
+    blocks = _blocks(gb, datasets, chans, band, weighting, float(min_coherence), min_points,
+                     noise)
+    problem = _Problem(gb, blocks, len(datasets))
+
+    rng = np.random.default_rng(seed)
+    starts = _starts(problem, datasets, int(n_random), rng)
+    finals, nfev = _search(problem, starts, max_nfev)
+    if not finals:
+        raise FitError("fit: every local search failed (non-finite model response)")
+    finals.sort(key=lambda t: t[0])
+    best_c, best_x = finals[0]
+    agreeing = sum(1 for c, x in finals
+                   if c <= best_c + max(1e-3 * best_c, 1e-6) and np.max(np.abs(x - best_x)) < 0.02)
+
+    cov, corr, singular = _statistics(problem, best_x)
+    values = dict(zip(gb.names, problem.full(best_x)[0].tolist(), strict=True))
+    stderr: dict[str, float | None] = {n: None for n in gb.names}
+    for i, n in enumerate(problem.free):
+        stderr[n] = float(values[n] * math.sqrt(cov[i, i])) if np.isfinite(cov[i, i]) \
+            else math.inf
+
+    # fit quality, unweighted, all logs together
+    preds = problem.predict(best_x[None, :])
+    rmse, nrmse, npts = {}, {}, {}
+    for ch in chans:
+        num = den = 0.0
+        n = 0
+        for b, Hm in zip(blocks, preds, strict=True):
+            if b.channel == ch:
+                num += float(np.sum(np.abs(Hm[0] - b.H) ** 2))
+                den += float(np.sum(np.abs(b.H) ** 2))
+                n += b.H.size
+        rmse[ch], nrmse[ch], npts[ch] = math.sqrt(num / n), math.sqrt(num / den), n
+    f_all = np.concatenate([b.freq_hz for b in blocks])
+    band_used = (float(f_all.min()), float(f_all.max()))
+
+    warnings = list(notes)
+    per_file = np.zeros(len(datasets))
+    for b, Hm in zip(blocks, preds, strict=True):
+        per_file[b.index] += float(np.linalg.norm(b.w * (Hm[0] - b.H))) / b.norm
+    if len(datasets) > 1 and per_file.min() > 0 and per_file.max() > 2.0 * per_file.min():
+        warnings.append(
+            "the logs disagree (summed NRMSE per log " + ", ".join(f"{c:.3g}" for c in per_file)
+            + "): they may not be of one plant; compare them with --per-file")
+    at_bound = []
+    for i, n in enumerate(problem.free):
+        if best_x[i] - problem.lb[i] < 1e-3:
+            at_bound.append(n)
+            warnings.append(f"{n} ended on its lower bound {gb.spec(n).lower:g}: the fit is "
+                            "constrained there, the value is not an interior optimum")
+        elif problem.ub[i] - best_x[i] < 1e-3:
+            at_bound.append(n)
+            warnings.append(f"{n} ended on its upper bound {gb.spec(n).upper:g}: the fit is "
+                            "constrained there, the value is not an interior optimum")
+    weak = set()
+    correlated: list[tuple[str, str]] = []
+    if singular:
+        weak.update(problem.free)
+        warnings.append("the Jacobian is singular at the optimum: the parameters are not "
+                        "identifiable from these channels")
+    else:
+        for i, a in enumerate(problem.free):
+            for j in range(i + 1, len(problem.free)):
+                if abs(corr[i, j]) > _CORR_LIMIT:
+                    b_ = problem.free[j]
+                    correlated.append((a, b_))
+                    warnings.append(f"{a} and {b_} are correlated ({corr[i, j]:+.3f}): only a "
+                                    "combination of them is well identified")
+        for n in problem.free:
+            se = stderr[n]
+            if se is not None and (not math.isfinite(se) or se / values[n] > _REL_STDERR_LIMIT):
+                weak.add(n)
+                warnings.append(f"{n} is weakly identifiable: relative standard error "
+                                f"{se / values[n]:.0%}")
+    char = gb.characteristic_frequencies(values)
+    sets = gb.characteristic_parameters()
+    for key, fk in char.items():
+        if not band_used[0] <= fk <= band_used[1]:
+            names = [n for n in sets.get(key, ()) if n in problem.free]
+            weak.update(names)
+            warnings.append(f"{key.replace('_hz', '')} at {fk:.3g} Hz lies outside the fitted "
+                            f"band {band_used[0]:.3g}–{band_used[1]:.3g} Hz: the parameters it "
+                            f"sets ({', '.join(names) or 'none free'}) are weakly identifiable")
+    samp = blocks[0].model.sampling
+    return FitResult(
+        values=values,
+        stderr=stderr,
+        free=problem.free,
+        correlation=corr,
+        rmse=rmse,
+        nrmse=nrmse,
+        cost=float(best_c),
+        band_hz=band_used,
+        channels=chans,
+        units={s.name: s.unit for s in gb.parameters},
+        meanings={s.name: s.meaning for s in gb.parameters},
+        n_points=npts,
+        starts_tried=len(starts),
+        starts_agreeing=int(agreeing),
+        warnings=tuple(warnings),
+        at_bound=tuple(at_bound),
+        weakly_identifiable=tuple(n for n in problem.free if n in weak),
+        correlated=tuple(correlated),
+        method=method or datasets[0].method,
+        sampling=None if samp is None else samp.describe(),
+        files=tuple(d.source for d in datasets),
+        model=blocks[0].model,
+        data=tuple(d.subset(chans) for d in datasets),
+        weighting=weighting,
+        nfev=nfev,
+        system=system or datasets[0].info.get("system"),
+        characteristic_hz=char,
+        extra={"cost_per_file": dict(zip((d.source for d in datasets), per_file.tolist(),
+                                         strict=True))},
+    )
+
+
+def _check_sampling(s: Any) -> Sampling | None:  # pragma: no cover - helper for callers
+    if s is None or isinstance(s, Sampling):
+        return s
+    if isinstance(s, Mapping):
+        return Sampling(**s)
+    raise ParameterError(f"sampling: expected Sampling or None, got {s!r}")

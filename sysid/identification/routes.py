@@ -1,0 +1,254 @@
+"""Closed-loop identification with a known controller (paper section II-B, FFb).
+
+Two routes, both with the controller as the two-degree-of-freedom pair
+u = C_r r − C_y·y of :func:`sysid.controllers.base.two_dof_response` (the
+discrete controller as executed on the rig, evaluated at z = e^{jωT}):
+
+* **indirect** — the measured closed-loop responses T = y/r are turned into
+  plant responses, G = T / (C_r − C_y·T) (u/r = C_r − C_y·T, since
+  u = C_r r − C_y y), and the plant channels are fitted as in open loop
+  (:func:`indirect_fit_data`);
+* **direct** — the model and the known controller form the closed loop,
+  y/r = G·C_r / (1 + C_y·G), fitted to the measured T
+  (:class:`ClosedLoopGreyBox`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sysid.errors import FitError, ParameterError
+from sysid.identification.data import ChannelData, FitData
+from sysid.identification.greybox import GreyBoxModel, ParameterSpec, Sampling
+
+__all__ = [
+    "STEERING_LOOP_CHANNELS",
+    "ClosedLoopGreyBox",
+    "controller_pair",
+    "indirect_fit_data",
+    "indirect_response",
+]
+
+#: Closed-loop channel per plant channel of the steering loop (reference θp,ref).
+STEERING_LOOP_CHANNELS = {
+    "G23": "theta_p/theta_p_ref",
+    "G33": "omega_p/theta_p_ref",
+    "G43": "M_tb/theta_p_ref",
+}
+STEERING_INPUT_CHANNEL = "M_mot/theta_p_ref"
+
+ControllerPair = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+def controller_pair(controller: Any, dt: float | None = 1e-3, method: str = "euler"
+                    ) -> ControllerPair:
+    """(C_r, C_y) of a :mod:`sysid.controllers` controller as a function of ``freq_hz``.
+
+    ``dt`` None: the continuous controller; else its discrete form (``method``,
+    the rig's explicit Euler by default).
+    """
+    from sysid.controllers.base import Controller, two_dof_response
+
+    if not isinstance(controller, Controller):
+        raise ParameterError(f"controller: expected a sysid controller, got {controller!r}")
+
+    def pair(freq_hz: np.ndarray):
+        return two_dof_response(controller, freq_hz, dt=dt, method=method)
+
+    return pair
+
+
+def indirect_response(T: np.ndarray, C_r: np.ndarray, C_y: np.ndarray) -> np.ndarray:
+    """Plant responses from closed-loop ones: G = T / (C_r − C_y·T).
+
+    Parameters
+    ----------
+    T : complex array (m, n)
+        Measured y/r for the m controller measurements.
+    C_r : complex array (n,)
+    C_y : complex array (m, n)
+
+    Returns
+    -------
+    complex array (m, n): y/u.
+
+    Examples
+    --------
+    >>> G = np.array([[2.0 + 0j]]); C = np.array([3.0 + 0j])
+    >>> T = G * C / (1 + C * G[0])
+    >>> bool(np.isclose(indirect_response(T, C, C[None, :])[0, 0], 2.0))
+    True
+    """
+    S = C_r - np.sum(C_y * T, axis=0)
+    return T / S
+
+
+def indirect_fit_data(
+    closed: FitData,
+    pair: ControllerPair,
+    *,
+    loop_channels: dict[str, str] | None = None,
+    max_amplification: float | None = 30.0,
+) -> FitData:
+    """Plant FitData (e.g. G23, G33, G43) from closed-loop FitData (y/r channels).
+
+    Every measurement the controller feeds back must be measured (its T
+    channel present), on one common grid. The variance is propagated to first
+    order by ``frf.closed_loop.indirect_from_frf``.
+
+    Where the loop gain is high, S = u/r = C_r − C_y·T is a small difference of
+    large terms and a relative error ε in T becomes ε·Σ|C_y T|/|S| in G: points
+    with that amplification above ``max_amplification`` are left out (the
+    integral action makes it large at the lowest frequencies).
+    """
+    loop = loop_channels or STEERING_LOOP_CHANNELS
+    missing = [c for c in loop.values() if c not in closed.channels]
+    if missing:
+        raise FitError(
+            f"{closed.source}: the indirect route needs every fed-back response "
+            f"{list(loop.values())}; missing {missing}"
+        )
+    parts = [closed.get(c) for c in loop.values()]
+    f = parts[0].freq_hz
+    for p in parts[1:]:
+        if p.freq_hz.shape != f.shape or not np.allclose(p.freq_hz, f, rtol=1e-12):
+            raise FitError(f"{closed.source}: the closed-loop responses are on different grids")
+    T = np.stack([p.response for p in parts])
+    C_r, C_y = pair(f)
+    C_y = np.atleast_2d(C_y)
+    S = C_r - np.sum(C_y * T, axis=0)
+    G, var = _indirect(f, T, parts, C_r, C_y)
+    amp = np.sum(np.abs(C_y * T), axis=0) / np.abs(S)
+    keep = np.isfinite(amp) & np.all(np.isfinite(G), axis=0)
+    if max_amplification is not None:
+        keep &= amp <= max_amplification
+    if not keep.any():
+        raise FitError(
+            f"{closed.source}: the indirect route amplifies closed-loop errors more than "
+            f"{max_amplification:g}x at every frequency (min {np.nanmin(amp):.3g}x); "
+            "fit the closed-loop responses directly"
+        )
+    chans = []
+    for k, (plant_ch, _) in enumerate(loop.items()):
+        v = None if var is None else var[k]
+        if v is not None:
+            keep &= np.isfinite(v)
+        chans.append((plant_ch, G[k], parts[k].coherence, v))
+    chans = [ChannelData(ch, f, g, c, v).mask(keep) for ch, g, c, v in chans]
+    info = dict(closed.info)
+    info["route"] = "indirect: G = T / (C_r - C_y T)"
+    info["indirect_max_amplification"] = max_amplification
+    info["indirect_points_dropped"] = int(np.count_nonzero(~keep))
+    return FitData(tuple(chans), closed.source, "indirect", closed.sampling,
+                   closed.excited_band_hz, info)
+
+
+def _indirect(f, T, parts, C_r, C_y):
+    """G and its first-order variance through ``frf.closed_loop.indirect_from_frf``."""
+    import frf
+    from frf.closed_loop import indirect_from_frf
+
+    has_var = all(p.variance is not None for p in parts)
+    has_coh = all(p.coherence is not None for p in parts)
+    T_frf = frf.FRF(
+        f, T[:, None, :],
+        coherence=np.stack([p.coherence for p in parts])[:, None, :] if has_coh else None,
+        response_variance=np.stack([p.variance for p in parts])[:, None, :] if has_var
+        else None,
+        input_names=["r"], output_names=[f"y{k}" for k in range(T.shape[0])],
+    )
+    G = indirect_from_frf(T_frf, C_r, C_y, input_name="u")
+    var = None if G.response_variance is None else np.asarray(G.response_variance)[:, 0]
+    return np.asarray(G.response)[:, 0], var
+
+
+@dataclass(frozen=True)
+class ClosedLoopGreyBox(GreyBoxModel):
+    """A plant grey box closed with a known controller: y/r = G C_r / (1 + C_y·G).
+
+    Parameters
+    ----------
+    plant : GreyBoxModel
+        E.g. :class:`~sysid.identification.greybox.SteeringGreyBox`; its parameters are this
+        model's parameters.
+    pair : callable
+        ``freq_hz -> (C_r (n,), C_y (m, n))`` (:func:`controller_pair`).
+    measured : tuple of str
+        The plant channels the controller feeds back, in the order of C_y's rows
+        (steering: G23, G33, G43 for θp, ωp, M_tb).
+    names : tuple of str
+        Closed-loop channel name of each measured channel (y/r), then the
+        name of u/r.
+    """
+
+    plant: GreyBoxModel = None  # type: ignore[assignment]
+    pair: ControllerPair = None  # type: ignore[assignment]
+    measured: tuple[str, ...] = tuple(STEERING_LOOP_CHANNELS)
+    names_out: tuple[str, ...] = (*STEERING_LOOP_CHANNELS.values(), STEERING_INPUT_CHANNEL)
+    _cache: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.plant, GreyBoxModel) or not callable(self.pair):
+            raise ParameterError("ClosedLoopGreyBox: needs a plant GreyBoxModel and a pair")
+        if len(self.names_out) != len(self.measured) + 1:
+            raise ParameterError("names_out: one name per measured channel, then u/r")
+
+    @property
+    def parameters(self) -> tuple[ParameterSpec, ...]:  # type: ignore[override]
+        return self.plant.parameters
+
+    @property
+    def channels(self) -> tuple[str, ...]:  # type: ignore[override]
+        return self.names_out
+
+    @property
+    def sampling(self) -> Sampling | None:  # type: ignore[override]
+        return self.plant.sampling
+
+    def with_sampling(self, sampling):
+        import dataclasses
+
+        return dataclasses.replace(self, plant=self.plant.with_sampling(sampling), _cache={})
+
+    def with_specs(self, **changes):
+        import dataclasses
+
+        return dataclasses.replace(self, plant=self.plant.with_specs(**changes))
+
+    def initial_guesses(self, data):
+        return self.plant.initial_guesses(data) if set(self.measured) & set(data.channels) \
+            else [self.plant.initial_values()]
+
+    def characteristic_frequencies(self, values):
+        return self.plant.characteristic_frequencies(values)
+
+    def _controller(self, f: np.ndarray):
+        key = (f.size, f.tobytes())
+        if key not in self._cache:
+            if len(self._cache) > 16:
+                self._cache.clear()
+            C_r, C_y = self.pair(f)
+            self._cache[key] = (np.asarray(C_r), np.atleast_2d(np.asarray(C_y)))
+        return self._cache[key]
+
+    def frequency_response(self, values, freq_hz, channels=None):
+        from sysid.system.model import check_freq_hz
+
+        f = check_freq_hz(freq_hz)
+        chans = self.check_channels(self.channels if channels is None else channels)
+        G = self.plant.frequency_response(values, f, self.measured)  # sampling included
+        batch = G.ndim == 3
+        G = G if batch else G[None]
+        C_r, C_y = self._controller(f)
+        u_r = C_r / (1.0 + np.sum(C_y[None] * G, axis=1))  # (k, n)
+        out = []
+        for ch in chans:
+            i = self.names_out.index(ch)
+            out.append(u_r if i == len(self.measured) else G[:, i] * u_r)
+        H = np.stack(out, axis=1)
+        return H if batch else H[0]
+

@@ -1,0 +1,119 @@
+"""``sysid fit``: the shipped example logs, the --json keys, --per-file, bad input -> exit 2."""
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from sysid.cli import main
+from sysid.io.paramfile import read_parameter_file
+from sysid.system.parameters import SteeringParameters
+
+ROOT = Path(__file__).resolve().parents[3]
+DATASETS = sorted((ROOT / "datasets").glob("*.mcap"))
+assert DATASETS, "datasets/*.mcap are shipped with the project"
+
+
+def _run(capsys, *argv):
+    code = main(["fit", *map(str, argv)])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_shipped_logs_json_keys_files_and_time(tmp_path, capsys):
+    t0 = time.process_time()
+    code, out, _ = _run(capsys, *DATASETS, "-o", tmp_path, "--json")
+    cpu_s = time.process_time() - t0
+    assert code == 0
+    doc = json.loads(out)
+    fits = doc["fits"] if "fits" in doc else [doc]
+    assert {f["system"] for f in fits} == {"epas", "ffb"}
+    for f in fits:
+        assert set(f) >= {"system", "parameters", "rmse", "nrmse", "band_hz", "files"}
+        assert list(f["parameters"]) == list(SteeringParameters.names())
+        for name, p in f["parameters"].items():
+            assert set(p) == {"value", "stderr", "unit", "fixed"}
+            assert p["fixed"] == (name == "i_mot")
+            assert p["value"] > 0 and (p["stderr"] is None or p["stderr"] >= 0)
+        assert set(f["rmse"]) == {"G23", "G33", "G43"}
+        assert f["band_hz"][0] < f["band_hz"][1]
+        pf = read_parameter_file(tmp_path / f["system"] / "parameters.toml")
+        assert pf.system == f["system"]
+        assert math.isclose(pf.parameters.J_s, f["parameters"]["J_s"]["value"], rel_tol=1e-12)
+        assert (tmp_path / f["system"] / "fit.png").stat().st_size > 10_000
+    assert cpu_s < 15.0  # ≈ 5–9 s of CPU here (load, FRFs, fits, three figures)
+
+
+@pytest.mark.parametrize("system, names", [("epas", ("J_s", "J_p", "c_tb")),
+                                           ("ffb", ("J_s", "c_tb"))])
+def test_per_file_recovers_each_truth_and_reports_spread(tmp_path, capsys, system, names):
+    logs = [p for p in DATASETS if p.name.startswith(system)]
+    code, out, _ = _run(capsys, *logs, "-o", tmp_path, "--json", "--per-file")
+    assert code == 0
+    doc = json.loads(out)
+    assert len(doc["fits"]) == len(logs)
+    assert set(doc["spread"]) == set(SteeringParameters.names())
+    for f in doc["fits"]:
+        truth = read_parameter_file(Path(f["files"][0]).with_suffix(".truth.toml")).parameters
+        for n in names:
+            assert f["parameters"][n]["value"] == pytest.approx(getattr(truth, n), rel=0.05)
+
+
+def test_table_output(tmp_path, capsys):
+    ffb = [p for p in DATASETS if p.name.startswith("ffb")][:1]
+    code, out, _ = _run(capsys, *ffb, "-o", tmp_path, "--band", "0.5,13")
+    assert code == 0
+    assert "indirect" in out and "direct closed-loop fit" in out and "RMSE" in out
+    assert (tmp_path / "fit_closed_loop.png").is_file()
+    assert (tmp_path / "parameters.toml").is_file()
+
+
+def test_gains_file_gives_the_same_fit_as_the_logged_controller(tmp_path, capsys):
+    ffb = [p for p in DATASETS if p.name.startswith("ffb_closed_loop_p23")] or \
+        [p for p in DATASETS if p.name.startswith("ffb")]
+    gains = tmp_path / "gains.toml"
+    gains.write_text("beta0 = 15.0\nbeta1 = 5.0\nbeta2 = 0.325\nbeta3 = 0.00035\n"
+                     "omega_filter_hz = 15.0\n")
+    runs = []
+    for extra in ([], ["--closed-loop", "--gains", gains], ["--gains", "ffb"]):
+        code, out, _ = _run(capsys, ffb[0], "-o", tmp_path / str(len(runs)), "--json", *extra)
+        assert code == 0
+        runs.append(json.loads(out))
+    for other in runs[1:]:
+        for n in SteeringParameters.names():
+            assert other["parameters"][n]["value"] == pytest.approx(
+                runs[0]["parameters"][n]["value"], rel=1e-9)
+    assert runs[0]["method"] == "indirect" and "direct_closed_loop" in runs[0]
+
+
+def _csv(path, columns, n=20_000, fs=1000.0):
+    t = np.arange(n) / fs
+    u = 0.4 * np.sin(2 * np.pi * (0.5 + 2.0 * t / t[-1]) * t)
+    data = {"time": t}
+    for c in columns:
+        data[c] = u if c in ("M_mot", "theta_p_ref") else 0.1 * u
+    pd.DataFrame(data).to_csv(path, index=False)
+    return path
+
+
+def test_missing_signals_exit_2(tmp_path, capsys):
+    log = _csv(tmp_path / "bad.csv", ["M_mot", "M_d"])
+    code, _, err = _run(capsys, log, "--system", "epas", "-o", tmp_path / "o")
+    assert code == 2 and "missing" in err
+
+
+def test_closed_loop_without_controller_exit_2(tmp_path, capsys):
+    log = _csv(tmp_path / "cl.csv", ["theta_p_ref", "M_mot", "theta_p", "omega_p", "M_tb"])
+    code, _, err = _run(capsys, log, "--system", "ffb", "--closed-loop", "-o", tmp_path / "o")
+    assert code == 2 and "controller" in err
+
+
+def test_bad_options_exit_2(tmp_path, capsys):
+    log = _csv(tmp_path / "x.csv", ["M_mot", "theta_p"])
+    assert _run(capsys, log, "--band", "5,1", "-o", tmp_path / "o")[0] == 2
+    assert _run(capsys, log, "--channels", "G99", "-o", tmp_path / "o")[0] == 2
+    assert _run(capsys, tmp_path / "nope.mcap", "-o", tmp_path / "o")[0] == 2

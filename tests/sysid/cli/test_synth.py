@@ -1,0 +1,56 @@
+"""``sysid synth``: the controller file format of issue 7 and the .mat export."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+
+def test_synth_writes_the_file_format(tmp_path, capsys):
+    import scipy.io
+
+    from sysid.cli import main
+
+    out, mat = tmp_path / "k.json", tmp_path / "k.mat"
+    assert main(["synth", "--system", "epas", "-o", str(out), "--mat", str(mat), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    doc = json.loads(out.read_text())
+    assert set(doc) == {"inputs", "outputs", "continuous", "discrete", "full_order",
+                        "gamma_design", "gamma_achieved", "order_full", "order", "weights"}
+    assert doc["order"] == 5 and doc["order_full"] == 13 and doc["weights"] == "tuned"
+    A = np.array(doc["continuous"]["A"])
+    Ad = np.array(doc["discrete"]["A"])
+    np.testing.assert_allclose(Ad, np.eye(A.shape[0]) + 1e-3 * A, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(doc["gamma_design"], summary["gamma_design"], rtol=1e-12)
+    m = scipy.io.loadmat(str(mat))
+    np.testing.assert_allclose(m["A"], A, rtol=0, atol=0)
+    assert float(m["dt"].ravel()[0]) == 1e-3
+
+
+def test_synth_bad_weights_is_a_one_line_error(tmp_path, capsys):
+    from sysid.cli import main
+
+    code = main(["synth", "--system", "epas", "--weights", "nope", "-o", str(tmp_path / "k")])
+    assert code == 2
+    assert "weights" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_synth_with_classical_weights(tmp_path, capsys):
+    """`--weights classical`: weights fitted to the plant's classical loop (III-B) give a
+    verified 5-state controller robust over J_arm."""
+    from sysid.cli import main
+    from sysid.robustness import arm_inertia_sweep
+    from sysid.system.presets import FFB
+
+    out = tmp_path / "k.json"
+    assert main(["synth", "--system", "ffb", "--weights", "classical", "-o", str(out),
+                 "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    doc = json.loads(out.read_text())
+    assert doc["weights"] == "classical" and doc["order"] == 5
+    assert summary["gamma_achieved"] <= summary["gamma_design"] * (1 + 1e-3)
+    k = tuple(np.array(doc["continuous"][key]) for key in "ABCD")
+    assert arm_inertia_sweep(FFB, k).robustly_stable
