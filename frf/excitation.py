@@ -27,7 +27,7 @@ import numpy as np
 import scipy.optimize
 
 from frf.errors import ConstantInputError, ShapeError
-from frf.spectral import _as_input, _check_finite, _check_fs
+from frf.inputs import as_input, check_finite, check_fs
 
 __all__ = ["ExcitationBand", "sweep_band"]
 
@@ -159,9 +159,9 @@ def sweep_band(
     >>> round(b.f_start_hz, 2), round(b.f_stop_hz, 1), b.direction
     (0.5, 20.0, 'up')
     """
-    x = _as_input(u, "u")
-    fs_ = _check_fs(fs)
-    _check_finite(x, "u")
+    x = as_input(u, "u")
+    fs_ = check_fs(fs)
+    check_finite(x, "u")
     if not 0.0 < hysteresis < 1.0:
         raise ShapeError(f"hysteresis: expected a fraction in (0, 1), got {hysteresis}")
     x = x - x.mean()

@@ -28,7 +28,7 @@ import scipy.fft
 
 from frf.errors import LengthMismatchError, SegmentLengthError, ShapeError
 from frf.frequency_response import FRF
-from frf.spectral import _as_input, _as_outputs, _check_finite, _check_fs, _detrender
+from frf.inputs import as_input, as_outputs, check_finite, check_fs, detrender
 
 __all__ = ["PeriodicSpectra", "estimate_periodic", "periodic_spectra"]
 
@@ -119,13 +119,13 @@ def periodic_spectra(
     LengthMismatchError, NonFiniteError, SegmentLengthError
         Lengths differ, non-finite samples, or fewer than two periods remain.
     """
-    ua = _as_input(u, "u")
-    ya = _as_outputs(y, "y")
+    ua = as_input(u, "u")
+    ya = as_outputs(y, "y")
     if ya.shape[0] != ua.size:
         raise LengthMismatchError(f"u has {ua.size} samples but y has {ya.shape[0]}")
-    fs_ = _check_fs(fs)
-    _check_finite(ua, "u")
-    _check_finite(ya, "y")
+    fs_ = check_fs(fs)
+    check_finite(ua, "u")
+    check_finite(ya, "y")
     if isinstance(period, bool) or not isinstance(period, numbers.Integral) or period < 2:
         raise SegmentLengthError(f"period: expected an integer >= 2 samples, got {period!r}")
     if isinstance(n_transient, bool) or not isinstance(n_transient, numbers.Integral) \
@@ -140,7 +140,7 @@ def periodic_spectra(
         )
     start, stop = int(n_transient) * period, total * period
     k = ya.shape[1]
-    det = _detrender(detrend, stop - start)
+    det = detrender(detrend, stop - start)
     uu = det(ua[start:stop]).reshape(m, period)
     yy = det(np.ascontiguousarray(ya[start:stop].T)).reshape(k, m, period)
     fu = scipy.fft.rfft(uu, axis=-1) / period  # (m, n_lines_all)

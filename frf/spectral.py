@@ -37,6 +37,7 @@ from frf.errors import (
     ShapeError,
 )
 from frf.frequency_response import FRF
+from frf.inputs import as_input, as_outputs, check_finite, check_fs, detrender
 from frf.uncertainty import bin_correlation, effective_averages, response_variance
 
 __all__ = ["Spectra", "cross_spectra", "estimate", "from_spectra", "ESTIMATORS"]
@@ -99,44 +100,6 @@ class Spectra:
 
 
 # ---------------------------------------------------------------- validation
-def _as_input(u: Any, name: str) -> np.ndarray:
-    a = np.asarray(u)
-    if a.ndim == 2 and a.shape[1] == 1:
-        a = a[:, 0]
-    if a.ndim != 1:
-        raise ShapeError(f"{name}: expected shape (n,), got {np.shape(u)}")
-    if np.iscomplexobj(a):
-        raise ShapeError(f"{name}: expected a real signal, got dtype {a.dtype}")
-    return np.ascontiguousarray(a, dtype=float)
-
-
-def _as_outputs(y: Any, name: str) -> np.ndarray:
-    a = np.asarray(y)
-    if a.ndim == 1:
-        a = a[:, None]
-    if a.ndim != 2:
-        raise ShapeError(f"{name}: expected shape (n,) or (n, k), got {np.shape(y)}")
-    if np.iscomplexobj(a):
-        raise ShapeError(f"{name}: expected real signals, got dtype {a.dtype}")
-    return np.asarray(a, dtype=float)
-
-
-def _check_finite(a: np.ndarray, name: str) -> None:
-    if not np.all(np.isfinite(a)):
-        bad = np.flatnonzero(~np.isfinite(a.reshape(a.shape[0], -1)).all(axis=1))
-        raise NonFiniteError(
-            f"{name}: contains NaN or inf ({bad.size} samples, first at index {bad[0]})"
-        )
-
-
-def _check_fs(fs: Any) -> float:
-    try:
-        value = float(fs)
-    except (TypeError, ValueError):
-        raise ShapeError(f"fs: expected a positive number, got {fs!r}") from None
-    if not np.isfinite(value) or value <= 0:
-        raise ShapeError(f"fs: expected a positive finite sampling rate, got {fs!r}")
-    return value
 
 
 def _segments(n: int, nperseg: Any, noverlap: Any) -> tuple[int, int, int]:
@@ -174,42 +137,18 @@ def _window(window: Any, nperseg: int) -> tuple[np.ndarray, Any]:
     return w, "array"
 
 
-def _detrender(detrend: Any, nperseg: int) -> Callable[[np.ndarray], np.ndarray]:
-    if detrend is False or detrend is None:
-        return lambda seg: np.array(seg, dtype=float)
-    if detrend == "constant":
-        return lambda seg: seg - seg.mean(axis=-1, keepdims=True)
-    if detrend == "linear":
-        t = np.arange(nperseg, dtype=float)
-        t -= t.mean()
-        tt = float(t @ t)
-
-        def linear(seg: np.ndarray) -> np.ndarray:
-            out = seg - seg.mean(axis=-1, keepdims=True)
-            slope = (out @ t) / tt
-            out -= slope[..., None] * t
-            return out
-
-        return linear
-    if callable(detrend):
-        return lambda seg: np.asarray(detrend(np.array(seg)), dtype=float)
-    raise ShapeError(
-        f"detrend: expected 'constant', 'linear', False or a callable, got {detrend!r}"
-    )
-
-
 def _prepare(
     u: Any, y: Any, fs: Any, nperseg: Any, noverlap: Any, input_name: str, output_names: Sequence
 ) -> tuple[np.ndarray, np.ndarray, float, int, int, int]:
-    ua = _as_input(u, "u")
-    ya = _as_outputs(y, "y")
+    ua = as_input(u, "u")
+    ya = as_outputs(y, "y")
     if ya.shape[0] != ua.size:
         raise LengthMismatchError(
             f"u has {ua.size} samples but y has {ya.shape[0]}; they must share one time grid"
         )
-    fs_ = _check_fs(fs)
-    _check_finite(ua, f"u ({input_name})")
-    _check_finite(ya, "y")
+    fs_ = check_fs(fs)
+    check_finite(ua, f"u ({input_name})")
+    check_finite(ya, "y")
     nperseg_, noverlap_, n_seg = _segments(ua.size, nperseg, noverlap)
     if np.ptp(ua) == 0:
         raise ConstantInputError(
@@ -309,7 +248,7 @@ def cross_spectra(
     )
     win, win_desc = _window(window, nperseg_)
     step = nperseg_ - noverlap_
-    s_uu, s_yy, s_uy = _welch_sums(ua, ya, win, nperseg_, step, n_seg, _detrender(detrend,
+    s_uu, s_yy, s_uy = _welch_sums(ua, ya, win, nperseg_, step, n_seg, detrender(detrend,
                                                                                      nperseg_))
     scale = np.full(nperseg_ // 2 + 1, 2.0 / (fs_ * float(win @ win) * n_seg))
     scale[0] /= 2.0

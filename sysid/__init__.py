@@ -20,6 +20,7 @@ from sysid.errors import (
     ParameterError,
     SignalMapError,
     SysidError,
+    UnstableLoopError,
     VerificationError,
 )
 from sysid.io.paramfile import ParameterFile, read_parameter_file, write_parameter_file
@@ -46,7 +47,8 @@ _LAZY = {
 __all__ = [
     "FitError", "InfeasibleError", "LogFormatError", "MissingSignalError", "ParameterError",
     "ParameterFile", "SignalMapError", "SteeringModel", "SteeringParameters", "SysidError",
-    "VerificationError", "presets", "read_parameter_file", "write_parameter_file", *_LAZY,
+    "UnstableLoopError", "VerificationError", "presets", "read_parameter_file",
+    "write_parameter_file", *_LAZY,
 ]
 
 

@@ -60,7 +60,7 @@ def tracking(model: SteeringModel, controller: Controller):
     1.0
     """
     cl = close_loop(model, controller)
-    return cl.to_statespace(_tracked_output(controller), controller.reference)
+    return cl.state_space(_tracked_output(controller), controller.reference)
 
 
 @dataclass(frozen=True)
@@ -79,11 +79,9 @@ def _as_response_function(system: Any) -> Callable[[np.ndarray], np.ndarray] | N
     """A callable f_hz -> complex SISO response for the kinds of input cutoff_hz accepts."""
     if callable(getattr(system, "frequency_response", None)) and isinstance(system, ClosedLoop):
         raise ParameterError("cutoff_hz: pass a SISO system, not a whole ClosedLoop")
-    try:
-        import control
-    except ImportError:  # pragma: no cover
-        control = None
-    if control is not None and isinstance(system, control.LTI):
+    import control
+
+    if isinstance(system, control.LTI):
         if system.ninputs != 1 or system.noutputs != 1:
             raise ParameterError(
                 f"cutoff_hz: expected a SISO system, got {system.noutputs}x{system.ninputs}"
@@ -157,13 +155,10 @@ def _sampled_response(system: Any) -> tuple[np.ndarray, np.ndarray]:
         if resp.ndim == 3 and resp.shape[:2] != (1, 1):
             raise ParameterError(f"cutoff_hz: expected a SISO FRF, got shape {resp.shape[:2]}")
         return np.asarray(freq, dtype=float), resp.reshape(-1)
-    try:
-        import control
+    import control
 
-        if isinstance(system, control.FrequencyResponseData):
-            return system.omega / (2 * np.pi), np.asarray(system.fresp).reshape(-1)
-    except ImportError:  # pragma: no cover
-        pass
+    if isinstance(system, control.FrequencyResponseData):
+        return system.omega / (2 * np.pi), np.asarray(system.fresp).reshape(-1)
     raise ParameterError(
         f"cutoff_hz: expected a SISO control system, an FRF, (freq_hz, response) or a callable, "
         f"got {type(system).__name__}"

@@ -38,5 +38,9 @@ class InfeasibleError(SysidError):
     """A synthesis problem has no solution, or the solver could not certify one."""
 
 
+class UnstableLoopError(SysidError):
+    """A closed loop that must be stable is not (e.g. the sampled loop of a simulation)."""
+
+
 class VerificationError(SysidError):
     """A computed result failed its independent check (e.g. a controller's achieved norm)."""

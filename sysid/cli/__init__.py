@@ -14,7 +14,7 @@ import sys
 
 from sysid.errors import SysidError
 
-# Verb modules, registered in this order; a module that is not there yet is skipped.
+# Verb modules (sysid/cli/<verb>.py), registered in this order.
 _VERBS = ("fit", "frf", "simulate", "compare", "synth", "report")
 
 
@@ -27,13 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="store_true", help="log details on stderr")
     sub = parser.add_subparsers(dest="verb", metavar="VERB")
     for verb in _VERBS:
-        try:
-            module = importlib.import_module(f"sysid.cli.{verb}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"sysid.cli.{verb}":
-                continue
-            raise
-        module.register(sub)
+        importlib.import_module(f"sysid.cli.{verb}").register(sub)
     return parser
 
 

@@ -55,12 +55,9 @@ def controllers_for(system: str, params, *, hinf: bool = True) -> dict[str, Any]
         ("torque_pi", "ideal"): TorquePI.from_gains(gains),
     }
     if hinf:
-        try:
-            from sysid.controllers.synthesis import default_hinf_controller
-        except ImportError:
-            log.info("H-infinity synthesis is not available; skipped")
-        else:
-            ctrls[("hinf", "reduced")] = default_hinf_controller(system, params)
+        from sysid.controllers.synthesis import default_hinf_controller
+
+        ctrls[("hinf", "reduced")] = default_hinf_controller(system, params)
     return ctrls
 
 

@@ -180,12 +180,8 @@ def estimate_log(rec: Any, args: argparse.Namespace) -> tuple[Any, dict]:
 
 
 def _plot(h: Any, path: Path) -> str | None:
-    try:
-        from sysid.plots.frf import plot_frf  # type: ignore[import-not-found]
-    except ImportError:
-        log.warning("--plot: sysid.plots.frf.plot_frf is not available; no figure written")
-        return None
     from sysid.io.atomic import atomic_path
+    from sysid.plots.frf import plot_frf
 
     drawn = plot_frf(h)
     fig = getattr(drawn, "figure", None) or getattr(drawn, "fig", None) or drawn

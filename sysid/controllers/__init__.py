@@ -24,7 +24,7 @@ _LAZY = {
     "synthesize_hinf": "sysid.controllers.synthesis",
     "HinfSynthesis": "sysid.controllers.synthesis",
     "default_hinf_controller": "sysid.controllers.synthesis",
-    "Disc": "sysid.controllers.hinf",
+    "Disc": "sysid.controllers.lft",
     "Regularization": "sysid.controllers.augmentation",
     "weights_from_classical": "sysid.controllers.weights",
     "HinfWeights": "sysid.controllers.weights",

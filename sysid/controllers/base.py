@@ -147,7 +147,7 @@ class Controller:
         """C_y(jω) with u = C_r r − C_y·[θp, ωp, M_tb]: shape (3, n_freq)."""
         return -self.realization().response(freq_hz)[1:]
 
-    def statespace(self, *, derivative_inputs: bool = False):
+    def state_space(self, *, derivative_inputs: bool = False):
         """The controller as a ``control.StateSpace``: inputs [ref, θp, ωp, M_tb] -> M_mot.
 
         Parameters
@@ -200,7 +200,7 @@ class Controller:
         """
         import control
 
-        sys_c = self.statespace(derivative_inputs=derivative_inputs)
+        sys_c = self.state_space(derivative_inputs=derivative_inputs)
         if dt <= 0 or not np.isfinite(dt):
             raise ParameterError(f"dt: expected a positive sample time in s, got {dt!r}")
         if method == "euler":

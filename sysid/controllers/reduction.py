@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sysid.errors import VerificationError
+from sysid.errors import ParameterError, VerificationError
 
 
 def balanced_truncation(K, order: int):
@@ -41,7 +41,7 @@ def reduce(K, order: int, method: str = "residualization"):
         return balanced_residualization(K, order)
     if method == "truncation":
         return balanced_truncation(K, order)
-    raise ValueError(f"reduction method: expected 'residualization' or 'truncation', got "
+    raise ParameterError(f"reduction method: expected 'residualization' or 'truncation', got "
                      f"{method!r}")
 
 

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from sysid.controllers.lft import closed_loop_check
 from sysid.errors import InfeasibleError
 
 log = logging.getLogger(__name__)
@@ -50,7 +51,6 @@ def _slycot_call(P, nmeas: int, ncon: int, gamma: float, dt: float | None):
 
 
 def _try(P, nmeas: int, ncon: int, gamma: float, dt: float | None):
-    from sysid.controllers.hinf import closed_loop_check
 
     try:
         K, rcond = _slycot_call(P, nmeas, ncon, gamma, dt)
@@ -89,24 +89,6 @@ def disc_to_lhp(P, h: float):
     Ct = C @ (np.eye(n) - 0.5 * h * At)
     Dt = D - 0.5 * h * C @ Bt
     return control.ss(At, Bt, Ct, Dt)
-
-
-def euler_plant(P, h: float):
-    """Euler image (I + hA, hB, C, D) of a continuous plant, as a discrete system (dt = h)."""
-    import control
-
-    A, B, C, D = (np.asarray(m, dtype=float) for m in (P.A, P.B, P.C, P.D))
-    return control.ss(np.eye(A.shape[0]) + h * A, h * B, C, D, dt=h)
-
-
-def from_euler_controller(Kd, h: float):
-    """Continuous controller whose Euler image is ``Kd``."""
-    import control
-
-    Ak, Bk, Ck, Dk = (np.atleast_2d(np.asarray(m, dtype=float)) for m in
-                      (Kd.A, Kd.B, Kd.C, Kd.D))
-    n = Ak.shape[0]
-    return control.ss((Ak - np.eye(n)) / h, Bk / h, Ck, Dk)
 
 
 def riccati_hinf(P, nmeas: int, ncon: int, *, region=None, rtol: float = 1e-4,

@@ -34,7 +34,7 @@ from sysid.controllers.augmentation import Regularization, generalized_plant
 from sysid.controllers.hinf import Disc, HinfResult, hinf_norm, hinfsyn
 from sysid.controllers.reduction import euler, implementable, reduce
 from sysid.controllers.weights import HinfWeights
-from sysid.errors import InfeasibleError, SysidError
+from sysid.errors import InfeasibleError, ParameterError, SysidError
 from sysid.system.parameters import SteeringParameters
 
 log = logging.getLogger(__name__)
@@ -322,7 +322,8 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
         if chosen is not None:
             break
     if structured not in ("auto", "never", "always"):
-        raise ValueError(f"structured: expected 'auto', 'never' or 'always', got {structured!r}")
+        raise ParameterError(
+            f"structured: expected 'auto', 'never' or 'always', got {structured!r}")
     if structured == "always" or (structured == "auto" and chosen is None):
         cand = _structured_candidate(params, weights, P0, stable_K0, other_K0, best_partial,
                                      order, h, grid, failures, STRUCTURED_DEFAULTS

@@ -15,7 +15,7 @@ parameter set explains all logs.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,7 +24,7 @@ from scipy.optimize import least_squares
 
 from sysid.errors import FitError, ParameterError
 from sysid.identification.data import FitData, as_fit_data
-from sysid.identification.greybox import GreyBoxModel, Sampling, SteeringGreyBox
+from sysid.identification.greybox import GreyBoxModel, SteeringGreyBox
 from sysid.identification.result import FitResult
 from sysid.system.parameters import SteeringParameters
 
@@ -597,11 +597,3 @@ def fit(
         extra={"cost_per_file": dict(zip((d.source for d in datasets), per_file.tolist(),
                                          strict=True))},
     )
-
-
-def _check_sampling(s: Any) -> Sampling | None:  # pragma: no cover - helper for callers
-    if s is None or isinstance(s, Sampling):
-        return s
-    if isinstance(s, Mapping):
-        return Sampling(**s)
-    raise ParameterError(f"sampling: expected Sampling or None, got {s!r}")

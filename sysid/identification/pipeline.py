@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from sysid.errors import FitError, MissingSignalError, ParameterError
+from sysid.errors import FitError, MissingSignalError
 from sysid.identification.data import ChannelData, FitData
 from sysid.identification.fitter import DEFAULT_CHANNELS, fit
 from sysid.identification.greybox import Sampling, SteeringGreyBox
@@ -425,8 +425,3 @@ def spread(results: Sequence[FitResult]) -> dict[str, Any]:
                      "rel_std": std / abs(mean) if mean else math.nan,
                      "min": float(vals.min()), "max": float(vals.max())}
     return out
-
-
-def _check(name: str, value: Any) -> None:  # pragma: no cover - reserved
-    if value is None:
-        raise ParameterError(f"{name}: required")

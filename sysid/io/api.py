@@ -11,9 +11,11 @@ from typing import Any
 import pandas as pd
 
 from sysid.errors import LogFormatError, ParameterError, SignalMapError, SysidError
+from sysid.io.mcap_load import mark_pool_worker
 from sysid.io.raw import UNIT_TO_SI, RawLog, parse_project_metadata
 from sysid.io.signal_map import SignalMap, parse_signal_map, unit_of
 from sysid.io.timebase import build_grid, clean_channel
+from sysid.progress import Progress
 from sysid.recording import Gap, Recording, RecordingMetadata
 
 __all__ = ["detect_format", "load", "load_many"]
@@ -277,8 +279,6 @@ def load_many(paths: Sequence[str | os.PathLike], signals: Any = None, *,
     ------
     The first error of :func:`load`, in input order.
     """
-    from sysid.cli._common import Progress
-
     paths = [os.fspath(p) for p in paths]
     smap = parse_signal_map(signals)  # fail early, once
     jobs = [(p, smap, rate_hz, time_source) for p in paths]
@@ -296,10 +296,8 @@ def load_many(paths: Sequence[str | os.PathLike], signals: Any = None, *,
         import multiprocessing as mp
 
         ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-        from sysid.io.mcap_load import _mark_pool_worker
-
         with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                    initializer=_mark_pool_worker) as ex:
+                                    initializer=mark_pool_worker) as ex:
             futures = [ex.submit(_load_one, job) for job in jobs]
             for fut in cf.as_completed(futures):
                 fut.exception()  # wait without raising yet

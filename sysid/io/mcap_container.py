@@ -90,7 +90,7 @@ def unaligned(buf: np.ndarray, dtype: str) -> np.ndarray:
         np.zeros(0, dtype=dtype)
 
 
-def _u64(buf: np.ndarray, pos: np.ndarray) -> np.ndarray:
+def u64(buf: np.ndarray, pos: np.ndarray) -> np.ndarray:
     """Little-endian uint64 at each (unaligned) byte position, as int64."""
     return unaligned(buf, "<u8")[pos].astype(np.int64)
 
@@ -138,7 +138,7 @@ def _scan(buf, start: int, end: int, where: str):
                 if n < 1:
                     break
                 cand = pos + stride * np.arange(n, dtype=np.int64)
-                same = (arr[cand] == op) & (_u64(arr, cand + 1) == length)
+                same = (arr[cand] == op) & (u64(arr, cand + 1) == length)
                 good = n if same.all() else int(np.argmin(same))
                 if good:
                     ops.append(np.asarray(one_op, dtype=np.int64))
@@ -340,7 +340,7 @@ class _Reader:
     def add_messages(self, buf: np.ndarray, msg_offsets: np.ndarray) -> None:
         if msg_offsets.size == 0:
             return
-        lengths = _u64(buf, msg_offsets + 1)
+        lengths = u64(buf, msg_offsets + 1)
         if (lengths < MSG_HEADER - 9).any():
             raise self.err("message record shorter than its fixed header")
         cids = _u16(buf, msg_offsets + 9)
@@ -369,7 +369,7 @@ class _Reader:
             return None
         if not (recs[offs] == OP_MESSAGE).all() or not (_u16(recs, offs + 9) == cid).all():
             return None
-        ends = offs + 9 + _u64(recs, offs + 1)
+        ends = offs + 9 + u64(recs, offs + 1)
         if ends.max() > recs.size:
             return None
         return offs

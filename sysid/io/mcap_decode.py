@@ -30,7 +30,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from sysid.errors import LogFormatError, MissingSignalError
-from sysid.io.mcap_container import MSG_HEADER, Batch, ChannelInfo, _u64, unaligned
+from sysid.io.mcap_container import MSG_HEADER, Batch, ChannelInfo, u64, unaligned
 from sysid.io.signal_map import FieldPath, format_field_path
 
 __all__ = ["decode_channel"]
@@ -53,19 +53,19 @@ class _Positions:
         log_t = []
         for b in batches:
             offs = np.sort(b.offsets)
-            length = _u64(b.buf, offs + 1)
+            length = u64(b.buf, offs + 1)
             start = offs + MSG_HEADER
             dlen = length - (MSG_HEADER - 9)
             self.items.append((b.buf, start, dlen))
             self._offsets.append((b.buf, offs))
-            log_t.append(_u64(b.buf, offs + 15))
+            log_t.append(u64(b.buf, offs + 15))
         self.log_time = np.concatenate(log_t) if log_t else np.zeros(0, np.int64)
         self.n = self.log_time.size
 
     @property
     def publish_time(self) -> np.ndarray:
         """publish_time of every message (gathered only when asked for)."""
-        parts = [_u64(buf, offs + 23) for buf, offs in self._offsets]
+        parts = [u64(buf, offs + 23) for buf, offs in self._offsets]
         return np.concatenate(parts) if parts else np.zeros(0, np.int64)
 
     def payloads(self):

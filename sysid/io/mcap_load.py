@@ -104,7 +104,7 @@ PARENT_SHARE = 0.5
 _IN_WORKER_POOL = False
 
 
-def _mark_pool_worker() -> None:
+def mark_pool_worker() -> None:
     """ProcessPoolExecutor initializer of ``load_many``: no nested split in its workers."""
     global _IN_WORKER_POOL
     _IN_WORKER_POOL = True

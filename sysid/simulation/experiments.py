@@ -25,7 +25,7 @@ import numpy as np
 import pandas as pd
 
 from sysid.controllers.base import Controller
-from sysid.errors import ParameterError, SysidError
+from sysid.errors import ParameterError, UnstableLoopError
 from sysid.io.paramfile import ParameterFile
 from sysid.simulation.discrete import LoopSpec, build_kernel, lsim_modal, zoh
 from sysid.simulation.sensors import (
@@ -48,10 +48,6 @@ START_TIME_NS = 1_700_000_000_000_000_000
 DISCRETIZATION = {"dt": 0.001, "method": "euler", "reference_derivatives": "exact"}
 
 MEASURED = ("omega_s", "theta_p", "omega_p", "M_tb")  # order of the plant outputs y
-
-
-class UnstableLoopError(SysidError):
-    """The sampled closed loop (ZOH plant, discrete controller, sensor delay) is unstable."""
 
 
 def sampled_closed_loop(

@@ -113,7 +113,7 @@ class ClosedLoop:
         D_eff1 = D1 + C @ B2
         return (B_eff, D_eff0), D_eff1, D2
 
-    def to_statespace(self, outputs=None, inputs=None):
+    def state_space(self, outputs=None, inputs=None):
         """A proper ``control.StateSpace`` of the selected channels.
 
         Raises

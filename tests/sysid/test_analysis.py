@@ -75,7 +75,7 @@ def test_margins_match_python_control(params, gains):
     ctrl = ClassicalPosition.from_gains(
         gains, omega_filter_hz=15.0, reference_derivatives="filtered"
     )
-    K, G = ctrl.statespace(), SteeringModel(params).state_space()
+    K, G = ctrl.state_space(), SteeringModel(params).state_space()
     L = -K[0, 1:] * G[1:, 2]
     gm, pm, _, wpc, wgc, _ = control.stability_margins(L, returnall=False)
     ours = an.margins(SteeringModel(params), ctrl)

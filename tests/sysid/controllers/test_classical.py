@@ -73,18 +73,18 @@ def test_statespace_matches_realization_and_python_control():
     c = ClassicalPosition.from_gains(
         FFB_GAINS, omega_filter_hz=15.0, reference_derivatives="filtered"
     )
-    sys = c.statespace()
+    sys = c.state_space()
     assert sys.input_labels == ["theta_p_ref", "theta_p", "omega_p", "M_tb"]
     ref = control.frequency_response(sys, 2 * np.pi * F).complex[0]
     np.testing.assert_allclose(c.realization().response(F), ref, rtol=1e-10)
     with pytest.raises(ParameterError, match="derivative filter"):
-        ClassicalPosition.from_gains(FFB_GAINS).statespace()
+        ClassicalPosition.from_gains(FFB_GAINS).state_space()
 
 
 def test_euler_discretization_by_hand():
     c = ClassicalPosition.from_gains(FFB_GAINS, omega_filter_hz=15.0)
     d = c.discrete(1e-3, derivative_inputs=True)
-    sc = c.statespace(derivative_inputs=True)
+    sc = c.state_space(derivative_inputs=True)
     np.testing.assert_allclose(d.A, np.eye(sc.nstates) + 1e-3 * sc.A, rtol=0, atol=1e-15)
     np.testing.assert_allclose(d.B, 1e-3 * sc.B, rtol=0, atol=1e-15)
     assert d.dt == 1e-3
@@ -146,7 +146,7 @@ def test_filtered_closed_loop_matches_python_control_interconnection(params, gai
     )
     model = SteeringModel(params, J_arm=0.03)
     plant = model.state_space()
-    K = ctrl.statespace()
+    K = ctrl.state_space()
     sys = control.interconnect(
         [plant, K],
         connections=[["steering.M_mot", f"{K.name}.M_mot"],
@@ -165,7 +165,7 @@ def test_statespace_controller_closes_like_its_classical_twin():
     c = ClassicalPosition.from_gains(
         EPAS_GAINS, omega_filter_hz=20.0, reference_derivatives="filtered"
     )
-    k = StateSpaceController.from_statespace(c.statespace(), name="twin")
+    k = StateSpaceController.from_statespace(c.state_space(), name="twin")
     model = SteeringModel(EPAS)
     a = close_loop(model, c).frequency_response(F, "theta_p", "theta_p_ref")
     b = close_loop(model, k).frequency_response(F, "theta_p", "theta_p_ref")
@@ -179,4 +179,4 @@ def test_ideal_closed_loop_improper_channels_refused():
     assert cl.is_proper("theta_p", "theta_p_ref")
     assert not cl.is_proper("M_mot", "theta_p_ref")
     with pytest.raises(ParameterError, match="improper"):
-        cl.to_statespace("M_mot", "theta_p_ref")
+        cl.state_space("M_mot", "theta_p_ref")

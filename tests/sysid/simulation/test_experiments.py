@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from sysid.controllers import ClassicalPosition
 from sysid.controllers.base import two_dof_response
-from sysid.errors import ParameterError
+from sysid.errors import ParameterError, UnstableLoopError
 from sysid.simulation import (
     START_TIME_NS,
     CoulombFriction,
@@ -31,7 +31,6 @@ from sysid.simulation import (
 )
 from sysid.simulation.discrete import _lsim_loop
 from sysid.simulation.experiments import (
-    UnstableLoopError,
     sampled_closed_loop,
     sampled_tracking_response,
 )
