@@ -1,6 +1,6 @@
 """Closed-loop analysis of the steering controllers (paper sections II-C, III, IV).
 
-Definitions (DESIGN.md):
+Definitions (docs/architecture.md):
 
 - Tracking cut-off: the lowest frequency at which |θp/θp,ref| falls through
   1/√2 (−3 dB), searched on a dense log grid from 0.1 Hz; resonant peaks above
@@ -65,7 +65,7 @@ def tracking(model: SteeringModel, controller: Controller):
 
 @dataclass(frozen=True)
 class TrackingMetrics:
-    """Cut-off and peak of a tracking response (DESIGN.md definitions)."""
+    """Cut-off and peak of a tracking response (definitions in docs/architecture.md)."""
 
     cutoff_hz: float
     peak_db: float
@@ -219,7 +219,7 @@ def loop_gains(model: SteeringModel, controller: Controller, freq_hz) -> dict[st
 
 @dataclass(frozen=True)
 class Margins:
-    """Stability margins at the plant input (DESIGN.md).
+    """Stability margins at the plant input (docs/architecture.md).
 
     ``phase_margin_deg`` is, over all gain crossings, the smallest phase change
     (lag or lead) that puts the Nyquist curve through −1: min |180° + ∠L| with

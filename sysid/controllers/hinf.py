@@ -23,6 +23,7 @@ python-control ``hinfsyn``), the closed loop is the lower LFT ``F_l(P, K)``.
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -31,6 +32,7 @@ import numpy as np
 from sysid.controllers import lmi, riccati
 from sysid.controllers.lft import Disc, closed_loop_check, hinf_norm, lft_matrices
 from sysid.errors import ParameterError, VerificationError
+from sysid.frozen import read_only
 
 __all__ = ["Disc", "HinfResult", "closed_loop_check", "hinf_norm", "hinfsyn", "lft_matrices"]
 
@@ -53,8 +55,9 @@ class HinfResult:
     region : Disc or None
     discrete_dt : float or None
         Sampling time if the problem was discrete.
-    info : dict
-        Engine details (bisection steps, solver statuses, recovery conditioning, …).
+    info : Mapping
+        Engine details (bisection steps, solver statuses, recovery conditioning, …),
+        read-only.
     """
 
     controller: Any
@@ -67,7 +70,11 @@ class HinfResult:
     controller_poles: np.ndarray
     region: Disc | None = None
     discrete_dt: float | None = None
-    info: dict = field(default_factory=dict)
+    info: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name in ("closed_loop_poles", "controller_poles", "info"):
+            object.__setattr__(self, name, read_only(getattr(self, name)))
 
     def summary(self) -> dict[str, Any]:
         """JSON-safe summary."""

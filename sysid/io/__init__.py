@@ -2,7 +2,7 @@
 
 ``load(path, signals=None, *, rate_hz=None, time_source="log_time")`` reads MCAP (JSON, ROS 2
 CDR, protobuf), CSV, Parquet, MATLAB .mat v5/v7.3 and ASAM MDF4 files through a signal map
-(DESIGN.md); ``load_many`` reads several with one progress bar.
+(docs/architecture.md); ``load_many`` reads several with one progress bar.
 
 Modules
 -------

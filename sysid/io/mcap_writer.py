@@ -11,7 +11,7 @@ Layouts
     One topic per signal, ``/steering/<signal>``, ROS 2 ``std_msgs/msg/Float64``
     (CDR) written with ``mcap_ros2.writer``.
 
-Every file carries one metadata record ``steering-sysid`` (DESIGN.md: system,
+Every file carries one metadata record ``steering-sysid`` (docs/architecture.md: system,
 experiment, i_mot, controller, controller_discretization, units, generator;
 string values). ``log_time`` = ``publish_time`` = the sample's absolute time in
 ns, exactly 1/fs apart and never 0; ``sequence`` is the sample index.
@@ -22,12 +22,14 @@ complete summary section, so ``make_reader(f).get_summary()`` needs no scan.
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Protocol
 
 import mcap
 import numpy as np
 import orjson
+import pandas as pd
 from mcap.decoder import DecoderFactory
 from mcap.records import Schema
 from mcap.writer import CompressionType, IndexType, Writer
@@ -35,7 +37,7 @@ from mcap.writer import CompressionType, IndexType, Writer
 from sysid import __version__
 from sysid.errors import MissingSignalError, ParameterError
 from sysid.io.atomic import atomic_path
-from sysid.simulation.experiments import SimulationResult
+from sysid.io.raw import METADATA_NAME
 
 LAYOUTS = ("bundled", "per_topic_json", "per_topic_ros2")
 COMPRESSIONS = {
@@ -43,11 +45,24 @@ COMPRESSIONS = {
 }
 #: Topic of the bundled layout; per-topic layouts use ``TOPIC + "/" + signal``.
 TOPIC = "/steering"
-METADATA_NAME = "steering-sysid"
 ROS2_FLOAT64 = ("std_msgs/msg/Float64", "float64 data")
 DEFAULT_CHUNK_SIZE = 4 * 1024 * 1024
 
 _LIBRARY = f"steering-sysid/{__version__} mcap-python/{getattr(mcap, '__version__', '?')}"
+
+
+class SweepLog(Protocol):
+    """What :func:`write_mcap` writes: a :class:`sysid.simulation.SimulationResult` or alike.
+
+    The loaders know no simulation code, so the writer takes this shape instead.
+    """
+
+    signals: pd.DataFrame
+    units: Mapping[str, str]
+
+    def log_times_ns(self) -> np.ndarray: ...
+
+    def metadata(self) -> dict[str, str]: ...
 
 
 def bundled_schema(signals: Sequence[str], units: dict[str, str]) -> dict:
@@ -84,7 +99,7 @@ def _check(layout: str, compression: str, chunk_size: int) -> CompressionType:
 
 def write_mcap(
     path: str | Path,
-    result: SimulationResult,
+    result: SweepLog,
     *,
     layout: str = "bundled",
     compression: str = "zstd",
@@ -98,8 +113,9 @@ def write_mcap(
     ----------
     path : str or Path
         Output file.
-    result : SimulationResult
-        From :func:`sysid.simulation.simulate_epas_open_loop` or
+    result : SweepLog
+        A :class:`~sysid.simulation.SimulationResult`, from
+        :func:`sysid.simulation.simulate_epas_open_loop` or
         :func:`~sysid.simulation.simulate_ffb_closed_loop`.
     layout : {"bundled", "per_topic_json", "per_topic_ros2"}
         See the module docstring.

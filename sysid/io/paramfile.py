@@ -1,4 +1,4 @@
-"""The parameter file of DESIGN.md (TOML): written by ``sysid fit``, read by every other verb.
+"""The parameter file of docs/architecture.md (TOML): written by ``sysid fit``, read by every other verb.
 
 .. code-block:: toml
 

@@ -12,7 +12,7 @@ from sysid.errors import LogFormatError
 
 __all__ = ["RawLog", "RawSignal", "parse_project_metadata", "uniform_stamps"]
 
-#: Name of the project's metadata record in MCAP files (DESIGN.md).
+#: Name of the project's metadata record in MCAP files (docs/architecture.md).
 METADATA_NAME = "steering-sysid"
 
 #: Unit strings a file may state, with the factor to SI.

@@ -76,7 +76,7 @@ def test_layouts_open_and_decode_to_the_simulated_signals(
         np.testing.assert_array_equal(decoded[key], res.signals[c].to_numpy())
         tkey = "/steering:log_time" if layout == "bundled" else f"/steering/{c}:log_time"
         np.testing.assert_array_equal(decoded[tkey], times)
-    # the metadata record of DESIGN.md
+    # the metadata record of docs/architecture.md
     meta = read_metadata(path)
     assert meta == res.metadata()
     assert summary.metadata_indexes and summary.metadata_indexes[0].name == METADATA_NAME

@@ -1,4 +1,4 @@
-"""The parameter file of DESIGN.md: round trip, validation, atomic writing."""
+"""The parameter file of docs/architecture.md: round trip, validation, atomic writing."""
 
 import pytest
 
