@@ -1,10 +1,11 @@
 """Robust stability over the coupled arm inertia (paper eq. 19, Remark 3.2, Fig. 6a).
 
 The plant's steering-wheel equation carries p = 1/(J_s + J_arm) ∈ [0, 1/J_s]; the
-closed-loop matrix A'_cl(p) of eq. (19) is formed with any linear controller on
-[θp,ref, θp, ωp, M_tb] given as matrices (A_c, B_c, C_c, D_c) or as an object with
-``.A .B .C .D`` (e.g. :class:`~sysid.controllers.StateSpaceController`).
-p = 0 is the limit J_arm → ∞ (the wheel stands still).
+closed-loop matrix A'_cl(p) of eq. (19) is :func:`sysid.system.loops.closed_loop_p`,
+formed with any linear controller on [θp,ref, θp, ωp, M_tb] given as matrices
+(A_c, B_c, C_c, D_c) or as an object with ``.A .B .C .D`` (e.g.
+:class:`~sysid.controllers.StateSpaceController`). p = 0 is the limit J_arm → ∞ (the
+wheel stands still). This module sweeps that loop over J_arm.
 """
 
 from __future__ import annotations
@@ -14,48 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from sysid.system.model import measurement_matrix, plant_matrices
+from sysid.system.loops import closed_loop_p
 from sysid.system.parameters import SteeringParameters
-
-
-def plant_matrices_p(params: SteeringParameters, p: float) -> tuple[np.ndarray, np.ndarray]:
-    """(A(p), B_mot, B_arm) of eq. (2) with 1/(J_s + J_arm) replaced by p (p = 0 allowed)."""
-    A, B = plant_matrices(params, p)
-    return A, B[:, 2].copy(), B[:, 0].copy()
-
-
-def _meas(params: SteeringParameters) -> np.ndarray:
-    # rows theta_p, omega_p, M_tb
-    return measurement_matrix(params)
-
-
-def _abcd(controller: Any) -> tuple[np.ndarray, ...]:
-    if isinstance(controller, tuple):
-        return tuple(np.atleast_2d(np.asarray(m, dtype=float)) for m in controller)
-    return tuple(np.atleast_2d(np.asarray(getattr(controller, k), dtype=float)) for k in "ABCD")
-
-
-def closed_loop_p(params: SteeringParameters, controller: Any, p: float
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Closed loop (A, B, C) with inputs [θp,ref, M_arm] and outputs [θp, ω̇s-channel ωs].
-
-    Returns (A_cl, B_ref, B_arm, C_theta_p).
-    """
-    Ac, Bc, Cc, Dc = _abcd(controller)
-    A, Bm, Ba = plant_matrices_p(params, p)
-    Cy = _meas(params)
-    n, nc = 4, Ac.shape[0]
-    Dr, Dy = Dc[:, 0], Dc[:, 1:]
-    Acl = np.zeros((n + nc, n + nc))
-    Acl[:n, :n] = A + np.outer(Bm, Dy @ Cy)
-    Acl[:n, n:] = np.outer(Bm, Cc)
-    Acl[n:, :n] = Bc[:, 1:] @ Cy
-    Acl[n:, n:] = Ac
-    Bref = np.concatenate([Bm * Dr[0], Bc[:, 0]])
-    Barm = np.concatenate([Ba, np.zeros(nc)])
-    Cth = np.zeros(n + nc)
-    Cth[2] = 1.0
-    return Acl, Bref, Barm, Cth
 
 
 @dataclass(frozen=True)
@@ -100,6 +61,27 @@ def arm_inertia_sweep(params: SteeringParameters, controller: Any, *,
     are at 0 for any controller (Remark 3.2: they converge to the origin); the limit is
     judged by the remaining eigenvalues.
 
+    Parameters
+    ----------
+    params : SteeringParameters
+    controller : tuple or object
+        Proper controller on [θp,ref, θp, ωp, M_tb] (see
+        :func:`sysid.system.loops.controller_matrices`).
+    J_arm : numpy.ndarray, optional
+        Grid, kg·m² (ascending).
+    include_limit : bool, default True
+        Append J_arm = ∞ (p = 0).
+    tol : float, default 0
+        Required decay −max Re λ, rad/s.
+
+    Returns
+    -------
+    ArmInertiaSweep
+
+    References
+    ----------
+    Eq. (19), Remark 3.2.
+
     Examples
     --------
     >>> from sysid.system.presets import EPAS
@@ -115,7 +97,7 @@ def arm_inertia_sweep(params: SteeringParameters, controller: Any, *,
     mr_list = []
     for ja in values:
         p = 0.0 if not np.isfinite(ja) else 1.0 / (params.J_s + ja)
-        Acl = closed_loop_p(params, controller, p)[0]
+        Acl = closed_loop_p(params, controller, p).A
         if p == 0.0:
             # the wheel block decouples (theta_s' = omega_s, omega_s' = 0): its two
             # eigenvalues sit at 0 for every controller; stability is that of the rest
@@ -146,6 +128,18 @@ def driver_port_root_locus(params: SteeringParameters, controller: Any, *,
     The closed-loop poles of the port are the eigenvalues of A'_cl(p); returned with the
     J_arm grid (last entry ``inf``) as ``{"J_arm": (m,), "poles": (m, n) complex}``; the
     branches are sorted per grid point by imaginary part then real part.
+
+    References
+    ----------
+    Eq. (19), Remark 3.2, Fig. 6a.
+
+    Examples
+    --------
+    >>> from sysid.system.presets import EPAS
+    >>> k = (np.zeros((1, 1)), np.array([[1.0, -1.0, 0, 0]]), np.array([[8.0]]),
+    ...      np.array([[5.0, -5.0, -0.48, 0.0]]))
+    >>> driver_port_root_locus(EPAS, k, J_arm=np.array([0.0, 0.057]))["poles"].shape
+    (3, 5)
     """
     sweep = arm_inertia_sweep(params, controller, J_arm=J_arm)
     poles = np.array([np.sort_complex(e) for e in sweep.eigenvalues])

@@ -39,6 +39,8 @@ import numpy as np
 from sysid.controllers.augmentation import generalized_plant
 from sysid.controllers.weights import HinfWeights
 from sysid.errors import InfeasibleError, ParameterError
+from sysid.system.loops import closed_loop_p, sampled_loop, transfer_matrix, zoh_plant
+from sysid.system.model import SteeringModel, measurement_matrix, plant_matrices
 from sysid.system.parameters import SteeringParameters
 
 #: J_arm grid (kg·m²) of the stability constraints; p → 0 is always added.
@@ -221,7 +223,7 @@ class ModalForm:
         # complex pairs first, then real poles, matching pole_slices()
         for (kind, i), (_, lam_k) in zip(self.pole_slices(), blocks, strict=True):
             if kind == "c":
-                lam_k = _into_disc(complex(lam_k), h)
+                lam_k = into_disc(complex(lam_k), h)
                 c1, c2 = Cm[0, k], Cm[0, k + 1]
                 # M = [[a, b], [-b, a]] with [c1, c2] M = [1, 0]
                 ab = np.linalg.solve(np.array([[c1, -c2], [c2, c1]]), [1.0, 0.0])
@@ -233,7 +235,7 @@ class ModalForm:
                 theta[i + 2 + m:i + 2 + 2 * m] = b[1]
                 k += 2
             else:
-                a = float(np.real(_into_disc(complex(lam_k), h)))
+                a = float(np.real(into_disc(complex(lam_k), h)))
                 theta[i] = np.log(-a)
                 theta[i + 1:i + 1 + m] = Bm[k] * Cm[0, k]
                 k += 1
@@ -241,8 +243,33 @@ class ModalForm:
         return theta
 
 
-def _into_disc(lam: complex, h: float, g0: float = 2e-3, min_re: float = 1e-3) -> complex:
-    """λ itself if strictly inside the disc (margin g0), else a nearby point inside."""
+def into_disc(lam: complex, h: float, g0: float = 2e-3, min_re: float = 1e-3) -> complex:
+    """λ itself if strictly inside the disc |1 + hλ| ≤ 1 of Remark 3.1, else a point inside.
+
+    Parameters
+    ----------
+    lam : complex
+        Eigenvalue, rad/s.
+    h : float
+        Euler step, s.
+    g0 : float
+        Required margin of the disc constraint g = 1 − h|λ|²/(2|σ|) (see
+        :meth:`ModalForm.disc_margin`).
+    min_re : float
+        Smallest |Re λ| of a real eigenvalue (keeps it off the imaginary axis), rad/s.
+
+    Returns
+    -------
+    complex
+        λ, or a nearby point (σ clipped, then ω) strictly inside the disc with margin g0.
+
+    Examples
+    --------
+    >>> into_disc(complex(-3.0, 40.0), 1e-3)
+    (-3+40j)
+    >>> abs(1 + 1e-3 * into_disc(complex(5.0, 10.0), 1e-3)) < 1
+    True
+    """
     sg, om = abs(lam.real) if lam.real < 0 else 0.0, abs(lam.imag)
     if om <= 1e-12:
         a = min(max(sg, min_re), (2.0 - g0) / h)
@@ -260,21 +287,48 @@ def _into_disc(lam: complex, h: float, g0: float = 2e-3, min_re: float = 1e-3) -
 # ---------------------------------------------------------------------------------------------
 # the problem data
 # ---------------------------------------------------------------------------------------------
-def _plant_response(P0, s: np.ndarray, nmeas: int, ncon: int) -> tuple[np.ndarray, ...]:
-    """P11 (N, nz, nw), P12 (N, nz, 1), P21 (N, m, nw), P22 (N, m, 1) on s."""
-    A, B, C, D = (np.asarray(x, dtype=float) for x in (P0.A, P0.B, P0.C, P0.D))
-    n = A.shape[0]
-    X = np.linalg.solve(s[:, None, None] * np.eye(n) - A, np.broadcast_to(B, (s.size,) +
-                                                                          B.shape))
-    G = C @ X + D
-    nz = C.shape[0] - nmeas
-    nw = B.shape[1] - ncon
+def partitioned_response(P, s: np.ndarray, nmeas: int, ncon: int) -> tuple[np.ndarray, ...]:
+    """The generalized plant's response on s, split into its four blocks.
+
+    Parameters
+    ----------
+    P : control.StateSpace or object with ``.A .B .C .D``
+        Generalized plant (eq. 16) with ``nmeas`` measurements last among its outputs and
+        ``ncon`` controls last among its inputs.
+    s : numpy.ndarray
+        (N,) complex points, rad/s.
+    nmeas, ncon : int
+
+    Returns
+    -------
+    P11, P12, P21, P22 : numpy.ndarray
+        (N, nz, nw), (N, nz, ncon), (N, nmeas, nw), (N, nmeas, ncon).
+    """
+    G = transfer_matrix(P.A, P.B, P.C, P.D, s)
+    nz = G.shape[1] - nmeas
+    nw = G.shape[2] - ncon
     return G[:, :nz, :nw], G[:, :nz, nw:], G[:, nz:, :nw], G[:, nz:, nw:]
 
 
 @dataclass
-class _Loop:
-    """Affine maps from K0 (A, B, C, D) to the closed loops with the implementable controller."""
+class LoopMaps:
+    """The loops of the design with the implementable controller, and their derivatives.
+
+    The loops themselves are those of :mod:`sysid.system.loops`: A'_cl(p) of eq. (19) at
+    every p of ``p_grid`` (:func:`~sysid.system.loops.closed_loop_p`) and the ZOH plant at
+    ``h`` with the Euler controller (:func:`~sysid.system.loops.sampled_loop`, Remark 3.1).
+    What is added here is :meth:`d_cl_all`: both are affine in K0 (C of K0 fixed).
+
+    Attributes
+    ----------
+    params : SteeringParameters
+    T_f : float
+        Time constant of W_f(s) = s/(1 + T_f s) in the implementable controller, s.
+    h : float
+        Euler and ZOH step, s.
+    p_grid : numpy.ndarray
+        p = 1/(J_s + J_arm) of the stability constraints; 0 is the limit J_arm → ∞.
+    """
 
     params: SteeringParameters
     T_f: float
@@ -282,35 +336,28 @@ class _Loop:
     p_grid: np.ndarray
 
     def __post_init__(self) -> None:
-        import scipy.signal
-
-        from sysid.robustness import _meas, plant_matrices_p
-        from sysid.system.model import SteeringModel
-
-        self.Cy = _meas(self.params)
-        self.Ap = [plant_matrices_p(self.params, p)[0] for p in self.p_grid]
-        self.Bm = plant_matrices_p(self.params, 1.0)[1]
-        Ap0, Bp0, _, _ = SteeringModel(self.params).matrices()
-        Ad, Bd, *_ = scipy.signal.cont2discrete((Ap0, Bp0[:, 2:3], self.Cy, np.zeros((3, 1))),
-                                                self.h, method="zoh")
-        self.Ad, self.Bd = Ad, Bd[:, 0]
+        self.Cy = measurement_matrix(self.params)
+        self.Bm = plant_matrices(self.params, 1.0)[1][:, 2].copy()   # B_mot, free of p
+        self.plant_d = zoh_plant(self.params, self.h)
+        self.Bd = self.plant_d.Bd[:, 0]
 
     def implementable(self, A, B, C, D):
+        """The controller on [θp,ref, θp, ωp, M_tb] of K0 (A, B, C, D)."""
         from types import SimpleNamespace
 
         from sysid.controllers.reduction import implementable
 
         return implementable(SimpleNamespace(A=A, B=B, C=C, D=D, nstates=A.shape[0]), self.T_f)
 
-    def cl(self, Ac, Bc, Cc, Dc, Ap, Bm):
-        n, nc = 4, Ac.shape[0]
-        Dy = Dc[0, 1:]
-        out = np.zeros((n + nc, n + nc))
-        out[:n, :n] = Ap + np.outer(Bm, Dy @ self.Cy)
-        out[:n, n:] = np.outer(Bm, Cc[0])
-        out[n:, :n] = Bc[:, 1:] @ self.Cy
-        out[n:, n:] = Ac
-        return out
+    def cl(self, K: tuple, p: float) -> np.ndarray:
+        """A'_cl(p) of eq. (19) with the implementable controller K = (A, B, C, D)."""
+        return closed_loop_p(self.params, K, p).A
+
+    def sampled(self, K: tuple) -> np.ndarray:
+        """The sampled loop matrix: ZOH plant at h with the Euler form of K (Remark 3.1)."""
+        from sysid.controllers.reduction import euler
+
+        return sampled_loop(self.plant_d, euler(*K, self.h)).A
 
     def d_cl_all(self, dA, dB, dD):
         """d(closed-loop matrix)/dθ for K0 derivatives dA (P,n,n), dB (P,n,m), dD (P,1,m)
@@ -353,8 +400,6 @@ class TrackingPeak:
         ``band_hz``, dense enough for the resonances) and evaluates K0 on it itself;
         otherwise it uses the points of ``s`` inside the band and the K0 response passed
         to :meth:`__call__`."""
-        from sysid.system.model import SteeringModel
-
         if quantity not in ("tracking", "input_sensitivity"):
             raise ParameterError(f"quantity: expected 'tracking' or 'input_sensitivity', got "
                                  f"{quantity!r}")
@@ -417,10 +462,31 @@ class StructuredResult:
     info: dict = field(default_factory=dict)
 
 
-class _Objective:
-    """Cached values and gradients of the epigraph problem in scaled variables."""
+class EpigraphObjective:
+    """Cached values and gradients of the epigraph problem in scaled variables.
 
-    def __init__(self, form: ModalForm, s: np.ndarray, Pr: tuple, loop: _Loop, h: float,
+    Parameters
+    ----------
+    form : ModalForm
+    s : numpy.ndarray
+        Frequency grid of σ̄(F_l(P0, K0)), complex rad/s.
+    Pr : tuple
+        :func:`partitioned_response` of P0 on ``s``.
+    loop : LoopMaps
+    h : float
+        Euler and ZOH step, s.
+    scale : numpy.ndarray
+        Scaling of the parameters (θ = y[:-1]·scale).
+    stab_eps : float or numpy.ndarray
+        Required −max Re λ, one value or one per p > 0 point.
+    n_eig : int
+        Rightmost eigenvalues constrained per loop.
+    disc_eps : float
+        Required margin of the disc constraint.
+    track : list of TrackingPeak, optional
+    """
+
+    def __init__(self, form: ModalForm, s: np.ndarray, Pr: tuple, loop: LoopMaps, h: float,
                  scale: np.ndarray, stab_eps: float, n_eig: int, disc_eps: float,
                  track: list[tuple] | None = None):
         self.form, self.s, self.Pr, self.loop, self.h = form, s, Pr, loop, h
@@ -476,11 +542,10 @@ class _Objective:
         # loops
         A, B, C, D = form.matrices(th)
         dA, dB, dD = form.matrix_derivatives(th)
-        Ac, Bc, Cc, Dc = self.loop.implementable(A, B, C, D)
+        Kc = self.loop.implementable(A, B, C, D)
         dcl = self.loop.d_cl_all(dA, dB, dD)                  # (P, ncl, ncl)
         vals, grads = [], []
-        Ms = np.array([self.loop.cl(Ac, Bc, Cc, Dc, Ap, self.loop.Bm)
-                       for Ap, p in zip(self.loop.Ap, self.loop.p_grid, strict=True) if p > 0])
+        Ms = np.array([self.loop.cl(Kc, p) for p in self.loop.p_grid if p > 0])
         re, g = _top_eigs_batch(Ms, dcl, self.n_eig)
         # required decay per p > 0 point (scalar, or one value per point)
         eps = np.repeat(np.broadcast_to(np.asarray(self.stab_eps, dtype=float),
@@ -489,18 +554,13 @@ class _Objective:
         grads.append(-g)
         if np.any(self.loop.p_grid == 0.0):
             # p -> 0: the wheel block decouples with both eigenvalues at 0 (Remark 3.2)
-            M0 = self.loop.cl(Ac, Bc, Cc, Dc, self.loop.Ap[-1], self.loop.Bm)[2:, 2:]
+            M0 = self.loop.cl(Kc, 0.0)[2:, 2:]
             re, g = _top_eigs_batch(M0[None], dcl[:, 2:, 2:], self.n_eig)
             vals.append(-re - float(np.min(self.stab_eps)))
             grads.append(-g)
         # Euler controller with the ZOH plant
-        nc = Ac.shape[0]
-        Md = np.zeros((4 + nc, 4 + nc))
-        Md[:4, :4] = self.loop.Ad + np.outer(self.loop.Bd, Dc[0, 1:] @ self.loop.Cy)
-        Md[:4, 4:] = np.outer(self.loop.Bd, Cc[0])
-        Md[4:, :4] = self.h * Bc[:, 1:] @ self.loop.Cy
-        Md[4:, 4:] = np.eye(nc) + self.h * Ac
-        dMd = np.zeros((form.size, 4 + nc, 4 + nc))
+        Md = self.loop.sampled(Kc)
+        dMd = np.zeros((form.size,) + Md.shape)
         # dcl row 3 (ω_p') carries B_mot·(dD_y C_y, dC_c): reuse it for the ZOH input vector
         dMd[:, :4, :4] = np.einsum("a,pb->pab", self.loop.Bd, dcl[:, 3, :4] / self.loop.Bm[3])
         dMd[:, :4, 4:] = np.einsum("a,pb->pab", self.loop.Bd, dcl[:, 3, 4:] / self.loop.Bm[3])
@@ -585,7 +645,7 @@ def _top_eigs(M, dM, k, fval, fgrad):
     return out_v, out_g
 
 
-def _phase_one(obj: _Objective, y: np.ndarray, bounds: list, maxiter: int,
+def _phase_one(obj: EpigraphObjective, y: np.ndarray, bounds: list, maxiter: int,
                margin: float = 1e-7) -> tuple[np.ndarray, int]:
     """Maximize τ ≤ ``margin`` subject to every non-γ constraint ≥ τ (a strictly feasible
     start when τ reaches the margin)."""
@@ -695,7 +755,7 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
     p_grid = np.array([1.0 / (params.J_s + j) for j in J_arm] + [0.0])
     eps_p = np.array([max(stab_eps, decay_rate) if j <= decay_J_max else stab_eps
                       for j in J_arm])
-    loop = _Loop(params, weights.T_f, h, p_grid)
+    loop = LoopMaps(params, weights.T_f, h, p_grid)
     logm = form.log_mask()
     scale = np.where(logm, 1.0, np.maximum(np.abs(theta0), 1e-6))
     grp = np.abs(theta0[~logm])
@@ -718,8 +778,8 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
                                     quantity="input_sensitivity"))
         return out
 
-    obj = _Objective(form, s, _plant_response(P0, s, 3, 1), loop, h, scale, eps_p, n_eig,
-                     disc_eps, _track(s))
+    obj = EpigraphObjective(form, s, partitioned_response(P0, s, 3, 1), loop, h, scale,
+                            eps_p, n_eig, disc_eps, _track(s))
     obj._eval(y)
     if np.min(obj.cons) < 0:
         y, it = _phase_one(obj, y, bounds, maxiter)
@@ -732,8 +792,8 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
     history: list[tuple[float, float]] = []
     for _ in range(max_refine + 1):
         s = 2j * np.pi * f
-        obj = _Objective(form, s, _plant_response(P0, s, 3, 1), loop, h, scale, eps_p,
-                         n_eig, disc_eps, _track(s))
+        obj = EpigraphObjective(form, s, partitioned_response(P0, s, 3, 1), loop, h, scale,
+                                eps_p, n_eig, disc_eps, _track(s))
         obj._eval(y)
         prev = np.inf
         stalls = 0

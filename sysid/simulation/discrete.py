@@ -1,7 +1,8 @@
 """Exact sampled-data simulation: ZOH plant, discrete controller, sensors in the loop.
 
-* :func:`zoh` discretizes the continuous plant exactly for a zero-order-held
-  input (the matrix exponential of the augmented matrix [[A, B], [0, 0]]·dt).
+* :func:`zoh` (the one ZOH of the project, :func:`sysid.system.loops.zoh`, re-exported
+  here for the simulation's public namespace) discretizes the continuous plant exactly
+  for a zero-order-held input.
 * :func:`lsim_modal` runs a discrete LTI system on a whole input record at
   once: in modal coordinates every mode is a first-order recursion, done by
   ``scipy.signal.lfilter`` (compiled), so nothing loops in Python.
@@ -20,46 +21,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 import scipy.signal
 
-from sysid.errors import ParameterError
+from sysid.system.loops import zoh
+
+__all__ = ["MODAL_COND_MAX", "LoopSpec", "build_kernel", "lsim_modal", "zoh"]
 
 #: Largest eigenvector condition number for which the modal recursion is used.
 MODAL_COND_MAX = 1e8
-
-
-def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold discretization: x[k+1] = Ad x[k] + Bd u[k].
-
-    Parameters
-    ----------
-    A, B : numpy.ndarray
-        Continuous-time (n, n) and (n, m) matrices.
-    dt : float
-        Sample time, s.
-
-    Returns
-    -------
-    Ad, Bd : numpy.ndarray
-        Ad = e^{A dt}, Bd = ∫₀^dt e^{A τ} dτ · B, from one matrix exponential.
-
-    Examples
-    --------
-    >>> Ad, Bd = zoh(np.array([[0.0]]), np.array([[2.0]]), 0.5)
-    >>> float(Ad[0, 0]), float(Bd[0, 0])
-    (1.0, 1.0)
-    """
-    A = np.atleast_2d(np.asarray(A, dtype=float))
-    B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
-    if not (dt > 0 and math.isfinite(dt)):
-        raise ParameterError(f"dt: expected a positive sample time in s, got {dt!r}")
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n] = A * dt
-    M[:n, n:] = B * dt
-    E = scipy.linalg.expm(M)
-    return E[:n, :n].copy(), E[:n, n:].copy()
 
 
 def lsim_modal(Ad: np.ndarray, Bd: np.ndarray, u: np.ndarray) -> np.ndarray:

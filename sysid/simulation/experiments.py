@@ -27,7 +27,7 @@ import pandas as pd
 from sysid.controllers.base import Controller
 from sysid.errors import ParameterError, UnstableLoopError
 from sysid.io.paramfile import ParameterFile
-from sysid.simulation.discrete import LoopSpec, build_kernel, lsim_modal, zoh
+from sysid.simulation.discrete import LoopSpec, build_kernel, lsim_modal
 from sysid.simulation.sensors import (
     SIGNAL_UNITS,
     CoulombFriction,
@@ -36,6 +36,7 @@ from sysid.simulation.sensors import (
     quantize,
 )
 from sysid.simulation.sweep import Sweep
+from sysid.system.loops import LOOP_OUTPUTS, SampledLoop, sampled_loop, zoh, zoh_plant
 from sysid.system.model import SteeringModel
 from sysid.system.parameters import SteeringParameters
 from sysid.system.presets import EPAS, FFB, FFB_GAINS, FFB_OMEGA_FILTER_HZ
@@ -61,55 +62,22 @@ def sampled_closed_loop(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The linear part of the simulated loop as one discrete system (no quantization, no noise).
 
-    States [x (plant, 4), x_k (controller), the delayed measurements (3, with
-    ``delay``)]; inputs [r, ṙ, r̈]; outputs [ωs, θp, ωp, M_tb, M_mot] at the
-    sample instants. This is exactly what :func:`simulate_ffb_closed_loop`
-    computes between its quantizers.
+    The ZOH plant closed with the controller's explicit Euler form
+    (:func:`sysid.system.loops.sampled_loop`). States [x (plant, 4), x_k (controller),
+    the delayed measurements (3, with ``delay``)]; inputs [r, ṙ, r̈]; outputs
+    [ωs, θp, ωp, M_tb, M_mot] at the sample instants. This is exactly what
+    :func:`simulate_ffb_closed_loop` computes between its quantizers.
 
     Returns
     -------
     A, B, C, D : numpy.ndarray
+
+    References
+    ----------
+    Eq. (2)–(3); section IV-A (1 kHz, explicit Euler).
     """
-    model = SteeringModel(params, J_arm=J_arm, c_p=c_p)
-    A, B, C, _ = model.matrices()
-    Ad, Bd = zoh(A, B, 1.0 / fs)
-    Bu = Bd[:, 2:3]
-    cd = controller.discrete(1.0 / fs, "euler", derivative_inputs=True)
-    nk = cd.nstates
-    Ak = np.asarray(cd.A, dtype=float).reshape(nk, nk)
-    Bk = np.asarray(cd.B, dtype=float).reshape(nk, 6)
-    Ck = np.asarray(cd.C, dtype=float).reshape(1, nk)
-    Dk = np.asarray(cd.D, dtype=float).reshape(1, 6)
-    Cm = C[1:]  # θp, ωp, M_tb
-    nd = 3 if delay else 0
-    n = 4 + nk + nd
-    # measurement seen by the controller: M z with z the full state
-    M = np.zeros((3, n))
-    if delay:
-        M[:, 4 + nk:] = np.eye(3)
-    else:
-        M[:, :4] = Cm
-    # u = Ck xk + Dk_r w + Dk_y M z
-    Ku = np.zeros((1, n))
-    Ku[:, 4:4 + nk] = Ck
-    Ku += Dk[:, 3:] @ M
-    Kw = Dk[:, :3]
-    Acl = np.zeros((n, n))
-    Bcl = np.zeros((n, 3))
-    Acl[:4, :4] = Ad
-    Acl[:4] += Bu @ Ku
-    Bcl[:4] = Bu @ Kw
-    Acl[4:4 + nk, 4:4 + nk] = Ak
-    Acl[4:4 + nk] += Bk[:, 3:] @ M
-    Bcl[4:4 + nk] = Bk[:, :3]
-    if delay:
-        Acl[4 + nk:, :4] = Cm
-    Ccl = np.zeros((5, n))
-    Ccl[:4, :4] = C
-    Ccl[4] = Ku[0]
-    Dcl = np.zeros((5, 3))
-    Dcl[4] = Kw[0]
-    return Acl, Bcl, Ccl, Dcl
+    loop = _sampled(params, controller, J_arm=J_arm, c_p=c_p, fs=fs, delay=delay)
+    return loop.A, loop.B, loop.C, loop.D
 
 
 def sampled_tracking_response(
@@ -132,18 +100,12 @@ def sampled_tracking_response(
     -------
     complex numpy.ndarray, shape (n_freq,)
     """
-    names = ("omega_s", "theta_p", "omega_p", "M_tb", "M_mot")
-    if output not in names:
-        raise ParameterError(f"output: expected one of {names}, got {output!r}")
-    A, B, C, D = sampled_closed_loop(params, controller, J_arm=J_arm, fs=fs, delay=delay)
-    f = np.asarray(freq_hz, dtype=float).reshape(-1)
-    s = 2j * np.pi * f
-    z = np.exp(s / fs)
-    w = np.stack([np.ones_like(s), s, s * s], axis=1)  # (n_freq, 3)
-    rhs = (B[None] @ w[:, :, None])  # (n_freq, n, 1)
-    X = np.linalg.solve(z[:, None, None] * np.eye(A.shape[0]) - A, rhs)[..., 0]
-    i = names.index(output)
-    return X @ C[i] + w @ D[i]
+    if output not in LOOP_OUTPUTS:
+        raise ParameterError(f"output: expected one of {LOOP_OUTPUTS}, got {output!r}")
+    loop = _sampled(params, controller, J_arm=J_arm, fs=fs, delay=delay)
+    H = loop.frequency_response(freq_hz)[LOOP_OUTPUTS.index(output)]  # (3, n_freq): r, ṙ, r̈
+    s = 2j * np.pi * np.asarray(freq_hz, dtype=float).reshape(-1)
+    return H[0] + s * H[1] + s * s * H[2]
 
 
 def default_epas_sweep(duration_s: float = 600.0) -> Sweep:
@@ -357,6 +319,14 @@ def _frame(columns: dict[str, np.ndarray], fs: float) -> pd.DataFrame:
     n = len(next(iter(columns.values())))
     index = pd.Index(np.arange(n) / fs, name="time_s")
     return pd.DataFrame(columns, index=index)
+
+
+def _sampled(params: SteeringParameters, controller: Controller, *, J_arm: float = 0.0,
+             c_p: float = 0.0, fs: float = FS_HZ, delay: bool = False) -> SampledLoop:
+    """The ZOH plant at 1/fs with the Euler form of ``controller`` (reference derivatives in)."""
+    dt = 1.0 / fs
+    cd = controller.discrete(dt, "euler", derivative_inputs=True)
+    return sampled_loop(zoh_plant(params, dt, J_arm=J_arm, c_p=c_p), cd, delay=delay)
 
 
 def _check_params(params: SteeringParameters) -> SteeringParameters:
@@ -604,10 +574,9 @@ def simulate_ffb_closed_loop(
             f"start_time_ns: expected > 0 (log_time is never 0), got {start_time_ns}"
         )
     model = SteeringModel(params, J_arm=J_arm)
-    A_cl = sampled_closed_loop(
+    rho = _sampled(
         params, controller, J_arm=J_arm, fs=fs, delay=bool(sensors.delay_samples)
-    )[0]
-    rho = float(np.max(np.abs(np.linalg.eigvals(A_cl))))
+    ).spectral_radius()
     if rho >= 1.0:
         raise UnstableLoopError(
             f"the sampled closed loop of {controller.label} with this plant is unstable "

@@ -1,5 +1,20 @@
-"""Exact closed loops of the steering model with any controller of :mod:`sysid.controllers`.
+"""Every closed loop of the steering plant with a controller, and the ZOH discretization.
 
+One interconnection (:func:`_interconnect`) closes the plant of eq. (2) with a linear
+controller on v = [ref, θp, ωp, M_tb]; three loops are built on it:
+
+* :func:`close_loop` — the exact continuous loop of a :class:`~sysid.system.model.SteeringModel`
+  with any controller of :mod:`sysid.controllers`, ideal PID derivatives included
+  (:class:`ClosedLoop`);
+* :func:`closed_loop_p` — the loop A'_cl(p) of eq. (19) with the wheel-side inertia given
+  as p = 1/(J_s + J_arm) ∈ [0, 1/J_s] (Remark 3.2; p = 0 is J_arm → ∞), for a proper
+  controller given as matrices (:class:`ParametrizedLoop`);
+* :func:`sampled_loop` — the plant under a zero-order hold at the sample time (:func:`zoh`,
+  :func:`zoh_plant`) with a discrete controller, e.g. the explicit Euler form of
+  Remark 3.1, optionally fed one-sample-late measurements (:class:`SampledLoop`).
+
+Exact continuous loop
+---------------------
 The closed loop keeps the exogenous inputs w = [ref, M_arm, M_d] and, for the
 ideal classical PID, the reference derivatives as feedforward terms:
 
@@ -17,21 +32,237 @@ and pinion is neither controllable nor observable from anything but θp; it is
 a pole exactly at s = 0. It is removed structurally — coordinates
 [θs − θp, ωs, ωp, …] — and reported in :attr:`ClosedLoop.rigid_body_mode`, so
 no tolerance ever decides stability.
+
+The plant matrices come from :func:`sysid.system.model.plant_matrices` and
+:func:`sysid.system.model.measurement_matrix` only.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
+import scipy.linalg
 
-from sysid.controllers.base import Controller, Realization
 from sysid.errors import ParameterError
 from sysid.system.model import OUTPUTS as PLANT_OUTPUTS
-from sysid.system.model import SteeringModel, check_freq_hz
+from sysid.system.model import SteeringModel, check_freq_hz, measurement_matrix, plant_matrices
+from sysid.system.parameters import SteeringParameters
 
 CL_OUTPUTS = (*PLANT_OUTPUTS, "M_mot", "e")
+#: Outputs of :class:`ParametrizedLoop` and :class:`SampledLoop`.
+LOOP_OUTPUTS = (*PLANT_OUTPUTS, "M_mot")
+#: Number of measured plant outputs a controller sees: θp, ωp, M_tb.
+N_MEASURED = 3
+
+
+class Realizable(Protocol):
+    """What :func:`close_loop` needs of a controller (every :mod:`sysid.controllers` class).
+
+    ``realization()`` returns the matrices A, B, C, D0, D1, D2 on [ref, θp, ωp, M_tb] with
+    ``reference`` and ``state_names`` (:class:`sysid.controllers.base.Realization`); the
+    physical system never imports the controllers, it only calls this method.
+    """
+
+    def realization(self) -> Any: ...
+
+
+# -- linear-systems building blocks -------------------------------------------------------------
+
+
+def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretization: x[k+1] = Ad x[k] + Bd u[k].
+
+    The one ZOH of the project: the simulation, the sampled loops and the synthesis
+    checks all discretize the plant of eq. (2) with it.
+
+    Parameters
+    ----------
+    A, B : numpy.ndarray
+        Continuous-time (n, n) and (n, m) matrices.
+    dt : float
+        Sample time, s.
+
+    Returns
+    -------
+    Ad, Bd : numpy.ndarray
+        Ad = e^{A dt}, Bd = ∫₀^dt e^{A τ} dτ · B, from one matrix exponential of the
+        augmented matrix [[A, B], [0, 0]]·dt.
+
+    Raises
+    ------
+    ParameterError
+        If ``dt`` is not a positive finite sample time.
+
+    Examples
+    --------
+    >>> Ad, Bd = zoh(np.array([[0.0]]), np.array([[2.0]]), 0.5)
+    >>> float(Ad[0, 0]), float(Bd[0, 0])
+    (1.0, 1.0)
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
+    if not (dt > 0 and math.isfinite(dt)):
+        raise ParameterError(f"dt: expected a positive sample time in s, got {dt!r}")
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = A * dt
+    M[:n, n:] = B * dt
+    E = scipy.linalg.expm(M)
+    return E[:n, :n].copy(), E[:n, n:].copy()
+
+
+def transfer_matrix(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
+                    points: np.ndarray) -> np.ndarray:
+    """C (λI − A)⁻¹ B + D at each complex point λ (s = jω, or z = e^{jωT}), batched.
+
+    Parameters
+    ----------
+    A, B, C, D : numpy.ndarray
+        (n, n), (n, m), (p, n), (p, m).
+    points : numpy.ndarray
+        (N,) complex evaluation points.
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex (N, p, m).
+
+    Examples
+    --------
+    >>> H = transfer_matrix(np.array([[-1.0]]), np.array([[1.0]]), np.array([[2.0]]),
+    ...                     np.zeros((1, 1)), np.array([0.0 + 0j, 1j]))
+    >>> np.round(H[:, 0, 0], 6).tolist()
+    [(2+0j), (1-1j)]
+    """
+    A, B, C, D = (np.asarray(x, dtype=float) for x in (A, B, C, D))
+    lam = np.asarray(points).reshape(-1)
+    n = A.shape[0]
+    X = np.linalg.solve(lam[:, None, None] * np.eye(n) - A,
+                        np.broadcast_to(B, (lam.size,) + B.shape))
+    return C @ X + D
+
+
+def controller_matrices(controller: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(A, B, C, D) of a proper single-output controller as float arrays of matching shapes.
+
+    Parameters
+    ----------
+    controller : tuple or object
+        ``(A, B, C, D)``, or anything with attributes ``.A .B .C .D`` (e.g.
+        :class:`~sysid.controllers.StateSpaceController`, a ``control.StateSpace``, the
+        Euler form of :meth:`~sysid.controllers.base.Controller.discrete`). Inputs
+        [ref…, θp, ωp, M_tb] (one or more reference channels first), output M_mot;
+        the order nk may be 0.
+
+    Returns
+    -------
+    A, B, C, D : numpy.ndarray
+        (nk, nk), (nk, n_v), (1, nk), (1, n_v).
+
+    Raises
+    ------
+    ParameterError
+        If the matrices are missing or their shapes do not fit together.
+
+    Examples
+    --------
+    >>> A, B, C, D = controller_matrices(([[0.0]], [[1.0, -1.0, 0.0, 0.0]], [[8.0]],
+    ...                                   [[5.0, -5.0, -0.48, 0.0]]))
+    >>> A.shape, B.shape, C.shape, D.shape
+    ((1, 1), (1, 4), (1, 1), (1, 4))
+    """
+    if isinstance(controller, tuple):
+        mats = controller
+    else:
+        try:
+            mats = tuple(getattr(controller, k) for k in "ABCD")
+        except AttributeError as exc:
+            raise ParameterError(
+                f"controller: expected (A, B, C, D) or an object with .A .B .C .D, got "
+                f"{type(controller).__name__}"
+            ) from exc
+    if len(mats) != 4:
+        raise ParameterError(f"controller: expected the four matrices (A, B, C, D), got "
+                             f"{len(mats)}")
+    A, B, C, D = (np.asarray(m, dtype=float) for m in mats)
+    D = np.atleast_2d(D)
+    nk = A.shape[0] if A.ndim == 2 else math.isqrt(A.size)
+    try:
+        A = A.reshape(nk, nk)
+        B = B.reshape(nk, D.shape[1])
+        C = C.reshape(D.shape[0], nk)
+    except ValueError as exc:
+        raise ParameterError(f"controller: matrix shapes do not fit together ({exc})") from exc
+    if D.shape[0] != 1 or D.shape[1] <= N_MEASURED:
+        raise ParameterError(
+            f"controller: expected one output (M_mot) and inputs [ref, theta_p, omega_p, M_tb], "
+            f"got D of shape {D.shape}"
+        )
+    return A, B, C, D
+
+
+def _interconnect(A, Bw, Bu, Cm, Ak, Bk, Ck, D, n_ref):
+    """Close x' = A x + Bw w + Bu u, y_m = Cm x with the controller on v = [r, y_m].
+
+    Controller: xk' = Ak xk + Bk v, u = Ck xk + D[0] v + D[1] v' + D[2] v'' (the terms in
+    s and s², zero for a proper or a discrete controller; D[2] on r only). The same
+    algebra holds for x[k+1] in discrete time.
+
+    Returns
+    -------
+    Acl : (n, n)
+        The loop on X = [x, xk].
+    Bcl : (3, n, n_ref + n_w)
+        Input terms of [r, w], [r, w]', [r, w]''.
+    Ku : (1, n); Du : (3, 1, n_ref + n_w)
+        The control law u = Ku X + Σ_p Du[p] [r, w]^(p).
+    """
+    nx, nk, nw = A.shape[0], Ak.shape[0], Bw.shape[1]
+    D0r, D0y = D[0][:, :n_ref], D[0][:, n_ref:]
+    D1r, D1y = D[1][:, :n_ref], D[1][:, n_ref:]
+    D2r = D[2][:, :n_ref]
+    Bkr, Bky = Bk[:, :n_ref], Bk[:, n_ref:]
+
+    denom = 1.0 - float((D1y @ Cm @ Bu)[0, 0])
+    if abs(denom) < 1e-12:
+        raise ParameterError("controller's measured-derivative terms make the loop singular")
+    g = 1.0 / denom
+    # u = Kx x + Kk xk + Kr0 r + Kr1 r' + Kr2 r'' + Kd w
+    Kx = g * (D0y @ Cm + D1y @ Cm @ A)
+    Kk = g * Ck
+    Kr = [g * D0r, g * D1r, g * D2r]
+    Kd = g * (D1y @ Cm @ Bw)
+
+    n = nx + nk
+    Acl = np.zeros((n, n))
+    Acl[:nx, :nx] = A + Bu @ Kx
+    Acl[:nx, nx:] = Bu @ Kk
+    Acl[nx:, :nx] = Bky @ Cm
+    Acl[nx:, nx:] = Ak
+    Bcl = np.zeros((3, n, n_ref + nw))
+    for p in range(3):
+        Bcl[p, :nx, :n_ref] = Bu @ Kr[p]
+    Bcl[0, :nx, n_ref:] = Bw + Bu @ Kd
+    Bcl[0, nx:, :n_ref] = Bkr
+    Ku = np.zeros((1, n))
+    Ku[:, :nx], Ku[:, nx:] = Kx, Kk
+    Du = np.zeros((3, 1, n_ref + nw))
+    for p in range(3):
+        Du[p, :, :n_ref] = Kr[p]
+    Du[0, :, n_ref:] = Kd
+    return Acl, Bcl, Ku, Du
+
+
+def _plant_outputs(Cm: np.ndarray) -> np.ndarray:
+    """Rows of y = [ωs, θp, ωp, M_tb] over x = [θs, ωs, θp, ωp] from the measured rows."""
+    return np.vstack([[0.0, 1.0, 0.0, 0.0], Cm])
+
+
+# -- exact continuous loop ----------------------------------------------------------------------
 
 
 @dataclass(frozen=True, eq=False)
@@ -138,19 +369,25 @@ class ClosedLoop:
         )
 
 
-def close_loop(model: SteeringModel, controller: Controller) -> ClosedLoop:
+def close_loop(model: SteeringModel, controller: Realizable) -> ClosedLoop:
     """Form the exact closed loop of ``model`` with ``controller``.
 
     Parameters
     ----------
     model : SteeringModel
-    controller : Controller
-        Any controller of :mod:`sysid.controllers` (ideal or proper).
+    controller : Realizable
+        Any controller of :mod:`sysid.controllers` (ideal or proper): anything whose
+        ``realization()`` gives the matrices A, B, C, D0, D1, D2 on [ref, θp, ωp, M_tb].
 
     Returns
     -------
     ClosedLoop
         Inputs [ref, M_arm, M_d]; outputs [omega_s, theta_p, omega_p, M_tb, M_mot, e].
+
+    Raises
+    ------
+    ParameterError
+        If the controller's measured-derivative terms make the loop singular.
 
     References
     ----------
@@ -164,47 +401,18 @@ def close_loop(model: SteeringModel, controller: Controller) -> ClosedLoop:
     >>> cl.is_stable()
     True
     """
-    r: Realization = controller.realization()
+    r = controller.realization()
     A, Bfull, Cfull, _ = model.matrices()
-    Bw = Bfull[:, :2]  # M_arm, M_d
-    Bu = Bfull[:, 2:3]
-    Cm = Cfull[1:]  # theta_p, omega_p, M_tb
-    nk = r.order
-    D0r, D0y = r.D0[:, :1], r.D0[:, 1:]
-    D1r, D1y = r.D1[:, :1], r.D1[:, 1:]
-    D2r = r.D2[:, :1]
-    Bkr, Bky = r.B[:, :1], r.B[:, 1:]
-
-    denom = 1.0 - float((D1y @ Cm @ Bu)[0, 0])
-    if abs(denom) < 1e-12:
-        raise ParameterError("controller's measured-derivative terms make the loop singular")
-    g = 1.0 / denom
-    # u = Kx x + Kk xk + Kr0 r + Kr1 r' + Kr2 r'' + Kd d
-    Kx = g * (D0y @ Cm + D1y @ Cm @ A)
-    Kk = g * r.C
-    Kr = [g * D0r, g * D1r, g * D2r]
-    Kd = g * (D1y @ Cm @ Bw)
-
-    n = 4 + nk
-    Acl = np.zeros((n, n))
-    Acl[:4, :4] = A + Bu @ Kx
-    Acl[:4, 4:] = Bu @ Kk
-    Acl[4:, :4] = Bky @ Cm
-    Acl[4:, 4:] = r.A
-    Bcl = np.zeros((3, n, 3))
-    for p in range(3):
-        Bcl[p, :4, :1] = Bu @ Kr[p]
-    Bcl[0, :4, 1:] = Bw + Bu @ Kd
-    Bcl[0, 4:, :1] = Bkr
-
+    Acl, Bcl, Ku, Du = _interconnect(
+        A, Bfull[:, :2], Bfull[:, 2:3], Cfull[1:], r.A, r.B, r.C, (r.D0, r.D1, r.D2), 1
+    )
+    n = Acl.shape[0]
     tracked = 3 if r.reference == "M_tb_ref" else 1  # row of the plant outputs
     Ccl = np.zeros((6, n))
     Dcl = np.zeros((3, 6, 3))
     Ccl[:4, :4] = Cfull
-    Ccl[4, :4], Ccl[4, 4:] = Kx[0], Kk[0]
-    for p in range(3):
-        Dcl[p, 4, 0] = Kr[p][0, 0]
-    Dcl[0, 4, 1:] = Kd[0]
+    Ccl[4] = Ku[0]
+    Dcl[:, 4, :] = Du[:, 0, :]
     Ccl[5] = -Ccl[tracked]
     Dcl[0, 5, 0] = 1.0
     states = ("theta_s", "omega_s", "theta_p", "omega_p", *r.state_names)
@@ -237,3 +445,214 @@ def _remove_rigid_body_mode(cl: ClosedLoop) -> ClosedLoop:
         cl.D[:, out_keep, :], inputs=cl.inputs,
         outputs=tuple(cl.outputs[i] for i in out_keep), states=states, rigid_body_mode=True,
     )
+
+
+# -- the p = 1/(J_s + J_arm)-parametrized loop (eq. 19) ----------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class ParametrizedLoop:
+    """The loop A'_cl(p) of eq. (19) with its input and output maps.
+
+    Attributes
+    ----------
+    p : float
+        1/(J_s + J_arm), 1/(kg·m²); 0 is the limit J_arm → ∞.
+    A : numpy.ndarray
+        (4 + nk, 4 + nk) on X = [θs, ωs, θp, ωp, xk].
+    B : numpy.ndarray
+        (4 + nk, 3): inputs [ref, M_arm, M_d].
+    C, D : numpy.ndarray
+        (5, 4 + nk), (5, 3): outputs [ωs, θp, ωp, M_tb, M_mot].
+    """
+
+    p: float
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    inputs: tuple[str, ...] = ("ref", "M_arm", "M_d")
+    outputs: tuple[str, ...] = LOOP_OUTPUTS
+
+    def tracking_matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(A, B, C, D) of θp/ref, the tracking transfer G_c of Remark 3.1 (SISO)."""
+        i = self.outputs.index("theta_p")
+        return self.A, self.B[:, :1], self.C[i:i + 1], self.D[i:i + 1, :1]
+
+
+def closed_loop_p(params: SteeringParameters, controller: Any, p: float) -> ParametrizedLoop:
+    """The closed loop of eq. (19): the plant A(p) of eq. (2) with a proper linear controller.
+
+    Parameters
+    ----------
+    params : SteeringParameters
+    controller : tuple or object
+        Proper controller on [θp,ref, θp, ωp, M_tb] → M_mot as (A, B, C, D) or an object
+        with ``.A .B .C .D`` (see :func:`controller_matrices`).
+    p : float
+        1/(J_s + J_arm) ∈ [0, 1/J_s]; 0 is the limit J_arm → ∞ (Remark 3.2).
+
+    Returns
+    -------
+    ParametrizedLoop
+
+    References
+    ----------
+    Eq. (2), eq. (19), Remark 3.2.
+
+    Examples
+    --------
+    >>> from sysid.system.presets import EPAS
+    >>> k = (np.zeros((1, 1)), np.array([[1.0, -1.0, 0, 0]]), np.array([[8.0]]),
+    ...      np.array([[5.0, -5.0, -0.48, 0.0]]))
+    >>> closed_loop_p(EPAS, k, 1.0 / EPAS.J_s).A.shape
+    (5, 5)
+    """
+    Ak, Bk, Ck, Dk = controller_matrices(controller)
+    if Dk.shape[1] != 1 + N_MEASURED:
+        raise ParameterError(f"controller: expected inputs [theta_p_ref, theta_p, omega_p, M_tb], "
+                             f"got {Dk.shape[1]} inputs")
+    A, B = plant_matrices(params, p)
+    Cm = measurement_matrix(params)
+    zero = np.zeros_like(Dk)
+    Acl, Bcl, Ku, Du = _interconnect(A, B[:, :2], B[:, 2:3], Cm, Ak, Bk, Ck, (Dk, zero, zero), 1)
+    n = Acl.shape[0]
+    C = np.zeros((5, n))
+    C[:4, :4] = _plant_outputs(Cm)
+    C[4] = Ku[0]
+    D = np.zeros((5, 3))
+    D[4] = Du[0, 0]
+    return ParametrizedLoop(float(p), Acl, Bcl[0], C, D)
+
+
+# -- the sampled loop: ZOH plant and a discrete controller --------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class SampledPlant:
+    """The plant of eq. (2) under a zero-order hold on M_mot at sample time ``dt``.
+
+    Attributes
+    ----------
+    Ad, Bd : numpy.ndarray
+        (4, 4), (4, 1): x[k+1] = Ad x[k] + Bd M_mot[k] (M_arm = M_d = 0).
+    C : numpy.ndarray
+        (4, 4): y = [ωs, θp, ωp, M_tb] = C x.
+    dt : float
+        s.
+    """
+
+    Ad: np.ndarray
+    Bd: np.ndarray
+    C: np.ndarray
+    dt: float
+
+
+def zoh_plant(params: SteeringParameters, dt: float, *, J_arm: float = 0.0,
+              c_p: float = 0.0) -> SampledPlant:
+    """The ZOH discretization (:func:`zoh`) of eq. (2) from the motor torque.
+
+    Examples
+    --------
+    >>> from sysid.system.presets import FFB
+    >>> zoh_plant(FFB, 1e-3).Bd.shape
+    (4, 1)
+    """
+    A, B, C, _ = SteeringModel(params, J_arm=J_arm, c_p=c_p).matrices()
+    Ad, Bd = zoh(A, B[:, 2:3], dt)
+    return SampledPlant(Ad, Bd, C, float(dt))
+
+
+@dataclass(frozen=True, eq=False)
+class SampledLoop:
+    """x[k+1] = A x[k] + B r[k], y[k] = C x[k] + D r[k] of a sampled loop.
+
+    Attributes
+    ----------
+    A, B, C, D : numpy.ndarray
+        States [x (plant, 4), xk (controller), the delayed measurements (3, with delay)];
+        inputs: the controller's reference channels (e.g. [r] or [r, ṙ, r̈]); outputs
+        [ωs, θp, ωp, M_tb, M_mot] at the sample instants.
+    dt : float
+        Sample time, s.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    dt: float
+    outputs: tuple[str, ...] = LOOP_OUTPUTS
+
+    def spectral_radius(self) -> float:
+        """max |eig(A)| (< 1: the sampled loop is stable)."""
+        return float(np.max(np.abs(np.linalg.eigvals(self.A))))
+
+    def is_stable(self) -> bool:
+        return self.spectral_radius() < 1.0
+
+    def frequency_response(self, freq_hz: np.ndarray) -> np.ndarray:
+        """Complex response at z = e^{j2πf·dt}, shape (n_out, n_in, n_freq)."""
+        f = check_freq_hz(freq_hz)
+        z = np.exp(2j * np.pi * f * self.dt)
+        return np.transpose(transfer_matrix(self.A, self.B, self.C, self.D, z), (1, 2, 0))
+
+
+def sampled_loop(plant: SampledPlant, controller_d: Any, *, delay: bool = False) -> SampledLoop:
+    """The ZOH plant closed with a discrete controller.
+
+    Parameters
+    ----------
+    plant : SampledPlant
+        From :func:`zoh_plant`.
+    controller_d : tuple or object
+        Discrete controller (A_d, B_d, C_d, D_d) at ``plant.dt`` on [ref…, θp, ωp, M_tb]
+        → M_mot, e.g. the explicit Euler form (I + hA, hB, C, D) of Remark 3.1, with one
+        or more reference channels first (see :func:`controller_matrices`).
+    delay : bool, default False
+        The controller sees the measurements one sample late (three more states).
+
+    Returns
+    -------
+    SampledLoop
+
+    References
+    ----------
+    Remark 3.1 (explicit Euler at h = 1 ms); eq. (2).
+
+    Examples
+    --------
+    >>> from sysid.system.presets import EPAS
+    >>> k = (np.eye(1), 1e-3 * np.array([[1.0, -1.0, 0, 0]]), np.array([[8.0]]),
+    ...      np.array([[5.0, -5.0, -0.48, 0.0]]))
+    >>> sampled_loop(zoh_plant(EPAS, 1e-3), k).is_stable()
+    True
+    """
+    Ak, Bk, Ck, Dk = controller_matrices(controller_d)
+    n_ref = Dk.shape[1] - N_MEASURED
+    nx = plant.Ad.shape[0]
+    Cm = plant.C[1:]
+    if delay:
+        # z[k+1] = Cm x[k]: the controller reads the measurements of the previous sample
+        A = np.zeros((nx + N_MEASURED, nx + N_MEASURED))
+        A[:nx, :nx] = plant.Ad
+        A[nx:, :nx] = Cm
+        Bu = np.vstack([plant.Bd, np.zeros((N_MEASURED, 1))])
+        Cy = np.hstack([np.zeros((N_MEASURED, nx)), np.eye(N_MEASURED)])
+    else:
+        A, Bu, Cy = plant.Ad, plant.Bd, Cm
+    zero = np.zeros_like(Dk)
+    Acl, Bcl, Ku, Du = _interconnect(A, np.zeros((A.shape[0], 0)), Bu, Cy, Ak, Bk, Ck,
+                                     (Dk, zero, zero), n_ref)
+    n = Acl.shape[0]
+    C = np.zeros((5, n))
+    C[:4, :nx] = plant.C
+    C[4] = Ku[0]
+    D = np.zeros((5, n_ref))
+    D[4] = Du[0, 0]
+    B = Bcl[0]
+    if delay:
+        # states in the order [x, xk, delayed measurements]
+        order = [*range(nx), *range(A.shape[0], n), *range(nx, A.shape[0])]
+        Acl, B, C = Acl[np.ix_(order, order)], B[order], C[:, order]
+    return SampledLoop(Acl, B, C, D, plant.dt)

@@ -7,14 +7,15 @@ import pytest
 
 from sysid.controllers.structured import (
     J_ARM_CONSTRAINT,
+    EpigraphObjective,
+    LoopMaps,
     ModalForm,
     TrackingPeak,
-    _into_disc,
-    _Loop,
-    _Objective,
-    _plant_response,
+    into_disc,
+    partitioned_response,
 )
 from sysid.controllers.weights import tuned_weights
+from sysid.system.loops import closed_loop_p
 from sysid.system.presets import FFB
 
 H = 1e-3
@@ -71,9 +72,9 @@ def test_response_gradient_against_finite_differences():
 
 def test_disc_margin_and_projection():
     lam_in = complex(-3.0, 40.0)         # |1 + hλ| < 1
-    assert _into_disc(lam_in, H) == lam_in
+    assert into_disc(lam_in, H) == lam_in
     for lam in (complex(5.0, 10.0), complex(-100.0, 1200.0), complex(-3000.0, 0.0)):
-        moved = _into_disc(lam, H)
+        moved = into_disc(lam, H)
         assert abs(1 + H * moved) < 1
     form = ModalForm(1, 0)
     for sg, om in ((-3.0, 40.0), (-1.0, 60.0)):
@@ -93,8 +94,8 @@ def test_constraint_jacobian_against_finite_differences():
     s = 2j * np.pi * np.geomspace(0.01, 300, 40)
     P0 = generalized_plant(FFB, w)
     p_grid = np.array([1 / (FFB.J_s + j) for j in J_ARM_CONSTRAINT[:4]] + [0.0])
-    obj = _Objective(form, s, _plant_response(P0, s, 3, 1), _Loop(FFB, w.T_f, H, p_grid), H,
-                     np.ones(form.size), 1e-6, 3, 1e-3)
+    obj = EpigraphObjective(form, s, partitioned_response(P0, s, 3, 1),
+                            LoopMaps(FFB, w.T_f, H, p_grid), H, np.ones(form.size), 1e-6, 3, 1e-3)
     y = np.append(theta, 3.0)
     c0, J = obj.c(y).copy(), obj.dc(y).copy()
     for i in range(form.size):
@@ -105,11 +106,10 @@ def test_constraint_jacobian_against_finite_differences():
 
 
 def test_tracking_peak_against_state_space_loop():
-    """|θp/θp,ref| of TrackingPeak equals the closed loop of sysid.robustness (eq. 19)."""
+    """|θp/θp,ref| of TrackingPeak equals the loop of sysid.system.loops (eq. 19)."""
     from types import SimpleNamespace
 
     from sysid.controllers.reduction import implementable
-    from sysid.controllers.synthesis import _tracking_ss
 
     w = tuned_weights("ffb")
     rng = np.random.default_rng(11)
@@ -122,7 +122,7 @@ def test_tracking_peak_against_state_space_loop():
     A, B, C, D = form.matrices(theta)
     impl = implementable(SimpleNamespace(A=A, B=B, C=C, D=D, nstates=A.shape[0]), w.T_f)
     for J_arm, v in zip((0.0, 0.057), vals, strict=True):
-        Acl, Bcl, Ccl, _ = _tracking_ss(FFB, impl, J_arm)
+        Acl, Bcl, Ccl, _ = closed_loop_p(FFB, impl, 1.0 / (FFB.J_s + J_arm)).tracking_matrices()
         n = Acl.shape[0]
         T = [(Ccl @ np.linalg.solve(si * np.eye(n) - Acl, Bcl))[0, 0] for si in s]
         np.testing.assert_allclose(v, np.max(np.abs(T)), rtol=1e-9)

@@ -29,7 +29,6 @@ from sysid.simulation import (
     simulate_ffb_closed_loop,
     zoh,
 )
-from sysid.simulation.discrete import _lsim_loop
 from sysid.simulation.experiments import (
     sampled_closed_loop,
     sampled_tracking_response,
@@ -96,21 +95,36 @@ def test_sweep_rejects_bad_settings():
 # -- (b) discretization and linear simulation ---------------------------------------------------
 
 
-def test_zoh_matches_scipy_cont2discrete():
-    A, B, C, D = SteeringModel(FFB, c_p=3.0).matrices()
-    Ad, Bd = zoh(A, B, 1e-3)
-    Ad2, Bd2, *_ = scipy.signal.cont2discrete((A, B, C, D), 1e-3, method="zoh")
-    np.testing.assert_allclose(Ad, Ad2, rtol=1e-12, atol=1e-14)
-    np.testing.assert_allclose(Bd, Bd2, rtol=1e-12, atol=1e-14)
+def test_the_simulation_uses_the_one_zoh():
+    """sysid.simulation.zoh is the ZOH of sysid.system.loops (tested there against scipy)."""
+    from sysid.system import loops
+
+    assert zoh is loops.zoh
 
 
-def test_lsim_modal_matches_plain_recursion():
+def _dlsim_states(Ad, Bd, u):
+    """States from x[0] = 0 by scipy's discrete simulation (an independent implementation)."""
+    n = Ad.shape[0]
+    _, X, _ = scipy.signal.dlsim((Ad, Bd, np.eye(n), np.zeros((n, Bd.shape[1])), 1e-3), u)
+    return X
+
+
+def test_lsim_modal_matches_scipy_dlsim():
     A, B, _, _ = SteeringModel(EPAS, c_p=20.0).matrices()
     Ad, Bd = zoh(A, B, 1e-3)
     u = np.random.default_rng(1).standard_normal((5000, 3))
     X1 = lsim_modal(Ad, Bd, u)
-    X2 = _lsim_loop(Ad, Bd, u)
+    X2 = _dlsim_states(Ad, Bd, u)
     np.testing.assert_allclose(X1, X2, rtol=0, atol=1e-10 * np.max(np.abs(X2)))
+
+
+def test_lsim_modal_on_a_defective_matrix_matches_scipy_dlsim():
+    """A Jordan block (no eigenvector basis): the plain recursion takes over."""
+    Ad = np.array([[0.9, 1.0], [0.0, 0.9]])
+    Bd = np.array([[0.0], [1.0]])
+    u = np.random.default_rng(2).standard_normal((300, 1))
+    np.testing.assert_allclose(lsim_modal(Ad, Bd, u), _dlsim_states(Ad, Bd, u),
+                               rtol=0, atol=1e-12)
 
 
 def test_epas_open_loop_matches_scipy_lsim_with_zero_order_hold():
