@@ -6,7 +6,6 @@ import argparse
 import logging
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 from sysid.cli._common import Progress, print_json
@@ -52,83 +51,25 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def _controller_key(ctrl: Any) -> str:
-    from sysid.controllers.classical import ClassicalPosition, StaticTorqueFeedback
-
-    if isinstance(ctrl, StaticTorqueFeedback):
-        return "torque_feedback" if ctrl.alpha1p < 0 else "torque_feedback_pos"
-    if isinstance(ctrl, ClassicalPosition):
-        return "classical"
-    return "hinf"
-
-
-def _from_logs(args: argparse.Namespace, bar: Progress
-               ) -> tuple[Any, Any, dict, dict, list[str]]:
-    """Load, estimate and fit the logs: (ParameterFile, FitResult, measured, their
-    controllers, notes)."""
-    from sysid.identification.pipeline import estimate_fit_data, fit_logs
-    from sysid.io import load
-
-    notes: list[str] = []
-    frfs = []
-    for path in args.logs:
-        bar.advance(0, f"load {Path(path).name}")
-        rec = load(path, signals=args.signals)
-        frfs.append(estimate_fit_data(rec, system=args.system))
-        bar.advance(1)
-    open_ = [f for f in frfs if f.closed is None]
-    closed = [f for f in frfs if f.closed is not None]
-    to_fit = open_ or closed
-    if open_ and closed:
-        notes.append(f"{len(open_)} open-loop log(s) fitted; {len(closed)} closed-loop log(s) "
-                     "used only for the measured tracking of Fig. 8.")
-    bar.advance(0, "fit")
-    result = fit_logs(to_fit)
-    bar.advance(1)
-    measured: dict[str, Any] = {}
-    logged: dict[str, Any] = {}
-    for path, f in zip(args.logs, frfs, strict=True):
-        if f.closed is None or f.controller is None:
-            continue
-        if "theta_p/theta_p_ref" not in f.closed.channels:
-            continue
-        closed_data = f.closed
-        band = closed_data.excited_band_hz
-        if band is not None:  # outside the sweep band the estimate is noise
-            closed_data = closed_data.select(*band)
-        ch = closed_data.get("theta_p/theta_p_ref")
-        key = _controller_key(f.controller)
-        if key in measured:
-            notes.append(f"{Path(path).name}: a second closed-loop log of the {key} controller "
-                         "is not drawn in Fig. 8.")
-            continue
-        measured[key] = (ch.freq_hz, ch.response, ch.coherence)
-        logged[key] = f.controller
-        notes.append(f"Fig. 8 measured '{key}': {Path(path).name}, controller in the log: "
-                     f"{getattr(f.controller, 'label', key)}.")
-    pf = result.to_parameter_file(to_fit[0].system)
-    for w in getattr(result, "warnings", ()):
-        notes.append(f"fit: {w}")
-    return pf, result, measured, logged, notes
-
-
 def run(args: argparse.Namespace) -> int:
     from sysid import report
+    from sysid.controllers.controller_file import load_controller
     from sysid.io.paramfile import ParameterFile, read_parameter_file
+    from sysid.plots.report_pages import write_report_pdf
     from sysid.system.presets import parameters_for
 
     t0 = time.perf_counter()
     if args.logs and args.params:
         raise ParameterError("give either LOG files or --params, not both")
-    fit_result = None
-    measured: dict[str, Any] = {}
-    logged: dict[str, Any] = {}
+    logged = None
     notes: list[str] = []
     stages = len(args.logs) + 5
     with Progress(stages, "report") as bar:
         if args.logs:
-            pf, fit_result, measured, logged, notes = _from_logs(args, bar)
-            sources = list(args.logs)
+            logged = report.inputs_from_logs(args.logs, signals=args.signals,
+                                             system=args.system,
+                                             progress=lambda name: bar.advance(1, name))
+            pf, sources, notes = logged.parameter_file, list(logged.sources), list(logged.notes)
         elif args.params:
             pf = read_parameter_file(args.params)
             if args.system and args.system != pf.system:
@@ -144,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
         hinf = None
         bar.advance(1, "H-infinity")
         if args.controller:
-            hinf = report.hinf_from_file(args.controller, pf.system)
+            hinf = load_controller(args.controller)
             sources.append(args.controller)
         elif not args.no_hinf:
             hinf, note = report.synthesize_for_report(pf)
@@ -153,20 +94,19 @@ def run(args: argparse.Namespace) -> int:
         else:
             notes.append("H-infinity design left out (--no-hinf).")
         options = report.ReportOptions(alpha1p_negative=args.alpha1p, date=args.date)
-
-        def stage(name: str) -> None:
-            bar.advance(0, name)
-
         bar.advance(1, "compute")
-        data = report.compute_report(pf, hinf=hinf, fit=fit_result, measured=measured,
-                                     measured_controllers=logged, sources=sources,
-                                     notes=notes, options=options, progress=stage)
+        content = report.compute_report(
+            pf, hinf=hinf, fit=None if logged is None else logged.fit,
+            measured=None if logged is None else logged.measured,
+            measured_controllers=None if logged is None else logged.measured_controllers,
+            sources=sources, notes=notes, options=options,
+            progress=lambda name: bar.advance(0, name))
         bar.advance(1, "render")
-        titles = report.render_report(data, args.output)
+        titles = write_report_pdf(content, args.output)
         bar.advance(1, "done")
     elapsed = time.perf_counter() - t0
     if args.json:
-        out = data.summary()
+        out = content.summary()
         out.update({"output": str(args.output), "pages": titles, "elapsed_s": elapsed})
         print_json(out)
     else:

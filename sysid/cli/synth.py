@@ -69,39 +69,20 @@ def load_weights(spec: str, system: str, params, gains=None):
 
 
 def run(args: argparse.Namespace) -> int:
-    from sysid.cli._common import json_safe, print_json, resolve_system
-    from sysid.controllers.synthesis import synthesize_hinf
-    from sysid.io.atomic import atomic_path, write_text
+    from sysid.cli._common import print_json, resolve_system
+    from sysid.controllers.controller_file import write_controller, write_controller_mat
+    from sysid.controllers.synthesis import DEFAULT_ORDER, cached_synthesis, synthesize_hinf
 
     args.system, params = resolve_system(args.system, args.params)
     weights = load_weights(args.weights, args.system, params)
-    from sysid.controllers.synthesis import DEFAULT_ORDER
-
     order = DEFAULT_ORDER[args.system] if args.order is None else args.order
     if args.h == 1e-3 and order == DEFAULT_ORDER[args.system]:
-        from sysid.controllers.synthesis import _cached
-
-        res = _cached(args.system, params, weights)    # shared with `sysid compare`
+        res = cached_synthesis(args.system, params, weights)    # shared with `sysid compare`
     else:
         res = synthesize_hinf(params, weights, h=args.h, order=order)
-    doc = res.to_file_dict()
-    write_text(args.output, json.dumps(json_safe(doc), indent=2, allow_nan=False) + "\n")
+    written = write_controller(args.output, res, system=args.system)
     if args.mat:
-        import numpy as np
-        import scipy.io
-
-        mat = {"A": np.asarray(res.controller.A), "B": np.asarray(res.controller.B),
-               "C": np.asarray(res.controller.C), "D": np.asarray(res.controller.D),
-               "Ad": res.discrete[0], "Bd": res.discrete[1], "Cd": res.discrete[2],
-               "Dd": res.discrete[3], "dt": res.h,
-               "A_full": np.asarray(res.controller_full.A),
-               "B_full": np.asarray(res.controller_full.B),
-               "C_full": np.asarray(res.controller_full.C),
-               "D_full": np.asarray(res.controller_full.D),
-               "gamma_design": res.gamma_design, "gamma_achieved": res.gamma_achieved,
-               "inputs": np.array(doc["inputs"], dtype=object), "weights": weights.name}
-        with atomic_path(args.mat) as tmp:
-            scipy.io.savemat(str(tmp), mat)
+        write_controller_mat(args.mat, written)
     summary = res.summary()
     summary["output"] = str(args.output)
     if args.json:

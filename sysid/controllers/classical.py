@@ -3,19 +3,26 @@
 Gains follow the paper's symbols (Table II): β0…β3 of K_θ(s) = β3 s² + β2 s +
 β1 + β0/s on the pinion-angle error e = θp,ref − θp, α1' on the measured
 torsion-bar torque, α0, α1 of the torque PI on e_M = M_tb,ref − M_tb.
+
+:func:`choose_negative_alpha1p` is the design rule for a negative α1' where
+Table II gives none (Proposition 3.1 with the bound of eq. 6).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 
+from sysid import analysis, theory
 from sysid.controllers.base import Controller, Realization
 from sysid.errors import ParameterError
+from sysid.system.loops import close_loop
+from sysid.system.model import SteeringModel
+from sysid.system.parameters import SteeringParameters
 
 #: W_f time constant of Table IV (a 15 Hz first-order derivative filter), s.
 DEFAULT_REFERENCE_FILTER_T = 0.0106
@@ -272,3 +279,154 @@ class TorquePI(Controller):
     @classmethod
     def from_spec(cls, spec: Mapping[str, Any]) -> TorquePI:
         return cls(**_spec_kwargs(cls, spec))
+
+
+# -- the choice of a negative static torque feedback (Proposition 3.1) -----------------------
+#: Arm inertias at which :func:`choose_negative_alpha1p` requires a stable loop, kg·m²
+#: (free wheel, and the 0.057 kg·m² estimate of the driver's arm used in Fig. 9).
+ALPHA1P_CHECK_J_ARM = (0.0, 0.057)
+
+
+@dataclass(frozen=True)
+class Alpha1pChoice:
+    """A negative static torque-feedback gain α1' and where it comes from.
+
+    Attributes
+    ----------
+    value : float
+        α1' < 0 (eq. 5).
+    source : {"Table II", "Proposition 3.1", "given"}
+        Table II of the paper, :func:`choose_negative_alpha1p`, or given by the user.
+    interval : (float, float)
+        Proposition 3.1's interval (−1/i_mot, 0).
+    eq6_min : float
+        Lower bound of eq. (6) over the checked arm inertias (NaN unless chosen).
+    delta0 : float
+        Low-frequency gain Δ0 = 1/(1 + α1' i_mot) of the torque-feedback loop (eq. 7).
+    phase_margin_deg, classical_phase_margin_deg : float or None
+        Nominal phase margins (loop broken at M_mot) with α1' and with the classical
+        controller (None unless chosen).
+    J_arm_checked : tuple of float
+        Arm inertias at which the loop was required to be stable, kg·m².
+
+    References
+    ----------
+    Section III-A, Proposition 3.1, eq. (5)–(7).
+
+    Examples
+    --------
+    >>> from sysid.system.presets import EPAS
+    >>> c = Alpha1pChoice.fixed(-0.0175, EPAS, "Table II")
+    >>> round(c.delta0, 4), c.sentence("epas").endswith("Table II.")
+    (1.7778, True)
+    """
+
+    value: float
+    source: str
+    interval: tuple[float, float]
+    eq6_min: float
+    delta0: float
+    phase_margin_deg: float | None
+    classical_phase_margin_deg: float | None
+    J_arm_checked: tuple[float, ...] = ALPHA1P_CHECK_J_ARM
+
+    @classmethod
+    def fixed(cls, alpha1p: float, params: SteeringParameters, source: str) -> Alpha1pChoice:
+        """A choice that was not made by the rule (``source`` "Table II" or "given")."""
+        i = params.i_mot
+        return cls(alpha1p, source, (-1.0 / i, 0.0), math.nan, 1.0 / (1.0 + alpha1p * i),
+                   None, None)
+
+    def sentence(self, system: str) -> str:
+        """One sentence stating α1', Δ0 and the reason, for captions and notes."""
+        lo, hi = self.interval
+        base = (f"{system.upper()} static torque feedback: alpha1' = {self.value:.4g} "
+                f"(Delta0 = 1/(1 + alpha1' i_mot) = {self.delta0:.3f}); ")
+        if self.source == "Table II":
+            return base + "Table II."
+        if self.source == "given":
+            return base + "given by the user."
+        pm = "" if self.phase_margin_deg is None else (
+            f"; nominal phase margin {self.phase_margin_deg:.1f} deg against "
+            f"{self.classical_phase_margin_deg:.1f} deg classical")
+        at = " and ".join(f"{j:g}" for j in self.J_arm_checked)
+        return base + (
+            "not given in the paper; chosen by Proposition 3.1 as the most negative value "
+            f"on a grid of fractions of -1/i_mot inside ({lo:.4g}, {hi:g}) and above eq. (6)'s "
+            f"bound {self.eq6_min:.4g} that keeps the nominal phase margin within 10 % of the "
+            f"classical one and the loop stable at J_arm = {at} kg m^2" + pm + ".")
+
+
+def choose_negative_alpha1p(params: SteeringParameters, gains: Mapping[str, float], *,
+                            pm_loss: float = 0.10,
+                            fractions: Sequence[float] = tuple(np.arange(0.05, 0.951, 0.05)),
+                            J_arm: Sequence[float] = ALPHA1P_CHECK_J_ARM,
+                            ) -> Alpha1pChoice:
+    """Choose a negative static torque-feedback gain α1' by Proposition 3.1 and eq. (6).
+
+    Proposition 3.1: α1' ∈ (−1/i_mot, 0) improves tracking without compromising the
+    nominal phase margin; eq. (6) bounds α1' from below. Candidates are
+    α1' = −k/i_mot for k in ``fractions``, in increasing k; kept, as long as each
+    next one is, are those above eq. (6)'s bound whose loop is stable at every
+    ``J_arm`` and whose nominal phase margin (plant input) is at least
+    (1 − ``pm_loss``) times the classical one. The most negative kept (the largest
+    low-frequency gain Δ0 = 1/(1 + α1' i_mot)) is returned, rounded to 4 decimals.
+
+    Parameters
+    ----------
+    params : SteeringParameters
+    gains : mapping
+        β0…β3 (Table II layout).
+    pm_loss : float
+        Allowed relative loss of nominal phase margin.
+    fractions : sequence of float
+        Candidate fractions k of −1/i_mot, in (0, 1).
+    J_arm : sequence of float
+        Arm inertias at which the loop must be stable, kg·m².
+
+    Returns
+    -------
+    Alpha1pChoice
+
+    Raises
+    ------
+    ParameterError
+        If no candidate qualifies.
+
+    References
+    ----------
+    Section III-A, Proposition 3.1, eq. (6)–(8).
+
+    Examples
+    --------
+    >>> from sysid.system.presets import FFB, FFB_GAINS
+    >>> round(choose_negative_alpha1p(FFB, FFB_GAINS).value, 4)
+    -0.05
+    """
+    i = params.i_mot
+    J_checked = tuple(float(j) for j in J_arm)
+    model0 = SteeringModel(params)
+    classical = ClassicalPosition.from_gains(gains)
+    pm0 = analysis.margins(model0, classical).phase_margin_deg
+    eq6 = min(theory.static_feedback_bounds(params, {**gains, "alpha1p": 0.0}, J_arm=j)
+              .alpha1p_min for j in J_checked)
+    best = None
+    for k in sorted(float(x) for x in fractions):
+        a = -k / i
+        if not a > eq6:
+            break
+        ctrl = StaticTorqueFeedback.from_gains(gains, alpha1p=a)
+        if not all(close_loop(SteeringModel(params, J_arm=j), ctrl).is_stable()
+                   for j in J_checked):
+            break
+        pm = analysis.margins(model0, ctrl).phase_margin_deg
+        if pm0 is not None and (pm is None or pm < (1.0 - pm_loss) * pm0):
+            break
+        best = (a, pm)
+    if best is None:
+        raise ParameterError(
+            "alpha1p: no negative static torque feedback in (-1/i_mot, 0) keeps the phase "
+            "margin and stability; give one explicitly")
+    a, pm = round(best[0], 4), best[1]
+    return Alpha1pChoice(a, "Proposition 3.1", (-1.0 / i, 0.0), eq6, 1.0 / (1.0 + a * i), pm,
+                         pm0, J_checked)

@@ -35,6 +35,7 @@ from sysid.controllers.hinf import Disc, HinfResult, hinf_norm, hinfsyn
 from sysid.controllers.reduction import euler, implementable, reduce
 from sysid.controllers.weights import HinfWeights
 from sysid.errors import InfeasibleError, ParameterError, SysidError
+from sysid.system.loops import closed_loop_p, sampled_loop, zoh_plant
 from sysid.system.parameters import SteeringParameters
 
 log = logging.getLogger(__name__)
@@ -142,20 +143,6 @@ class HinfSynthesis:
                 Disc(self.h).distance(self.eigenvalues["K0"]))),
         }
 
-    def to_file_dict(self) -> dict[str, Any]:
-        """The ``sysid synth`` controller file (issue 7, item 8)."""
-        red, full = self.controller, self.controller_full
-        Ad, Bd, Cd, Dd = self.discrete
-        return {
-            "inputs": ["theta_p_ref", "theta_p", "omega_p", "M_tb"], "outputs": ["M_mot"],
-            "continuous": {k: np.asarray(getattr(red, k)).tolist() for k in "ABCD"},
-            "discrete": {"dt": self.h, "A": Ad.tolist(), "B": Bd.tolist(), "C": Cd.tolist(),
-                         "D": Dd.tolist()},
-            "full_order": {k: np.asarray(getattr(full, k)).tolist() for k in "ABCD"},
-            "gamma_design": self.gamma_design, "gamma_achieved": self.gamma_achieved,
-            "order_full": self.order_full, "order": self.order, "weights": self.weights.name,
-        }
-
 
 def _in_disc(eigs: np.ndarray, h: float, *, allow_zero: int = 0, tol: float = 1e-9) -> bool:
     d = Disc(h).distance(eigs)
@@ -167,18 +154,18 @@ def _in_disc(eigs: np.ndarray, h: float, *, allow_zero: int = 0, tol: float = 1e
     return bool(np.all(d <= tol))
 
 
-def _tracking_ss(params: SteeringParameters, abcd: tuple, J_arm: float):
-    from sysid.robustness import closed_loop_p
-
-    Acl, Bref, _, Cth = closed_loop_p(params, abcd, 1.0 / (params.J_s + J_arm))
-    return Acl, Bref[:, None], Cth[None, :], np.zeros((1, 1))
-
-
 def reduction_error(params: SteeringParameters, full: tuple, reduced: tuple, *,
                     J_arm: float = 0.03) -> tuple[float, float]:
-    """‖G_c − G_c^a‖∞ of θp/θp,ref at ``J_arm`` and its frequency in Hz (ab13dd)."""
-    A1, B1, C1, _ = _tracking_ss(params, full, J_arm)
-    A2, B2, C2, _ = _tracking_ss(params, reduced, J_arm)
+    """‖G_c − G_c^a‖∞ of θp/θp,ref at ``J_arm`` and its frequency in Hz (ab13dd).
+
+    G_c and G_c^a are the tracking loops (:meth:`ParametrizedLoop.tracking_matrices` of
+    :func:`sysid.system.loops.closed_loop_p`, eq. 19) of the full-order and the reduced
+    implementable controllers (Remark 3.1: 0.0454 at 9.82 Hz for EPAS, 0.0807 at 2.86 Hz
+    for FFb, J_arm = 0.03 kg·m²). inf (and NaN Hz) if either loop is unstable.
+    """
+    p = 1.0 / (params.J_s + J_arm)
+    A1, B1, C1, _ = closed_loop_p(params, full, p).tracking_matrices()
+    A2, B2, C2, _ = closed_loop_p(params, reduced, p).tracking_matrices()
     n1, n2 = A1.shape[0], A2.shape[0]
     A = np.block([[A1, np.zeros((n1, n2))], [np.zeros((n2, n1)), A2]])
     B = np.vstack([B1, B2])
@@ -191,21 +178,7 @@ def reduction_error(params: SteeringParameters, full: tuple, reduced: tuple, *,
 
 def _zoh_check(params: SteeringParameters, disc: tuple, h: float) -> float:
     """Spectral radius of the loop: ZOH plant at h with the discrete (Euler) controller."""
-    import scipy.signal
-
-    from sysid.robustness import _meas
-    from sysid.system.model import SteeringModel
-
-    Ap, Bp, _, _ = SteeringModel(params).matrices()
-    Cy = _meas(params)
-    Ad_p, Bd_p, *_ = scipy.signal.cont2discrete((Ap, Bp[:, 2:3], Cy, np.zeros((3, 1))), h,
-                                                 method="zoh")
-    Ac, Bc, Cc, Dc = disc
-    Dy = Dc[:, 1:]
-    nc = Ac.shape[0]
-    Acl = np.block([[Ad_p + Bd_p @ Dy @ Cy, Bd_p @ Cc], [Bc[:, 1:] @ Cy, Ac]])
-    del nc
-    return float(np.max(np.abs(np.linalg.eigvals(Acl))))
+    return sampled_loop(zoh_plant(params, h), disc).spectral_radius()
 
 
 def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: float = 1e-3,
@@ -514,7 +487,23 @@ DEFAULT_ORDER = {"epas": 5, "ffb": 5}
 
 
 @functools.lru_cache(maxsize=8)
-def _cached(system: str, params: SteeringParameters, weights: HinfWeights) -> HinfSynthesis:
+def cached_synthesis(system: str, params: SteeringParameters, weights: HinfWeights
+                     ) -> HinfSynthesis:
+    """:func:`synthesize_hinf` at the defaults (h = 1 ms, :data:`DEFAULT_ORDER`), cached.
+
+    ``sysid synth``, ``sysid compare`` and the report share one synthesis per
+    (system, plant, weights) within a process.
+
+    Parameters
+    ----------
+    system : {"epas", "ffb"}
+    params : SteeringParameters
+    weights : HinfWeights
+
+    Returns
+    -------
+    HinfSynthesis
+    """
     return synthesize_hinf(params, weights, order=DEFAULT_ORDER[system])
 
 
@@ -542,7 +531,7 @@ def default_hinf_controller(system: str, params: SteeringParameters | None = Non
 
     key = str(system).lower()
     p = parameters_for(key) if params is None else params
-    return _cached(key, p, default_weights(key)).controller
+    return cached_synthesis(key, p, default_weights(key)).controller
 
 
 def default_hinf_synthesis(system: str, params: SteeringParameters | None = None
@@ -552,4 +541,4 @@ def default_hinf_synthesis(system: str, params: SteeringParameters | None = None
 
     key = str(system).lower()
     p = parameters_for(key) if params is None else params
-    return _cached(key, p, default_weights(key))
+    return cached_synthesis(key, p, default_weights(key))

@@ -19,6 +19,8 @@ Fig. 8 tracking θp/θp,ref                 :func:`plot_tracking`
 Fig. 9a–b cut-off over J_arm              :func:`plot_cutoff_vs_arm_inertia`
 Fig. 9c–f step responses                  :func:`plot_step_responses`
 tables of the report                      :func:`plot_table`
+the report's pages, the PDF               :mod:`sysid.plots.report_pages`
+                                          (:func:`write_report_pdf`)
 ========================================  =====================================
 """
 
@@ -44,13 +46,20 @@ __all__ = [
     "plot_step_responses",
     "plot_table",
     "plot_tracking",
+    "report_pdf_bytes",
+    "write_report_pdf",
 ]
 
 
 def __getattr__(name: str):
-    # Fig. 2b–e lives in sysid.plots.fit (written with the fitter); imported on first use
+    # Fig. 2b–e (sysid.plots.fit) and the report's pages (which import the report's
+    # computation) are imported on first use
     if name == "plot_fit":
         from sysid.plots.fit import plot_fit
 
         return plot_fit
+    if name in ("report_pdf_bytes", "write_report_pdf"):
+        from sysid.plots import report_pages
+
+        return getattr(report_pages, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,7 +1,8 @@
 """Report pages: an A4 landscape figure with a title and a caption, and a deterministic PDF.
 
-The report (:mod:`sysid.report`) composes its pages from the figure functions of
-:mod:`sysid.plots` on these pages; matplotlib stays inside :mod:`sysid.plots`.
+:mod:`sysid.plots.report_pages` draws the report's content (:mod:`sysid.report`) on
+these pages with the figure functions of :mod:`sysid.plots`; matplotlib stays inside
+:mod:`sysid.plots`.
 """
 
 from __future__ import annotations

@@ -12,14 +12,22 @@ def test_synth_writes_the_file_format(tmp_path, capsys):
     import scipy.io
 
     from sysid.cli import main
+    from sysid.controllers.controller_file import load_controller
 
     out, mat = tmp_path / "k.json", tmp_path / "k.mat"
     assert main(["synth", "--system", "epas", "-o", str(out), "--mat", str(mat), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     doc = json.loads(out.read_text())
-    assert set(doc) == {"inputs", "outputs", "continuous", "discrete", "full_order",
-                        "gamma_design", "gamma_achieved", "order_full", "order", "weights"}
+    assert set(doc) == {"inputs", "outputs", "system", "continuous", "discrete", "full_order",
+                        "gamma_design", "gamma_achieved", "order_full", "order",
+                        "reduction_error", "reduction_error_hz", "weights"}
     assert doc["order"] == 5 and doc["order_full"] == 13 and doc["weights"] == "tuned"
+    assert doc["system"] == "epas"
+    np.testing.assert_allclose(doc["reduction_error"], summary["reduction_error"], rtol=1e-12)
+    # the file loads with the one reader, and holds what the synthesis reported
+    k = load_controller(out)
+    assert (k.order, k.order_full, k.system, k.h) == (5, 13, "epas", 1e-3)
+    assert k.gamma_achieved == summary["gamma_achieved"]
     A = np.array(doc["continuous"]["A"])
     Ad = np.array(doc["discrete"]["A"])
     np.testing.assert_allclose(Ad, np.eye(A.shape[0]) + 1e-3 * A, rtol=0, atol=1e-15)
@@ -42,6 +50,7 @@ def test_synth_with_classical_weights(tmp_path, capsys):
     """`--weights classical`: weights fitted to the plant's classical loop (III-B) give a
     verified 5-state controller robust over J_arm."""
     from sysid.cli import main
+    from sysid.controllers.controller_file import load_controller
     from sysid.robustness import arm_inertia_sweep
     from sysid.system.presets import FFB
 
@@ -52,5 +61,4 @@ def test_synth_with_classical_weights(tmp_path, capsys):
     doc = json.loads(out.read_text())
     assert doc["weights"] == "classical" and doc["order"] == 5
     assert summary["gamma_achieved"] <= summary["gamma_design"] * (1 + 1e-3)
-    k = tuple(np.array(doc["continuous"][key]) for key in "ABCD")
-    assert arm_inertia_sweep(FFB, k).robustly_stable
+    assert arm_inertia_sweep(FFB, load_controller(out).controller).robustly_stable

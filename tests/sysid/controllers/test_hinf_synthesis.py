@@ -8,6 +8,7 @@ import warnings
 import numpy as np
 import pytest
 
+from sysid.controllers.controller_file import ControllerFile
 from sysid.controllers.hinf import Disc
 from sysid.controllers.synthesis import DEFAULT_ORDER, default_hinf_synthesis, synthesize_hinf
 from sysid.controllers.weights import paper_weights
@@ -82,7 +83,7 @@ def test_cutoff_above_ideal_classical(synth):
 
 def test_reduction_error_is_small_and_independent(synth):
     """‖Gc − Gc^a‖∞ by ab13dd against a dense frequency grid of the same difference."""
-    from sysid.controllers.synthesis import _tracking_ss
+    from sysid.system.loops import closed_loop_p
 
     system, r = synth
     params = parameters_for(system)
@@ -91,7 +92,7 @@ def test_reduction_error_is_small_and_independent(synth):
     f = np.geomspace(0.05, 200, 3000)
     diffs = []
     for abcd in (full, red):
-        A, B, C, _ = _tracking_ss(params, abcd, 0.03)
+        A, B, C, _ = closed_loop_p(params, abcd, 1.0 / (params.J_s + 0.03)).tracking_matrices()
         n = A.shape[0]
         diffs.append(np.array([(C @ np.linalg.solve(2j * np.pi * fi * np.eye(n) - A, B))[0, 0]
                                for fi in f]))
@@ -108,7 +109,7 @@ def test_reduction_error_is_small_and_independent(synth):
 
 def test_file_format(synth, tmp_path):
     _, r = synth
-    doc = json.loads(json.dumps(r.to_file_dict()))
+    doc = json.loads(json.dumps(ControllerFile.from_synthesis(r).to_document()))
     assert doc["inputs"] == ["theta_p_ref", "theta_p", "omega_p", "M_tb"]
     assert doc["outputs"] == ["M_mot"]
     assert doc["discrete"]["dt"] == 0.001
