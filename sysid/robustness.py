@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from sysid.system.loops import closed_loop_p
+from sysid.system.loops import loop_matrix_p
 from sysid.system.parameters import SteeringParameters
 
 
@@ -31,8 +31,9 @@ class ArmInertiaSweep:
         (len(J_arm), n_cl) complex.
     max_real : ndarray
     stable_up_to : float
-        Largest J_arm of the grid up to which every loop is stable (``inf`` if all,
-        including p = 0, are stable); NaN if unstable at J_arm = 0.
+        Largest J_arm of the grid up to which every loop is stable: the last grid point
+        if all are (``inf`` when the grid ends with the limit p = 0); NaN if unstable at
+        J_arm = 0.
     """
 
     J_arm: np.ndarray
@@ -65,8 +66,10 @@ def arm_inertia_sweep(params: SteeringParameters, controller: Any, *,
     ----------
     params : SteeringParameters
     controller : tuple or object
-        Proper controller on [θp,ref, θp, ωp, M_tb] (see
-        :func:`sysid.system.loops.controller_matrices`).
+        Any controller on [θp,ref, θp, ωp, M_tb]: proper matrices (see
+        :func:`sysid.system.loops.controller_matrices`) or a controller object of
+        :mod:`sysid.controllers`, the ideal PID of eq. (3) included
+        (:func:`sysid.system.loops.loop_matrix_p`).
     J_arm : numpy.ndarray, optional
         Grid, kg·m² (ascending).
     include_limit : bool, default True
@@ -97,7 +100,7 @@ def arm_inertia_sweep(params: SteeringParameters, controller: Any, *,
     mr_list = []
     for ja in values:
         p = 0.0 if not np.isfinite(ja) else 1.0 / (params.J_s + ja)
-        Acl = closed_loop_p(params, controller, p).A
+        Acl = loop_matrix_p(params, controller, p)
         if p == 0.0:
             # the wheel block decouples (theta_s' = omega_s, omega_s' = 0): its two
             # eigenvalues sit at 0 for every controller; stability is that of the rest
@@ -114,7 +117,7 @@ def arm_inertia_sweep(params: SteeringParameters, controller: Any, *,
     if not stable[0]:
         up_to = float("nan")
     elif stable.all():
-        up_to = float("inf")
+        up_to = float(values[-1])
     else:
         first_bad = int(np.argmin(stable))
         up_to = float(values[first_bad - 1])

@@ -194,21 +194,17 @@ class ReportContent:
 
 def root_locus(params: SteeringParameters, controller: Controller,
                J_arm: Sequence[float] = LOCUS_J_ARM) -> ArmInertiaSweep:
-    """Closed-loop eigenvalues on a J_arm grid (eq. 19), the limit J_arm → ∞ included.
+    """Closed-loop eigenvalues on a J_arm grid (eq. 19); ``inf`` in the grid adds the limit.
 
-    A proper controller goes to :func:`sysid.robustness.arm_inertia_sweep` (the loop
-    A'_cl(p) of eq. 19, ``inf`` in ``J_arm`` adds the limit p = 0). The ideal PID of
-    eq. (3) is improper (its β3·ω̇p term has no state-space form), which that sweep does
-    not take: its loops are those of :func:`sysid.system.loops.close_loop` on the finite
-    grid points, and ``stable_up_to`` is the last grid point before the first unstable
-    one (the largest if all are stable).
+    :func:`sysid.robustness.arm_inertia_sweep` of the loop A'_cl(p) of eq. (19), for
+    the H∞ design as for the ideal PID of eq. (3).
 
     Parameters
     ----------
     params : SteeringParameters
     controller : Controller
     J_arm : sequence of float
-        kg·m², increasing; ``inf`` allowed (proper controllers only).
+        kg·m², increasing; a trailing ``inf`` is the limit J_arm → ∞ (p = 0).
 
     Returns
     -------
@@ -227,17 +223,8 @@ def root_locus(params: SteeringParameters, controller: Controller,
     ((2, 5), 0.1)
     """
     J = np.asarray(J_arm, dtype=float)
-    finite = J[np.isfinite(J)]
-    if controller.is_proper:
-        r = controller.realization()
-        return arm_inertia_sweep(params, (r.A, r.B, r.C, r.D0), J_arm=finite,
-                                 include_limit=bool(np.isinf(J).any()))
-    loops = [close_loop(SteeringModel(params, J_arm=float(j)), controller) for j in finite]
-    eigs = np.array([cl.poles() for cl in loops])
-    max_real = np.array([cl.max_real_pole() for cl in loops])
-    n_stable = next((k for k, cl in enumerate(loops) if not cl.is_stable()), len(loops))
-    up_to = float(finite[n_stable - 1]) if n_stable else math.nan
-    return ArmInertiaSweep(finite, eigs, max_real, up_to)
+    return arm_inertia_sweep(params, controller, J_arm=J[np.isfinite(J)],
+                             include_limit=bool(np.isinf(J).any()))
 
 
 def _targets(weights: HinfWeights, freq_hz: np.ndarray) -> dict[str, np.ndarray]:

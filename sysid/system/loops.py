@@ -525,6 +525,46 @@ def closed_loop_p(params: SteeringParameters, controller: Any, p: float) -> Para
     return ParametrizedLoop(float(p), Acl, Bcl[0], C, D)
 
 
+def loop_matrix_p(params: SteeringParameters, controller: Any, p: float) -> np.ndarray:
+    """A'_cl(p) of eq. (19) for any controller: proper matrices or an ideal (improper) one.
+
+    Parameters
+    ----------
+    params : SteeringParameters
+    controller : tuple or object
+        A proper controller as for :func:`closed_loop_p`, or anything with a
+        ``realization()`` (e.g. the ideal PID of eq. 3, whose β3·ω̇p term is solved out
+        exactly: it adds β3·i_mot to the pinion inertia).
+    p : float
+        1/(J_s + J_arm) ∈ [0, 1/J_s]; 0 is the limit J_arm → ∞ (Remark 3.2).
+
+    Returns
+    -------
+    numpy.ndarray
+        (4 + nk, 4 + nk) on X = [θs, ωs, θp, ωp, xk]; the same matrix as
+        :func:`close_loop` forms on ``SteeringModel(params, J_arm)`` before any
+        rigid-body reduction.
+
+    References
+    ----------
+    Eq. (3), eq. (19), Remark 3.2.
+
+    Examples
+    --------
+    >>> from sysid.controllers import ClassicalPosition
+    >>> from sysid.system.presets import EPAS, EPAS_GAINS
+    >>> loop_matrix_p(EPAS, ClassicalPosition.from_gains(EPAS_GAINS), 0.0).shape
+    (5, 5)
+    """
+    if not hasattr(controller, "realization"):
+        return closed_loop_p(params, controller, p).A
+    r = controller.realization()
+    A, B = plant_matrices(params, p)
+    Acl, *_ = _interconnect(A, B[:, :2], B[:, 2:3], measurement_matrix(params), r.A, r.B,
+                            r.C, (r.D0, r.D1, r.D2), 1)
+    return Acl
+
+
 # -- the sampled loop: ZOH plant and a discrete controller --------------------------------------
 
 

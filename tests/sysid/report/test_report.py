@@ -107,15 +107,20 @@ def test_root_locus_is_the_robustness_sweep_for_proper_controllers():
     assert loc.stable_up_to == ref.stable_up_to and np.isinf(loc.J_arm[-1])
 
 
-def test_root_locus_of_the_ideal_pid_uses_the_exact_loops():
-    """The ideal PID is improper: its loops are close_loop's on the finite grid."""
+def test_root_locus_of_the_ideal_pid_has_the_exact_loops_poles():
+    """The ideal PID is improper; on every finite grid point its A'_cl(p) has the poles of
+    close_loop on SteeringModel(params, J_arm), and the limit p = 0 is appended."""
     c = ClassicalPosition.from_gains(EPAS_GAINS)
     J = (0.0, 1.0, 3.0, 5.0, 10.0, math.inf)
     loc = report.root_locus(EPAS, c, J)
-    np.testing.assert_array_equal(loc.J_arm, J[:-1])
-    stable = [close_loop(SteeringModel(EPAS, J_arm=j), c).is_stable() for j in J[:-1]]
+    np.testing.assert_array_equal(loc.J_arm, J)
+    loops = [close_loop(SteeringModel(EPAS, J_arm=j), c) for j in J[:-1]]
+    for eig, cl in zip(loc.eigenvalues[:-1], loops, strict=True):
+        np.testing.assert_allclose(np.sort_complex(eig), np.sort_complex(cl.poles()),
+                                   rtol=1e-9, atol=1e-9)
+    stable = [cl.is_stable() for cl in loops]
     assert stable == [True, True, True, False, False]  # EPAS: stable up to ~3.9 kg·m²
-    assert loc.stable_up_to == 3.0 and list(loc.max_real < 0) == stable
+    assert loc.stable_up_to == 3.0 and list(loc.max_real[:-1] < 0) == stable
 
 
 def test_hinf_from_a_controller_file(controller_file, fast_options):

@@ -21,6 +21,7 @@ from sysid.system.loops import (
     close_loop,
     closed_loop_p,
     controller_matrices,
+    loop_matrix_p,
     sampled_loop,
     transfer_matrix,
     zoh,
@@ -231,3 +232,19 @@ def test_sampled_loop_stability_is_the_spectral_radius(J_arm, beta0):
     loop = sampled_loop(zoh_plant(EPAS, H, J_arm=J_arm), ctrl.discrete(H, "euler"))
     assert loop.is_stable() == (np.max(np.abs(np.linalg.eigvals(loop.A))) < 1.0)
     assert loop.outputs == LOOP_OUTPUTS
+
+
+@pytest.mark.parametrize("J_arm", [0.0, 0.057, 1.0])
+def test_loop_matrix_of_the_ideal_pid_is_close_loops_matrix(J_arm):
+    """The ideal PID (improper, β3 solved out) gives the same A'_cl(p) as close_loop."""
+    c = ClassicalPosition.from_gains(EPAS_GAINS)
+    A = loop_matrix_p(EPAS, c, 1.0 / (EPAS.J_s + J_arm))
+    np.testing.assert_allclose(A, close_loop(SteeringModel(EPAS, J_arm=J_arm), c).A,
+                               rtol=1e-13, atol=0.0)
+
+
+def test_loop_matrix_at_p_zero_keeps_the_wheel_at_rest():
+    """Remark 3.2: at p = 0 the wheel rows are θs' = ωs, ωs' = 0 for any controller."""
+    A = loop_matrix_p(EPAS, ClassicalPosition.from_gains(EPAS_GAINS), 0.0)
+    np.testing.assert_array_equal(A[1], np.zeros(A.shape[1]))
+    np.testing.assert_array_equal(A[0, :2], [0.0, 1.0])
