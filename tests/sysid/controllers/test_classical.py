@@ -4,6 +4,7 @@ import control
 import numpy as np
 import pytest
 
+from sysid import analysis, theory
 from sysid.controllers import (
     ClassicalPosition,
     StateSpaceController,
@@ -12,6 +13,7 @@ from sysid.controllers import (
     from_spec,
 )
 from sysid.controllers.base import two_dof_response
+from sysid.controllers.classical import choose_negative_alpha1p
 from sysid.errors import ParameterError
 from sysid.system.loops import close_loop
 from sysid.system.model import SteeringModel
@@ -180,3 +182,28 @@ def test_ideal_closed_loop_improper_channels_refused():
     assert not cl.is_proper("M_mot", "theta_p_ref")
     with pytest.raises(ParameterError, match="improper"):
         cl.state_space("M_mot", "theta_p_ref")
+
+
+def test_choose_negative_alpha1p_follows_proposition_3_1():
+    c = choose_negative_alpha1p(FFB, FFB_GAINS)
+    # Proposition 3.1's interval and eq. (6)'s bound
+    assert -1.0 / FFB.i_mot < c.value < 0.0
+    assert c.value > theory.static_feedback_bounds(FFB, {**FFB_GAINS, "alpha1p": c.value}
+                                                   ).alpha1p_min
+    assert c.delta0 == pytest.approx(1.0 / (1.0 + c.value * FFB.i_mot), rel=1e-12)
+    # the rule: phase margin within 10 % of classical, and the next candidate breaks it
+    pm0 = analysis.margins(SteeringModel(FFB), ClassicalPosition.from_gains(FFB_GAINS))
+    pm = analysis.margins(SteeringModel(FFB), StaticTorqueFeedback.from_gains(
+        FFB_GAINS, alpha1p=c.value)).phase_margin_deg
+    assert pm >= 0.9 * pm0.phase_margin_deg
+    nxt = c.value - 0.05 / FFB.i_mot
+    pm_next = analysis.margins(SteeringModel(FFB), StaticTorqueFeedback.from_gains(
+        FFB_GAINS, alpha1p=nxt)).phase_margin_deg
+    assert pm_next < 0.9 * pm0.phase_margin_deg
+    # and it improves tracking (Proposition 3.1), marginally
+    fc0 = analysis.controller_metrics(SteeringModel(FFB), ClassicalPosition.from_gains(
+        FFB_GAINS)).cutoff_hz
+    fc1 = analysis.controller_metrics(SteeringModel(FFB), StaticTorqueFeedback.from_gains(
+        FFB_GAINS, alpha1p=c.value)).cutoff_hz
+    assert 1.0 < fc1 / fc0 < 1.2
+    assert "Proposition 3.1" in c.sentence("ffb") and "J_arm = 0 and 0.057" in c.sentence("ffb")

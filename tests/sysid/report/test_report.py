@@ -9,9 +9,8 @@ import os
 import numpy as np
 import pytest
 
-from sysid import analysis, report, theory
+from sysid import analysis, report
 from sysid.controllers import ClassicalPosition, StaticTorqueFeedback
-from sysid.controllers.classical import choose_negative_alpha1p
 from sysid.controllers.controller_file import load_controller
 from sysid.controllers.weights import paper_weights
 from sysid.io.paramfile import ParameterFile
@@ -19,32 +18,6 @@ from sysid.robustness import arm_inertia_sweep
 from sysid.system.loops import close_loop
 from sysid.system.model import SteeringModel
 from sysid.system.presets import EPAS, EPAS_GAINS, FFB, FFB_GAINS
-
-
-def test_choose_negative_alpha1p_follows_proposition_3_1():
-    c = choose_negative_alpha1p(FFB, FFB_GAINS)
-    assert report.choose_negative_alpha1p is choose_negative_alpha1p  # one rule, in controllers
-    # Proposition 3.1's interval and eq. (6)'s bound
-    assert -1.0 / FFB.i_mot < c.value < 0.0
-    assert c.value > theory.static_feedback_bounds(FFB, {**FFB_GAINS, "alpha1p": c.value}
-                                                   ).alpha1p_min
-    assert c.delta0 == pytest.approx(1.0 / (1.0 + c.value * FFB.i_mot), rel=1e-12)
-    # the rule: phase margin within 10 % of classical, and the next candidate breaks it
-    pm0 = analysis.margins(SteeringModel(FFB), ClassicalPosition.from_gains(FFB_GAINS))
-    pm = analysis.margins(SteeringModel(FFB), StaticTorqueFeedback.from_gains(
-        FFB_GAINS, alpha1p=c.value)).phase_margin_deg
-    assert pm >= 0.9 * pm0.phase_margin_deg
-    nxt = c.value - 0.05 / FFB.i_mot
-    pm_next = analysis.margins(SteeringModel(FFB), StaticTorqueFeedback.from_gains(
-        FFB_GAINS, alpha1p=nxt)).phase_margin_deg
-    assert pm_next < 0.9 * pm0.phase_margin_deg
-    # and it improves tracking (Proposition 3.1), marginally
-    fc0 = analysis.controller_metrics(SteeringModel(FFB), ClassicalPosition.from_gains(
-        FFB_GAINS)).cutoff_hz
-    fc1 = analysis.controller_metrics(SteeringModel(FFB), StaticTorqueFeedback.from_gains(
-        FFB_GAINS, alpha1p=c.value)).cutoff_hz
-    assert 1.0 < fc1 / fc0 < 1.2
-    assert "Proposition 3.1" in c.sentence("ffb") and "J_arm = 0 and 0.057" in c.sentence("ffb")
 
 
 def test_report_controllers_use_table_ii_for_epas():
