@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from sysid.errors import ParameterError
+from sysid.system.loops import euler
 from sysid.system.model import check_freq_hz
 
 #: The measured plant outputs a controller may use, in the order of v[1:].
@@ -204,9 +205,8 @@ class Controller:
         if dt <= 0 or not np.isfinite(dt):
             raise ParameterError(f"dt: expected a positive sample time in s, got {dt!r}")
         if method == "euler":
-            n = sys_c.nstates
             return control.ss(
-                np.eye(n) + dt * sys_c.A, dt * sys_c.B, sys_c.C, sys_c.D, dt,
+                *euler(sys_c.A, sys_c.B, sys_c.C, sys_c.D, dt), dt,
                 inputs=sys_c.input_labels, outputs=sys_c.output_labels,
                 states=sys_c.state_labels, name=f"{self.name}_d",
             )

@@ -122,10 +122,3 @@ def implementable(K0, T_f: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
     C = np.hstack([Ck, Dk @ Cs])
     D = Dk @ Dn
     return A, B, C, D
-
-
-def euler(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, h: float
-          ) -> tuple[np.ndarray, ...]:
-    """Explicit Euler at step h: (I + hA, hB, C, D)."""
-    n = A.shape[0]
-    return np.eye(n) + h * A, h * B, C.copy(), D.copy()

@@ -39,7 +39,13 @@ import numpy as np
 from sysid.controllers.augmentation import generalized_plant
 from sysid.controllers.weights import HinfWeights
 from sysid.errors import InfeasibleError, ParameterError
-from sysid.system.loops import closed_loop_p, sampled_loop, transfer_matrix, zoh_plant
+from sysid.system.loops import (
+    closed_loop_p,
+    euler,
+    sampled_loop,
+    transfer_matrix,
+    zoh_plant,
+)
 from sysid.system.model import SteeringModel, measurement_matrix, plant_matrices
 from sysid.system.parameters import SteeringParameters
 
@@ -355,8 +361,6 @@ class LoopMaps:
 
     def sampled(self, K: tuple) -> np.ndarray:
         """The sampled loop matrix: ZOH plant at h with the Euler form of K (Remark 3.1)."""
-        from sysid.controllers.reduction import euler
-
         return sampled_loop(self.plant_d, euler(*K, self.h)).A
 
     def d_cl_all(self, dA, dB, dD):

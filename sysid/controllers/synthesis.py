@@ -32,10 +32,10 @@ import numpy as np
 
 from sysid.controllers.augmentation import Regularization, generalized_plant
 from sysid.controllers.hinf import Disc, HinfResult, hinf_norm, hinfsyn
-from sysid.controllers.reduction import euler, implementable, reduce
+from sysid.controllers.reduction import implementable, reduce
 from sysid.controllers.weights import HinfWeights
 from sysid.errors import InfeasibleError, ParameterError, SysidError
-from sysid.system.loops import closed_loop_p, sampled_loop, zoh_plant
+from sysid.system.loops import closed_loop_p, euler, sampled_loop, zoh_plant
 from sysid.system.parameters import SteeringParameters
 
 log = logging.getLogger(__name__)

@@ -132,9 +132,9 @@ def load(path: str | os.PathLike, signals: Any = None, *, rate_hz: float | None 
         MCAP, CSV (``,``/``;``/tab separated, decimal point or comma), Parquet, MATLAB .mat
         (v5 and v7.3) or ASAM MDF4 file; the format is detected from the content.
     signals : dict, str, os.PathLike, sequence of str or None
-        Signal map (docs/architecture.md), a TOML file holding one, a list of canonical names from the
-        default map, or None for the default map (the project's own layouts; signals absent
-        from the file are skipped).
+        Signal map (format in docs/architecture.md), a TOML file holding one, a list of
+        canonical names from the default map, or None for the default map (the project's
+        own layouts; signals absent from the file are skipped).
     rate_hz : float, optional
         Rate of the output grid.  Default: the native rate (no resampling when all signals
         share one uniform clock; values and stamps then pass through exactly).

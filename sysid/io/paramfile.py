@@ -1,4 +1,4 @@
-"""The parameter file of docs/architecture.md (TOML): written by ``sysid fit``, read by every other verb.
+"""The parameter file (TOML, docs/architecture.md): written by ``sysid fit``, read by others.
 
 .. code-block:: toml
 

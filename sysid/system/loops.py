@@ -115,6 +115,25 @@ def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray
     return E[:n, :n].copy(), E[:n, n:].copy()
 
 
+def euler(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, h: float
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Explicit Euler at step ``h``: (I + hA, hB, C, D), the controller rule of the paper's rig.
+
+    Its stability region is the disc |1 + hλ| < 1 of Remark 3.1 (``Disc(h)``).
+
+    Examples
+    --------
+    >>> Ad, Bd, Cd, Dd = euler(np.array([[-10.0]]), np.array([[1.0]]), np.array([[2.0]]),
+    ...                        np.array([[0.0]]), 1e-3)
+    >>> float(Ad[0, 0]), float(Bd[0, 0])
+    (0.99, 0.001)
+    """
+    A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, B, C, D))
+    if A.size == 0:
+        return np.zeros((0, 0)), np.zeros((0, D.shape[1])), np.zeros((D.shape[0], 0)), D.copy()
+    return np.eye(A.shape[0]) + h * A, h * B, C.copy(), D.copy()
+
+
 def transfer_matrix(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
                     points: np.ndarray) -> np.ndarray:
     """C (λI − A)⁻¹ B + D at each complex point λ (s = jω, or z = e^{jωT}), batched.

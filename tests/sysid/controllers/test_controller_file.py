@@ -16,12 +16,11 @@ from sysid.controllers.controller_file import (
     write_controller,
     write_controller_mat,
 )
-from sysid.controllers.reduction import euler
 from sysid.controllers.statespace import StateSpaceController
 from sysid.controllers.synthesis import default_hinf_synthesis
 from sysid.controllers.weights import EPAS_WEIGHTS
 from sysid.errors import ParameterError
-from sysid.system.loops import close_loop
+from sysid.system.loops import close_loop, euler
 from sysid.system.model import SteeringModel
 from sysid.system.presets import EPAS, EPAS_GAINS
 
