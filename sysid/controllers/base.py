@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from sysid.errors import ParameterError
-from sysid.system.loops import euler
+from sysid.system.loops import euler, transfer_matrix
 from sysid.system.model import check_freq_hz
 
 #: The measured plant outputs a controller may use, in the order of v[1:].
@@ -101,10 +101,7 @@ class Realization:
         s = 2j * np.pi * f
         H = self.D0.T + self.D1.T * s + self.D2.T * s**2  # (4, n)
         if self.order:
-            eye = np.eye(self.order)
-            rhs = np.broadcast_to(self.B, (f.size, *self.B.shape))
-            X = np.linalg.solve(s[:, None, None] * eye - self.A, rhs)
-            H = H + np.einsum("ik,fkj->jf", self.C, X)
+            H = H + transfer_matrix(self.A, self.B, self.C, np.zeros_like(self.D0), s)[:, 0].T
         return H
 
 
@@ -280,9 +277,7 @@ def two_dof_response(
     n = sys_d.nstates
     A, B, C, D = (np.asarray(m, dtype=float) for m in (sys_d.A, sys_d.B, sys_d.C, sys_d.D))
     if n:
-        rhs = np.broadcast_to(B, (f.size, *B.shape))
-        X = np.linalg.solve(z[:, None, None] * np.eye(n) - A, rhs)
-        H = np.einsum("ik,fkj->jf", C, X) + D.T
+        H = transfer_matrix(A, B, C, D, z)[:, 0].T
     else:
         H = np.repeat(D.T, f.size, axis=1).astype(complex)
     if derivative_inputs:
