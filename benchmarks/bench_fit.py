@@ -4,8 +4,9 @@ Baseline: every model evaluation (each residual and each Jacobian column of
 every least-squares iteration) builds the state space of eq. (2)
 (``SteeringModel.state_space()``) and calls ``control.frequency_response`` per
 parameter set — the usual way.
-Ours: :class:`sysid.fit.SteeringGreyBox`, the closed-form response batched over
-all parameter sets of a Jacobian in one NumPy call. Same data (an EPAS sweep
+Ours: :class:`sysid.identification.SteeringGreyBox`, the closed-form response
+(:func:`sysid.system.model.response`) batched over all parameter sets of a
+Jacobian in one NumPy call. Same data (an EPAS sweep
 simulated with ``sysid.simulation``, parameters scaled by seeded factors), same
 starts, same optimizer settings; the two fits must agree.
 
@@ -50,14 +51,14 @@ def make_control_model(base):
 def main() -> int:
     import logging
 
-    from sysid.identification import SteeringGreyBox, fit
-    from sysid.identification.pipeline import estimate_fit_data
+    import sysid
+    from sysid.identification import SteeringGreyBox
     from sysid.simulation import recording_from_simulation, simulate_for_fit
     from sysid.system.presets import EPAS
 
     logging.disable(logging.WARNING)
     true, sim = simulate_for_fit("epas", 5, duration_s=120.0)
-    data = estimate_fit_data(recording_from_simulation(sim)).plant
+    data = sysid.estimate(recording_from_simulation(sim))
     ours = SteeringGreyBox.create(EPAS)
     baseline = make_control_model(ours)
     n_points = sum(c.freq_hz.size for c in data.select(*data.excited_band_hz).channel_data)
@@ -66,7 +67,7 @@ def main() -> int:
 
     def timed(model):
         w0, c0 = time.perf_counter(), time.process_time()
-        res = fit(data, model=model, **kw)
+        res = sysid.fit(data, model=model, **kw)
         return res, time.perf_counter() - w0, time.process_time() - c0
 
     runs = [timed(ours) for _ in range(3)]

@@ -39,28 +39,29 @@ estimate the frequency responses (Welch H1 with coherence), fit the 2-DOF steeri
     new_code_cell("""\
 import tomllib
 import sysid
-from sysid.io import load
-from sysid.identification.pipeline import estimate_fit_data, fit_logs
 
 log_file = DATASETS / "epas_open_loop_p11_per_topic_json_zstd.mcap"
-rec = load(log_file)
+rec = sysid.load(log_file)
 print(rec.metadata.system, rec.metadata.experiment, f"{rec.duration_s:.0f} s at {rec.fs:g} Hz")
 rec.signals.head()"""),
     new_markdown_cell("""\
 ## FRFs of the open-loop sweep
-`estimate_fit_data` estimates G23 = θp/M_mot, G33 = ωp/M_mot and G43 = M_tb/M_mot on the
-linear DFT grid, inside the sweep band found from the recorded excitation."""),
+`sysid.estimate` — the estimation stage of both `sysid fit` and `sysid frf` — estimates
+G23 = θp/M_mot, G33 = ωp/M_mot and G43 = M_tb/M_mot (Welch H1, Hann segments of a third
+of the record, on the linear DFT grid), inside the sweep band found from the recorded
+excitation."""),
     new_code_cell("""\
-frfs = estimate_fit_data(rec)
-for ch in frfs.plant.channels:
-    d = frfs.plant.get(ch)
+frfs = sysid.estimate(rec)
+for ch in frfs.channels:
+    d = frfs.get(ch)
     print(f"{ch}: {d.freq_hz.size} points, {d.freq_hz[0]:.2f}-{d.freq_hz[-1]:.1f} Hz, "
           f"median coherence {np.median(d.coherence):.3f}")"""),
     new_markdown_cell("## Fit (summed NRMSE over G23, G33, G43) against the true parameters"),
     new_code_cell("""\
-result = fit_logs([frfs])
+result = sysid.fit(frfs)
 print(result.table())
-truth = tomllib.loads((DATASETS / "manifest.toml").read_text())["files"][log_file.name]["parameters"]
+manifest = tomllib.loads((DATASETS / "manifest.toml").read_text())
+truth = manifest["files"][log_file.name]["parameters"]
 for name in ("J_s", "J_p", "c_tb"):
     print(f"{name}: fitted {result.values[name]:.4g}, true {truth[name]:.4g}, "
           f"error {100 * (result.values[name] / truth[name] - 1):+.2f} %")"""),
@@ -98,13 +99,14 @@ from sysid.system.model import SteeringModel
 from sysid.plots import plot_tracking
 
 ffb_log = DATASETS / "ffb_closed_loop_p23_bundled_zstd.mcap"
-ffb = estimate_fit_data(load(ffb_log))
-ffb_fit = fit_logs([ffb], direct=False)
+ffb = sysid.estimate(sysid.load(ffb_log))
+ffb_fit = sysid.fit(ffb)
 print(ffb_fit.table())
 meas = ffb.closed.select(*ffb.closed.excited_band_hz).get("theta_p/theta_p_ref")
 f = np.logspace(-1, 1.6, 300)
 model_T = analysis.tracking_response(SteeringModel(ffb_fit.parameters()), ffb.controller, f)
-plot_tracking(f, {"classical": model_T}, {"classical": (meas.freq_hz, meas.response, meas.coherence)},
+plot_tracking(f, {"classical": model_T},
+              {"classical": (meas.freq_hz, meas.response, meas.coherence)},
               title=f"FFb tracking, controller in the log: {ffb.controller.label}",
               show_coherence=True).fig"""),
 ]
@@ -155,7 +157,8 @@ for k, (name, (p, g)) in enumerate(systems.items()):
     T = {key: analysis.tracking_response(m, c, f) for key, c in controllers[name].items()}
     plots.plot_tracking(f, T, title=name.upper(), ax=axes[:, k])
 fig"""),
-    new_markdown_cell("## Fig. 5: closed-loop responses (eq. 17) and the H∞ targets (inverse weights)"),
+    new_markdown_cell("## Fig. 5: closed-loop responses (eq. 17) and the H∞ targets "
+                      "(inverse weights)"),
     new_code_cell("""\
 fig, axes = plots.style.figure(2, 3, size=(13, 7))
 for k, (name, (p, g)) in enumerate(systems.items()):
@@ -186,7 +189,8 @@ for k, (name, (p, g)) in enumerate(systems.items()):
     plots.plot_loop_gains(f, L, title=f"{name.upper()} loop gains", ax=axes2[:, k])
 fig"""),
     new_code_cell("fig2"),
-    new_markdown_cell("## Fig. 9: cut-off over J_arm and step responses at J_arm = 0 and 0.057 kg·m²"),
+    new_markdown_cell("## Fig. 9: cut-off over J_arm and step responses at J_arm = 0 and "
+                      "0.057 kg·m²"),
     new_code_cell("""\
 J = np.round(np.linspace(0.0, 0.4, 9), 3)
 fig, axes = plots.style.figure(2, 3, size=(15, 7))
@@ -198,7 +202,8 @@ for k, (name, (p, g)) in enumerate(systems.items()):
         m = SteeringModel(p, J_arm=j)
         steps = {key: analysis.step_response(m, ctrl, t_end_s=0.8, dt_s=5e-4)
                  for key, ctrl in controllers[name].items()}
-        plots.plot_step_responses(steps, title=f"{name.upper()}, J_arm = {j} kg m²", ax=axes[k, c + 1])
+        plots.plot_step_responses(steps, title=f"{name.upper()}, J_arm = {j} kg m²",
+                                  ax=axes[k, c + 1])
     rows += analysis.compare(p, controllers[name], [0.0, 0.057])
 fig"""),
     new_code_cell("""\

@@ -10,6 +10,7 @@ The pipeline of the paper "Robust H∞ Position Controller for Steering Systems"
 from __future__ import annotations
 
 import importlib
+import sys
 from typing import Any
 
 from sysid.errors import (
@@ -30,11 +31,16 @@ from sysid.system.parameters import SteeringParameters
 
 __version__ = "0.1.0"
 
+# `sysid.presets` is a stable public name (Tables I, II); its home is sysid.system.presets.
+# Registered under the old module path too, so `from sysid.presets import EPAS` keeps working.
+sys.modules.setdefault("sysid.presets", presets)
+
 # Heavier parts are imported on first use: name -> module that defines it.
 _LAZY = {
     "load": "sysid.io",
     "load_many": "sysid.io",
     "Recording": "sysid.recording",
+    "estimate": "sysid.estimation",
     "fit": "sysid.identification",
     "FitResult": "sysid.identification",
     "analysis": "sysid.analysis",

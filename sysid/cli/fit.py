@@ -1,8 +1,10 @@
 """``sysid fit LOG...``: load sweep logs, estimate their FRFs, fit the 2-DOF steering model.
 
 Prints a table like the paper's Table I (values, standard errors, per-channel
-RMSE), writes ``DIR/parameters.toml`` (DESIGN.md) and the fit figures
-(``DIR/fit.png``: measured vs model magnitude/phase and coherence per channel).
+RMSE), writes ``DIR/parameters.toml`` (the parameter file of ``docs/architecture.md``)
+and the fit figures (``DIR/fit.png``: measured vs model magnitude/phase and coherence
+per channel). The FRFs come from the estimation stage (:func:`sysid.estimate`, the
+same as ``sysid frf``), the fit from :func:`sysid.identification.pipeline.fit_logs`.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from sysid.cli._common import Progress, parse_float_list, print_json
-from sysid.errors import ParameterError, SysidError
+from sysid.errors import ParameterError
 
 EPILOG = """\
 examples:
@@ -180,17 +182,19 @@ def _table(result, heading: str) -> str:
 
 def run(args: argparse.Namespace) -> int:
     import sysid.io
-    from sysid.identification.pipeline import estimate_fit_data, fit_logs
+    from sysid.estimation import estimate
+    from sysid.identification.pipeline import fit_logs
 
     band = None
     if args.band:
         b = parse_float_list(args.band, name="--band")
         if len(b) != 2 or not 0 <= b[0] < b[1]:
-            raise ValueError(f"--band: expected F0,F1 with 0 <= F0 < F1 Hz, got {args.band!r}")
+            raise ParameterError(
+                f"--band: expected F0,F1 with 0 <= F0 < F1 Hz, got {args.band!r}")
         band = (b[0], b[1])
     channels = tuple(c.strip() for c in args.channels.split(",") if c.strip())
     if not channels:
-        raise ValueError("--channels: expected a comma-separated list such as G23,G33,G43")
+        raise ParameterError("--channels: expected a comma-separated list such as G23,G33,G43")
     from sysid.system.model import parse_channel
 
     for c in channels:
@@ -199,7 +203,7 @@ def run(args: argparse.Namespace) -> int:
     if controller is not None and not args.closed_loop:
         args.closed_loop = True
     if args.i_mot is not None and not (args.i_mot > 0 and math.isfinite(args.i_mot)):
-        raise ValueError(f"--i-mot: expected a positive gear ratio, got {args.i_mot}")
+        raise ParameterError(f"--i-mot: expected a positive gear ratio, got {args.i_mot}")
     paths = [Path(p) for p in args.logs]
     for p in paths:
         if not p.exists():
@@ -215,7 +219,7 @@ def run(args: argparse.Namespace) -> int:
             bar.advance(0, f"load {p.name}")
             rec = sysid.io.load(p, signals=args.signals)
             bar.advance(1, f"FRF {p.name}")
-            logs.append(estimate_fit_data(
+            logs.append(estimate(
                 rec, system=args.system, i_mot=args.i_mot, controller=controller,
                 closed_loop=True if args.closed_loop else None, band=band,
             ))
@@ -226,7 +230,7 @@ def run(args: argparse.Namespace) -> int:
         results = []
         if args.per_file:
             for lg in logs:
-                bar.advance(0, f"fit {Path(lg.plant.source).name}")
+                bar.advance(0, f"fit {Path(lg.source).name}")
                 results.append(fit_logs([lg], channels=channels, band=band))
                 bar.advance(1)
         else:
@@ -285,5 +289,3 @@ def run(args: argparse.Namespace) -> int:
 
 
 __all__ = ["register", "run"]
-
-_ = SysidError  # re-exported for callers that catch the CLI's errors

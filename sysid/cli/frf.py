@@ -1,32 +1,34 @@
-"""``sysid frf``: estimate (and save, and plot) the FRFs of sine-sweep logs."""
+"""``sysid frf``: estimate (and save, and plot) the FRFs of sine-sweep logs.
+
+The estimate is the estimation stage's (:func:`sysid.estimation.estimate_frf`), with
+the defaults ``sysid fit`` uses: Welch H1, Hann segments of a third of the record,
+50 % overlap, the record padded with half a segment of its end values, the linear
+grid, the trusted sweep band marked as excited. On an open-loop log this is the
+FRF that ``sysid fit`` fits.
+"""
 
 from __future__ import annotations
 
 import argparse
-import logging
 import sys
 from pathlib import Path
 from typing import Any
 
 from sysid.cli._common import print_json, track
-
-log = logging.getLogger("sysid.cli.frf")
-
-#: Plant outputs estimated when present, in the model's channel order (G23, G33, G43).
-OUTPUTS = ("theta_p", "omega_p", "M_tb")
-INPUT = "M_mot"
-REFERENCE = "theta_p_ref"
+from sysid.errors import ParameterError
+from sysid.estimation import METHODS, PLANT_OUTPUTS, estimate_frf
 
 EPILOG = """\
 examples:
   sysid frf logs/epas.mcap -o frf-out
-      open loop: M_mot -> theta_p, omega_p, M_tb (G23, G33, G43); the whole record as one
-      segment, 20 points per decade, excitation band detected from M_mot
+      open loop: M_mot -> theta_p, omega_p, M_tb (G23, G33, G43; net of M_d/i_mot when the
+      rack torque M_d is logged); Hann segments of a third of the record on the linear grid,
+      the sweep band detected from M_mot: the FRFs `sysid fit` fits
   sysid frf logs/ffb.mcap --json
       closed loop (theta_p_ref logged): joint input-output G = G_ry / G_ru, no controller
       model needed; JSON summary on stdout
-  sysid frf bench.csv --signals map.toml --nperseg 8192 --points-per-decade 0
-      Welch, Hann, 8192-sample segments on the linear grid
+  sysid frf bench.csv --signals map.toml --nperseg 8192 --points-per-decade 20
+      8192-sample segments, merged onto a log grid of 20 points per decade
   sysid frf logs/*.mcap --method reference -o cl
       the closed-loop responses from theta_p_ref to every output
 
@@ -43,7 +45,8 @@ def register(subparsers) -> None:
             "Estimate the plant frequency responses of sine-sweep logs: open loop from the "
             "motor torque M_mot to theta_p, omega_p and M_tb (H1 with coherence and Bendat & "
             "Piersol error bounds); closed loop by joint input-output estimation from the "
-            "reference theta_p_ref. Frequencies outside the detected sweep band are marked."
+            "reference theta_p_ref. Frequencies outside the trusted sweep band are not "
+            "marked as excited. The estimate is the one `sysid fit` uses."
         ),
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -52,128 +55,50 @@ def register(subparsers) -> None:
                    help="log files (MCAP, CSV, Parquet, MAT, MF4)")
     p.add_argument("--signals", metavar="MAP",
                    help="signal map (TOML file); the default map if omitted")
-    p.add_argument("--method", choices=("auto", "direct", "joint_io", "reference"),
-                   default="auto",
+    p.add_argument("--method", choices=METHODS, default="auto",
                    help="auto: joint_io if theta_p_ref is logged in a closed-loop log, else "
                         "direct (M_mot -> outputs); reference: theta_p_ref -> outputs")
     p.add_argument("--outputs", metavar="A,B",
-                   help=f"comma-separated outputs (default: those of {','.join(OUTPUTS)} logged)")
+                   help=f"comma-separated outputs (default: those of {','.join(PLANT_OUTPUTS)} "
+                        "logged)")
     p.add_argument("--estimator", choices=("H1", "H2", "Hv"), default="H1",
                    help="direct method only (default H1)")
     p.add_argument("--nperseg", type=int, metavar="N",
-                   help="Welch segment length with a Hann window (default: the whole record as "
-                        "one segment, boxcar window, merged on a log grid)")
+                   help="Welch segment length (default: a third of the record)")
     p.add_argument("--noverlap", type=int, metavar="N", help="segment overlap (nperseg // 2)")
     p.add_argument("--points-per-decade", type=float, metavar="P",
-                   help="log-grid density; 0 keeps the linear grid (default 20 without "
-                        "--nperseg, 0 with it)")
+                   help="merge onto a log grid of this density (default 0: the linear grid)")
     p.add_argument("--no-band", action="store_true",
                    help="do not detect the sweep band (no frequency marked as excited)")
+    p.add_argument("--system", choices=("epas", "ffb"),
+                   help="system, for i_mot when M_d is logged (default: log metadata)")
+    p.add_argument("--i-mot", type=float, metavar="X",
+                   help="gear ratio of the net input M_mot - M_d/i_mot (default: log metadata, "
+                        "else the system's Table I value)")
     p.add_argument("-o", "--output-dir", metavar="DIR", help="write <stem>.frf.npz files here")
     p.add_argument("--plot", action="store_true", help="also write <stem>.frf.png (needs -o)")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     p.set_defaults(func=run)
 
 
-def _outputs(args: argparse.Namespace, names: tuple[str, ...], source: str) -> list[str]:
-    if args.outputs:
-        wanted = [s.strip() for s in args.outputs.split(",") if s.strip()]
-        missing = [s for s in wanted if s not in names]
-        if missing:
-            raise ValueError(f"{source}: --outputs {missing} not in the log (has {list(names)})")
-        return wanted
-    found = [s for s in OUTPUTS if s in names]
-    if not found:
-        raise ValueError(f"{source}: none of the outputs {list(OUTPUTS)} is logged "
-                         f"(has {list(names)}); give --outputs")
-    return found
-
-
-def _method(args: argparse.Namespace, rec: Any) -> str:
-    names = rec.names
-    if args.method != "auto":
-        need = {"direct": [INPUT], "joint_io": [INPUT, REFERENCE], "reference": [REFERENCE]}
-        missing = [s for s in need[args.method] if s not in names]
-        if missing:
-            raise ValueError(f"{rec.metadata.source}: --method {args.method} needs {missing}, "
-                             f"not in the log (has {list(names)})")
-        return args.method
-    experiment = getattr(rec.metadata, "experiment", None)
-    if REFERENCE in names and INPUT in names and experiment != "open_loop":
-        return "joint_io"
-    if INPUT not in names:
-        if REFERENCE in names:
-            return "reference"
-        raise ValueError(f"{rec.metadata.source}: neither {INPUT} nor {REFERENCE} is logged "
-                         f"(has {list(names)})")
-    return "direct"
-
-
-def _contiguous(rec: Any) -> tuple[Any, dict | None]:
-    if not getattr(rec.metadata, "gaps", ()):
-        return rec, None
-    parts = rec.segments()
-    best = max(parts, key=len)
-    log.warning("%s: %d gap(s); using the longest contiguous part (%.3g s of %.3g s)",
-                rec.metadata.source, len(rec.metadata.gaps), best.duration_s, rec.duration_s)
-    t = best.signals.index
-    return best, {"start_s": float(t[0]), "end_s": float(t[-1]), "parts": len(parts)}
-
-
 def estimate_log(rec: Any, args: argparse.Namespace) -> tuple[Any, dict]:
     """The FRF of one recording and a JSON-safe description of how it was made."""
-    import frf
-
-    rec, segment = _contiguous(rec)
-    source = rec.metadata.source
-    method = _method(args, rec)
-    outs = _outputs(args, rec.names, source)
-    df = rec.signals
-    fs = float(rec.fs)
-    n = len(df)
-    units = dict(getattr(rec.metadata, "units", {}) or {})
-    excitation = INPUT if method == "direct" else REFERENCE
-    x = df[excitation].to_numpy()
-    band = None
-    if not args.no_band:
-        try:
-            band = frf.sweep_band(x, fs)
-        except frf.FRFError as exc:
-            log.warning("%s: sweep band not detected from %s (%s)", source, excitation, exc)
-    if args.nperseg is None:
-        kw: dict[str, Any] = {"nperseg": n, "window": "boxcar"}
-        ppd = 20.0 if args.points_per_decade is None else args.points_per_decade
-    else:
-        if args.nperseg > n:
-            raise ValueError(f"{source}: --nperseg {args.nperseg} is longer than the log "
-                             f"({n} samples)")
-        kw = {"nperseg": args.nperseg, "noverlap": args.noverlap, "window": "hann"}
-        ppd = 0.0 if args.points_per_decade is None else args.points_per_decade
-    if ppd < 0:
-        raise ValueError(f"--points-per-decade must be >= 0, got {ppd}")
-    if ppd:
-        kw["points_per_decade"] = ppd
-    y = df[outs].to_numpy()
-    out_units = [units.get(s, "") for s in outs]
-    if method == "direct":
-        h = frf.estimate(df[INPUT].to_numpy(), y, fs, estimator=args.estimator,
-                         input_name=INPUT, output_names=outs, input_unit=units.get(INPUT, ""),
-                         output_units=out_units, band=band, **kw)
-    elif method == "joint_io":
-        h = frf.closed_loop.joint_io(x, df[INPUT].to_numpy(), y, fs, input_name=INPUT,
-                                     output_names=outs, input_unit=units.get(INPUT, ""),
-                                     output_units=out_units, band=band, **kw)
-    else:
-        h = frf.estimate(x, y, fs, input_name=REFERENCE, output_names=outs,
-                         input_unit=units.get(REFERENCE, ""), output_units=out_units,
-                         band=band, **kw)
+    outputs = None
+    if args.outputs:
+        outputs = [s.strip() for s in args.outputs.split(",") if s.strip()]
+    h = estimate_frf(rec, method=args.method, outputs=outputs, nperseg=args.nperseg,
+                     noverlap=args.noverlap, estimator=args.estimator,
+                     points_per_decade=args.points_per_decade, detect_band=not args.no_band,
+                     system=args.system, i_mot=args.i_mot)
+    s = h.settings
     info = {
-        "log": source,
-        "method": method,
-        "excitation": excitation,
-        "band_hz": None if band is None else [band.f_lo_hz, band.f_hi_hz],
-        "sweep": None if band is None else band.summary(),
-        "segment": segment,
+        "log": rec.metadata.source,
+        "method": s["method"],
+        "excitation": s["excitation"],
+        "input": s["input"],
+        "band_hz": s["band_hz"],
+        "sweep": s["sweep"],
+        "segment": s["segment"],
         "frf": h.summary(),
     }
     return h, info
@@ -194,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
     import sysid
 
     if args.plot and not args.output_dir:
-        raise ValueError("--plot needs -o DIR")
+        raise ParameterError("--plot needs -o DIR")
     out_dir = Path(args.output_dir) if args.output_dir else None
     results = []
     for path in track(args.logs, len(args.logs), "frf"):
@@ -217,9 +142,9 @@ def run(args: argparse.Namespace) -> int:
             s = info["frf"]
             band = info["band_hz"]
             sys.stdout.write(
-                f"{info['log']}: {info['method']} from {s['inputs'][0]}, {s['n_freq']} "
+                f"{info['log']}: {info['method']} from {info['input']}, {s['n_freq']} "
                 f"frequencies {s['f_min_hz']:.4g}..{s['f_max_hz']:.4g} Hz"
-                + (f", sweep band {band[0]:.4g}..{band[1]:.4g} Hz" if band else "") + "\n"
+                + (f", band {band[0]:.4g}..{band[1]:.4g} Hz" if band else "") + "\n"
             )
             coh = s.get("median_coherence")
             for i, name in enumerate(s["outputs"]):

@@ -1,14 +1,18 @@
 """Parametric grey-box identification of the steering model (paper section II-B).
 
-:func:`fit` minimizes the summed NRMSE (the definition in ``docs/architecture.md``)
-and returns a frozen :class:`FitResult`. Models: :class:`SteeringGreyBox` (2-DOF
-model, i_mot fixed, optional c_p), :class:`MassDamper`, :class:`TwoInertia`, or any
-:class:`GreyBoxModel` subclass; closed-loop routes (indirect and direct) in
-:mod:`sysid.identification.routes`; whole logs through :mod:`sysid.identification.pipeline`.
+:func:`fit` (public as :func:`sysid.fit`) minimizes the summed NRMSE (the definition
+in ``docs/architecture.md``) and returns a frozen :class:`FitResult`. It takes the
+measured data as :class:`FitData` (from :func:`sysid.estimate`, the estimation
+stage), FRFs, arrays, or recordings (estimated first). Models:
+:class:`SteeringGreyBox` (2-DOF model, i_mot fixed, optional c_p),
+:class:`MassDamper`, :class:`TwoInertia`, or any :class:`GreyBoxModel` subclass;
+closed-loop routes (indirect and direct) in :mod:`sysid.identification.routes`;
+several logs of one system, as ``sysid fit`` fits them, in
+:mod:`sysid.identification.pipeline`.
 """
 
 from sysid.identification.data import ChannelData, FitData
-from sysid.identification.fitter import DEFAULT_CHANNELS, fit
+from sysid.identification.fitter import DEFAULT_CHANNELS, MIN_COHERENCE, fit, steering_model
 from sysid.identification.greybox import (
     GreyBoxModel,
     MassDamper,
@@ -21,6 +25,7 @@ from sysid.identification.result import FitResult
 
 __all__ = [
     "DEFAULT_CHANNELS",
+    "MIN_COHERENCE",
     "ChannelData",
     "FitData",
     "FitResult",
@@ -31,4 +36,5 @@ __all__ = [
     "SteeringGreyBox",
     "TwoInertia",
     "fit",
+    "steering_model",
 ]

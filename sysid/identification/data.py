@@ -3,13 +3,15 @@
 A :class:`FitData` holds, per channel (``"G33"``, or a user model's channel
 name), the frequency grid, the complex response, and — when the estimator gave
 them — the coherence and the variance of the complex estimate. It is built from
-an ``frf.FRF`` (:meth:`FitData.from_frf`), from plain arrays
-(:meth:`FitData.from_arrays`), or by the closed-loop routes of
-:mod:`sysid.identification.routes`.
+a log by the estimation stage (:func:`sysid.estimate`), from an ``frf.FRF``
+(:meth:`FitData.from_frf`), from plain arrays (:meth:`FitData.from_arrays`), or
+by the closed-loop routes of :mod:`sysid.identification.routes`. It is the one
+container of measured data the fitter takes; FRFs themselves are ``frf.FRF``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -17,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from sysid.errors import FitError
+from sysid.frozen import read_only
 from sysid.identification.greybox import Sampling
 from sysid.system.model import INPUTS, OUTPUTS
 
@@ -61,6 +64,7 @@ class ChannelData:
         object.__setattr__(self, "response", _ro(H))
 
     def mask(self, keep: np.ndarray) -> ChannelData:
+        """The channel at the points where ``keep`` (bool, or indices) holds."""
         return ChannelData(
             self.channel, self.freq_hz[keep], self.response[keep],
             None if self.coherence is None else self.coherence[keep],
@@ -92,7 +96,14 @@ class FitData:
     excited_band_hz : (float, float) or None
         The excitation band, when known; the fit's default band.
     info : mapping
-        JSON-safe notes (estimator settings, controller spec, ...).
+        JSON-safe notes (system, i_mot, estimator settings, controller spec, ...);
+        read-only.
+    closed : FitData or None
+        For indirect data (method ``"indirect"``): the measured closed-loop responses
+        y/θp,ref they were computed from (the direct route fits these).
+    controller : Controller or None
+        The controller in the loop of closed-loop data (``info["controller"]`` is its
+        spec, ``info["controller_discretization"]`` how it ran).
 
     Examples
     --------
@@ -107,6 +118,8 @@ class FitData:
     sampling: Sampling | None = None
     excited_band_hz: tuple[float, float] | None = None
     info: Mapping[str, Any] = field(default_factory=dict)
+    closed: FitData | None = field(default=None, repr=False)
+    controller: Any = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         names = [c.channel for c in self.channel_data]
@@ -114,12 +127,20 @@ class FitData:
             raise FitError(f"{self.source}: no measured channels")
         if len(set(names)) != len(names):
             raise FitError(f"{self.source}: duplicate channels {names}")
+        if self.closed is not None and not isinstance(self.closed, FitData):
+            raise FitError(f"{self.source}: closed: expected FitData, got "
+                           f"{type(self.closed).__name__}")
         object.__setattr__(self, "channel_data", tuple(self.channel_data))
-        object.__setattr__(self, "info", dict(self.info))
+        object.__setattr__(self, "info", read_only(dict(self.info)))
 
     @property
     def channels(self) -> tuple[str, ...]:
         return tuple(c.channel for c in self.channel_data)
+
+    @property
+    def system(self) -> str | None:
+        """``"epas"`` or ``"ffb"`` when known (``info["system"]``)."""
+        return self.info.get("system")
 
     def get(self, channel: str) -> ChannelData:
         for c in self.channel_data:
@@ -134,20 +155,16 @@ class FitData:
         return self.get(channel).response
 
     def subset(self, channels: Sequence[str]) -> FitData:
-        return FitData(tuple(self.get(c) for c in channels), self.source, self.method,
-                       self.sampling, self.excited_band_hz, self.info)
+        """These data with only ``channels``."""
+        return self.replace(channel_data=tuple(self.get(c) for c in channels))
 
     def select(self, f_min: float, f_max: float) -> FitData:
         """Keep the points with f_min <= f <= f_max (Hz)."""
-        out = []
-        for c in self.channel_data:
-            out.append(c.mask((c.freq_hz >= f_min) & (c.freq_hz <= f_max)))
-        return FitData(tuple(out), self.source, self.method, self.sampling,
-                       self.excited_band_hz, self.info)
+        return self.replace(channel_data=tuple(
+            c.mask((c.freq_hz >= f_min) & (c.freq_hz <= f_max)) for c in self.channel_data))
 
     def replace(self, **changes: Any) -> FitData:
-        import dataclasses
-
+        """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
     # -- builders ------------------------------------------------------------------------------
@@ -175,6 +192,8 @@ class FitData:
         cls,
         frf_obj: Any,
         channel_map: Mapping[tuple[str, str], str] | None = None,
+        *,
+        common_grid: bool = False,
         **kwargs: Any,
     ) -> FitData:
         """From an ``frf.FRF``: each (output, input) pair becomes a channel.
@@ -182,12 +201,20 @@ class FitData:
         Steering signal names map to ``G_ij`` (``omega_p`` per ``M_mot`` -> ``"G33"``);
         other names give the channel ``output`` (single input) or ``output/input``,
         unless ``channel_map`` names them. Bins with a NaN response or infinite
-        variance are left out. ``FRF.excited`` gives the default band.
+        variance are left out — per channel, or, with ``common_grid``, wherever any
+        channel has one (one grid for every channel, as the indirect route needs).
+        ``FRF.excited`` gives the default band. Further keywords are fields of
+        :class:`FitData`.
         """
         f = np.asarray(frf_obj.freq_hz, dtype=float)
         R = np.asarray(frf_obj.response)
         coh = getattr(frf_obj, "coherence", None)
         var = getattr(frf_obj, "response_variance", None)
+        common = f > 0
+        if common_grid:
+            common = common & np.all(np.isfinite(R), axis=(0, 1))
+            if var is not None:
+                common = common & np.all(np.isfinite(np.asarray(var)), axis=(0, 1))
         outs = tuple(getattr(frf_obj, "output_names", None) or
                      [f"y{i}" for i in range(R.shape[0])])
         ins = tuple(getattr(frf_obj, "input_names", None) or [f"u{j}" for j in range(R.shape[1])])
@@ -203,7 +230,7 @@ class FitData:
                 H = R[i, j]
                 c = None if coh is None else np.asarray(coh)[i, j]
                 v = None if var is None else np.asarray(var)[i, j]
-                keep = np.isfinite(H) & (f > 0)
+                keep = common & np.isfinite(H)
                 if v is not None:
                     keep &= np.isfinite(v)
                 chd = ChannelData(name, f, H, c, v)
@@ -219,7 +246,11 @@ class FitData:
 
 
 def as_fit_data(data: Any) -> list[FitData]:
-    """Normalize what :func:`sysid.fit.fit` accepts into a list of :class:`FitData`."""
+    """Normalize the measured data :func:`sysid.fit` accepts into a list of :class:`FitData`.
+
+    Recordings are the fitter's to estimate (:func:`sysid.estimate`); here: FitData,
+    an ``frf.FRF``, ``{channel: (freq_hz, response)}`` or a list of them.
+    """
     if isinstance(data, FitData):
         return [data]
     if hasattr(data, "response") and hasattr(data, "freq_hz"):

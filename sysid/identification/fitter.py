@@ -1,6 +1,7 @@
 """The parametric frequency-domain fit (paper section II-B): summed NRMSE, log parameters.
 
-:func:`fit` minimizes the sum over channels of the NRMSE of DESIGN.md,
+:func:`fit` (public as :func:`sysid.fit`) minimizes the sum over channels of the
+NRMSE (the definition in ``docs/architecture.md``),
 ‖H_model − H_meas‖₂ / ‖H_meas‖₂ (complex, so phase counts), with
 ``scipy.optimize.least_squares`` in log-parameters within physical bounds,
 from several starts (physically derived guesses and the best points of a
@@ -10,6 +11,10 @@ in log-parameters, evaluated for all parameters in one batched model call.
 Several logs: the cost is the mean over logs of each log's summed NRMSE
 (residuals stacked, each log normalized by its own measured response), so one
 parameter set explains all logs.
+
+Recordings are estimated by the estimation stage (:func:`sysid.estimate`) first;
+without a model, steering logs get :func:`steering_model`, the one rule for the
+default model of measured steering data.
 """
 
 from __future__ import annotations
@@ -28,9 +33,11 @@ from sysid.identification.greybox import GreyBoxModel, SteeringGreyBox
 from sysid.identification.result import FitResult
 from sysid.system.parameters import SteeringParameters
 
-__all__ = ["DEFAULT_CHANNELS", "fit"]
+__all__ = ["DEFAULT_CHANNELS", "MIN_COHERENCE", "fit", "steering_model"]
 
 DEFAULT_CHANNELS = ("G23", "G33", "G43")
+#: Points with a lower coherence are left out of the fit.
+MIN_COHERENCE = 0.2
 _WEIGHTINGS = (None, "none", "coherence", "error", "relative")
 _LOG_STEP = 1e-6
 _CORR_LIMIT = 0.99
@@ -141,22 +148,79 @@ class _Problem:
         return np.concatenate([J.real, J.imag], axis=1).T
 
 
+def steering_model(data: Sequence[FitData], *, fit_c_p: bool | None = None) -> SteeringGreyBox:
+    """The default grey box for measured steering data: the Table I preset with the known i_mot.
+
+    The rack stiffness c_p is fitted (``fit_c_p`` None: decided from the data)
+    when every log is open loop without a logged rack torque M_d and the system is
+    the EPAS: the rack then stays in the loop, while a logged M_d is already in the
+    net input (:func:`sysid.estimate`). ``fit_c_p=True`` asks for it, but never
+    where M_d was logged or the loop was closed.
+
+    Parameters
+    ----------
+    data : sequence of FitData
+        With ``info["system"]`` and ``info["i_mot"]`` (as :func:`sysid.estimate` gives).
+    fit_c_p : bool, optional
+        Fit c_p; default decided as above.
+
+    Returns
+    -------
+    SteeringGreyBox
+
+    Raises
+    ------
+    FitError
+        The system or i_mot is unknown, or the logs disagree on them.
+
+    References
+    ----------
+    Eq. (1)–(2) and Table I; section II-C for c_p.
+    """
+    from sysid.system.presets import parameters_for
+
+    if not data:
+        raise FitError("fit: no measured data")
+    unknown = [d.source for d in data if "system" not in d.info or "i_mot" not in d.info]
+    if unknown:
+        raise FitError(
+            f"{unknown[0]}: the system and i_mot of the data are unknown; give model= (a "
+            "GreyBoxModel, or SteeringParameters with the known i_mot)")
+    systems = {d.info["system"] for d in data}
+    if len(systems) != 1:
+        raise FitError(f"the logs are of different systems {sorted(systems)}; fit them "
+                       "separately (sysid fit --per-file)")
+    i_mots = {float(d.info["i_mot"]) for d in data}
+    if len(i_mots) != 1:
+        raise FitError(f"the logs disagree on i_mot {sorted(i_mots)}")
+    system, i_mot = systems.pop(), i_mots.pop()
+    no_rack_torque = all(d.method == "open_loop" and not d.info.get("rack_torque", False)
+                         for d in data)
+    fit_c_p = (system == "epas") if fit_c_p is None else bool(fit_c_p)
+    return SteeringGreyBox.create(parameters_for(system).replace(i_mot=i_mot),
+                                  fit_c_p=fit_c_p and no_rack_torque)
+
+
+def _measured(data: Any) -> list[FitData]:
+    """The data as FitData; Recordings (alone or in a list) through the estimation stage."""
+    from sysid.estimation import estimate
+    from sysid.recording import Recording
+
+    if isinstance(data, Recording):
+        return [estimate(data)]
+    if isinstance(data, Sequence) and not isinstance(data, str | bytes) and \
+            any(isinstance(d, Recording) for d in data):
+        return [fd for d in data for fd in _measured(d)]
+    return as_fit_data(data)
+
+
 def _resolve_model(model: Any, datasets: list[FitData]) -> GreyBoxModel:
     if isinstance(model, GreyBoxModel):
         return model
     if isinstance(model, SteeringParameters):
         return SteeringGreyBox.create(model)
     if model is None:
-        info = datasets[0].info
-        if "i_mot" in info and "system" in info:
-            from sysid.system.presets import parameters_for
-
-            return SteeringGreyBox.create(
-                parameters_for(info["system"]).replace(i_mot=float(info["i_mot"]))
-            )
-        raise FitError(
-            "fit: give model= (a GreyBoxModel, or SteeringParameters with the known i_mot)"
-        )
+        return steering_model(datasets)
     raise FitError(
         f"model: expected a GreyBoxModel or SteeringParameters, got {type(model).__name__}"
     )
@@ -387,7 +451,7 @@ def fit(
     band: tuple[float, float] | None = None,
     weighting: str | None = None,
     *,
-    min_coherence: float = 0.2,
+    min_coherence: float = MIN_COHERENCE,
     min_points: int | None = None,
     n_random: int = 256,
     seed: int = 0,
@@ -400,26 +464,28 @@ def fit(
 
     Parameters
     ----------
-    data : FitData, frf.FRF, mapping or list of them
+    data : Recording, FitData, frf.FRF, mapping or list of them
         Measured FRFs: :class:`~sysid.identification.data.FitData` (e.g. from
-        :func:`sysid.fit.estimate_fit_data`), an ``frf.FRF`` with steering signal
-        names, ``{channel: (freq_hz, response)}``, or a list (several logs of one
-        system, fitted together).
-    model : GreyBoxModel or SteeringParameters
+        :func:`sysid.estimate`), a :class:`~sysid.recording.Recording` (estimated
+        by :func:`sysid.estimate` with its defaults), an ``frf.FRF`` with steering
+        signal names, ``{channel: (freq_hz, response)}``, or a list (several logs
+        of one system, fitted together).
+    model : GreyBoxModel or SteeringParameters, optional
         The model; ``SteeringParameters`` (with the known i_mot) means
         :class:`SteeringGreyBox` started there. Its specs are never changed.
+        Default: :func:`steering_model` of the data (the logs' system and i_mot).
     channels : sequence of str
         Channels in the cost (default G23, G33, G43; a user model's own channels
         are used when it has none of these).
     band : (f0, f1) Hz, optional
         Fit band; default the data's excitation band, else all points.
     weighting : {None, "coherence", "error", "relative"}
-        None: the plain NRMSE of DESIGN.md; "coherence": each point weighted by
+        None: the plain NRMSE (docs/architecture.md); "coherence": each point weighted by
         γ²; "error": by the inverse random-error bound of the FRF; "relative":
         by 1/|H_meas| (relative complex error, every frequency counts alike —
         for responses spanning decades, e.g. angle per torque).
     min_coherence : float
-        Points with a lower coherence are left out.
+        Points with a lower coherence are left out (default :data:`MIN_COHERENCE`).
     min_points : int, optional
         Fewest points per channel (default max(6, number of free parameters)).
     n_random : int
@@ -444,12 +510,17 @@ def fit(
     Returns
     -------
     FitResult
+        For closed-loop logs the indirect fit; ``sysid fit``
+        (:func:`sysid.identification.pipeline.fit_logs`) also reports the direct
+        closed-loop fit beside it.
 
     Raises
     ------
     FitError
         Too few frequency points in the band, coherence below the threshold
         everywhere, channels not measured, nothing finite to fit.
+    ParameterError
+        An unknown weighting or noise model.
 
     References
     ----------
@@ -468,7 +539,7 @@ def fit(
     """
     if weighting not in _WEIGHTINGS:
         raise ParameterError(f"weighting: expected one of {_WEIGHTINGS}, got {weighting!r}")
-    datasets = as_fit_data(data)
+    datasets = _measured(data)
     gb = _resolve_model(model, datasets)
     if not gb.free_names:
         raise FitError(f"{type(gb).__name__}: every parameter is fixed; nothing to fit")

@@ -10,7 +10,9 @@ Implemented here: :class:`SteeringGreyBox` (the 2-DOF model of paper
 section II-A, eq. 1–2, with i_mot fixed and an optional rack stiffness c_p),
 :class:`MassDamper` (one rigid mass with viscous friction, e.g. the EMPS
 benchmark) and :class:`TwoInertia` (a generic two-inertia drive: motor and load
-coupled by a flexible shaft). User-defined models subclass :class:`GreyBoxModel`
+coupled by a flexible shaft). The steering and two-inertia responses are both
+:func:`sysid.system.model.response`, the one closed form of eq. (1)–(2) in the
+package. User-defined models subclass :class:`GreyBoxModel`
 and implement :meth:`GreyBoxModel._response`.
 
 Known sampling effects of logged data — the zero-order hold on the input and a
@@ -28,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from sysid.errors import ParameterError
-from sysid.system.model import check_freq_hz, parse_channel
+from sysid.system.model import check_freq_hz, response, torsion_modes_hz
 from sysid.system.parameters import SteeringParameters
 
 __all__ = [
@@ -213,8 +215,8 @@ class GreyBoxModel:
             )
         return chans
 
-    def _value_array(self, values: Any) -> np.ndarray:
-        """Values as an array (k, n_params) in spec order (fixed ones included)."""
+    def _value_array(self, values: Any) -> tuple[np.ndarray, bool]:
+        """Values as an array (k, n_params) in spec order (fixed ones included), and batch?"""
         if isinstance(values, Mapping):
             unknown = [k for k in values if k not in self.names]
             if unknown:
@@ -306,8 +308,9 @@ class SteeringGreyBox(GreyBoxModel):
 
     Free: b_s, J_s, c_tb, k_tb, b_p, J_p; fixed: i_mot (known from the design);
     optional c_p (rack stiffness, M_d = c_p·θp), fitted when the rack torque was
-    not logged. The response is the closed form of
-    :meth:`sysid.system.model.SteeringModel.response_matrix`, batched over parameter sets.
+    not logged. The response is :func:`sysid.system.model.response`, the closed form
+    behind :meth:`~sysid.system.model.SteeringModel.response_matrix`, batched over
+    parameter sets (one row per set).
 
     Parameters
     ----------
@@ -358,29 +361,10 @@ class SteeringGreyBox(GreyBoxModel):
         return SteeringParameters.from_dict({n: values[n] for n in SteeringParameters.names()})
 
     def _response(self, p, s, channels):
-        c_p = p["c_p"] if "c_p" in p else 0.0
-        Z_s = p["J_s"] * s**2 + p["b_s"] * s
-        Z_p = p["J_p"] * s**2 + p["b_p"] * s + c_p
-        Z_tb = p["k_tb"] * s + p["c_tb"]
-        det = Z_s * Z_p + Z_tb * (Z_s + Z_p)
-        out = []
-        for ch in channels:
-            i, j = parse_channel(ch)
-            # theta_s, theta_p per unit generalized force of input j
-            if j == 0:
-                ts, tp = (Z_p + Z_tb) / det, Z_tb / det
-            else:
-                g = -1.0 if j == 1 else p["i_mot"]
-                ts, tp = g * Z_tb / det, g * (Z_s + Z_tb) / det
-            out.append((s * ts, tp, s * tp, Z_tb * (ts - tp))[i])
-        return np.stack(np.broadcast_arrays(*out), axis=1)
+        return response(p, s, channels, c_p=p["c_p"] if "c_p" in p else 0.0)
 
     def characteristic_frequencies(self, values):
-        J_s, J_p, c = values["J_s"], values["J_p"], values["c_tb"]
-        return {
-            "antiresonance_hz": math.sqrt(c / J_s) / (2 * math.pi),
-            "resonance_hz": math.sqrt(c * (1 / J_s + 1 / J_p)) / (2 * math.pi),
-        }
+        return torsion_modes_hz(values)
 
     def characteristic_parameters(self):
         # the antiresonance √(c_tb/J_s) and the low-frequency inertia line fix J_s, c_tb and
@@ -522,6 +506,17 @@ complex(1 / (2 * 2j * np.pi + 3))
         return [_clip_to_bounds(self, base), _clip_to_bounds(self, guess)]
 
 
+#: The two-inertia drive is eq. (1)–(2) with the motor as the pinion and the load as the
+#: wheel side: its channels are these steering channels (θl is ωl / s).
+_TWO_INERTIA_CHANNELS = {"theta_m": "G23", "omega_m": "G33", "omega_l": "G13", "theta_l": "G13"}
+
+
+def _two_inertia_as_steering(p: Mapping[str, Any]) -> dict[str, Any]:
+    """TwoInertia parameters under the names of eq. (1)–(2) (motor = pinion, load = wheel)."""
+    return {"J_s": p["J_l"], "b_s": p["b_l"], "c_tb": p["c"], "k_tb": p["k"],
+            "J_p": p["J_m"], "b_p": p["b_m"], "i_mot": p["gain"]}
+
+
 @dataclass(frozen=True)
 class TwoInertia(GreyBoxModel):
     """A generic two-inertia drive: motor J_m, load J_l, shaft stiffness c and damping k.
@@ -532,6 +527,11 @@ class TwoInertia(GreyBoxModel):
     u. With the input gain g fixed at 1, inertias are per unit input (e.g.
     kg·m²/(N·m/A) for a current input). Antiresonance of the motor channel
     √(c/J_l), resonance √(c(1/J_m + 1/J_l)).
+
+    These are eq. (1)–(2) with the motor as the pinion (J_p, b_p, input gain
+    i_mot) and the load as the wheel side (J_s, b_s), coupled by c_tb, k_tb: the
+    response and the two frequencies are those of :func:`sysid.system.model.response`
+    and :func:`sysid.system.model.torsion_modes_hz`.
 
     Examples
     --------
@@ -562,21 +562,13 @@ class TwoInertia(GreyBoxModel):
         ), sampling=sampling)
 
     def _response(self, p, s, channels):
-        Z_m = p["J_m"] * s**2 + p["b_m"] * s
-        Z_l = p["J_l"] * s**2 + p["b_l"] * s
-        Z_c = p["k"] * s + p["c"]
-        det = Z_m * Z_l + Z_c * (Z_m + Z_l)
-        tm = p["gain"] * (Z_l + Z_c) / det
-        tl = p["gain"] * Z_c / det
-        out = {"theta_m": tm, "theta_l": tl, "omega_m": s * tm, "omega_l": s * tl}
-        return np.stack([out[c] for c in channels], axis=1)
+        H = response(_two_inertia_as_steering(p), s, [_TWO_INERTIA_CHANNELS[c] for c in channels])
+        # the load angle is the only channel that is not a model output: ωl / s
+        return np.stack([H[:, k] / s if c == "theta_l" else H[:, k]
+                         for k, c in enumerate(channels)], axis=1)
 
     def characteristic_frequencies(self, values):
-        J_m, J_l, c = values["J_m"], values["J_l"], values["c"]
-        return {
-            "antiresonance_hz": math.sqrt(c / J_l) / (2 * math.pi),
-            "resonance_hz": math.sqrt(c * (1 / J_m + 1 / J_l)) / (2 * math.pi),
-        }
+        return torsion_modes_hz({"J_s": values["J_l"], "J_p": values["J_m"], "c_tb": values["c"]})
 
     def characteristic_parameters(self):
         return {"antiresonance_hz": ("J_l", "c"), "resonance_hz": ("J_m", "k")}

@@ -1,4 +1,4 @@
-"""The frozen result of a parametric fit (:class:`FitResult`)."""
+"""The frozen result of a parametric fit (:class:`FitResult`), read-only all the way down."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from sysid.errors import ParameterError
+from sysid.frozen import read_only, thawed
 from sysid.identification.greybox import GreyBoxModel, SteeringGreyBox
 from sysid.system.model import channel_units
 from sysid.system.parameters import SteeringParameters
@@ -41,8 +42,9 @@ class FitResult:
     correlation : ndarray (n_free, n_free)
         Correlation of the free parameters (order of :attr:`free`).
     rmse, nrmse : mapping channel -> float
-        RMSE in the channel's FRF units and NRMSE (DESIGN.md: ‖H_model − H_meas‖₂
-        / ‖H_meas‖₂, complex, over the fit grid; all logs together).
+        RMSE in the channel's FRF units and NRMSE (the definition in
+        ``docs/architecture.md``: ‖H_model − H_meas‖₂ / ‖H_meas‖₂, complex, over the
+        fit grid; all logs together).
     cost : float
         The minimized cost: the (weighted) NRMSE summed over channels, averaged
         over logs.
@@ -69,6 +71,23 @@ class FitResult:
         The measured FRFs on the fit grid (for plots and residuals).
     extra : mapping
         Further results, e.g. ``{"direct": <FitResult of the direct closed-loop fit>}``.
+
+    Every mapping is read-only (``types.MappingProxyType``, nested ones too), the
+    arrays are not writeable; :meth:`summary` gives plain JSON-safe containers.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sysid.identification import FitData, MassDamper, fit
+    >>> f = np.linspace(0.5, 5.0, 30)
+    >>> data = FitData.from_arrays(f, {"v": 1 / (2.0 * 2j * np.pi * f + 3.0)})  # m = 2, b = 3
+    >>> r = fit(data, model=MassDamper.create())
+    >>> round(r.values["m"], 6), round(r.rmse["v"], 9)
+    (2.0, 0.0)
+    >>> r.values["m"] = 1.0
+    Traceback (most recent call last):
+    ...
+    TypeError: 'mappingproxy' object does not support item assignment
     """
 
     values: Mapping[str, float]
@@ -101,14 +120,16 @@ class FitResult:
     extra: Mapping[str, Any] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
-        c = np.array(self.correlation, dtype=float)
-        c.setflags(write=False)
-        object.__setattr__(self, "correlation", c)
+        object.__setattr__(self, "correlation",
+                           read_only(np.asarray(self.correlation, dtype=float)))
         for name in ("values", "stderr", "rmse", "nrmse", "units", "meanings", "n_points",
                      "characteristic_hz", "extra"):
-            object.__setattr__(self, name, dict(getattr(self, name)))
+            object.__setattr__(self, name, read_only(dict(getattr(self, name))))
+        for name in ("free", "band_hz", "channels", "warnings", "at_bound",
+                     "weakly_identifiable", "files", "data", "correlated"):
+            object.__setattr__(self, name, read_only(tuple(getattr(self, name))))
         if self.sampling is not None:
-            object.__setattr__(self, "sampling", dict(self.sampling))
+            object.__setattr__(self, "sampling", read_only(dict(self.sampling)))
 
     # -- views ---------------------------------------------------------------------------------
     @property
@@ -171,7 +192,7 @@ class FitResult:
                 "names": list(self.free),
                 "matrix": [[_finite_or_none(v) for v in row] for row in self.correlation],
             },
-            "sampling": self.sampling,
+            "sampling": thawed(self.sampling),
             "characteristic_hz": {k: _finite_or_none(v) for k, v in self.characteristic_hz.items()},
             "files": list(self.files),
             "cost_per_file": {k: _finite_or_none(v)
@@ -182,7 +203,15 @@ class FitResult:
         return out
 
     def to_parameter_file(self, system: str | None = None):
-        """The parameter file of DESIGN.md (:class:`sysid.io.paramfile.ParameterFile`)."""
+        """The parameter file of ``sysid fit`` (:class:`sysid.io.paramfile.ParameterFile`).
+
+        The format is described in ``docs/architecture.md``.
+
+        Raises
+        ------
+        ParameterError
+            The system is unknown, or the model is not the steering model.
+        """
         from sysid.io.paramfile import ParameterFile
 
         system = system or self.system
@@ -202,7 +231,7 @@ class FitResult:
             "files": list(self.files),
         }
         if self.sampling:
-            fit_table["sampling"] = dict(self.sampling)
+            fit_table["sampling"] = thawed(self.sampling)
         if "c_p" in self.values:
             fit_table["c_p"] = float(self.values["c_p"])
         if self.warnings:
@@ -210,7 +239,7 @@ class FitResult:
         return ParameterFile(system=system, parameters=params, stderr=stderr, fit=fit_table)
 
     def to_toml(self, system: str | None = None) -> str:
-        """The parameter file text (TOML, DESIGN.md) of a steering fit."""
+        """The parameter file text (TOML, ``docs/architecture.md``) of a steering fit."""
         return self.to_parameter_file(system).to_toml()
 
     def table(self) -> str:

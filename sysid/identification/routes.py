@@ -15,6 +15,7 @@ discrete controller as executed on the rig, evaluated at z = e^{jωT}):
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -104,6 +105,14 @@ def indirect_fit_data(
     large terms and a relative error ε in T becomes ε·Σ|C_y T|/|S| in G: points
     with that amplification above ``max_amplification`` are left out (the
     integral action makes it large at the lowest frequencies).
+
+    The result keeps ``closed`` (and its ``controller``) for the direct route.
+
+    Raises
+    ------
+    FitError
+        A fed-back response is not measured, the responses are on different
+        grids, or every point is amplified beyond ``max_amplification``.
     """
     loop = loop_channels or STEERING_LOOP_CHANNELS
     missing = [c for c in loop.values() if c not in closed.channels]
@@ -144,7 +153,7 @@ def indirect_fit_data(
     info["indirect_max_amplification"] = max_amplification
     info["indirect_points_dropped"] = int(np.count_nonzero(~keep))
     return FitData(tuple(chans), closed.source, "indirect", closed.sampling,
-                   closed.excited_band_hz, info)
+                   closed.excited_band_hz, info, closed=closed, controller=closed.controller)
 
 
 def _indirect(f, T, parts, C_r, C_y):
@@ -210,13 +219,9 @@ class ClosedLoopGreyBox(GreyBoxModel):
         return self.plant.sampling
 
     def with_sampling(self, sampling):
-        import dataclasses
-
         return dataclasses.replace(self, plant=self.plant.with_sampling(sampling), _cache={})
 
     def with_specs(self, **changes):
-        import dataclasses
-
         return dataclasses.replace(self, plant=self.plant.with_specs(**changes))
 
     def initial_guesses(self, data):

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -98,6 +99,151 @@ def measurement_matrix(params: SteeringParameters) -> np.ndarray:
     return np.array([[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0], [c, k, -c, -k]])
 
 
+def response(
+    params: SteeringParameters | Mapping[str, Any],
+    s: Any,
+    channels: Sequence[str] | None = None,
+    *,
+    J_arm: Any = 0.0,
+    c_p: Any = 0.0,
+) -> np.ndarray:
+    """The closed-form response of eq. (1)–(2), batched over parameter sets and frequencies.
+
+    The one evaluation of the 2-DOF model's frequency response in the package:
+    :meth:`SteeringModel.response_matrix` and the grey boxes of
+    :mod:`sysid.identification.greybox` (which evaluate many parameter sets at
+    once) both call it. With the impedances Z_s = (J_s + J_arm) s² + b_s s,
+    Z_p = J_p s² + b_p s + c_p, Z_tb = k_tb s + c_tb and
+    det = Z_s Z_p + Z_tb (Z_s + Z_p), the angles per generalized force are the
+    inverse of the 2×2 impedance matrix, and the twist θs − θp that sets M_tb
+    is its own closed form ([Z_p, −Z_s]/det), never the difference of two nearly
+    equal angles, so M_tb keeps its digits at low frequency. No transfer-function
+    polynomials and no per-frequency loop: lightly damped modes keep their digits.
+
+    Parameters
+    ----------
+    params : SteeringParameters or mapping
+        The seven fields of :class:`SteeringParameters` (a mapping may hold arrays
+        that broadcast against ``s``, e.g. shape (k, 1) for k parameter sets).
+        Not validated here: the callers hold validated values.
+    s : array_like, complex
+        Laplace variable on the grid, s = 2πj·freq_hz (rad/s), shape (n,).
+    channels : sequence of str, optional
+        ``"Gij"`` names (output i: 1 ωs, 2 θp, 3 ωp, 4 M_tb; input j: 1 M_arm,
+        2 M_d, 3 M_mot). Default: every channel.
+    J_arm : float or array_like, default 0
+        Arm inertia coupled to the wheel, kg·m² (adds to J_s).
+    c_p : float or array_like, default 0
+        Rack stiffness at the pinion, N·m/rad (M_d = c_p θp + M_d,ext).
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex, shape ``(..., 4, 3, n)`` for every channel, else
+        ``(..., len(channels), n)``; ``...`` is the broadcast shape of the
+        parameters without the frequency axis (e.g. (k,) for (k, 1) arrays).
+
+    Raises
+    ------
+    ParameterError
+        An unknown channel name.
+
+    References
+    ----------
+    Eq. (1)–(2) of the paper (section II-A).
+
+    Examples
+    --------
+    >>> from sysid.system.presets import EPAS
+    >>> s = 2j * np.pi * np.array([1e-7])
+    >>> G43 = response(EPAS, s, ("G43",))[0, 0]    # at DC: -i_mot b_s / (b_s + b_p)
+    >>> bool(np.isclose(G43, -EPAS.i_mot * EPAS.b_s / (EPAS.b_s + EPAS.b_p), rtol=1e-6))
+    True
+    >>> batch = {**EPAS.as_dict(), "J_s": np.array([[0.03], [0.04]])}
+    >>> response(batch, s).shape
+    (2, 4, 3, 1)
+    """
+    p = params.as_dict() if isinstance(params, SteeringParameters) else params
+    s = np.asarray(s)
+    s2 = s**2
+    Z_s = (p["J_s"] + J_arm) * s2 + p["b_s"] * s
+    Z_p = p["J_p"] * s2 + p["b_p"] * s + c_p
+    Z_tb = p["k_tb"] * s + p["c_tb"]
+    det = Z_s * Z_p + Z_tb * (Z_s + Z_p)
+    i_mot = p["i_mot"]
+    cache: dict[tuple[int, int], np.ndarray] = {}
+
+    def angle(j: int, k: int) -> np.ndarray:
+        """θs (k = 0), θp (k = 1) or the twist θs − θp (k = 2) per unit input j."""
+        if (j, k) in cache:
+            return cache[j, k]
+        if j == 0:  # M_arm: a unit generalized force on θs
+            cache[j, k] = (Z_p + Z_tb if k == 0 else Z_tb if k == 1 else Z_p) / det
+        else:  # M_d (−1) and M_mot (i_mot) act on θp: g times the column of M⁻¹
+            g = -1.0 if j == 1 else i_mot
+            cache[j, k] = (-g * Z_s) / det if k == 2 else \
+                ((Z_tb if k == 0 else Z_s + Z_tb) / det) * g
+        return cache[j, k]
+
+    pairs = [parse_channel(c) for c in channels] if channels is not None else \
+        [(i, j) for i in range(len(OUTPUTS)) for j in range(len(INPUTS))]
+    out = []
+    for i, j in pairs:  # outputs ωs = s θs, θp, ωp = s θp, M_tb = Z_tb (θs − θp)
+        if i == 0:
+            out.append(s * angle(j, 0))
+        elif i == 1:
+            out.append(angle(j, 1))
+        elif i == 2:
+            out.append(s * angle(j, 1))
+        else:
+            out.append(Z_tb * angle(j, 2))
+    H = np.stack(np.broadcast_arrays(*out), axis=-2)
+    if channels is None:
+        H = H.reshape((*H.shape[:-2], len(OUTPUTS), len(INPUTS), H.shape[-1]))
+    return H
+
+
+def torsion_modes_hz(
+    params: SteeringParameters | Mapping[str, float], *, J_arm: float = 0.0
+) -> dict[str, float]:
+    """The undamped torsion antiresonance and resonance of eq. (1)–(2), Hz (c_p = 0).
+
+    With the wheel side J_s + J_arm and the pinion J_p coupled by c_tb: the
+    antiresonance of the pinion-driven responses (G23, G33: the wheel side alone
+    on the torsion bar) is √(c_tb/(J_s + J_arm)), the resonance (the zero of
+    det in :func:`response`) √(c_tb (1/(J_s + J_arm) + 1/J_p)).
+
+    Parameters
+    ----------
+    params : SteeringParameters or mapping
+        ``J_s``, ``J_p`` and ``c_tb`` are read.
+    J_arm : float, default 0
+        Arm inertia coupled to the wheel, kg·m².
+
+    Returns
+    -------
+    dict
+        ``{"antiresonance_hz": ..., "resonance_hz": ...}``.
+
+    References
+    ----------
+    Eq. (1)–(2) (section II-A), undamped and without rack stiffness.
+
+    Examples
+    --------
+    >>> modes = torsion_modes_hz({"J_s": 0.04, "J_p": 0.04, "c_tb": 160.0})
+    >>> ratio = modes["resonance_hz"] / modes["antiresonance_hz"]
+    >>> round(modes["antiresonance_hz"], 4), round(ratio, 4)
+    (10.0658, 1.4142)
+    """
+    p = params.as_dict() if isinstance(params, SteeringParameters) else params
+    J_wheel = p["J_s"] + J_arm
+    return {
+        "antiresonance_hz": math.sqrt(p["c_tb"] / J_wheel) / (2 * math.pi),
+        "resonance_hz": math.sqrt(p["c_tb"] * (1 / J_wheel + 1 / p["J_p"])) / (2 * math.pi),
+    }
+
+
 @dataclass(frozen=True)
 class SteeringModel:
     """The linear 2-DOF steering model, eq. (1)–(2), with a coupled arm inertia and rack stiffness.
@@ -156,36 +302,14 @@ class SteeringModel:
     def response_matrix(self, freq_hz: Sequence[float] | np.ndarray) -> np.ndarray:
         """Complex response of every channel, shape (4 outputs, 3 inputs, n_freq).
 
-        Evaluated in closed form from the 2×2 mechanical impedance matrix
-        (eq. 1 in the Laplace domain), vectorized over the grid: no per-frequency
-        loop and no transfer-function polynomials, so lightly damped modes keep
-        their digits.
+        The closed form of :func:`response` (eq. 1 in the Laplace domain).
+
+        References
+        ----------
+        Eq. (1)–(2).
         """
-        f = check_freq_hz(freq_hz)
-        s = 2j * np.pi * f
-        p = self.params
-        Z_s = (p.J_s + self.J_arm) * s**2 + p.b_s * s
-        Z_p = p.J_p * s**2 + p.b_p * s + self.c_p
-        Z_tb = p.k_tb * s + p.c_tb
-        det = Z_s * Z_p + Z_tb * (Z_s + Z_p)
-        # theta = M^-1 F with M = [[Z_s + Z_tb, -Z_tb], [-Z_tb, Z_p + Z_tb]]
-        inv = np.empty((2, 2, f.size), dtype=complex)
-        inv[0, 0] = (Z_p + Z_tb) / det
-        inv[0, 1] = Z_tb / det
-        inv[1, 0] = Z_tb / det
-        inv[1, 1] = (Z_s + Z_tb) / det
-        # generalized forces of the inputs on (theta_s, theta_p): M_arm, M_d, M_mot
-        force = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, p.i_mot]])
-        theta = np.einsum("abf,bj->ajf", inv, force)  # (2, 3, n_freq)
-        out = np.empty((4, 3, f.size), dtype=complex)
-        out[0] = s * theta[0]
-        out[1] = theta[1]
-        out[2] = s * theta[1]
-        # the twist θs − θp in closed form ([Z_p, −Z_s]/det per generalized force), not as a
-        # difference of two nearly equal angles: M_tb keeps its digits at low frequency
-        twist = (Z_p[None, :] * force[0][:, None] - Z_s[None, :] * force[1][:, None]) / det
-        out[3] = Z_tb * twist
-        return out
+        s = 2j * np.pi * check_freq_hz(freq_hz)
+        return response(self.params, s, J_arm=self.J_arm, c_p=self.c_p)
 
     def frequency_response(
         self, freq_hz: Sequence[float] | np.ndarray, channels: Sequence[str] = ("G23", "G33", "G43")
@@ -211,6 +335,5 @@ class SteeringModel:
         """
         if isinstance(channels, str):
             channels = (channels,)
-        idx = [parse_channel(ch) for ch in channels]
-        full = self.response_matrix(freq_hz)
-        return np.stack([full[i, j] for i, j in idx])
+        s = 2j * np.pi * check_freq_hz(freq_hz)
+        return response(self.params, s, tuple(channels), J_arm=self.J_arm, c_p=self.c_p)

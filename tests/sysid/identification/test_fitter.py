@@ -9,7 +9,15 @@ import numpy as np
 import pytest
 
 from sysid.errors import FitError
-from sysid.identification import FitData, MassDamper, SteeringGreyBox, TwoInertia, fit
+from sysid.identification import (
+    FitData,
+    MassDamper,
+    Sampling,
+    SteeringGreyBox,
+    TwoInertia,
+    fit,
+    steering_model,
+)
 from sysid.io.paramfile import ParameterFile
 from sysid.system.presets import EPAS, FFB
 
@@ -88,6 +96,42 @@ def test_inputs_not_mutated_and_result_frozen():
         r.correlation[0, 0] = 2.0
 
 
+def test_result_is_read_only_all_the_way_down():
+    f = np.logspace(-0.5, 1.3, 80)
+    data = _steering_data(EPAS, f, noise=0.01).replace(
+        info={"system": "epas", "notes": {"a": [1, 2]}},
+        sampling=Sampling(1e-3))
+    r = fit(data, model=SteeringGreyBox.create(EPAS))
+    for mapping in (r.values, r.stderr, r.rmse, r.nrmse, r.units, r.meanings, r.n_points,
+                    r.characteristic_hz, r.extra, r.extra["cost_per_file"], r.sampling,
+                    r.data[0].info, r.data[0].info["notes"]):
+        with pytest.raises(TypeError):
+            mapping["x"] = 1.0
+    assert isinstance(r.data[0].info["notes"]["a"], tuple)
+    with pytest.raises(ValueError):
+        r.data[0].get("G33").response[0] = 0.0
+    assert isinstance(r.warnings, tuple) and isinstance(r.band_hz, tuple)
+    json.dumps(r.summary(), allow_nan=False)  # still JSON-safe
+    assert r.summary()["sampling"] == {"dt_s": 1e-3, "zoh": True, "delay_s": 0.0}
+
+
+def test_default_steering_model_from_the_data():
+    """One rule: c_p is fitted for EPAS open-loop data without a logged rack torque."""
+    f = np.logspace(-0.5, 1.3, 20)
+    base = _steering_data(EPAS, f).replace(method="open_loop")
+    info = {"system": "epas", "i_mot": EPAS.i_mot}
+    assert "c_p" in steering_model([base.replace(info={**info, "rack_torque": False})]).names
+    assert "c_p" not in steering_model([base.replace(info={**info, "rack_torque": True})]).names
+    assert "c_p" not in steering_model([base.replace(info=info)], fit_c_p=False).names
+    ffb = base.replace(info={"system": "ffb", "i_mot": FFB.i_mot})
+    gb = steering_model([ffb])
+    assert "c_p" not in gb.names and gb.spec("i_mot").initial == FFB.i_mot
+    with pytest.raises(FitError, match="different systems"):
+        steering_model([base.replace(info=info), ffb])
+    with pytest.raises(FitError, match="i_mot"):
+        steering_model([base.replace(info=info), base.replace(info={**info, "i_mot": 3.0})])
+
+
 def test_summary_json_safe_and_parameter_file():
     f = np.logspace(-0.5, 1.3, 80)
     r = fit(_steering_data(EPAS, f, noise=0.01), model=SteeringGreyBox.create(EPAS),
@@ -101,7 +145,7 @@ def test_summary_json_safe_and_parameter_file():
     pf = ParameterFile.from_toml(r.to_toml())
     assert pf.system == "epas" and pf.parameters.J_s == pytest.approx(r.values["J_s"])
     assert "i_mot" not in doc["stderr"] and doc["fit"]["channels"] == list(CH)
-    # NRMSE of DESIGN.md recomputed by hand from the result's data and model
+    # the NRMSE of docs/architecture.md recomputed by hand from the result's data and model
     d = r.data[0].get("G43")
     hm = r.response("G43", d.freq_hz)
     assert r.nrmse["G43"] == pytest.approx(

@@ -8,7 +8,8 @@ is reported weakly identifiable. Statistical coverage over 20 seeds: slow-marked
 import numpy as np
 import pytest
 
-from sysid.identification.pipeline import estimate_fit_data, fit_logs
+import sysid
+from sysid.identification.pipeline import fit_logs
 from sysid.simulation import recording_from_simulation, simulate_for_fit
 
 DAMPINGS = ("b_s", "k_tb", "b_p")
@@ -16,7 +17,7 @@ DAMPINGS = ("b_s", "k_tb", "b_p")
 
 def _fit(system, seed, duration_s=120.0, **kw):
     true, sim = simulate_for_fit(system, seed, duration_s=duration_s)
-    return true, fit_logs([estimate_fit_data(recording_from_simulation(sim))], **kw)
+    return true, fit_logs([sysid.estimate(recording_from_simulation(sim))], **kw)
 
 
 def _rel(res, true, name):
@@ -77,8 +78,9 @@ def test_epas_without_logged_rack_torque_fits_c_p():
     true, sim = simulate_for_fit("epas", 13, duration_s=120.0)
     rec = recording_from_simulation(sim)
     rec = Recording(rec.signals.drop(columns=["M_d"]), rec.metadata)
-    res = fit_logs([estimate_fit_data(rec)])
+    res = fit_logs([sysid.estimate(rec)])
     assert "c_p" in res.free
+    assert sysid.fit(rec).values == res.values  # the same default model through sysid.fit
     assert res.values["c_p"] == pytest.approx(sim.c_p, rel=0.15)
     for n in ("J_s", "c_tb", "J_p"):
         assert abs(_rel(res, true, n)) < 0.05, (n, _rel(res, true, n))

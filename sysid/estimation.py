@@ -1,0 +1,587 @@
+"""The estimation stage: a :class:`~sysid.recording.Recording` to its FRFs and to the fit's data.
+
+One home for how the package estimates frequency responses from a log.
+:func:`estimate_frf` gives the ``frf.FRF`` that ``sysid frf`` writes;
+:func:`estimate` (public as :func:`sysid.estimate`) gives the
+:class:`~sysid.identification.data.FitData` that :func:`sysid.fit` and ``sysid fit``
+consume, from the same FRF. The defaults are stated here, once:
+
+* **Welch H1** (``frf.estimate``) with :data:`WINDOW` (Hann) segments of a third of
+  the record (:data:`SEGMENT_DIVISOR`, at least :data:`MIN_NPERSEG` samples) and
+  50 % overlap (``noverlap = nperseg // 2``): seven segments. Shorter segments
+  bias H1 on a sweep (each passes through the response's transients); n/3 keeps
+  that bias at a few tenths of a percent on the inertias of the simulated sweeps.
+* **Padding**: the record is extended by half a segment of its end values on both
+  sides. A sweep passes its highest frequencies in its last seconds, which would
+  otherwise sit under the vanishing window edge of a single segment.
+* **Grid**: the linear DFT grid (merging onto a coarse log grid smears the torsion
+  resonance and biases k_tb); ``points_per_decade`` merges the spectra onto a log
+  grid over the band instead.
+* **Band**: detected from the recorded excitation (``frf.sweep_band``), then
+  trimmed to where the estimate is trusted (:func:`usable_band`): without its
+  first octave and its last 5 %, where the taper and the start transients bias
+  H1, and not below four bins. It marks ``FRF.excited`` and is the fit's default
+  band (``FitData.excited_band_hz``).
+* **Gaps**: a log with gaps is estimated on its longest contiguous part.
+* **Open loop**: from the motor torque M_mot to θp, ωp, M_tb (G23, G33, G43). With
+  a logged rack torque M_d the input is the net pinion input per unit motor torque,
+  M_mot − M_d/i_mot (i_mot·M_mot − M_d at the pinion, the paper's single input
+  channel), and the FRFs are corrected for M_mot being held (ZOH) while M_d acts
+  continuously (:func:`hold_correction`).
+* **Closed loop**: from the reference θp,ref to θp, ωp, M_tb. The fit's data take
+  the known controller out (the indirect route,
+  :func:`sysid.identification.routes.indirect_fit_data`) and keep the closed-loop
+  responses for the direct route; ``sysid frf`` shows the joint input-output
+  estimate G = G_ry/G_ru by default, which needs no controller model.
+
+The fit's own options (band, coherence threshold, weighting) are those of
+:func:`sysid.fit`; its default band is the band found here.
+
+References
+----------
+Paper section II-B (the sweep experiments and the FRFs G23, G33, G43 that the
+fit of eq. (1)–(2) uses).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+import frf
+from sysid.errors import FitError, MissingSignalError, ParameterError
+from sysid.identification.data import FitData
+from sysid.identification.greybox import Sampling
+from sysid.identification.routes import (
+    STEERING_LOOP_CHANNELS,
+    controller_pair,
+    indirect_fit_data,
+)
+from sysid.recording import Recording
+from sysid.system.presets import parameters_for
+
+__all__ = [
+    "METHODS",
+    "MIN_NPERSEG",
+    "PLANT_OUTPUTS",
+    "SEGMENT_DIVISOR",
+    "WINDOW",
+    "estimate",
+    "estimate_frf",
+    "hold_correction",
+    "segment_length",
+    "usable_band",
+]
+
+log = logging.getLogger(__name__)
+
+#: Welch window of every estimate.
+WINDOW = "hann"
+#: Default segment: the record (before padding) over this divisor.
+SEGMENT_DIVISOR = 3.0
+#: Shortest default segment, samples.
+MIN_NPERSEG = 64
+#: The measured plant outputs, in the model's channel order (G23, G33, G43 per M_mot).
+PLANT_OUTPUTS = ("theta_p", "omega_p", "M_tb")
+#: Estimation routes of :func:`estimate_frf`: M_mot -> y, joint input-output, θp,ref -> y.
+METHODS = ("auto", "direct", "joint_io", "reference")
+
+INPUT = "M_mot"
+REFERENCE = "theta_p_ref"
+RACK_TORQUE = "M_d"
+_NET_RACK = "M_d/i_mot"  # the auxiliary output of the hold correction
+
+
+def segment_length(n: int, nperseg: int | None = None) -> int:
+    """The Welch segment for a record of ``n`` samples: ``nperseg``, or the default.
+
+    Parameters
+    ----------
+    n : int
+        Samples in the record (before the padding).
+    nperseg : int, optional
+        Requested segment; default ``max(MIN_NPERSEG, n // SEGMENT_DIVISOR)``.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ParameterError
+        ``nperseg`` is not positive or longer than the record.
+
+    Examples
+    --------
+    >>> segment_length(60_001), segment_length(60_001, 4096), segment_length(100)
+    (20000, 4096, 64)
+    """
+    if nperseg is None:
+        return max(MIN_NPERSEG, int(n // SEGMENT_DIVISOR))
+    if int(nperseg) < 2:
+        raise ParameterError(f"nperseg: expected at least 2 samples, got {nperseg}")
+    if int(nperseg) > n:
+        raise ParameterError(f"nperseg {nperseg} is longer than the log ({n} samples)")
+    return int(nperseg)
+
+
+def usable_band(band: Any, fs: float, nperseg: int) -> tuple[float, float] | None:
+    """The part of a detected sweep band where the estimate is trusted, Hz.
+
+    The band without its first octave and its last 5 % (the window taper and the
+    start transients bias H1 there), and not below four frequency bins, 4·fs/nperseg.
+
+    Parameters
+    ----------
+    band : frf.ExcitationBand, (f_lo, f_hi) or None
+        The detected sweep band.
+    fs : float
+        Sampling rate, Hz.
+    nperseg : int
+        Welch segment, samples.
+
+    Returns
+    -------
+    (float, float) or None
+        None when ``band`` is None.
+
+    Examples
+    --------
+    >>> usable_band((0.2, 20.0), 1000.0, 20000)
+    (0.4, 19.0)
+    """
+    if band is None:
+        return None
+    lo, hi = (band.f_lo_hz, band.f_hi_hz) if hasattr(band, "f_lo_hz") else band
+    return max(2.0 * float(lo), 4.0 * fs / nperseg), 0.95 * float(hi)
+
+
+def hold_correction(H: frf.FRF, rack: frf.FRF, fs: float) -> frf.FRF:
+    """Account for the rack torque acting continuously while M_mot is held.
+
+    With u = M_mot − M_d/i_mot and θ = G (Z·M_mot − M_d/i_mot) (Z the ZOH factor of
+    :class:`~sysid.identification.greybox.Sampling`, M_d not held), the measured θ/u
+    is G·(Z (1 + H_d) − H_d) with H_d = (M_d/i_mot)/u, so G·Z — what the model with
+    ZOH gives — is θ/u · Z / (Z + (Z − 1) H_d). Without it the sampled rack
+    stiffness looks like extra pinion damping c_p·T/2.
+
+    Parameters
+    ----------
+    H : frf.FRF
+        The FRFs per net input u.
+    rack : frf.FRF
+        H_d = (M_d/i_mot)/u on the same grid (one output).
+    fs : float
+        Sampling rate of the log, Hz.
+
+    Returns
+    -------
+    frf.FRF
+        ``H`` corrected (response times the factor, variance times its squared
+        magnitude).
+
+    References
+    ----------
+    Eq. (2) with the motor torque through a zero-order hold (section II-B).
+
+    Examples
+    --------
+    >>> f = np.array([1.0, 10.0])
+    >>> H = frf.FRF(f, np.array([2.0, 2.0]) + 0j)
+    >>> same = hold_correction(H, frf.FRF(f, np.zeros(2) + 0j), fs=1000.0)   # no rack torque
+    >>> bool(np.allclose(same.response, H.response, rtol=1e-15))
+    True
+    """
+    Z = Sampling(1.0 / fs, zoh=True).factor(H.freq_hz)
+    kappa = Z / (Z + (Z - 1.0) * rack.response[0, 0])
+    var = None if H.response_variance is None else \
+        H.response_variance * np.abs(kappa)[None, None, :] ** 2
+    settings = {**H.settings, "hold_correction": (
+        "M_mot is held (ZOH) but M_d acts continuously: the net-input FRFs are multiplied "
+        "by Z / (Z + (Z - 1) H_d), H_d = (M_d/i_mot)/u, Z the ZOH factor")}
+    return dataclasses.replace(H, response=H.response * kappa[None, None, :],
+                               response_variance=var, settings=settings)
+
+
+# -- helpers --------------------------------------------------------------------------------
+def _require(rec: Recording, names: Sequence[str], what: str) -> None:
+    missing = [n for n in names if n not in rec.names]
+    if missing:
+        raise MissingSignalError(
+            f"{rec.metadata.source}: {what} needs signals {list(names)}; missing {missing} "
+            f"(the log has {sorted(rec.names)}); map them with --signals"
+        )
+
+
+def _signal(rec: Recording, name: str) -> np.ndarray:
+    return np.asarray(rec.signals[name].to_numpy(), dtype=float)
+
+
+def _contiguous(rec: Recording) -> tuple[Recording, dict | None]:
+    """The longest gap-free part of ``rec`` and where it lies (None: no gaps)."""
+    if not rec.metadata.gaps:
+        return rec, None
+    parts = rec.segments()
+    best = max(parts, key=len)
+    log.warning("%s: %d gap(s); using the longest contiguous part (%.3g s of %.3g s)",
+                rec.metadata.source, len(rec.metadata.gaps), best.duration_s, rec.duration_s)
+    t = best.signals.index
+    return best, {"start_s": float(t[0]), "end_s": float(t[-1]), "parts": len(parts)}
+
+
+def _detect(x: np.ndarray, fs: float, source: str, name: str) -> frf.ExcitationBand | None:
+    try:
+        return frf.sweep_band(x, fs)
+    except (frf.FRFError, np.linalg.LinAlgError) as exc:
+        log.warning("%s: sweep band not detected from %s (%s); the whole grid is used",
+                    source, name, exc)
+        return None
+
+
+def _i_mot(rec: Recording, system: str | None, i_mot: float | None) -> float | None:
+    if i_mot is not None:
+        return float(i_mot)
+    if rec.metadata.i_mot:
+        return float(rec.metadata.i_mot)
+    system = system or rec.metadata.system
+    return parameters_for(system.lower()).i_mot if system else None
+
+
+def _method(rec: Recording, method: str) -> str:
+    if method not in METHODS:
+        raise ParameterError(f"method: expected one of {METHODS}, got {method!r}")
+    names = rec.names
+    if method != "auto":
+        need = {"direct": [INPUT], "joint_io": [INPUT, REFERENCE], "reference": [REFERENCE]}
+        _require(rec, need[method], f"method {method!r}")
+        return method
+    if REFERENCE in names and INPUT in names and rec.metadata.experiment != "open_loop":
+        return "joint_io"
+    if INPUT in names:
+        return "direct"
+    if REFERENCE in names:
+        return "reference"
+    raise MissingSignalError(f"{rec.metadata.source}: neither {INPUT} nor {REFERENCE} is logged "
+                             f"(the log has {sorted(names)})")
+
+
+def _outputs(rec: Recording, outputs: Sequence[str] | None) -> list[str]:
+    if outputs is not None:
+        wanted = [outputs] if isinstance(outputs, str) else list(outputs)
+        _require(rec, wanted, "the outputs asked for")
+        return wanted
+    found = [s for s in PLANT_OUTPUTS if s in rec.names]
+    if not found:
+        _require(rec, PLANT_OUTPUTS, "an FRF of the plant outputs")
+    return found
+
+
+def _padded(x: np.ndarray, pad: int) -> np.ndarray:
+    """Half a segment of the end values before and after the record (axis 0)."""
+    return np.concatenate([np.repeat(x[:1], pad, axis=0), x, np.repeat(x[-1:], pad, axis=0)])
+
+
+# -- FRF ------------------------------------------------------------------------------------
+def estimate_frf(
+    recording: Recording,
+    *,
+    method: str = "auto",
+    outputs: Sequence[str] | None = None,
+    nperseg: int | None = None,
+    noverlap: int | None = None,
+    estimator: str = "H1",
+    points_per_decade: float | None = None,
+    band: tuple[float, float] | None = None,
+    detect_band: bool = True,
+    system: str | None = None,
+    i_mot: float | None = None,
+) -> frf.FRF:
+    """The FRFs of a log with the stage's defaults (the module notes): what ``sysid frf`` writes.
+
+    Parameters
+    ----------
+    recording : Recording
+        From :func:`sysid.load`.
+    method : {"auto", "direct", "joint_io", "reference"}
+        ``"direct"``: from M_mot (net of M_d/i_mot when M_d is logged, hold-corrected)
+        to the outputs; ``"joint_io"``: the plant G = G_ry/G_ru from θp,ref through
+        the recorded M_mot (closed loop, no controller model); ``"reference"``: the
+        closed-loop responses from θp,ref. ``"auto"``: joint_io when θp,ref and
+        M_mot are logged and the log is not open loop, else direct, else reference.
+    outputs : sequence of str, optional
+        Default: those of θp, ωp, M_tb that are logged.
+    nperseg, noverlap : int, optional
+        Welch segment (default :func:`segment_length`) and overlap (nperseg // 2).
+    estimator : {"H1", "H2", "Hv"}
+        The direct method only.
+    points_per_decade : float, optional
+        Merge onto a log grid of this density (None or 0: the linear grid).
+    band : (f_lo, f_hi), optional
+        The trusted band, Hz; default detected from the excitation (M_mot for the
+        direct method, θp,ref otherwise) and trimmed by :func:`usable_band`.
+    detect_band : bool
+        False: no band (nothing marked as excited) unless ``band`` is given.
+    system, i_mot : optional
+        The gear ratio of the net input (default the log's metadata, else the Table I
+        value of the system); needed only when M_d is logged.
+
+    Returns
+    -------
+    frf.FRF
+        Outputs per input (``M_mot``, or ``theta_p_ref`` for the reference method),
+        coherence, random-error variance, ``excited`` over the band; ``settings`` also
+        hold the method, the excitation, the band, the detected sweep and the
+        contiguous part used.
+
+    Raises
+    ------
+    MissingSignalError
+        The method's signals or the outputs are not logged.
+    ParameterError
+        An invalid option, or M_d logged without a known i_mot.
+    frf.FRFError
+        The signals do not allow an estimate (constant input, too short, ...).
+
+    References
+    ----------
+    Section II-B (sweep experiments; G23, G33, G43 of eq. (2)).
+
+    Examples
+    --------
+    >>> import pandas as pd, scipy.signal
+    >>> from sysid.recording import Recording, RecordingMetadata
+    >>> fs = 1000.0
+    >>> t = np.arange(0.0, 30.0, 1 / fs)
+    >>> u = scipy.signal.chirp(t, 0.5, 30.0, 20.0, method="logarithmic")
+    >>> df = pd.DataFrame({"M_mot": u, "M_tb": 2.0 * u}, index=pd.Index(t, name="time"))
+    >>> meta = RecordingMetadata(source="doc", format="csv", time_source="column",
+    ...                          start_time_ns=0, fs_hz=fs)
+    >>> h = estimate_frf(Recording(df, meta))
+    >>> h.settings["nperseg"], h.output_names, bool(np.allclose(h.excited_only().response, 2.0))
+    (10000, ('M_tb',), True)
+    """
+    if estimator not in ("H1", "H2", "Hv"):
+        raise ParameterError(f"estimator: expected 'H1', 'H2' or 'Hv', got {estimator!r}")
+    if points_per_decade is not None and not points_per_decade >= 0:
+        raise ParameterError(f"points_per_decade: expected >= 0, got {points_per_decade}")
+    rec, segment = _contiguous(recording)
+    source = rec.metadata.source
+    method = _method(rec, method)
+    if method != "direct" and estimator != "H1":
+        raise ParameterError(f"estimator {estimator!r}: only the direct method takes one "
+                             f"(the {method} estimate is H1)")
+    outs = _outputs(rec, outputs)
+    fs = float(rec.fs)
+    n = len(rec)
+    nps = segment_length(n, nperseg)
+    excitation = INPUT if method == "direct" else REFERENCE
+    sweep = _detect(_signal(rec, excitation), fs, source, excitation) \
+        if band is None and detect_band else None
+    if band is not None:
+        lo, hi = float(band[0]), float(band[1])
+        if not 0 <= lo < hi:
+            raise ParameterError(f"band: expected 0 <= f_lo < f_hi Hz, got {band}")
+        band = (lo, hi)
+    else:
+        band = usable_band(sweep, fs, nps)
+    units = dict(rec.metadata.units)
+    kw: dict[str, Any] = {"nperseg": nps, "noverlap": noverlap, "window": WINDOW,
+                          "output_units": [units.get(s, "") for s in outs], "band": band}
+    if points_per_decade:
+        f_lo, f_hi = (fs / n, fs / 2) if band is None else band
+        kw.update(points_per_decade=float(points_per_decade),
+                  f_min_hz=max(f_lo, fs / nps) * 0.999, f_max_hz=f_hi * 1.001)
+    pad = nps // 2
+    Y = _padded(np.column_stack([_signal(rec, s) for s in outs]), pad)
+    notes: dict[str, Any] = {"input": excitation}
+    if method == "direct":
+        u = _signal(rec, INPUT)
+        rack = RACK_TORQUE in rec.names
+        if rack:
+            gear = _i_mot(rec, system, i_mot)
+            if gear is None:
+                raise ParameterError(
+                    f"{source}: M_d is logged, and the net input M_mot - M_d/i_mot needs the "
+                    "gear ratio i_mot; give the system or i_mot (or log them)")
+            m_d = _signal(rec, RACK_TORQUE) / gear
+            u = u - m_d
+            Y = np.column_stack([Y, _padded(m_d, pad)])
+            kw["output_units"] = [*kw["output_units"], units.get(INPUT, "")]
+            notes["input"] = "M_mot - M_d/i_mot (net pinion input / i_mot)"
+            notes["i_mot"] = gear
+        h = frf.estimate(_padded(u, pad), Y, fs, estimator=estimator, input_name=INPUT,
+                         output_names=[*outs, _NET_RACK] if rack else outs,
+                         input_unit=units.get(INPUT, ""), **kw)
+        if rack:
+            h = hold_correction(h[outs], h[_NET_RACK], fs)
+    elif method == "joint_io":
+        h = frf.closed_loop.joint_io(_padded(_signal(rec, REFERENCE), pad),
+                                     _padded(_signal(rec, INPUT), pad), Y, fs, input_name=INPUT,
+                                     output_names=outs, input_unit=units.get(INPUT, ""), **kw)
+    else:
+        h = frf.estimate(_padded(_signal(rec, REFERENCE), pad), Y, fs, input_name=REFERENCE,
+                         output_names=outs, input_unit=units.get(REFERENCE, ""), **kw)
+    settings = {**h.settings, **notes, "method": method, "excitation": excitation,
+                "padding": pad, "band_hz": None if band is None else list(band),
+                "sweep": None if sweep is None else sweep.summary(), "segment": segment}
+    return dataclasses.replace(h, settings=settings)
+
+
+# -- fit data -------------------------------------------------------------------------------
+def _file_meta(rec: Recording) -> dict:
+    return dict(rec.metadata.file_metadata or {})
+
+
+def _delay_s(rec: Recording, fs: float, delay_s: float | None) -> float:
+    if delay_s is not None:
+        return float(delay_s)
+    meta = _file_meta(rec)
+    for key in ("transport_delay_s", "delay_s"):
+        if key in meta:
+            return float(meta[key])
+    if "delay_samples" in meta:
+        return float(meta["delay_samples"]) / fs
+    return 0.0
+
+
+def _in_band(h: frf.FRF, band: tuple[float, float] | None, source: str) -> frf.FRF:
+    if band is None:
+        return h
+    try:
+        return h.select(*band)
+    except frf.FRFError:
+        raise FitError(f"{source}: no frequency of the FRF lies in the band {band} Hz") from None
+
+
+def estimate(
+    recording: Recording,
+    *,
+    system: str | None = None,
+    i_mot: float | None = None,
+    controller: Any = None,
+    closed_loop: bool | None = None,
+    nperseg: int | None = None,
+    points_per_decade: float | None = None,
+    band: tuple[float, float] | None = None,
+    zoh: bool = True,
+    delay_s: float | None = None,
+) -> FitData:
+    """The measured FRFs of one log, ready for :func:`sysid.fit` (the stage's defaults).
+
+    Open loop: G23, G33, G43 from :func:`estimate_frf` (direct method). Closed loop:
+    the responses from θp,ref (reference method), the known controller taken out
+    (indirect route); the closed-loop responses stay in ``FitData.closed`` and the
+    controller in ``FitData.controller`` for the direct route.
+
+    Parameters
+    ----------
+    recording : Recording
+        From :func:`sysid.load`.
+    system : {"epas", "ffb"}, optional
+        Default: the log's metadata.
+    i_mot : float, optional
+        Known gear ratio; default the metadata's, else the Table I value.
+    controller : Controller or spec dict, optional
+        The controller in the loop (closed loop); default the metadata's spec.
+    closed_loop : bool, optional
+        Default: the metadata's experiment, else whether θp,ref was logged.
+    nperseg : int, optional
+        Welch segment (default :func:`segment_length`: a third of the record).
+    points_per_decade : float, optional
+        Log-grid density (None: the linear grid).
+    band : (f0, f1), optional
+        Default: detected from the recorded excitation (:func:`usable_band`).
+    zoh : bool
+        Include the zero-order hold of the input in the model for this log.
+    delay_s : float, optional
+        Known transport delay (default the metadata's, else 0).
+
+    Returns
+    -------
+    FitData
+        Method ``"open_loop"`` or ``"indirect"``; ``excited_band_hz`` the band;
+        ``sampling`` the log's ZOH and delay; ``info`` the system, i_mot, input and
+        the estimator settings (JSON-safe).
+
+    Raises
+    ------
+    MissingSignalError
+        The log lacks the signals the route needs.
+    FitError
+        A closed-loop log without a known controller (or not a position controller);
+        the system unknown.
+
+    References
+    ----------
+    Section II-B (FRFs G23, G33, G43; indirect identification of the FFb).
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> import sysid
+    >>> logs = Path(sysid.__file__).parents[1] / "datasets"
+    >>> data = sysid.estimate(sysid.load(logs / "epas_open_loop_p11_per_topic_json_zstd.mcap"))
+    >>> data.channels, data.method, data.info["rack_torque"]
+    (('G23', 'G33', 'G43'), 'open_loop', True)
+    """
+    meta = recording.metadata
+    system = (system or meta.system or "").lower() or None
+    if system is None:
+        raise FitError(f"{meta.source}: the system is not in the log's metadata; pass --system")
+    preset = parameters_for(system)
+    i_mot = float(i_mot if i_mot is not None else (meta.i_mot or preset.i_mot))
+    fs = float(recording.fs)
+    sampling = Sampling(1.0 / fs, zoh=zoh, delay_s=_delay_s(recording, fs, delay_s))
+    if closed_loop is None:
+        closed_loop = (meta.experiment == "closed_loop") if meta.experiment else \
+            REFERENCE in recording.names
+    info: dict[str, Any] = {"system": system, "i_mot": i_mot, "fs_hz": fs, "source": meta.source}
+    kw = {"nperseg": nperseg, "points_per_decade": points_per_decade, "band": band}
+
+    if not closed_loop:
+        _require(recording, [INPUT], "the open-loop fit")
+        if not any(n in recording.names for n in PLANT_OUTPUTS):
+            _require(recording, PLANT_OUTPUTS, "the open-loop fit")
+        h = estimate_frf(recording, method="direct", i_mot=i_mot, **kw)
+        info.update(input=h.settings["input"], rack_torque=RACK_TORQUE in recording.names,
+                    frf=dict(h.settings))
+        band_hz = None if h.settings["band_hz"] is None else tuple(h.settings["band_hz"])
+        return FitData.from_frf(_in_band(h, band_hz, meta.source), common_grid=True,
+                                source=meta.source, method="open_loop", sampling=sampling,
+                                excited_band_hz=band_hz, info=info)
+
+    spec = controller if controller is not None else meta.controller_spec()
+    if spec is None:
+        raise FitError(
+            f"{meta.source}: a closed-loop log without a known controller; the indirect route "
+            "takes the controller out and needs it (pass --gains FILE, or log its spec)"
+        )
+    from sysid.controllers import from_spec
+    from sysid.controllers.base import Controller
+
+    ctrl = spec if isinstance(spec, Controller) else from_spec(spec)
+    disc = _file_meta(recording).get("controller_discretization")
+    dt_c, how = 1.0 / fs, "euler"
+    if disc:
+        d = json.loads(disc) if isinstance(disc, str) else dict(disc)
+        dt_c, how = float(d.get("dt", dt_c)), str(d.get("method", how))
+    if ctrl.reference != REFERENCE:
+        raise FitError(f"{meta.source}: closed-loop fit needs a position controller "
+                       f"(reference theta_p_ref), got {ctrl.name} tracking {ctrl.reference}")
+    _require(recording, [REFERENCE, *PLANT_OUTPUTS], "the closed-loop (indirect) fit")
+    h = estimate_frf(recording, method="reference", outputs=PLANT_OUTPUTS, **kw)
+    band_hz = None if h.settings["band_hz"] is None else tuple(h.settings["band_hz"])
+    info.update(input=REFERENCE, rack_torque=False, frf=dict(h.settings),
+                controller=ctrl.to_spec(), controller_discretization={"dt": dt_c, "method": how})
+    names = {(o, REFERENCE): f"{o}/{REFERENCE}" for o in PLANT_OUTPUTS}
+    closed = FitData.from_frf(
+        _in_band(h, band_hz, meta.source), names, common_grid=True, source=meta.source,
+        method="closed_loop", sampling=sampling, excited_band_hz=band_hz, info=info,
+        controller=ctrl)
+    return indirect_fit_data(closed, controller_pair(ctrl, dt=dt_c, method=how),
+                             loop_channels=STEERING_LOOP_CHANNELS)
