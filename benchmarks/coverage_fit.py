@@ -21,11 +21,12 @@ import numpy as np
 
 
 def run_seed(system: str, seed: int, duration_s: float, noise: str = "auto"):
-    from sysid.identification.pipeline import estimate_fit_data, fit_logs
+    from sysid.estimation import estimate
+    from sysid.identification.pipeline import fit_logs
     from sysid.simulation import recording_from_simulation, simulate_for_fit
 
     true, sim = simulate_for_fit(system, seed, duration_s=duration_s)
-    res = fit_logs([estimate_fit_data(recording_from_simulation(sim))], direct=False,
+    res = fit_logs([estimate(recording_from_simulation(sim))], direct=False,
                    noise=noise)
     return true, res
 

@@ -122,15 +122,16 @@ robust stability and cut-off over the arm inertia J_arm."""),
     new_code_cell(SETUP),
     new_code_cell("""\
 import pandas as pd
-from sysid import analysis, report
+from sysid import analysis
 from sysid.controllers import ClassicalPosition, StaticTorqueFeedback, TorquePI
+from sysid.controllers import choose_negative_alpha1p
 from sysid.controllers.synthesis import default_hinf_synthesis
 from sysid.system.model import SteeringModel
 from sysid.system.presets import EPAS, FFB, EPAS_GAINS, FFB_GAINS
 from sysid import plots
 
 systems = {"epas": (EPAS, EPAS_GAINS), "ffb": (FFB, FFB_GAINS)}
-choice = report.choose_negative_alpha1p(FFB, FFB_GAINS)
+choice = choose_negative_alpha1p(FFB, FFB_GAINS)
 print(choice.sentence("ffb"))"""),
     new_markdown_cell("""\
 ## The H∞ designs (default weights of `sysid synth`), verified
@@ -226,8 +227,7 @@ NB3 = [
     new_markdown_cell("""\
 # 03 · Real data: a two-inertia motor bench and the EMPS positioning system
 
-Public measurements nobody here generated (attribution in `datasets/real/ATTRIBUTION.md`
-and `../shared/data/real/README.md`):
+Public measurements nobody here generated (attribution in `datasets/real/ATTRIBUTION.md`):
 
 * **MultisineTypeA** — motor and load coupled by a flexible shaft, current-driven, open
   loop, Schroeder multisine 11–250 Hz, 20 periods: periodic FRF, two-inertia fit.
@@ -244,10 +244,8 @@ from sysid.plots.style import bode_axes, mag_db, phase_deg, legend
 
 
 def real_file(name):
-    for folder in (DATASETS / "real", REPO.parent / "shared" / "data" / "real"):
-        if (folder / name).is_file():
-            return folder / name
-    return None
+    path = DATASETS / "real" / name
+    return path if path.is_file() else None
 
 
 ms = sio.loadmat(real_file("MultisineTypeA.mat"))

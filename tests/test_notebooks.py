@@ -16,19 +16,19 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 NOTEBOOKS = REPO / "notebooks"
-REAL = (REPO / "datasets" / "real", REPO.parent / "shared" / "data" / "real")
+REAL = (REPO / "datasets" / "real",)
 
 #: What each notebook needs: modules, files (any of the alternatives), time budget in s.
 NEEDS = {
     "01_identification.ipynb": {
-        "modules": ("sysid.io", "sysid.identification.pipeline", "sysid.plots.fit", "frf"),
+        "modules": ("sysid.io", "sysid.estimation", "sysid.plots.fit", "frf"),
         "files": ((REPO / "datasets" / "epas_open_loop_p11_per_topic_json_zstd.mcap",),
                   (REPO / "datasets" / "ffb_closed_loop_p23_bundled_zstd.mcap",),
                   (REPO / "datasets" / "manifest.toml",)),
         "budget_s": 90.0,
     },
     "02_controller_design.ipynb": {
-        "modules": ("sysid.controllers.synthesis", "sysid.robustness", "sysid.report"),
+        "modules": ("sysid.controllers.synthesis", "sysid.robustness"),
         "files": (),
         "budget_s": 90.0,
     },

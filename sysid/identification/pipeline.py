@@ -23,7 +23,6 @@ from typing import Any
 import numpy as np
 
 from sysid.errors import FitError
-from sysid.estimation import estimate
 from sysid.identification.data import FitData
 from sysid.identification.fitter import DEFAULT_CHANNELS, fit, steering_model
 from sysid.identification.result import FitResult
@@ -34,17 +33,12 @@ from sysid.identification.routes import (
     controller_pair,
 )
 
-__all__ = ["DIRECT_CHANNELS", "estimate_fit_data", "fit_logs", "spread"]
+__all__ = ["DIRECT_CHANNELS", "fit_logs", "spread"]
 
 log = logging.getLogger(__name__)
 
 #: The closed-loop responses of the direct route (per θp,ref).
 DIRECT_CHANNELS = ("theta_p/theta_p_ref", "M_tb/theta_p_ref")
-
-#: The estimation stage under its earlier name, for callers not yet moved to
-#: :func:`sysid.estimate` (the same function).
-estimate_fit_data = estimate
-
 
 def fit_logs(
     logs: Sequence[FitData],

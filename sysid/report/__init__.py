@@ -19,12 +19,11 @@ Computing apart from drawing, a report is made in two calls::
     titles = sysid.plots.report_pages.write_report_pdf(content, "report.pdf")
 
 The α1' < 0 rule of Proposition 3.1 is
-:func:`sysid.controllers.classical.choose_negative_alpha1p` (also importable from here).
+:func:`sysid.controllers.classical.choose_negative_alpha1p`.
 """
 
 from __future__ import annotations
 
-from sysid.controllers.classical import choose_negative_alpha1p
 from sysid.report.content import (
     C_P_GRID,
     DEFAULT_J_ARM,
@@ -63,7 +62,6 @@ __all__ = [
     "ReportContent",
     "ReportInputs",
     "ReportOptions",
-    "choose_negative_alpha1p",
     "compute_report",
     "controller_labels",
     "input_date",

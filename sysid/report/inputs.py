@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from sysid.controllers.base import Controller
-from sysid.identification.pipeline import estimate_fit_data, fit_logs
+from sysid.estimation import estimate
+from sysid.identification.pipeline import fit_logs
 from sysid.identification.result import FitResult
 from sysid.io import load
 from sysid.io.paramfile import ParameterFile
@@ -84,7 +85,7 @@ def inputs_from_logs(paths: Sequence[str | os.PathLike], *, signals: str | None 
     logs = []
     for path in paths:
         step(f"load {Path(path).name}")
-        logs.append(estimate_fit_data(load(path, signals=signals), system=system))
+        logs.append(estimate(load(path, signals=signals), system=system))
     open_ = [f for f in logs if f.closed is None]
     closed = [f for f in logs if f.closed is not None]
     to_fit = open_ or closed
