@@ -23,6 +23,7 @@ import pandas as pd
 
 from sysid.controllers.base import Controller
 from sysid.errors import ParameterError
+from sysid.frozen import read_only
 from sysid.system.loops import ClosedLoop, close_loop
 from sysid.system.model import SteeringModel
 from sysid.system.parameters import SteeringParameters
@@ -308,6 +309,10 @@ class StepResponse:
     overshoot_pct: float
     settling_time_s: float
     final_value: float
+
+    def __post_init__(self) -> None:
+        for name in ("time_s", "output"):
+            object.__setattr__(self, name, read_only(np.asarray(getattr(self, name))))
 
     def summary(self) -> dict[str, float]:
         return {k: float(getattr(self, k)) for k in

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from sysid.frozen import read_only
 from sysid.system.loops import loop_matrix_p
 from sysid.system.parameters import SteeringParameters
 
@@ -40,6 +41,10 @@ class ArmInertiaSweep:
     eigenvalues: np.ndarray
     max_real: np.ndarray
     stable_up_to: float
+
+    def __post_init__(self) -> None:
+        for name in ("J_arm", "eigenvalues", "max_real"):
+            object.__setattr__(self, name, read_only(getattr(self, name)))
 
     @property
     def robustly_stable(self) -> bool:

@@ -144,7 +144,7 @@ def test_io_never_imports_controllers_even_through_another_module():
 
 
 def test_the_physical_system_imports_nothing_above_it():
-    allowed = ("sysid.system", "sysid.errors")
+    allowed = ("sysid.system", "sysid.errors", "sysid.frozen")
     assert _violations(lambda m, t: m.startswith("sysid.system")
                        and not t.startswith(allowed)) == []
 

@@ -35,6 +35,7 @@ from sysid.controllers.hinf import Disc, HinfResult, hinf_norm, hinfsyn
 from sysid.controllers.reduction import implementable, reduce
 from sysid.controllers.weights import HinfWeights
 from sysid.errors import InfeasibleError, ParameterError, SysidError
+from sysid.frozen import read_only
 from sysid.system.loops import closed_loop_p, euler, sampled_loop, zoh_plant
 from sysid.system.parameters import SteeringParameters
 
@@ -115,6 +116,10 @@ class HinfSynthesis:
     hinf: HinfResult
     solve_time_s: float
     info: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name in ("discrete", "eigenvalues", "stable_up_to", "info"):
+            object.__setattr__(self, name, read_only(getattr(self, name)))
 
     @property
     def order(self) -> int:

@@ -39,6 +39,7 @@ The plant matrices come from :func:`sysid.system.model.plant_matrices` and
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -48,6 +49,7 @@ import numpy as np
 import scipy.linalg
 
 from sysid.errors import ParameterError
+from sysid.frozen import read_only
 from sysid.system.model import OUTPUTS as PLANT_OUTPUTS
 from sysid.system.model import SteeringModel, check_freq_hz, measurement_matrix, plant_matrices
 from sysid.system.parameters import SteeringParameters
@@ -71,6 +73,14 @@ class Realizable(Protocol):
 
 
 # -- linear-systems building blocks -------------------------------------------------------------
+
+
+def _read_only_arrays(result: Any) -> None:
+    """Make every array field of a frozen loop read-only (results are read-only throughout)."""
+    for f in dataclasses.fields(result):
+        value = getattr(result, f.name)
+        if isinstance(value, np.ndarray):
+            object.__setattr__(result, f.name, read_only(value))
 
 
 def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -306,6 +316,9 @@ class ClosedLoop:
     states: tuple[str, ...]
     rigid_body_mode: bool = False
 
+    def __post_init__(self) -> None:
+        _read_only_arrays(self)
+
     def poles(self) -> np.ndarray:
         """Closed-loop eigenvalues, rad/s (the removed rigid-body pole excluded)."""
         return np.linalg.eigvals(self.A)
@@ -493,6 +506,9 @@ class ParametrizedLoop:
     inputs: tuple[str, ...] = ("ref", "M_arm", "M_d")
     outputs: tuple[str, ...] = LOOP_OUTPUTS
 
+    def __post_init__(self) -> None:
+        _read_only_arrays(self)
+
     def tracking_matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(A, B, C, D) of θp/ref, the tracking transfer G_c of Remark 3.1 (SISO)."""
         i = self.outputs.index("theta_p")
@@ -606,6 +622,9 @@ class SampledPlant:
     C: np.ndarray
     dt: float
 
+    def __post_init__(self) -> None:
+        _read_only_arrays(self)
+
 
 def zoh_plant(params: SteeringParameters, dt: float, *, J_arm: float = 0.0,
               c_p: float = 0.0) -> SampledPlant:
@@ -642,6 +661,9 @@ class SampledLoop:
     D: np.ndarray
     dt: float
     outputs: tuple[str, ...] = LOOP_OUTPUTS
+
+    def __post_init__(self) -> None:
+        _read_only_arrays(self)
 
     def spectral_radius(self) -> float:
         """max |eig(A)| (< 1: the sampled loop is stable)."""

@@ -118,3 +118,14 @@ def test_compare_rows_have_stable_names():
     rows = an.compare(FFB, {"classical": ClassicalPosition.from_gains(FFB_GAINS)}, [0.0, 0.5])
     assert rows[0]["stable"] and not rows[1]["stable"]  # eq. 4: FFb loses stability near 0.27
     assert math.isnan(rows[1]["cutoff_hz"])
+
+
+def test_results_are_read_only_all_the_way_down():
+    from sysid.robustness import arm_inertia_sweep
+
+    c = ClassicalPosition.from_gains(EPAS_GAINS)
+    sweep = arm_inertia_sweep(EPAS, c, J_arm=np.array([0.0, 0.057]))
+    step = an.step_response(SteeringModel(EPAS), c, t_end_s=0.1)
+    for array in (sweep.eigenvalues, sweep.max_real, step.output):
+        with pytest.raises(ValueError, match="read-only"):
+            array[0] = 0.0

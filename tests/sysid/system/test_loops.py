@@ -248,3 +248,12 @@ def test_loop_matrix_at_p_zero_keeps_the_wheel_at_rest():
     A = loop_matrix_p(EPAS, ClassicalPosition.from_gains(EPAS_GAINS), 0.0)
     np.testing.assert_array_equal(A[1], np.zeros(A.shape[1]))
     np.testing.assert_array_equal(A[0, :2], [0.0, 1.0])
+
+
+def test_loops_are_read_only_all_the_way_down():
+    cl = close_loop(SteeringModel(EPAS), ClassicalPosition.from_gains(EPAS_GAINS))
+    with pytest.raises(ValueError, match="read-only"):
+        cl.A[0, 0] = 1.0
+    plant = zoh_plant(EPAS, 1e-3)
+    with pytest.raises(ValueError, match="read-only"):
+        plant.Ad[0, 0] = 1.0
