@@ -110,7 +110,12 @@ def mark_pool_worker() -> None:
     _IN_WORKER_POOL = True
 
 
-def _can_fork(path: str) -> bool:
+def can_split(path: str) -> bool:
+    """True when loading ``path`` decodes its chunks on two processes (see ``_read_collect``).
+
+    A fork needs several cores, a file of at least :data:`PARALLEL_MIN_BYTES`, a process
+    with a single thread, and not to be inside ``load_many``'s worker pool already.
+    """
     import threading
 
     return (hasattr(os, "fork") and (os.cpu_count() or 1) > 1
@@ -130,7 +135,7 @@ def _read_collect(path: str, smap: SignalMap, time_source: str):
     """
     wanted = _wanted_topics(smap)
     col = _Collector(path, smap, time_source)
-    if not _can_fork(path):
+    if not can_split(path):
         return col, read_mcap_contents(path, wanted, col)
     import pickle
 

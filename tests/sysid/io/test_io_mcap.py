@@ -241,7 +241,7 @@ def test_two_process_split_equals_serial(tmp_path, mk, monkeypatch, layout):
     p = getattr(mk, layout)(tmp_path / "x.mcap", vals, chunk_size=2048)
     serial = load(p)
     monkeypatch.setattr(mcap_load, "PARALLEL_MIN_BYTES", 0)
-    assert mcap_load._can_fork(str(p))
+    assert mcap_load.can_split(str(p))
     split = load(p)
     assert split.signals.equals(serial.signals)
     np.testing.assert_array_equal(split.time_ns, serial.time_ns)
