@@ -29,7 +29,7 @@ def plot_fit(result: Any, *, channels: Sequence[str] | None = None, n_model: int
 
     Parameters
     ----------
-    result : sysid.fit.FitResult
+    result : sysid.FitResult
         The fit; its ``data`` (the measured FRFs on the fit grid, every log) and
         ``response()`` (the model at the fitted values, sampling effects included)
         are drawn — nothing is refitted.

@@ -223,7 +223,7 @@ class SimulationResult:
         return self.start_time_ns + self.dt_ns * np.arange(self.n_samples, dtype=np.int64)
 
     def metadata(self) -> dict[str, str]:
-        """The ``steering-sysid`` MCAP metadata record of DESIGN.md (string values)."""
+        """The ``steering-sysid`` MCAP metadata record of docs/architecture.md (string values)."""
         meta = {
             "system": self.system,
             "experiment": self.experiment,
@@ -259,7 +259,7 @@ class SimulationResult:
         return doc
 
     def parameter_file(self) -> ParameterFile:
-        """The truth as a parameter file (DESIGN.md) with a ``[truth]`` table."""
+        """The truth as a parameter file (docs/architecture.md) with a ``[truth]`` table."""
         return ParameterFile(self.system, self.parameters, extra={"truth": self.truth()})
 
     def summary(self) -> dict[str, Any]:

@@ -1,4 +1,4 @@
-"""Real measurements (../shared/data/real, public benchmarks): the fit on data nobody here made.
+"""Real measurements (datasets/real, public benchmarks): the fit on data nobody here made.
 
 MultisineTypeA: two-inertia motor bench (current -> motor and load angle), 20
 periods of a multisine on 11–250 Hz; the measured FRF's notch (antiresonance)
@@ -14,9 +14,7 @@ import scipy.io
 from sysid.errors import FitError
 from sysid.identification import FitData, TwoInertia, fit
 
-REAL = Path("/work/shared/data/real")
-if not REAL.is_dir():  # the project's copy
-    REAL = Path(__file__).resolve().parents[3] / "datasets" / "real"
+REAL = Path(__file__).resolve().parents[3] / "datasets" / "real"
 
 
 def _multisine_frf():
