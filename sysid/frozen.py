@@ -7,13 +7,14 @@ too, so a result is read-only all the way down.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import dataclasses
+from collections.abc import Iterable, Mapping
 from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
-__all__ = ["read_only", "thawed"]
+__all__ = ["freeze_fields", "read_only", "thawed"]
 
 
 def read_only(value: Any) -> Any:
@@ -42,6 +43,28 @@ def read_only(value: Any) -> Any:
         out.setflags(write=False)
         return out
     return value
+
+
+def freeze_fields(result: Any, names: Iterable[str] | None = None) -> None:
+    """Replace fields of a frozen dataclass by their :func:`read_only` form, in place.
+
+    Meant for ``__post_init__``; ``names`` defaults to every field (values that are no
+    container stay as they are).
+
+    Examples
+    --------
+    >>> @dataclasses.dataclass(frozen=True)
+    ... class Result:
+    ...     poles: np.ndarray
+    ...     def __post_init__(self):
+    ...         freeze_fields(self)
+    >>> Result(np.zeros(2)).poles.flags.writeable
+    False
+    """
+    if names is None:
+        names = [f.name for f in dataclasses.fields(result)]
+    for name in names:
+        object.__setattr__(result, name, read_only(getattr(result, name)))
 
 
 def thawed(value: Any) -> Any:

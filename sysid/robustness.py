@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from sysid.frozen import read_only
+from sysid.frozen import freeze_fields
 from sysid.system.loops import loop_matrix_p
 from sysid.system.parameters import SteeringParameters
 
@@ -43,8 +43,7 @@ class ArmInertiaSweep:
     stable_up_to: float
 
     def __post_init__(self) -> None:
-        for name in ("J_arm", "eigenvalues", "max_real"):
-            object.__setattr__(self, name, read_only(getattr(self, name)))
+        freeze_fields(self, ("J_arm", "eigenvalues", "max_real"))
 
     @property
     def robustly_stable(self) -> bool:

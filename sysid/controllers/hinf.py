@@ -32,7 +32,7 @@ import numpy as np
 from sysid.controllers import lmi, riccati
 from sysid.controllers.lft import Disc, closed_loop_check, hinf_norm, lft_matrices
 from sysid.errors import ParameterError, VerificationError
-from sysid.frozen import read_only
+from sysid.frozen import freeze_fields
 
 __all__ = ["Disc", "HinfResult", "closed_loop_check", "hinf_norm", "hinfsyn", "lft_matrices"]
 
@@ -73,8 +73,7 @@ class HinfResult:
     info: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for name in ("closed_loop_poles", "controller_poles", "info"):
-            object.__setattr__(self, name, read_only(getattr(self, name)))
+        freeze_fields(self, ("closed_loop_poles", "controller_poles", "info"))
 
     def summary(self) -> dict[str, Any]:
         """JSON-safe summary."""

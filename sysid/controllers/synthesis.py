@@ -35,7 +35,7 @@ from sysid.controllers.hinf import Disc, HinfResult, hinf_norm, hinfsyn
 from sysid.controllers.reduction import implementable, reduce
 from sysid.controllers.weights import HinfWeights
 from sysid.errors import InfeasibleError, ParameterError, SysidError
-from sysid.frozen import read_only
+from sysid.frozen import freeze_fields
 from sysid.system.loops import closed_loop_p, euler, sampled_loop, zoh_plant
 from sysid.system.parameters import SteeringParameters
 
@@ -118,8 +118,7 @@ class HinfSynthesis:
     info: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for name in ("discrete", "eigenvalues", "stable_up_to", "info"):
-            object.__setattr__(self, name, read_only(getattr(self, name)))
+        freeze_fields(self, ("discrete", "eigenvalues", "stable_up_to", "info"))
 
     @property
     def order(self) -> int:

@@ -26,14 +26,6 @@ from sysid.system.model import INPUTS, OUTPUTS
 __all__ = ["ChannelData", "FitData", "steering_channel"]
 
 
-def _ro(a: np.ndarray | None) -> np.ndarray | None:
-    if a is None:
-        return None
-    a = np.array(a)
-    a.setflags(write=False)
-    return a
-
-
 @dataclass(frozen=True)
 class ChannelData:
     """One measured channel: ``freq_hz`` (n,), complex ``response`` (n,), optional extras.
@@ -59,9 +51,9 @@ class ChannelData:
                 v = np.asarray(v, dtype=float).ravel()
                 if v.shape != f.shape:
                     raise FitError(f"{self.channel}: {name} shape {v.shape} != {f.shape}")
-                object.__setattr__(self, name, _ro(v))
-        object.__setattr__(self, "freq_hz", _ro(f))
-        object.__setattr__(self, "response", _ro(H))
+                object.__setattr__(self, name, read_only(v))
+        object.__setattr__(self, "freq_hz", read_only(f))
+        object.__setattr__(self, "response", read_only(H))
 
     def mask(self, keep: np.ndarray) -> ChannelData:
         """The channel at the points where ``keep`` (bool, or indices) holds."""

@@ -23,7 +23,7 @@ from sysid.controllers.base import Controller
 from sysid.controllers.classical import Alpha1pChoice, TorquePI
 from sysid.controllers.controller_file import ControllerFile
 from sysid.controllers.weights import HinfWeights, paper_weights
-from sysid.frozen import read_only
+from sysid.frozen import freeze_fields
 from sysid.identification.result import FitResult
 from sysid.io.paramfile import ParameterFile
 from sysid.report.designs import controller_labels, report_controllers
@@ -169,10 +169,9 @@ class ReportContent:
     options: ReportOptions = field(default_factory=ReportOptions)
 
     def __post_init__(self) -> None:
-        for key in ("controllers", "labels", "freq_hz", "tracking", "closed_loop", "targets",
-                    "loop_gains", "steps", "cutoff_table", "margins", "measured", "sources",
-                    "notes"):
-            object.__setattr__(self, key, read_only(getattr(self, key)))
+        freeze_fields(self, ("controllers", "labels", "freq_hz", "tracking", "closed_loop",
+                             "targets", "loop_gains", "steps", "cutoff_table", "margins",
+                             "measured", "sources", "notes"))
 
     @property
     def params(self) -> SteeringParameters:

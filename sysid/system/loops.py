@@ -39,7 +39,6 @@ The plant matrices come from :func:`sysid.system.model.plant_matrices` and
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -49,7 +48,7 @@ import numpy as np
 import scipy.linalg
 
 from sysid.errors import ParameterError
-from sysid.frozen import read_only
+from sysid.frozen import freeze_fields
 from sysid.system.model import OUTPUTS as PLANT_OUTPUTS
 from sysid.system.model import SteeringModel, check_freq_hz, measurement_matrix, plant_matrices
 from sysid.system.parameters import SteeringParameters
@@ -73,14 +72,6 @@ class Realizable(Protocol):
 
 
 # -- linear-systems building blocks -------------------------------------------------------------
-
-
-def _read_only_arrays(result: Any) -> None:
-    """Make every array field of a frozen loop read-only (results are read-only throughout)."""
-    for f in dataclasses.fields(result):
-        value = getattr(result, f.name)
-        if isinstance(value, np.ndarray):
-            object.__setattr__(result, f.name, read_only(value))
 
 
 def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -317,7 +308,7 @@ class ClosedLoop:
     rigid_body_mode: bool = False
 
     def __post_init__(self) -> None:
-        _read_only_arrays(self)
+        freeze_fields(self)
 
     def poles(self) -> np.ndarray:
         """Closed-loop eigenvalues, rad/s (the removed rigid-body pole excluded)."""
@@ -507,7 +498,7 @@ class ParametrizedLoop:
     outputs: tuple[str, ...] = LOOP_OUTPUTS
 
     def __post_init__(self) -> None:
-        _read_only_arrays(self)
+        freeze_fields(self)
 
     def tracking_matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(A, B, C, D) of θp/ref, the tracking transfer G_c of Remark 3.1 (SISO)."""
@@ -623,7 +614,7 @@ class SampledPlant:
     dt: float
 
     def __post_init__(self) -> None:
-        _read_only_arrays(self)
+        freeze_fields(self)
 
 
 def zoh_plant(params: SteeringParameters, dt: float, *, J_arm: float = 0.0,
@@ -663,7 +654,7 @@ class SampledLoop:
     outputs: tuple[str, ...] = LOOP_OUTPUTS
 
     def __post_init__(self) -> None:
-        _read_only_arrays(self)
+        freeze_fields(self)
 
     def spectral_radius(self) -> float:
         """max |eig(A)| (< 1: the sampled loop is stable)."""
