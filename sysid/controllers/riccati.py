@@ -51,7 +51,12 @@ def _slycot_call(P, nmeas: int, ncon: int, gamma: float, dt: float | None):
 
 
 def _try(P, nmeas: int, ncon: int, gamma: float, dt: float | None):
+    """SLICOT's controller at ``gamma``, classified by its own verified closed loop.
 
+    Returns ``(K, g, rcond)`` for any *stabilizing* controller, with g = ‖F_l(P, K)‖∞
+    recomputed by ab13dd (g may exceed ``gamma`` by rounding near γ*), or ``None`` and the
+    reason: a refusal, a non-finite controller or a loop that is not stable.
+    """
     try:
         K, rcond = _slycot_call(P, nmeas, ncon, gamma, dt)
     except Exception as exc:  # slycot raises SlycotArithmeticError / ValueError per info code
@@ -64,8 +69,8 @@ def _try(P, nmeas: int, ncon: int, gamma: float, dt: float | None):
         return None, f"check failed: {exc}"
     if not margin < 0:
         return None, f"closed loop unstable ({margin:.3g})"
-    if not g <= gamma * (1 + 1e-6):
-        return None, f"norm {g:.6g} > gamma"
+    if not np.isfinite(g):
+        return None, "closed-loop norm not finite"
     return (K, g, rcond), "ok"
 
 
@@ -94,7 +99,29 @@ def disc_to_lhp(P, h: float):
 def riccati_hinf(P, nmeas: int, ncon: int, *, region=None, rtol: float = 1e-4,
                  gamma_max: float = 1e7, gamma: float | None = None,
                  gamma_factor: float = 1.0) -> tuple[Any, float, dict]:
-    """γ bisection over SLICOT's (sub)optimal controller formulas.
+    """γ search over SLICOT's (sub)optimal controller formulas, on verified norms.
+
+    Near γ* neither SLICOT's answer is monotone in γ: at a trial γ slightly above γ* it
+    can return a *stable* controller whose recomputed norm exceeds γ by rounding (5e-5
+    relative on the FFb plant of eq. 16), and slightly below γ* it can return a
+    destabilizing controller instead of refusing. A bisection that reads a failed
+    verification as infeasibility therefore stops high (0.4 % on FFb) and wherever rounding
+    puts it. The rule here:
+
+    - every stabilizing candidate counts at its own verified norm ‖F_l(P, K)‖∞ (ab13dd),
+      and the smallest is kept: γ* reported = that norm, an upper bound by construction;
+    - a stabilizing candidate moves the search below the trial γ;
+    - only a refusal or a loop that is not stable raises the lower bound.
+
+    Where SLICOT's test passes below the γ its controllers meet (the search's pointer
+    ends below the best verified norm by more than ``rtol``), a second bisection over
+    [pointer, best norm] finds the smallest γ whose controller meets it up to rounding
+    (:data:`ROUNDING_SLACK`).
+
+    The search stops when the bracket [lower bound, trial pointer] is narrower than
+    ``rtol``; ``info["gamma_bracket"]`` = (lower bound, γ*) is what was proven. With
+    SLICOT's refusals a numerical (not certified) lower bound, the accuracy stated is that
+    γ* is within ``rtol`` of the smallest γ at which SLICOT still stabilizes.
 
     Parameters
     ----------
@@ -102,14 +129,14 @@ def riccati_hinf(P, nmeas: int, ncon: int, *, region=None, rtol: float = 1e-4,
         Generalized plant (continuous, or discrete with numeric dt).
     nmeas, ncon : int
     region : Disc, optional
-        Solve on the Euler image (see module docstring).
+        Solve on the exact image of the disc (see module docstring).
     rtol : float
-        Relative width of the final bisection bracket.
+        Relative width of the final bracket.
     gamma_max : float
     gamma : float, optional
-        Solve at this γ only (no bisection).
+        Solve at this γ only (no search); the controller must verify at ≤ γ.
     gamma_factor : float, default 1
-        After bisection, return the controller at ``gamma_factor``·γ* (≥ 1).
+        After the search, return the controller at ``gamma_factor``·γ* (≥ 1).
 
     Returns
     -------
@@ -124,58 +151,80 @@ def riccati_hinf(P, nmeas: int, ncon: int, *, region=None, rtol: float = 1e-4,
         info["engine"] = "slycot.sb10fd after lambda = mu/(1 - h mu/2) (exact disc)"
     if gamma is not None:
         res, why = _try(Pw, nmeas, ncon, float(gamma), dt)
+        if res is not None and not res[1] <= float(gamma) * (1 + 1e-6):
+            res, why = None, f"norm {res[1]:.6g} > gamma"
         if res is None:
             raise InfeasibleError(f"riccati: gamma={gamma:.6g} not achievable ({why})")
         K, g, rcond = res
         info.update(status="fixed gamma", gamma_star=None, steps=1)
         return _finish(K, float(gamma), region, info, rcond)
-    # bracket
-    steps = 0
-    lo = 0.0
-    hi = 1.0
-    best = None
-    while hi <= gamma_max:
-        steps += 1
-        res, why = _try(Pw, nmeas, ncon, hi, dt)
-        if res is not None:
-            best = (hi, res)
-            break
-        lo = hi
-        hi *= 4.0
-    if best is None:
+    search = _Search(lambda g: _try(Pw, nmeas, ncon, g, dt))
+    # bracket: up from 1 by factors of 4 until a stabilizing candidate, else down from 1
+    trial = 1.0
+    while search.best is None and trial <= gamma_max:
+        search.probe(trial)
+        trial *= 4.0
+    if search.best is None:
         raise InfeasibleError(f"riccati: no admissible controller for gamma <= {gamma_max:g}")
-    if lo == 0.0:
-        # go down from 1
-        g_try = hi
-        while g_try > 1e-6:
-            g_try /= 4.0
-            steps += 1
-            res, why = _try(Pw, nmeas, ncon, g_try, dt)
-            if res is None:
-                lo = g_try
-                break
-            best = (g_try, res)
-            hi = g_try
-        # the achieved norm of the accepted controller bounds gamma* from above as well
-    while hi / max(lo, 1e-300) - 1 > rtol and lo > 0:
-        mid = math.sqrt(lo * hi)
-        steps += 1
-        res, why = _try(Pw, nmeas, ncon, mid, dt)
-        if res is None:
-            lo = mid
-        else:
-            hi = mid
-            best = (mid, res)
-    gstar, (K, g, rcond) = best
-    info.update(status="optimal", gamma_star=gstar, gamma_lower=lo, steps=steps)
+    trial = search.hi
+    while search.lo == 0.0 and trial > 1e-6:
+        trial /= 4.0
+        search.probe(trial)
+    while search.lo > 0 and search.hi / search.lo - 1 > rtol:
+        search.probe(math.sqrt(search.lo * search.hi))
+    lower = search.lo  # what SLICOT's refusals and unstable loops say
+    if search.best[0] > search.hi * (1 + rtol):
+        # SLICOT's test passed down to hi, but its controllers there miss their γ (a
+        # random 3-state plant: pointer 3.054, best norm 3.274, LMI optimum 3.2398):
+        # bisect [hi, best norm] for the smallest γ whose controller meets it
+        search.strict, search.lo, search.hi = True, search.hi, search.best[0]
+        while search.hi / search.lo - 1 > rtol:
+            search.probe(math.sqrt(search.lo * search.hi))
+    gstar, K, rcond = search.best
+    info.update(status="optimal", gamma_star=gstar, gamma_lower=lower,
+                gamma_bracket=(lower, gstar), steps=search.steps)
     if gamma_factor != 1.0:
-        res, why = _try(Pw, nmeas, ncon, gstar * gamma_factor, dt)
+        target = gstar * gamma_factor
+        res, why = _try(Pw, nmeas, ncon, target, dt)
         if res is None:
             raise InfeasibleError(f"riccati: {gamma_factor}·gamma* not achievable ({why})")
         K, g, rcond = res
-        gstar = gstar * gamma_factor
+        gstar = max(target, g)
         info["status"] = f"suboptimal ({gamma_factor:g} gamma*)"
     return _finish(K, gstar, region, info, rcond)
+
+
+#: In the second bisection a stabilizing candidate within this relative excess over its
+#: trial γ counts as meeting it (rounding near γ*: 5e-5 measured on the FFb plant).
+ROUNDING_SLACK = 1e-3
+
+
+class _Search:
+    """State of the γ search: lower bound, trial pointer and best verified candidate."""
+
+    def __init__(self, attempt) -> None:
+        self.attempt = attempt
+        self.lo = 0.0
+        self.hi = math.inf
+        self.best: tuple[float, Any, np.ndarray] | None = None
+        self.steps = 0
+        self.strict = False  # phase 2: a candidate must also meet its trial γ
+
+    def probe(self, gamma: float) -> None:
+        self.steps += 1
+        res, why = self.attempt(gamma)
+        if res is None:
+            log.debug("riccati: gamma %.8g rejected (%s)", gamma, why)
+            self.lo = max(self.lo, gamma)
+            return
+        K, g, rcond = res
+        if self.best is None or g < self.best[0]:
+            self.best = (g, K, rcond)
+        if not self.strict or g <= gamma * (1 + ROUNDING_SLACK):
+            self.hi = min(self.hi, gamma)
+        else:
+            log.debug("riccati: gamma %.8g gives norm %.8g", gamma, g)
+            self.lo = max(self.lo, gamma)
 
 
 def _finish(K, gamma: float, region, info: dict, rcond: np.ndarray):

@@ -108,3 +108,56 @@ def test_integrator_shift_option():
     eig = np.linalg.eigvals(np.asarray(P.A))
     assert np.any(np.isclose(eig, -0.01, atol=1e-9))
     assert P.noutputs == 7
+
+
+def _perturbed(P, rel: float, seed: int):
+    """The plant with every entry of A, B, C multiplied by (1 + rel·N(0, 1))."""
+    import control
+
+    rng = np.random.default_rng(seed)
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (P.A, P.B, P.C, P.D))
+    return control.ss(*(M * (1 + rel * rng.standard_normal(M.shape)) for M in (A, B, C)), D)
+
+
+@pytest.mark.parametrize("params,weights", CASES)
+def test_gamma_star_holds_under_rounding(params, weights):
+    """γ* moves < 0.05 % under 1e-12 relative perturbations of the plant (issue 12).
+
+    Rounding of that size is what another BLAS kernel or thread count does to the plant;
+    the accepted stated accuracy of the search is its bracket, rtol 1e-4, so 5e-4 leaves
+    room for SLICOT's own refusal threshold moving with the rounding.
+    """
+    P = generalized_plant(params, weights, regularization=Regularization())
+    gammas = [hinfsyn(P, 3, 1, method="riccati").gamma_design]
+    gammas += [hinfsyn(_perturbed(P, 1e-12, seed), 3, 1, method="riccati").gamma_design
+               for seed in range(5)]
+    g = np.array(gammas)
+    assert g.max() / g.min() - 1 < 5e-4
+
+
+def test_riccati_search_keeps_a_stable_candidate_above_its_trial_gamma(monkeypatch):
+    """Near γ* SLICOT's controller can verify a hair above the trial γ: still an upper bound.
+
+    An oracle with γ* = 1.5 that, at every trial γ ≥ γ*, returns a stabilizing controller
+    of norm γ·(1 + 5e-5) and below γ* a destabilizing one. A search reading a failed
+    verification as infeasibility finds nothing; the rule on verified norms finds γ*.
+    """
+    import control
+
+    from sysid.controllers import riccati
+
+    def slicot(P, nmeas, ncon, gamma, dt):  # the controller remembers its trial γ
+        return control.ss([], [], [], [[gamma]]), np.ones(1)
+
+    def check(P, K, nmeas, ncon, dt=None):  # (norm, max Re of the loop, poles)
+        gamma = float(np.asarray(K.D)[0, 0])
+        if gamma < 1.5:
+            return np.inf, 1.0, np.array([1.0])
+        return gamma * (1 + 5e-5), -1.0, np.array([-1.0])
+
+    monkeypatch.setattr(riccati, "_slycot_call", slicot)
+    monkeypatch.setattr(riccati, "closed_loop_check", check)
+    _, gstar, info = riccati.riccati_hinf(control.ss([], [], [], [[1.0]]), 1, 1, rtol=1e-5)
+    assert 1.5 <= gstar <= 1.5 * (1 + 5e-5) * (1 + 1e-5)
+    lo, hi = info["gamma_bracket"]
+    assert lo <= 1.5 and hi == gstar
