@@ -6,10 +6,12 @@ Engines
     SLICOT (via slycot): γ bisection over ``sb10fd`` (continuous) or ``sb10dd``
     (discrete), each candidate accepted only after its closed loop is re-checked
     (stable, ‖T_zw‖∞ ≤ γ by ``ab13dd``). With ``region=Disc(h)`` the problem is solved
-    exactly on the Euler image of the plant (see :mod:`sysid.controllers.regions`).
+    exactly on the image of the disc under λ = μ/(1 − hμ/2)
+    (:func:`sysid.controllers.riccati.disc_to_lhp`).
 ``"lmi"``
     Gahinet & Apkarian (1994) with cvxpy + Clarabel (:mod:`sysid.controllers.lmi`),
-    optionally with the disc region of Chilali & Gahinet (1996) in its congruent O(1) form.
+    scaled, re-balanced and checked against the Riccati γ*; the disc through the same
+    exact map, or (``region_form="chilali"``) the region LMI of Chilali & Gahinet (1996).
 
 Every result is verified independently: the closed loop is formed again from the
 returned controller and the plant given in ``check_plant`` (default ``P``), its poles
@@ -28,6 +30,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from sysid.controllers import lmi, riccati
 from sysid.controllers.lft import Disc, closed_loop_check, hinf_norm, lft_matrices
@@ -157,16 +160,27 @@ def hinfsyn(P, nmeas: int, ncon: int, *, method: str = "lmi", region: Disc | Non
         raise ParameterError("P.dt: a discrete plant needs a numeric sampling time")
     if region is not None and dt is not None:
         raise ParameterError("region: only for continuous plants")
-    if method == "riccati":
-        K, gamma, info = riccati.riccati_hinf(P, nmeas, ncon, region=region, rtol=gamma_rtol,
-                                              gamma_max=gamma_max, **options)
-    elif method == "lmi":
-        K, gamma, info = lmi.lmi_hinf(P, nmeas, ncon, region=region, gamma_max=gamma_max,
-                                      **options)
-    else:
+    if method not in ("lmi", "riccati"):
         raise ParameterError(f"method: expected 'lmi' or 'riccati', got {method!r}")
-    elapsed = time.perf_counter() - t0
-    # independent check on the synthesis plant
+    # One BLAS thread: these matrices are small (n ≲ 30), where threads only add
+    # synchronization (sb10fd on Ex. 3.8: 0.27 ms on one thread, 70 ms on two busy cores),
+    # and the rounding, hence γ, then does not depend on the thread count.
+    with threadpool_limits(limits=1, user_api="blas"):
+        if method == "riccati":
+            K, gamma, info = riccati.riccati_hinf(P, nmeas, ncon, region=region,
+                                                  rtol=gamma_rtol, gamma_max=gamma_max,
+                                                  **options)
+        else:
+            K, gamma, info = lmi.lmi_hinf(P, nmeas, ncon, region=region, gamma_max=gamma_max,
+                                          **options)
+        elapsed = time.perf_counter() - t0
+        return _verified(P, K, gamma, info, nmeas, ncon, method, region, dt, check_plant,
+                         verify_rtol, elapsed)
+
+
+def _verified(P, K, gamma, info, nmeas, ncon, method, region, dt, check_plant, verify_rtol,
+              elapsed) -> HinfResult:
+    """The independent check of :func:`hinfsyn`: raise, or wrap the result."""
     g_syn, margin, poles = closed_loop_check(P, K, nmeas, ncon, dt=dt)
     if not margin < 0:
         raise VerificationError(

@@ -12,21 +12,29 @@ which is the textbook [[−X_v, X_v + hA_v], [·, −X_v]] ⪯ 0 after the congr
 [[I, 0], [I, I]] and a 1/√h scaling: its information is O(1), not O(h) buried in an
 O(1) cancellation.
 
-Steps (each measured; see docs/hinf-reproduction.md): (1) diagonal state scaling of
-the plant (``scale``); (2) minimize γ with ‖X‖, ‖Y‖ ≤ ``bound``; (3) re-solve at
-(1 + ``backoff``)·γ maximizing t with [[Y, I], [I, X]] ⪰ tI (conditioning of I − XY);
-(4) recovery with N Mᵀ = I − XY split by an SVD and linear solves.
+Steps (each measured; see docs/hinf-reproduction.md and :func:`lmi_hinf`): frequency
+and I/O/state scaling; minimize γ (X, Y optionally bounded); recover the controller with
+N Mᵀ = I − XY split by an SVD and linear solves, and verify it; only if it misses γ_min
+by more than the back-off, re-solve at (1 + ``backoff``)·γ_min maximizing t with
+[[Y, I], [I, X]] ⪰ tI (conditioning of I − XY) and keep the better verified controller;
+re-balance by a full congruence from X, Y and repeat, keeping the best verified pass;
+compare with the Riccati γ*.
+
+The region is by default imposed through the exact disc → half-plane map of the Riccati
+engine instead (``region_form="mobius"``); the congruent form above is
+``region_form="chilali"``.
 """
 
 from __future__ import annotations
 
 import logging
 import time
+import warnings
 from typing import Any
 
 import numpy as np
 
-from sysid.errors import InfeasibleError
+from sysid.errors import InfeasibleError, VerificationError
 
 log = logging.getLogger(__name__)
 
@@ -51,7 +59,12 @@ def _solve(problem, solver_opts: dict[str, Any]) -> str:
     fallback.update(solver_opts)
     for attempt in (opts, fallback):
         try:
-            problem.solve(solver=cp.CLARABEL, **attempt)
+            with warnings.catch_warnings():
+                # "Solution may be inaccurate": the status says so, and every controller
+                # is verified on its own closed loop before it counts
+                warnings.filterwarnings("ignore", message="Solution may be inaccurate",
+                                        category=UserWarning)
+                problem.solve(solver=cp.CLARABEL, **attempt)
         except cp.error.SolverError as exc:
             status = f"solver_error: {str(exc).splitlines()[0][:100]}"
             continue
@@ -61,12 +74,42 @@ def _solve(problem, solver_opts: dict[str, Any]) -> str:
     return status
 
 
+class LmiAccuracyWarning(UserWarning):
+    """The LMI optimum is further above the Riccati γ* than the engine's stated accuracy."""
+
+
+#: Stated accuracy of the engine against the verified Riccati γ* (relative).
+GAMMA_RTOL = 0.01
+
+#: Bounds on X and Y tried, in the scaled coordinates, when the unbounded problem fails
+#: (FFb eq. 16 with the disc: γ +4.7 % at 1e6, +19 % at 1e4, both verified).
+FALLBACK_BOUNDS = (1e6, 1e4)
+
+
 def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
              backoff: float = 0.005, bound: float | None = None, scale: bool = True,
-             balance_passes: int = 3,
-             conditioning: bool = True, solver_opts: dict[str, Any] | None = None,
-             strict: float = 1e-8, freq_scale: float | None = None) -> tuple[Any, float, dict]:
+             balance_passes: int = 6, conditioning: bool = True,
+             solver_opts: dict[str, Any] | None = None, strict: float = 1e-8,
+             freq_scale: float | str | None = "auto", region_form: str = "mobius",
+             reference: bool = True) -> tuple[Any, float, dict]:
     """LMI synthesis; returns (K, γ_design, info) with u = K ν (D22 handled by a loop shift).
+
+    What makes it accurate on badly scaled plants (each step measured; see
+    docs/hinf-reproduction.md):
+
+    1. controls and measurements are scaled to unit-norm columns of [B2; D12] and rows of
+       [C2, D21], states by an Osborne balancing of A (as MATLAB ``hinfsyn``'s AutoScale);
+       the controller is unscaled afterwards;
+    2. every pass re-solves in the coordinates that balance the previous pass's X and Y by
+       a full congruence (the LMI analogue of balanced realization), and each pass's
+       controller is formed and its closed-loop norm recomputed (ab13dd): the *best
+       verified* pass is kept, never simply the last;
+    3. a solver's "optimal" is not taken on trust: the best verified γ is compared with the
+       Riccati γ* (SLICOT, verified search) and, if more than :data:`GAMMA_RTOL` above it,
+       the passes are repeated with Clarabel's equilibration switched the other way;
+    4. a γ still above γ*·(1 + GAMMA_RTOL) is reported (``info["gamma_excess"]``) with an
+       :class:`LmiAccuracyWarning`, and a bound on X, Y that saturates is reported
+       (``info["bound_saturated"]``), as MATLAB's LMI log prints its f-radius saturation.
 
     Parameters
     ----------
@@ -74,39 +117,70 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
         Continuous generalized plant.
     nmeas, ncon : int
     region : Disc, optional
-        Closed-loop poles in |1 + hλ| ≤ 1 (congruent form, see module docstring).
+        Closed-loop poles in |1 + hλ| ≤ 1. ``region_form="mobius"`` (default) solves the
+        LMI on the exact image of the disc, λ = μ/(1 − hμ/2) (the same map as the Riccati
+        engine, :func:`sysid.controllers.riccati.disc_to_lhp`): poles in the disc by
+        construction and γ the norm on the circle, an upper bound of the continuous norm by
+        maximum modulus. ``"chilali"`` imposes the region LMI of Chilali & Gahinet (1996)
+        in its congruent O(1) form instead (module docstring), sharing the Lyapunov matrix.
     gamma_max : float
-    backoff : float, default 0.01
+    backoff : float, default 0.005
         Relative γ back-off of the conditioning step; γ_design = (1 + backoff)·γ_min.
-    bound : float
-        Bound on X and Y (in scaled coordinates).
+    bound : float, optional
+        Bound on X and Y (in the scaled coordinates of each pass). Unbounded by default,
+        with :data:`FALLBACK_BOUNDS` tried if no unbounded start gives a controller.
     scale : bool
-        Diagonal (Osborne) state scaling of A before the solve.
+        Scaling and balancing passes (steps 1–2).
+    balance_passes : int
+        Number of re-balanced passes after the first.
     conditioning : bool
-        Run the second, conditioning solve.
+        Run the second, conditioning solve of each pass.
     solver_opts : dict
         Extra Clarabel settings.
     strict : float
         Relative strictness margin of the LMIs.
-    freq_scale : float, optional
+    freq_scale : float, "auto" or None
         Solve for G(ω0·s) instead of G(s), ω0 = ``freq_scale`` rad/s (A/ω0, B/√ω0,
-        C/√ω0: the H∞ norm is unchanged) and map the controller back. Brings the plant's
-        rates to O(1): what makes the FFb plant of eq. 16 solvable (ω0 = 300: γ 1.4232 vs
-        Riccati 1.3251; unscaled Clarabel fails; docs/hinf-reproduction.md).
+        C/√ω0: the H∞ norm is unchanged) and map the controller back. ``"auto"``: ω0 =
+        the largest |eigenvalue| of A, which brings the plant's fastest mode to 1 (on the
+        paper plants, ω0 ≈ 200–300 rad/s: EPAS +15 % → +2.9 % above γ*, FFb from solver
+        failure to +5.1 %; the textbook cases are unchanged).
+    region_form : {"mobius", "chilali"}
+    reference : bool
+        Compare with the Riccati γ* (step 3).
 
     Raises
     ------
     InfeasibleError
-        Solver failure, infeasibility, or γ above ``gamma_max``.
+        No pass produced a stabilizing controller, or γ above ``gamma_max``.
     """
     import control
+
+    from sysid.controllers import riccati
 
     t0 = time.perf_counter()
     if P.dt not in (0, None):
         raise InfeasibleError("lmi: only continuous plants are supported")
+    if region_form not in ("mobius", "chilali"):
+        raise InfeasibleError(f"lmi: region_form: expected 'mobius' or 'chilali', "
+                              f"got {region_form!r}")
+    if region is not None and region_form == "mobius":
+        Ks, gamma, info = lmi_hinf(riccati.disc_to_lhp(P, region.h), nmeas, ncon,
+                                   gamma_max=gamma_max, backoff=backoff, bound=bound,
+                                   scale=scale, balance_passes=balance_passes,
+                                   conditioning=conditioning, solver_opts=solver_opts,
+                                   strict=strict, freq_scale=freq_scale, reference=reference)
+        info["region_form"] = "mobius: lambda = mu/(1 - h mu/2), exact disc"
+        return riccati.disc_to_lhp(Ks, -region.h), gamma, info
+    if freq_scale == "auto" and region is not None:
+        freq_scale = None  # the Chilali–Gahinet region is stated in the plant's own time
+    if freq_scale == "auto":
+        eig = np.abs(np.linalg.eigvals(np.asarray(P.A, dtype=float))) if P.nstates else [0]
+        w0 = float(np.max(eig))
+        freq_scale = w0 if np.isfinite(w0) and abs(np.log10(max(w0, 1e-300))) > 0.3 else None
     if freq_scale is not None:
         if region is not None:
-            raise InfeasibleError("lmi: freq_scale with a region is not supported")
+            raise InfeasibleError("lmi: freq_scale with the chilali region form is not supported")
         w0 = float(freq_scale)
         r0 = np.sqrt(w0)
         A, B, C, D = (np.asarray(m, dtype=float) for m in (P.A, P.B, P.C, P.D))
@@ -114,65 +188,194 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
                                    gamma_max=gamma_max, backoff=backoff, bound=bound,
                                    scale=scale, balance_passes=balance_passes,
                                    conditioning=conditioning, solver_opts=solver_opts,
-                                   strict=strict)
+                                   strict=strict, freq_scale=None, reference=reference)
         Ak, Bk, Ck, Dk = (np.atleast_2d(np.asarray(m, dtype=float)) for m in
                           (Ks.A, Ks.B, Ks.C, Ks.D))
         info["freq_scale"] = w0
         return control.ss(Ak * w0, Bk * r0, Ck * r0, Dk), gamma, info
     b = _blocks(P, nmeas, ncon)
-    A, B1, B2, C1, C2 = b["A"], b["B1"], b["B2"], b["C1"], b["C2"]
-    D11, D12, D21, D22 = b["D11"], b["D12"], b["D21"], b["D22"]
-    n = A.shape[0]
-    solver_opts = dict(solver_opts or {})
-    info: dict[str, Any] = {"engine": "cvxpy+clarabel", "scaled": bool(scale)}
-    t_diag = np.ones(n)
+    P0 = control.ss(P.A, P.B, P.C, np.block([[b["D11"], b["D12"]],
+                                             [b["D21"], np.zeros_like(b["D22"])]]))
+    gamma_ref = _riccati_reference(P0, nmeas, ncon) if reference else None
+    info: dict[str, Any] = {"engine": "cvxpy+clarabel", "scaled": bool(scale),
+                            "gamma_riccati": gamma_ref}
+    settings = dict(solver_opts or {})
+    equilibrate = bool(settings.pop("equilibrate_enable", False))
+    # starts in order: scaled then plain coordinates, each with equilibration off then on;
+    # stop at the first verified controller within the stated accuracy of γ*. Without a
+    # bound and no start solved, bound X and Y (near-optimal X, Y can be unbounded: the
+    # FFb plant of eq. 16) so that the engine returns a verified controller, reported.
     passes = balance_passes if scale else 0
-    history = []
-    last = None
-    for k in range(passes + 1):
-        Ts = np.diag(t_diag)
-        Tsi = np.diag(1.0 / t_diag)
-        res = _core(Tsi @ A @ Ts, Tsi @ B1, Tsi @ B2, C1 @ Ts, C2 @ Ts, D11, D12, D21,
-                    region, bound, strict, solver_opts, backoff if k == passes else None,
-                    conditioning and k == passes)
-        history.append((res["status"], res.get("gamma_min")))
-        if res.get("K") is None and k > 0 and last is not None:
-            res = last  # a balancing pass failed: keep the previous solution
+    starts = [(autoscale, eq, bound) for eq in (equilibrate, not equilibrate)
+              for autoscale in ((True, False) if scale else (False,))]
+    if bound is None:
+        starts += [(True, equilibrate, fallback) for fallback in FALLBACK_BOUNDS]
+    best, history = None, []
+    for autoscale, eq, xy_bound in starts:
+        if best is not None and xy_bound != bound:
             break
-        last = res
-        if k == passes or res.get("X") is None:
+        cand, more = _passes(P0, b, nmeas, ncon, region, xy_bound, strict, settings,
+                             backoff, conditioning, passes, autoscale, eq,
+                             None if gamma_ref is None else gamma_ref * (1 + backoff))
+        if cand is not None:
+            cand["bound"] = xy_bound
+        history += more
+        if cand is not None and (best is None
+                                 or cand["gamma_verified"] < best["gamma_verified"]):
+            best = cand
+        if best is not None and (gamma_ref is None or best["gamma_verified"]
+                                 <= gamma_ref * (1 + GAMMA_RTOL)):
             break
-        # balance diag(X) against diag(Y): x_ii t^2 = y_ii / t^2 in the new coordinates
-        xd = np.abs(np.diag(res["X"]))
-        yd = np.abs(np.diag(res["Y"]))
-        ratio = (np.maximum(yd, 1e-300) / np.maximum(xd, 1e-300)) ** 0.25
-        ratio = np.clip(ratio, 1e-4, 1e4)
-        t_diag = t_diag * ratio
-        if np.max(ratio) / np.min(ratio) < 3.0:
-            passes = k + 1  # one final (conditioning) pass
-    info["balance_history"] = str(history)
-    info["state_scaling_spread"] = float(np.max(t_diag) / np.min(t_diag))
-    st = res["status"]
-    info["status"] = st
-    if res.get("K") is None:
-        raise InfeasibleError(f"lmi: solve failed ({st})")
-    gamma = res["gamma"]
+    info["balance_history"] = "; ".join(history)
+    if best is None:
+        raise InfeasibleError(f"lmi: no pass gave a stabilizing controller ({history[-1]})")
+    gamma = max(best["gamma"], best["gamma_verified"])
     if gamma > gamma_max:
         raise InfeasibleError(f"lmi: gamma {gamma:.4g} above gamma_max {gamma_max:g}")
+    info["status"] = best["status"]
+    info["equilibration"] = best["equilibrate"]
     for key in ("gamma_min", "recovery_cond", "X_norm", "Y_norm", "t_conditioning"):
-        if key in res:
-            info[key] = res[key]
-    Ak, Bk, Ck, Dk = res["K"]
-    # the controller maps nu -> u; the plant state scaling does not enter it
-    K = control.ss(Ak, Bk, Ck, Dk)
-    if np.any(D22):
-        K = control.feedback(K, control.ss([], [], [], D22), sign=-1)
+        if key in best:
+            info[key] = best[key]
+    info["certificate"] = ("lmi" if best["gamma_verified"] <= best["gamma"] * (1 + 1e-6)
+                           else "verified norm (lmi solution inaccurate)")
+    if best["bound"] is not None:
+        info["bound"] = float(best["bound"])
+        info["bound_saturated"] = bool(max(best["X_norm"], best["Y_norm"])
+                                       >= 0.99 * best["bound"])
+    if gamma_ref is not None:
+        info["gamma_excess"] = gamma / gamma_ref - 1
+        if info["gamma_excess"] > GAMMA_RTOL:
+            saturated = " (bound on X, Y saturated)" if info.get("bound_saturated") else ""
+            warnings.warn(f"lmi: gamma {gamma:.6g} is {100 * info['gamma_excess']:.2f} % above "
+                          f"the Riccati gamma* {gamma_ref:.6g}{saturated}",
+                          LmiAccuracyWarning, stacklevel=3)
+    K = best["K"]
+    if np.any(b["D22"]):
+        K = control.feedback(K, control.ss([], [], [], b["D22"]), sign=-1)
     info["solve_time_s"] = time.perf_counter() - t0
     return K, float(gamma), info
 
 
+def _riccati_reference(P, nmeas: int, ncon: int) -> float | None:
+    """Verified Riccati γ* of the same plant (None where SLICOT cannot solve it)."""
+    from sysid.controllers import riccati
+
+    try:
+        return float(riccati.riccati_hinf(P, nmeas, ncon)[1])
+    except (InfeasibleError, ValueError, np.linalg.LinAlgError) as exc:
+        log.info("lmi: no Riccati reference (%s)", exc)
+        return None
+
+
+def _passes(P, b, nmeas, ncon, region, bound, strict, settings, backoff, conditioning,
+            passes: int, autoscale: bool, equilibrate: bool, good_enough: float | None):
+    """Solve, re-balance and re-solve; the best verified pass and a history of all.
+
+    ``autoscale``: start from unit-norm control/measurement channels and an Osborne
+    balancing of the states (else from the plant's own coordinates). ``good_enough``: stop
+    at a pass whose verified norm is at most this (the reference γ* plus the back-off)."""
+    import control
+
+    from sysid.controllers.lft import closed_loop_check
+
+    A, B1, B2, C1, C2 = b["A"], b["B1"], b["B2"], b["C1"], b["C2"]
+    D11, D12, D21 = b["D11"], b["D12"], b["D21"]
+    n = A.shape[0]
+    su, sy = np.ones(B2.shape[1]), np.ones(C2.shape[0])
+    T, Ti = np.eye(n), np.eye(n)
+    if autoscale:
+        su = 1.0 / _nonzero(np.linalg.norm(np.vstack([B2, D12]), axis=0))
+        sy = 1.0 / _nonzero(np.linalg.norm(np.hstack([C2, D21]), axis=1))
+        d = _state_balancing(A, np.hstack([B1, B2 * su]), np.vstack([C1, sy[:, None] * C2]))
+        T, Ti = np.diag(d), np.diag(1.0 / d)
+    B2s, D12s = B2 * su, D12 * su
+    C2s, D21s = sy[:, None] * C2, sy[:, None] * D21
+    opts = dict(settings, equilibrate_enable=equilibrate)
+    best, history = None, []
+    def unscaled(Kt):  # u_s = K_s y_s, u = Su u_s, y_s = Sy y; states do not enter K
+        Ak, Bk, Ck, Dk = Kt
+        return control.ss(Ak, Bk * sy, su[:, None] * Ck, su[:, None] * Dk * sy)
+
+    def verify(Kt) -> float:
+        try:
+            g, margin, _ = closed_loop_check(P, unscaled(Kt), nmeas, ncon)
+        except (np.linalg.LinAlgError, ValueError, VerificationError):
+            return np.inf
+        return g if margin < 0 and np.isfinite(g) else np.inf
+
+    for k in range(passes + 1):
+        res = _core(Ti @ A @ T, Ti @ B1, Ti @ B2s, C1 @ T, C2s @ T, D11, D12s, D21s,
+                    region, bound, strict, opts, backoff, conditioning, verify)
+        tag = (f"{'scaled' if autoscale else 'plain'} eq={'on' if equilibrate else 'off'} "
+               f"pass {k}: {res['status']}")
+        if res.get("K") is None:
+            history.append(tag)
+            break
+        g = res["gamma_verified"]
+        history.append(f"{tag}, gamma_min {res['gamma_min']:.6g}, verified {g:.6g}")
+        if np.isfinite(g):
+            res.update(K=unscaled(res["K"]), equilibrate=equilibrate)
+            gained = best is None or g < best["gamma_verified"] * (1 - 1e-3)
+            if best is None or g < best["gamma_verified"]:
+                best = res
+            if not gained or (good_enough is not None and g <= good_enough):
+                break
+        if k == passes:
+            break
+        T2, T2i = _balancing(res["X"], res["Y"])
+        T, Ti = T @ T2, T2i @ Ti
+    return best, history
+
+
+def _state_balancing(A: np.ndarray, B: np.ndarray, C: np.ndarray,
+                     sweeps: int = 30) -> np.ndarray:
+    """Diagonal d (powers of 2) balancing [[D⁻¹AD, D⁻¹B], [CD, 0]] row against column.
+
+    Osborne's iteration on the states only (inputs and outputs keep their units), as
+    MATLAB ``ssbal``: scipy's ``matrix_balance`` would scale the I/O rows too.
+    """
+    n = A.shape[0]
+    d = np.ones(n)
+    off = ~np.eye(n, dtype=bool)
+    for _ in range(sweeps):
+        changed = False
+        for i in range(n):
+            Ad = A * d[None, :] / d[:, None]
+            row = np.hypot(np.linalg.norm(Ad[i, off[i]]), np.linalg.norm(B[i] / d[i]))
+            col = np.hypot(np.linalg.norm(Ad[off[:, i], i]), np.linalg.norm(C[:, i] * d[i]))
+            if row == 0 or col == 0:
+                continue
+            f = 2.0 ** np.round(0.5 * np.log2(row / col))
+            if f != 1.0:
+                d[i] *= f
+                changed = True
+        if not changed:
+            break
+    return d
+
+
+def _nonzero(v: np.ndarray) -> np.ndarray:
+    return np.where(v > 0, v, 1.0)
+
+
+def _balancing(X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """T with T⁻¹ Y T⁻ᵀ = Tᵀ X T = Σ (square-root balancing of the pair; eigenvalues floored
+    at 1e-9 of the largest, so that a near-singular solution still gives a congruence)."""
+    def root(M):
+        w, V = np.linalg.eigh(_sym(M))
+        return V * np.sqrt(np.maximum(w, 1e-9 * max(w.max(), 1e-300)))
+
+    Lr, Ls = root(Y), root(X)
+    U, sg, Vt = np.linalg.svd(Ls.T @ Lr)
+    return Lr @ Vt.T / np.sqrt(sg), (U / np.sqrt(sg)).T @ Ls.T
+
+
 def _core(A, B1, B2, C1, C2, D11, D12, D21, region, bound, strict, solver_opts,
-          backoff, conditioning) -> dict[str, Any]:
+          backoff, conditioning, verify) -> dict[str, Any]:
+    """One pass: minimize γ, recover and verify (``verify(K) -> norm``, inf if unstable);
+    the conditioning solve at (1 + backoff)·γ_min only if that controller misses γ_min by
+    more than the back-off; the better verified of the two is returned."""
     import cvxpy as cp
 
     n = A.shape[0]
@@ -219,35 +422,39 @@ def _core(A, B1, B2, C1, C2, D11, D12, D21, region, bound, strict, solver_opts,
         return info
     gmin = float(g.value)
     info["gamma_min"] = gmin
-    gamma = gmin
-    status = status1
-    if conditioning:
-        gamma = gmin * (1 + backoff)
-        t = cp.Variable()
-        cons2 = [c for c in cons] + [g <= gamma, _sym(Xv) >> t * np.eye(2 * n)]
-        prob2 = cp.Problem(cp.Maximize(t), cons2)
-        status = _solve(prob2, solver_opts)
-        if status not in ("optimal", "optimal_inaccurate"):
-            info["status"] = f"conditioning {status}"
-            return info
-        info["t_conditioning"] = float(t.value)
-    info["status"] = status
-    info["gamma"] = gamma
-    Xn, Yn = _sym(X.value), _sym(Y.value)
-    info["X"], info["Y"] = Xn, Yn
-    Ahn, Bhn, Chn, Dhn = Ah.value, Bh.value, Ch.value, Dh.value
-    # recovery: N M^T = I - X Y
-    R = In - Xn @ Yn
-    U, sv, Vt = np.linalg.svd(R)
-    info["recovery_cond"] = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+    # the γ-min solution's controller first: where it meets γ_min up to the back-off, the
+    # conditioning solve is not needed (one solve, as the references do)
+    cand = _recover(A, B2, C2, *(np.array(v.value) for v in (X, Y, Ah, Bh, Ch, Dh)))
+    g_cand = verify(cand["K"])
+    info.update(cand, gamma=gmin, gamma_verified=g_cand, status=status1)
+    if not conditioning or g_cand <= gmin * (1 + backoff):
+        return info
+    t = cp.Variable()
+    cons2 = [c for c in cons] + [g <= gmin * (1 + backoff), _sym(Xv) >> t * np.eye(2 * n)]
+    status2 = _solve(cp.Problem(cp.Maximize(t), cons2), solver_opts)
+    if status2 not in ("optimal", "optimal_inaccurate") or t.value is None:
+        info["status"] = f"{status1} (conditioning {status2})"
+        return info
+    cond = _recover(A, B2, C2, *(np.array(v.value) for v in (X, Y, Ah, Bh, Ch, Dh)))
+    g_cond = verify(cond["K"])
+    if g_cond < g_cand:
+        info.update(cond, gamma=gmin * (1 + backoff), gamma_verified=g_cond, status=status2,
+                    t_conditioning=float(t.value))
+    return info
+
+
+def _recover(A, B2, C2, X, Y, Ah, Bh, Ch, Dh) -> dict[str, Any]:
+    """Controller (Ak, Bk, Ck, Dk) from the linearizing variables, N Mᵀ = I − XY split by
+    an SVD, linear solves only."""
+    Xn, Yn = _sym(X), _sym(Y)
+    U, sv, Vt = np.linalg.svd(np.eye(A.shape[0]) - Xn @ Yn)
     N = U * np.sqrt(sv)
     Mt = (np.sqrt(sv)[:, None] * Vt)  # M^T
-    Dk = Dhn
-    Ck = np.linalg.solve(Mt.T, (Chn - Dk @ C2 @ Yn).T).T  # (Ĉ - Dk C2 Y) M^-T
-    Bk = np.linalg.solve(N, Bhn - Xn @ B2 @ Dk)
-    inner = Ahn - N @ Bk @ C2 @ Yn - Xn @ B2 @ Ck @ Mt - Xn @ (A + B2 @ Dk @ C2) @ Yn
+    Dk = Dh
+    Ck = np.linalg.solve(Mt.T, (Ch - Dk @ C2 @ Yn).T).T  # (Ĉ - Dk C2 Y) M^-T
+    Bk = np.linalg.solve(N, Bh - Xn @ B2 @ Dk)
+    inner = Ah - N @ Bk @ C2 @ Yn - Xn @ B2 @ Ck @ Mt - Xn @ (A + B2 @ Dk @ C2) @ Yn
     Ak = np.linalg.solve(Mt.T, np.linalg.solve(N, inner).T).T
-    info["K"] = (Ak, Bk, Ck, Dk)
-    info["X_norm"] = float(np.linalg.norm(Xn, 2))
-    info["Y_norm"] = float(np.linalg.norm(Yn, 2))
-    return info
+    return {"K": (Ak, Bk, Ck, Dk), "X": Xn, "Y": Yn,
+            "recovery_cond": float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf"),
+            "X_norm": float(np.linalg.norm(Xn, 2)), "Y_norm": float(np.linalg.norm(Yn, 2))}

@@ -50,11 +50,60 @@ def test_riccati_matches_slicot(case):
 
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_lmi_without_region_within_one_percent(case):
+    """Within the engine's stated 1 % of SLICOT's published γ (and never below it)."""
     make, nm, nc, ref = CASES[case]
     r = hinfsyn(make(), nm, nc, method="lmi")
     assert r.gamma_achieved <= r.gamma_design * (1 + 1e-3)
-    assert abs(r.gamma_achieved / ref - 1) < 0.01
-    assert abs(r.gamma_design / ref - 1) < 0.01
+    assert ref * (1 - 1e-4) <= r.gamma_achieved < ref * 1.01
+    assert r.gamma_design < ref * 1.01
+
+
+def random_regular_plant(seed: int):
+    """A seeded plant of 2–15 states meeting the standard H∞ assumptions generically.
+
+    D12 of full column rank, D21 of full row rank, (A, B2) and (C2, A) generic (so
+    stabilizable and detectable), a few unstable poles, D11 ≠ 0, D22 = 0. A draw whose
+    Riccati γ* exceeds 1e3 (an unstable mode nearly uncontrollable or unobservable: the
+    edge of regularity, measured γ* 2.6e3 and 6.3e3 on two of the first 34) is replaced by
+    the next draw of the same generator, so every seed still names one plant.
+    Returns (P, nmeas, ncon).
+    """
+    rng = np.random.default_rng(seed)
+    n = 2 + seed % 14
+    while True:
+        nu, ny = rng.integers(1, 3, size=2)
+        nw, nz = ny + rng.integers(1, 3), nu + rng.integers(1, 3)
+        A = rng.standard_normal((n, n)) / np.sqrt(n) - 0.5 * np.eye(n)
+        B = rng.standard_normal((n, nw + nu))
+        C = rng.standard_normal((nz + ny, n))
+        D = np.zeros((nz + ny, nw + nu))
+        D[:nz, :nw] = 0.1 * rng.standard_normal((nz, nw))
+        D[:nz, nw:] = np.vstack([np.eye(nu), 0.3 * rng.standard_normal((nz - nu, nu))])
+        D[nz:, :nw] = np.hstack([0.3 * rng.standard_normal((ny, nw - ny)), np.eye(ny)])
+        P = control.ss(A, B, C, D)
+        if hinfsyn(P, int(ny), int(nu), method="riccati").gamma_achieved <= 1e3:
+            return P, int(ny), int(nu)
+
+
+RANDOM_SEEDS = range(34)
+
+
+@pytest.mark.slow
+def test_lmi_within_one_percent_on_random_plants():
+    """34 seeded regular plants: the LMI engine returns a verified controller on every one
+    (a solver error or a destabilizing reconstruction raises in hinfsyn), within 1 % of
+    the smallest verified Riccati norm, and a verified norm is never below the other."""
+    excess = []
+    for seed in RANDOM_SEEDS:
+        P, nm, nc = random_regular_plant(seed)
+        ric = hinfsyn(P, nm, nc, method="riccati")
+        r = hinfsyn(P, nm, nc, method="lmi")
+        excess.append(r.gamma_achieved / ric.gamma_achieved - 1)
+    excess = np.array(excess)
+    assert excess.max() < 0.01, dict(zip(RANDOM_SEEDS, excess.round(4), strict=True))
+    # the Riccati search is accurate to its bracket (rtol 1e-4): a verified LMI norm
+    # further below it would mean one of the two verifications is wrong
+    assert excess.min() > -2e-4
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
@@ -98,17 +147,40 @@ def test_infeasible_raises():
 
 
 @pytest.mark.slow
-def test_lmi_frequency_scaling_solves_the_ffb_plant():
-    """Regularized FFb eq. 16 without region: unscaled Clarabel fails; with ω0 = 300 rad/s
-    the LMI returns a verified controller within 10 % of the Riccati γ*."""
+def test_lmi_returns_a_verified_controller_on_the_ffb_plant():
+    """Regularized FFb eq. 16, no region, default options: every unbounded start fails in
+    Clarabel (near-optimal X, Y are unbounded, docs/hinf-reproduction.md), so the engine
+    bounds X, Y and still returns a verified controller; never below the Riccati γ*, at
+    most 25 % above it (measured +7 … +14 %), the bound reported, and an accuracy warning
+    exactly when the excess exceeds the engine's stated 1 %."""
     from sysid.controllers.augmentation import Regularization, generalized_plant
-    from sysid.controllers.hinf import hinfsyn
+    from sysid.controllers.lmi import FALLBACK_BOUNDS, GAMMA_RTOL, LmiAccuracyWarning
     from sysid.controllers.weights import paper_weights
     from sysid.system.presets import FFB
 
     P = generalized_plant(FFB, paper_weights("ffb"), regularization=Regularization())
     P0 = generalized_plant(FFB, paper_weights("ffb"))
-    ric = hinfsyn(P, 3, 1, method="riccati", check_plant=P0)
-    res = hinfsyn(P, 3, 1, method="lmi", check_plant=P0, freq_scale=300.0, verify_rtol=1e-2)
-    assert res.gamma_achieved >= ric.gamma_achieved * (1 - 1e-3)
-    assert res.gamma_achieved <= 1.10 * ric.gamma_design
+    ric = hinfsyn(P, 3, 1, method="riccati")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = hinfsyn(P, 3, 1, method="lmi", check_plant=P0)
+    syn = res.info["gamma_on_synthesis_plant"]
+    assert ric.gamma_achieved * (1 - 2e-4) <= syn <= 1.25 * ric.gamma_achieved
+    # the reference is computed on the frequency-scaled plant: equal to the search's rtol
+    np.testing.assert_allclose(res.info["gamma_riccati"], ric.gamma_achieved, rtol=2e-4)
+    assert res.info.get("bound") in (None, *FALLBACK_BOUNDS)
+    assert res.gamma_achieved <= res.gamma_design * (1 + 1e-3)
+    warned = [w for w in caught if issubclass(w.category, LmiAccuracyWarning)]
+    assert bool(warned) == (res.info["gamma_excess"] > GAMMA_RTOL)
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_lmi_accuracy_warning_silent_within_its_accuracy(case):
+    """On the textbook cases the engine is within its stated 1 %: no accuracy warning."""
+    from sysid.controllers.lmi import LmiAccuracyWarning
+
+    make, nm, nc, _ = CASES[case]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", LmiAccuracyWarning)
+        r = hinfsyn(make(), nm, nc, method="lmi")
+    assert r.info["gamma_excess"] <= 0.01
