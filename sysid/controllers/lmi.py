@@ -81,8 +81,8 @@ class LmiAccuracyWarning(UserWarning):
 #: Stated accuracy of the engine against the verified Riccati γ* (relative).
 GAMMA_RTOL = 0.01
 
-#: Bounds on X and Y tried, in the scaled coordinates, when the unbounded problem fails
-#: (FFb eq. 16 with the disc: γ +4.7 % at 1e6, +19 % at 1e4, both verified).
+#: Bounds on X and Y tried, in the scaled coordinates, when the unbounded problem fails or
+#: ends above the stated accuracy (FFb eq. 16 with the disc: γ +4.7 % at 1e6, +19 % at 1e4).
 FALLBACK_BOUNDS = (1e6, 1e4)
 
 
@@ -128,7 +128,8 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
         Relative γ back-off of the conditioning step; γ_design = (1 + backoff)·γ_min.
     bound : float, optional
         Bound on X and Y (in the scaled coordinates of each pass). Unbounded by default,
-        with :data:`FALLBACK_BOUNDS` tried if no unbounded start gives a controller.
+        with :data:`FALLBACK_BOUNDS` tried in turn if no unbounded start gives a controller
+        within :data:`GAMMA_RTOL` of γ*, until one gives a controller.
     scale : bool
         Scaling and balancing passes (steps 1–2).
     balance_passes : int
@@ -203,22 +204,23 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
     equilibrate = bool(settings.pop("equilibrate_enable", False))
     # starts in order: scaled then plain coordinates, each with equilibration off then on;
     # stop at the first verified controller within the stated accuracy of γ*. Without a
-    # bound and no start solved, bound X and Y (near-optimal X, Y can be unbounded: the
-    # FFb plant of eq. 16) so that the engine returns a verified controller, reported.
+    # bound, and no start within it, bound X and Y (near-optimal X, Y can be unbounded:
+    # eq. 16; EPAS with the disc +4.3 % unbounded, +0.7 % at 1e6) until one bound solves.
     passes = balance_passes if scale else 0
-    starts = [(autoscale, eq, bound) for eq in (equilibrate, not equilibrate)
+    starts = [(autoscale, eq, xy_bound)
+              for xy_bound in ((bound, *FALLBACK_BOUNDS) if bound is None else (bound,))
+              for eq in (equilibrate, not equilibrate)
               for autoscale in ((True, False) if scale else (False,))]
-    if bound is None:
-        starts += [(True, equilibrate, fallback) for fallback in FALLBACK_BOUNDS]
-    best, history = None, []
+    best, history, fallback_solved = None, [], False
     for autoscale, eq, xy_bound in starts:
-        if best is not None and xy_bound != bound:
-            break
+        if fallback_solved and xy_bound != best["bound"]:
+            break  # a fallback bound solved: a tighter one only costs γ
         cand, more = _passes(P0, b, nmeas, ncon, region, xy_bound, strict, settings,
                              backoff, conditioning, passes, autoscale, eq,
                              None if gamma_ref is None else gamma_ref * (1 + backoff))
         if cand is not None:
             cand["bound"] = xy_bound
+            fallback_solved = xy_bound != bound
         history += more
         if cand is not None and (best is None
                                  or cand["gamma_verified"] < best["gamma_verified"]):

@@ -147,29 +147,31 @@ def test_infeasible_raises():
 
 
 @pytest.mark.slow
-def test_lmi_returns_a_verified_controller_on_the_ffb_plant():
-    """Regularized FFb eq. 16, no region, default options: every unbounded start fails in
-    Clarabel (near-optimal X, Y are unbounded, docs/hinf-reproduction.md), so the engine
-    bounds X, Y and still returns a verified controller; never below the Riccati γ*, at
-    most 25 % above it (measured +7 … +14 %), the bound reported, and an accuracy warning
-    exactly when the excess exceeds the engine's stated 1 %."""
+def test_lmi_with_the_disc_on_the_ffb_plant():
+    """The paper's problem: regularized FFb eq. 16 with |1 + hλ| ≤ 1, h = 1 ms, default
+    options. Every unbounded start fails in Clarabel (the near-optimal X, Y are unbounded,
+    docs/hinf-reproduction.md); the engine bounds X, Y and returns a verified controller,
+    never below the Riccati γ* of the same disc problem, poles in the disc, and an accuracy
+    warning exactly when the excess exceeds the stated 1 %. The excess itself moves with
+    the BLAS kernel (measured +1.11 % Haswell, +2.00 % Sandybridge, bound 1e6 not
+    saturated): the 5 % asserted is a regression bound, not the engine's accuracy here."""
     from sysid.controllers.augmentation import Regularization, generalized_plant
     from sysid.controllers.lmi import FALLBACK_BOUNDS, GAMMA_RTOL, LmiAccuracyWarning
     from sysid.controllers.weights import paper_weights
     from sysid.system.presets import FFB
 
     P = generalized_plant(FFB, paper_weights("ffb"), regularization=Regularization())
-    P0 = generalized_plant(FFB, paper_weights("ffb"))
-    ric = hinfsyn(P, 3, 1, method="riccati")
+    region = Disc(1e-3)
+    ric = hinfsyn(P, 3, 1, method="riccati", region=region)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        res = hinfsyn(P, 3, 1, method="lmi", check_plant=P0)
-    syn = res.info["gamma_on_synthesis_plant"]
-    assert ric.gamma_achieved * (1 - 2e-4) <= syn <= 1.25 * ric.gamma_achieved
-    # the reference is computed on the frequency-scaled plant: equal to the search's rtol
-    np.testing.assert_allclose(res.info["gamma_riccati"], ric.gamma_achieved, rtol=2e-4)
-    assert res.info.get("bound") in (None, *FALLBACK_BOUNDS)
+        res = hinfsyn(P, 3, 1, method="lmi", region=region)
+    assert ric.gamma_design * (1 - 2e-4) <= res.gamma_design <= 1.05 * ric.gamma_design
+    assert np.all(region.contains(res.closed_loop_poles, tol=1e-9))
     assert res.gamma_achieved <= res.gamma_design * (1 + 1e-3)
+    # the reference is computed on the frequency-scaled plant: equal to the search's rtol
+    np.testing.assert_allclose(res.info["gamma_riccati"], ric.gamma_design, rtol=2e-4)
+    assert res.info.get("bound") in (None, *FALLBACK_BOUNDS)
     warned = [w for w in caught if issubclass(w.category, LmiAccuracyWarning)]
     assert bool(warned) == (res.info["gamma_excess"] > GAMMA_RTOL)
 
