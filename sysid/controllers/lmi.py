@@ -97,16 +97,19 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
     What makes it accurate on badly scaled plants (each step measured; see
     docs/hinf-reproduction.md):
 
-    1. controls and measurements are scaled to unit-norm columns of [B2; D12] and rows of
-       [C2, D21], states by an Osborne balancing of A (as MATLAB ``hinfsyn``'s AutoScale);
-       the controller is unscaled afterwards;
+    1. time is scaled (``freq_scale``); controls and measurements are scaled to unit-norm
+       columns of [B2; D12] and rows of [C2, D21], the states by an Osborne balancing of
+       [[A, B], [C, 0]] on the states only (as MATLAB ``hinfsyn``'s AutoScale); the
+       controller is unscaled afterwards;
     2. every pass re-solves in the coordinates that balance the previous pass's X and Y by
        a full congruence (the LMI analogue of balanced realization), and each pass's
        controller is formed and its closed-loop norm recomputed (ab13dd): the *best
        verified* pass is kept, never simply the last;
     3. a solver's "optimal" is not taken on trust: the best verified γ is compared with the
-       Riccati γ* (SLICOT, verified search) and, if more than :data:`GAMMA_RTOL` above it,
-       the passes are repeated with Clarabel's equilibration switched the other way;
+       Riccati γ* (SLICOT, verified search) and, while more than :data:`GAMMA_RTOL` above
+       it, the passes are repeated from the plant's own coordinates, with Clarabel's
+       equilibration switched the other way, and (without ``bound``) with the bounds
+       :data:`FALLBACK_BOUNDS` on X and Y;
     4. a γ still above γ*·(1 + GAMMA_RTOL) is reported (``info["gamma_excess"]``) with an
        :class:`LmiAccuracyWarning`, and a bound on X, Y that saturates is reported
        (``info["bound_saturated"]``), as MATLAB's LMI log prints its f-radius saturation.
@@ -125,7 +128,8 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
         in its congruent O(1) form instead (module docstring), sharing the Lyapunov matrix.
     gamma_max : float
     backoff : float, default 0.005
-        Relative γ back-off of the conditioning step; γ_design = (1 + backoff)·γ_min.
+        Relative γ back-off of the conditioning step, run only when the γ-min solution's
+        controller misses γ_min by more than it; that step's γ_design = (1 + backoff)·γ_min.
     bound : float, optional
         Bound on X and Y (in the scaled coordinates of each pass). Unbounded by default,
         with :data:`FALLBACK_BOUNDS` tried in turn if no unbounded start gives a controller
@@ -143,9 +147,10 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
     freq_scale : float, "auto" or None
         Solve for G(ω0·s) instead of G(s), ω0 = ``freq_scale`` rad/s (A/ω0, B/√ω0,
         C/√ω0: the H∞ norm is unchanged) and map the controller back. ``"auto"``: ω0 =
-        the largest |eigenvalue| of A, which brings the plant's fastest mode to 1 (on the
-        paper plants, ω0 ≈ 200–300 rad/s: EPAS +15 % → +2.9 % above γ*, FFb from solver
-        failure to +5.1 %; the textbook cases are unchanged).
+        the largest |eigenvalue| of A, which brings the plant's fastest mode to 1 (the
+        paper plants: 200 / 298.8 rad/s; unbounded, EPAS +15 % → +0.4 % above γ*; measured
+        at ω0 = 300, FFb from solver failure to +5.1 %, while at 298.8 it still fails and
+        needs the bound fallback; the textbook cases are unchanged).
     region_form : {"mobius", "chilali"}
     reference : bool
         Compare with the Riccati γ* (step 3).
@@ -165,12 +170,13 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
     if region_form not in ("mobius", "chilali"):
         raise InfeasibleError(f"lmi: region_form: expected 'mobius' or 'chilali', "
                               f"got {region_form!r}")
+    # the two exact transformations below re-enter with the same options
+    same = dict(gamma_max=gamma_max, backoff=backoff, bound=bound, scale=scale,
+                balance_passes=balance_passes, conditioning=conditioning,
+                solver_opts=solver_opts, strict=strict, reference=reference)
     if region is not None and region_form == "mobius":
         Ks, gamma, info = lmi_hinf(riccati.disc_to_lhp(P, region.h), nmeas, ncon,
-                                   gamma_max=gamma_max, backoff=backoff, bound=bound,
-                                   scale=scale, balance_passes=balance_passes,
-                                   conditioning=conditioning, solver_opts=solver_opts,
-                                   strict=strict, freq_scale=freq_scale, reference=reference)
+                                   freq_scale=freq_scale, **same)
         info["region_form"] = "mobius: lambda = mu/(1 - h mu/2), exact disc"
         return riccati.disc_to_lhp(Ks, -region.h), gamma, info
     if freq_scale == "auto" and region is not None:
@@ -186,10 +192,7 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
         r0 = np.sqrt(w0)
         A, B, C, D = (np.asarray(m, dtype=float) for m in (P.A, P.B, P.C, P.D))
         Ks, gamma, info = lmi_hinf(control.ss(A / w0, B / r0, C / r0, D), nmeas, ncon,
-                                   gamma_max=gamma_max, backoff=backoff, bound=bound,
-                                   scale=scale, balance_passes=balance_passes,
-                                   conditioning=conditioning, solver_opts=solver_opts,
-                                   strict=strict, freq_scale=None, reference=reference)
+                                   freq_scale=None, **same)
         Ak, Bk, Ck, Dk = (np.atleast_2d(np.asarray(m, dtype=float)) for m in
                           (Ks.A, Ks.B, Ks.C, Ks.D))
         info["freq_scale"] = w0
@@ -295,6 +298,7 @@ def _passes(P, b, nmeas, ncon, region, bound, strict, settings, backoff, conditi
     C2s, D21s = sy[:, None] * C2, sy[:, None] * D21
     opts = dict(settings, equilibrate_enable=equilibrate)
     best, history = None, []
+
     def unscaled(Kt):  # u_s = K_s y_s, u = Su u_s, y_s = Sy y; states do not enter K
         Ak, Bk, Ck, Dk = Kt
         return control.ss(Ak, Bk * sy, su[:, None] * Ck, su[:, None] * Dk * sy)

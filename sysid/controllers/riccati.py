@@ -101,7 +101,7 @@ def riccati_hinf(P, nmeas: int, ncon: int, *, region=None, rtol: float = 1e-4,
                  gamma_factor: float = 1.0) -> tuple[Any, float, dict]:
     """γ search over SLICOT's (sub)optimal controller formulas, on verified norms.
 
-    Near γ* neither SLICOT's answer is monotone in γ: at a trial γ slightly above γ* it
+    Near γ* SLICOT's answer is not monotone in γ: at a trial γ slightly above γ* it
     can return a *stable* controller whose recomputed norm exceeds γ by rounding (5e-5
     relative on the FFb plant of eq. 16), and slightly below γ* it can return a
     destabilizing controller instead of refusing. A bisection that reads a failed
