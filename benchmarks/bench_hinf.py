@@ -2,7 +2,8 @@
 
 Engines (all continuous, full order, u = K ν):
 
-* ``lmi``: ``hinfsyn(P, nmeas, ncon, method="lmi", region=...)`` (cvxpy + Clarabel);
+* ``lmi``: ``hinfsyn(P, nmeas, ncon, method="lmi", region=...)`` (Clarabel called directly,
+  faer on one thread);
 * ``dkpy``: ``dkpy.HinfSynLmi().synthesize(P, nmeas, ncon)`` with its default settings
   (cvxpy + Clarabel, tolerances 1e-9, LMI strictness 1e-8), no pole region;
 * ``riccati``: ``hinfsyn(..., method="riccati")`` (SLICOT γ bisection, each candidate

@@ -1,5 +1,9 @@
 """LMI H∞ engine (Gahinet & Apkarian 1994; change of variables of Scherer, Gahinet & Chilali
-1997) with cvxpy + Clarabel, optionally with the disc region |1 + hλ| ≤ 1.
+1997) solved by Clarabel directly, optionally with the disc region |1 + hλ| ≤ 1.
+
+The LMIs are affine in the decision variables: their coefficient matrices are assembled
+with numpy in Clarabel's ``PSDTriangleConeT`` convention (:class:`_Lmis`) and the solver is
+called without a modelling layer (cvxpy's compilation was 11 % of the engine's time).
 
 Variables X, Y (n×n), Â, B̂, Ĉ, D̂, γ. Bounded-real LMI of the closed loop in the
 linearizing variables, positivity [[Y, I], [I, X]] ≻ 0, and for the disc (Chilali &
@@ -49,29 +53,130 @@ def _blocks(P, nmeas: int, ncon: int) -> dict[str, np.ndarray]:
     return partition(P, nmeas, ncon)
 
 
-def _solve(problem, solver_opts: dict[str, Any]) -> str:
-    import cvxpy as cp
+#: Clarabel settings of every solve. ``faer`` on one thread: the KKT systems here are small
+#: and dense, where a second thread only waits on a busy core (measured 14–25 ms against
+#: 28–62 ms per iteration at n = 15, 2 cores under load). No chordal decomposition: the
+#: sparse identity blocks of [[Y, I], [I, X]] invite one that only adds overlapping cones
+#: (9 random plants: 2.5 s against 3.7 s in all, and rand04 +0.00 % against +0.50 %).
+_SETTINGS = {"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9, "max_iter": 500,
+             "direct_solve_method": "faer", "max_threads": 1,
+             "chordal_decomposition_enable": False}
+#: Clarabel's own defaults for the keys :data:`_SETTINGS` changes (the later starts).
+_DEFAULTS = {"direct_solve_method": "auto", "max_threads": 0,
+             "chordal_decomposition_enable": True}
+#: The retries after a failed first solve: QDLDL with chordal decomposition (the settings
+#: through cvxpy before; faer ends in NumericalError on every unbounded start of the paper
+#: plants), then looser tolerances and more regularization.
+_FALLBACKS = ({"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9, "max_iter": 500,
+               "direct_solve_method": "qdldl"},
+              {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7, "max_iter": 500,
+               "static_regularization_constant": 1e-7, "chordal_decomposition_enable": False,
+               "direct_solve_method": "qdldl"})
+_STATUS = {"Solved": "optimal", "AlmostSolved": "optimal_inaccurate"}
 
-    opts = {"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9, "max_iter": 500}
-    opts.update(solver_opts)
-    fallback = {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7, "max_iter": 500,
-                "static_regularization_constant": 1e-7, "chordal_decomposition_enable": False}
-    fallback.update(solver_opts)
-    for attempt in (opts, fallback):
-        try:
-            with warnings.catch_warnings():
-                # "Solution may be inaccurate": the status says so, and every controller
-                # is verified on its own closed loop before it counts
-                warnings.filterwarnings("ignore", message="Solution may be inaccurate",
-                                        category=UserWarning)
-                problem.solve(solver=cp.CLARABEL, **attempt)
-        except cp.error.SolverError as exc:
-            status = f"solver_error: {str(exc).splitlines()[0][:100]}"
-            continue
-        status = str(problem.status)
-        if status in ("optimal", "optimal_inaccurate"):
-            return status
-    return status
+
+def _svec(M: np.ndarray) -> np.ndarray:
+    """Clarabel's ``PSDTriangleConeT`` vector of the symmetric matrices in ``M[..., m, m]``:
+    the upper triangle column by column, off-diagonal entries times √2."""
+    j, i = np.tril_indices(M.shape[-1])
+    return M[..., i, j] * np.where(i == j, 1.0, np.sqrt(2.0))
+
+
+def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(k, l), k ≤ l: the free entries of a symmetric n×n variable, in :func:`_svec` order."""
+    l, k = np.tril_indices(n)
+    return k, l
+
+
+class _Lmis:
+    """Affine LMIs F0 + Σ x_i F_i ⪯ 0 in named matrix variables, assembled with numpy once
+    per problem and handed to Clarabel directly (no modelling layer: cvxpy's compilation
+    was 11 % of the engine's time, and one was paid per solve).
+
+    ``variables``: (name, n) for a symmetric n×n variable, (name, (p, q)) for a general one.
+    """
+
+    def __init__(self, variables):
+        self.index, off = {}, 0
+        for name, shape in variables:
+            size = shape * (shape + 1) // 2 if isinstance(shape, int) else shape[0] * shape[1]
+            self.index[name] = (off, off + size, shape)
+            off += size
+        self.nvar = off
+        self.blocks: list[dict[str, Any]] = []
+
+    def lmi(self, sizes) -> dict[str, Any]:
+        """A new LMI of block sizes ``sizes`` (all entries zero)."""
+        m = int(sum(sizes))
+        L = {"F": np.zeros((self.nvar, m, m)), "F0": np.zeros((m, m)),
+             "at": np.concatenate([[0], np.cumsum(sizes)]).astype(int)}
+        self.blocks.append(L)
+        return L
+
+    def term(self, L, name: str, left: np.ndarray, right: np.ndarray, i: int, j: int) -> None:
+        """Add left·V·right in block (i, j) and its transpose in block (j, i) (on a diagonal
+        block: left·V·right + (left·V·right)ᵀ)."""
+        a, b, shape = self.index[name]
+        if isinstance(shape, int):
+            S = np.einsum("ik,lj->klij", left, right)
+            k, l = _pairs(shape)
+            coef = np.where((k == l)[:, None, None], S[k, l], S[k, l] + S[l, k])
+        else:
+            coef = np.einsum("ia,bj->abij", left, right).reshape(
+                b - a, left.shape[0], right.shape[1])
+        r, c = L["at"][i], L["at"][j]
+        L["F"][a:b, r:r + coef.shape[1], c:c + coef.shape[2]] += coef
+        L["F"][a:b, c:c + coef.shape[2], r:r + coef.shape[1]] += coef.transpose(0, 2, 1)
+
+    def const(self, L, M: np.ndarray, i: int, j: int) -> None:
+        """Add the data M in block (i, j) and Mᵀ in block (j, i)."""
+        r, c = L["at"][i], L["at"][j]
+        L["F0"][r:r + M.shape[0], c:c + M.shape[1]] += M
+        L["F0"][c:c + M.shape[1], r:r + M.shape[0]] += M.T
+
+    def value(self, x: np.ndarray, name: str) -> np.ndarray:
+        a, b, shape = self.index[name]
+        if not isinstance(shape, int):
+            return x[a:b].reshape(shape)
+        k, l = _pairs(shape)
+        V = np.zeros((shape, shape))
+        V[k, l] = x[a:b]
+        V[l, k] = x[a:b]
+        return V
+
+    def solve(self, objective: dict[str, float], solver_opts: dict[str, Any]
+              ) -> tuple[str, np.ndarray | None]:
+        """Minimize Σ objective[name]·name (scalar variables) subject to every LMI; returns
+        the status ("optimal", "optimal_inaccurate", or why not) and the solution. A failed
+        first solve is retried with :data:`_FALLBACKS`."""
+        import clarabel
+        import scipy.sparse as sp
+
+        A = sp.csc_matrix(np.vstack([_svec(L["F"]).T for L in self.blocks]))
+        b = np.concatenate([_svec(-L["F0"]) for L in self.blocks])
+        cones = [clarabel.PSDTriangleConeT(int(L["F0"].shape[0])) for L in self.blocks]
+        q = np.zeros(self.nvar)
+        for name, w in objective.items():
+            q[self.index[name][0]] = w
+        Pq = sp.csc_matrix((self.nvar, self.nvar))
+        status = "not solved"
+        for attempt in (dict(_SETTINGS, **solver_opts),
+                        *(dict(f, **solver_opts) for f in _FALLBACKS)):
+            settings = clarabel.DefaultSettings()
+            settings.verbose = False
+            for key, value in attempt.items():
+                if key in ("direct_solve_method", "max_threads") and not hasattr(settings, key):
+                    continue  # performance only; absent from older Clarabel builds
+                setattr(settings, key, value)
+            try:
+                sol = clarabel.DefaultSolver(Pq, q, A, b, cones, settings).solve()
+            except (RuntimeError, ValueError) as exc:  # e.g. a linear solver not built in
+                status = f"solver_error: {str(exc).splitlines()[0][:100]}"
+                continue
+            status = _STATUS.get(str(sol.status), f"solver_error: {sol.status}")
+            if status in ("optimal", "optimal_inaccurate"):
+                return status, np.asarray(sol.x, dtype=float)
+        return status, None
 
 
 class LmiAccuracyWarning(UserWarning):
@@ -201,7 +306,7 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
     P0 = control.ss(P.A, P.B, P.C, np.block([[b["D11"], b["D12"]],
                                              [b["D21"], np.zeros_like(b["D22"])]]))
     gamma_ref = _riccati_reference(P0, nmeas, ncon) if reference else None
-    info: dict[str, Any] = {"engine": "cvxpy+clarabel", "scaled": bool(scale),
+    info: dict[str, Any] = {"engine": "clarabel", "scaled": bool(scale),
                             "gamma_riccati": gamma_ref}
     settings = dict(solver_opts or {})
     equilibrate = bool(settings.pop("equilibrate_enable", False))
@@ -215,10 +320,14 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
               for eq in (equilibrate, not equilibrate)
               for autoscale in ((True, False) if scale else (False,))]
     best, history, fallback_solved = None, [], False
-    for autoscale, eq, xy_bound in starts:
+    for i_start, (autoscale, eq, xy_bound) in enumerate(starts):
         if fallback_solved and xy_bound != best["bound"]:
             break  # a fallback bound solved: a tighter one only costs γ
-        cand, more = _passes(P0, b, nmeas, ncon, region, xy_bound, strict, settings,
+        # the first start with the fast settings (:data:`_SETTINGS`); the later ones, which
+        # only the hard plants reach, with Clarabel's own defaults (auto linear solver,
+        # chordal decomposition), the settings the paper-plant figures were measured with
+        start_opts = settings if i_start == 0 else dict(_DEFAULTS, **settings)
+        cand, more = _passes(P0, b, nmeas, ncon, region, xy_bound, strict, start_opts,
                              backoff, conditioning, passes, autoscale, eq,
                              None if gamma_ref is None else gamma_ref * (1 + backoff))
         if cand is not None:
@@ -381,71 +490,102 @@ def _core(A, B1, B2, C1, C2, D11, D12, D21, region, bound, strict, solver_opts,
           backoff, conditioning, verify) -> dict[str, Any]:
     """One pass: minimize γ, recover and verify (``verify(K) -> norm``, inf if unstable);
     the conditioning solve at (1 + backoff)·γ_min only if that controller misses γ_min by
-    more than the back-off; the better verified of the two is returned."""
-    import cvxpy as cp
-
+    more than it; the better verified of the two is returned."""
     n = A.shape[0]
     nw, nz = B1.shape[1], C1.shape[0]
     nu, ny = B2.shape[1], C2.shape[0]
-
-    X = cp.Variable((n, n), symmetric=True)
-    Y = cp.Variable((n, n), symmetric=True)
-    Ah = cp.Variable((n, n))
-    Bh = cp.Variable((n, ny))
-    Ch = cp.Variable((nu, n))
-    Dh = cp.Variable((nu, ny))
-    g = cp.Variable(nonneg=True)
     In = np.eye(n)
 
-    M11 = A @ Y + Y @ A.T + B2 @ Ch + (B2 @ Ch).T
-    M21 = Ah + (A + B2 @ Dh @ C2).T
-    M22 = A.T @ X + X @ A + Bh @ C2 + (Bh @ C2).T
-    M31 = (B1 + B2 @ Dh @ D21).T
-    M32 = (X @ B1 + Bh @ D21).T
-    M41 = C1 @ Y + D12 @ Ch
-    M42 = C1 + D12 @ Dh @ C2
-    M43 = D11 + D12 @ Dh @ D21
-    big = cp.bmat([
-        [M11, M21.T, M31.T, M41.T],
-        [M21, M22, M32.T, M42.T],
-        [M31, M32, -g * np.eye(nw), M43.T],
-        [M41, M42, M43, -g * np.eye(nz)],
-    ])
-    Xv = cp.bmat([[Y, In], [In, X]])
-    eps = strict
-    cons = [_sym(big) << -eps * np.eye(big.shape[0]), _sym(Xv) >> eps * np.eye(2 * n)]
-    if bound is not None:
-        cons += [X << bound * In, Y << bound * In]
-    if region is not None:
-        h = region.h
-        Av = cp.bmat([[A @ Y + B2 @ Ch, A + B2 @ Dh @ C2], [Ah, X @ A + Bh @ C2]])
-        D = cp.bmat([[-Xv, np.sqrt(h) * Av], [np.sqrt(h) * Av.T, Av + Av.T]])
-        cons.append(_sym(D) << 0)
-    prob = cp.Problem(cp.Minimize(g), cons)
-    status1 = _solve(prob, solver_opts)
+    def build(with_t: bool) -> _Lmis:
+        names = [("X", n), ("Y", n), ("Ah", (n, n)), ("Bh", (n, ny)), ("Ch", (nu, n)),
+                 ("Dh", (nu, ny)), ("g", (1, 1))] + ([("t", (1, 1))] if with_t else [])
+        p = _Lmis(names)
+        # bounded-real LMI of the closed loop in the linearizing variables, rows
+        # [x (Y side), x (X side), w, z]
+        L = p.lmi([n, n, nw, nz])
+        p.term(L, "Y", A, In, 0, 0)
+        p.term(L, "Ch", B2, In, 0, 0)
+        p.term(L, "Ah", In, In, 1, 0)
+        p.const(L, A, 0, 1)
+        p.term(L, "Dh", B2, C2, 0, 1)
+        p.term(L, "X", In, A, 1, 1)
+        p.term(L, "Bh", In, C2, 1, 1)
+        p.const(L, B1, 0, 2)
+        p.term(L, "Dh", B2, D21, 0, 2)
+        p.term(L, "X", In, B1, 1, 2)
+        p.term(L, "Bh", In, D21, 1, 2)
+        p.term(L, "Y", C1, In, 3, 0)
+        p.term(L, "Ch", D12, In, 3, 0)
+        p.const(L, C1, 3, 1)
+        p.term(L, "Dh", D12, C2, 3, 1)
+        p.const(L, D11, 3, 2)
+        p.term(L, "Dh", D12, D21, 3, 2)
+        ig = p.index["g"][0]
+        L["F"][ig, 2 * n:, 2 * n:] -= np.eye(nw + nz)
+        L["F0"] += strict * np.eye(L["F0"].shape[0])
+        # [[Y, I], [I, X]] ⪰ εI (⪰ tI in the conditioning solve)
+        V = p.lmi([n, n])
+        p.term(V, "Y", -0.5 * In, In, 0, 0)
+        p.term(V, "X", -0.5 * In, In, 1, 1)
+        p.const(V, -In, 1, 0)
+        if with_t:
+            V["F"][p.index["t"][0]] += np.eye(2 * n)
+        else:
+            V["F0"] += strict * np.eye(2 * n)
+        if bound is not None:
+            for name in ("X", "Y"):
+                Bd = p.lmi([n])
+                p.term(Bd, name, 0.5 * In, In, 0, 0)
+                Bd["F0"] -= bound * In
+        if region is not None:  # [[−X_v, √h A_v], [√h A_vᵀ, A_v + A_vᵀ]] ⪯ 0
+            rh = np.sqrt(region.h)
+            R = p.lmi([n, n, n, n])
+            p.term(R, "Y", -0.5 * In, In, 0, 0)
+            p.term(R, "X", -0.5 * In, In, 1, 1)
+            p.const(R, -In, 1, 0)
+            for (i, j), s in (((0, 2), rh), ((2, 2), 1.0)):  # A_v11 = AY + B2Ĉ
+                p.term(R, "Y", s * A, In, i, j)
+                p.term(R, "Ch", s * B2, In, i, j)
+            for (i, j), s in (((0, 3), rh), ((2, 3), 1.0)):  # A_v12 = A + B2D̂C2
+                p.const(R, s * A, i, j)
+                p.term(R, "Dh", s * B2, C2, i, j)
+            for (i, j), s in (((1, 2), rh), ((3, 2), 1.0)):  # A_v21 = Â
+                p.term(R, "Ah", s * In, In, i, j)
+            for (i, j), s in (((1, 3), rh), ((3, 3), 1.0)):  # A_v22 = XA + B̂C2
+                p.term(R, "X", s * In, A, i, j)
+                p.term(R, "Bh", s * In, C2, i, j)
+        return p
+
+    def values(p, x):
+        return [p.value(x, name) for name in ("X", "Y", "Ah", "Bh", "Ch", "Dh")]
+
+    p = build(False)
+    status1, x = p.solve({"g": 1.0}, solver_opts)
     info: dict[str, Any] = {"status": status1}
-    if status1 not in ("optimal", "optimal_inaccurate") or g.value is None:
+    if x is None:
         return info
-    gmin = float(g.value)
+    gmin = float(p.value(x, "g")[0, 0])
     info["gamma_min"] = gmin
     # the γ-min solution's controller first: where it meets γ_min up to the back-off, the
     # conditioning solve is not needed (one solve, as the references do)
-    cand = _recover(A, B2, C2, *(np.array(v.value) for v in (X, Y, Ah, Bh, Ch, Dh)))
+    cand = _recover(A, B2, C2, *values(p, x))
     g_cand = verify(cand["K"])
     info.update(cand, gamma=gmin, gamma_verified=g_cand, status=status1)
     if not conditioning or g_cand <= gmin * (1 + backoff):
         return info
-    t = cp.Variable()
-    cons2 = [c for c in cons] + [g <= gmin * (1 + backoff), _sym(Xv) >> t * np.eye(2 * n)]
-    status2 = _solve(cp.Problem(cp.Maximize(t), cons2), solver_opts)
-    if status2 not in ("optimal", "optimal_inaccurate") or t.value is None:
+    p2 = build(True)
+    Lg = p2.lmi([1])  # γ ≤ (1 + backoff)·γ_min
+    Lg["F"][p2.index["g"][0]] = 1.0
+    Lg["F0"][0, 0] = -gmin * (1 + backoff)
+    status2, x2 = p2.solve({"t": -1.0}, solver_opts)
+    if x2 is None:
         info["status"] = f"{status1} (conditioning {status2})"
         return info
-    cond = _recover(A, B2, C2, *(np.array(v.value) for v in (X, Y, Ah, Bh, Ch, Dh)))
+    cond = _recover(A, B2, C2, *values(p2, x2))
     g_cond = verify(cond["K"])
     if g_cond < g_cand:
         info.update(cond, gamma=gmin * (1 + backoff), gamma_verified=g_cond, status=status2,
-                    t_conditioning=float(t.value))
+                    t_conditioning=float(p2.value(x2, "t")[0, 0]))
     return info
 
 

@@ -1,4 +1,5 @@
-"""hinfsyn engines against SLICOT on Skogestad & Postlethwaite Ex. 2.11 and Ex. 3.8."""
+"""hinfsyn engines against SLICOT on Skogestad & Postlethwaite Ex. 2.11 and Ex. 3.8 and
+Scherer, Gahinet & Chilali (1997) Ex. 7 (plants from :mod:`sysid.controllers.examples`)."""
 
 from __future__ import annotations
 
@@ -7,36 +8,16 @@ import warnings
 import numpy as np
 import pytest
 
+from sysid.controllers.examples import TEXTBOOK, seeded_regular_plant, skogestad_ex211
 from sysid.controllers.hinf import Disc, closed_loop_check, hinfsyn
 from sysid.errors import InfeasibleError
 
 control = pytest.importorskip("control")
 
 
-def ex211():
-    s = control.tf("s")
-    g = 200 / ((10 * s + 1) * (0.05 * s + 1) ** 2)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return control.augw(g, (s / 1.5 + 10) / (s + 1e-3), control.tf(1, 1))
-
-
-def ex38(wb1, wb2):
-    G = control.ss(control.tf([[[1], [1]], [[2, 1], [2]]], [[[0.2, 1.2, 1]] * 2] * 2))
-    W1 = control.append(control.ss(control.tf([1 / 1.5, wb1], [1, 1e-4 * wb1])),
-                        control.ss(control.tf([1 / 1.5, wb2], [1, 1e-4 * wb2])))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return control.augw(G, W1, control.ss([], [], [], np.eye(2)))
-
-
 # (plant factory, nmeas, ncon, published SLICOT gamma)
-CASES = {
-    "ex2.11": (ex211, 1, 1, 1.365925),
-    "ex3.8a": (lambda: ex38(0.25, 0.25), 2, 2, 2.7955),
-    "ex3.8b": (lambda: ex38(0.25, 25), 2, 2, 2.9162),
-    "ex3.8c": (lambda: ex38(25, 0.25), 2, 2, 6.7228),
-}
+CASES = TEXTBOOK
+ex211 = skogestad_ex211
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
@@ -58,33 +39,6 @@ def test_lmi_without_region_within_one_percent(case):
     assert r.gamma_design < ref * 1.01
 
 
-def random_regular_plant(seed: int):
-    """A seeded plant of 2–15 states meeting the standard H∞ assumptions generically.
-
-    D12 of full column rank, D21 of full row rank, (A, B2) and (C2, A) generic (so
-    stabilizable and detectable), a few unstable poles, D11 ≠ 0, D22 = 0. A draw whose
-    Riccati γ* exceeds 1e3 (an unstable mode nearly uncontrollable or unobservable: the
-    edge of regularity, measured γ* 2.6e3 and 6.3e3 on two of the first 34) is replaced by
-    the next draw of the same generator, so every seed still names one plant.
-    Returns (P, nmeas, ncon).
-    """
-    rng = np.random.default_rng(seed)
-    n = 2 + seed % 14
-    while True:
-        nu, ny = rng.integers(1, 3, size=2)
-        nw, nz = ny + rng.integers(1, 3), nu + rng.integers(1, 3)
-        A = rng.standard_normal((n, n)) / np.sqrt(n) - 0.5 * np.eye(n)
-        B = rng.standard_normal((n, nw + nu))
-        C = rng.standard_normal((nz + ny, n))
-        D = np.zeros((nz + ny, nw + nu))
-        D[:nz, :nw] = 0.1 * rng.standard_normal((nz, nw))
-        D[:nz, nw:] = np.vstack([np.eye(nu), 0.3 * rng.standard_normal((nz - nu, nu))])
-        D[nz:, :nw] = np.hstack([0.3 * rng.standard_normal((ny, nw - ny)), np.eye(ny)])
-        P = control.ss(A, B, C, D)
-        if hinfsyn(P, int(ny), int(nu), method="riccati").gamma_achieved <= 1e3:
-            return P, int(ny), int(nu)
-
-
 RANDOM_SEEDS = range(34)
 
 
@@ -95,7 +49,7 @@ def test_lmi_within_one_percent_on_random_plants():
     the smallest verified Riccati norm, and a verified norm is never below the other."""
     excess = []
     for seed in RANDOM_SEEDS:
-        P, nm, nc = random_regular_plant(seed)
+        P, nm, nc = seeded_regular_plant(seed)
         ric = hinfsyn(P, nm, nc, method="riccati")
         r = hinfsyn(P, nm, nc, method="lmi")
         excess.append(r.gamma_achieved / ric.gamma_achieved - 1)
@@ -155,12 +109,10 @@ def test_lmi_with_the_disc_on_the_ffb_plant():
     warning exactly when the excess exceeds the stated 1 %. The excess itself moves with
     the BLAS kernel (measured +1.11 % Haswell, +2.00 % Sandybridge, bound 1e6 not
     saturated): the 5 % asserted is a regression bound, not the engine's accuracy here."""
-    from sysid.controllers.augmentation import Regularization, generalized_plant
+    from sysid.controllers.examples import paper_plant
     from sysid.controllers.lmi import FALLBACK_BOUNDS, GAMMA_RTOL, LmiAccuracyWarning
-    from sysid.controllers.weights import paper_weights
-    from sysid.system.presets import FFB
 
-    P = generalized_plant(FFB, paper_weights("ffb"), regularization=Regularization())
+    P = paper_plant("ffb")
     region = Disc(1e-3)
     ric = hinfsyn(P, 3, 1, method="riccati", region=region)
     with warnings.catch_warnings(record=True) as caught:
