@@ -7,7 +7,7 @@ given as a python-control system to :mod:`frf.closed_loop`).
 Modules
 -------
 frequency_response  the :class:`FRF` data object, save/load
-spectral            Welch spectra, :func:`estimate` (H1, H2, Hv, coherence)
+spectral            Welch spectra, :func:`estimate` (H1, H2, Hv, sweep; coherence)
 uncertainty         Bendat & Piersol random-error bounds, n_d with overlap
 grid                log-spaced output grid (bin merging), nperseg trade-off
 excitation          start/stop frequency of a recorded sine sweep
@@ -22,10 +22,11 @@ from frf.excitation import ExcitationBand, sweep_band
 from frf.frequency_response import FRF, load
 from frf.grid import SegmentPlan, log_grid, merge_log, segment_plan
 from frf.periodic import estimate_periodic, periodic_spectra
-from frf.spectral import Spectra, cross_spectra, estimate, from_spectra
+from frf.spectral import ESTIMATORS, Spectra, cross_spectra, estimate, from_spectra, sweep_response
 from frf.uncertainty import effective_averages, random_error
 
 __all__ = [
+    "ESTIMATORS",
     "FRF",
     "ExcitationBand",
     "FRFError",
@@ -49,5 +50,6 @@ __all__ = [
     "segment_plan",
     "spectral",
     "sweep_band",
+    "sweep_response",
     "uncertainty",
 ]

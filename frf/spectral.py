@@ -19,6 +19,8 @@ of segments so that the working memory stays a small multiple of one block.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import numbers
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -40,9 +42,12 @@ from frf.frequency_response import FRF
 from frf.inputs import as_input, as_outputs, check_finite, check_fs, detrender
 from frf.uncertainty import bin_correlation, effective_averages, response_variance
 
-__all__ = ["Spectra", "cross_spectra", "estimate", "from_spectra", "ESTIMATORS"]
+__all__ = [
+    "ESTIMATORS", "Spectra", "cross_spectra", "estimate", "from_spectra", "sweep_kernel_hz",
+    "sweep_response",
+]
 
-ESTIMATORS = ("H1", "H2", "Hv")
+ESTIMATORS = ("H1", "H2", "Hv", "sweep")
 
 #: Target number of float64 samples per block of segments (u and all outputs).
 _BLOCK_SAMPLES = 1 << 20
@@ -295,9 +300,97 @@ def _estimator(spectra: Spectra, estimator: str) -> np.ndarray:
             d = g_yy - g_uu
             h = (d + np.sqrt(d**2 + 4.0 * np.abs(g_uy) ** 2)) / (2.0 * np.conj(g_uy))
         else:
-            raise ShapeError(f"estimator: expected one of {ESTIMATORS}, got {estimator!r}")
+            raise ShapeError(f"estimator: expected one of {ESTIMATORS[:3]} for spectra "
+                             f"(\"sweep\" needs the signals: frf.estimate), got {estimator!r}")
     h[~np.isfinite(h)] = np.nan
     return h
+
+
+def _sweep_taps(n: int, nperseg: int) -> tuple[int, np.ndarray, np.ndarray]:
+    """(k, offsets, weights) of the kernel that averages k fine bins onto the Welch grid."""
+    k = -(-n // nperseg)
+    half = k // 2
+    offsets = np.arange(-half, half + 1)
+    taps = np.ones(offsets.size)
+    if k % 2 == 0:  # k + 1 taps, the two end taps at one half: the kernels tile the fine grid
+        taps[0] = taps[-1] = 0.5
+    return k, offsets, taps / taps.sum()
+
+
+def sweep_kernel_hz(n: int, nperseg: int, fs: float) -> float:
+    """Standard deviation, Hz, of the frequency kernel of :func:`sweep_response`.
+
+    A model compared with the estimate is seen through this kernel: the average
+    is ``H + ½ σ² H″`` to second order (``σ`` in the same unit as the derivative's
+    variable), about 1e-3 of the response at the steering's slow mode unless
+    accounted for.
+
+    Examples
+    --------
+    >>> round(sweep_kernel_hz(160_000, 40_000, 1000.0), 6)   # four bins of 1/160 Hz
+    0.007655
+    """
+    k, offsets, taps = _sweep_taps(int(n), int(nperseg))
+    fine_hz = float(fs) / (k * int(nperseg))
+    return fine_hz * math.sqrt(float(np.sum(taps * offsets**2)))
+
+
+def sweep_response(u: Any, y: Any, nperseg: int) -> np.ndarray:
+    """The full-record response of a transient excitation, averaged onto the Welch grid.
+
+    One DFT of the whole record (each signal less its mean, extended with its last
+    value to ``k·nperseg`` samples, ``k = ceil(n / nperseg)``), the ratio ``Y_i/U_i``
+    on every fine bin, and its average over the ``k`` fine bins around each bin of
+    the Welch grid ``m·fs/nperseg`` (trapezoid weights, :func:`sweep_kernel_hz`).
+    The ratios are averaged, not the spectra: weights of ``|U_i|²`` would make the
+    kernel lean towards the stronger neighbour (a log sweep's ``|U|²`` falls as
+    1/f), a first-order bias ``σ² H′ (|U|²)′/|U|²`` the model could not follow.
+
+    Why by hand: scipy has no such estimator. Welch segments bias H1 on a sweep: a
+    windowed segment does not commute with the system, and the error of the
+    estimate is a series in the window's derivatives; with Hann at 50 % overlap its
+    first term, ``j H′(ω) Σ_k w_k w_k′ / Σ_k w_k²`` at the time the sweep passes ω,
+    does not vanish, and the second, ``½ H″(ω) Σ_k w_k′² / Σ_k w_k²``, never does —
+    0.1–1 % on the parameters of the simulated steering sweeps, more than their
+    random error. A record that holds the whole response (the system at rest at
+    both ends, e.g. a tapered sweep) needs no window: ``Y/U`` is then exact up to
+    the noise, and the average over k bins is a known kernel.
+
+    Parameters
+    ----------
+    u : ndarray (n,)
+    y : ndarray (n, k_out)
+    nperseg : int
+        The Welch segment whose grid the result is on.
+
+    Returns
+    -------
+    ndarray (k_out, nperseg // 2 + 1), complex
+
+    References
+    ----------
+    Pintelon & Schoukens, *System Identification: A Frequency Domain Approach*,
+    2nd ed., §2.4 (the empirical transfer function estimate of a transient
+    record) and §2.6 (leakage of windowed segments).
+    """
+    n = u.size
+    k, offsets, taps = _sweep_taps(n, nperseg)
+    ext = k * nperseg - n
+    uu = np.concatenate([u, np.repeat(u[-1:], ext)]) - u.mean()
+    yy = np.concatenate([y, np.repeat(y[-1:], ext, axis=0)], axis=0) - y.mean(axis=0)
+    U = scipy.fft.rfft(uu)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        R = scipy.fft.rfft(yy, axis=0).T / U[None, :]
+    n_bins = nperseg // 2 + 1
+    out = np.zeros((y.shape[1], n_bins), dtype=complex)
+    weight = np.zeros(n_bins)
+    centre = k * np.arange(n_bins)
+    for offset, w in zip(offsets, taps, strict=True):
+        j = centre + offset
+        ok = (j >= 0) & (j < U.size)
+        out[:, ok] += w * R[:, j[ok]]
+        weight[ok] += w
+    return out / weight[None, :]
 
 
 def _band_mask(freq_hz: np.ndarray, band: Any) -> np.ndarray | None:
@@ -379,9 +472,13 @@ def estimate(
     nperseg, noverlap, window, detrend
         As in ``scipy.signal.csd``; see :func:`frf.grid.segment_plan` for the
         trade-off between resolution, lowest frequency and number of averages.
-    estimator : {"H1", "H2", "Hv"}
+    estimator : {"H1", "H2", "Hv", "sweep"}
         H1 for noise on the output, H2 for noise on the input, Hv (total least
-        squares) for equal noise on both.
+        squares) for equal noise on both. "sweep": the response of the whole
+        record (:func:`sweep_response`, for a transient excitation such as a
+        tapered sweep, where Welch segments bias H1) on the Welch grid, with the
+        Welch coherence and the H1 random-error variance of that grid; not with
+        ``points_per_decade``.
     input_name, output_names, input_unit, output_units
         Signal names and units carried by the FRF.
     points_per_decade : float, optional
@@ -438,13 +535,25 @@ def estimate(
         u, y, fs, nperseg=nperseg, noverlap=noverlap, window=window, detrend=detrend,
         input_name=input_name, output_names=names,
     )
+    sweep = estimator == "sweep"
+    if sweep and points_per_decade is not None:
+        raise ShapeError("estimator='sweep' is on the linear Welch grid; leave points_per_decade "
+                         f"unset (got {points_per_decade!r})")
     if points_per_decade is not None:
         from frf.grid import merge_log
 
         spectra = merge_log(spectra, points_per_decade, f_min_hz=f_min_hz, f_max_hz=f_max_hz)
     elif f_min_hz is not None or f_max_hz is not None:
         raise ShapeError("f_min_hz/f_max_hz need points_per_decade; use FRF.select() otherwise")
-    return from_spectra(
-        spectra, estimator, input_name=input_name, output_names=names,
+    h = from_spectra(
+        spectra, "H1" if sweep else estimator, input_name=input_name, output_names=names,
         input_unit=input_unit, output_units=output_units, band=band,
     )
+    if not sweep:
+        return h
+    ua = as_input(u, "u")
+    resp = sweep_response(ua, as_outputs(y, "y"), int(nperseg))[:, None, :]
+    var = response_variance(resp, h.coherence, spectra.n_independent[None, None, :])
+    kernel = sweep_kernel_hz(ua.size, int(nperseg), float(fs))
+    return dataclasses.replace(h, response=resp, response_variance=var, estimator="sweep",
+                               settings={**h.settings, "estimator": "sweep", "kernel_hz": kernel})

@@ -6,11 +6,22 @@ One home for how the package estimates frequency responses from a log.
 :class:`~sysid.identification.data.FitData` that :func:`sysid.fit` and ``sysid fit``
 consume, from the same FRF. The defaults are stated here, once:
 
-* **Welch H1** (``frf.estimate``) with :data:`WINDOW` (Hann) segments of a third of
-  the record (:data:`SEGMENT_DIVISOR`, at least :data:`MIN_NPERSEG` samples) and
-  50 % overlap (``noverlap = nperseg // 2``): seven segments. Shorter segments
-  bias H1 on a sweep (each passes through the response's transients); n/3 keeps
-  that bias at a few tenths of a percent on the inertias of the simulated sweeps.
+* **The sweep estimator** (``frf.estimate(..., estimator="sweep")``, the default of
+  both :func:`estimate_frf` and :func:`estimate` when the excitation starts and
+  ends at rest, :func:`quiet_ends`; Welch H1 otherwise): the response of the whole record,
+  ``Y/U`` of one DFT, averaged over the fine bins around each bin of the Welch grid
+  below. Welch H1 on a sweep is biased by its segments (a window does not commute
+  with the system): 0.1–1 % on the parameters of the simulated sweeps, more than
+  their random error; the whole-record response has no such error, and the
+  average over fine bins is a known kernel the model is seen through
+  (``Sampling.kernel_hz``). Noise-free simulated sweeps are then recovered to
+  1e-5. The coherence and the random-error variance are those of Welch H1 on
+  the same grid. H1, H2, Hv remain (``estimator=``; H1 on a log grid and for
+  the joint input-output method).
+* **Welch grid**: :data:`WINDOW` (Hann) segments of a third of the record
+  (:data:`SEGMENT_DIVISOR`, at least :data:`MIN_NPERSEG` samples), 50 % overlap
+  (``noverlap = nperseg // 2``): seven segments, for the coherence and the
+  random-error bound.
 * **Padding**: the record is extended by half a segment of its end values on both
   sides. A sweep passes its highest frequencies in its last seconds, which would
   otherwise sit under the vanishing window edge of a single segment.
@@ -69,11 +80,14 @@ __all__ = [
     "METHODS",
     "MIN_NPERSEG",
     "PLANT_OUTPUTS",
+    "QUIET_END_FRACTION",
+    "QUIET_END_S",
     "SEGMENT_DIVISOR",
     "WINDOW",
     "estimate",
     "estimate_frf",
     "hold_correction",
+    "quiet_ends",
     "segment_length",
     "usable_band",
 ]
@@ -281,6 +295,39 @@ def _outputs(rec: Recording, outputs: Sequence[str] | None) -> list[str]:
     return found
 
 
+#: An excitation whose first and last :data:`QUIET_END_S` seconds have an RMS below this
+#: fraction of the whole record's starts and ends at rest (a tapered sweep).
+QUIET_END_FRACTION = 0.1
+QUIET_END_S = 0.05
+
+
+def quiet_ends(x: np.ndarray, fs: float) -> bool:
+    """Whether an excitation starts and ends at rest: the sweep estimator's condition.
+
+    The whole record's response ``Y/U`` is exact when the record holds the whole
+    response; an excitation cut off at full amplitude leaves the response to its
+    last cycles outside the record (a leakage error the Welch window tapers
+    away). The default estimator is "sweep" when the RMS of the first and of the
+    last :data:`QUIET_END_S` seconds is below :data:`QUIET_END_FRACTION` of the
+    record's (mean removed), else Welch H1.
+
+    Examples
+    --------
+    >>> t = np.arange(0.0, 20.0, 1e-3)
+    >>> x = np.sin(2 * np.pi * t)
+    >>> quiet_ends(x, 1000.0), quiet_ends(x * np.minimum(1.0, np.minimum(t, 20 - t)), 1000.0)
+    (False, True)
+    """
+    x = np.asarray(x, dtype=float)
+    x = x - x.mean()
+    n = max(1, int(QUIET_END_S * fs))
+    if x.size < 4 * n:
+        return False
+    total = float(np.sqrt(np.mean(x**2)))
+    ends = max(float(np.sqrt(np.mean(x[:n] ** 2))), float(np.sqrt(np.mean(x[-n:] ** 2))))
+    return total > 0 and ends < QUIET_END_FRACTION * total
+
+
 def _padded(x: np.ndarray, pad: int) -> np.ndarray:
     """Half a segment of the end values before and after the record (axis 0)."""
     return np.concatenate([np.repeat(x[:1], pad, axis=0), x, np.repeat(x[-1:], pad, axis=0)])
@@ -294,7 +341,7 @@ def estimate_frf(
     outputs: Sequence[str] | None = None,
     nperseg: int | None = None,
     noverlap: int | None = None,
-    estimator: str = "H1",
+    estimator: str | None = None,
     points_per_decade: float | None = None,
     band: tuple[float, float] | None = None,
     detect_band: bool = True,
@@ -317,8 +364,12 @@ def estimate_frf(
         Default: those of θp, ωp, M_tb that are logged.
     nperseg, noverlap : int, optional
         Welch segment (default :func:`segment_length`) and overlap (nperseg // 2).
-    estimator : {"H1", "H2", "Hv"}
-        The direct method only.
+    estimator : {"sweep", "H1", "H2", "Hv"}, optional
+        The direct and reference methods. Default "sweep" (the whole record's
+        response on the Welch grid, ``frf.estimate``; see the module notes) when
+        the excitation starts and ends at rest (:func:`quiet_ends`), else "H1";
+        "H1" on a log grid (``points_per_decade``) and for the joint input-output
+        method.
     points_per_decade : float, optional
         Merge onto a log grid of this density (None or 0: the linear grid).
     band : (f_lo, f_hi), optional
@@ -365,16 +416,21 @@ def estimate_frf(
     >>> h.settings["nperseg"], h.output_names, bool(np.allclose(h.excited_only().response, 2.0))
     (10000, ('M_tb',), True)
     """
-    if estimator not in ("H1", "H2", "Hv"):
-        raise ParameterError(f"estimator: expected 'H1', 'H2' or 'Hv', got {estimator!r}")
+    if estimator is not None and estimator not in frf.ESTIMATORS:
+        raise ParameterError(f"estimator: expected one of {frf.ESTIMATORS}, got {estimator!r}")
     if points_per_decade is not None and not points_per_decade >= 0:
         raise ParameterError(f"points_per_decade: expected >= 0, got {points_per_decade}")
     rec, segment = _contiguous(recording)
     source = rec.metadata.source
     method = _method(rec, method)
-    if method != "direct" and estimator != "H1":
-        raise ParameterError(f"estimator {estimator!r}: only the direct method takes one "
-                             f"(the {method} estimate is H1)")
+    if estimator is None:
+        excitation = _signal(rec, INPUT if method == "direct" else REFERENCE)
+        estimator = "sweep" if (not points_per_decade and method != "joint_io"
+                                and quiet_ends(excitation, fs=float(rec.fs))) else "H1"
+    if method == "joint_io" and estimator != "H1":
+        raise ParameterError(f"estimator {estimator!r}: the joint input-output method is H1 "
+                             "(the ratio of two H1 estimates); choose method='reference' or "
+                             "'direct' for another estimator")
     outs = _outputs(rec, outputs)
     fs = float(rec.fs)
     n = len(rec)
@@ -424,8 +480,9 @@ def estimate_frf(
                                      _padded(_signal(rec, INPUT), pad), Y, fs, input_name=INPUT,
                                      output_names=outs, input_unit=units.get(INPUT, ""), **kw)
     else:
-        h = frf.estimate(_padded(_signal(rec, REFERENCE), pad), Y, fs, input_name=REFERENCE,
-                         output_names=outs, input_unit=units.get(REFERENCE, ""), **kw)
+        h = frf.estimate(_padded(_signal(rec, REFERENCE), pad), Y, fs, estimator=estimator,
+                         input_name=REFERENCE, output_names=outs,
+                         input_unit=units.get(REFERENCE, ""), **kw)
     settings = {**h.settings, **notes, "method": method, "excitation": excitation,
                 "padding": pad, "band_hz": None if band is None else list(band),
                 "sweep": None if sweep is None else sweep.summary(), "segment": segment}
@@ -433,6 +490,12 @@ def estimate_frf(
 
 
 # -- fit data -------------------------------------------------------------------------------
+def _with_kernel(sampling: Sampling, h: frf.FRF) -> Sampling:
+    """The log's sampling with the estimate's frequency kernel (the sweep estimator's)."""
+    kernel = float(h.settings.get("kernel_hz", 0.0) or 0.0)
+    return dataclasses.replace(sampling, kernel_hz=kernel) if kernel else sampling
+
+
 def _file_meta(rec: Recording) -> dict:
     return dict(rec.metadata.file_metadata or {})
 
@@ -470,6 +533,7 @@ def estimate(
     band: tuple[float, float] | None = None,
     zoh: bool = True,
     delay_s: float | None = None,
+    estimator: str | None = None,
 ) -> FitData:
     """The measured FRFs of one log, ready for :func:`sysid.fit` (the stage's defaults).
 
@@ -500,6 +564,9 @@ def estimate(
         Include the zero-order hold of the input in the model for this log.
     delay_s : float, optional
         Known transport delay (default the metadata's, else 0).
+    estimator : {"sweep", "H1", "H2", "Hv"}, optional
+        Default as :func:`estimate_frf` chooses (the sweep estimator for a
+        tapered sweep).
 
     Returns
     -------
@@ -541,13 +608,15 @@ def estimate(
         closed_loop = (meta.experiment == "closed_loop") if meta.experiment else \
             REFERENCE in recording.names
     info: dict[str, Any] = {"system": system, "i_mot": i_mot, "fs_hz": fs, "source": meta.source}
-    kw = {"nperseg": nperseg, "points_per_decade": points_per_decade, "band": band}
+    kw = {"nperseg": nperseg, "points_per_decade": points_per_decade, "band": band,
+          "estimator": estimator}
 
     if not closed_loop:
         _require(recording, [INPUT], "the open-loop fit")
         if not any(n in recording.names for n in PLANT_OUTPUTS):
             _require(recording, PLANT_OUTPUTS, "the open-loop fit")
         h = estimate_frf(recording, method="direct", i_mot=i_mot, **kw)
+        sampling = _with_kernel(sampling, h)
         info.update(input=h.settings["input"], rack_torque=RACK_TORQUE in recording.names,
                     frf=dict(h.settings))
         band_hz = None if h.settings["band_hz"] is None else tuple(h.settings["band_hz"])
@@ -575,6 +644,7 @@ def estimate(
                        f"(reference theta_p_ref), got {ctrl.name} tracking {ctrl.reference}")
     _require(recording, [REFERENCE, *PLANT_OUTPUTS], "the closed-loop (indirect) fit")
     h = estimate_frf(recording, method="reference", outputs=PLANT_OUTPUTS, **kw)
+    sampling = _with_kernel(sampling, h)
     band_hz = None if h.settings["band_hz"] is None else tuple(h.settings["band_hz"])
     info.update(input=REFERENCE, rack_torque=False, frf=dict(h.settings),
                 controller=ctrl.to_spec(), controller_discretization={"dt": dt_c, "method": how})

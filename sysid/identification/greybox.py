@@ -92,14 +92,23 @@ class ParameterSpec:
         object.__setattr__(self, "fixed", bool(self.fixed))
 
 
+#: Where the first Markov parameter is read off, in multiples of the sample rate.
+_MARKOV_HZ = 1e4
+
+
 @dataclass(frozen=True)
 class Sampling:
     """Known sampling effects of a logged experiment, applied to the model response.
 
     The measured FRF between sampled signals of a plant driven through a
     zero-order hold is, below Nyquist, the continuous response times
-    ``exp(−jωT/2)·sinc(ωT/2)`` (the first term of the aliasing sum), times
-    ``exp(−jωτ)`` for a known transport delay τ.
+    ``exp(−jωT/2)·sinc(ωT/2)`` (the first term of the aliasing sum) plus the
+    rest of that sum for the response's ``h1/s`` part (:meth:`alias_tail`), times
+    ``exp(−jωτ)`` for a known transport delay τ. An estimate that averages
+    neighbouring frequencies (the sweep estimator of ``frf.estimate``) sees the
+    response through its kernel; ``kernel_hz`` is that kernel's standard
+    deviation, and the model is seen through a two-point kernel of the same
+    second moment, ``½ (H(f + σ) + H(f − σ)) = H + ½ σ² H″ + O(σ⁴)``.
 
     Parameters
     ----------
@@ -109,6 +118,8 @@ class Sampling:
         Apply the zero-order hold factor.
     delay_s : float
         Known transport delay τ, s (e.g. one sample: ``dt``).
+    kernel_hz : float
+        Standard deviation σ of the estimate's frequency kernel, Hz (0: none).
 
     Examples
     --------
@@ -121,6 +132,7 @@ class Sampling:
     dt: float
     zoh: bool = True
     delay_s: float = 0.0
+    kernel_hz: float = 0.0
 
     def __post_init__(self) -> None:
         dt = float(self.dt)
@@ -129,8 +141,25 @@ class Sampling:
         d = float(self.delay_s)
         if not math.isfinite(d) or d < 0:
             raise ParameterError(f"Sampling.delay_s: expected a delay >= 0 s, got {self.delay_s!r}")
+        k = float(self.kernel_hz)
+        if not math.isfinite(k) or k < 0:
+            raise ParameterError(f"Sampling.kernel_hz: expected >= 0 Hz, got {self.kernel_hz!r}")
         object.__setattr__(self, "dt", dt)
         object.__setattr__(self, "delay_s", d)
+        object.__setattr__(self, "kernel_hz", k)
+
+    def through_kernel(self, response, freq_hz: np.ndarray) -> np.ndarray:
+        """``response(f)`` seen through the estimate's kernel (see the class notes).
+
+        ``response`` maps frequencies (Hz) to an array whose last axis is frequency.
+        Points within 2σ of zero are taken as they are.
+        """
+        f = np.asarray(freq_hz, dtype=float)
+        if self.kernel_hz == 0.0:
+            return response(f)
+        far = f > 2.0 * self.kernel_hz
+        return 0.5 * (response(np.where(far, f + self.kernel_hz, f))
+                      + response(np.where(far, f - self.kernel_hz, f)))
 
     def factor(self, freq_hz: np.ndarray) -> np.ndarray:
         """Complex factor multiplying the continuous response on ``freq_hz``."""
@@ -141,8 +170,33 @@ class Sampling:
             out = out * np.exp(-1j * x) * np.sinc(x / np.pi)
         return out
 
+    def alias_tail(self, freq_hz: np.ndarray) -> np.ndarray:
+        """The rest of the aliasing sum for a response ``h1/s`` (a first Markov parameter h1).
+
+        The sampled response of a plant G through a zero-order hold is the sum over
+        k of ``G(jν_k)·(1 − e^{−jν_k T})/(jν_k T)``, ν_k = ω + 2πk/T; :meth:`factor`
+        keeps the k = 0 term. For ``G = h1/s`` the other terms sum in closed form,
+        with ``Σ_k 1/ν_k² = (T/2)²/sin²(ωT/2)``:
+        ``−h1 (1 − e^{−jωT})/T · ((T/2)²/sin²(ωT/2) − 1/ω²)``; this returns it per
+        unit h1 (times the delay's ``e^{−jωτ}``, exact for whole-sample delays).
+        A channel of relative degree one (ωp, M_tb per M_mot) is otherwise 6e-4
+        off at 10 Hz at 1 kHz; with this term, 1e-8 (the h2/s² terms fall as 1/k³).
+        Zero without the hold.
+        """
+        w = 2.0 * np.pi * np.asarray(freq_hz, dtype=float)
+        if not self.zoh:
+            return np.zeros(w.shape, dtype=complex)
+        T = self.dt
+        x = w * T / 2.0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # 1/sin²x − 1/x², its series where the difference cancels
+            d = np.where(x < 1e-2, 1.0 / 3.0 + x**2 / 15.0 + 2.0 * x**4 / 189.0,
+                         1.0 / np.sin(x) ** 2 - 1.0 / x**2)
+        return -(1.0 - np.exp(-2j * x)) / T * (T / 2.0) ** 2 * d * np.exp(-1j * w * self.delay_s)
+
     def describe(self) -> dict[str, Any]:
-        return {"dt_s": self.dt, "zoh": self.zoh, "delay_s": self.delay_s}
+        return {"dt_s": self.dt, "zoh": self.zoh, "delay_s": self.delay_s,
+                "kernel_hz": self.kernel_hz}
 
 
 class GreyBoxModel:
@@ -260,10 +314,35 @@ class GreyBoxModel:
         if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
             raise ParameterError("parameter values must be finite and > 0")
         p = {n: arr[:, i : i + 1] for i, n in enumerate(self.names)}
-        H = self._response(p, 2j * np.pi * f, chans)
-        if self.sampling is not None:
-            H = H * self.sampling.factor(f)
+        samp = self.sampling
+        if samp is None:
+            H = self._response(p, 2j * np.pi * f, chans)
+        else:
+            h1 = None
+            if samp.zoh:
+                # h1 = lim s·G(s), read off far above every mode and the sample rate
+                # (its error h2/Ω is 1e-6 of h1 for the steering model)
+                big = _MARKOV_HZ / samp.dt
+                h1 = 2j * np.pi * big * self._response(p, np.array([2j * np.pi * big]), chans)
+
+            def sampled(ff):
+                out = self._response(p, 2j * np.pi * ff, chans) * samp.factor(ff)
+                return out if h1 is None else out + h1 * samp.alias_tail(ff)
+
+            H = samp.through_kernel(sampled, f)
         return H if batch else H[0]
+
+    def sampled_response(self, values: Any, freq_hz: Any,
+                         channels: Sequence[str] | str | None = None) -> np.ndarray:
+        """:meth:`frequency_response` at exactly ``freq_hz``: sampling, but no estimate kernel.
+
+        For models that close a loop around this one and apply the kernel to the
+        loop's response (:class:`~sysid.identification.routes.ClosedLoopGreyBox`).
+        """
+        if self.sampling is None or self.sampling.kernel_hz == 0.0:
+            return self.frequency_response(values, freq_hz, channels)
+        bare = dataclasses.replace(self.sampling, kernel_hz=0.0)
+        return self.with_sampling(bare).frequency_response(values, freq_hz, channels)
 
 
 # -- the steering model ---------------------------------------------------------------------------

@@ -245,15 +245,21 @@ class ClosedLoopGreyBox(GreyBoxModel):
 
         f = check_freq_hz(freq_hz)
         chans = self.check_channels(self.channels if channels is None else channels)
-        G = self.plant.frequency_response(values, f, self.measured)  # sampling included
-        batch = G.ndim == 3
-        G = G if batch else G[None]
-        C_r, C_y = self._controller(f)
-        u_r = C_r / (1.0 + np.sum(C_y[None] * G, axis=1))  # (k, n)
-        out = []
-        for ch in chans:
-            i = self.names_out.index(ch)
-            out.append(u_r if i == len(self.measured) else G[:, i] * u_r)
-        H = np.stack(out, axis=1)
+        batch = np.ndim(values) == 2
+
+        def loop(ff):
+            # the plant sampled, without the estimate's kernel: that acts on y/r itself
+            G = self.plant.sampled_response(values, ff, self.measured)
+            G = G if G.ndim == 3 else G[None]
+            C_r, C_y = self._controller(ff)
+            u_r = C_r / (1.0 + np.sum(C_y[None] * G, axis=1))  # (k, n)
+            out = []
+            for ch in chans:
+                i = self.names_out.index(ch)
+                out.append(u_r if i == len(self.measured) else G[:, i] * u_r)
+            return np.stack(out, axis=1)
+
+        samp = self.plant.sampling
+        H = loop(f) if samp is None else samp.through_kernel(loop, f)
         return H if batch else H[0]
 

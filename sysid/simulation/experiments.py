@@ -296,16 +296,44 @@ def _streams(seed: int) -> list[np.random.Generator]:
     return [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)]
 
 
-def _rack_load(load: RackLoad | None, n: int, fs: float, rng: np.random.Generator) -> np.ndarray:
+def _rack_load(load: RackLoad | None, n: int, fs: float, rng: np.random.Generator):
+    """The rack-load filter as a plant state: (a, g, e) of x_L[k+1] = a·x_L[k] + g·e[k].
+
+    M_load is white noise through the first-order low-pass of
+    :class:`~sysid.simulation.sensors.RackLoad`, simulated as a continuous state
+    driven by the held noise, so the load acts on the plant continuously, as the
+    rack does (and as :func:`sysid.estimation.hold_correction` assumes of M_d);
+    a = exp(−2π f_c T), g = σ·sqrt(1 − a²) gives the stationary deviation σ.
+    """
     e = rng.standard_normal(n)
     if load is None or load.noise_std == 0.0:
-        return np.zeros(n)
+        return 0.0, 0.0, np.zeros(n)
     a = math.exp(-2.0 * math.pi * load.noise_bandwidth_hz / fs)
-    import scipy.signal
+    return a, load.noise_std * math.sqrt(1.0 - a * a), e
 
-    g = load.noise_std * math.sqrt(1.0 - a * a)
-    zi = np.array([(load.noise_std - g) * e[0]])  # stationary start: M_load[0] = σ·e[0]
-    return scipy.signal.lfilter([g], [1.0, -a], e, zi=zi)[0]
+
+def _with_load_state(A: np.ndarray, B: np.ndarray, C: np.ndarray, a: float, g: float, fs: float):
+    """(Ad, Bd, C) of the plant with the rack-load filter appended as a fifth state.
+
+    Continuous: ẋ_L = −ω_c x_L + ω_c ĝ w, x_L driving the M_d column of B, with
+    ω_c = −fs·ln a and ĝ = g/(1 − a), so that the ZOH step of x_L is
+    x_L[k+1] = a x_L[k] + g w[k]. The input columns stay [M_arm, w, M_mot].
+    """
+    n = A.shape[0]
+    Aa = np.zeros((n + 1, n + 1))
+    Aa[:n, :n] = A
+    Aa[:n, n] = B[:, 1]
+    Ba = np.zeros((n + 1, 3))
+    Ba[:n, 0] = B[:, 0]
+    Ba[:n, 2] = B[:, 2]
+    if g > 0.0:
+        wc = -fs * math.log(a)
+        Aa[n, n] = -wc
+        Ba[n, 1] = wc * g / (1.0 - a)
+    else:
+        Aa[n, n] = -1.0  # an unexcited, decaying state: x_L stays 0
+    Ad, Bd = zoh(Aa, Ba, 1.0 / fs)
+    return Ad, Bd, np.hstack([C, np.zeros((C.shape[0], 1))])
 
 
 def _measure(y: np.ndarray, noise: np.ndarray, quantum: float, delay: bool) -> np.ndarray:
@@ -346,9 +374,13 @@ def _run_kernel(
     *,
     controller_d=None,
     friction: CoulombFriction | None = None,
+    plant: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> dict[str, np.ndarray]:
-    A, B, C, _ = model.matrices()
-    Ad, Bd = zoh(A, B, 1.0 / fs)
+    if plant is None:
+        A, B, C, _ = model.matrices()
+        Ad, Bd = zoh(A, B, 1.0 / fs)
+    else:
+        Ad, Bd, C = plant
     kw: dict[str, Any] = {}
     if controller_d is not None:
         kw = {
@@ -460,23 +492,33 @@ def simulate_epas_open_loop(
     n = _n_samples(sweep, fs)
     t = np.arange(n) / fs
     rng_load, rng_th, rng_tb = _streams(seed)
-    m_load = _rack_load(load, n, fs, rng_load)
+    a_load, g_load, e_load = _rack_load(load, n, fs, rng_load)
     n_th = sensors.theta_p_noise_std * rng_th.standard_normal(n)
     n_tb = sensors.M_tb_noise_std * rng_tb.standard_normal(n)
     u_cmd = quantize(sweep.evaluate(t)[0], sensors.M_mot_quantum)
 
     A, B, C, _ = model.matrices()
+    plant = _with_load_state(A, B, C, a_load, g_load, fs)
     if method == "loop" or friction.enabled:
-        res = _run_kernel(model, sensors, fs, u_cmd, m_load, n_th, n_tb, friction=friction)
+        res = _run_kernel(model, sensors, fs, u_cmd, e_load, n_th, n_tb, friction=friction,
+                          plant=plant)
         y = np.column_stack([res[s] for s in MEASURED])
         meas = {s: res[f"m_{s}"] for s in MEASURED}
         m_fric = -friction.torque * np.tanh(res["omega_p"] / friction.omega_eps)
+        # the load state on its own (it is driven by the noise only), as the kernel steps it
+        m_load = np.zeros(n)
+        if g_load > 0.0:
+            import scipy.signal
+
+            m_load[1:] = scipy.signal.lfilter([g_load], [1.0, -a_load], e_load[:-1])
         X = None
     else:
-        Ad, Bd = zoh(A, B, 1.0 / fs)
-        U = np.column_stack([np.zeros(n), m_load, u_cmd])
+        Ad, Bd, Ca = plant
+        U = np.column_stack([np.zeros(n), e_load, u_cmd])
         X = lsim_modal(Ad, Bd, U)
-        y = X @ C.T
+        m_load = X[:, -1]
+        y = X @ Ca.T
+        X = X[:, :-1]
         noise = {"theta_p": n_th, "M_tb": n_tb}
         delay = bool(sensors.delay_samples)
         meas = {

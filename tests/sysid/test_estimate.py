@@ -123,7 +123,10 @@ def test_typed_errors():
     with pytest.raises(ParameterError, match="method"):
         estimate_frf(rec, method="magic")
     with pytest.raises(ParameterError, match="estimator"):
-        estimate_frf(_recording({"theta_p_ref": u, "M_tb": u}), estimator="H2")
+        estimate_frf(_recording({"theta_p_ref": u, "M_mot": u, "M_tb": u}), method="joint_io",
+                     estimator="H2")
+    with pytest.raises(ParameterError, match="estimator"):
+        estimate_frf(rec, estimator="H3")
     with pytest.raises(ParameterError, match="i_mot"):  # the net input needs the gear ratio
         estimate_frf(_recording({"M_mot": u, "M_d": 0.1 * u, "M_tb": u}))
     with pytest.raises(FitError, match="system"):

@@ -5,6 +5,7 @@ import math
 import control
 import numpy as np
 import pytest
+import scipy.signal
 
 from sysid.errors import ParameterError
 from sysid.identification import MassDamper, ParameterSpec, Sampling, SteeringGreyBox, TwoInertia
@@ -59,11 +60,60 @@ def test_sampling_factor_hand_values():
     np.testing.assert_allclose(s.factor(f), want, rtol=1e-14)
     # the brief's figure: ZOH alone at 20 Hz, 1 kHz is a ~6 % phase-equivalent error
     assert abs(Sampling(1e-3).factor(np.array([20.0]))[0] - 1) == pytest.approx(0.0628, abs=5e-4)
+    # θp (relative degree two): the first term is the whole sampled response to 1e-6
     gb = SteeringGreyBox.create(EPAS, sampling=s)
     plain = SteeringGreyBox.create(EPAS)
-    np.testing.assert_allclose(gb.frequency_response(EPAS.as_dict(), f, ("G33",))[0],
-                               plain.frequency_response(EPAS.as_dict(), f, ("G33",))[0] * want,
-                               rtol=1e-13)
+    np.testing.assert_allclose(gb.frequency_response(EPAS.as_dict(), f, ("G23",))[0],
+                               plain.frequency_response(EPAS.as_dict(), f, ("G23",))[0] * want,
+                               rtol=1e-6)
+
+
+def test_sampled_model_matches_the_exact_zoh_discretization():
+    """Every channel against scipy's ZOH discretization of the state space (tier b).
+
+    ωp and M_tb have relative degree one: the first term of the aliasing sum alone
+    is 6e-4 off at 10 Hz; with the closed-form rest of the h1/s part
+    (:meth:`Sampling.alias_tail`) what remains is the h2/s² part, below 1e-6 in band.
+    """
+    from sysid.system.model import SteeringModel
+
+    T = 1e-3
+    m = SteeringModel(EPAS, c_p=20.0)
+    A, B, C, D = m.matrices()
+    Ad, Bd, Cd, _, _ = scipy.signal.cont2discrete((A, B[:, 2:], C, D[:, 2:]), T, method="zoh")
+    f = np.array([0.3, 1.0, 3.0, 10.0, 15.0, 20.0])
+    for delay in (0.0, T):
+        s = Sampling(dt=T, delay_s=delay)
+        gb = SteeringGreyBox.create(EPAS, c_p=20.0, sampling=s)
+        H = gb.frequency_response({}, f, ("G23", "G33", "G43"))
+        z = np.exp(2j * np.pi * f * T)
+        exact = np.array([Cd[1:] @ np.linalg.solve(zz * np.eye(4) - Ad, Bd[:, 0]) / zz ** round(
+            delay / T) for zz in z]).T
+        np.testing.assert_allclose(H, exact, rtol=2e-6)
+        first_term = SteeringGreyBox.create(EPAS, c_p=20.0).frequency_response(
+            {}, f, ("G33",))[0] * s.factor(f)
+        assert np.max(np.abs(first_term / exact[1] - 1)) > 5e-4  # without the tail
+
+
+def test_kernel_matches_the_average_over_the_estimates_bins():
+    """The two-point kernel of Sampling equals the sweep estimator's tap average to O(σ⁴)."""
+    from frf.spectral import sweep_kernel_hz
+
+    n, nperseg, fs = 160_000, 40_000, 1000.0
+    sigma = sweep_kernel_hz(n, nperseg, fs)
+    gb = SteeringGreyBox.create(EPAS, sampling=Sampling(dt=1e-3, kernel_hz=sigma))
+    bare = SteeringGreyBox.create(EPAS, sampling=Sampling(dt=1e-3))
+    f = np.linspace(0.3, 18.0, 200)
+    fine = fs / (4 * nperseg)  # k = 4 fine bins per Welch bin: taps 1/8, 1/4, 1/4, 1/4, 1/8
+    taps = np.array([0.5, 1, 1, 1, 0.5]) / 4
+    avg = sum(w * bare.frequency_response({}, f + r * fine, ("G23",))[0]
+              for r, w in zip(range(-2, 3), taps, strict=True))
+    H = gb.frequency_response({}, f, ("G23",))[0]
+    plain = bare.frequency_response({}, f, ("G23",))[0]
+    assert np.max(np.abs(avg / plain - 1)) > 1e-5  # the kernel matters ...
+    # ... and is matched but for the kernels' fourth moments (4.5 δ⁴ against σ⁴ = 2.25 δ⁴):
+    # a term of order δ² (fourth over second derivative) of the second-order one, 2 % at most
+    assert np.all(np.abs(H - avg) <= 0.02 * np.abs(plain - avg))
 
 
 def test_mass_damper_and_two_inertia_against_control_tf():

@@ -128,15 +128,34 @@ def test_lsim_modal_on_a_defective_matrix_matches_scipy_dlsim():
 
 
 def test_epas_open_loop_matches_scipy_lsim_with_zero_order_hold():
-    """The noise-free simulation equals scipy's continuous lsim with ZOH input (tier b)."""
+    """The noise-free simulation equals scipy's continuous lsim (tier b).
+
+    M_mot is held (ZOH); the rack load is continuous: a first-order low-pass
+    (corner f_c) of held white noise w, so the plant sees M_load between samples as
+    the rack would. w is recovered from the logged load: with a = exp(−2π f_c T)
+    and g = σ·sqrt(1 − a²), M_load[k+1] = a·M_load[k] + g·w[k].
+    """
     sweep = Sweep(0.5, 20.0, 5.0, 0.4)
     load = RackLoad(c_p=20.0, noise_std=0.2)
     res = simulate_epas_open_loop(EPAS, sweep=sweep, load=load, sensors=EXACT, seed=4)
     model = SteeringModel(EPAS, c_p=20.0)
     A, B, C, D = model.matrices()
     t = res.signals.index.to_numpy()
-    U = np.column_stack([np.zeros_like(t), res.true_signals["M_load"], res.signals["M_mot"]])
-    _, y, _ = scipy.signal.lsim((A, B, C, D), U, t, interp=False)
+    m_load = res.true_signals["M_load"].to_numpy()
+    assert m_load[0] == 0.0 and np.std(m_load) > 0.5 * load.noise_std
+    a = np.exp(-2 * np.pi * load.noise_bandwidth_hz * 1e-3)
+    g = load.noise_std * np.sqrt(1 - a * a)
+    w = np.append((m_load[1:] - a * m_load[:-1]) / g, 0.0)
+    wc = 2 * np.pi * load.noise_bandwidth_hz
+    # states [x, M_load]; ZOH inputs [M_arm, w, M_mot]; dM_load/dt = -wc M_load + wc ĝ w
+    Aa = np.block([[A, B[:, 1:2]], [np.zeros((1, 4)), -wc * np.ones((1, 1))]])
+    Ba = np.zeros((5, 3))
+    Ba[:4, 0], Ba[:4, 2] = B[:, 0], B[:, 2]
+    Ba[4, 1] = wc * g / (1 - a)
+    Ca = np.hstack([C, np.zeros((4, 1))])
+    U = np.column_stack([np.zeros_like(t), w, res.signals["M_mot"]])
+    _, y, x = scipy.signal.lsim((Aa, Ba, Ca, np.zeros((4, 3))), U, t, interp=False)
+    np.testing.assert_allclose(x[:, 4], m_load, rtol=0, atol=1e-9 * np.max(np.abs(m_load)))
     for j, name in enumerate(("omega_s", "theta_p", "omega_p", "M_tb")):
         np.testing.assert_allclose(
             res.signals[name], y[:, j], rtol=0, atol=1e-9 * np.max(np.abs(y[:, j]))
