@@ -1,61 +1,93 @@
-"""Coverage of the fit's standard errors over seeded simulations (issue 6, tier c).
+"""Coverage of the fit's standard errors, every route, and the false-alarm rate of "logs disagree".
 
-For each seed the plant is the preset scaled by random factors in [0.7, 1.4]
-(``sysid.simulation.perturb_parameters``), the sweep is simulated with the
-project's simulator (noise and quantization of ``SensorSpec()``), the FRFs are
-estimated and fitted; the script prints per parameter the fraction of seeds
-with |estimate − truth| <= 1.96·stderr (nominal 95 %) and <= 1·stderr
-(nominal 68 %), and the largest relative error.
+For each route of :mod:`sysid.coverage` (open loop, indirect and direct closed
+loop, two logs jointly, per file) and each noise level (the shipped logs'
+sensor and rack-load noise times 1 and 5), seeded trials of a randomly
+scaled plant; printed per parameter: the fraction of estimates within
+±1.96 σ of the truth (nominal 0.95), within ±1 σ (0.68), the mean and the
+spread of the z-scores; and the pooled fraction. Then the "logs disagree"
+test over pairs of logs of one plant (false alarms; stated rate 1 %) and of
+plants 10 % apart in c_tb (detections).
 
-    python benchmarks/coverage_fit.py --system epas --seeds 20
-    python benchmarks/coverage_fit.py --system ffb --seeds 20
+    python benchmarks/coverage_fit.py                       # 100 seeds, both levels, ~30 min
+    python benchmarks/coverage_fit.py --seeds 20 --routes open_loop,direct --pairs 0
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
 
-def run_seed(system: str, seed: int, duration_s: float, noise: str = "auto"):
-    from sysid.estimation import estimate
-    from sysid.identification.pipeline import fit_logs
-    from sysid.simulation import recording_from_simulation, simulate_for_fit
+def _trial(args):
+    from sysid.coverage import trial
 
-    true, sim = simulate_for_fit(system, seed, duration_s=duration_s)
-    res = fit_logs([estimate(recording_from_simulation(sim))], direct=False,
-                   noise=noise)
-    return true, res
+    route, seed, scale = args
+    try:
+        return trial(route, seed, scale)
+    except Exception as exc:  # a failed fit is a row of the table, not the end of the study
+        return repr(exc)
+
+
+def _pair(args):
+    from sysid.coverage import disagreement_trial
+
+    seed, ratio = args
+    return disagreement_trial(seed, ratio)
 
 
 def main(argv=None) -> int:
+    from sysid.coverage import ROUTES
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--system", choices=("epas", "ffb"), default="epas")
-    ap.add_argument("--seeds", type=int, default=20)
-    ap.add_argument("--first-seed", type=int, default=100)
-    ap.add_argument("--duration", type=float, default=120.0, help="sweep length, s")
-    ap.add_argument("--noise", choices=("auto", "frf", "constant", "residual"), default="auto")
+    ap.add_argument("--routes", default=",".join(ROUTES))
+    ap.add_argument("--seeds", type=int, default=100)
+    ap.add_argument("--first-seed", type=int, default=1000)
+    ap.add_argument("--noise-scales", default="1,5")
+    ap.add_argument("--pairs", type=int, default=100, help="pairs for the disagreement test")
+    ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     args = ap.parse_args(argv)
-    t0 = time.perf_counter()
-    z, rel = {}, {}
-    for seed in range(args.first_seed, args.first_seed + args.seeds):
-        true, res = run_seed(args.system, seed, args.duration, args.noise)
-        for n in res.free:
-            t = getattr(true, n)
-            z.setdefault(n, []).append((res.values[n] - t) / res.stderr[n])
-            rel.setdefault(n, []).append(res.values[n] / t - 1)
-    print(f"{args.system}: {args.seeds} seeds, sweep {args.duration:g} s, noise shape "
-          f"{args.noise}, {time.perf_counter() - t0:.1f} s")
-    print(f"{'param':<6} {'cover95':>8} {'cover68':>8} {'mean z':>7} {'std z':>6} "
-          f"{'max|rel err|':>13} {'mean rel err':>13}")
-    for n in z:
-        zz, rr = np.array(z[n]), np.array(rel[n])
-        print(f"{n:<6} {np.mean(np.abs(zz) <= 1.96):>8.2f} {np.mean(np.abs(zz) <= 1.0):>8.2f} "
-              f"{zz.mean():>+7.2f} {zz.std():>6.2f} {np.max(np.abs(rr)):>12.1%} "
-              f"{rr.mean():>+12.1%}")
+    routes = [r for r in args.routes.split(",") if r]
+    scales = [float(s) for s in args.noise_scales.split(",") if s]
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    print(f"{sys.version.split()[0]}, numpy {np.__version__}, {args.workers} workers")
+    with ProcessPoolExecutor(args.workers) as pool:
+        for route in routes:
+            for scale in scales:
+                t0 = time.perf_counter()
+                rows = list(pool.map(_trial, [(route, s, scale) for s in seeds]))
+                failed = [r for r in rows if isinstance(r, str)]
+                z: dict[str, list[float]] = {}
+                for r in rows:
+                    if isinstance(r, str):
+                        continue
+                    for name, est, se, truth in r:
+                        z.setdefault(name, []).append((est - truth) / se)
+                allz = np.concatenate([np.asarray(v) for v in z.values()])
+                print(f"\n{route}, noise x{scale:g}: {args.seeds} seeds, {len(failed)} failed, "
+                      f"{time.perf_counter() - t0:.0f} s; pooled within 1.96 sigma: "
+                      f"{np.mean(np.abs(allz) <= 1.96):.3f} (nominal 0.95)")
+                print(f"  {'param':<6} {'n':>4} {'cover95':>8} {'cover68':>8} {'mean z':>7} "
+                      f"{'std z':>6}")
+                for name, v in z.items():
+                    v = np.asarray(v)
+                    print(f"  {name:<6} {v.size:>4} {np.mean(np.abs(v) <= 1.96):>8.3f} "
+                          f"{np.mean(np.abs(v) <= 1.0):>8.3f} {v.mean():>+7.2f} {v.std():>6.2f}")
+                for f in failed[:3]:
+                    print(f"  failed: {f}")
+        if args.pairs:
+            pair_seeds = range(args.first_seed, args.first_seed + args.pairs)
+            t0 = time.perf_counter()
+            same = list(pool.map(_pair, [(s, 1.0) for s in pair_seeds]))
+            apart = list(pool.map(_pair, [(s, 1.1) for s in pair_seeds]))
+            print(f"\nlogs disagree, {args.pairs} pairs each, {time.perf_counter() - t0:.0f} s: "
+                  f"false alarms on one plant {np.mean(same):.3f} (stated 0.01), detections "
+                  f"at c_tb +10 % {np.mean(apart):.3f}")
     return 0
 
 

@@ -38,6 +38,14 @@ their controller and need no --gains.
 Several logs of one system are fitted together: the cost is the mean over the
 logs of each log's summed NRMSE. Logs of different systems are fitted
 separately (DIR/<system>/).
+
+Gates (exit 2, nothing written): --band must lie inside every log's excited band
+(10 % below its lower, 5 % above its upper edge allowed; --force fits anyway and
+marks the result not ok); --system must not contradict a log's recorded system.
+A fit that fails its checks (a relative standard error above 100 %, an NRMSE
+above 0.2, a parameter on a bound, a singular Jacobian, a forced band) is still
+written, under a "NOT A RESULT" banner, with ok = false and its reasons in the
+JSON and the parameter file.
 """
 
 
@@ -54,6 +62,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--system", choices=("epas", "ffb"), help="system (default: log metadata)")
     p.add_argument("--i-mot", type=float, metavar="X", help="known gear ratio i_mot")
     p.add_argument("--band", metavar="F0,F1", help="fit band in Hz (default: the sweep band)")
+    p.add_argument("--force", action="store_true",
+                   help="fit even when --band lies outside a log's excited band (the result "
+                        "is then marked not ok)")
     p.add_argument("--channels", default="G23,G33,G43", metavar="LIST",
                    help="channels in the cost (default G23,G33,G43)")
     p.add_argument("--closed-loop", action="store_true",
@@ -112,9 +123,12 @@ def _json_object(result) -> dict[str, Any]:
         "band_hz": s["band_hz"],
         "files": s["files"],
         "method": s["method"],
+        "ok": s["ok"],
+        "reasons": s["reasons"],
         "cost": s["cost"],
         "warnings": s["warnings"],
-        "starts": {"tried": s["starts_tried"], "agreeing": s["starts_agreeing"]},
+        "starts": {"tried": s["starts_tried"], "agreeing": s["starts_agreeing"],
+                   "sentence": s["starts"]},
         "sampling": s["sampling"],
     }
     if "c_p" in s["parameters"]:
@@ -124,7 +138,7 @@ def _json_object(result) -> dict[str, Any]:
         out["direct_closed_loop"] = {
             "parameters": {n: d["parameters"][n] for n in SteeringParameters.names()},
             "rmse": d["rmse"], "nrmse": d["nrmse"], "cost": d["cost"],
-            "warnings": d["warnings"],
+            "ok": d["ok"], "reasons": d["reasons"], "warnings": d["warnings"],
         }
     return out
 
@@ -177,12 +191,23 @@ def _table(result, heading: str) -> str:
             se_txt = f"± {se:.3g}" if se is not None and math.isfinite(se) else ""
             lines.append(f"  {n:<6} {d.values[n]:>12.5g} {se_txt}")
         lines.append("  " + ", ".join(f"NRMSE {k} {v:.4f}" for k, v in d.nrmse.items()))
+        if not d.ok:
+            lines.append("  the direct fit failed its checks: " + "; ".join(d.reasons))
     return "\n".join(lines)
+
+
+def _with_excited_band(data, excited):
+    """``data`` (estimated with --band) carrying the log's detected excited band again."""
+    closed = data.closed
+    if closed is not None:
+        closed = closed.replace(excited_band_hz=excited)
+    return data.replace(excited_band_hz=excited, closed=closed)
 
 
 def run(args: argparse.Namespace) -> int:
     import sysid.io
     from sysid.estimation import estimate
+    from sysid.identification.gates import check_band, check_system
     from sysid.identification.pipeline import fit_logs
 
     band = None
@@ -218,11 +243,17 @@ def run(args: argparse.Namespace) -> int:
         for p in paths:
             bar.advance(0, f"load {p.name}")
             rec = sysid.io.load(p, signals=args.signals)
+            check_system(args.system, rec, label="--system")
             bar.advance(1, f"FRF {p.name}")
-            logs.append(estimate(
-                rec, system=args.system, i_mot=args.i_mot, controller=controller,
-                closed_loop=True if args.closed_loop else None, band=band,
-            ))
+            kw = {"system": args.system, "i_mot": args.i_mot, "controller": controller,
+                  "closed_loop": True if args.closed_loop else None}
+            data = estimate(rec, **kw)  # without --band: the detected excited band
+            if band is not None:
+                if not args.force:
+                    check_band(band, [data], label="--band",
+                               hint="pass --force to fit anyway")
+                data = _with_excited_band(estimate(rec, band=band, **kw), data.excited_band_hz)
+            logs.append(data)
             bar.advance(1)
         groups: dict[str, list] = {}
         for lg in logs:
@@ -238,6 +269,12 @@ def run(args: argparse.Namespace) -> int:
                 bar.advance(0, f"fit {system} ({len(group)} logs)")
                 results.append(fit_logs(group, channels=channels, band=band))
             bar.advance(1)
+
+    failed = [r for r in results if not r.ok]
+    for r in failed:
+        where = ", ".join(Path(f).name for f in r.files)
+        sys.stderr.write(f"sysid fit: warning: NOT A RESULT ({r.system}, {where}): "
+                         + "; ".join(r.reasons) + " (written with ok = false)\n")
 
     written: list[str] = []
     if args.per_file:

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -33,7 +34,7 @@ from sysid.identification.greybox import GreyBoxModel, SteeringGreyBox
 from sysid.identification.result import FitResult
 from sysid.system.parameters import SteeringParameters
 
-__all__ = ["DEFAULT_CHANNELS", "MIN_COHERENCE", "fit", "steering_model"]
+__all__ = ["DEFAULT_CHANNELS", "DISAGREE_ALPHA", "MIN_COHERENCE", "fit", "steering_model"]
 
 DEFAULT_CHANNELS = ("G23", "G33", "G43")
 #: Points with a lower coherence are left out of the fit.
@@ -43,6 +44,9 @@ _LOG_STEP = 1e-6
 _CORR_LIMIT = 0.99
 _REL_STDERR_LIMIT = 0.25
 _CHI2_1_MEDIAN = 0.4549364231195724  # median of the chi-squared distribution, 1 dof
+_NOISE_MODELS = ("auto", "hac", "residual", "frf", "constant")
+#: False-alarm rate of the test that several logs are of one plant (:func:`_consistency`).
+DISAGREE_ALPHA = 0.01
 
 
 @dataclass(frozen=True, eq=False)
@@ -257,7 +261,7 @@ def _variance_shape(cd, H: np.ndarray, noise: str = "auto") -> np.ndarray | None
     """
     if noise == "constant":
         return np.ones(H.size)
-    if noise == "residual" or (cd.variance is None and cd.coherence is None):
+    if noise in ("residual", "hac") or (cd.variance is None and cd.coherence is None):
         return None
     if cd.variance is not None:
         v = np.asarray(cd.variance, dtype=float) / 2.0
@@ -406,28 +410,97 @@ def _search(problem: _Problem, starts: list[np.ndarray], max_nfev: int):
     return finals, nfev
 
 
-def _statistics(problem: _Problem, x: np.ndarray):
-    """Sandwich covariance of the log-parameters at the optimum (see FitResult.stderr)."""
+def _bartlett_lags(S: np.ndarray) -> int:
+    """Newey–West lags for scores S (p, n) along frequency: Andrews' AR(1) plug-in.
+
+    Andrews (1991), eq. (6.4) with the Bartlett kernel: an AR(1) is fitted to each
+    score series, α = Σ 4ρ²σ⁴/((1−ρ)⁶(1+ρ)²) / Σ σ⁴/(1−ρ)⁴ and L = 1.1447·(α n)^(1/3).
+    No lags unless the pooled lag-one correlation of the standardized scores
+    exceeds its 5 % significance level 1.645/√n: on independent points the
+    plug-in's lags only add the estimate's downward bias.
+    """
+    Z = S / np.maximum(np.sqrt(np.mean(S**2, axis=1, keepdims=True)), 1e-300)
+    pooled = float(np.sum(Z[:, 1:] * Z[:, :-1]) / max(np.sum(Z[:, :-1] ** 2), 1e-300))
+    if pooled <= 1.645 / math.sqrt(S.shape[1]):
+        return 0
+    num = den = 0.0
+    for x in S:
+        x0, x1 = x[:-1], x[1:]
+        ss = float(x0 @ x0)
+        if ss <= 0.0:
+            continue
+        rho = min(max(float(x1 @ x0) / ss, -0.97), 0.97)
+        s2 = float(np.mean((x1 - rho * x0) ** 2))
+        num += 4.0 * rho**2 * s2**2 / ((1.0 - rho) ** 6 * (1.0 + rho) ** 2)
+        den += s2**2 / (1.0 - rho) ** 4
+    alpha = num / den if den > 0 else 0.0
+    return int(min(max(math.ceil(1.1447 * (alpha * S.shape[1]) ** (1.0 / 3.0)), 0),
+                   S.shape[1] - 1))
+
+
+def _hac(S: np.ndarray, lags: int) -> np.ndarray:
+    """Σ_i Σ_j k(|i−j|) s_i s_jᵀ with Bartlett weights k(l) = 1 − l/(L+1) (Newey–West 1987)."""
+    B = S @ S.T
+    for lag in range(1, lags + 1):
+        G = S[:, lag:] @ S[:, :-lag].T
+        B += (1.0 - lag / (lags + 1.0)) * (G + G.T)
+    return B
+
+
+def _statistics(problem: _Problem, x: np.ndarray, noise: str):
+    """Sandwich covariance A⁻¹ B A⁻¹ of the log-parameters at the optimum.
+
+    A is the Gauss–Newton Hessian of the summed NRMSE: per block (log, channel)
+    ``W (J Jᵀ − g gᵀ/‖e‖²)`` with ``g = J e`` and ``W = 1/(n_logs ‖H‖ ‖e‖)``.
+    B is the covariance of the score ``Σ W J e``:
+
+    * ``"hac"`` — from the residuals themselves, with their correlation across
+      frequency: per log the scores of its channels are summed per frequency and
+      B is their Newey–West (Bartlett) long-run covariance, the lags chosen by
+      Andrews' plug-in (neighbouring bins of an FRF estimate are correlated by the
+      estimate's kernel and by any smooth misfit, so an independent-point
+      estimate is too small). Times n/(n − p). This is the default.
+    * ``"residual"`` — the same with no lags (White): independent frequencies.
+    * ``"frf"``/``"constant"`` — ``J diag(σ²) Jᵀ`` with σ² the FRF's variance shape
+      (or constant) per channel, scaled by the robust residual variance;
+      independent frequencies.
+
+    Returns the covariance, the correlation, whether A is singular, and the lags
+    per log (``"hac"``).
+    """
     e0, dE = problem.d_errors(x)
     p = x.size
     N = sum(2 * b.H.size for b in problem.blocks)
     dof = max(N - p, 1)
     A = np.zeros((p, p))
     B = np.zeros((p, p))
-    for b, e, d in zip(problem.blocks, e0, dE, strict=True):
-        W = 1.0 / problem._a(b, e)
-        Jr = np.concatenate([d.real, d.imag], axis=1)  # (p, 2n)
-        er = np.concatenate([e.real, e.imag])
-        if b.v is None:  # White's heteroscedasticity-consistent estimate
-            sigma2 = er**2 * (N / dof)
-        else:
-            shape = np.concatenate([b.v * b.w**2, b.v * b.w**2])
-            # robust scale: the median of the normalized squared residuals over the
-            # χ²(1) median, so a few systematically misfit frequencies do not inflate it
-            s2 = float(np.median(er**2 / shape)) / _CHI2_1_MEDIAN * (N / dof)
-            sigma2 = s2 * shape
-        A += W * Jr @ Jr.T
-        B += W**2 * (Jr * sigma2[None, :]) @ Jr.T
+    lags: list[int] = []
+    n_freq = sum(f.size for _, f, _ in problem.groups)
+    for _, f, idx in problem.groups:
+        S = np.zeros((p, f.size))
+        for i in idx:
+            b, e, d = problem.blocks[i], e0[i], dE[i]
+            W = 1.0 / problem._a(b, e)
+            Jr = np.concatenate([d.real, d.imag], axis=1)  # (p, 2n)
+            er = np.concatenate([e.real, e.imag])
+            g = Jr @ er
+            ee = float(er @ er)
+            A += W * (Jr @ Jr.T - (np.outer(g, g) / ee if ee > 0 else 0.0))
+            if noise in ("hac", "residual"):
+                S += W * np.real(d * np.conj(e)[None, :])
+                continue
+            if b.v is None:  # no variance shape known: each point's own residual
+                sigma2 = er**2 * (N / dof)
+            else:
+                shape = np.concatenate([b.v * b.w**2, b.v * b.w**2])
+                # robust scale: the median of the normalized squared residuals over the
+                # χ²(1) median, so a few systematically misfit frequencies do not inflate it
+                sigma2 = float(np.median(er**2 / shape)) / _CHI2_1_MEDIAN * (N / dof) * shape
+            B += W**2 * (Jr * sigma2[None, :]) @ Jr.T
+        if noise in ("hac", "residual"):
+            L = _bartlett_lags(S) if noise == "hac" else 0
+            lags.append(L)
+            B += _hac(S, L) * (n_freq / max(n_freq - p, 1))
     scale = np.sqrt(np.maximum(np.diag(A), 1e-300))
     As = A / np.outer(scale, scale)
     singular = np.linalg.cond(As) > 1e12
@@ -435,13 +508,109 @@ def _statistics(problem: _Problem, x: np.ndarray):
         cov = np.full((p, p), np.inf)
         corr = np.full((p, p), np.nan)
         np.fill_diagonal(corr, 1.0)
-        return cov, corr, True
+        return cov, corr, True, lags
     Ainv = np.linalg.inv(As) / np.outer(scale, scale)
     cov = Ainv @ B @ Ainv
     sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
     with np.errstate(divide="ignore", invalid="ignore"):
         corr = cov / np.outer(sd, sd)
-    return cov, corr, False
+    return cov, corr, False, lags
+
+
+def _pair_text(a: str, b: str, C: np.ndarray, rho: float) -> str:
+    """What a strong correlation of ln a and ln b means: which combination the data fix."""
+    rel_a, rel_b = math.sqrt(C[0, 0]), math.sqrt(C[1, 1])
+    if rho > 0:  # they move together: their ratio is fixed
+        sd, combo = math.sqrt(max(C[0, 0] + C[1, 1] - 2.0 * C[0, 1], 0.0)), f"{b}/{a}"
+    else:
+        sd, combo = math.sqrt(max(C[0, 0] + C[1, 1] + 2.0 * C[0, 1], 0.0)), f"{a}·{b}"
+    return (f"{a} and {b} are correlated ({rho:+.3f}): {combo} is identified to "
+            f"{_pct(sd)}, {a} alone to {_pct(rel_a)} and {b} to {_pct(rel_b)}")
+
+
+def _pct(x: float) -> str:
+    return f"{100.0 * x:.2g} %"
+
+
+def _directions(names: Sequence[str], C: np.ndarray) -> dict[str, Any]:
+    """The best and the least identified combinations of the log-parameters.
+
+    The eigenvectors of the log-parameter covariance (the inverse of the scaled
+    Fisher matrix for a noise-only residual): along the eigenvector of the
+    largest eigenvalue the data pin the parameters least; its square root is the
+    relative standard error of that combination.
+    """
+    w, V = np.linalg.eigh(0.5 * (C + C.T))
+    w = np.maximum(w, 0.0)
+
+    def combo(v):
+        v = v if v[np.argmax(np.abs(v))] > 0 else -v
+        terms = [f"{c:+.2f} ln {n}" for c, n in zip(v, names, strict=True) if abs(c) >= 0.2]
+        return " ".join(terms)
+
+    worst, best = combo(V[:, -1]), combo(V[:, 0])
+    sd_worst, sd_best = math.sqrt(w[-1]), math.sqrt(w[0])
+    return {
+        "eigenvalues": w.tolist(), "names": list(names),
+        "least": {"combination": worst, "stderr": sd_worst},
+        "best": {"combination": best, "stderr": sd_best},
+        "text": (f"least identified combination {worst} (relative standard error "
+                 f"{_pct(sd_worst)}); best {best} ({_pct(sd_best)})"),
+    }
+
+
+def _consistency(datasets, gb, x_joint: dict[str, float], options: dict[str, Any]):
+    """A χ² test that several logs are of one plant: the per-log fits against their errors.
+
+    Each log is fitted alone (started at the joint optimum); with x_k its
+    log-parameters and C_k their covariance, x̄ the precision-weighted mean,
+    ``Q = Σ_k (x_k − x̄)ᵀ C_k⁻¹ (x_k − x̄)`` is χ² with (K − 1)·p degrees of
+    freedom when the logs share the parameters and the standard errors are
+    right (Cochran's homogeneity test, multivariate). The warning fires at
+    p < :data:`DISAGREE_ALPHA`, so on logs of one plant at that rate.
+    """
+    from scipy.stats import chi2
+
+    start = gb.with_specs(**{n: {"initial": math.exp(v)} for n, v in x_joint.items()})
+    xs, Cs, names = [], [], list(x_joint)
+    for d in datasets:
+        try:
+            r = fit(d, model=start, n_random=0, **options)
+        except FitError as exc:
+            return {"untested": f"{d.source} alone could not be fitted ({exc}); whether the "
+                                "logs are of one plant was not tested"}
+        C = r.log_covariance()
+        if not np.all(np.isfinite(C)):
+            return {"untested": f"{d.source} alone does not identify every parameter; whether "
+                                "the logs are of one plant was not tested"}
+        xs.append(np.log([r.values[n] for n in names]))
+        Cs.append(C)
+    P = [np.linalg.inv(C) for C in Cs]
+    xbar = np.linalg.solve(sum(P), sum(Pk @ xk for Pk, xk in zip(P, xs, strict=True)))
+    Q = float(sum((xk - xbar) @ Pk @ (xk - xbar) for Pk, xk in zip(P, xs, strict=True)))
+    dof = (len(xs) - 1) * len(names)
+    pval = float(chi2.sf(Q, dof))
+    # the parameter and the pair of logs that differ most, in combined standard errors
+    worst = (0.0, names[0], 0, 1)
+    for i, n in enumerate(names):
+        for a in range(len(xs)):
+            for b in range(a + 1, len(xs)):
+                z = (xs[a][i] - xs[b][i]) / math.sqrt(Cs[a][i, i] + Cs[b][i, i])
+                if abs(z) > abs(worst[0]):
+                    worst = (z, n, a, b)
+    z, n, a, b = worst
+    src = [Path(d.source).name for d in datasets]
+    ratio = math.exp(xs[a][names.index(n)] - xs[b][names.index(n)]) - 1.0
+    message = (f"the logs disagree: their separate fits differ by more than their standard "
+               f"errors allow (χ² = {Q:.1f} on {dof} degrees of freedom, p = {pval:.2g}; "
+               f"most: {n} {ratio:+.1%} between {src[a]} and {src[b]}, {abs(z):.1f} σ): they "
+               "may not be of one plant; compare them with --per-file")
+    return {"chi2": Q, "dof": dof, "p_value": pval, "alpha": DISAGREE_ALPHA,
+            "largest": {"parameter": n, "z": z, "relative_difference": ratio,
+                        "logs": [src[a], src[b]]},
+            "per_log": {s: dict(zip(names, np.exp(x).tolist(), strict=True))
+                        for s, x in zip(src, xs, strict=True)},
+            "message": message}
 
 
 def fit(
@@ -498,14 +667,15 @@ def fit(
         ``"epas"``/``"ffb"``, carried into the result and parameter file.
     method : str, optional
         Label of how the data were obtained (default from the data).
-    noise : {"auto", "frf", "constant", "residual"}
-        Noise model behind the standard errors. "frf": the shape across
-        frequency from the FRF's random error (variance, else coherence), scaled
-        per channel by the residual variance (robustly: the median of the
-        normalized squared residuals); "constant": constant per channel, scaled
-        likewise; "residual": each point's own squared residual (White's
-        heteroscedasticity-consistent sandwich); "auto": "frf" when the data
-        carry a variance or coherence, else "residual".
+    noise : {"auto", "hac", "residual", "frf", "constant"}
+        Noise model behind the standard errors (see ``_statistics``). "hac"
+        (the default, "auto"): the residuals with their correlation across
+        frequency (Newey–West, Andrews' lags), which covers the FRF's random
+        error and a misfit alike; "residual": the same with independent
+        frequencies (White); "frf": the shape across frequency from the FRF's
+        random error (variance, else coherence), "constant": constant per
+        channel, both scaled per channel by the robust residual variance and
+        independent across frequency.
 
     Returns
     -------
@@ -550,9 +720,9 @@ def fit(
             raise FitError(f"band: expected 0 <= f0 < f1 Hz, got {band}")
     n_free = len(gb.free_names)
     min_points = max(6, n_free) if min_points is None else int(min_points)
-    if noise not in ("auto", "frf", "constant", "residual"):
-        raise ParameterError(
-            f"noise: expected 'auto', 'frf', 'constant' or 'residual', got {noise!r}")
+    if noise not in _NOISE_MODELS:
+        raise ParameterError(f"noise: expected one of {_NOISE_MODELS}, got {noise!r}")
+    noise = "hac" if noise == "auto" else noise
     blocks = _blocks(gb, datasets, chans, band, weighting, float(min_coherence), min_points,
                      noise)
     problem = _Problem(gb, blocks, len(datasets))
@@ -567,7 +737,7 @@ def fit(
     agreeing = sum(1 for c, x in finals
                    if c <= best_c + max(1e-3 * best_c, 1e-6) and np.max(np.abs(x - best_x)) < 0.02)
 
-    cov, corr, singular = _statistics(problem, best_x)
+    cov, corr, singular, lags = _statistics(problem, best_x, noise)
     values = dict(zip(gb.names, problem.full(best_x)[0].tolist(), strict=True))
     stderr: dict[str, float | None] = {n: None for n in gb.names}
     for i, n in enumerate(problem.free):
@@ -593,10 +763,17 @@ def fit(
     per_file = np.zeros(len(datasets))
     for b, Hm in zip(blocks, preds, strict=True):
         per_file[b.index] += float(np.linalg.norm(b.w * (Hm[0] - b.H))) / b.norm
-    if len(datasets) > 1 and per_file.min() > 0 and per_file.max() > 2.0 * per_file.min():
-        warnings.append(
-            "the logs disagree (summed NRMSE per log " + ", ".join(f"{c:.3g}" for c in per_file)
-            + "): they may not be of one plant; compare them with --per-file")
+    info_notes: list[str] = []
+    consistency = None
+    if len(datasets) > 1 and not singular:
+        consistency = _consistency(
+            datasets, gb, dict(zip(problem.free, best_x.tolist(), strict=True)),
+            dict(channels=chans, band=band, weighting=weighting, min_coherence=min_coherence,
+                 min_points=min_points, max_nfev=max_nfev, noise=noise, seed=seed))
+        if consistency.get("untested"):
+            info_notes.append(consistency["untested"])
+        elif consistency["p_value"] < DISAGREE_ALPHA:
+            warnings.append(consistency["message"])
     at_bound = []
     for i, n in enumerate(problem.free):
         if best_x[i] - problem.lb[i] < 1e-3:
@@ -614,19 +791,25 @@ def fit(
         warnings.append("the Jacobian is singular at the optimum: the parameters are not "
                         "identifiable from these channels")
     else:
-        for i, a in enumerate(problem.free):
-            for j in range(i + 1, len(problem.free)):
-                if abs(corr[i, j]) > _CORR_LIMIT:
-                    b_ = problem.free[j]
-                    correlated.append((a, b_))
-                    warnings.append(f"{a} and {b_} are correlated ({corr[i, j]:+.3f}): only a "
-                                    "combination of them is well identified")
         for n in problem.free:
             se = stderr[n]
             if se is not None and (not math.isfinite(se) or se / values[n] > _REL_STDERR_LIMIT):
                 weak.add(n)
                 warnings.append(f"{n} is weakly identifiable: relative standard error "
                                 f"{se / values[n]:.0%}")
+        for i, a in enumerate(problem.free):
+            for j in range(i + 1, len(problem.free)):
+                if abs(corr[i, j]) > _CORR_LIMIT:
+                    b_ = problem.free[j]
+                    correlated.append((a, b_))
+                    text = _pair_text(a, b_, cov[np.ix_([i, j], [i, j])], corr[i, j])
+                    if a in weak or b_ in weak:
+                        warnings.append(text + "; only that combination is usable")
+                    else:
+                        info_notes.append(text)
+        identifiability = _directions(problem.free, cov)
+        if correlated:
+            info_notes.append(identifiability["text"])
     char = gb.characteristic_frequencies(values)
     sets = gb.characteristic_parameters()
     for key, fk in char.items():
@@ -666,5 +849,10 @@ def fit(
         system=system or datasets[0].info.get("system"),
         characteristic_hz=char,
         extra={"cost_per_file": dict(zip((d.source for d in datasets), per_file.tolist(),
-                                         strict=True))},
+                                         strict=True)),
+               "noise_model": noise, "hac_lags": lags, "notes": tuple(info_notes),
+               "consistency": consistency,
+               "identifiability": None if singular else identifiability,
+               "agreement": (f"{int(agreeing)} of {len(starts)} local searches reached the best "
+                             "cost (within 0.1 %, parameters within 2 %)")},
     )

@@ -6,7 +6,13 @@
     [parameters]   # every SteeringParameters field, SI
     b_s = 0.1414
     [stderr]       # optional, same keys; fixed parameters omitted
-    [fit]          # optional: channels, band_hz, rmse, nrmse, source files
+    [fit]          # optional: ok, reasons, channels, band_hz, rmse, nrmse, source files
+
+``[fit]`` of a file written by ``sysid fit`` carries the fit's verdict: ``ok``
+(bool) and ``reasons`` (why it failed its checks, empty when ok;
+:attr:`sysid.identification.result.FitResult.reasons`). Reading a file whose fit
+is not ok logs a warning (:func:`read_parameter_file`), so that every consumer
+(``sysid synth``, ``compare``, ``simulate``, ``report``) says so.
 
 Extra top-level tables (e.g. ``[truth]`` with ``c_p`` and sensor settings
 written by the simulator) are kept in :attr:`ParameterFile.extra`.
@@ -14,6 +20,7 @@ written by the simulator) are kept in :attr:`ParameterFile.extra`.
 
 from __future__ import annotations
 
+import logging
 import math
 import tomllib
 from collections.abc import Mapping
@@ -28,6 +35,8 @@ from sysid.errors import ParameterError
 from sysid.io.atomic import write_text
 from sysid.system.parameters import SteeringParameters
 from sysid.system.presets import SYSTEMS
+
+log = logging.getLogger(__name__)
 
 
 def _toml_safe(obj: Any) -> Any:
@@ -67,9 +76,34 @@ class ParameterFile:
         unknown = [k for k in self.stderr if k not in SteeringParameters.names()]
         if unknown:
             raise ParameterError(f"[stderr]: unknown parameter names {unknown}")
+        ok = self.fit.get("ok")
+        if ok is not None and not isinstance(ok, bool):
+            raise ParameterError(f"[fit] ok: expected true or false, got {ok!r}")
+        reasons = self.fit.get("reasons", [])
+        if not isinstance(reasons, list | tuple) or not all(isinstance(r, str) for r in reasons):
+            raise ParameterError(f"[fit] reasons: expected a list of strings, got {reasons!r}")
         object.__setattr__(self, "stderr", MappingProxyType(dict(self.stderr)))
         object.__setattr__(self, "fit", MappingProxyType(dict(self.fit)))
         object.__setattr__(self, "extra", MappingProxyType(dict(self.extra)))
+
+    @property
+    def ok(self) -> bool | None:
+        """The verdict of the fit that wrote the file (``[fit] ok``); None when not recorded.
+
+        Examples
+        --------
+        >>> from sysid.system.presets import EPAS
+        >>> ParameterFile("epas", EPAS).ok is None
+        True
+        >>> ParameterFile("epas", EPAS, fit={"ok": False, "reasons": ["G23: NRMSE 0.9"]}).reasons
+        ('G23: NRMSE 0.9',)
+        """
+        return self.fit.get("ok")
+
+    @property
+    def reasons(self) -> tuple[str, ...]:
+        """Why that fit failed its checks (``[fit] reasons``; empty when ok or not recorded)."""
+        return tuple(self.fit.get("reasons", ()))
 
     def to_toml(self) -> str:
         doc: dict[str, Any] = {"system": self.system, "parameters": self.parameters.as_dict()}
@@ -107,11 +141,19 @@ class ParameterFile:
 
 
 def read_parameter_file(path: str | Path) -> ParameterFile:
-    """Read a parameter file (TOML) written by ``sysid fit`` or ``sysid simulate``."""
+    """Read a parameter file (TOML) written by ``sysid fit`` or ``sysid simulate``.
+
+    A file whose ``[fit]`` says ``ok = false`` is read, and a warning names its
+    reasons (logger ``sysid.io.paramfile``): the values are not a result to rely on.
+    """
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"parameter file not found: {p}")
-    return ParameterFile.from_toml(p.read_text(encoding="utf-8"), source=str(p))
+    pf = ParameterFile.from_toml(p.read_text(encoding="utf-8"), source=str(p))
+    if pf.ok is False:
+        log.warning("%s: the fit that wrote this file failed its checks (%s); its parameters "
+                    "are not a result to rely on", p, "; ".join(pf.reasons) or "no reason given")
+    return pf
 
 
 def write_parameter_file(path: str | Path, content: ParameterFile) -> None:

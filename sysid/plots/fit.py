@@ -1,4 +1,10 @@
-"""Fig. 2b–e: measured vs fitted model FRF (magnitude, phase, coherence) per channel."""
+"""Fig. 2b–e: measured vs fitted model FRF (magnitude, phase, coherence) per channel.
+
+With ``level`` (default 95 %) two bands are shaded: the model's confidence band
+from the parameter covariance (:meth:`sysid.FitResult.response_band`, linearized),
+and, lighter, the measured FRF's random-error bounds (Bendat & Piersol, from the
+variance the estimate carries: :attr:`frf.FRF.magnitude_rel_error`).
+"""
 
 from __future__ import annotations
 
@@ -8,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+import frf
 from sysid.plots._drawn import Drawn, resolve_axes
 from sysid.plots.style import EXTRA_COLOURS, freq_axis, legend, mag_db, phase_deg, styles_for
 
@@ -24,7 +31,8 @@ _LABELS = {
 
 
 def plot_fit(result: Any, *, channels: Sequence[str] | None = None, n_model: int = 400,
-             show_coherence: bool = True, title: str | None = None, ax=None, fig=None) -> Drawn:
+             show_coherence: bool = True, title: str | None = None, level: float | None = 0.95,
+             ax=None, fig=None) -> Drawn:
     """Measured FRFs and the fitted model, one column per channel (paper Fig. 2b–e).
 
     Parameters
@@ -40,7 +48,14 @@ def plot_fit(result: Any, *, channels: Sequence[str] | None = None, n_model: int
     show_coherence : bool
         Third row with the measured coherence (where the data carry it).
     title : str, optional
-        Figure title (default: system, method and cost).
+        Figure title (default: system, method and cost; "NOT A RESULT" in front when
+        the fit failed its checks).
+    level : float or None
+        Confidence level of the shaded bands: the model's, from the parameter
+        covariance (:meth:`~sysid.identification.result.FitResult.response_band`),
+        and the measured FRF's random-error bounds |H|·(1 ± z ε), phase ± z ε
+        (ε the normalized random error, where the data carry their variance; z the
+        normal quantile of ``level``). None: no bands.
     ax : array of Axes, optional
         (rows, n_channels) axes to draw into.
 
@@ -48,7 +63,8 @@ def plot_fit(result: Any, *, channels: Sequence[str] | None = None, n_model: int
     -------
     Drawn
         ``axes`` (2 or 3, n_channels); ``lines`` keyed ``"measured:<channel>"``
-        and ``"model:<channel>"``.
+        and ``"model:<channel>"``; with ``level`` also ``"model_band:<channel>"``
+        (magnitude and phase band, where finite) and ``"measured_band:<channel>"``.
 
     References
     ----------
@@ -64,9 +80,15 @@ def plot_fit(result: Any, *, channels: Sequence[str] | None = None, n_model: int
     lines: dict[str, list] = {}
     f0, f1 = result.band_hz
     f_model = np.logspace(np.log10(f0), np.log10(f1), int(n_model))
+    z = 0.0
+    if level is not None:
+        from scipy.stats import norm
+
+        z = float(norm.ppf(0.5 + float(level) / 2.0))
     for c, ch in enumerate(chans):
         a_mag, a_ph = axes[0, c], axes[1, c]
         art: list = []
+        mband: list = []
         for k, d in enumerate(result.data):
             if ch not in d.channels:
                 continue
@@ -80,6 +102,10 @@ def plot_fit(result: Any, *, channels: Sequence[str] | None = None, n_model: int
             art += a_mag.plot(cd.freq_hz, mag_db(cd.response), **kw)
             kw = dict(kw, label="_nolegend_")
             art += a_ph.plot(cd.freq_hz, phase_deg(cd.response), **kw)
+            if level is not None:
+                mband += _measured_band(a_mag, a_ph, cd, z, kw["color"],
+                                        label=f"measured ±{z:.2f}σ" if c == 0 and k == 0
+                                        else "_nolegend_")
             if show_coherence and cd.coherence is not None:
                 art += axes[2, c].plot(cd.freq_hz, cd.coherence, color=kw["color"],
                                        linewidth=1.0)
@@ -96,6 +122,12 @@ def plot_fit(result: Any, *, channels: Sequence[str] | None = None, n_model: int
             ph = ph + 360.0 * np.round((first - np.interp(f_first, f_model, ph)) / 360.0)
         lp = a_ph.plot(f_model, ph, **dict(kw, label="_nolegend_"))
         lines[f"model:{ch}"] = lm + lp
+        if level is not None:
+            band = result.response_band(ch, f_model, level=level)
+            lines[f"model_band:{ch}"] = _model_band(
+                a_mag, a_ph, band, ph, kw["color"],
+                label=f"model {100 * level:g} % band" if c == 0 else "_nolegend_")
+            lines[f"measured_band:{ch}"] = mband
         unit = _unit(ch)
         name = _LABELS.get(ch, ch)
         a_mag.set_title(f"{ch}: {name}  (NRMSE {result.nrmse.get(ch, float('nan')):.3f})",
@@ -110,9 +142,44 @@ def plot_fit(result: Any, *, channels: Sequence[str] | None = None, n_model: int
     legend(axes[0, 0], loc="lower left", fontsize="x-small")
     if title is None:
         title = f"{result.system or ''} {result.method} fit, cost {result.cost:.3g}".strip()
+        if not getattr(result, "ok", True):
+            title = f"NOT A RESULT (failed its checks) — {title}"
     if title:
         fig.suptitle(title, fontsize="medium")
     return Drawn(fig, axes, lines)
+
+
+def _model_band(a_mag, a_ph, band, phase_deg_drawn, color, *, label: str) -> list:
+    """Shade the model's confidence band (magnitude in dB, phase on the drawn branch)."""
+    ok = np.isfinite(band.mag_std_log) & np.isfinite(band.phase_std_rad)
+    if not ok.any():
+        return []
+    kw = {"color": color, "alpha": 0.25, "linewidth": 0, "zorder": 1.5}
+    half = np.degrees(band.z * band.phase_std_rad)
+    return [a_mag.fill_between(band.freq_hz, mag_db(band.mag_lower), mag_db(band.mag_upper),
+                               where=ok, label=label, **kw),
+            a_ph.fill_between(band.freq_hz, phase_deg_drawn - half, phase_deg_drawn + half,
+                              where=ok, label="_nolegend_", **kw)]
+
+
+def _measured_band(a_mag, a_ph, cd, z: float, color, *, label: str) -> list:
+    """Shade the measured FRF's random-error bounds (where its variance is known)."""
+    if cd.variance is None:
+        return []
+    h = frf.FRF(cd.freq_hz, cd.response[None, None, :],
+                response_variance=cd.variance[None, None, :])
+    eps = np.asarray(h.magnitude_rel_error)[0, 0]
+    ok = np.isfinite(eps) & (z * eps < 0.9)  # beyond that the first-order bound says nothing
+    if not ok.any():
+        return []
+    mag = np.abs(cd.response)
+    ph = phase_deg(cd.response)
+    kw = {"color": color, "alpha": 0.15, "linewidth": 0, "zorder": 1.0}
+    half = np.degrees(z * eps)
+    return [a_mag.fill_between(cd.freq_hz, mag_db(mag * np.clip(1 - z * eps, 0.1, None)),
+                               mag_db(mag * (1 + z * eps)), where=ok, label=label, **kw),
+            a_ph.fill_between(cd.freq_hz, ph - half, ph + half, where=ok, label="_nolegend_",
+                              **kw)]
 
 
 def _unit(channel: str) -> str:

@@ -44,7 +44,7 @@ from sysid.plots.fit import plot_fit
 from sysid.plots.pages import page, pdf_bytes
 from sysid.plots.robustness import plot_loop_gains, plot_root_locus
 from sysid.plots.tables import plot_table, plot_text
-from sysid.report.content import MIN_COHERENCE, ReportContent
+from sysid.report.content import MIN_COHERENCE, ReportContent, fit_verdict
 from sysid.system.model import channel_units
 from sysid.system.parameters import SteeringParameters
 from sysid.system.presets import gains_for, parameters_for
@@ -140,7 +140,11 @@ def parameter_page(data: ReportContent) -> Figure:
     caption = ("Table I layout. Value: the identified (or preset) parameter; std. error from "
                "the fit (– for fixed or not given); Table I: the paper's value for the same "
                "system; change = value/Table I - 1.")
-    fig = _page("Parameters of the 2-DOF steering model (eq. 1)", caption)
+    verdict = fit_verdict(pf)
+    title = "Parameters of the 2-DOF steering model (eq. 1)"
+    if verdict:
+        title += " - NOT A RESULT: the fit failed its checks"
+    fig = _page(title, caption)
     gs = fig.add_gridspec(2, 1, height_ratios=[1.0, 1.0])
     rows = []
     for name in SteeringParameters.names():
@@ -166,6 +170,9 @@ def parameter_page(data: ReportContent) -> Figure:
     note = None
     if band:
         note = f"fit band {_fmt(band[0], 3)}–{_fmt(band[1], 3)} Hz"
+        if pf.ok is not None:
+            note += "; fit checks: passed" if pf.ok else "; " + textwrap.fill(
+                _clip(_pretty(verdict or ""), 600), 150)
     if not rows2:
         note = "No fit information in the parameter file (preset or hand-made parameters)."
     plot_table(rows2 or [["–", "–", "–", "–"]], ["channel", "RMSE", "RMSE unit", "NRMSE [-]"],
@@ -411,7 +418,14 @@ def fit_pages(data: ReportContent) -> list[Figure]:
         return []
     caption = ("Fig. 2. Measured (dots) against model (line) frequency responses of the fitted "
                "channels, magnitude, phase and coherence (section II-B).")
-    fig = _page(f"Fig. 2 - identification ({data.system.upper()})", caption)
+    caption += (" Shaded: the model's 95 % confidence band from the parameter covariance "
+                "(linearized) and, lighter, the measured FRF's random-error bounds.")
+    title = f"Fig. 2 - identification ({data.system.upper()})"
+    if not data.fit.ok:
+        title += " - NOT A RESULT"
+        caption += " NOT A RESULT - the fit failed its checks: " + _clip(
+            "; ".join(data.fit.reasons), 300)
+    fig = _page(title, caption)
     plot_fit(data.fit, fig=fig, title="")
     return [fig]
 

@@ -36,6 +36,7 @@ from sysid.report.content import (
     ReportContent,
     ReportOptions,
     compute_report,
+    fit_verdict,
     root_locus,
 )
 from sysid.report.designs import (
@@ -64,6 +65,7 @@ __all__ = [
     "ReportOptions",
     "compute_report",
     "controller_labels",
+    "fit_verdict",
     "input_date",
     "inputs_from_logs",
     "report_controllers",

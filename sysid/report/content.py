@@ -36,7 +36,7 @@ from sysid.system.presets import gains_for
 
 __all__ = ["C_P_GRID", "DEFAULT_J_ARM", "FREQ_HZ", "J_ARM_GRID_FIG3", "LOCUS_J_ARM",
            "MIN_COHERENCE", "STEP_J_ARM", "TABLE_J_ARM", "ReportContent", "ReportOptions",
-           "compute_report", "root_locus"]
+           "compute_report", "fit_verdict", "root_locus"]
 
 #: The arm inertia of the step responses, Fig. 9d/9f (Schenk 2021 estimate), kg·m².
 STEP_J_ARM = 0.057
@@ -183,6 +183,8 @@ class ReportContent:
         return {
             "system": self.system, "parameters": self.params.as_dict(),
             "stderr": dict(self.parameter_file.stderr),
+            "fit_ok": self.parameter_file.ok,
+            "fit_reasons": list(self.parameter_file.reasons),
             "alpha1p_negative": {"value": self.alpha1p.value, "source": self.alpha1p.source},
             "controllers": list(self.controllers),
             "hinf": None if self.hinf is None else self.hinf.summary(),
@@ -233,6 +235,23 @@ def _targets(weights: HinfWeights, freq_hz: np.ndarray) -> dict[str, np.ndarray]
             "M_tb": 1.0 / weights.response("W_z2", freq_hz)}
 
 
+def fit_verdict(parameter_file: ParameterFile) -> str | None:
+    """The report's sentence on a parameter file whose fit failed its checks (else None).
+
+    Examples
+    --------
+    >>> from sysid.system.presets import EPAS
+    >>> fit_verdict(ParameterFile("epas", EPAS)) is None
+    True
+    >>> fit_verdict(ParameterFile("epas", EPAS, fit={"ok": False, "reasons": ["G23: NRMSE 0.9"]}))
+    'NOT A RESULT: the fit behind these parameters failed its checks (G23: NRMSE 0.9).'
+    """
+    if parameter_file.ok is not False:
+        return None
+    why = "; ".join(parameter_file.reasons) or "no reason recorded"
+    return f"NOT A RESULT: the fit behind these parameters failed its checks ({why})."
+
+
 def compute_report(
     parameter_file: ParameterFile, *, hinf: ControllerFile | None = None,
     fit: FitResult | None = None, measured: Mapping[str, Any] | None = None,
@@ -279,6 +298,9 @@ def compute_report(
     system = parameter_file.system
     params = parameter_file.parameters
     notes_out = list(notes)
+    verdict = fit_verdict(parameter_file)
+    if verdict:
+        notes_out.insert(0, verdict)
     controllers, choice = report_controllers(system, params,
                                              alpha1p_negative=opt.alpha1p_negative, hinf=hinf)
     if hinf is None:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from sysid.controllers.base import Controller
 from sysid.estimation import estimate
+from sysid.identification.gates import check_system
 from sysid.identification.pipeline import fit_logs
 from sysid.identification.result import FitResult
 from sysid.io import load
@@ -76,6 +77,12 @@ def inputs_from_logs(paths: Sequence[str | os.PathLike], *, signals: str | None 
     -------
     ReportInputs
 
+    Raises
+    ------
+    ParameterError
+        ``system`` contradicts the system recorded in a log
+        (:func:`~sysid.identification.gates.check_system`).
+
     References
     ----------
     Section II-B (identification), Fig. 8 (measured tracking).
@@ -85,7 +92,9 @@ def inputs_from_logs(paths: Sequence[str | os.PathLike], *, signals: str | None 
     logs = []
     for path in paths:
         step(f"load {Path(path).name}")
-        logs.append(estimate(load(path, signals=signals), system=system))
+        rec = load(path, signals=signals)
+        check_system(system, rec)
+        logs.append(estimate(rec, system=system))
     open_ = [f for f in logs if f.closed is None]
     closed = [f for f in logs if f.closed is not None]
     to_fit = open_ or closed

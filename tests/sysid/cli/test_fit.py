@@ -40,9 +40,14 @@ def test_shipped_logs_json_keys_files_and_time(tmp_path, capsys):
             assert p["fixed"] == (name == "i_mot")
             assert p["value"] > 0 and (p["stderr"] is None or p["stderr"] >= 0)
         assert set(f["rmse"]) == {"G23", "G33", "G43"}
+        assert f["ok"] is True and f["reasons"] == []  # the shipped example logs pass
+        assert "local searches reached the best cost" in f["starts"]["sentence"]
+        if "direct_closed_loop" in f:
+            assert f["direct_closed_loop"]["ok"] is True
         assert f["band_hz"][0] < f["band_hz"][1]
         pf = read_parameter_file(tmp_path / f["system"] / "parameters.toml")
         assert pf.system == f["system"]
+        assert pf.ok is True and pf.reasons == ()
         assert math.isclose(pf.parameters.J_s, f["parameters"]["J_s"]["value"], rel_tol=1e-12)
         assert (tmp_path / f["system"] / "fit.png").stat().st_size > 10_000
     assert cpu_s < 15.0  # ≈ 5–9 s of CPU here (load, FRFs, fits, three figures)
@@ -58,6 +63,7 @@ def test_per_file_recovers_each_truth_and_reports_spread(tmp_path, capsys, syste
     assert len(doc["fits"]) == len(logs)
     assert set(doc["spread"]) == set(SteeringParameters.names())
     for f in doc["fits"]:
+        assert f["ok"] is True, f["reasons"]
         truth = read_parameter_file(Path(f["files"][0]).with_suffix(".truth.toml")).parameters
         for n in names:
             assert f["parameters"][n]["value"] == pytest.approx(getattr(truth, n), rel=0.05)
@@ -117,3 +123,64 @@ def test_bad_options_exit_2(tmp_path, capsys):
     assert _run(capsys, log, "--band", "5,1", "-o", tmp_path / "o")[0] == 2
     assert _run(capsys, log, "--channels", "G99", "-o", tmp_path / "o")[0] == 2
     assert _run(capsys, tmp_path / "nope.mcap", "-o", tmp_path / "o")[0] == 2
+
+
+EPAS_LOG = ROOT / "datasets" / "epas_open_loop_p11_bundled_zstd.mcap"
+
+
+def test_band_outside_the_excited_band_exit_2_one_line(tmp_path, capsys):
+    out_dir = tmp_path / "o"
+    code, out, err = _run(capsys, EPAS_LOG, "--band", "50,100", "-o", out_dir)
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1
+    assert err.startswith("sysid fit: error: --band 50–100 Hz lies outside the excited band 0.1")
+    assert "Hz of epas_open_loop_p11_bundled_zstd.mcap; pass --force to fit anyway" in err
+    assert not out_dir.exists()  # nothing written
+
+
+def test_system_contradicting_the_log_exit_2_one_line(tmp_path, capsys):
+    out_dir = tmp_path / "o"
+    code, out, err = _run(capsys, EPAS_LOG, "--system", "ffb", "-o", out_dir)
+    assert code == 2 and out == ""
+    assert err == ("sysid fit: error: --system ffb contradicts the system 'epas' recorded in "
+                   "epas_open_loop_p11_bundled_zstd.mcap\n")
+    assert not out_dir.exists()
+
+
+def test_system_without_metadata_is_no_contradiction(tmp_path, capsys):
+    log = _csv(tmp_path / "bad.csv", ["M_mot", "M_d"])  # a CSV carries no system
+    code, _, err = _run(capsys, log, "--system", "ffb", "-o", tmp_path / "o")
+    assert code == 2 and "contradicts" not in err and "missing" in err
+
+
+def test_forced_band_is_written_not_ok(tmp_path, capsys):
+    code, out, err = _run(capsys, EPAS_LOG, "--system", "epas", "--band", "50,100", "--force",
+                          "-o", tmp_path)
+    assert code == 0
+    lines = out.splitlines()
+    assert lines[2] == "NOT A RESULT — the fit failed its checks:"  # after heading and rule
+    assert lines[3].startswith("  ! the fit band 50–100 Hz lies outside the excited band")
+    assert "NOT A RESULT" in err and "written with ok = false" in err
+    pf = read_parameter_file(tmp_path / "parameters.toml")
+    assert pf.ok is False
+    assert pf.reasons[0].startswith("the fit band 50–100 Hz lies outside the excited band")
+    assert any("NRMSE" in r for r in pf.reasons)
+    assert any("relative standard error" in r for r in pf.reasons)
+    assert (tmp_path / "fit.png").is_file()
+
+
+def test_forced_band_json_verdict(tmp_path, capsys):
+    code, out, _ = _run(capsys, EPAS_LOG, "--band", "50,100", "--force", "-o", tmp_path, "--json")
+    assert code == 0
+    doc = json.loads(out)
+    assert doc["ok"] is False
+    assert doc["reasons"][0].startswith("the fit band 50–100 Hz lies outside the excited band")
+    assert read_parameter_file(tmp_path / "parameters.toml").reasons == tuple(doc["reasons"])
+
+
+def test_band_inside_the_tolerance_passes_the_gate(tmp_path, capsys):
+    ffb = [p for p in DATASETS if p.name.startswith("ffb")][:1]
+    code, out, _ = _run(capsys, *ffb, "--band", "0.2,14", "-o", tmp_path, "--json")
+    assert code == 0
+    doc = json.loads(out)
+    assert doc["band_hz"][1] <= 14.0 and doc["ok"] is True, doc["reasons"]

@@ -112,7 +112,7 @@ def test_result_is_read_only_all_the_way_down():
         r.data[0].get("G33").response[0] = 0.0
     assert isinstance(r.warnings, tuple) and isinstance(r.band_hz, tuple)
     json.dumps(r.summary(), allow_nan=False)  # still JSON-safe
-    assert r.summary()["sampling"] == {"dt_s": 1e-3, "zoh": True, "delay_s": 0.0}
+    assert r.summary()["sampling"] == {"dt_s": 1e-3, "zoh": True, "delay_s": 0.0, "kernel_hz": 0.0}
 
 
 def test_default_steering_model_from_the_data():

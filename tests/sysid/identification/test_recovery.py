@@ -58,17 +58,17 @@ def test_ffb_closed_loop_indirect_recovery(seed):
 def test_stderr_coverage_over_20_seeds(system):
     """Pooled over every free parameter and 20 seeds, |estimate − truth| <= 1.96·stderr.
 
-    Measured here (60 s sweeps): EPAS 0.93, FFb 1.00 (the FFb stderr is still
-    conservative); the test fails below 0.85, and if not even the 1·stderr
-    band reaches 0.5.
+    Nominal 0.95; with 20 seeds (the parameters of one seed move together, so
+    about 40 independent draws) the binomial 3σ band is ±0.10: the test fails
+    below 0.85 (error bars too small) and above 0.99 (too wide: then nearly
+    every seed would fall inside, as the old noise-shape estimate did on FFb).
     """
     z = []
     for seed in range(300, 320):
         true, res = _fit(system, seed, duration_s=60.0, direct=False)
         z += [(res.values[n] - getattr(true, n)) / res.stderr[n] for n in res.free]
-    z = np.abs(np.array(z))
-    assert np.mean(z <= 1.96) >= 0.85, np.mean(z <= 1.96)
-    assert np.mean(z <= 1.0) >= 0.5, np.mean(z <= 1.0)
+    cover = np.mean(np.abs(np.array(z)) <= 1.96)
+    assert 0.85 <= cover <= 0.99, cover
 
 
 def test_epas_without_logged_rack_torque_fits_c_p():

@@ -49,3 +49,51 @@ def test_report_with_a_controller_file(controller_file, fast_options, pdf_text, 
     assert "2.4" in text and "controller.json" in text and str(tmp_path) not in text
     assert "0.04 at 9.8 Hz" in text
     assert not math.isnan(d.locus.stable_up_to)
+
+
+def _texts(fig) -> str:
+    from matplotlib.text import Text
+
+    return "\n".join(t.get_text() for t in fig.findobj(Text))
+
+
+def _steering_fit():
+    import numpy as np
+
+    from sysid.identification import FitData, SteeringGreyBox, fit
+
+    f = np.logspace(-0.5, 1.3, 60)
+    gb = SteeringGreyBox.create(EPAS)
+    H = gb.frequency_response(EPAS.as_dict(), f, ("G33", "G43"))
+    data = FitData.from_arrays(f, {"G33": H[0], "G43": H[1]}, excited_band_hz=(0.3, 20.0))
+    return fit(data, model=gb, channels=("G33", "G43"), n_random=0, system="epas")
+
+
+def test_pages_show_the_fit_verdict(epas_data):
+    import dataclasses
+
+    res = _steering_fit()
+    assert res.ok
+    bad = dataclasses.replace(res, nrmse={"G33": 0.5, "G43": 0.01})
+    ok_content = dataclasses.replace(epas_data, parameter_file=res.to_parameter_file(), fit=res)
+    bad_content = dataclasses.replace(epas_data, parameter_file=bad.to_parameter_file(), fit=bad)
+    text = _texts(report_pages.parameter_page(ok_content))
+    assert "fit checks: passed" in text and "NOT A RESULT" not in text
+    text = _texts(report_pages.parameter_page(bad_content))
+    assert "NOT A RESULT: the fit failed its checks" in text and "G33: NRMSE 0.5" in text
+    (page,) = report_pages.fit_pages(ok_content)
+    assert "NOT A RESULT" not in _texts(page) and "confidence band" in _texts(page)
+    (page,) = report_pages.fit_pages(bad_content)
+    assert "NOT A RESULT" in page.texts[0].get_text()
+    assert "G33: NRMSE 0.5 exceeds 0.2" in _texts(page)
+
+
+def test_compute_report_notes_a_failed_fit(fast_options):
+    pf = ParameterFile("epas", EPAS, fit={"ok": False, "reasons": ["G23: NRMSE 0.999 exceeds "
+                                                                   "0.2"]})
+    d = report.compute_report(pf, options=fast_options)
+    assert d.notes[0] == ("NOT A RESULT: the fit behind these parameters failed its checks "
+                          "(G23: NRMSE 0.999 exceeds 0.2).")
+    s = d.summary()
+    assert s["fit_ok"] is False and s["fit_reasons"] == ["G23: NRMSE 0.999 exceeds 0.2"]
+    assert report.fit_verdict(ParameterFile("epas", EPAS, fit={"ok": True})) is None

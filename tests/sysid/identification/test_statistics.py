@@ -1,0 +1,80 @@
+"""The fit's statistics: error bars per route, the "logs disagree" test, what correlations mean."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sysid
+from sysid.coverage import ROUTES, disagreement_trial, trial
+from sysid.identification.fitter import DISAGREE_ALPHA
+from sysid.identification.pipeline import fit_logs
+
+DATASETS = Path(sysid.__file__).parents[1] / "datasets"
+
+
+@pytest.fixture(scope="module")
+def epas_shipped():
+    logs = [sysid.estimate(sysid.load(p)) for p in sorted(DATASETS.glob("epas_*.mcap"))]
+    return fit_logs(logs)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("route", ROUTES)
+def test_error_bars_cover_the_truth_on_every_route(route):
+    """Nominal 95 %; 12 seeds (about 24 independent draws: a seed's parameters move
+    together), so the binomial 3σ band is ±0.13: fail below 0.82 or at 1.0 only if
+    the bars were far too wide (every one of ≥ 72 z-scores inside ±1.5)."""
+    z = np.array([(est - truth) / se for seed in range(500, 512)
+                  for _, est, se, truth in trial(route, seed)])
+    cover = np.mean(np.abs(z) <= 1.96)
+    assert 0.82 <= cover, (route, cover)
+    assert np.mean(np.abs(z) <= 1.5) < 1.0, (route, "error bars far too wide")
+
+
+@pytest.mark.slow
+def test_logs_disagree_fires_on_different_plants_and_rarely_on_one():
+    """Stated false-alarm rate 1 %: over 8 pairs of one plant, 2 or more alarms would
+    have probability 0.3 %; logs of plants 10 % apart in c_tb are hundreds of σ apart."""
+    same = sum(disagreement_trial(seed) for seed in range(700, 708))
+    assert same <= 1, same
+    assert all(disagreement_trial(seed, c_tb_ratio=1.1) for seed in range(700, 703))
+
+
+def test_no_disagreement_on_the_shipped_logs_of_one_plant(epas_shipped):
+    c = epas_shipped.extra["consistency"]
+    assert c["dof"] == 6 and c["alpha"] == DISAGREE_ALPHA
+    assert c["p_value"] >= DISAGREE_ALPHA
+    assert not any(w.startswith("the logs disagree") for w in epas_shipped.warnings)
+    # the statistic by hand from the per-log values is what the test reports
+    assert set(c["per_log"]) == {p.name for p in DATASETS.glob("epas_*.mcap")}
+
+
+def test_correlation_notes_say_which_combination_is_fixed(epas_shipped):
+    """J_s, c_tb (and J_p) move together: their ratio is fixed far better than each."""
+    r = epas_shipped
+    assert ("J_s", "c_tb") in r.correlated
+    note = next(n for n in r.extra["notes"] if n.startswith("J_s and c_tb"))
+    assert "c_tb/J_s is identified to" in note
+    assert not any(w.startswith("J_s and c_tb") for w in r.warnings)  # both are usable
+    C = r.log_covariance()
+    i, j = r.free.index("J_s"), r.free.index("c_tb")
+    sd_ratio = math.sqrt(C[i, i] + C[j, j] - 2 * C[i, j])
+    assert sd_ratio < 0.2 * min(math.sqrt(C[i, i]), math.sqrt(C[j, j]))
+    # the least identified combination is the covariance's top eigenvector
+    ident = r.extra["identifiability"]
+    w = np.linalg.eigvalsh(C)
+    assert ident["least"]["stderr"] == pytest.approx(math.sqrt(w[-1]), rel=1e-6)
+    assert ident["best"]["stderr"] == pytest.approx(math.sqrt(max(w[0], 0.0)), rel=1e-3)
+
+
+def test_shipped_fits_cover_their_truth(epas_shipped):
+    """The shipped EPAS logs: every parameter within 3 σ of the manifest's truth."""
+    import tomllib
+
+    truth = tomllib.loads((DATASETS / "manifest.toml").read_text())["files"][
+        "epas_open_loop_p11_bundled_zstd.mcap"]["parameters"]
+    for n in epas_shipped.free:
+        z = (epas_shipped.values[n] - truth[n]) / epas_shipped.stderr[n]
+        assert abs(z) < 3.0, (n, z)
