@@ -16,6 +16,7 @@ Modules
 ``mdf``            ASAM MDF4 (asammdf, optional)
 ``timebase``       per-channel clean-up, rate and jitter, common grid, anti-alias, gaps
 ``raw``            the intermediate between readers and the time base; units; metadata
+``messages``       values quoted in error messages, spelled plainly (no numpy reprs)
 """
 
 from sysid.io.api import detect_format, load, load_many

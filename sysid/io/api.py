@@ -12,6 +12,7 @@ import pandas as pd
 
 from sysid.errors import LogFormatError, ParameterError, SignalMapError, SysidError
 from sysid.io.mcap_load import mark_pool_worker
+from sysid.io.messages import plain
 from sysid.io.raw import UNIT_TO_SI, RawLog, parse_project_metadata
 from sysid.io.signal_map import SignalMap, parse_signal_map, unit_of
 from sysid.io.timebase import build_grid, clean_channel
@@ -179,7 +180,7 @@ def load(path: str | os.PathLike, signals: Any = None, *, rate_hz: float | None 
         try:
             rate_hz = float(rate_hz)
         except (TypeError, ValueError):
-            raise ParameterError(f"rate_hz must be a number, got {rate_hz!r}") from None
+            raise ParameterError(f"rate_hz must be a number, got {plain(rate_hz)}") from None
     fmt = detect_format(path)
     if fmt != "mcap" and time_source != "log_time":
         raise SignalMapError(f"{path}: time_source={time_source!r} applies to MCAP files; "

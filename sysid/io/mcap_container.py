@@ -12,8 +12,10 @@ is the bottleneck (≈0.12 M messages/s), so the bulk path is ours:
   ``np.frombuffer`` (no per-message Python); they are *checked*, not trusted: every position
   must lie inside the chunk and hold a Message opcode with the expected channel id, otherwise
   the chunk is scanned record by record;
-* without a usable summary (truncated file, missing footer, unchunked file) the data section is
-  scanned record by record; runs of equal-length records are skipped with one vectorised check.
+* without a usable summary (truncated file, missing footer, unchunked file, or a summary that
+  does not repeat every Channel and Schema record: writer options ``repeat_channels=False``,
+  ``repeat_schemas=False``) the data section is scanned record by record, Channel and Schema
+  records included; runs of equal-length records are skipped with one vectorised check.
 
 Each chunk's messages of a wanted channel are handed over as a :class:`Batch` (the buffer plus
 the offsets of its Message records) and dropped after; from it :mod:`sysid.io.mcap_decode`
@@ -34,7 +36,7 @@ import numpy as np
 
 from sysid.errors import LogFormatError
 
-__all__ = ["Batch", "ChannelInfo", "McapContents", "read_mcap_contents"]
+__all__ = ["Batch", "ChannelInfo", "McapContents", "read_mcap_contents", "summary_is_complete"]
 
 log = logging.getLogger("sysid.io")
 
@@ -186,6 +188,28 @@ def _share(chunk_indexes: list, lo: float, hi: float) -> list:
     mid = (np.cumsum(sizes) - sizes / 2) / sizes.sum()
     sel = (mid >= lo) & ((mid < hi) | (hi >= 1.0))
     return [c for c, keep in zip(chunk_indexes, sel, strict=True) if keep]
+
+
+def summary_is_complete(summary) -> bool:
+    """Whether the summary repeats every Channel and Schema record of the file.
+
+    The MCAP writer may leave them out (``repeat_channels=False``, ``repeat_schemas=False``);
+    then they appear only in the data section (inside the chunks), before the first message
+    that refers to them.  A channel is known to exist when the statistics count it or a chunk
+    index holds a message index for it.
+    """
+    channels, schemas, stats = summary.channels, summary.schemas, summary.statistics
+    if not channels:
+        return False
+    referenced = set(getattr(stats, "channel_message_counts", {}) or {})
+    for ci in summary.chunk_indexes:
+        referenced.update(ci.message_index_offsets)
+    if not referenced <= set(channels):
+        return False
+    if stats is not None and (stats.channel_count > len(channels)
+                              or stats.schema_count > len(schemas)):
+        return False
+    return all(ch.schema_id == 0 or ch.schema_id in schemas for ch in channels.values())
 
 
 def _prefetch(func, items, depth: int = 2):
@@ -401,9 +425,12 @@ class _Reader:
         else:
             self.warn("no footer (file truncated or still being written); scanning the data "
                       "section and recovering every complete chunk")
-        if summary is not None and summary.chunk_indexes:
+        if summary is not None and summary.chunk_indexes and summary_is_complete(summary):
             self.read_indexed(fa, summary)
         else:
+            # no summary, no chunk index, or a summary that does not repeat every Channel /
+            # Schema record (writer options repeat_channels / repeat_schemas=False): those
+            # records are only in the data section, so it is read from the start
             self.read_linear(fa, size)
         return self.contents()
 

@@ -33,7 +33,10 @@ from sysid.errors import LogFormatError, MissingSignalError
 from sysid.io.mcap_container import MSG_HEADER, Batch, ChannelInfo, u64, unaligned
 from sysid.io.signal_map import FieldPath, format_field_path
 
-__all__ = ["decode_channel"]
+__all__ = ["SUPPORTED_ENCODINGS", "decode_channel"]
+
+#: Message encodings the loader decodes, with the schema encoding each needs (JSON: any).
+SUPPORTED_ENCODINGS = {"json": None, "cdr": "ros2msg", "protobuf": "protobuf"}
 
 _FLOAT64_SCHEMAS = {"std_msgs/msg/Float64", "std_msgs/Float64"}
 _JOINTSTATE_SCHEMAS = {"sensor_msgs/msg/JointState", "sensor_msgs/JointState"}
@@ -387,6 +390,12 @@ def _library_decoder(info: ChannelInfo, where: str):
         raise LogFormatError(
             f"{where}: cannot build a {enc} decoder for schema {info.schema_name!r} "
             f"({type(exc).__name__}: {exc})") from None
+    if decoder is None and enc in SUPPORTED_ENCODINGS:
+        found = (f"schema {info.schema_name!r} in encoding {info.schema_encoding!r}"
+                 if info.schema_name or info.schema_encoding else "no schema record")
+        raise LogFormatError(
+            f"{where}: {enc} messages need a schema in encoding "
+            f"{SUPPORTED_ENCODINGS[enc]!r}; the channel has {found}")
     if decoder is None:
         raise LogFormatError(
             f"{where}: unknown message encoding {enc!r} (schema {info.schema_name!r}, "

@@ -16,13 +16,14 @@ import numpy as np
 
 from sysid.errors import LogFormatError, MissingSignalError, SignalMapError
 from sysid.io.mcap_container import read_mcap_contents
-from sysid.io.mcap_decode import decode_channel, first_message, has_field
+from sysid.io.mcap_decode import SUPPORTED_ENCODINGS, decode_channel, first_message, has_field
 from sysid.io.raw import METADATA_NAME, RawLog, RawSignal
 from sysid.io.signal_map import SignalMap, SignalSpec
 
 __all__ = ["read_mcap"]
 
 TIME_SOURCES = ("log_time", "publish_time", "header")
+_ENCODINGS = "json, cdr (ROS 2) or protobuf"
 
 
 def _topics_listing(contents) -> str:
@@ -54,10 +55,17 @@ class _Collector:
         self.cols: dict[int, dict] = {}
         self.fast: dict[int, bool] = {}
         self.child_warnings: list[str] = []
+        #: default map: candidate topics skipped for an encoding the loader does not decode
+        self.unsupported: dict[str, str] = {}
 
     def plan(self, info, batch) -> list[SignalSpec]:
         specs = []
         sample = None
+        if self.smap.is_default and info.message_encoding not in SUPPORTED_ENCODINGS:
+            # a foreign file's /steering topic in another encoding (ros1, cbor, ...): not one
+            # of the project's layouts, so the file needs a signal map (reported by read_mcap)
+            self.unsupported[info.topic] = info.message_encoding
+            return specs
         for spec in self.smap.specs:
             if self.smap.is_default:
                 for cand in self.smap.candidates[spec.name]:
@@ -155,7 +163,7 @@ def _read_collect(path: str, smap: SignalMap, time_source: str):
                 layout[cid] = (t.size, list(cols))
                 arrays += [t, *cols.values()]
             head = pickle.dumps((child.plans, child.infos, child.fast, layout,
-                                 contents.warnings))
+                                 contents.warnings, child.unsupported))
             with os.fdopen(w, "wb") as out:
                 out.write(len(head).to_bytes(8, "little") + head)
                 for a in arrays:
@@ -194,7 +202,7 @@ def _receive(inp):
     if len(size) != 8:
         return None
     head = inp.read(int.from_bytes(size, "little"))
-    plans, infos, fast, layout, warnings = pickle.loads(head)
+    plans, infos, fast, layout, warnings, unsupported = pickle.loads(head)
     data = {}
     for cid, (n, fields) in layout.items():
         t = np.empty(n, dtype=np.int64)
@@ -203,10 +211,10 @@ def _receive(inp):
             if not _read_exact(inp, a):
                 return None
         data[cid] = (t, cols)
-    return plans, infos, fast, data, warnings
+    return plans, infos, fast, data, warnings, unsupported
 
 
-def _merge(col: _Collector, plans, infos, fast, data, warnings) -> bool:
+def _merge(col: _Collector, plans, infos, fast, data, warnings, unsupported) -> bool:
     """Append the child's half after the parent's; False if the two resolved differently."""
     for cid, specs in plans.items():
         if cid in col.plans and col.plans[cid] != specs:
@@ -221,6 +229,7 @@ def _merge(col: _Collector, plans, infos, fast, data, warnings) -> bool:
             store[f].append(v)
         col.fast[cid] = col.fast.get(cid, True) and fast.get(cid, True)
     col.child_warnings = list(warnings)
+    col.unsupported.update(unsupported)
     return True
 
 
@@ -236,13 +245,16 @@ def read_mcap(path: str | os.PathLike, smap: SignalMap, time_source: str) -> Raw
     """Read the mapped signals of an MCAP file.
 
     With the default map each signal is looked up in the project's three layouts (bundled
-    ``/steering``, then ``/steering/<signal>`` JSON ``value`` or ROS 2 ``data``) and skipped
-    when absent; with a user map every entry must resolve.
+    ``/steering``, then ``/steering/<signal>`` JSON ``value`` or ROS 2 ``data``; protobuf
+    messages with a ``value`` field too) and skipped when absent; candidate topics in an
+    encoding the loader does not decode (``ros1``, ...) are skipped with a warning.  With a
+    user map every entry must resolve.
 
     Raises
     ------
     MissingSignalError
-        Topic or field not in the file (the message lists what the file contains).
+        Topic or field not in the file, or (default map) none of the project's signals in
+        it; the message lists the file's topics with their encodings.
     LogFormatError, SignalMapError
     """
     path = os.fspath(path)
@@ -278,11 +290,14 @@ def read_mcap(path: str | os.PathLike, smap: SignalMap, time_source: str) -> Raw
             raise MissingSignalError(
                 f"{path}: signal {spec.name!r}: topic {spec.topic!r} not in the file; it "
                 f"contains {_topics_listing(contents)}")
+    skipped = "".join(f"; {topic} is {enc!r}, which the loader does not decode"
+                      for topic, enc in sorted(col.unsupported.items()))
     if not found:
         raise MissingSignalError(
             f"{path}: none of the project's signals found (looked for topics /steering and "
-            f"/steering/<signal>); the file contains {_topics_listing(contents)}; pass a "
-            f"signal map")
+            f"/steering/<signal> in {_ENCODINGS}{skipped}); the file contains "
+            f"{_topics_listing(contents)}; pass a signal map (--signals MAP, or signals= in "
+            f"sysid.load) naming a '<topic>:<field>' for each signal")
     signals: dict[str, RawSignal] = {}
     stamps: dict[int, object] = {}
     for name, (cid, s) in found.items():
@@ -298,5 +313,7 @@ def read_mcap(path: str | os.PathLike, smap: SignalMap, time_source: str) -> Raw
     fast = {name: col.fast.get(cid, False) for name, (cid, _) in found.items()}
     warnings = list(contents.warnings)
     warnings += [w for w in col.child_warnings if w not in warnings]
+    if skipped:
+        warnings.append(f"{path}: default map: {skipped[2:]}; skipped")
     return RawLog("mcap", signals, time_source, sort=True,
                   file_metadata=md, warnings=warnings, fast_path=fast)

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from sysid.errors import SignalMapError
+from sysid.io.messages import plain
 from sysid.recording import CANONICAL_UNITS
 
 __all__ = [
@@ -164,9 +165,9 @@ def _finite(value: Any, what: str) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise SignalMapError(f"{what}: expected a number, got {value!r}") from None
+        raise SignalMapError(f"{what}: expected a number, got {plain(value)}") from None
     if not math.isfinite(v):
-        raise SignalMapError(f"{what}: expected a finite number, got {value!r}")
+        raise SignalMapError(f"{what}: expected a finite number, got {plain(value)}")
     return v
 
 
@@ -267,14 +268,14 @@ def parse_signal_map(signals: Any) -> SignalMap:
             elif isinstance(entry, str) and entry.strip():
                 time = entry.strip()
             else:
-                raise SignalMapError(f"{origin}: time must be a source string, got {entry!r}")
+                raise SignalMapError(f"{origin}: time must be a source string, got {plain(entry)}")
         elif key == "fs":
             if isinstance(entry, str):
                 fs = entry
             else:
                 fs = _finite(entry, f"{origin}: fs")
                 if fs <= 0:
-                    raise SignalMapError(f"{origin}: fs must be positive, got {entry!r}")
+                    raise SignalMapError(f"{origin}: fs must be positive, got {plain(entry)}")
         else:
             specs.append(_spec(str(key), entry, origin))
     if not specs:

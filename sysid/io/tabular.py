@@ -9,6 +9,7 @@ import re
 import numpy as np
 
 from sysid.errors import LogFormatError, MissingSignalError, SignalMapError
+from sysid.io.messages import plain
 from sysid.io.raw import (
     DEFAULT_TIME_NAMES,
     RawLog,
@@ -114,7 +115,7 @@ def read_table(path: str | os.PathLike, smap: SignalMap, fmt: str) -> RawLog:
                                  f"table has {listing}; pass a signal map")
     n = df.shape[0]
     if isinstance(smap.fs, str):
-        raise SignalMapError(f"{path}: fs must be a number for a table, got {smap.fs!r}")
+        raise SignalMapError(f"{path}: fs must be a number for a table, got {plain(smap.fs)}")
     if smap.fs is not None:
         t_ns = uniform_stamps(n, smap.fs)
         time_source = "fs"

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sysid.errors import LogFormatError, ParameterError
+from sysid.io.messages import plain
 
 __all__ = ["Channel", "Grid", "build_grid", "clean_channel"]
 
@@ -189,7 +190,7 @@ def build_grid(channels: list[Channel], *, rate_hz: float | None, where: str,
     rates = np.array([c.rate_hz for c in channels])
     if rate_hz is not None:
         if not (np.isfinite(rate_hz) and rate_hz > 0):
-            raise ParameterError(f"rate_hz must be a positive number, got {rate_hz!r}")
+            raise ParameterError(f"rate_hz must be a positive number, got {plain(rate_hz)}")
         fs = float(rate_hz)
     else:
         fs = float(rates.min())
