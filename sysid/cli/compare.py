@@ -18,7 +18,7 @@ log = logging.getLogger(__name__)
 EPILOG = """examples:
   sysid compare --system epas
   sysid compare --system ffb --arm-inertia 0,0.03,0.057,0.1 --json
-  sysid compare --params fit-out/parameters.toml
+  sysid compare --params fit-out/epas/parameters.toml
 """
 
 

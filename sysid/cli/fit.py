@@ -1,9 +1,11 @@
 """``sysid fit LOG...``: load sweep logs, estimate their FRFs, fit the 2-DOF steering model.
 
 Prints a table like the paper's Table I (values, standard errors, per-channel
-RMSE), writes ``DIR/parameters.toml`` (the parameter file of ``docs/architecture.md``)
-and the fit figures (``DIR/fit.png``: measured vs model magnitude/phase and coherence
-per channel). The FRFs come from the estimation stage (:func:`sysid.estimate`, the
+RMSE), writes ``DIR/<system>/parameters.toml`` (the parameter file of
+``docs/architecture.md``) and the fit figures (``DIR/<system>/fit.png``: measured vs
+model magnitude/phase and coherence per channel), always one directory per system,
+however many systems the logs hold; with ``--per-file`` the same files in
+``DIR/<system>/<log stem>/``. The FRFs come from the estimation stage (:func:`sysid.estimate`, the
 same as ``sysid frf``), the fit from :func:`sysid.identification.pipeline.fit_logs`.
 """
 
@@ -22,9 +24,9 @@ from sysid.errors import ParameterError
 
 EPILOG = """\
 examples:
-  sysid fit datasets/*.mcap                      # one fit per system found, into fit-out/
+  sysid fit datasets/*.mcap                      # one fit per system, fit-out/<system>/
   sysid fit logs/epas_*.mcap -o out --json       # machine-readable result
-  sysid fit run1.mcap run2.mcap --per-file       # one fit per log and the spread table
+  sysid fit run1.mcap run2.mcap --per-file       # one fit per log, fit-out/<system>/<stem>/
   sysid fit rig.mcap --system ffb --closed-loop --gains gains.toml --band 0.2,14
   sysid fit bench.csv --signals map.toml --system epas --i-mot 25
 
@@ -37,7 +39,10 @@ their controller and need no --gains.
 
 Several logs of one system are fitted together: the cost is the mean over the
 logs of each log's summed NRMSE. Logs of different systems are fitted
-separately (DIR/<system>/).
+separately. Output: DIR/<system>/parameters.toml and DIR/<system>/fit.png (and
+fit_closed_loop.png for a closed-loop log), whatever the number of systems; with
+--per-file DIR/<system>/<log stem>/. The output paths are checked before the
+work starts (exit 2, nothing written).
 
 Gates (exit 2, nothing written): --band must lie inside every log's excited band
 (10 % below its lower, 5 % above its upper edge allowed; --force fits anyway and
@@ -72,7 +77,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--gains", metavar="FILE", help="controller of a closed-loop log (see below)")
     p.add_argument("--per-file", action="store_true", help="fit each log on its own")
     p.add_argument("-o", "--output", default="fit-out", metavar="DIR",
-                   help="output directory (default: fit-out)")
+                   help="output directory, one subdirectory per system (default: fit-out)")
     p.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
     p.set_defaults(func=run)
 
@@ -162,6 +167,32 @@ def _save(drawn, target: Path) -> None:
         fig.savefig(tmp, format="png", dpi=100)
 
 
+#: Files a fit may write into its directory.
+_OUTPUT_FILES = ("parameters.toml", "fit.png", "fit_closed_loop.png")
+
+
+def _result_dir(out_dir: Path, system: str, source: str, per_file: bool) -> Path:
+    """Where one fit goes: ``DIR/<system>/``, with --per-file ``DIR/<system>/<log stem>/``."""
+    return out_dir / system / Path(source).stem if per_file else out_dir / system
+
+
+def _check_outputs(out_dir: Path, logs, per_file: bool) -> None:
+    """Every directory and file the fits will write can be written (nothing is created)."""
+    from sysid.cli._common import check_output_dir, check_output_file
+
+    seen: dict[Path, str] = {}
+    for lg in logs:
+        d = _result_dir(out_dir, lg.system, lg.source, per_file)
+        if per_file and d in seen:
+            raise ParameterError(
+                f"--per-file: {Path(seen[d]).name} and {Path(lg.source).name} would both be "
+                f"written to {d}; give the logs distinct file names")
+        seen[d] = lg.source
+        check_output_dir(d, "-o")
+        for name in _OUTPUT_FILES:
+            check_output_file(d / name, "-o")
+
+
 def _write(result, directory: Path, stem: str = "fit") -> list[str]:
     from sysid.io.paramfile import write_parameter_file
     from sysid.plots.fit import plot_fit
@@ -236,7 +267,9 @@ def run(args: argparse.Namespace) -> int:
         if p.is_dir():
             raise IsADirectoryError(f"{p} is a directory; give the log files (e.g. {p}/*.mcap)")
 
-    out_dir = Path(args.output)
+    from sysid.cli._common import check_output_dir
+
+    out_dir = check_output_dir(args.output, "-o")
     total = 2 * len(paths) + (len(paths) if args.per_file else 1)
     logs = []
     with Progress(total, "loading") as bar:
@@ -255,6 +288,7 @@ def run(args: argparse.Namespace) -> int:
                 data = _with_excited_band(estimate(rec, band=band, **kw), data.excited_band_hz)
             logs.append(data)
             bar.advance(1)
+        _check_outputs(out_dir, logs, args.per_file)
         groups: dict[str, list] = {}
         for lg in logs:
             groups.setdefault(lg.system, []).append(lg)
@@ -277,14 +311,8 @@ def run(args: argparse.Namespace) -> int:
                          + "; ".join(r.reasons) + " (written with ok = false)\n")
 
     written: list[str] = []
-    if args.per_file:
-        for r in results:
-            written += _write(r, out_dir / Path(r.files[0]).stem)
-    elif len(results) == 1:
-        written += _write(results[0], out_dir)
-    else:
-        for r in results:
-            written += _write(r, out_dir / r.system)
+    for r in results:
+        written += _write(r, _result_dir(out_dir, r.system, r.files[0], args.per_file))
 
     if args.json:
         if args.per_file:

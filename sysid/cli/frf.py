@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from sysid.cli._common import print_json, track
+from sysid.cli._common import check_output_dir, check_output_file, print_json, track
 from sysid.errors import ParameterError
 from sysid.estimation import METHODS, PLANT_OUTPUTS, estimate_frf
 
@@ -116,12 +116,29 @@ def _plot(h: Any, path: Path) -> str | None:
     return str(path)
 
 
+def _stem(path: str) -> str:
+    """``logs/run1.mcap`` -> ``run1`` (the name of its output files)."""
+    return Path(path).name.rsplit(".", 1)[0]
+
+
 def run(args: argparse.Namespace) -> int:
     import sysid
 
     if args.plot and not args.output_dir:
         raise ParameterError("--plot needs -o DIR")
-    out_dir = Path(args.output_dir) if args.output_dir else None
+    out_dir = check_output_dir(args.output_dir, "-o") if args.output_dir else None
+    if out_dir is not None:  # every target checked before the first log is read
+        targets: dict[str, str] = {}
+        for path in args.logs:
+            stem = _stem(path)
+            if stem in targets:
+                raise ParameterError(
+                    f"-o {out_dir}: {targets[stem]} and {path} would both be written to "
+                    f"{out_dir / (stem + '.frf.npz')}; give the logs distinct file names")
+            targets[stem] = path
+            check_output_file(out_dir / f"{stem}.frf.npz", "-o")
+            if args.plot:
+                check_output_file(out_dir / f"{stem}.frf.png", "-o")
     results = []
     for path in track(args.logs, len(args.logs), "frf"):
         if not Path(path).exists():
@@ -129,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
         rec = sysid.load(path, args.signals)
         h, info = estimate_log(rec, args)
         if out_dir is not None:
-            stem = Path(path).name.rsplit(".", 1)[0]
+            stem = _stem(path)
             target = out_dir / f"{stem}.frf.npz"
             h.save(target)
             info["file"] = str(target)

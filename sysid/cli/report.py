@@ -8,7 +8,7 @@ import sys
 import time
 from typing import Any
 
-from sysid.cli._common import Progress, print_json
+from sysid.cli._common import Progress, check_output_file, print_json, read_params
 from sysid.errors import ParameterError
 
 log = logging.getLogger(__name__)
@@ -18,7 +18,7 @@ examples:
   sysid report datasets/epas_*.mcap -o report.pdf
       load the logs, estimate the FRFs, fit the model, synthesize the H-infinity
       controller once, and write the report (closed-loop logs add measured tracking)
-  sysid report --params fit-out/parameters.toml -o report.pdf
+  sysid report --params fit-out/ffb/parameters.toml -o report.pdf
       the same from a parameter file written by `sysid fit`
   sysid report --params parameters.toml --controller controller.json -o report.pdf
       use an H-infinity controller file written by `sysid synth` instead of synthesizing
@@ -54,13 +54,14 @@ def register(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from sysid import report
     from sysid.controllers.controller_file import load_controller
-    from sysid.io.paramfile import ParameterFile, read_parameter_file
+    from sysid.io.paramfile import ParameterFile
     from sysid.plots.report_pages import write_report_pdf
     from sysid.system.presets import parameters_for
 
     t0 = time.perf_counter()
     if args.logs and args.params:
         raise ParameterError("give either LOG files or --params, not both")
+    check_output_file(args.output, "-o")
     logged = None
     notes: list[str] = []
     stages = len(args.logs) + 5
@@ -71,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
                                              progress=lambda name: bar.advance(1, name))
             pf, sources, notes = logged.parameter_file, list(logged.sources), list(logged.notes)
         elif args.params:
-            pf = read_parameter_file(args.params)
+            pf = read_params(args.params)
             if args.system and args.system != pf.system:
                 raise ParameterError(
                     f"--system {args.system} disagrees with {args.params} (system {pf.system})")

@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from sysid.cli._common import print_json
+from sysid.cli._common import check_output_file, print_json, read_params
 
 EPILOG = """\
 examples:
@@ -125,7 +125,7 @@ def truth_path(output: str | Path) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     from sysid.io.mcap_writer import write_mcap
-    from sysid.io.paramfile import read_parameter_file, write_parameter_file
+    from sysid.io.paramfile import write_parameter_file
     from sysid.simulation import (
         CoulombFriction,
         RackLoad,
@@ -137,8 +137,10 @@ def run(args: argparse.Namespace) -> int:
     )
     from sysid.system.presets import parameters_for
 
+    check_output_file(args.output, "-o")
+    check_output_file(truth_path(args.output), "-o")
     if args.params:
-        pf = read_parameter_file(args.params)
+        pf = read_params(args.params)
         if pf.system != args.system:
             raise ValueError(
                 f"--params {args.params}: a {pf.system!r} parameter file, but --system is "

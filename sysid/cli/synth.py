@@ -39,7 +39,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--mat", help="also write a MATLAB .mat file (Simulink/dSPACE)")
     p.add_argument("--h", type=float, default=1e-3, help="Euler step / disc, s (default 1e-3)")
     p.add_argument("--order", type=int, default=None,
-                   help="reduced order of K0 (default 5)")
+                   help="reduced order of K0, from 1 to the full order (13 for the shipped "
+                        "weights; default 5)")
     p.add_argument("--json", action="store_true", help="print the synthesis summary as JSON")
     p.set_defaults(func=run)
 
@@ -58,28 +59,45 @@ def load_weights(spec: str, system: str, params, gains=None):
     path = Path(spec)
     if not path.is_file():
         raise ParameterError(f"--weights: expected one of {WEIGHT_NAMES} or a file, got {spec!r}")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ParameterError(f"--weights {path}: expected a JSON or TOML weights file, found "
+                             "binary data") from None
     if path.suffix.lower() == ".toml":
         import tomllib
 
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(text)
     else:
-        data = json.loads(path.read_text())
+        data = json.loads(text)
     data = data.get("weights", data)
     return W.HinfWeights.from_mapping(data, name=data.get("name", path.stem))
 
 
 def run(args: argparse.Namespace) -> int:
-    from sysid.cli._common import print_json, resolve_system
+    from sysid.cli._common import check_output_file, print_json, resolve_system
+    from sysid.controllers.augmentation import generalized_plant
     from sysid.controllers.controller_file import write_controller, write_controller_mat
     from sysid.controllers.synthesis import DEFAULT_ORDER, cached_synthesis, synthesize_hinf
 
+    check_output_file(args.output, "-o")
+    if args.mat:
+        check_output_file(args.mat, "--mat")
     args.system, params = resolve_system(args.system, args.params)
     weights = load_weights(args.weights, args.system, params)
     order = DEFAULT_ORDER[args.system] if args.order is None else args.order
+    # the full-order K0 has the generalized plant's order (cheap to build, before synthesis)
+    full = generalized_plant(params, weights).nstates
+    if not 1 <= order <= full:
+        raise ParameterError(f"--order: expected 1 <= order <= {full} (the full order of K0 "
+                             f"with the {weights.name} weights), got {order}")
     if args.h == 1e-3 and order == DEFAULT_ORDER[args.system]:
         res = cached_synthesis(args.system, params, weights)    # shared with `sysid compare`
     else:
         res = synthesize_hinf(params, weights, h=args.h, order=order)
+    if res.order != order:
+        raise ParameterError(f"--order {order}: the synthesis gave a controller of {res.order} "
+                             f"states (full order {res.order_full}); nothing written")
     written = write_controller(args.output, res, system=args.system)
     if args.mat:
         write_controller_mat(args.mat, written)

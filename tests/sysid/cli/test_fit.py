@@ -74,8 +74,8 @@ def test_table_output(tmp_path, capsys):
     code, out, _ = _run(capsys, *ffb, "-o", tmp_path, "--band", "0.5,13")
     assert code == 0
     assert "indirect" in out and "direct closed-loop fit" in out and "RMSE" in out
-    assert (tmp_path / "fit_closed_loop.png").is_file()
-    assert (tmp_path / "parameters.toml").is_file()
+    assert (tmp_path / "ffb" / "fit_closed_loop.png").is_file()  # DIR/<system>/ for one system too
+    assert (tmp_path / "ffb" / "parameters.toml").is_file()
 
 
 def test_gains_file_gives_the_same_fit_as_the_logged_controller(tmp_path, capsys):
@@ -161,12 +161,12 @@ def test_forced_band_is_written_not_ok(tmp_path, capsys):
     assert lines[2] == "NOT A RESULT — the fit failed its checks:"  # after heading and rule
     assert lines[3].startswith("  ! the fit band 50–100 Hz lies outside the excited band")
     assert "NOT A RESULT" in err and "written with ok = false" in err
-    pf = read_parameter_file(tmp_path / "parameters.toml")
+    pf = read_parameter_file(tmp_path / "epas" / "parameters.toml")
     assert pf.ok is False
     assert pf.reasons[0].startswith("the fit band 50–100 Hz lies outside the excited band")
     assert any("NRMSE" in r for r in pf.reasons)
     assert any("relative standard error" in r for r in pf.reasons)
-    assert (tmp_path / "fit.png").is_file()
+    assert (tmp_path / "epas" / "fit.png").is_file()
 
 
 def test_forced_band_json_verdict(tmp_path, capsys):
@@ -175,7 +175,8 @@ def test_forced_band_json_verdict(tmp_path, capsys):
     doc = json.loads(out)
     assert doc["ok"] is False
     assert doc["reasons"][0].startswith("the fit band 50–100 Hz lies outside the excited band")
-    assert read_parameter_file(tmp_path / "parameters.toml").reasons == tuple(doc["reasons"])
+    assert read_parameter_file(tmp_path / "epas" / "parameters.toml").reasons == tuple(
+        doc["reasons"])
 
 
 def test_band_inside_the_tolerance_passes_the_gate(tmp_path, capsys):
