@@ -1,4 +1,4 @@
-"""Signal maps: which source in a file becomes which canonical signal (docs/architecture.md).
+"""Signal maps: which source in a file becomes which canonical signal (docs/signal-maps.md).
 
 A map is a dict (or a TOML file of the same shape)::
 
