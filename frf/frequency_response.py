@@ -511,19 +511,42 @@ class FRF:
         return self._combine(-1.0, "*")
 
     # ------------------------------------------------------- python-control
-    def to_control(self) -> Any:
-        """This FRF as a :class:`control.FrequencyResponseData` (ω in rad/s).
+    def to_control(self, name: str | None = None) -> Any:
+        """This FRF as a named :class:`control.FrequencyResponseData` (ω in rad/s).
 
-        ``control`` is imported here only. Signal names become the system's
-        input/output labels.
+        ``control`` is imported here only. The FRD's ``omega`` is
+        :attr:`omega_rad_s`, its response this FRF's ``response`` (same shape),
+        its input/output labels the signal names; it is named (python-control's
+        plots title a figure with the system's name and fail on an unnamed FRD).
+
+        Parameters
+        ----------
+        name : str, optional
+            The system's name; default ``"<outputs>/<inputs>"``, the signal names
+            joined by commas (``"omega_p/M_mot"``, ``"theta_p,omega_p/M_mot"``).
+
+        Returns
+        -------
+        control.FrequencyResponseData
+
+        Examples
+        --------
+        >>> import frf
+        >>> h = frf.FRF([1.0, 2.0], [1 + 1j, 2j], input_names=["M_mot"], output_names=["omega_p"])
+        >>> sys = h.to_control()
+        >>> sys.name, sys.input_labels, sys.output_labels
+        ('omega_p/M_mot', ['M_mot'], ['omega_p'])
         """
         import control
 
+        label = (f"{','.join(self.output_names)}/{','.join(self.input_names)}"
+                 if name is None else str(name))
         return control.FrequencyResponseData(
             np.array(self.response),
             self.omega_rad_s,
             inputs=list(self.input_names),
             outputs=list(self.output_names),
+            name=label,
         )
 
     @classmethod

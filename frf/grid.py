@@ -34,7 +34,46 @@ import scipy.signal
 from frf.errors import SegmentLengthError, ShapeError
 from frf.uncertainty import effective_averages, effective_bins, random_error
 
-__all__ = ["SegmentPlan", "log_grid", "merge_log", "segment_plan"]
+__all__ = [
+    "DEFAULT_NPERSEG_DIVISOR", "DEFAULT_NPERSEG_MIN", "SegmentPlan", "default_nperseg",
+    "log_grid", "merge_log", "segment_plan",
+]
+
+#: :func:`default_nperseg` aims at the record over this divisor (about 15 Hann
+#: segments at 50 % overlap: coherence and error bounds from many averages).
+DEFAULT_NPERSEG_DIVISOR = 8
+#: Shortest default segment, samples: scipy's own default ``nperseg`` of ``welch``/``csd``.
+DEFAULT_NPERSEG_MIN = 256
+
+
+def default_nperseg(n_samples: int) -> int:
+    """The segment :func:`frf.estimate` uses when no ``nperseg`` is given.
+
+    The power of two nearest to ``n_samples / DEFAULT_NPERSEG_DIVISOR`` (eight
+    segments' length, i.e. about 15 segments at 50 % overlap), at least
+    :data:`DEFAULT_NPERSEG_MIN` (scipy's default) and at most the record. It is a
+    generic Welch choice for broadband excitation; a slow sweep wants longer
+    segments (``sysid.estimate`` takes a third of the record) and
+    :func:`segment_plan` shows the trade-off for a given lowest frequency.
+
+    Parameters
+    ----------
+    n_samples : int
+        Samples in the record.
+
+    Returns
+    -------
+    int
+
+    Examples
+    --------
+    >>> default_nperseg(60_000), default_nperseg(4096), default_nperseg(1000), default_nperseg(100)
+    (8192, 512, 256, 100)
+    """
+    n = int(n_samples)
+    target = max(n / DEFAULT_NPERSEG_DIVISOR, 1.0)
+    nearest = 1 << max(0, round(math.log2(target)))
+    return min(n, max(DEFAULT_NPERSEG_MIN, nearest))
 
 
 def log_grid(f_min_hz: float, f_max_hz: float, points_per_decade: float) -> np.ndarray:

@@ -9,7 +9,25 @@ import numpy as np
 
 from frf.errors import NonFiniteError, ShapeError
 
-__all__ = ["as_input", "as_outputs", "check_finite", "check_fs", "detrender"]
+__all__ = ["as_input", "as_outputs", "check_finite", "check_fs", "detrender", "signal_names"]
+
+
+def signal_names(x: Any) -> tuple[str, ...] | None:
+    """The names a pandas signal carries: a ``DataFrame``'s columns, a named ``Series``.
+
+    Duck-typed (pandas is not imported); None for arrays and unnamed series.
+
+    >>> import pandas as pd
+    >>> signal_names(pd.Series([1.0, 2.0], name="M_mot")), signal_names([1.0, 2.0])
+    (('M_mot',), None)
+    """
+    columns = getattr(x, "columns", None)
+    if columns is not None:
+        return tuple(str(c) for c in columns)
+    name = getattr(x, "name", None)
+    if name is not None and getattr(x, "ndim", None) == 1:
+        return (str(name),)
+    return None
 
 
 def as_input(u: Any, name: str) -> np.ndarray:

@@ -39,7 +39,8 @@ from frf.errors import (
     ShapeError,
 )
 from frf.frequency_response import FRF
-from frf.inputs import as_input, as_outputs, check_finite, check_fs, detrender
+from frf.grid import default_nperseg
+from frf.inputs import as_input, as_outputs, check_finite, check_fs, detrender, signal_names
 from frf.uncertainty import bin_correlation, effective_averages, response_variance
 
 __all__ = [
@@ -108,6 +109,8 @@ class Spectra:
 
 
 def _segments(n: int, nperseg: Any, noverlap: Any) -> tuple[int, int, int]:
+    if nperseg is None:
+        nperseg = default_nperseg(n)
     if isinstance(nperseg, bool) or not isinstance(nperseg, numbers.Integral):
         raise SegmentLengthError(f"nperseg: expected an integer, got {nperseg!r}")
     nperseg = int(nperseg)
@@ -211,7 +214,7 @@ def cross_spectra(
     y: Any,
     fs: float,
     *,
-    nperseg: int,
+    nperseg: int | None = None,
     noverlap: int | None = None,
     window: Any = "hann",
     detrend: Any = "constant",
@@ -228,8 +231,10 @@ def cross_spectra(
         Output signals on the same time grid.
     fs : float
         Sampling rate in Hz.
-    nperseg : int
-        Segment length in samples; resolution ``fs / nperseg``.
+    nperseg : int, optional
+        Segment length in samples; resolution ``fs / nperseg``. Default
+        :func:`frf.grid.default_nperseg` of the record (a power of two near n/8,
+        at least 256 samples, at most the record).
     noverlap : int, optional
         Overlap in samples, default ``nperseg // 2``.
     window : str, tuple or array_like
@@ -445,7 +450,7 @@ def estimate(
     y: Any,
     fs: float,
     *,
-    nperseg: int,
+    nperseg: int | None = None,
     noverlap: int | None = None,
     window: Any = "hann",
     detrend: Any = "constant",
@@ -469,9 +474,16 @@ def estimate(
         Outputs (e.g. θ_p, ω_p, M_tb, giving G23, G33, G43 at once).
     fs : float
         Sampling rate in Hz.
-    nperseg, noverlap, window, detrend
-        As in ``scipy.signal.csd``; see :func:`frf.grid.segment_plan` for the
-        trade-off between resolution, lowest frequency and number of averages.
+    nperseg : int, optional
+        Segment length in samples (resolution ``fs / nperseg``). Default
+        :func:`frf.grid.default_nperseg`: the power of two nearest to n/8 (about
+        15 Hann segments at 50 % overlap), at least 256 samples (scipy's default)
+        and at most the record. A sweep from a low frequency wants longer segments;
+        see :func:`frf.grid.segment_plan` for the trade-off between resolution,
+        lowest frequency and number of averages. The value used is in
+        ``FRF.settings["nperseg"]``.
+    noverlap, window, detrend
+        As in ``scipy.signal.csd`` (default ``nperseg // 2``, Hann, constant).
     estimator : {"H1", "H2", "Hv", "sweep"}
         H1 for noise on the output, H2 for noise on the input, Hv (total least
         squares) for equal noise on both. "sweep": the response of the whole
@@ -480,7 +492,9 @@ def estimate(
         Welch coherence and the H1 random-error variance of that grid; not with
         ``points_per_decade``.
     input_name, output_names, input_unit, output_units
-        Signal names and units carried by the FRF.
+        Signal names and units carried by the FRF. Names default to those of
+        pandas inputs (a ``Series``' name, a ``DataFrame``'s columns), else
+        ``"u"`` and ``"y"``/``"y0"``, ``"y1"``, ….
     points_per_decade : float, optional
         Merge neighbouring bins onto a log-spaced grid with this density
         (:func:`frf.grid.merge_log`); spectra are averaged, not the FRF.
@@ -527,9 +541,13 @@ def estimate(
     >>> float(h.coherence.min()) > 0.99
     True
     """
-    input_name = "u" if input_name is None else str(input_name)
-    names = None
-    if output_names is not None:
+    if input_name is None:
+        found = signal_names(u)
+        input_name = found[0] if found is not None and len(found) == 1 else "u"
+    input_name = str(input_name)
+    if output_names is None:
+        names = signal_names(y)
+    else:
         names = (output_names,) if isinstance(output_names, str) else tuple(output_names)
     spectra = cross_spectra(
         u, y, fs, nperseg=nperseg, noverlap=noverlap, window=window, detrend=detrend,
@@ -552,8 +570,9 @@ def estimate(
     if not sweep:
         return h
     ua = as_input(u, "u")
-    resp = sweep_response(ua, as_outputs(y, "y"), int(nperseg))[:, None, :]
+    nperseg_ = int(spectra.settings["nperseg"])
+    resp = sweep_response(ua, as_outputs(y, "y"), nperseg_)[:, None, :]
     var = response_variance(resp, h.coherence, spectra.n_independent[None, None, :])
-    kernel = sweep_kernel_hz(ua.size, int(nperseg), float(fs))
+    kernel = sweep_kernel_hz(ua.size, nperseg_, float(fs))
     return dataclasses.replace(h, response=resp, response_variance=var, estimator="sweep",
                                settings={**h.settings, "estimator": "sweep", "kernel_hz": kernel})

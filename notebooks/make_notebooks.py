@@ -33,8 +33,10 @@ NB1 = [
 
 The toolkit's main job on the shipped example logs (`datasets/`, made by `sysid simulate`,
 true parameters in `datasets/manifest.toml`): load a sine-sweep log into a `Recording`,
-estimate the frequency responses (Welch H1 with coherence), fit the 2-DOF steering model
-(paper section II-B) and look at the residuals. The same as `sysid fit LOG`."""),
+estimate the frequency responses (with coherence), fit the 2-DOF steering model
+(paper section II-B) and look at the residuals. The same as `sysid fit LOG`, in three public
+calls: `sysid.load`, `sysid.estimate`, `sysid.fit` (`sysid.fit(rec)` alone does all three,
+with the defaults of `sysid fit`)."""),
     new_code_cell(SETUP),
     new_code_cell("""\
 import tomllib
@@ -47,9 +49,9 @@ rec.signals.head()"""),
     new_markdown_cell("""\
 ## FRFs of the open-loop sweep
 `sysid.estimate` — the estimation stage of both `sysid fit` and `sysid frf` — estimates
-G23 = θp/M_mot, G33 = ωp/M_mot and G43 = M_tb/M_mot (Welch H1, Hann segments of a third
-of the record, on the linear DFT grid), inside the sweep band found from the recorded
-excitation."""),
+G23 = θp/M_mot, G33 = ωp/M_mot and G43 = M_tb/M_mot (the whole-record sweep response on the
+linear DFT grid of Hann segments of a third of the record, with the Welch coherence of
+that grid), inside the sweep band found from the recorded excitation."""),
     new_code_cell("""\
 frfs = sysid.estimate(rec)
 for ch in frfs.channels:
@@ -58,7 +60,7 @@ for ch in frfs.channels:
           f"median coherence {np.median(d.coherence):.3f}")"""),
     new_markdown_cell("## Fit (summed NRMSE over G23, G33, G43) against the true parameters"),
     new_code_cell("""\
-result = sysid.fit(frfs)
+result = sysid.fit(frfs)          # sysid.fit(rec) gives the same fit
 print(result.table())
 manifest = tomllib.loads((DATASETS / "manifest.toml").read_text())
 truth = manifest["files"][log_file.name]["parameters"]
@@ -94,8 +96,6 @@ log's metadata); the controller is taken out (indirect route) and the same fit f
 The measured θp/θp,ref is drawn against the prediction of the fitted model."""),
     new_code_cell("""\
 from sysid import analysis
-from sysid.controllers import from_spec
-from sysid.system.model import SteeringModel
 from sysid.plots import plot_tracking
 
 ffb_log = DATASETS / "ffb_closed_loop_p23_bundled_zstd.mcap"
@@ -104,7 +104,8 @@ ffb_fit = sysid.fit(ffb)
 print(ffb_fit.table())
 meas = ffb.closed.select(*ffb.closed.excited_band_hz).get("theta_p/theta_p_ref")
 f = np.logspace(-1, 1.6, 300)
-model_T = analysis.tracking_response(SteeringModel(ffb_fit.parameters()), ffb.controller, f)
+model_T = analysis.tracking_response(sysid.SteeringModel(ffb_fit.parameters()), ffb.controller,
+                                     f)
 plot_tracking(f, {"classical": model_T},
               {"classical": (meas.freq_hz, meas.response, meas.coherence)},
               title=f"FFb tracking, controller in the log: {ffb.controller.label}",

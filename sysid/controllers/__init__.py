@@ -18,7 +18,7 @@ _LAZY = {
     "StateSpaceController": "sysid.controllers.statespace",
     "Controller": "sysid.controllers.base",
     "Realization": "sysid.controllers.base",
-    "from_spec": "sysid.controllers.base",
+    "from_spec": "sysid.controllers.specs",
     "hinfsyn": "sysid.controllers.hinf",
     "HinfResult": "sysid.controllers.hinf",
     "synthesize_hinf": "sysid.controllers.synthesis",
@@ -39,6 +39,10 @@ _LAZY = {
 }
 
 __all__ = sorted(_LAZY)
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY})
 
 
 def __getattr__(name: str) -> Any:

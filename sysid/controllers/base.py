@@ -21,8 +21,6 @@ is :meth:`Controller.reference_response` (C_r) and
 
 from __future__ import annotations
 
-import importlib
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,6 +32,21 @@ from sysid.system.model import check_freq_hz
 
 #: The measured plant outputs a controller may use, in the order of v[1:].
 MEASUREMENTS = ("theta_p", "omega_p", "M_tb")
+#: Characters of a value quoted in an error message at most (:func:`quote`).
+QUOTE_CHARS = 80
+
+
+def quote(value: Any, n: int = QUOTE_CHARS) -> str:
+    """``repr`` of a value (a string as it is) on one line, at most ``n`` characters.
+
+    What the error messages of specs and controller files quote of what they were given.
+
+    >>> quote("a  b\\nc"), quote(list(range(100)), 20)
+    ('a b c', '[0, 1, 2, 3, 4, 5, …')
+    """
+    text = value if isinstance(value, str) else repr(value)
+    text = " ".join(text.split())
+    return text if len(text) <= n else text[: n - 1] + "…"
 
 
 @dataclass(frozen=True)
@@ -167,20 +180,13 @@ class Controller:
         ref = self.reference
         if derivative_inputs:
             if np.any(r.D1[0, 1:]):
-                raise ParameterError(
-                    f"{self.name}: the feedback path differentiates a measurement and has no "
-                    "state-space form; give the controller a derivative filter (omega_filter_hz)"
-                )
+                raise ParameterError(self.improper_message(derivative_inputs=True))
             D = np.column_stack([r.D0[:, :1], r.D1[:, :1], r.D2[:, :1], r.D0[:, 1:]])
             B = np.column_stack([r.B[:, :1], np.zeros((r.order, 2)), r.B[:, 1:]])
             inputs = [ref, f"{ref}_dot", f"{ref}_ddot", *MEASUREMENTS]
         else:
             if not r.is_proper:
-                raise ParameterError(
-                    f"{self.name}: the ideal controller acts on exact error derivatives and has "
-                    "no state-space form; give it a derivative filter (omega_filter_hz) and "
-                    "filtered reference derivatives, or use derivative_inputs=True"
-                )
+                raise ParameterError(self.improper_message(derivative_inputs=False))
             D, B, inputs = r.D0, r.B, [ref, *MEASUREMENTS]
         nk = r.order
         return control.ss(
@@ -188,6 +194,20 @@ class Controller:
             r.C if nk else np.zeros((1, 0)), D,
             inputs=inputs, outputs=["M_mot"], states=list(r.state_names), name=self.name,
         )
+
+    def improper_message(self, *, derivative_inputs: bool) -> str:
+        """Why :meth:`state_space` has no form for this controller, and every way out.
+
+        Subclasses with derivative terms name their own options, so that one message
+        says all that is needed (:class:`~sysid.controllers.ClassicalPosition`).
+        """
+        r = self.realization()
+        what = "a measurement" if np.any(r.D1[0, 1:]) else "its reference"
+        way = "" if derivative_inputs or np.any(r.D1[0, 1:]) else \
+            "; call state_space(derivative_inputs=True) to take the reference derivatives " \
+            "as inputs"
+        return f"{self.name}: the controller differentiates {what} and has no state-space " \
+               f"form{way}"
 
     def discrete(self, dt: float = 1e-3, method: str = "euler", *, derivative_inputs=False):
         """Discrete-time form at sample time ``dt``.
@@ -208,34 +228,6 @@ class Controller:
                 states=sys_c.state_labels, name=f"{self.name}_d",
             )
         return control.sample_system(sys_c, dt, method=method, name=f"{self.name}_d")
-
-
-_REGISTRY: dict[str, str] = {
-    "classical": "sysid.controllers.classical:ClassicalPosition",
-    "static_torque_feedback": "sysid.controllers.classical:StaticTorqueFeedback",
-    "torque_pi": "sysid.controllers.classical:TorquePI",
-    "statespace": "sysid.controllers.statespace:StateSpaceController",
-}
-
-
-def from_spec(spec: Mapping[str, Any]) -> Controller:
-    """Build a controller from its JSON-safe spec (the inverse of ``to_spec()``).
-
-    >>> from sysid.controllers import ClassicalPosition
-    >>> c = ClassicalPosition(beta0=8, beta1=5, beta2=0.48, beta3=0.0065)
-    >>> from_spec(c.to_spec()) == c
-    True
-    """
-    if not isinstance(spec, Mapping) or "type" not in spec:
-        raise ParameterError(f"controller spec: expected a mapping with a 'type', got {spec!r}")
-    kind = spec["type"]
-    if kind not in _REGISTRY:
-        raise ParameterError(
-            f"controller spec: unknown type {kind!r}; expected one of {sorted(_REGISTRY)}"
-        )
-    module, cls_name = _REGISTRY[kind].split(":")
-    cls = getattr(importlib.import_module(module), cls_name)
-    return cls.from_spec(spec)
 
 
 def two_dof_response(

@@ -10,6 +10,7 @@ Table II gives none (Proposition 3.1 with the bound of eq. 6).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
@@ -18,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from sysid import analysis, theory
-from sysid.controllers.base import Controller, Realization
+from sysid.controllers.base import Controller, Realization, quote
 from sysid.errors import ParameterError
 from sysid.system.loops import close_loop
 from sysid.system.model import SteeringModel
@@ -32,19 +33,23 @@ def _finite(name: str, value: Any) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ParameterError(f"{name}: expected a number, got {value!r}") from None
+        raise ParameterError(f"{name}: expected a number, got {quote(value)}") from None
     if not math.isfinite(v):
-        raise ParameterError(f"{name}: expected a finite number, got {value!r}")
+        raise ParameterError(f"{name}: expected a finite number, got {quote(value)}")
     return v
 
 
 def _spec_kwargs(cls, spec: Mapping[str, Any]) -> dict[str, Any]:
     fields = cls.__dataclass_fields__
-    unknown = [k for k in spec if k != "type" and k not in fields]
+    unknown = [str(k) for k in spec if k != "type" and k not in fields]
     if unknown:
         raise ParameterError(
-            f"{cls.spec_type} spec: unknown keys {unknown}; expected {sorted(fields)}"
+            f"{cls.spec_type} spec: unknown keys {quote(unknown)}; expected {sorted(fields)}"
         )
+    missing = [k for k, f in fields.items() if k not in spec
+               and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    if missing:
+        raise ParameterError(f"{cls.spec_type} spec: missing {missing}")
     return {k: v for k, v in spec.items() if k != "type"}
 
 
@@ -109,7 +114,7 @@ class ClassicalPosition(Controller):
         if self.reference_derivatives not in ("ideal", "filtered"):
             raise ParameterError(
                 "reference_derivatives: expected 'ideal' or 'filtered', got "
-                f"{self.reference_derivatives!r}"
+                f"{quote(repr(self.reference_derivatives))}"
             )
         T = _finite("reference_filter_T", self.reference_filter_T)
         if T <= 0:
@@ -188,6 +193,43 @@ class ClassicalPosition(Controller):
             D2[0, 0] += b3
         D0[0, 3] += self.alpha1p_value
         return Realization(A, B, C, D0, D1, D2, reference="theta_p_ref", state_names=tuple(names))
+
+    def improper_message(self, *, derivative_inputs: bool) -> str:
+        """Why :meth:`state_space` fails, with every option that fixes it, in one message.
+
+        Examples
+        --------
+        >>> from sysid.system.presets import EPAS_GAINS
+        >>> print(ClassicalPosition.from_gains(EPAS_GAINS).improper_message(
+        ...     derivative_inputs=True))   # doctest: +NORMALIZE_WHITESPACE
+        classical: the ideal PID (eq. 3) differentiates the measured omega_p (beta3 term) and
+        has no state-space form; filter it: ClassicalPosition(..., omega_filter_hz=15.0)
+        (a first-order low-pass, Hz; 15 Hz is the paper's FFb rig), then
+        .state_space(derivative_inputs=True)
+        """
+        r = self.realization()
+        feedback = bool(np.any(r.D1[0, 1:]))
+        reference = not derivative_inputs and bool(np.any(r.D1[0, 0]) or np.any(r.D2[0, 0]))
+        cls = type(self).__name__
+        filt = "omega_filter_hz=15.0"
+        note = "(a first-order low-pass, Hz; 15 Hz is the paper's FFb rig)"
+        if feedback and reference:
+            what = "the measured omega_p (beta3 term) and the reference theta_p_ref"
+            fix = (f"either filter both: {cls}(..., {filt}, reference_derivatives='filtered') "
+                   f"{note}, then .state_space(); or filter omega_p and take the exact "
+                   f"reference derivatives as inputs: {cls}(..., {filt}), then "
+                   ".state_space(derivative_inputs=True)")
+        elif feedback:
+            what = "the measured omega_p (beta3 term)"
+            fix = f"filter it: {cls}(..., {filt}) {note}, then " + (
+                ".state_space(derivative_inputs=True)" if derivative_inputs else ".state_space()")
+        else:
+            what = "the reference theta_p_ref"
+            fix = (f"either filter it: {cls}(..., reference_derivatives='filtered') (W_f, "
+                   f"T = reference_filter_T s), or take the exact reference derivatives as "
+                   f"inputs: .state_space(derivative_inputs=True)")
+        return f"{self.name}: the ideal PID (eq. 3) differentiates {what} and has no " \
+               f"state-space form; {fix}"
 
     def K_theta(self, freq_hz: np.ndarray) -> np.ndarray:
         """K_θ(jω) = β3 (jω)² + β2 jω + β1 + β0/(jω) of eq. (3) (ideal, unfiltered)."""

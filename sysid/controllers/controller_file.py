@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from sysid.controllers.base import QUOTE_CHARS, quote
 from sysid.controllers.statespace import INPUTS, StateSpaceController
 from sysid.controllers.synthesis import HinfSynthesis
 from sysid.controllers.weights import HinfWeights, paper_weights, tuned_weights
@@ -53,8 +54,6 @@ KEYS = ("inputs", "outputs", "system", "continuous", "discrete", "full_order", "
         "weights")
 #: Weight sets the reader can rebuild from their name and the system.
 NAMED_WEIGHTS = {"paper": paper_weights, "tuned": tuned_weights}
-#: Characters of a file's line (or value) quoted in an error message at most.
-QUOTE_CHARS = 80
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,14 +117,14 @@ class ControllerFile:
                     f"{key}: expected a StateSpaceController, got {type(value).__name__}")
         if self.system is not None and self.system not in SYSTEMS:
             raise ParameterError(f"system: expected one of {SYSTEMS} or None, "
-                                 f"got {self.system!r}")
+                                 f"got {_clip(self.system)}")
         if (self.discrete is None) != (self.h is None):
             raise ParameterError("discrete and h: expected both or neither")
         if self.discrete is not None:
             object.__setattr__(self, "discrete", _discrete(self.discrete, self.controller.order))
             h = _finite_or_none(self.h, "h")
             if h is None or not h > 0:
-                raise ParameterError(f"h: expected a finite step > 0 s, got {self.h!r}")
+                raise ParameterError(f"h: expected a finite step > 0 s, got {_clip(self.h)}")
             object.__setattr__(self, "h", h)
         for key in ("gamma_design", "gamma_achieved", "reduction_error", "reduction_error_hz"):
             object.__setattr__(self, key, _finite_or_none(getattr(self, key), key))
@@ -133,7 +132,8 @@ class ControllerFile:
             value = getattr(self, key)
             if value is not None:
                 if isinstance(value, bool) or int(value) != value or value < 0:
-                    raise ParameterError(f"{key}: expected a whole number >= 0, got {value!r}")
+                    raise ParameterError(f"{key}: expected a whole number >= 0, "
+                                         f"got {_clip(value)}")
                 object.__setattr__(self, key, int(value))
         object.__setattr__(self, "weights", str(self.weights))
 
@@ -449,12 +449,11 @@ def _names(doc: Mapping[str, Any], key: str, default: tuple[str, ...]) -> tuple[
 
 
 def _first_line(exc: Exception) -> str:
+    """The first line of an error's message, clipped (a nested message quotes a value too)."""
     text = str(exc)
-    return text.splitlines()[0] if text else type(exc).__name__
+    return _clip(text.splitlines()[0], 3 * QUOTE_CHARS) if text else type(exc).__name__
 
 
 def _clip(value: Any, n: int = QUOTE_CHARS) -> str:
-    """``repr`` of a value (a string as it is) on one line, at most ``n`` characters."""
-    text = value if isinstance(value, str) else repr(value)
-    text = " ".join(text.split())
-    return text if len(text) <= n else text[: n - 1] + "…"
+    """``repr`` of a value on one line, at most ``n`` characters (:func:`quote`)."""
+    return quote(value, n)

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from sysid.controllers.base import MEASUREMENTS, Controller, Realization
+from sysid.controllers.base import MEASUREMENTS, Controller, Realization, quote
 from sysid.errors import ParameterError
 
 INPUTS = ("theta_p_ref", *MEASUREMENTS)
@@ -48,17 +48,17 @@ class StateSpaceController(Controller):
     label_: str = ""
 
     def __init__(self, *, A, B, C, D, name: str = "statespace", label: str = "") -> None:
-        A = np.asarray(A, dtype=float)
-        A = A.reshape(0, 0) if A.size == 0 else np.atleast_2d(A)
-        n = A.shape[0]
         try:
+            A = np.asarray(A, dtype=float)
+            A = A.reshape(0, 0) if A.size == 0 else np.atleast_2d(A)
+            n = A.shape[0]
             B = np.asarray(B, dtype=float).reshape(n, 4)
             C = np.asarray(C, dtype=float).reshape(1, n)
             D = np.asarray(D, dtype=float).reshape(1, 4)
-        except ValueError as exc:
+        except (TypeError, ValueError) as exc:
             raise ParameterError(
-                f"state-space controller: expected A (n,n), B (n,4), C (1,n), D (1,4) on inputs "
-                f"{INPUTS}; {exc}"
+                f"state-space controller: expected A (n,n), B (n,4), C (1,n), D (1,4) of numbers "
+                f"on inputs {INPUTS}; {quote(str(exc))}"
             ) from None
         for key, value in (("A", A), ("B", B), ("C", C), ("D", D)):
             if not np.all(np.isfinite(value)):
@@ -119,7 +119,7 @@ class StateSpaceController(Controller):
             raise ParameterError(f"statespace spec: missing matrices {missing}")
         if list(spec.get("inputs", INPUTS)) != list(INPUTS):
             raise ParameterError(
-                f"statespace spec: expected inputs {list(INPUTS)}, got {spec.get('inputs')}"
+                f"statespace spec: expected inputs {list(INPUTS)}, got {quote(spec.get('inputs'))}"
             )
         return cls(
             A=spec["A"], B=spec["B"], C=spec["C"], D=spec["D"],

@@ -316,6 +316,14 @@ class SteeringModel:
     ) -> np.ndarray:
         """Complex response of the named channels, shape (len(channels), n_freq).
 
+        .. note::
+           **Not python-control's method of the same name.** This one takes
+           frequencies in **Hz** and returns a plain complex **ndarray**, one row per
+           channel; ``control.LTI.frequency_response`` takes ω in **rad/s** and returns
+           a ``FrequencyResponseData``. For the python-control form use
+           :meth:`to_frd` (same values, a named FRD) or
+           ``self.state_space().frequency_response(omega_rad_s)``.
+
         Parameters
         ----------
         freq_hz : array_like
@@ -332,8 +340,84 @@ class SteeringModel:
         ------
         ParameterError
             For an unknown channel or an invalid grid.
+
+        Examples
+        --------
+        >>> from sysid.system.presets import EPAS
+        >>> m = SteeringModel(EPAS)
+        >>> H = m.frequency_response([1.0, 2.0], channels=("G33",))     # Hz
+        >>> frd = m.to_frd(freq_hz=[1.0, 2.0], channels=("G33",))       # ω = 2π f rad/s
+        >>> bool(np.allclose(frd.frdata[0, 0], H[0]))
+        True
         """
         if isinstance(channels, str):
             channels = (channels,)
         s = 2j * np.pi * check_freq_hz(freq_hz)
         return response(self.params, s, tuple(channels), J_arm=self.J_arm, c_p=self.c_p)
+
+    def to_frd(
+        self,
+        omega_rad_s: Sequence[float] | np.ndarray | None = None,
+        *,
+        freq_hz: Sequence[float] | np.ndarray | None = None,
+        channels: Sequence[str] | None = None,
+    ):
+        """The model's response as a named ``control.FrequencyResponseData``.
+
+        The python-control counterpart of :meth:`frequency_response` (same values,
+        from the closed form of :func:`response`): give the grid as ``omega_rad_s``
+        (python-control's unit) or ``freq_hz``. ``control`` is imported here only.
+
+        Parameters
+        ----------
+        omega_rad_s : array_like, optional
+            Angular frequencies, rad/s, all > 0.
+        freq_hz : array_like, optional
+            Frequencies, Hz, all > 0 (instead of ``omega_rad_s``).
+        channels : sequence of str, optional
+            ``"Gij"`` names; the FRD holds the block of every output and input they
+            name (``("G23", "G33", "G43")``: θp, ωp, M_tb per M_mot, a 3×1 FRD).
+            Default: all four outputs and three inputs, as :meth:`state_space`.
+
+        Returns
+        -------
+        control.FrequencyResponseData
+            Named ``"steering"``, inputs and outputs labelled with the model's signal
+            names (``M_mot``, ``theta_p`` …), ``omega`` in rad/s.
+
+        Raises
+        ------
+        ParameterError
+            Neither or both grids, an invalid grid or an unknown channel.
+
+        Examples
+        --------
+        >>> from sysid.system.presets import EPAS
+        >>> frd = SteeringModel(EPAS).to_frd(freq_hz=[1.0, 5.0], channels=("G23", "G43"))
+        >>> frd.output_labels, frd.input_labels, frd.name
+        (['theta_p', 'M_tb'], ['M_mot'], 'steering')
+        """
+        import control
+
+        if (omega_rad_s is None) == (freq_hz is None):
+            raise ParameterError("to_frd: give the grid as omega_rad_s (rad/s) or freq_hz (Hz)")
+        if omega_rad_s is None:
+            f = check_freq_hz(freq_hz)
+            omega = 2.0 * np.pi * f
+        else:
+            omega = np.asarray(omega_rad_s, dtype=float)
+            f = check_freq_hz(omega / (2.0 * np.pi))
+            omega = omega.reshape(f.shape)
+        if isinstance(channels, str):
+            channels = (channels,)
+        if channels is None:
+            rows, cols = list(range(len(OUTPUTS))), list(range(len(INPUTS)))
+        else:
+            pairs = [parse_channel(c) for c in channels]
+            rows = sorted({i for i, _ in pairs})
+            cols = sorted({j for _, j in pairs})
+        H = self.response_matrix(f)[np.ix_(rows, cols)]
+        return control.FrequencyResponseData(
+            H, omega, inputs=[INPUTS[j] for j in cols],
+            outputs=[OUTPUTS[i] for i in rows], name="steering",
+        )

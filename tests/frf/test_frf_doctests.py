@@ -7,7 +7,7 @@ import importlib
 
 import pytest
 
-MODULES = ["frf.frequency_response", "frf.spectral", "frf.uncertainty", "frf.grid",
+MODULES = ["frf.frequency_response", "frf.spectral", "frf.uncertainty", "frf.grid", "frf.inputs",
            "frf.excitation", "frf.periodic", "frf.closed_loop"]
 
 

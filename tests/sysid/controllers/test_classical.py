@@ -79,7 +79,7 @@ def test_statespace_matches_realization_and_python_control():
     assert sys.input_labels == ["theta_p_ref", "theta_p", "omega_p", "M_tb"]
     ref = control.frequency_response(sys, 2 * np.pi * F).complex[0]
     np.testing.assert_allclose(c.realization().response(F), ref, rtol=1e-10)
-    with pytest.raises(ParameterError, match="derivative filter"):
+    with pytest.raises(ParameterError, match="omega_filter_hz=15.0"):
         ClassicalPosition.from_gains(FFB_GAINS).state_space()
 
 
