@@ -3,19 +3,21 @@ output paths checked before the work starts."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
+import re
 import sys
-from collections.abc import Iterable, Iterator
+import threading
+import time
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
 
 from sysid.progress import Progress
-
-T = TypeVar("T")
 
 
 def json_safe(obj: Any) -> Any:
@@ -33,9 +35,38 @@ def json_safe(obj: Any) -> Any:
     return obj
 
 
+def agreed_json(obj: Any) -> Any:
+    """``obj`` with the conventions every verb's JSON shares, wherever they occur.
+
+    Units (the values of ``unit`` keys and of ``units`` maps) in one spelling
+    (:func:`unit_spelling`: ``N*m``, ``kg*m^2``, ``N*m*s/rad``); ``stable_up_to`` values
+    (J_arm, kg*m^2) a number or None, None meaning stable over the whole range checked
+    (:func:`stable_up_to`, :data:`STABLE_UP_TO_NULL`).
+    """
+    if isinstance(obj, dict):
+        out = {}
+        for k, v in obj.items():
+            if k == "unit" and isinstance(v, str):
+                out[k] = unit_spelling(v)
+            elif k == "units" and isinstance(v, dict):
+                out[k] = {n: unit_spelling(u) if isinstance(u, str) else agreed_json(u)
+                          for n, u in v.items()}
+            elif k == "stable_up_to":
+                out[k] = ({n: stable_up_to(u) for n, u in v.items()} if isinstance(v, dict)
+                          else stable_up_to(v))
+            else:
+                out[k] = agreed_json(v)
+        return out
+    if isinstance(obj, list | tuple):
+        return [agreed_json(v) for v in obj]
+    return obj
+
+
 def print_json(obj: Any) -> None:
-    """Print ``obj`` as JSON on stdout (NaN and inf written as null)."""
-    sys.stdout.write(json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n")
+    """Print ``obj`` as JSON on stdout (NaN and inf written as null), in the conventions
+    of :func:`agreed_json`."""
+    sys.stdout.write(json.dumps(agreed_json(json_safe(obj)), indent=2, allow_nan=False)
+                     + "\n")
 
 
 def parse_float_list(text: str, *, name: str) -> list[float]:
@@ -49,12 +80,120 @@ def parse_float_list(text: str, *, name: str) -> list[float]:
     return values
 
 
-def track(items: Iterable[T], total: int, label: str) -> Iterator[T]:
-    """Iterate ``items`` while drawing a progress bar on stderr (if it is a terminal)."""
-    with Progress(total, label) as bar:
-        for item in items:
-            yield item
-            bar.advance()
+class Stages:
+    """A :class:`Progress` bar over named stages, for verbs whose stages are few and long.
+
+    ``next(label)`` finishes the current stage and starts the next one; ``note(text)``
+    shows what the current stage is doing (a library function's ``progress`` callback);
+    inside ``with stages.ticking():`` the elapsed time of the stage is redrawn twice a
+    second, so a stage that cannot report its own progress (one long call) still shows
+    that it runs. Drawn only when the bar is (stderr a terminal), as every bar of the CLI.
+    """
+
+    def __init__(self, bar: Progress) -> None:
+        self.bar = bar
+        self.label = bar.label
+        self.detail = ""
+        self.started = time.perf_counter()
+        self._lock = threading.Lock()
+        self._ticks = 0
+
+    def _redraw(self, n: int = 0) -> None:
+        with self._lock:
+            text = self.label
+            if self._ticks:  # the bar shows 40 characters: the time before the detail
+                text = f"{text} {time.perf_counter() - self.started:.0f} s"
+            if self.detail:
+                text = f"{text}: {self.detail}"
+            self.bar.advance(n, text)
+
+    def next(self, label: str) -> None:
+        """The current stage is done (one step of the bar); ``label`` starts."""
+        self.label, self.detail, self.started = label, "", time.perf_counter()
+        self._redraw(1)
+
+    def start(self, label: str) -> None:
+        """``label`` starts without finishing a step (the first stage)."""
+        self.label, self.detail, self.started = label, "", time.perf_counter()
+        self._redraw(0)
+
+    def note(self, detail: str) -> None:
+        """What the current stage is doing now."""
+        self.detail = detail
+        self._redraw(0)
+
+    def finish(self, label: str = "done") -> None:
+        """Every remaining step done."""
+        self.label, self.detail = label, ""
+        self._redraw(self.bar.total - self.bar.done)
+
+    @contextlib.contextmanager
+    def ticking(self, interval_s: float = 0.5) -> Iterator[None]:
+        """Redraw the current stage with its elapsed time until the block ends."""
+        if not self.bar.enabled:
+            yield
+            return
+        stop = threading.Event()
+
+        def tick() -> None:
+            while not stop.wait(interval_s):
+                self._redraw(0)
+
+        self._ticks += 1
+        thread = threading.Thread(target=tick, name="sysid-progress", daemon=True)
+        thread.start()
+        try:
+            yield
+        finally:
+            stop.set()
+            thread.join()
+            self._ticks -= 1
+
+
+@contextlib.contextmanager
+def stages(total: int, first: str) -> Iterator[Stages]:
+    """A :class:`Stages` bar of ``total`` steps starting with stage ``first``; completed
+    (every step drawn as done) when the block ends without an error."""
+    with Progress(total, first) as bar:
+        st = Stages(bar)
+        st.start(first)
+        yield st
+        st.finish()
+
+
+#: Spellings of the newton metre and of kg·m² the project writes as ``N*m`` and
+#: ``kg*m^2`` (the spelling of :class:`sysid.system.parameters.SteeringParameters` units
+#: and of :data:`sysid.system.model.OUTPUT_UNITS`).
+_NEWTON_METRE = re.compile(r"(?<![A-Za-z])N(?:m|\s?[·.]\s?m|\sm)(?![A-Za-z])")
+_KG_M2 = re.compile(r"(?<![A-Za-z])kg\s?[*·]?\s?m(?:\^?2|²)(?![0-9A-Za-z])")
+
+
+def unit_spelling(unit: str) -> str:
+    """``unit`` in the one spelling of the JSON outputs: ``N*m``, ``kg*m^2``, ``N*m/rad``.
+
+    >>> unit_spelling("Nm"), unit_spelling("N·m/rad"), unit_spelling("kgm2"), unit_spelling("rad/s")
+    ('N*m', 'N*m/rad', 'kg*m^2', 'rad/s')
+    """
+    text = _KG_M2.sub("kg*m^2", _NEWTON_METRE.sub("N*m", str(unit)))
+    return text.replace("·", "*").replace("²", "^2")
+
+
+def stable_up_to(value: Any) -> float | None:
+    """A ``stable_up_to`` J_arm (kg*m^2) for JSON: the number, or None (JSON null) when the
+    loop is stable over the whole range checked, J_arm -> infinity included (inf)."""
+    if isinstance(value, str):
+        if not value.startswith("inf"):
+            raise ValueError(f"stable_up_to: expected a number or inf, got {value!r}")
+        return None
+    if value is None:
+        return None
+    value = float(value)
+    return None if math.isinf(value) and value > 0 else value
+
+
+#: The meaning of null in ``stable_up_to`` (written beside it in the JSON outputs).
+STABLE_UP_TO_NULL = ("null: stable over the whole J_arm range checked, including "
+                     "J_arm -> infinity")
 
 
 def _writable_ancestor(path: Path, option: str, wanted: Path) -> None:

@@ -19,6 +19,14 @@ EPILOG = """examples:
   sysid compare --system epas
   sysid compare --system ffb --arm-inertia 0,0.03,0.057,0.1 --json
   sysid compare --params fit-out/epas/parameters.toml
+  sysid synth --params fit-out/epas/parameters.toml -o k.json
+  sysid compare --params fit-out/epas/parameters.toml --controller k.json
+      the H-infinity controller of `sysid synth` instead of synthesizing it again
+
+--controller FILE: a controller file (JSON) written by `sysid synth`; its system must
+be the one compared (exit 2 otherwise). Without it the H-infinity controller is
+synthesized with the default weights (the slow part of the comparison).
+JSON: "system", "units" (of J_arm) and one row per controller, variant and J_arm.
 """
 
 
@@ -38,13 +46,20 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--arm-inertia", default="0,0.03,0.057,0.1", metavar="LIST",
         help="comma-separated driver arm inertias J_arm in kg*m^2 (default: %(default)s)",
     )
+    p.add_argument("--controller", metavar="FILE",
+                   help="H-infinity controller file (JSON) written by `sysid synth`, used "
+                        "instead of synthesizing one")
     p.add_argument("--no-hinf", action="store_true", help="skip the H-infinity controller")
     p.add_argument("--json", action="store_true", help="machine-readable output on stdout")
     p.set_defaults(func=run)
 
 
-def controllers_for(system: str, params, *, hinf: bool = True) -> dict[str, Any]:
-    """The controllers of the comparison, keyed by (controller, variant)."""
+def controllers_for(system: str, params, *, hinf: Any = True) -> dict[str, Any]:
+    """The controllers of the comparison, keyed by (controller, variant).
+
+    ``hinf``: True synthesizes the H-infinity controller (default weights), False leaves
+    it out, a controller object (e.g. a controller file's) is used as it is.
+    """
     gains = presets.gains_for(system)
     ctrls: dict[tuple[str, str], Any] = {
         ("classical", "ideal"): ClassicalPosition.from_gains(gains),
@@ -54,20 +69,42 @@ def controllers_for(system: str, params, *, hinf: bool = True) -> dict[str, Any]
         ("static_torque_feedback", "ideal"): StaticTorqueFeedback.from_gains(gains),
         ("torque_pi", "ideal"): TorquePI.from_gains(gains),
     }
-    if hinf:
+    if hinf is True:
         from sysid.controllers.synthesis import default_hinf_controller
 
         ctrls[("hinf", "reduced")] = default_hinf_controller(system, params)
+    elif hinf is not False and hinf is not None:
+        ctrls[("hinf", "reduced")] = hinf
     return ctrls
+
+
+def load_hinf(path: str, system: str) -> Any:
+    """The H-infinity controller of a `sysid synth` controller file designed for ``system``."""
+    from sysid.controllers import load_controller
+
+    cf = load_controller(path)
+    if cf.system is None:
+        log.warning("--controller %s names no system; used as a %s controller", path, system)
+    elif cf.system != system:
+        raise ParameterError(f"--controller {path}: a controller for {cf.system!r}, but the "
+                             f"system compared is {system!r}")
+    return cf.controller
 
 
 def run(args: argparse.Namespace) -> int:
     J_arm = parse_float_list(args.arm_inertia, name="--arm-inertia")
     if any(j < 0 for j in J_arm):
         raise ParameterError(f"--arm-inertia: expected values >= 0 kg*m^2, got {J_arm}")
+    if args.controller and args.no_hinf:
+        raise ParameterError("give either --controller FILE or --no-hinf, not both")
     system, params = resolve_system(args.system, args.params)
+    hinf: Any = not args.no_hinf
+    if args.controller:
+        hinf = load_hinf(args.controller, system)
     with Progress(2, "controllers") as bar:
-        ctrls = controllers_for(system, params, hinf=not args.no_hinf)
+        if hinf is True:
+            bar.advance(0, "H-infinity synthesis")
+        ctrls = controllers_for(system, params, hinf=hinf)
         bar.advance(label="closed loops")
         rows = []
         for (name, variant), ctrl in ctrls.items():
@@ -78,7 +115,10 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         keys = ("controller", "variant", "label", "J_arm", "cutoff_hz", "peak_db",
                 "phase_margin_deg", "gain_margin_db", "stable")
-        print_json({"system": system, "results": [{k: r[k] for k in keys} for r in rows]})
+        print_json({"system": system, "units": {"J_arm": "kg*m^2"},
+                    "hinf_source": args.controller if args.controller else (
+                        None if args.no_hinf else "synthesized (default weights)"),
+                    "results": [{k: r[k] for k in keys} for r in rows]})
         return 0
     _print_table(system, rows)
     return 0

@@ -47,6 +47,10 @@ work starts (exit 2, nothing written).
 Gates (exit 2, nothing written): --band must lie inside every log's excited band
 (10 % below its lower, 5 % above its upper edge allowed; --force fits anyway and
 marks the result not ok); --system must not contradict a log's recorded system.
+
+--json: one fit's object (several fits: {"fits": [...]}), each with "system", the
+parameters with value, stderr and unit, per-channel rmse/nrmse, "files" (the logs read)
+and "written" (the files written; with several fits also at the top level).
 A fit that fails its checks (a relative standard error above 100 %, an NRMSE
 above 0.2, a parameter on a bound, a singular Jacobian, a forced band) is still
 written, under a "NOT A RESULT" banner, with ok = false and its reasons in the
@@ -116,12 +120,13 @@ def _load_gains(text: str) -> Any:
     return ClassicalPosition(**{b: doc[b] for b in betas}, **opts)
 
 
-def _json_object(result) -> dict[str, Any]:
+def _json_object(result, written: list[str]) -> dict[str, Any]:
     from sysid.system.parameters import SteeringParameters
 
     s = result.summary()
     out = {
         "system": s["system"],
+        "written": list(written),
         "parameters": {n: s["parameters"][n] for n in SteeringParameters.names()},
         "rmse": s["rmse"],
         "nrmse": s["nrmse"],
@@ -310,9 +315,9 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"sysid fit: warning: NOT A RESULT ({r.system}, {where}): "
                          + "; ".join(r.reasons) + " (written with ok = false)\n")
 
-    written: list[str] = []
-    for r in results:
-        written += _write(r, _result_dir(out_dir, r.system, r.files[0], args.per_file))
+    written_by: list[list[str]] = [
+        _write(r, _result_dir(out_dir, r.system, r.files[0], args.per_file)) for r in results]
+    written = [w for ws in written_by for w in ws]
 
     if args.json:
         if args.per_file:
@@ -322,11 +327,15 @@ def run(args: argparse.Namespace) -> int:
             spread = {s: _spread(rs) for s, rs in by_system.items()}
             if len(spread) == 1:
                 spread = next(iter(spread.values()))
-            print_json({"fits": [_json_object(r) for r in results], "spread": spread})
+            print_json({"fits": [_json_object(r, w) for r, w in zip(results, written_by,
+                                                                     strict=True)],
+                        "spread": spread, "written": written})
         elif len(results) == 1:
-            print_json(_json_object(results[0]))
+            print_json(_json_object(results[0], written))
         else:
-            print_json({"fits": [_json_object(r) for r in results]})
+            print_json({"fits": [_json_object(r, w) for r, w in zip(results, written_by,
+                                                                    strict=True)],
+                        "written": written})
         return 0
     out = sys.stdout
     for r in results:

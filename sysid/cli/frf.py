@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from sysid.cli._common import check_output_dir, check_output_file, print_json, track
+from sysid.cli._common import check_output_dir, check_output_file, print_json, stages
 from sysid.errors import ParameterError
 from sysid.estimation import METHODS, PLANT_OUTPUTS, estimate_frf
 
@@ -33,7 +33,11 @@ examples:
       the closed-loop responses from theta_p_ref to every output
 
 Each LOG gives DIR/<stem>.frf.npz (frf.FRF.save: arrays + JSON metadata; frf.load reads
-it back) and, with --plot, DIR/<stem>.frf.png.
+it back) and, with --plot, DIR/<stem>.frf.png: magnitude with the +-2 sigma random-error
+band, unwrapped phase and coherence over the excited band (shaded), a factor 3 either
+side; outside the band the estimate is grey and its phase only wrapped.
+--json: "system" (of the logs; null if they differ or none is known) and one entry per
+log with its "system", the estimate's settings and the files written.
 """
 
 
@@ -94,6 +98,7 @@ def estimate_log(rec: Any, args: argparse.Namespace) -> tuple[Any, dict]:
     s = h.settings
     info = {
         "log": rec.metadata.source,
+        "system": args.system or getattr(rec.metadata, "system", None),
         "method": s["method"],
         "excitation": s["excitation"],
         "input": s["input"],
@@ -140,21 +145,34 @@ def run(args: argparse.Namespace) -> int:
             if args.plot:
                 check_output_file(out_dir / f"{stem}.frf.png", "-o")
     results = []
-    for path in track(args.logs, len(args.logs), "frf"):
-        if not Path(path).exists():
-            raise FileNotFoundError(f"{path}: no such file")
-        rec = sysid.load(path, args.signals)
-        h, info = estimate_log(rec, args)
-        if out_dir is not None:
-            stem = _stem(path)
-            target = out_dir / f"{stem}.frf.npz"
-            h.save(target)
-            info["file"] = str(target)
-            if args.plot:
-                info["plot"] = _plot(h, out_dir / f"{stem}.frf.png")
-        results.append(info)
+    per_log = 2 + (out_dir is not None) + bool(args.plot)
+    with stages(per_log * len(args.logs), f"load {Path(args.logs[0]).name}") as bar:
+        for k, path in enumerate(args.logs):
+            name = Path(path).name
+            if k:
+                bar.next(f"load {name}")
+            if not Path(path).exists():
+                raise FileNotFoundError(f"{path}: no such file")
+            with bar.ticking():
+                rec = sysid.load(path, args.signals)
+            bar.next(f"FRF {name}")
+            with bar.ticking():
+                h, info = estimate_log(rec, args)
+            if out_dir is not None:
+                stem = _stem(path)
+                target = out_dir / f"{stem}.frf.npz"
+                bar.next(f"save {target.name}")
+                h.save(target)
+                info["file"] = str(target)
+                if args.plot:
+                    bar.next(f"plot {stem}.frf.png")
+                    with bar.ticking():
+                        info["plot"] = _plot(h, out_dir / f"{stem}.frf.png")
+            results.append(info)
     if args.json:
-        print_json({"logs": results})
+        systems = {info["system"] for info in results}
+        print_json({"system": systems.pop() if len(systems) == 1 else None,
+                    "logs": results})
     else:
         for info in results:
             s = info["frf"]

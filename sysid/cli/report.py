@@ -8,7 +8,7 @@ import sys
 import time
 from typing import Any
 
-from sysid.cli._common import Progress, check_output_file, print_json, read_params
+from sysid.cli._common import check_output_file, print_json, read_params, stages
 from sysid.errors import ParameterError
 
 log = logging.getLogger(__name__)
@@ -64,12 +64,11 @@ def run(args: argparse.Namespace) -> int:
     check_output_file(args.output, "-o")
     logged = None
     notes: list[str] = []
-    stages = len(args.logs) + 5
-    with Progress(stages, "report") as bar:
+    total = 1 + (len(args.logs) + 1 if args.logs else 0) + 3
+    with stages(total, "read inputs") as bar:
         if args.logs:
             logged = report.inputs_from_logs(args.logs, signals=args.signals,
-                                             system=args.system,
-                                             progress=lambda name: bar.advance(1, name))
+                                             system=args.system, progress=bar.next)
             pf, sources, notes = logged.parameter_file, list(logged.sources), list(logged.notes)
         elif args.params:
             pf = read_params(args.params)
@@ -84,27 +83,29 @@ def run(args: argparse.Namespace) -> int:
         else:
             raise ParameterError("give LOG files, --params FILE or --system {epas,ffb}")
         hinf = None
-        bar.advance(1, "H-infinity")
         if args.controller:
+            bar.next("H-infinity controller file")
             hinf = load_controller(args.controller)
             sources.append(args.controller)
         elif not args.no_hinf:
-            hinf, note = report.synthesize_for_report(pf)
+            bar.next("H-infinity synthesis")
+            with bar.ticking():
+                hinf, note = report.synthesize_for_report(pf)
             if note:
                 notes.append(note)
         else:
+            bar.next("H-infinity left out")
             notes.append("H-infinity design left out (--no-hinf).")
         options = report.ReportOptions(alpha1p_negative=args.alpha1p, date=args.date)
-        bar.advance(1, "compute")
+        bar.next("compute")
         content = report.compute_report(
             pf, hinf=hinf, fit=None if logged is None else logged.fit,
             measured=None if logged is None else logged.measured,
             measured_controllers=None if logged is None else logged.measured_controllers,
-            sources=sources, notes=notes, options=options,
-            progress=lambda name: bar.advance(0, name))
-        bar.advance(1, "render")
-        titles = write_report_pdf(content, args.output)
-        bar.advance(1, "done")
+            sources=sources, notes=notes, options=options, progress=bar.note)
+        bar.next("render PDF")
+        with bar.ticking():
+            titles = write_report_pdf(content, args.output)
     elapsed = time.perf_counter() - t0
     if args.json:
         out = content.summary()

@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from sysid.cli._common import check_output_file, print_json, read_params
+from sysid.cli._common import check_output_file, print_json, read_params, stages
 
 EPILOG = """\
 examples:
@@ -164,27 +164,33 @@ def run(args: argparse.Namespace) -> int:
         delay_samples=1 if args.delay else 0,
     )
     generator = _generator(args)
-    t0 = time.perf_counter()
-    if args.system == "epas":
-        result = simulate_epas_open_loop(
-            params, sweep=sweep, sensors=sensors, J_arm=args.J_arm, seed=args.seed,
-            load=RackLoad(c_p=args.c_p, noise_std=args.load_std,
-                          noise_bandwidth_hz=args.load_bandwidth),
-            friction=CoulombFriction(torque=args.friction), generator=generator,
-        )
-    else:
-        result = simulate_ffb_closed_loop(
-            params, sweep=sweep, sensors=sensors, J_arm=args.J_arm, seed=args.seed,
-            generator=generator,
-        )
-    t_sim = time.perf_counter() - t0
     signals = [s.strip() for s in args.signals.split(",") if s.strip()] if args.signals else None
-    out = write_mcap(
-        args.output, result, layout=args.layout, compression=args.compression,
-        chunk_size=args.chunk_size, signals=signals, message_index=not args.no_message_index,
-    )
-    truth = truth_path(out)
-    write_parameter_file(truth, result.parameter_file())
+    t0 = time.perf_counter()
+    with stages(3, f"simulate {args.system} {args.duration:g} s") as bar:
+        with bar.ticking():
+            if args.system == "epas":
+                result = simulate_epas_open_loop(
+                    params, sweep=sweep, sensors=sensors, J_arm=args.J_arm, seed=args.seed,
+                    load=RackLoad(c_p=args.c_p, noise_std=args.load_std,
+                                  noise_bandwidth_hz=args.load_bandwidth),
+                    friction=CoulombFriction(torque=args.friction), generator=generator,
+                )
+            else:
+                result = simulate_ffb_closed_loop(
+                    params, sweep=sweep, sensors=sensors, J_arm=args.J_arm, seed=args.seed,
+                    generator=generator,
+                )
+        t_sim = time.perf_counter() - t0
+        bar.next(f"write {Path(args.output).name}")
+        with bar.ticking():
+            out = write_mcap(
+                args.output, result, layout=args.layout, compression=args.compression,
+                chunk_size=args.chunk_size, signals=signals,
+                message_index=not args.no_message_index,
+            )
+        truth = truth_path(out)
+        bar.next(f"write {truth.name}")
+        write_parameter_file(truth, result.parameter_file())
     t_all = time.perf_counter() - t0
     duration = result.n_samples / result.fs
     summary = {

@@ -20,6 +20,10 @@ EPILOG = """examples:
 weights: 'tuned' (default; Table IV rescaled, see docs/hinf-reproduction.md), 'paper'
 (Table IV as printed), 'classical' (fitted to the plant's classical closed loop, III-B),
 or a JSON/TOML file with every HinfWeights field.
+
+--json: the synthesis summary with "system" and "output"; "stable_up_to" holds the
+largest J_arm (kg*m^2) with stable loops, "full" and "reduced", null meaning stable
+over the whole J_arm range checked, including J_arm -> infinity.
 """
 
 
@@ -74,8 +78,18 @@ def load_weights(spec: str, system: str, params, gains=None):
     return W.HinfWeights.from_mapping(data, name=data.get("name", path.stem))
 
 
+def _stable_text(value: float) -> str:
+    return "infinity (the whole range checked)" if value == float("inf") else f"{value:.4g} kg*m^2"
+
+
 def run(args: argparse.Namespace) -> int:
-    from sysid.cli._common import check_output_file, print_json, resolve_system
+    from sysid.cli._common import (
+        STABLE_UP_TO_NULL,
+        check_output_file,
+        print_json,
+        resolve_system,
+        stages,
+    )
     from sysid.controllers.augmentation import generalized_plant
     from sysid.controllers.controller_file import write_controller, write_controller_mat
     from sysid.controllers.synthesis import DEFAULT_ORDER, cached_synthesis, synthesize_hinf
@@ -83,26 +97,33 @@ def run(args: argparse.Namespace) -> int:
     check_output_file(args.output, "-o")
     if args.mat:
         check_output_file(args.mat, "--mat")
-    args.system, params = resolve_system(args.system, args.params)
-    weights = load_weights(args.weights, args.system, params)
-    order = DEFAULT_ORDER[args.system] if args.order is None else args.order
-    # the full-order K0 has the generalized plant's order (cheap to build, before synthesis)
-    full = generalized_plant(params, weights).nstates
-    if not 1 <= order <= full:
-        raise ParameterError(f"--order: expected 1 <= order <= {full} (the full order of K0 "
-                             f"with the {weights.name} weights), got {order}")
-    if args.h == 1e-3 and order == DEFAULT_ORDER[args.system]:
-        res = cached_synthesis(args.system, params, weights)    # shared with `sysid compare`
-    else:
-        res = synthesize_hinf(params, weights, h=args.h, order=order)
-    if res.order != order:
-        raise ParameterError(f"--order {order}: the synthesis gave a controller of {res.order} "
-                             f"states (full order {res.order_full}); nothing written")
-    written = write_controller(args.output, res, system=args.system)
-    if args.mat:
-        write_controller_mat(args.mat, written)
-    summary = res.summary()
-    summary["output"] = str(args.output)
+    with stages(3, "parameters and weights") as bar:
+        args.system, params = resolve_system(args.system, args.params)
+        weights = load_weights(args.weights, args.system, params)
+        order = DEFAULT_ORDER[args.system] if args.order is None else args.order
+        # the full-order K0 has the generalized plant's order (cheap to build, before
+        # synthesis)
+        full = generalized_plant(params, weights).nstates
+        if not 1 <= order <= full:
+            raise ParameterError(f"--order: expected 1 <= order <= {full} (the full order "
+                                 f"of K0 with the {weights.name} weights), got {order}")
+        bar.next("H-inf synthesis")
+        with bar.ticking():
+            if args.h == 1e-3 and order == DEFAULT_ORDER[args.system] and not bar.bar.enabled:
+                res = cached_synthesis(args.system, params, weights)  # shared with `compare`
+            else:  # the same synthesis, reporting its stages on the bar
+                res = synthesize_hinf(params, weights, h=args.h, order=order,
+                                      progress=bar.note)
+        if res.order != order:
+            raise ParameterError(f"--order {order}: the synthesis gave a controller of "
+                                 f"{res.order} states (full order {res.order_full}); nothing "
+                                 "written")
+        bar.next("write controller file")
+        written = write_controller(args.output, res, system=args.system)
+        if args.mat:
+            write_controller_mat(args.mat, written)
+    summary = {"system": args.system, **res.summary(), "output": str(args.output),
+               "stable_up_to_null": STABLE_UP_TO_NULL}
     if args.json:
         print_json(summary)
     else:
@@ -111,5 +132,5 @@ def run(args: argparse.Namespace) -> int:
               f"{res.order_full} -> {res.order} states ({res.info.get('design')}); "
               f"reduction error "
               f"{res.reduction_error:.4f} at {res.reduction_error_hz:.2f} Hz; stable up to "
-              f"J_arm = {res.stable_up_to['reduced']} kgm2; wrote {args.output}")
+              f"J_arm = {_stable_text(res.stable_up_to['reduced'])}; wrote {args.output}")
     return 0

@@ -137,7 +137,8 @@ class HinfSynthesis:
             "gamma_achieved_reduced": self.gamma_achieved_reduced,
             "gamma_factor": self.gamma_factor, "reduction_error": self.reduction_error,
             "reduction_error_hz": self.reduction_error_hz,
-            "stable_up_to": {k: ("inf (incl. J_arm -> infinity)" if v == float("inf") else v)
+            # null: stable over the whole J_arm range checked, J_arm -> infinity included
+            "stable_up_to": {k: (None if v == float("inf") else v)
                              for k, v in self.stable_up_to.items()},
             "solve_time_s": self.solve_time_s,
             "design": self.info.get("design", "reduction"),
@@ -192,7 +193,7 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
                     require_robust: bool = False, max_reduction_error: float = 0.25,
                     reductions: tuple[str, ...] = ("residualization", "truncation"),
                     structured: str = "auto", structured_options: dict | None = None,
-                    name: str = "hinf") -> HinfSynthesis:
+                    name: str = "hinf", progress: Any = None) -> HinfSynthesis:
     """H∞ position controller with torque feedback (paper section III-B), verified.
 
     Parameters
@@ -230,6 +231,8 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
         plus ``max_starts`` (default 3).
     name : str
         Name of the returned controllers.
+    progress : callable, optional
+        Called with a short stage name before each stage (the CLI's progress bar).
 
     Returns
     -------
@@ -256,6 +259,8 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
     from sysid.controllers.statespace import StateSpaceController
 
     t0 = time.perf_counter()
+    step = progress or (lambda _stage: None)
+    step("gamma* (Riccati)")
     reg = Regularization() if regularization is None else regularization
     P = generalized_plant(params, weights, regularization=reg)
     P0 = generalized_plant(params, weights)
@@ -269,6 +274,7 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
     stable_K0: list[tuple[float, Any, Any]] = []   # (factor, HinfResult, K0) with K0 in the disc
     other_K0: list[tuple[float, Any, Any]] = []    # the others (structured starts of last resort)
     for f in gamma_ladder:
+        step(f"gamma = {f:g} gamma*")
         try:
             res = star if f == 1.0 else hinfsyn(P, 3, 1, method="riccati", region=region,
                                                 check_plant=P0, gamma=f * gstar)
@@ -302,6 +308,7 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
         raise ParameterError(
             f"structured: expected 'auto', 'never' or 'always', got {structured!r}")
     if structured == "always" or (structured == "auto" and chosen is None):
+        step("structured K0")
         cand = _structured_candidate(params, weights, P0, stable_K0, other_K0, best_partial,
                                      order, h, grid, failures, STRUCTURED_DEFAULTS
                                      if structured_options is None else structured_options)
@@ -310,6 +317,7 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
     if chosen is None and best_partial is not None and not require_robust:
         chosen = best_partial[1]
     if chosen is not None:
+        step("verify")
         c = chosen
         res, f, K0, Kr, kp, krp = c["res"], c["f"], c["K0"], c["Kr"], c["kp"], c["krp"]
         full, red, disc, dp = c["full"], c["red"], c["disc"], c["dp"]

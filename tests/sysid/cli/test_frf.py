@@ -52,7 +52,7 @@ def test_open_loop_log_json_and_file(open_loop_csv, tmp_path, capsys):
     np.testing.assert_allclose(info["band_hz"], [0.4, 19.0], rtol=0.05)
     h = frf.load(info["file"])
     assert h.output_names == ("theta_p", "M_tb") and h.input_names == ("M_mot",)
-    assert h.units["M_mot"] == "Nm" and h.units["theta_p"] == "rad"
+    assert h.units["M_mot"] == "N*m" and h.units["theta_p"] == "rad"
     # the stage's defaults: Hann, a third of the record, half overlap, the linear grid
     assert h.settings["window"] == "hann" and h.settings["nperseg"] == 20_000
     assert h.settings["noverlap"] == 10_000
