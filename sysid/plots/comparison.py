@@ -16,10 +16,12 @@ import numpy as np
 
 from sysid.errors import ParameterError
 from sysid.plots._drawn import Drawn, resolve_axes
-from sysid.plots.style import freq_axis, legend, mag_db, phase_deg, styles_for
+from sysid.plots.style import freq_axis, legend, mag_db, phase_deg, place_legend, styles_for
 
 __all__ = [
     "CLOSED_LOOP_CHANNELS",
+    "CUTOFF_CHANGE_LIMIT_PCT",
+    "MEASURED_ZORDER",
     "plot_closed_loop_targets",
     "plot_cutoff_change",
     "plot_cutoff_vs_arm_inertia",
@@ -33,6 +35,13 @@ CLOSED_LOOP_CHANNELS: Mapping[str, tuple[str, str]] = {
     "e": (r"$e_\theta/\theta_{p,ref}$", "magnitude [dB re 1 rad/rad]"),
     "M_tb": (r"$M_{tb}/\theta_{p,ref}$", "magnitude [dB re 1 Nm/rad]"),
 }
+
+#: Measured points are drawn above the model lines (whose zorder is matplotlib's 2).
+MEASURED_ZORDER = 3.0
+
+#: |Cut-off change| beyond which a point of Fig. 3 is off scale, %: the first -3 dB
+#: crossing then jumps to another feature of the response (e.g. past a resonance).
+CUTOFF_CHANGE_LIMIT_PCT = 100.0
 
 _SYSTEM_LINESTYLES = {"epas": "-", "ffb": "--"}
 _SYSTEM_MARKERS = {"epas": "o", "ffb": "s"}
@@ -76,7 +85,11 @@ def plot_cutoff_change(c_p_sweep, J_arm_sweep, *, labels: Mapping[str, str] | No
         :func:`sysid.analysis.sweep_arm_inertia` (columns ``controller``, ``c_p`` or
         ``J_arm``, ``cutoff_change_pct``, ``stable``), optionally with a ``system``
         column (``"epas"``/``"ffb"``: solid/dashed lines). Either may be None
-        (that panel stays empty with a note). Unstable points are not drawn.
+        (that panel stays empty with a note). Unstable points are not drawn: a
+        cross on the zero line and a dotted vertical line mark a controller's first
+        unstable point. Points beyond ±:data:`CUTOFF_CHANGE_LIMIT_PCT` are not joined to
+        the curve but marked by triangles on the axis edge, so the y axis keeps the
+        range of the meaningful values.
     labels : mapping, optional
         Legend text per controller key.
     ax : two Axes, optional
@@ -95,9 +108,9 @@ def plot_cutoff_change(c_p_sweep, J_arm_sweep, *, labels: Mapping[str, str] | No
     """
     fig, axes = resolve_axes(ax, (1, 2), fig=fig, size=(10.0, 3.8), sharex=False)
     lines: dict[str, list] = {}
-    panels = (("c_p", c_p_sweep, r"rack coupling stiffness $c_p$ [Nm/rad]", "(a)"),
-              ("J_arm", J_arm_sweep, r"arm inertia $J_{arm}$ [kg m$^2$]", "(b)"))
-    for k, (col, df, xlabel, tag) in enumerate(panels):
+    panels = (("c_p", c_p_sweep, r"rack coupling stiffness $c_p$ [Nm/rad]", "(a)", "Nm/rad"),
+              ("J_arm", J_arm_sweep, r"arm inertia $J_{arm}$ [kg m$^2$]", "(b)", "kg m$^2$"))
+    for k, (col, df, xlabel, tag, unit) in enumerate(panels):
         a = axes[0, k]
         a.set_xlabel(xlabel)
         a.set_ylabel(r"cut-off change $\Delta\omega_c/\omega_{c_0}$ [%]")
@@ -112,19 +125,48 @@ def plot_cutoff_change(c_p_sweep, J_arm_sweep, *, labels: Mapping[str, str] | No
         systems = list(dict.fromkeys(df["system"])) if "system" in df.columns else [None]
         keys = list(dict.fromkeys(df["controller"]))
         styles = styles_for(keys, labels)
+        in_range: list[np.ndarray] = []
+        off_scale: list[tuple[np.ndarray, np.ndarray, str]] = []
         for system in systems:
             sub = df if system is None else df[df["system"] == system]
             for key in keys:
                 rows = sub[sub["controller"] == key]
                 if rows.empty:
                     continue
-                y = np.where(rows["stable"].to_numpy(bool), rows["cutoff_change_pct"], np.nan)
+                x = rows[col].to_numpy(float)
+                stable = rows["stable"].to_numpy(bool)
+                y = np.where(stable, rows["cutoff_change_pct"].to_numpy(float), np.nan)
+                far = np.abs(y) > CUTOFF_CHANGE_LIMIT_PCT
                 st = styles[key]
                 label = st.label if system is None else f"{system.upper()}: {st.label}"
-                (line,) = a.plot(rows[col].to_numpy(float), y, **st.kwargs(
+                # off-scale points (the -3 dB crossing jumped to another feature) are not
+                # joined to the curve: they are marked on the axis edge below
+                (line,) = a.plot(x, np.where(far, np.nan, y), **st.kwargs(
                     label=label, linestyle=_SYSTEM_LINESTYLES.get(system, st.linestyle),
                     marker=_SYSTEM_MARKERS.get(system), markersize=3.0))
-                lines[f"{col}:{system}:{key}"] = [line]
+                art = [line]
+                in_range.append(y[~far & np.isfinite(y)])
+                if far.any():
+                    off_scale.append((x[far], y[far], st.color))
+                if (~stable).any():
+                    x0 = x[~stable][0]
+                    art.append(a.axvline(x0, color=st.color, linewidth=0.9, linestyle=":"))
+                    art.append(a.scatter([x0], [0.0], marker="X", s=60, color=st.color,
+                                         edgecolors="k", linewidths=0.5, zorder=5,
+                                         label=f"{label}: unstable from {x0:.3g} {unit}"))
+                lines[f"{col}:{system}:{key}"] = art
+        finite = np.concatenate(in_range) if in_range else np.zeros(0)
+        lo = min(float(finite.min()) if finite.size else 0.0, 0.0)
+        hi = max(float(finite.max()) if finite.size else 0.0, 0.0)
+        span = max(hi - lo, 1.0)
+        a.set_ylim(lo - 0.08 * span, hi + 0.08 * span)
+        for x, y, color in off_scale:
+            top = y > 0
+            art = a.scatter(x, np.where(top, 1.0, 0.0), transform=a.get_xaxis_transform(),
+                            marker="^" if top.all() else "v", s=36, color=color, zorder=5,
+                            clip_on=False,
+                            label=f"off scale, up to {y[np.argmax(np.abs(y))]:+.0f} %")
+            lines.setdefault(f"{col}:off_scale", []).append(art)
         legend(a)
     return Drawn(fig, axes, lines)
 
@@ -254,7 +296,10 @@ def plot_tracking(
         if min_coherence is not None and coh is not None:
             h = np.where(coh >= min_coherence, h, np.nan)
         st = styles[key]
-        kw = {"color": st.color, "linestyle": "none", "marker": ".", "markersize": 3.5}
+        # dots in the controller's colour ringed in black, above every model line (the
+        # model of the same controller has the same colour and would hide plain dots)
+        kw = {"color": st.color, "linestyle": "none", "marker": "o", "markersize": 3.2,
+              "markeredgecolor": "k", "markeredgewidth": 0.5, "zorder": MEASURED_ZORDER}
         lm = a_mag.plot(f, mag_db(h), label=f"{st.label} (measured)", **kw)
         lp = a_ph.plot(f, phase_deg(h), **kw)
         art = lm + lp
@@ -271,7 +316,8 @@ def plot_tracking(
         axes[2, 0].set_ylim(0.0, 1.05)
     if title:
         a_mag.set_title(title)
-    legend(a_mag, loc="lower left")
+    handles, texts = a_mag.get_legend_handles_labels()
+    place_legend(fig, handles, texts, [a_mag, a_ph])
     return Drawn(fig, axes, lines)
 
 

@@ -16,9 +16,17 @@ import numpy as np
 
 import frf
 from sysid.plots._drawn import Drawn, resolve_axes
-from sysid.plots.style import EXTRA_COLOURS, freq_axis, legend, mag_db, phase_deg, styles_for
+from sysid.plots.style import freq_axis, mag_db, phase_deg, place_legend, styles_for
 
-__all__ = ["plot_fit"]
+__all__ = ["channel_unit", "magnitude_label", "plot_fit"]
+
+#: Colours of the measured FRFs when several logs are drawn: dark, and none near the
+#: model's red, so every log's dots stay visible on the model line.
+_LOG_COLOURS = ("#000000", "#1f77b4", "#2ca02c", "#9467bd", "#17becf", "#7f7f7f", "#8c564b")
+#: The model is a thin line on top of the measured dots (which stick out on both sides
+#: of it), both above the shaded bands.
+_MEASURED_ZORDER = 2.2
+_MODEL_ZORDER = 3.0
 
 _LABELS = {
     "G23": r"$\theta_p/M_{mot}$",
@@ -85,6 +93,7 @@ def plot_fit(result: Any, *, channels: Sequence[str] | None = None, n_model: int
         from scipy.stats import norm
 
         z = float(norm.ppf(0.5 + float(level) / 2.0))
+    entries: list[tuple[tuple, str]] = []  # legend: each curve with its band, one entry
     for c, ch in enumerate(chans):
         a_mag, a_ph = axes[0, c], axes[1, c]
         art: list = []
@@ -94,24 +103,31 @@ def plot_fit(result: Any, *, channels: Sequence[str] | None = None, n_model: int
                 continue
             cd = d.get(ch)
             lab = st["measured"].label if len(result.data) == 1 else \
-                f"measured: {Path(str(d.source)).name}"
-            kw = st["measured"].kwargs(label=lab if c == 0 else "_nolegend_")
-            if len(result.data) > 1:  # one colour per log, apart from the controller colours
-                kw["alpha"] = 0.8
-                kw["color"] = EXTRA_COLOURS[k % len(EXTRA_COLOURS)]
-            art += a_mag.plot(cd.freq_hz, mag_db(cd.response), **kw)
+                f"measured: {Path(str(d.source)).stem}"
+            kw = st["measured"].kwargs(label=lab if c == 0 else "_nolegend_",
+                                       zorder=_MEASURED_ZORDER, markersize=3.0)
+            if len(result.data) > 1:  # one colour per log, none near the model's red
+                kw["color"] = _LOG_COLOURS[k % len(_LOG_COLOURS)]
+            (line,) = a_mag.plot(cd.freq_hz, mag_db(cd.response), **kw)
+            art.append(line)
             kw = dict(kw, label="_nolegend_")
             art += a_ph.plot(cd.freq_hz, phase_deg(cd.response), **kw)
+            band_k: list = []
             if level is not None:
-                mband += _measured_band(a_mag, a_ph, cd, z, kw["color"],
+                band_k = _measured_band(a_mag, a_ph, cd, z, kw["color"],
                                         label=f"measured ±{z:.2f}σ" if c == 0 and k == 0
                                         else "_nolegend_")
+                mband += band_k
+            if c == 0:
+                entries.append(((line, *band_k[:1]),
+                                lab + (f" ±{z:.2f}σ" if band_k else "")))
             if show_coherence and cd.coherence is not None:
                 art += axes[2, c].plot(cd.freq_hz, cd.coherence, color=kw["color"],
                                        linewidth=1.0)
         lines[f"measured:{ch}"] = art
         h = result.response(ch, f_model)
-        kw = st["model"].kwargs(label="model" if c == 0 else "_nolegend_")
+        kw = st["model"].kwargs(label="model" if c == 0 else "_nolegend_",
+                                zorder=_MODEL_ZORDER, linewidth=1.0)
         lm = a_mag.plot(f_model, mag_db(h), **kw)
         ph_meas = [phase_deg(d.get(ch).response) for d in result.data if ch in d.channels]
         ph = phase_deg(h)
@@ -128,18 +144,26 @@ def plot_fit(result: Any, *, channels: Sequence[str] | None = None, n_model: int
                 a_mag, a_ph, band, ph, kw["color"],
                 label=f"model {100 * level:g} % band" if c == 0 else "_nolegend_")
             lines[f"measured_band:{ch}"] = mband
-        unit = _unit(ch)
+        if c == 0:
+            mb = lines.get(f"model_band:{ch}", [])[:1]
+            entries.append(((*lm, *mb), "model" + (f", {100 * level:g} % band" if mb else "")))
         name = _LABELS.get(ch, ch)
-        a_mag.set_title(f"{ch}: {name}  (NRMSE {result.nrmse.get(ch, float('nan')):.3f})",
+        head = f"{ch}: {name}" if ch.startswith("G") else name
+        a_mag.set_title(f"{head}  (NRMSE {result.nrmse.get(ch, float('nan')):.3f})",
                         fontsize="medium")
-        a_mag.set_ylabel(f"magnitude [dB re 1 {unit}]" if unit else "magnitude [dB]")
+        a_mag.set_ylabel(magnitude_label(ch))
         a_ph.set_ylabel("phase [deg]")
         if show_coherence:
             axes[2, c].set_ylabel("coherence [-]")
             axes[2, c].set_ylim(0.0, 1.05)
         for r in range(rows):
             freq_axis(axes[r, c], label=(r == rows - 1))
-    legend(axes[0, 0], loc="lower left", fontsize="x-small")
+    # where it covers no data, decided on the final layout: a fixed corner of the first
+    # axes covered G23's antiresonance of the FFb and its 5-12 Hz of the EPAS
+    order = [axes[0, :], axes[rows - 1, :], axes[1, :]] if rows == 3 else [axes[0, :],
+                                                                            axes[1, :]]
+    place_legend(fig, [h for h, _ in entries], [t for _, t in entries],
+                 [a for row in order for a in row], fontsize="x-small")
     if title is None:
         title = f"{result.system or ''} {result.method} fit, cost {result.cost:.3g}".strip()
         if not getattr(result, "ok", True):
@@ -182,11 +206,44 @@ def _measured_band(a_mag, a_ph, cd, z: float, color, *, label: str) -> list:
                               **kw)]
 
 
-def _unit(channel: str) -> str:
-    from sysid.errors import ParameterError
-    from sysid.system.model import channel_units
+#: Units of the signals in closed-loop channel names ("<output>/<reference>").
+_SIGNAL_UNITS = {"theta_p_ref": "rad", "M_tb_ref": "N*m", "M_mot": "N*m"}
 
+
+def channel_unit(channel: str) -> str:
+    """The FRF unit of a fit channel, as printed: ``"G23"`` -> ``"rad/(N·m)"``.
+
+    Plant channels ``G<i><j>`` (eq. 1) and closed-loop channels ``"<output>/<input>"``
+    of the direct route (e.g. ``"theta_p/theta_p_ref"`` -> ``"rad/rad"``,
+    ``"M_tb/theta_p_ref"`` -> ``"N·m/rad"``). "" when a signal's unit is unknown.
+
+    >>> channel_unit("G33"), channel_unit("M_tb/theta_p_ref")
+    ('(rad/s)/(N·m)', 'N·m/rad')
+    """
+    from sysid.errors import ParameterError
+    from sysid.system.model import INPUT_UNITS, INPUTS, OUTPUT_UNITS, OUTPUTS, parse_channel
+
+    units = {**OUTPUT_UNITS, **INPUT_UNITS, **_SIGNAL_UNITS}
     try:
-        return channel_units(channel).replace("N*m", "N·m")
+        i, j = parse_channel(channel)
+        out, inp = units[OUTPUTS[i]], units[INPUTS[j]]
     except ParameterError:
-        return ""
+        out_name, sep, in_name = channel.partition("/")
+        if not sep or out_name not in units or in_name not in units:
+            return ""
+        out, inp = units[out_name], units[in_name]
+    num = f"({out})" if "/" in out else out
+    den = f"({inp})" if ("/" in inp or "*" in inp) else inp
+    return f"{num}/{den}".replace("*", "·")
+
+
+def magnitude_label(channel: str) -> str:
+    """The magnitude-axis label of a channel with its unit: ``"|G23| [dB re 1 rad/(N·m)]"``."""
+    unit = channel_unit(channel)
+    if channel.startswith("G"):
+        name = f"|{channel}|"
+    elif channel in _LABELS:
+        name = "$|" + _LABELS[channel].strip("$") + "|$"
+    else:
+        name = f"|{channel}|"
+    return f"{name} [dB re 1 {unit}]" if unit else f"{name} [dB]"

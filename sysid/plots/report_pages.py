@@ -34,6 +34,7 @@ from sysid import __version__
 from sysid.controllers.classical import StaticTorqueFeedback
 from sysid.io.atomic import write_bytes
 from sysid.plots.comparison import (
+    CUTOFF_CHANGE_LIMIT_PCT,
     plot_closed_loop_targets,
     plot_cutoff_change,
     plot_cutoff_vs_arm_inertia,
@@ -43,15 +44,15 @@ from sysid.plots.comparison import (
 from sysid.plots.fit import plot_fit
 from sysid.plots.pages import page, pdf_bytes
 from sysid.plots.robustness import plot_loop_gains, plot_root_locus
-from sysid.plots.tables import plot_table, plot_text
+from sysid.plots.tables import plot_notes, plot_table, plot_text
 from sysid.report.content import MIN_COHERENCE, ReportContent, fit_verdict
 from sysid.system.model import channel_units
 from sysid.system.parameters import SteeringParameters
 from sysid.system.presets import gains_for, parameters_for
 
 __all__ = ["PAGES", "controller_page", "cutoff_table_page", "fig3_page", "fig5_page",
-           "fig6_page", "fig8_page", "fig9_page", "fit_pages", "parameter_page",
-           "report_pdf_bytes", "title_page", "write_report_pdf"]
+           "fig6_page", "fig8_page", "fig9_page", "fit_pages", "gain_rows", "parameter_page",
+           "report_pdf_bytes", "stable_up_to_text", "title_page", "write_report_pdf"]
 
 
 def _fmt(v: Any, digits: int = 4) -> str:
@@ -117,15 +118,8 @@ def title_page(data: ReportContent) -> Figure:
     wrapped = "\n".join(textwrap.fill(_pretty(t), 130) if t else "" for t in lines)
     plot_text(wrapped, ax=fig.add_subplot(gs[0]), font_size=10.5)
     notes = [data.alpha1p.sentence(data.system), *data.notes]
-    rows = [[str(k + 1), textwrap.fill(_pretty(_clip(n, 330)), 140)]
-            for k, n in enumerate(notes)]
-    d = plot_table(rows, ["#", "notes"], col_widths=[0.04, 0.96], ax=fig.add_subplot(gs[1]),
-                   title="Notes", font_size=8.5)
-    table = d.lines["table"][0]
-    for (r, _c), cell in table.get_celld().items():
-        if r > 0:
-            n_lines = rows[r - 1][1].count("\n") + 1
-            cell.set_height(cell.get_height() * n_lines)
+    plot_notes([_pretty(n) for n in notes], ax=fig.add_subplot(gs[1]), title="Notes",
+               font_size=8.5)
     return fig
 
 
@@ -183,22 +177,18 @@ def parameter_page(data: ReportContent) -> Figure:
 
 def controller_page(data: ReportContent) -> Figure:
     """Table II gains, the margins at J_arm = 0, and the H∞ design (section III-B)."""
-    gains = gains_for(data.system)
     caption = ("Gains: Table II (beta0..beta3 of K_theta(s) = beta3 s^2 + beta2 s + beta1 + "
                "beta0/s, eq. 3; alpha1' static torque feedback, eq. 5; alpha0, alpha1 torque "
                "PI). " + data.alpha1p.sentence(data.system) + " Margins with the loop broken "
                "at the plant input M_mot, J_arm = 0.")
     fig = _page("Controllers and H-infinity design", caption)
     gs = fig.add_gridspec(1, 2, width_ratios=[1.0, 1.25])
-    units = {"beta0": "N·m/(rad·s)", "beta1": "N·m/rad", "beta2": "N·m·s/rad",
-             "beta3": "N·m·s²/rad", "alpha0": "1/s", "alpha1": "-", "alpha1p": "-"}
-    rows = [[_pretty(k), _fmt(v), _pretty(units.get(k, ""))] for k, v in gains.items()]
-    rows[-1][0] = _pretty("alpha1' (Table II)")
-    rows.append([_pretty("alpha1' < 0 in the comparison"), _fmt(data.alpha1p.value), "-"])
+    rows = gain_rows(data)
     left = fig.add_subfigure(gs[0])
-    lg = left.add_gridspec(2, 1, height_ratios=[1.0, 1.0])
-    plot_table(rows, ["gain", "value", "unit"], col_widths=[0.4, 0.3, 0.3],
-               ax=left.add_subplot(lg[0]), title="Table II gains")
+    lg = left.add_gridspec(2, 1, height_ratios=[1.0, 0.8])
+    plot_table(rows, ["gain", "value", "unit", "meaning (source)"],
+               col_widths=[0.2, 0.14, 0.2, 0.46], ax=left.add_subplot(lg[0]),
+               title="Gains (Table II and the α1′ compared)", font_size=8.0)
     mrows = []
     for k, m in data.margins.items():
         mrows.append([_pretty(_plain(data.labels[k])), _fmt(m.phase_margin_deg, 3),
@@ -221,13 +211,72 @@ def controller_page(data: ReportContent) -> Figure:
              _fmt(h.reduction_error) + ("" if h.reduction_error_hz is None
                                         else f" at {_fmt(h.reduction_error_hz, 3)} Hz")],
             ["paper (EPAS / FFb)", "0.0454 at 9.82 Hz / 0.0807 at 2.86 Hz"],
-            ["stable over J_arm up to [kg m^2]",
-             _fmt(data.locus.stable_up_to) if data.locus_controller == "hinf" else "–"],
+            ["stable over J_arm up to",
+             stable_up_to_text(data.locus.stable_up_to) if data.locus_controller == "hinf"
+             else "not computed (no H-infinity root locus)"],
         ]
     hrows = [[_pretty(a), _pretty(b)] for a, b in hrows]
     plot_table(hrows, ["H∞ design", "value"], col_widths=[0.55, 0.45], ax=right,
                title="H∞ design (section III-B)")
     return fig
+
+
+#: Units of the gains of Table II.
+_GAIN_UNITS = {"beta0": "N·m/(rad·s)", "beta1": "N·m/rad", "beta2": "N·m·s/rad",
+               "beta3": "N·m·s²/rad", "alpha0": "1/s", "alpha1": "-", "alpha1p": "-"}
+_GAIN_MEANING = {"beta0": "K_θ integral gain (eq. 3)", "beta1": "K_θ proportional gain (eq. 3)",
+                 "beta2": "K_θ derivative gain (eq. 3)",
+                 "beta3": "K_θ 2nd-derivative gain (eq. 3)",
+                 "alpha0": "torque PI integral gain (section II-C)",
+                 "alpha1": "torque PI proportional gain (section II-C)",
+                 "alpha1p": "static torque feedback (eq. 5) of Table II"}
+
+
+def gain_rows(data: ReportContent) -> list[list[str]]:
+    """Rows of the gains table: Table II, then every α1′ the comparison uses.
+
+    Each static torque feedback of the margins table, the cut-off table and the figures
+    (``torque_feedback``: α1′ < 0, ``torque_feedback_pos``: α1′ > 0) has a row with its
+    value and where it comes from, so every α1′ printed in the report is listed here:
+    the EPAS α1′ > 0 = +0.175 is section IV-B's (Fig. 8a), not Table II's; the FFb
+    α1′ < 0 is chosen by Proposition 3.1
+    (:func:`sysid.controllers.classical.choose_negative_alpha1p`).
+    """
+    gains = gains_for(data.system)
+    rows = [[_pretty(k), _fmt(v), _GAIN_UNITS.get(k, ""), _GAIN_MEANING.get(k, "")]
+            for k, v in gains.items()]
+    neg = data.controllers.get("torque_feedback")
+    if neg is not None:
+        src = {"Table II": "Table II", "given": "given by the user (--alpha1p)",
+               "Proposition 3.1": "chosen by Proposition 3.1, see the caption"}.get(
+            data.alpha1p.source, data.alpha1p.source)
+        rows.append([_pretty("alpha1' < 0"), f"{neg.alpha1p:+.4g}", "-",
+                     f"G_c1, negative torque feedback compared ({src})"])
+    pos = data.controllers.get("torque_feedback_pos")
+    if pos is not None:
+        src = ("Table II" if math.isclose(pos.alpha1p, gains.get("alpha1p", math.nan))
+               else "section IV-B, Fig. 8a; not in Table II")
+        rows.append([_pretty("alpha1' > 0"), f"{pos.alpha1p:+.4g}", "-",
+                     f"G_c1, positive torque feedback compared ({src})"])
+    return rows
+
+
+def stable_up_to_text(J_arm: float | None, *, sentence: bool = False) -> str:
+    """A ``stable_up_to`` J_arm as printed in the report (one form on every page).
+
+    ``inf`` or None (the CLI's JSON null): stable over the whole swept range,
+    J_arm → ∞ included; NaN: unstable already at J_arm = 0; else the value in kg·m².
+
+    >>> stable_up_to_text(float("inf")), stable_up_to_text(0.28)
+    ('∞: stable over the whole J_arm range swept (J_arm → ∞ included)', '0.28 kg·m²')
+    """
+    if J_arm is None or (math.isinf(float(J_arm)) and float(J_arm) > 0):
+        text = "∞: stable over the whole J_arm range swept (J_arm → ∞ included)"
+        return "stable for every J_arm swept, J_arm → ∞ included" if sentence else text
+    if math.isnan(float(J_arm)):
+        return "unstable already at J_arm = 0"
+    text = f"{_fmt(J_arm)} kg·m²"
+    return f"stable up to J_arm = {text}" if sentence else text
 
 
 def _unit(unit: str) -> str:
@@ -252,13 +301,7 @@ def fig3_page(data: ReportContent) -> Figure:
         extra = (f" Beyond c_p ~ {drop['c_p'].iloc[0]:.0f} Nm/rad the classical response dips "
                  "below -3 dB at low frequency (the slow integral action against the rack "
                  "stiffness), so its first -3 dB crossing moves to a fraction of a hertz.")
-    tpi = data.fig3_J_arm[data.fig3_J_arm["controller"] == "torque_pi"]
-    if len(tpi) > 1 and abs(float(tpi["cutoff_change_pct"].iloc[1])) > 100.0:
-        extra += (f" The torque PI's cut-off jumps from {tpi['cutoff_hz'].iloc[0]:.3g} Hz at "
-                  f"J_arm = {tpi['J_arm'].iloc[0]:g} to {tpi['cutoff_hz'].iloc[1]:.3g} Hz at "
-                  f"{tpi['J_arm'].iloc[1]:g} kg m^2: at the first point a dip of "
-                  "|M_tb/M_tb,ref| just reaches -3 dB, beyond it the response stays above -3 dB "
-                  "up to the torsion resonance.")
+    extra += _fig3_off_scale_note(data)
     caption = (f"Fig. 3. Relative change of the tracking cut-off of the {data.system.upper()} "
                "(a) over the rack coupling stiffness c_p at the theta_p/M_d port (classical "
                "controller) and (b) over the arm inertia J_arm at the theta_s/M_s port, position "
@@ -268,6 +311,28 @@ def fig3_page(data: ReportContent) -> Figure:
     plot_cutoff_change(data.fig3_c_p, data.fig3_J_arm, labels=data.labels,
                        ax=fig.subplots(1, 2))
     return fig
+
+
+def _fig3_off_scale_note(data: ReportContent) -> str:
+    """Caption sentences for Fig. 3b's off-scale points and unstable loops."""
+    out = ""
+    df = data.fig3_J_arm
+    for key in dict.fromkeys(df["controller"]):
+        rows = df[df["controller"] == key]
+        name = _plain(data.labels.get(key, key)) if key != "torque_pi" else "torque PI"
+        stable = rows["stable"].to_numpy(bool)
+        y = np.where(stable, rows["cutoff_change_pct"].to_numpy(float), np.nan)
+        far = np.abs(y) > CUTOFF_CHANGE_LIMIT_PCT
+        if far.any():
+            J = rows["J_arm"].to_numpy(float)[far]
+            out += (f" Triangles on the top edge: the {name}'s cut-off is off scale from "
+                    f"J_arm = {J[0]:g} kg m^2 (up to {np.nanmax(np.abs(y)):+.0f} %): the first "
+                    "-3 dB crossing jumps past the torsion resonance while the loop nears "
+                    "instability, a jump of the definition, not a faster loop.")
+        if (~stable).any():
+            out += (f" Cross and dotted line: the {name} loop is unstable from J_arm = "
+                    f"{rows['J_arm'].to_numpy(float)[~stable][0]:g} kg m^2 (not drawn beyond).")
+    return out
 
 
 def fig5_page(data: ReportContent) -> Figure:
@@ -290,8 +355,7 @@ def fig6_page(data: ReportContent) -> Figure:
     loc, hinf = data.locus, data.locus_controller == "hinf"
     poles = np.sort_complex(loc.eigenvalues)  # branches by real, then imaginary part
     who = "H-infinity" if hinf else "classical (no H-infinity design given)"
-    up = ("stable over the whole grid" if math.isinf(loc.stable_up_to) else
-          f"stable up to J_arm = {_fmt(loc.stable_up_to)} kg m^2")
+    up = stable_up_to_text(loc.stable_up_to, sentence=True)
     caption = (f"Fig. 6. (a) Closed-loop eigenvalues of the {who} loop, i.e. the poles of the "
                "driver port d(omega_s)/dt / M_s, while J_arm grows from 0 to "
                f"{'infinity' if np.isinf(loc.J_arm).any() else _fmt(loc.J_arm[-1]) + ' kg m^2'}"

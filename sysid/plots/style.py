@@ -54,7 +54,10 @@ __all__ = [
     "format_bode",
     "freq_axis",
     "mag_db",
+    "legend",
+    "legend_overlap",
     "phase_deg",
+    "place_legend",
     "styles_for",
 ]
 
@@ -260,11 +263,141 @@ def bode_axes(fig=None, *, n_cols: int = 1, size: tuple[float, float] | None = N
     return fig, axes
 
 
-def legend(ax, **kwargs: Any):
-    """A legend with the figure-wide defaults (small font, framed), only if there are labels."""
+def legend(ax, *, outside: bool = False, **kwargs: Any):
+    """A legend with the figure-wide defaults (small font, framed), only if there are labels.
+
+    By default the legend goes where it covers no data: ``loc="best"``, which matplotlib
+    resolves when the figure is drawn (the final layout), testing the candidate corners
+    and edges against every line, band and marker of the axes. ``outside=True`` puts it
+    to the right of the axes instead (for axes too full for any inner place); an explicit
+    ``loc`` overrides both.
+    """
     handles, labels = ax.get_legend_handles_labels()
     if not handles:
         return None
-    kw = {"fontsize": "small", "framealpha": 0.85}
+    kw: dict[str, Any] = {"fontsize": "small", "framealpha": 0.85, "loc": "best"}
+    if outside:
+        kw.update(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     kw.update(kwargs)
     return ax.legend(**kw)
+
+
+def _data_paths(ax) -> tuple[list, list]:
+    """Display-space paths and points of an axes' data: lines, bands, markers (no grid or
+    reference lines drawn in axes coordinates)."""
+    from matplotlib.collections import Collection, PolyCollection
+    from matplotlib.lines import Line2D
+
+    paths, points = [], []
+    for art in ax.get_children():
+        if not art.get_visible():
+            continue
+        if isinstance(art, Line2D):
+            if art.get_transform() != ax.transData:
+                continue  # axhline/axvline: a reference, not data
+            xy = art.get_transform().transform(
+                np.column_stack([art.get_xdata(), art.get_ydata()]).astype(float))
+            ok = np.isfinite(xy).all(axis=1)
+            if art.get_linestyle() not in ("None", "none", " ", "") and ok.sum() > 1:
+                paths.append(art.get_transform().transform_path(art.get_path()))
+            points.append(xy[ok])
+        elif isinstance(art, PolyCollection):
+            paths += [art.get_transform().transform_path(p) for p in art.get_paths()]
+        elif isinstance(art, Collection):
+            offsets = np.asarray(art.get_offsets(), dtype=float)
+            if offsets.size:
+                xy = art.get_offset_transform().transform(offsets)
+                points.append(xy[np.isfinite(xy).all(axis=1)])
+    return paths, points
+
+
+def legend_overlap(box, ax) -> int:
+    """How much of an axes' data a display-space box covers: the data points inside it
+    plus the lines and band outlines that cross it (0: the box covers no data)."""
+    paths, points = _data_paths(ax)
+    n = sum(int(box.count_contains(p)) for p in points if len(p))
+    n += sum(int(box.count_contains(p.vertices[np.isfinite(p.vertices).all(axis=1)]))
+             for p in paths)
+    return n + sum(bool(p.intersects_bbox(box, filled=False)) for p in paths)
+
+
+#: Legend locations tried by :func:`place_legend`, in order of preference.
+_CANDIDATE_LOCS = ("upper right", "upper left", "lower left", "lower right", "center right",
+                   "center left", "upper center", "lower center", "center")
+
+
+def _anchored(loc: str, outer, width: float, height: float, pad: float):
+    from matplotlib.transforms import Bbox
+
+    x0, y0, x1, y1 = outer.x0 + pad, outer.y0 + pad, outer.x1 - pad, outer.y1 - pad
+    v, _, h = loc.partition(" ") if " " in loc else (loc, "", loc)
+    if loc in ("center right", "center left"):
+        v, h = "center", loc.split()[1]
+    x = {"left": x0, "right": x1 - width}.get(h, 0.5 * (x0 + x1 - width))
+    y = {"lower": y0, "upper": y1 - height}.get(v, 0.5 * (y0 + y1 - height))
+    return Bbox.from_bounds(x, y, width, height)
+
+
+def place_legend(fig, handles: Sequence, labels: Sequence[str], candidates: Sequence,
+                 **kwargs: Any):
+    """A legend placed, when the figure is drawn, where it covers no data.
+
+    At draw time (the layout final, whatever engine or ``subplots_adjust`` set it) the
+    legend is tried in the corners and edges of each candidate axes in turn
+    (:data:`_CANDIDATE_LOCS`); the first place that covers none of that axes' points,
+    lines or bands (:func:`legend_overlap`) is taken, else the one covering least.
+
+    Parameters
+    ----------
+    fig : Figure
+    handles, labels : sequences
+        Legend entries.
+    candidates : sequence of Axes
+        The axes it may go into, in order of preference.
+    **kwargs
+        Passed to ``Figure.legend`` (``fontsize``, ``ncol``, ...).
+
+    Returns
+    -------
+    matplotlib.legend.Legend or None
+        None without entries; ``legend.placed_in`` names the axes and location chosen at
+        the last draw.
+    """
+    from matplotlib.artist import Artist
+
+    if not handles:
+        return None
+    axes = list(candidates)
+    kw: dict[str, Any] = {"fontsize": "small", "framealpha": 0.85, "loc": "upper right",
+                          "bbox_to_anchor": (0.0, 0.0, 1.0, 1.0),
+                          "bbox_transform": axes[0].transAxes}
+    kw.update(kwargs)
+    leg = fig.legend(list(handles), list(labels), **kw)
+    leg.placed_in = (axes[0], "upper right")
+
+    class _Placer(Artist):
+        zorder = leg.get_zorder() - 0.01
+
+        def draw(self, renderer):  # noqa: D102 - places the legend, draws nothing
+            size = leg.get_window_extent(renderer)
+            pad = leg.borderaxespad * renderer.points_to_pixels(leg.prop.get_size_in_points())
+            best = None
+            for a in axes:
+                for loc in _CANDIDATE_LOCS:
+                    box = _anchored(loc, a.bbox, size.width, size.height, pad)
+                    bad = legend_overlap(box, a)
+                    if box.width > a.bbox.width or box.height > a.bbox.height:
+                        bad += 10**6  # sticks out of the axes, over its labels
+                    if best is None or bad < best[0]:
+                        best = (bad, a, loc)
+                    if bad == 0:
+                        break
+                if best[0] == 0:
+                    break
+            _, a, loc = best
+            leg.set_loc(loc)
+            leg.set_bbox_to_anchor((0.0, 0.0, 1.0, 1.0), a.transAxes)
+            leg.placed_in = (a, loc)
+
+    fig.add_artist(_Placer())
+    return leg

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Sequence
 
 import numpy as np
@@ -9,7 +10,7 @@ import numpy as np
 from sysid.errors import ParameterError
 from sysid.plots._drawn import Drawn, resolve_axes
 
-__all__ = ["plot_table", "plot_text"]
+__all__ = ["plot_notes", "plot_table", "plot_text"]
 
 
 def plot_table(
@@ -61,6 +62,13 @@ def plot_table(
         if w.size != n or np.any(w <= 0):
             raise ParameterError(f"col_widths: expected {n} positive numbers")
         widths = list(w / w.sum())
+    # a cell wider than its column is wrapped (matplotlib's table would let it run over
+    # the next cell); its row grows by the number of lines
+    axes_width_pt = a.bbox.width / a.figure.dpi * 72 * 0.95
+    room = [max(int(fr * axes_width_pt / (_CHAR_WIDTH_EM * font_size)) - 1, 4)
+            for fr in (widths or [1.0 / n] * n)]
+    body = [[c if len(c) <= room[j] or "\n" in c else textwrap.fill(c, room[j])
+             for j, c in enumerate(r)] for r in body]
     table = a.table(cellText=body or [[""] * n], colLabels=list(col_labels), colWidths=widths,
                     loc="upper center", cellLoc="left", colLoc="left")
     table.auto_set_font_size(False)
@@ -74,6 +82,10 @@ def plot_table(
         if r == 0:
             cell.set_facecolor("#e8eef6")
             cell.get_text().set_fontweight("bold")
+        elif body:
+            n_lines = max(t.count("\n") + 1 for t in body[r - 1])
+            if n_lines > 1:
+                cell.set_height(cell.get_height() * (0.35 + 0.65 * n_lines))
     lines: dict[str, list] = {"table": [table]}
     if title:
         a.set_title(title, loc="left", fontsize=font_size + 2, fontweight="bold")
@@ -103,3 +115,64 @@ def plot_text(text: str, *, title: str | None = None, font_size: float = 10.0, a
     t = a.text(0.0, 1.0, text, transform=a.transAxes, fontsize=font_size, va="top", ha="left",
                wrap=True, linespacing=1.35)
     return Drawn(fig, axes, {"text": [t]})
+
+
+#: Width of an average character of the report's sans-serif font, in units of its size.
+_CHAR_WIDTH_EM = 0.5
+_LINE_SPACING = 1.3
+
+
+def plot_notes(notes: Sequence[str], *, title: str | None = None, font_size: float = 9.0,
+               min_font_size: float = 6.0, ax=None, fig=None) -> Drawn:
+    """Numbered notes, each wrapped to the axes width in full (nothing is cut).
+
+    The notes are wrapped to as many characters as the axes is wide; when they do not
+    fit its height the font shrinks (down to ``min_font_size``; below that they run on
+    past the axes rather than lose words).
+
+    Parameters
+    ----------
+    notes : sequence of str
+    title : str, optional
+    font_size, min_font_size : float
+        Points.
+    ax : Axes, optional
+
+    Returns
+    -------
+    Drawn
+        ``lines`` with ``"notes"`` (one Text per note, its full text wrapped) and
+        ``"numbers"``.
+
+    Examples
+    --------
+    >>> d = plot_notes(["a short note", "word " * 200])
+    >>> d.lines["notes"][1].get_text().replace("\\n", " ").split() == ["word"] * 200
+    True
+    """
+    fig, axes = resolve_axes(ax, (1, 1), fig=fig, size=(8.0, 3.0))
+    a = axes[0, 0]
+    a.set_axis_off()
+    if title:
+        a.set_title(title, loc="left", fontsize=font_size + 2, fontweight="bold")
+    w_in = a.bbox.width / a.figure.dpi * 0.95
+    h_in = a.bbox.height / a.figure.dpi * 0.95
+    indent = 0.035  # axes fraction of the number column
+    size = font_size
+    while True:
+        chars = max(int((1 - indent) * w_in * 72 / (_CHAR_WIDTH_EM * size)), 20)
+        wrapped = [textwrap.fill(str(n), chars) for n in notes]
+        n_lines = sum(t.count("\n") + 1 for t in wrapped) + 0.5 * max(len(notes) - 1, 0)
+        if n_lines * size * _LINE_SPACING / 72 <= h_in or size <= min_font_size:
+            break
+        size = max(size - 0.5, min_font_size)
+    line_h = size * _LINE_SPACING / 72 / max(a.bbox.height / a.figure.dpi, 1e-9)
+    y = 1.0
+    texts, numbers = [], []
+    for k, t in enumerate(wrapped):
+        numbers.append(a.text(0.0, y, f"{k + 1}.", transform=a.transAxes, fontsize=size,
+                              va="top", ha="left", fontweight="bold"))
+        texts.append(a.text(indent, y, t, transform=a.transAxes, fontsize=size, va="top",
+                            ha="left", linespacing=_LINE_SPACING))
+        y -= (t.count("\n") + 1.5) * line_h
+    return Drawn(fig, axes, {"notes": texts, "numbers": numbers})

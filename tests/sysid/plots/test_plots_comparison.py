@@ -16,6 +16,7 @@ from sysid.plots import (
     plot_step_responses,
     plot_tracking,
 )
+from sysid.plots.comparison import CUTOFF_CHANGE_LIMIT_PCT
 from sysid.plots.style import CONTROLLER_STYLES, mag_db, phase_deg
 
 
@@ -53,7 +54,9 @@ def test_tracking_with_measured_and_coherence(freq_hz, tracking):
     art = d.lines["measured:classical"]
     assert len(art) == 3  # magnitude, phase, coherence
     np.testing.assert_allclose(art[2].get_ydata(), coh)
-    assert art[0].get_linestyle() == "None" and art[0].get_marker() == "."
+    # ringed dots above the same-coloured model line (test_plots_legibility has more)
+    assert art[0].get_linestyle() == "None" and art[0].get_marker() == "o"
+    assert art[0].get_zorder() > d.lines["classical"][0].get_zorder()
 
 
 def test_tracking_accepts_frf_like(freq_hz, tracking):
@@ -118,9 +121,14 @@ def test_cutoff_change(fig3):
     assert "[Nm/rad]" in d.axes[0, 0].get_xlabel()
     assert "kg m$^2$" in d.axes[0, 1].get_xlabel()
     assert all("[%]" in a.get_ylabel() for a in d.axes[0])
-    assert set(d.lines) == {"c_p:None:classical", "J_arm:None:classical", "J_arm:None:torque_pi"}
+    assert set(d.lines) >= {"c_p:None:classical", "J_arm:None:classical",
+                            "J_arm:None:torque_pi"}
     y = d.lines["J_arm:None:torque_pi"][0].get_ydata()
-    np.testing.assert_allclose(y, J[J["controller"] == "torque_pi"]["cutoff_change_pct"])
+    given = J[J["controller"] == "torque_pi"]["cutoff_change_pct"].to_numpy()
+    # points beyond the limit are off scale: marked on the axis edge, not joined
+    far = np.abs(given) > CUTOFF_CHANGE_LIMIT_PCT
+    np.testing.assert_allclose(y[~far], given[~far])
+    assert np.isnan(y[far]).all() and (("J_arm:off_scale" in d.lines) == far.any())
     assert y[0] == 0.0
 
 
