@@ -30,16 +30,16 @@ __all__ = [
 
 #: SI unit of every canonical signal name (paper section II: rad, rad/s, Nm).
 CANONICAL_UNITS: Mapping[str, str] = {
-    "M_mot": "Nm",
+    "M_mot": "N*m",
     "theta_p": "rad",
     "omega_p": "rad/s",
-    "M_tb": "Nm",
+    "M_tb": "N*m",
     "theta_p_ref": "rad",
     "omega_s": "rad/s",
     "theta_s": "rad",
-    "M_d": "Nm",
-    "M_arm": "Nm",
-    "M_tb_ref": "Nm",
+    "M_d": "N*m",
+    "M_arm": "N*m",
+    "M_tb_ref": "N*m",
 }
 
 

@@ -287,7 +287,7 @@ def test_project_writer_layouts_exact(tmp_path, layout, message_index):
     md = result.metadata()
     assert rec.metadata.system == md["system"] and rec.metadata.experiment == md["experiment"]
     assert rec.metadata.i_mot == float(md["i_mot"])
-    assert rec.metadata.units["M_mot"] == "Nm" and not rec.metadata.warnings
+    assert rec.metadata.units["M_mot"] == "N*m" and not rec.metadata.warnings
 
 
 def test_metadata_found_without_metadata_index(tmp_path, mk):
