@@ -42,6 +42,8 @@ _LAZY = {
     "Recording": "sysid.recording",
     "estimate": "sysid.estimation",
     "fit": "sysid.identification",
+    "batch": "sysid.fleet",
+    "fleet": "sysid.fleet",
     "FitResult": "sysid.identification",
     "analysis": "sysid.analysis",
     "controllers": "sysid.controllers",

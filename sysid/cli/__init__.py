@@ -17,7 +17,7 @@ from pathlib import Path
 from sysid.errors import SysidError
 
 # Verb modules (sysid/cli/<verb>.py), registered in this order.
-_VERBS = ("fit", "frf", "simulate", "compare", "synth", "report")
+_VERBS = ("fit", "batch", "frf", "simulate", "compare", "synth", "report")
 
 
 def version() -> str:

@@ -11,12 +11,14 @@ import re
 import sys
 import threading
 import time
+import tomllib
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from sysid.errors import ParameterError
 from sysid.progress import Progress
 
 
@@ -236,7 +238,6 @@ def check_output_file(path: str | os.PathLike, option: str) -> Path:
 
 def read_params(path: str | os.PathLike, option: str = "--params"):
     """Read a parameter file, with a one-line error naming it when it is not TOML text."""
-    from sysid.errors import ParameterError
     from sysid.io.paramfile import read_parameter_file
 
     try:
@@ -263,3 +264,40 @@ def resolve_system(system: str | None, params_file: str | None):
     if not system:
         raise ParameterError("give --system {epas,ffb} or --params FILE")
     return system, presets.parameters_for(system)
+
+
+def load_gains(text: str) -> Any:
+    """The controller of a closed-loop log from ``--gains``: ``epas``/``ffb`` (Table II), or a
+    TOML/JSON file holding a controller spec (``type = ...``) or the gains beta0..beta3
+    (and alpha1p for static torque feedback); a spec dict or a controller object."""
+    from sysid.controllers import ClassicalPosition, StaticTorqueFeedback
+    from sysid.system.presets import FFB_OMEGA_FILTER_HZ, gains_for
+
+    if text.lower() in ("epas", "ffb"):
+        g = dict(gains_for(text.lower()))
+        opts = {"omega_filter_hz": FFB_OMEGA_FILTER_HZ} if text.lower() == "ffb" else {}
+        return ClassicalPosition.from_gains(g, **opts)
+    path = Path(text)
+    if not path.is_file():
+        raise FileNotFoundError(f"--gains: file not found: {path}")
+    raw = path.read_text(encoding="utf-8")
+    try:
+        doc = json.loads(raw) if path.suffix.lower() == ".json" else tomllib.loads(raw)
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ParameterError(f"--gains {path}: cannot parse ({exc})") from None
+    if "controller" in doc and isinstance(doc["controller"], dict):
+        doc = doc["controller"]
+    if "type" in doc:
+        return doc  # a spec, built by from_spec
+    if "gains" in doc and isinstance(doc["gains"], dict):
+        doc = {**doc["gains"], **{k: v for k, v in doc.items() if k != "gains"}}
+    betas = ("beta0", "beta1", "beta2", "beta3")
+    if not all(b in doc for b in betas):
+        raise ParameterError(
+            f"--gains {path}: expected a controller spec with 'type' or the gains {betas}, "
+            f"found keys {sorted(doc)}"
+        )
+    opts = {k: doc[k] for k in ("omega_filter_hz", "reference_derivatives") if k in doc}
+    if "alpha1p" in doc:
+        return StaticTorqueFeedback(**{b: doc[b] for b in betas}, alpha1p=doc["alpha1p"], **opts)
+    return ClassicalPosition(**{b: doc[b] for b in betas}, **opts)

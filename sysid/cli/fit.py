@@ -12,14 +12,12 @@ same as ``sysid frf``), the fit from :func:`sysid.identification.pipeline.fit_lo
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
-import tomllib
 from pathlib import Path
 from typing import Any
 
-from sysid.cli._common import Progress, parse_float_list, print_json
+from sysid.cli._common import Progress, load_gains, parse_float_list, print_json
 from sysid.errors import ParameterError
 
 EPILOG = """\
@@ -84,40 +82,6 @@ def register(subparsers: Any) -> None:
                    help="output directory, one subdirectory per system (default: fit-out)")
     p.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
     p.set_defaults(func=run)
-
-
-def _load_gains(text: str) -> Any:
-    from sysid.controllers import ClassicalPosition, StaticTorqueFeedback
-    from sysid.system.presets import FFB_OMEGA_FILTER_HZ, gains_for
-
-    if text.lower() in ("epas", "ffb"):
-        g = dict(gains_for(text.lower()))
-        opts = {"omega_filter_hz": FFB_OMEGA_FILTER_HZ} if text.lower() == "ffb" else {}
-        return ClassicalPosition.from_gains(g, **opts)
-    path = Path(text)
-    if not path.is_file():
-        raise FileNotFoundError(f"--gains: file not found: {path}")
-    raw = path.read_text(encoding="utf-8")
-    try:
-        doc = json.loads(raw) if path.suffix.lower() == ".json" else tomllib.loads(raw)
-    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ParameterError(f"--gains {path}: cannot parse ({exc})") from None
-    if "controller" in doc and isinstance(doc["controller"], dict):
-        doc = doc["controller"]
-    if "type" in doc:
-        return doc  # a spec, built by from_spec
-    if "gains" in doc and isinstance(doc["gains"], dict):
-        doc = {**doc["gains"], **{k: v for k, v in doc.items() if k != "gains"}}
-    betas = ("beta0", "beta1", "beta2", "beta3")
-    if not all(b in doc for b in betas):
-        raise ParameterError(
-            f"--gains {path}: expected a controller spec with 'type' or the gains {betas}, "
-            f"found keys {sorted(doc)}"
-        )
-    opts = {k: doc[k] for k in ("omega_filter_hz", "reference_derivatives") if k in doc}
-    if "alpha1p" in doc:
-        return StaticTorqueFeedback(**{b: doc[b] for b in betas}, alpha1p=doc["alpha1p"], **opts)
-    return ClassicalPosition(**{b: doc[b] for b in betas}, **opts)
 
 
 def _json_object(result, written: list[str]) -> dict[str, Any]:
@@ -260,7 +224,7 @@ def run(args: argparse.Namespace) -> int:
 
     for c in channels:
         parse_channel(c)
-    controller = _load_gains(args.gains) if args.gains else None
+    controller = load_gains(args.gains) if args.gains else None
     if controller is not None and not args.closed_loop:
         args.closed_loop = True
     if args.i_mot is not None and not (args.i_mot > 0 and math.isfinite(args.i_mot)):

@@ -19,6 +19,8 @@ examples:
   sysid simulate --system epas --perturb 7 --duration 120 --f-start 0.05 -o epas_p7.mcap
       parameters scaled by seeded factors in [0.7, 1.4] (i_mot kept); truth in epas_p7.truth.toml
   sysid simulate --system ffb --params fitted.toml --J-arm 0.02 --delay -o ffb_arm.mcap
+  sysid simulate --system epas --population 40 --spread 0.05 --duration 30 -o fleet/
+      40 units around Table I (a few out of tolerance, one corrupt file) for `sysid batch`
 
 Beside LOG.mcap the true parameters are written to LOG.truth.toml (a parameter
 file with a [truth] table: c_p, J_arm, sweep, sensors, controller, seed).
@@ -81,8 +83,38 @@ def register(subparsers) -> None:
     g.add_argument("--signals", help="comma-separated signals to log (default: all)")
     g.add_argument("--no-message-index", action="store_true",
                    help="omit the optional message-index records (smaller files)")
+    g = p.add_argument_group("population (a fleet of units for `sysid batch`)")
+    g.add_argument("--population", type=int, metavar="N",
+                   help="write N logs of units drawn around the plant into the directory -o "
+                        "(sysid.simulation.fleet.write_fleet), with truth.csv and limits.toml")
+    g.add_argument("--spread", type=float, default=0.05,
+                   help="relative std of each parameter over the units (0.05)")
+    g.add_argument("--out-of-tolerance", type=int, metavar="K",
+                   help="units with one parameter out of tolerance (default N // 20, >= 1)")
+    g.add_argument("--outliers", type=int, default=0, metavar="K",
+                   help="units within tolerance but far from the population (0)")
+    g.add_argument("--corrupt", type=int, default=1, metavar="K", help="corrupt files (1)")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     p.set_defaults(func=run)
+
+
+def _population(args: argparse.Namespace) -> int:
+    """--population N: a fleet of N short logs in the directory -o."""
+    from sysid.simulation.fleet import write_fleet
+
+    params = read_params(args.params).parameters if args.params else None
+    truth = write_fleet(args.output, args.population, args.spread, args.seed,
+                        system=args.system, out_of_tolerance=args.out_of_tolerance,
+                        outliers=args.outliers, corrupt=args.corrupt,
+                        duration_s=args.duration, f_start=args.f_start, f_stop=args.f_stop,
+                        nominal=params)
+    if args.json:
+        print_json({"output": str(args.output), "units": len(truth),
+                    "truth": truth.to_dict("records")})
+    else:
+        sys.stdout.write(f"wrote {len(truth)} logs, truth.csv and limits.toml to "
+                         f"{args.output}\n")
+    return 0
 
 
 def _generator(args: argparse.Namespace) -> str:
@@ -137,6 +169,8 @@ def run(args: argparse.Namespace) -> int:
     )
     from sysid.system.presets import parameters_for
 
+    if args.population is not None:
+        return _population(args)
     check_output_file(args.output, "-o")
     check_output_file(truth_path(args.output), "-o")
     if args.params:

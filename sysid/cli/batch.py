@@ -1,0 +1,187 @@
+"""``sysid batch LOG... -o results.parquet``: fit each log on its own, one row per log.
+
+The pipeline of ``sysid fit --per-file`` (:func:`sysid.fleet.fit_one`) over very many
+logs, locally or on a Dask cluster, streamed into a table (:mod:`sysid.fleet`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from typing import Any
+
+from sysid.cli._common import check_output_file, load_gains, parse_float_list, print_json
+from sysid.errors import ParameterError
+
+EPILOG = """\
+examples:
+  sysid batch 'logs/**/*.mcap' -o results.parquet            # local processes, one per CPU
+  sysid batch --from list.txt -o results.csv --workers 8
+  sysid batch 'eol/*.mcap' --scheduler tcp://10.0.0.5:8786 -o eol.parquet --limits limits.toml
+  sysid batch 'eol/*.mcap' -o eol.parquet --resume             # after a crash: only the rest
+  sysid simulate --system epas --population 40 --spread 0.05 --duration 30 -o fleet/
+  sysid batch 'fleet/*.mcap' -o fleet.parquet --limits fleet/limits.toml
+
+LOG: paths or globs (quote them; ** is recursive); --from FILE adds one path or glob a
+line. Each log is fitted on its own; a log that cannot be read or fitted becomes an error
+row (ok empty, error_type and error filled) and never stops the batch. Rows are written
+as they arrive: a journal OUTPUT.partial.jsonl (removed at the end) and the table,
+rewritten every --checkpoint seconds; --resume skips the logs whose content hash is in
+the table or the journal (--retry-errors fits the error rows again).
+
+Executors: --scheduler ADDR (or SYSID_SCHEDULER) runs one task per log on a Dask cluster
+(pip install 'steering-sysid[dask]'); the workers must see the log files under the same
+paths (relative paths are made absolute here). Start its workers with --nthreads 1 for
+the same numbers as a local run. Otherwise --workers N local processes (default: the CPU
+count; 1 fits in this process).
+
+--limits FILE (TOML): per parameter a nominal and a tolerance, top-level max_nrmse and
+optionally system; adds the columns pass and failing:
+  system = "epas"
+  max_nrmse = 0.2
+  [limits.c_tb]
+  nominal = 160.0
+  rel_tol = 0.1        # or abs_tol = 16.0
+Every row also gets outlier / outlier_params: a robust z-score (median/MAD per system)
+beyond --outlier-threshold on some parameter, for the units that pass. The columns are
+listed in docs/batch.md.
+
+--json: a summary (output, counts of logs, fitted, skipped, ok, errors, pass, fail,
+outliers, wall time, logs per minute) on stdout.
+"""
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "batch", help="fit many logs, each on its own, into one table (fleet, end of line)",
+        description="Fit every log on its own (as sysid fit --per-file), locally or on a Dask "
+                    "cluster, one row per log in a Parquet or CSV table.", epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("logs", nargs="*", metavar="LOG", help="log files or globs")
+    p.add_argument("--from", dest="from_file", metavar="LIST",
+                   help="file with one log path or glob a line")
+    p.add_argument("-o", "--output", default="results.parquet", metavar="TABLE",
+                   help="output table: .parquet (default results.parquet) or .csv")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="local worker processes (default: the CPU count)")
+    p.add_argument("--scheduler", metavar="ADDR",
+                   help="Dask scheduler address, e.g. tcp://host:8786 (default: "
+                        "$SYSID_SCHEDULER, else local processes)")
+    p.add_argument("--resume", action="store_true",
+                   help="skip the logs already in the output (by content hash)")
+    p.add_argument("--retry-errors", action="store_true",
+                   help="with --resume: fit the logs of error rows again")
+    p.add_argument("--limits", metavar="TOML", help="acceptance limits (pass/failing columns)")
+    p.add_argument("--outlier-threshold", type=float, default=3.5, metavar="Z",
+                   help="robust z-score of an outlier (default 3.5)")
+    p.add_argument("--checkpoint", type=float, default=30.0, metavar="S",
+                   help="seconds between rewrites of the table (default 30)")
+    g = p.add_argument_group("fit (as sysid fit)")
+    g.add_argument("--signals", metavar="MAP", help="signal map (TOML file) for the logs")
+    g.add_argument("--system", choices=("epas", "ffb"), help="required system")
+    g.add_argument("--i-mot", type=float, metavar="X", help="known gear ratio i_mot")
+    g.add_argument("--band", metavar="F0,F1", help="fit band in Hz (default: the sweep band)")
+    g.add_argument("--force", action="store_true",
+                   help="fit even when --band lies outside a log's excited band")
+    g.add_argument("--channels", default="G23,G33,G43", metavar="LIST",
+                   help="channels in the cost (default G23,G33,G43)")
+    g.add_argument("--closed-loop", action="store_true",
+                   help="closed-loop logs: indirect identification")
+    g.add_argument("--gains", metavar="FILE",
+                   help="controller of closed-loop logs, as for sysid fit (epas, ffb, or a "
+                        "TOML/JSON spec); default: each log's metadata")
+    p.add_argument("--json", action="store_true", help="print a summary as JSON on stdout")
+    p.set_defaults(func=run)
+
+
+def _options(args: argparse.Namespace):
+    from sysid.fleet import FitOptions
+    from sysid.system.model import parse_channel
+
+    band = None
+    if args.band:
+        b = parse_float_list(args.band, name="--band")
+        if len(b) != 2 or not 0 <= b[0] < b[1]:
+            raise ParameterError(f"--band: expected F0,F1 with 0 <= F0 < F1 Hz, got {args.band!r}")
+        band = (b[0], b[1])
+    channels = tuple(c.strip() for c in args.channels.split(",") if c.strip())
+    if not channels:
+        raise ParameterError("--channels: expected a comma-separated list such as G23,G33,G43")
+    for c in channels:
+        parse_channel(c)
+    if args.i_mot is not None and not (args.i_mot > 0 and math.isfinite(args.i_mot)):
+        raise ParameterError(f"--i-mot: expected a positive gear ratio, got {args.i_mot}")
+    signals = os.path.abspath(args.signals) if args.signals else None
+    controller = None
+    if args.gains:
+        controller = load_gains(args.gains)
+        if not isinstance(controller, dict):  # a controller object: its spec goes to workers
+            controller = controller.to_spec()
+    return FitOptions(signals=signals, system=args.system, i_mot=args.i_mot, band=band,
+                      force=args.force, channels=channels,
+                      closed_loop=True if args.closed_loop or controller else None,
+                      controller=controller)
+
+
+def run(args: argparse.Namespace) -> int:
+    import sysid.fleet
+
+    paths = sysid.fleet.collect_paths(args.logs, from_file=args.from_file)
+    if not paths:
+        raise ParameterError("no logs given (LOG... or --from LIST)")
+    options = _options(args)
+    limits = sysid.fleet.read_limits(args.limits) if args.limits else None
+    check_output_file(args.output, "-o")
+    if args.retry_errors and not args.resume:
+        raise ParameterError("--retry-errors needs --resume")
+    if args.workers is not None and args.workers < 1:
+        raise ParameterError(f"--workers: expected N >= 1, got {args.workers}")
+    scheduler = args.scheduler or os.environ.get("SYSID_SCHEDULER") or None
+    fitted = 0
+
+    def count(row: dict) -> None:
+        nonlocal fitted
+        fitted += 1
+
+    t0 = time.perf_counter()
+    table = sysid.fleet.batch(
+        paths, args.output, options=options, scheduler=scheduler, workers=args.workers,
+        resume=args.resume, retry_errors=args.retry_errors, limits=limits,
+        outlier_threshold=args.outlier_threshold, checkpoint_s=args.checkpoint, on_row=count)
+    wall = time.perf_counter() - t0
+    errors = int(table["ok"].isna().sum())
+    summary = {
+        "output": str(args.output), "logs": len(paths), "rows": len(table), "fitted": fitted,
+        "skipped": len(paths) - fitted, "ok": int((table["ok"] == True).sum()),  # noqa: E712
+        "not_ok": int((table["ok"] == False).sum()), "errors": errors,  # noqa: E712
+        "pass": int((table["pass"] == True).sum()) if "pass" in table else None,  # noqa: E712
+        "fail": int((table["pass"] == False).sum()) if "pass" in table else None,  # noqa: E712
+        "outliers": int(table["outlier"].sum()), "wall_s": wall,
+        "logs_per_min": 60.0 * fitted / wall if wall > 0 else None,
+        "executor": f"dask {scheduler}" if scheduler else (
+            "serial" if args.workers == 1 else f"processes ({args.workers or os.cpu_count()})"),
+    }
+    if args.json:
+        print_json(summary)
+        return 0
+    out = sys.stdout
+    out.write(f"{summary['fitted']} logs fitted ({summary['skipped']} skipped as done) in "
+              f"{wall:.1f} s, {summary['logs_per_min'] or 0:.1f} logs/min; {summary['ok']} ok, "
+              f"{summary['not_ok']} not ok, {errors} errors\n")
+    if limits is not None:
+        out.write(f"limits: {summary['pass']} pass, {summary['fail']} fail\n")
+        for r in table[table["pass"] == False].itertuples():  # noqa: E712
+            out.write(f"  FAIL {r.file}: {r.failing}\n")
+    for r in table[table["outlier"]].itertuples():
+        out.write(f"  outlier {r.file}: {r.outlier_params}\n")
+    for r in table[table["ok"].isna()].itertuples():
+        out.write(f"  error {r.file}: {r.error_type}: {r.error}\n")
+    out.write(f"wrote {args.output}\n")
+    return 0
+
+
+__all__ = ["register", "run"]

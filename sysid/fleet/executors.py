@@ -1,0 +1,122 @@
+"""Who runs the fits of a batch: this process, local worker processes, or a Dask cluster.
+
+Each executor takes the tasks (``Task``: the log's position, the path shipped to the
+worker, the path as given) and yields one row per task as the rows arrive, in whatever
+order they finish. A task ships a file path, never data: a cluster's workers must see the
+same file system (the path is made absolute first). At most ``window`` tasks are in
+flight, so a batch of very many logs holds only that many futures.
+
+Dask (:mod:`distributed`) is the engine for clusters; a worker lost mid-task is replaced
+and its task run again by the scheduler (up to its ``allowed-failures``); a task that
+fails that often becomes an error row (``KilledWorker``). For identical numbers in every
+executor run one thread per worker process (``dask worker --nthreads 1``,
+``LocalCluster(threads_per_worker=1)``): the fits set the BLAS to one thread.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import logging
+import multiprocessing
+import os
+from collections.abc import Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from typing import Any
+
+from sysid.fleet.row import FitOptions, error_row, fit_one
+
+__all__ = ["Task", "run_dask", "run_processes", "run_serial"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclasses.dataclass(frozen=True)
+class Task:
+    """One log of a batch: ``order`` (input position), ``path`` (shipped), ``file`` (as given)."""
+
+    order: int
+    path: str
+    file: str
+
+
+def run_serial(tasks: Sequence[Task], options: FitOptions) -> Iterator[dict[str, Any]]:
+    """Fit the logs one after the other in this process."""
+    for t in tasks:
+        yield fit_one(t.path, options, order=t.order, file=t.file)
+
+
+def _context() -> multiprocessing.context.BaseContext:
+    # forkserver: no fork of a threaded parent (the CLI's progress thread, pyarrow's pools)
+    methods = multiprocessing.get_all_start_methods()
+    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+
+
+def run_processes(tasks: Sequence[Task], options: FitOptions, workers: int, *,
+                  window: int | None = None) -> Iterator[dict[str, Any]]:
+    """Fit the logs in ``workers`` local processes (a ProcessPoolExecutor)."""
+    workers = max(1, int(workers))
+    window = max(workers, int(window) if window else 4 * workers)
+    it = iter(tasks)
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=_context())
+    pending: dict[Any, Task] = {}
+    try:
+        for t in itertools.islice(it, window):
+            pending[pool.submit(fit_one, t.path, options, order=t.order, file=t.file)] = t
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                t = pending.pop(fut)
+                exc = fut.exception()
+                yield (error_row(t.order, t.file, exc) if exc is not None else fut.result())
+                for nxt in itertools.islice(it, 1):
+                    pending[pool.submit(fit_one, nxt.path, options, order=nxt.order,
+                                        file=nxt.file)] = nxt
+    finally:
+        for fut in pending:
+            fut.cancel()
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def run_dask(tasks: Sequence[Task], options: FitOptions, client: Any, *,
+             window: int | None = None, key_prefix: str | None = None
+             ) -> Iterator[dict[str, Any]]:
+    """Fit the logs on the Dask cluster of ``client`` (a :class:`distributed.Client`).
+
+    One task per log (``fit_one(path, options)``); the rows stream back through
+    :func:`distributed.as_completed`. ``window`` (default 1000, at least 4 per worker
+    thread) bounds the tasks in flight.
+    """
+    from distributed import as_completed
+
+    if window is None:
+        threads = sum(client.nthreads().values()) or 1
+        window = max(1000, 4 * threads)
+    prefix = key_prefix or f"sysid-fit-{os.urandom(4).hex()}"
+    it = iter(tasks)
+    by_key: dict[str, Task] = {}
+
+    def submit(t: Task) -> Any:
+        fut = client.submit(fit_one, t.path, options, order=t.order, file=t.file,
+                            key=f"{prefix}-{t.order}", pure=False)
+        by_key[fut.key] = t
+        return fut
+
+    first = [submit(t) for t in itertools.islice(it, window)]
+    ac = as_completed(first)
+    try:
+        for fut in ac:
+            t = by_key.pop(fut.key)
+            try:
+                row = fut.result()
+            except Exception as exc:  # noqa: BLE001 - KilledWorker, a lost task: an error row
+                row = error_row(t.order, t.file, exc)
+            finally:
+                fut.release()
+            yield row
+            for nxt in itertools.islice(it, 1):
+                ac.add(submit(nxt))
+    finally:
+        remaining = list(getattr(ac, "futures", ()))
+        if remaining:
+            client.cancel(remaining)
