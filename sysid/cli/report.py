@@ -24,6 +24,9 @@ examples:
       use an H-infinity controller file written by `sysid synth` instead of synthesizing
   sysid report --system ffb -o ffb-presets.pdf --no-hinf
       the paper's Table I parameters, without H-infinity
+  sysid report --batch results.parquet --limits limits.toml -o fleet.pdf
+      the fleet report of a `sysid batch` table (parquet or CSV): counts, parameter
+      histograms, control charts, failures and outliers (--system selects one system)
 """
 
 
@@ -37,7 +40,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("logs", nargs="*", metavar="LOG", help="sweep logs (MCAP, CSV, ...) to fit")
     p.add_argument("--params", metavar="FILE", help="parameter file (TOML) from `sysid fit`")
     p.add_argument("--system", choices=("epas", "ffb"),
-                   help="system; without logs or --params: the paper's Table I preset")
+                   help="system; without logs or --params: the paper's Table I preset; "
+                        "with --batch: report the rows of this system")
     p.add_argument("--signals", metavar="MAP", help="signal map (TOML) for the logs")
     p.add_argument("--controller", metavar="FILE",
                    help="H-infinity controller file (JSON) from `sysid synth`")
@@ -45,6 +49,10 @@ def register(subparsers: Any) -> None:
     p.add_argument("--alpha1p", type=float, metavar="X",
                    help="negative static torque-feedback gain alpha1' (default: Table II for "
                         "EPAS, chosen by Proposition 3.1 for FFb)")
+    p.add_argument("--batch", metavar="FILE",
+                   help="table from `sysid batch` (.parquet or .csv): write the fleet report")
+    p.add_argument("--limits", metavar="FILE",
+                   help="production limits (TOML) for the fleet report of --batch")
     p.add_argument("--date", help="date printed on the title page (default: from the inputs)")
     p.add_argument("-o", "--output", required=True, metavar="PDF", help="output PDF path")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
@@ -59,6 +67,8 @@ def run(args: argparse.Namespace) -> int:
     from sysid.system.presets import parameters_for
 
     t0 = time.perf_counter()
+    if args.batch or args.limits:
+        return _run_batch(args, t0)
     if args.logs and args.params:
         raise ParameterError("give either LOG files or --params, not both")
     check_output_file(args.output, "-o")
@@ -106,6 +116,42 @@ def run(args: argparse.Namespace) -> int:
         bar.next("render PDF")
         with bar.ticking():
             titles = write_report_pdf(content, args.output)
+    elapsed = time.perf_counter() - t0
+    if args.json:
+        out = content.summary()
+        out.update({"output": str(args.output), "pages": titles, "elapsed_s": elapsed})
+        print_json(out)
+    else:
+        sys.stderr.write(f"sysid report: wrote {args.output} ({len(titles)} pages, "
+                         f"{elapsed:.1f} s)\n")
+    return 0
+
+
+def _run_batch(args: argparse.Namespace, t0: float) -> int:
+    """``--batch FILE [--limits FILE]``: the fleet report."""
+    from sysid.fleet.limits import read_limits
+    from sysid.plots.fleet import write_fleet_pdf
+    from sysid.report.fleet import compute_fleet, read_fleet_table
+
+    if not args.batch:
+        raise ParameterError("--limits is for the fleet report: give --batch FILE with it")
+    clash = [name for name, given in (
+        ("LOG files", args.logs), ("--params", args.params), ("--signals", args.signals),
+        ("--controller", args.controller), ("--no-hinf", args.no_hinf),
+        ("--alpha1p", args.alpha1p is not None), ("--date", args.date)) if given]
+    if clash:
+        raise ParameterError(f"--batch writes the fleet report: {', '.join(clash)} cannot be "
+                             "given with it")
+    check_output_file(args.output, "-o")
+    with stages(3, "read the table") as bar:
+        table = read_fleet_table(args.batch)
+        limits = read_limits(args.limits) if args.limits else None
+        bar.next("compute")
+        content = compute_fleet(table, limits, system=args.system,
+                                sources={"table": args.batch, "limits": args.limits})
+        bar.next("render PDF")
+        with bar.ticking():
+            titles = write_fleet_pdf(content, args.output)
     elapsed = time.perf_counter() - t0
     if args.json:
         out = content.summary()

@@ -21,6 +21,8 @@ Fig. 9c–f step responses                  :func:`plot_step_responses`
 tables of the report                      :func:`plot_table`
 the report's pages, the PDF               :mod:`sysid.plots.report_pages`
                                           (:func:`write_report_pdf`)
+fleet: histograms, control charts, PDF    :mod:`sysid.plots.fleet`
+                                          (:func:`~sysid.plots.fleet.write_fleet_pdf`)
 ========================================  =====================================
 """
 

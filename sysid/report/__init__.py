@@ -9,6 +9,10 @@ module                             holds
                                    their labels, the H∞ design (:func:`synthesize_for_report`)
 :mod:`sysid.report.content`        :func:`compute_report` -> the frozen :class:`ReportContent`
                                    (JSON-safe ``summary()``)
+:mod:`sysid.report.fleet`          the fleet report of a ``sysid batch`` table:
+                                   :func:`~sysid.report.fleet.compute_fleet` -> the frozen
+                                   :class:`~sysid.report.fleet.FleetContent`; verdicts against
+                                   the batch's limits (:mod:`sysid.fleet.limits`)
 =================================  =====================================================
 
 The H∞ design comes from a controller file
