@@ -11,6 +11,12 @@ and its task run again by the scheduler (up to its ``allowed-failures``); a task
 fails that often becomes an error row (``KilledWorker``). For identical numbers in every
 executor run one thread per worker process (``dask worker --nthreads 1``,
 ``LocalCluster(threads_per_worker=1)``): the fits set the BLAS to one thread.
+
+Dask's nanny starts its workers with ``MALLOC_TRIM_THRESHOLD_=65536``, which fixes glibc's
+mmap threshold at 128 KiB and returns memory to the system after nearly every numpy
+temporary of a fit: measured on 2 cores, a fit took 0.81 s in such a worker against 0.43 s
+in this process, and 0.54 s once the worker's thresholds were raised (``mallopt``, see
+:func:`heap_friendly_malloc`). The Dask tasks raise them once per worker process.
 """
 
 from __future__ import annotations
@@ -20,13 +26,15 @@ import itertools
 import logging
 import multiprocessing
 import os
+import sys
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
 
 from sysid.fleet.row import FitOptions, error_row, fit_one
 
-__all__ = ["Task", "run_dask", "run_processes", "run_serial"]
+__all__ = ["Task", "fit_on_worker", "heap_friendly_malloc", "run_dask", "run_processes",
+           "run_serial"]
 
 log = logging.getLogger(__name__)
 
@@ -38,6 +46,41 @@ class Task:
     order: int
     path: str
     file: str
+
+
+#: glibc ``mallopt`` parameters (``<malloc.h>``) and the values a batch worker uses: keep
+#: freed memory up to 128 MiB and serve allocations below 32 MiB from the heap.
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
+WORKER_TRIM_THRESHOLD, WORKER_MMAP_THRESHOLD = 128 * 2**20, 32 * 2**20
+_malloc_tuned = False
+
+
+def heap_friendly_malloc() -> bool:
+    """Raise glibc's trim and mmap thresholds in this process (once; Linux/glibc only).
+
+    Written by hand because no library exposes ``mallopt``; a worker keeps at most
+    ``WORKER_TRIM_THRESHOLD`` of freed memory more than it would, bounded per process.
+    Returns whether the thresholds are (now) set.
+    """
+    global _malloc_tuned
+    if _malloc_tuned or not sys.platform.startswith("linux"):
+        return _malloc_tuned
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        _malloc_tuned = bool(libc.mallopt(M_TRIM_THRESHOLD, WORKER_TRIM_THRESHOLD)
+                             and libc.mallopt(M_MMAP_THRESHOLD, WORKER_MMAP_THRESHOLD))
+    except (OSError, AttributeError):  # not glibc (musl, ...): leave the allocator alone
+        _malloc_tuned = False
+    return _malloc_tuned
+
+
+def fit_on_worker(path: str, options: FitOptions, *, order: int, file: str) -> dict[str, Any]:
+    """:func:`fit_one` as a Dask task: the worker's allocator made heap-friendly first."""
+    heap_friendly_malloc()
+    return fit_one(path, options, order=order, file=file)
 
 
 def run_serial(tasks: Sequence[Task], options: FitOptions) -> Iterator[dict[str, Any]]:
@@ -97,7 +140,7 @@ def run_dask(tasks: Sequence[Task], options: FitOptions, client: Any, *,
     by_key: dict[str, Task] = {}
 
     def submit(t: Task) -> Any:
-        fut = client.submit(fit_one, t.path, options, order=t.order, file=t.file,
+        fut = client.submit(fit_on_worker, t.path, options, order=t.order, file=t.file,
                             key=f"{prefix}-{t.order}", pure=False)
         by_key[fut.key] = t
         return fut

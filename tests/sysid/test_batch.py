@@ -319,3 +319,16 @@ def test_batch_without_output_returns_the_table():
     assert t["error_type"].tolist() == ["FileNotFoundError"] * 2
     assert "pass" not in t and not t["outlier"].any()
     assert time.perf_counter() - t0 < 5
+
+
+def test_dask_worker_allocator_made_heap_friendly():
+    """The Dask tasks raise glibc's thresholds (Dask's nanny sets MALLOC_TRIM_THRESHOLD_=64 KiB,
+    which doubled the fit time); idempotent, and a no-op off glibc."""
+    import ctypes.util
+    import sys
+
+    from sysid.fleet.executors import heap_friendly_malloc
+
+    expected = sys.platform.startswith("linux") and ctypes.util.find_library("c") is not None
+    assert heap_friendly_malloc() is expected
+    assert heap_friendly_malloc() is expected
