@@ -116,6 +116,11 @@ def run(args: argparse.Namespace) -> int:
         bar.next("render PDF")
         with bar.ticking():
             titles = write_report_pdf(content, args.output)
+    return _done(args, content, titles, t0)
+
+
+def _done(args: argparse.Namespace, content: Any, titles: list[str], t0: float) -> int:
+    """The closing output of both reports: the summary as JSON, or one line on stderr."""
     elapsed = time.perf_counter() - t0
     if args.json:
         out = content.summary()
@@ -152,15 +157,7 @@ def _run_batch(args: argparse.Namespace, t0: float) -> int:
         bar.next("render PDF")
         with bar.ticking():
             titles = write_fleet_pdf(content, args.output)
-    elapsed = time.perf_counter() - t0
-    if args.json:
-        out = content.summary()
-        out.update({"output": str(args.output), "pages": titles, "elapsed_s": elapsed})
-        print_json(out)
-    else:
-        sys.stderr.write(f"sysid report: wrote {args.output} ({len(titles)} pages, "
-                         f"{elapsed:.1f} s)\n")
-    return 0
+    return _done(args, content, titles, t0)
 
 
 __all__ = ["register", "run"]

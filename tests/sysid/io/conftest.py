@@ -162,6 +162,7 @@ def mk():
     """The writers and constants above, as one namespace."""
     return types.SimpleNamespace(
         T0=T0, PERIOD=PERIOD, SIGNALS=SIGNALS, METADATA=METADATA, CONTROLLER=CONTROLLER,
+        JOINTSTATE_MSGDEF=JOINTSTATE_MSGDEF,
         values=values, stamps=stamps, bundled=write_bundled, per_topic_json=write_per_topic_json,
         per_topic_ros2=write_per_topic_ros2, joint_states=write_joint_states,
         protobuf=write_protobuf)

@@ -19,23 +19,6 @@ pytest.importorskip("mcap_ros2")
 
 DOC = Path(__file__).resolve().parents[3] / "docs" / "signal-maps.md"
 
-JOINT_STATE = """\
-std_msgs/Header header
-string[] name
-float64[] position
-float64[] velocity
-float64[] effort
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-"""
-
-
 def _doc_map() -> dict:
     """The first ```toml block of the guide."""
     blocks = re.findall(r"```toml\n(.*?)```", DOC.read_text(encoding="utf-8"), flags=re.S)
@@ -43,7 +26,7 @@ def _doc_map() -> dict:
     return tomllib.loads(blocks[0])
 
 
-def _write_vehicle_log(path: Path, n: int = 400) -> dict[str, np.ndarray]:
+def _write_vehicle_log(path: Path, joint_state_msgdef: str, n: int = 400) -> dict[str, np.ndarray]:
     """The guide's vehicle: JointState (wheel, motor; degrees at the motor side) and two
     Float64 topics, 1 kHz; returns the raw values written."""
     import mcap_ros2.writer
@@ -54,7 +37,7 @@ def _write_vehicle_log(path: Path, n: int = 400) -> dict[str, np.ndarray]:
     t = 1_700_000_000_000_000_000 + np.arange(n, dtype=np.int64) * 1_000_000
     with open(path, "wb") as f:
         w = mcap_ros2.writer.Writer(f)
-        js = w.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE)
+        js = w.register_msgdef("sensor_msgs/msg/JointState", joint_state_msgdef)
         f64 = w.register_msgdef("std_msgs/msg/Float64", "float64 data")
         for i in range(n):
             stamp = int(t[i])
@@ -73,9 +56,9 @@ def _write_vehicle_log(path: Path, n: int = 400) -> dict[str, np.ndarray]:
     return raw
 
 
-def test_guide_example_map_loads_a_ros2_vehicle_log(tmp_path):
+def test_guide_example_map_loads_a_ros2_vehicle_log(tmp_path, mk):
     path = tmp_path / "vehicle.mcap"
-    raw = _write_vehicle_log(path)
+    raw = _write_vehicle_log(path, mk.JOINTSTATE_MSGDEF)
     rec = sysid.load(path, signals=_doc_map())
     s = rec.signals
     deg = math.pi / 180.0
@@ -87,10 +70,10 @@ def test_guide_example_map_loads_a_ros2_vehicle_log(tmp_path):
     np.testing.assert_allclose(np.diff(s.index), 1e-3, rtol=1e-9)
 
 
-def test_guide_example_map_from_a_toml_file_and_header_stamps(tmp_path):
+def test_guide_example_map_from_a_toml_file_and_header_stamps(tmp_path, mk):
     """The same map as a file, with time = "header": the stamps equal the log times here."""
     path = tmp_path / "vehicle.mcap"
-    raw = _write_vehicle_log(path)
+    raw = _write_vehicle_log(path, mk.JOINTSTATE_MSGDEF)
     text = re.findall(r"```toml\n(.*?)```", DOC.read_text(encoding="utf-8"), flags=re.S)[0]
     # only the JointState topic has a header; map the signals of that topic alone
     lines = [ln for ln in text.splitlines()
@@ -102,9 +85,9 @@ def test_guide_example_map_from_a_toml_file_and_header_stamps(tmp_path):
                                rtol=1e-15)
 
 
-def test_guide_errors_topic_listing_and_bad_map(tmp_path):
+def test_guide_errors_topic_listing_and_bad_map(tmp_path, mk):
     path = tmp_path / "vehicle.mcap"
-    _write_vehicle_log(path, n=50)
+    _write_vehicle_log(path, mk.JOINTSTATE_MSGDEF, n=50)
     with pytest.raises(MissingSignalError, match=r"/eps/joint_states"):
         sysid.load(path, signals={"M_mot": "/eps/motor_torq:data"})
     with pytest.raises(MissingSignalError, match="they contain data"):
