@@ -8,7 +8,14 @@ from typing import Any
 import numpy as np
 
 from sysid.plots._drawn import Drawn
-from sysid.plots.style import CONTROLLER_STYLES, bode_axes, format_bode, mag_db, phase_deg
+from sysid.plots.style import (
+    CONTROLLER_STYLES,
+    bode_axes,
+    format_bode,
+    mag_db,
+    phase_deg,
+    place_legend,
+)
 
 #: How far beyond the excited band the figure reaches (factor on each edge).
 MARGIN = 3.0
@@ -133,6 +140,7 @@ def plot_frf(h: Any, *, fig=None, title: str | None = None, note: str | None = N
     lines: dict[str, list] = {}
     rel = getattr(h, "magnitude_rel_error", None)
     phase_std = getattr(h, "phase_std_rad", None)
+    err_size: dict[int, str] = {}  # the random-error band's median width, per panel
     for col, (i, j) in enumerate(pairs):
         out, inp = h.output_names[i], h.input_names[j]
         key = f"{out}/{inp}"
@@ -162,11 +170,12 @@ def plot_frf(h: Any, *, fig=None, title: str | None = None, note: str | None = N
             ok = np.isfinite(err) & np.isfinite(mag) & inv  # outside: noise, drawn grey
             if ok.any():
                 width = 20 * np.log10(1 + 2 * err[ok & inv]) if (ok & inv).any() else None
-                size = "" if width is None else f", median ±{np.median(width):.2g} dB in band"
+                if width is not None:
+                    err_size[col] = f"±2σ median ±{np.median(width):.2g} dB in band"
                 lo = mag_db(np.abs(resp) * np.clip(1 - 2 * err, 1e-3, None))
                 hi = mag_db(np.abs(resp) * (1 + 2 * err))
                 ax_m.fill_between(fv, lo, hi, where=ok, color="tab:blue", alpha=0.3, lw=0.6,
-                                  edgecolor="tab:blue", label=f"±2σ random error{size}",
+                                  edgecolor="tab:blue", label="±2σ random error",
                                   zorder=3)
         if phase_std is not None:
             sd = np.degrees(np.asarray(phase_std)[i, j][view])
@@ -180,7 +189,8 @@ def plot_frf(h: Any, *, fig=None, title: str | None = None, note: str | None = N
         unit = _unit_text(h.units.get(out, "")), _unit_text(h.units.get(inp, ""))
         frf_unit = f"{unit[0]}/{unit[1]}" if all(unit) else "-"
         format_bode(ax_m, ax_p, mag_label=f"|{out}/{inp}| [dB re 1 {frf_unit}]")
-        ax_m.set_title(f"{out} / {inp}")
+        ax_m.set_title(f"{out} / {inp}" + (f"\n({err_size[col]})" if col in err_size else ""),
+                       fontsize="medium")
         if with_coh:
             ax_c = axes[2, col]
             drawn.append(ax_c.plot(fv, np.asarray(h.coherence)[i, j][view], color="0.2",
@@ -192,7 +202,13 @@ def plot_frf(h: Any, *, fig=None, title: str | None = None, note: str | None = N
         if band is not None and fv.size:
             ax_m.set_xlim(fv[0], fv[-1])
         lines[key] = drawn
-        ax_m.legend(loc="best", fontsize="x-small")
+    # one legend for all panels, where it covers no data (decided on the final layout)
+    entries: dict[str, Any] = {}
+    for ax in axes[0, :]:
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            entries.setdefault(label, handle)
+    place_legend(fig, list(entries.values()), list(entries), list(axes.ravel()),
+                 fontsize="x-small")
     head = title if title is not None else f"{h.estimator} estimate, {h.n_averages} average(s)"
     if note is None:
         note = NOTES.get(str((getattr(h, "settings", None) or {}).get("method", "")), "")

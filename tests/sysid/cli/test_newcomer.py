@@ -294,7 +294,11 @@ def test_frf_plot_spans_the_excited_band():
     phase = drawn.lines["theta_p/M_mot"][1].get_ydata()
     assert np.all(np.abs(phase) < 360.0)
     assert -400.0 < ax_p.get_ylim()[0] and ax_p.get_ylim()[1] < 400.0
-    labels = [t.get_text() for t in ax_m.get_legend().get_texts()]
+    # one legend for the figure (placed at draw time where it covers least); the error band's size
+    # per panel in its title
+    assert len(drawn.fig.legends) == 1 and all(a.get_legend() is None for a in drawn.fig.axes)
+    labels = [t.get_text() for t in drawn.fig.legends[0].get_texts()]
     assert any(t.startswith("excited band") for t in labels)
     assert any(t.startswith("±2σ random error") for t in labels)
+    assert "±2σ median ±" in ax_m.get_title()
     assert NOTES["joint_io"].split(":")[0] in drawn.fig.get_suptitle().replace("\n", " ")
