@@ -301,3 +301,44 @@ def load_gains(text: str) -> Any:
     if "alpha1p" in doc:
         return StaticTorqueFeedback(**{b: doc[b] for b in betas}, alpha1p=doc["alpha1p"], **opts)
     return ClassicalPosition(**{b: doc[b] for b in betas}, **opts)
+
+
+def add_fit_options(p: Any) -> None:
+    """The options of one log's fit, shared by ``fit`` and ``batch`` (a parser or a group)."""
+    p.add_argument("--signals", metavar="MAP", help="signal map (TOML file) for the logs")
+    p.add_argument("--system", choices=("epas", "ffb"),
+                   help="system (default: the log's metadata; another one is an error)")
+    p.add_argument("--i-mot", type=float, metavar="X", help="known gear ratio i_mot")
+    p.add_argument("--band", metavar="F0,F1", help="fit band in Hz (default: the sweep band)")
+    p.add_argument("--force", action="store_true",
+                   help="fit even when --band lies outside a log's excited band (the result "
+                        "is then marked not ok)")
+    p.add_argument("--channels", default="G23,G33,G43", metavar="LIST",
+                   help="channels in the cost (default G23,G33,G43)")
+    p.add_argument("--closed-loop", action="store_true",
+                   help="closed-loop log: indirect identification (and the direct fit)")
+    p.add_argument("--gains", metavar="FILE",
+                   help="controller of a closed-loop log: epas, ffb (Table II) or a TOML/JSON "
+                        "spec, see sysid fit --help (default: the log's metadata)")
+
+
+def fit_arguments(args: Any) -> tuple[tuple[float, float] | None, tuple[str, ...]]:
+    """``--band`` and ``--channels`` parsed, and ``--i-mot`` checked (options of
+    :func:`add_fit_options`); one-line errors."""
+    from sysid.system.model import parse_channel
+
+    band = None
+    if args.band:
+        b = parse_float_list(args.band, name="--band")
+        if len(b) != 2 or not 0 <= b[0] < b[1]:
+            raise ParameterError(
+                f"--band: expected F0,F1 with 0 <= F0 < F1 Hz, got {args.band!r}")
+        band = (b[0], b[1])
+    channels = tuple(c.strip() for c in args.channels.split(",") if c.strip())
+    if not channels:
+        raise ParameterError("--channels: expected a comma-separated list such as G23,G33,G43")
+    for c in channels:
+        parse_channel(c)
+    if args.i_mot is not None and not (args.i_mot > 0 and math.isfinite(args.i_mot)):
+        raise ParameterError(f"--i-mot: expected a positive gear ratio, got {args.i_mot}")
+    return band, channels

@@ -7,13 +7,18 @@ logs, locally or on a Dask cluster, streamed into a table (:mod:`sysid.fleet`).
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 import time
 from typing import Any
 
-from sysid.cli._common import check_output_file, load_gains, parse_float_list, print_json
+from sysid.cli._common import (
+    add_fit_options,
+    check_output_file,
+    fit_arguments,
+    load_gains,
+    print_json,
+)
 from sysid.errors import ParameterError
 
 EPILOG = """\
@@ -80,41 +85,15 @@ def register(subparsers: Any) -> None:
                    help="robust z-score of an outlier (default 3.5)")
     p.add_argument("--checkpoint", type=float, default=30.0, metavar="S",
                    help="seconds between rewrites of the table (default 30)")
-    g = p.add_argument_group("fit (as sysid fit)")
-    g.add_argument("--signals", metavar="MAP", help="signal map (TOML file) for the logs")
-    g.add_argument("--system", choices=("epas", "ffb"), help="required system")
-    g.add_argument("--i-mot", type=float, metavar="X", help="known gear ratio i_mot")
-    g.add_argument("--band", metavar="F0,F1", help="fit band in Hz (default: the sweep band)")
-    g.add_argument("--force", action="store_true",
-                   help="fit even when --band lies outside a log's excited band")
-    g.add_argument("--channels", default="G23,G33,G43", metavar="LIST",
-                   help="channels in the cost (default G23,G33,G43)")
-    g.add_argument("--closed-loop", action="store_true",
-                   help="closed-loop logs: indirect identification")
-    g.add_argument("--gains", metavar="FILE",
-                   help="controller of closed-loop logs, as for sysid fit (epas, ffb, or a "
-                        "TOML/JSON spec); default: each log's metadata")
+    add_fit_options(p.add_argument_group("fit (as sysid fit)"))
     p.add_argument("--json", action="store_true", help="print a summary as JSON on stdout")
     p.set_defaults(func=run)
 
 
 def _options(args: argparse.Namespace):
     from sysid.fleet import FitOptions
-    from sysid.system.model import parse_channel
 
-    band = None
-    if args.band:
-        b = parse_float_list(args.band, name="--band")
-        if len(b) != 2 or not 0 <= b[0] < b[1]:
-            raise ParameterError(f"--band: expected F0,F1 with 0 <= F0 < F1 Hz, got {args.band!r}")
-        band = (b[0], b[1])
-    channels = tuple(c.strip() for c in args.channels.split(",") if c.strip())
-    if not channels:
-        raise ParameterError("--channels: expected a comma-separated list such as G23,G33,G43")
-    for c in channels:
-        parse_channel(c)
-    if args.i_mot is not None and not (args.i_mot > 0 and math.isfinite(args.i_mot)):
-        raise ParameterError(f"--i-mot: expected a positive gear ratio, got {args.i_mot}")
+    band, channels = fit_arguments(args)
     signals = os.path.abspath(args.signals) if args.signals else None
     controller = None
     if args.gains:

@@ -17,7 +17,13 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from sysid.cli._common import Progress, load_gains, parse_float_list, print_json
+from sysid.cli._common import (
+    Progress,
+    add_fit_options,
+    fit_arguments,
+    load_gains,
+    print_json,
+)
 from sysid.errors import ParameterError
 
 EPILOG = """\
@@ -65,18 +71,7 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("logs", nargs="+", metavar="LOG",
                    help="log files (MCAP, CSV, Parquet, MAT, MF4)")
-    p.add_argument("--signals", metavar="MAP", help="signal map (TOML file) for the logs")
-    p.add_argument("--system", choices=("epas", "ffb"), help="system (default: log metadata)")
-    p.add_argument("--i-mot", type=float, metavar="X", help="known gear ratio i_mot")
-    p.add_argument("--band", metavar="F0,F1", help="fit band in Hz (default: the sweep band)")
-    p.add_argument("--force", action="store_true",
-                   help="fit even when --band lies outside a log's excited band (the result "
-                        "is then marked not ok)")
-    p.add_argument("--channels", default="G23,G33,G43", metavar="LIST",
-                   help="channels in the cost (default G23,G33,G43)")
-    p.add_argument("--closed-loop", action="store_true",
-                   help="closed-loop log: indirect identification (and the direct fit)")
-    p.add_argument("--gains", metavar="FILE", help="controller of a closed-loop log (see below)")
+    add_fit_options(p)
     p.add_argument("--per-file", action="store_true", help="fit each log on its own")
     p.add_argument("-o", "--output", default="fit-out", metavar="DIR",
                    help="output directory, one subdirectory per system (default: fit-out)")
@@ -210,25 +205,10 @@ def run(args: argparse.Namespace) -> int:
     from sysid.identification.gates import check_band, check_system
     from sysid.identification.pipeline import fit_logs
 
-    band = None
-    if args.band:
-        b = parse_float_list(args.band, name="--band")
-        if len(b) != 2 or not 0 <= b[0] < b[1]:
-            raise ParameterError(
-                f"--band: expected F0,F1 with 0 <= F0 < F1 Hz, got {args.band!r}")
-        band = (b[0], b[1])
-    channels = tuple(c.strip() for c in args.channels.split(",") if c.strip())
-    if not channels:
-        raise ParameterError("--channels: expected a comma-separated list such as G23,G33,G43")
-    from sysid.system.model import parse_channel
-
-    for c in channels:
-        parse_channel(c)
+    band, channels = fit_arguments(args)
     controller = load_gains(args.gains) if args.gains else None
     if controller is not None and not args.closed_loop:
         args.closed_loop = True
-    if args.i_mot is not None and not (args.i_mot > 0 and math.isfinite(args.i_mot)):
-        raise ParameterError(f"--i-mot: expected a positive gear ratio, got {args.i_mot}")
     paths = [Path(p) for p in args.logs]
     for p in paths:
         if not p.exists():

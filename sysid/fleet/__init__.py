@@ -100,7 +100,14 @@ from sysid.fleet.row import (
     file_hash,
     fit_one,
 )
-from sysid.fleet.store import ResultStore, journal_path, read_rows, read_table, write_table
+from sysid.fleet.store import (
+    ResultStore,
+    journal_path,
+    normalize,
+    read_rows,
+    read_table,
+    write_table,
+)
 from sysid.progress import Progress
 
 __all__ = [
@@ -313,8 +320,6 @@ def batch(
         if store is not None:
             table = store.close(complete=complete)
     if store is None:
-        from sysid.fleet.store import normalize
-
         df = pd.DataFrame(rows, columns=list(FIT_COLUMNS)).sort_values("order", kind="stable")
         table = normalize(finish(df.reset_index(drop=True)))
     return table
