@@ -31,8 +31,11 @@ from sysid.system.parameters import SteeringParameters
 _HALF_POWER = 1.0 / math.sqrt(2.0)
 #: Dense search grid of the cut-off definition (Hz).
 CUTOFF_GRID_HZ = np.logspace(-1, np.log10(500.0), 6000)
-#: Grid on which margins are searched (Hz).
-MARGIN_GRID_HZ = np.logspace(-3, np.log10(2000.0), 40000)
+#: Grid on which margin crossings are bracketed (Hz); each is then solved to rounding.
+MARGIN_GRID_HZ = np.logspace(-3, np.log10(2000.0), 8000)
+#: Bisection steps that shrink a bracket of one grid step to below a rounding error of
+#: log10 f (the grid steps are < 1e-3 decade: 1e-3 · 2^-45 ≈ 3e-17).
+_BISECTION_STEPS = 45
 
 
 def _tracked_output(controller: Controller) -> str:
@@ -238,14 +241,87 @@ class Margins:
         return asdict(self)
 
 
-def _crossings(x: np.ndarray, g: np.ndarray) -> list[tuple[int, float]]:
-    """Sign changes of g on grid x: (index, linearly interpolated x)."""
-    idx = np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0]
-    return [(int(i), float(x[i] - g[i] * (x[i + 1] - x[i]) / (g[i + 1] - g[i]))) for i in idx]
+def bisect_log_frequency(func: Callable[[np.ndarray, np.ndarray], np.ndarray], idx: np.ndarray,
+                         lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Roots in log10 f of many real functions at once, each bracketed by a sign change.
+
+    ``func(idx, f_hz)`` evaluates function ``idx[q]`` at ``f_hz[q]`` for every q; entry q's
+    root lies in [lo[q], hi[q]] (log10 Hz) with func of opposite signs at the two ends.
+    Plain bisection, vectorized over the entries (scipy's root finders take one function
+    at a time, and thousands of loops are solved together here), to rounding.
+    """
+    lo, hi = np.array(lo, dtype=float), np.array(hi, dtype=float)
+    if lo.size == 0:
+        return lo
+    s_lo = np.sign(func(idx, 10.0**lo))
+    for _ in range(_BISECTION_STEPS):
+        mid = 0.5 * (lo + hi)
+        same = np.sign(func(idx, 10.0**mid)) == s_lo
+        lo = np.where(same, mid, lo)
+        hi = np.where(same, hi, mid)
+    return 0.5 * (lo + hi)
+
+
+def _per_loop_min(loop: np.ndarray, key: np.ndarray, values: tuple[np.ndarray, ...], m: int
+                  ) -> list[np.ndarray]:
+    """For each of m loops, ``values`` at the entry of smallest ``key`` (NaN if none)."""
+    out = [np.full(m, np.nan) for _ in values]
+    if loop.size:
+        order = np.lexsort((key, loop))
+        first = order[np.unique(loop[order], return_index=True)[1]]
+        for o, v in zip(out, values, strict=True):
+            o[loop[first]] = v[first]
+    return out
+
+
+def margins_batch(loop_gain: Callable[[np.ndarray, np.ndarray], np.ndarray],
+                  L_grid: np.ndarray, f_grid: np.ndarray = MARGIN_GRID_HZ) -> dict[str, np.ndarray]:
+    """Phase and gain margins of many loops at once (definitions of :class:`Margins`).
+
+    Parameters
+    ----------
+    loop_gain : callable
+        ``loop_gain(idx, f_hz)`` → L of loop ``idx[q]`` at ``f_hz[q]`` (complex).
+    L_grid : numpy.ndarray
+        (m, n_f) loop gains on ``f_grid``: crossings are bracketed there and then
+        solved to rounding (:func:`bisect_log_frequency`).
+    f_grid : numpy.ndarray
+        Ascending grid, Hz.
+
+    Returns
+    -------
+    dict of (m,) arrays
+        ``phase_margin_deg``, ``gain_margin_db``, ``gain_crossover_hz``,
+        ``phase_crossover_hz``; NaN where a loop has no such crossing.
+    """
+    L_grid = np.atleast_2d(L_grid)
+    m = L_grid.shape[0]
+    x = np.log10(np.asarray(f_grid, dtype=float))
+    with np.errstate(divide="ignore"):
+        lm = np.log(np.abs(L_grid))
+    # gain crossings |L| = 1, every one: the phase margin is the smallest over them
+    loop, i = np.nonzero(np.sign(lm[:, :-1]) * np.sign(lm[:, 1:]) < 0)
+    xc = bisect_log_frequency(lambda q, f: np.log(np.abs(loop_gain(q, f))), loop, x[i], x[i + 1])
+    Lc = loop_gain(loop, 10.0**xc) if loop.size else np.zeros(0, complex)
+    pm = np.abs(np.degrees(np.angle(-Lc)))          # |180° + ∠L| wrapped to [0, 180]
+    pm_min, wc = _per_loop_min(loop, pm, (pm, 10.0**xc), m)
+    # phase crossings Im L = 0 on the negative real axis: the margin smallest in magnitude
+    loop, i = np.nonzero(np.sign(L_grid.imag[:, :-1]) * np.sign(L_grid.imag[:, 1:]) < 0)
+    xp = bisect_log_frequency(lambda q, f: loop_gain(q, f).imag, loop, x[i], x[i + 1])
+    Lp = loop_gain(loop, 10.0**xp) if loop.size else np.zeros(0, complex)
+    neg = Lp.real < 0
+    loop, xp, Lp = loop[neg], xp[neg], Lp[neg]
+    gm = -20.0 * np.log10(np.abs(Lp.real))
+    gm_min, wp = _per_loop_min(loop, np.abs(gm), (gm, 10.0**xp), m)
+    return {"phase_margin_deg": pm_min, "gain_margin_db": gm_min, "gain_crossover_hz": wc,
+            "phase_crossover_hz": wp}
 
 
 def margins(model: SteeringModel, controller: Controller) -> Margins:
     """Phase and gain margins of the loop broken at the plant input M_mot.
+
+    Crossings are bracketed on :data:`MARGIN_GRID_HZ` and solved to rounding
+    (:func:`margins_batch`, shared with the sampled plants of :mod:`sysid.robustness`).
 
     Examples
     --------
@@ -256,31 +332,11 @@ def margins(model: SteeringModel, controller: Controller) -> Margins:
     True
     """
     f = MARGIN_GRID_HZ
-    L = plant_input_loop_gain(model, controller, f)
-    lf = np.log10(f)
-    mag = np.abs(L)
-    pms, wcs = [], []
-    for i, x in _crossings(lf, np.log(mag)):
-        # phase at the crossing from the interpolated complex value
-        w = (x - lf[i]) / (lf[i + 1] - lf[i])
-        Lc = L[i] * (1 - w) + L[i + 1] * w
-        pms.append(abs(float(np.degrees(np.angle(-Lc)))))  # |180° + ∠L| wrapped
-        wcs.append(10.0**x)
-    gms, wps = [], []
-    for i, x in _crossings(lf, L.imag):
-        w = (x - lf[i]) / (lf[i + 1] - lf[i])
-        Lc = L[i] * (1 - w) + L[i + 1] * w
-        if Lc.real < 0:
-            gms.append(float(-20.0 * np.log10(abs(Lc.real))))
-            wps.append(10.0**x)
-    pm = wc = gm = wp = None
-    if pms:
-        k = int(np.argmin(pms))
-        pm, wc = pms[k], wcs[k]
-    if gms:
-        k = int(np.argmin(np.abs(gms)))
-        gm, wp = gms[k], wps[k]
-    return Margins(pm, gm, wc, wp)
+    out = margins_batch(lambda q, fq: plant_input_loop_gain(model, controller, fq),
+                        plant_input_loop_gain(model, controller, f)[None, :], f)
+    vals = [float(out[k][0]) for k in ("phase_margin_deg", "gain_margin_db",
+                                        "gain_crossover_hz", "phase_crossover_hz")]
+    return Margins(*(None if math.isnan(v) else v for v in vals))
 
 
 # -- other closed-loop responses -----------------------------------------------------------

@@ -9,7 +9,14 @@ import sys
 from typing import Any
 
 from sysid import analysis, presets
-from sysid.cli._common import Progress, parse_float_list, print_json, resolve_system
+from sysid.cli._common import (
+    check_output_file,
+    parse_float_list,
+    print_json,
+    read_params,
+    resolve_system,
+    stages,
+)
 from sysid.controllers import ClassicalPosition, StaticTorqueFeedback, TorquePI
 from sysid.errors import ParameterError
 
@@ -23,10 +30,26 @@ EPILOG = """examples:
   sysid compare --params fit-out/epas/parameters.toml --controller k.json
       the H-infinity controller of `sysid synth` instead of synthesizing it again
 
+  sysid compare --params fit-out/epas/parameters.toml --samples 500 --seed 1 \
+      --plot cutoff_bands.png
+      the same controllers on 500 plants drawn from the fit's uncertainty
+  sysid compare --params fit-out/ffb/parameters.toml --fits fit-out/ffb/*/parameters.toml \
+      --samples 2000 --no-hinf --scheduler tcp://host:8786
+
 --controller FILE: a controller file (JSON) written by `sysid synth`; its system must
 be the one compared (exit 2 otherwise). Without it the H-infinity controller is
 synthesized with the default weights (the slow part of the comparison).
-JSON: "system", "units" (of J_arm) and one row per controller, variant and J_arm.
+
+--samples N: plants drawn from the fitted distribution — log-normal around the fitted
+values with the covariance of the parameter file ([stderr] and [correlation]), or with
+--fits the spread of per-log fits (`sysid fit --per-file`) — each with every controller
+(designed on the nominal plant) and every J_arm. The table gives the nominal value, the
+median and the 5-95 % range over the stable samples, and the probability of instability;
+--sigma K widens every standard deviation K times. Runs in --workers local processes
+(default: the CPU count) or on a Dask cluster (--scheduler ADDR or SYSID_SCHEDULER).
+JSON: "system", "units" (of J_arm) and one row per controller, variant and J_arm;
+with --samples also "sampled": the distribution, the seed and one summary row per
+controller and J_arm.
 """
 
 
@@ -51,6 +74,20 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "instead of synthesizing one")
     p.add_argument("--no-hinf", action="store_true", help="skip the H-infinity controller")
     p.add_argument("--json", action="store_true", help="machine-readable output on stdout")
+    g = p.add_argument_group("over the fitted uncertainty")
+    g.add_argument("--samples", type=int, default=0, metavar="N",
+                   help="plants drawn from the fit's uncertainty (default 0: nominal only)")
+    g.add_argument("--seed", type=int, default=0, help="seed of the samples (default: %(default)s)")
+    g.add_argument("--sigma", type=float, default=1.0, metavar="K",
+                   help="multiply every standard deviation by K (default: %(default)s)")
+    g.add_argument("--fits", nargs="+", metavar="FILE",
+                   help="parameter files of per-log fits: sample from their spread")
+    g.add_argument("--plot", metavar="FILE",
+                   help="PNG of the cut-off bands and the instability probability over J_arm")
+    g.add_argument("--workers", type=int, metavar="N",
+                   help="local worker processes (default: the CPU count)")
+    g.add_argument("--scheduler", metavar="ADDR",
+                   help="Dask scheduler address (default: SYSID_SCHEDULER if set)")
     p.set_defaults(func=run)
 
 
@@ -91,36 +128,134 @@ def load_hinf(path: str, system: str) -> Any:
     return cf.controller
 
 
+def _check_sampling(args: argparse.Namespace) -> None:
+    if args.samples < 0:
+        raise ParameterError(f"--samples: expected N >= 0, got {args.samples}")
+    sampling_only = {"--fits": args.fits, "--plot": args.plot, "--workers": args.workers,
+                     "--scheduler": args.scheduler, "--sigma": args.sigma != 1.0}
+    given = [k for k, v in sampling_only.items() if v]
+    if given and not args.samples:
+        raise ParameterError(f"{', '.join(given)}: only with --samples N")
+    if args.samples and not (args.params or args.fits):
+        raise ParameterError("--samples: give --params FILE (a fit with [stderr]) or --fits "
+                             "FILE... to sample from")
+    if not (args.sigma >= 0 and math.isfinite(args.sigma)):
+        raise ParameterError(f"--sigma: expected a finite K >= 0, got {args.sigma}")
+    if args.workers is not None and args.workers < 1:
+        raise ParameterError(f"--workers: expected N >= 1, got {args.workers}")
+    if args.plot:
+        check_output_file(args.plot, "--plot")
+
+
+def _distribution(args: argparse.Namespace, system: str):
+    from sysid.robustness import PlantDistribution
+
+    if args.fits:
+        pfs = [read_params(f, "--fits") for f in args.fits]
+        other = sorted({pf.system for pf in pfs if pf.system != system})
+        if other:
+            raise ParameterError(f"--fits: fits of {other}, but the system compared is "
+                                 f"{system!r}")
+        dist = PlantDistribution.from_fits(pfs)
+    else:
+        dist = PlantDistribution.from_parameter_file(read_params(args.params))
+    return dist.scaled(args.sigma)
+
+
+def _sampled(args: argparse.Namespace, system: str, ctrls: dict, J_arm: list[float],
+             bar: Any):
+    import os
+
+    from sysid.robustness import compare_samples
+
+    dist = _distribution(args, system)
+    keyed = {_key(name, variant): c for (name, variant), c in ctrls.items()}
+    scheduler = args.scheduler or os.environ.get("SYSID_SCHEDULER") or None
+    client = None
+    if scheduler:
+        from distributed import Client
+
+        client = Client(scheduler)
+    try:
+        grid = sorted(set(J_arm) | set(PLOT_J_ARM)) if args.plot else J_arm
+        res = compare_samples(dist, keyed, grid, n=args.samples, seed=args.seed,
+                              workers=args.workers or os.cpu_count() or 1, client=client,
+                              progress=lambda d, t: bar.note(f"{d}/{t} parts"))
+    finally:
+        if client is not None:
+            client.close()
+    if args.plot:
+        _plot(res, args.plot, system, {k: c.label for k, c in keyed.items()})
+    keep = res.summary["J_arm"].isin(J_arm)
+    return res, res.summary[keep].reset_index(drop=True)
+
+
+#: J_arm grid of the --plot figure, kg*m^2 (with those of --arm-inertia).
+PLOT_J_ARM = tuple(float(j) for j in (0.0, 0.01, 0.02, 0.03, 0.04, 0.057, 0.07, 0.085, 0.1))
+
+
+def _key(name: str, variant: str) -> str:
+    return name if variant in ("ideal", "reduced") else f"{name}:{variant}"
+
+
+def _plot(res: Any, path: str, system: str, labels: dict[str, str]) -> None:
+    from pathlib import Path
+
+    from sysid.io.atomic import atomic_path
+    from sysid.plots import plot_sampled_cutoff
+
+    drawn = plot_sampled_cutoff(res.table, res.nominal, labels=labels, title=(
+        f"{system}: {len(res.samples)} plants, {res.distribution.source}\n"
+        "median and 5-95 % of the stable samples (dashed: nominal)"))
+    with atomic_path(Path(path)) as tmp:
+        drawn.fig.savefig(tmp, format="png", dpi=120)
+
+
 def run(args: argparse.Namespace) -> int:
     J_arm = parse_float_list(args.arm_inertia, name="--arm-inertia")
     if any(j < 0 for j in J_arm):
         raise ParameterError(f"--arm-inertia: expected values >= 0 kg*m^2, got {J_arm}")
     if args.controller and args.no_hinf:
         raise ParameterError("give either --controller FILE or --no-hinf, not both")
+    _check_sampling(args)
+    if args.fits and not args.params and not args.system:
+        args.system = read_params(args.fits[0], "--fits").system
     system, params = resolve_system(args.system, args.params)
     hinf: Any = not args.no_hinf
     if args.controller:
         hinf = load_hinf(args.controller, system)
-    with Progress(2, "controllers") as bar:
+    with stages(3 if args.samples else 2, "controllers") as st:
         if hinf is True:
-            bar.advance(0, "H-infinity synthesis")
-        ctrls = controllers_for(system, params, hinf=hinf)
-        bar.advance(label="closed loops")
+            st.note("H-infinity synthesis")
+        with st.ticking():
+            ctrls = controllers_for(system, params, hinf=hinf)
+        st.next("closed loops")
         rows = []
         for (name, variant), ctrl in ctrls.items():
             for row in analysis.compare(params, {name: ctrl}, J_arm):
                 row["variant"] = variant
                 rows.append(row)
-        bar.advance(label="done")
+        sampled = summary = None
+        if args.samples:
+            st.next(f"{args.samples} sampled plants")
+            with st.ticking():
+                sampled, summary = _sampled(args, system, ctrls, J_arm, st)
     if args.json:
         keys = ("controller", "variant", "label", "J_arm", "cutoff_hz", "peak_db",
                 "phase_margin_deg", "gain_margin_db", "stable")
-        print_json({"system": system, "units": {"J_arm": "kg*m^2"},
-                    "hinf_source": args.controller if args.controller else (
-                        None if args.no_hinf else "synthesized (default weights)"),
-                    "results": [{k: r[k] for k in keys} for r in rows]})
+        out = {"system": system, "units": {"J_arm": "kg*m^2"},
+               "hinf_source": args.controller if args.controller else (
+                   None if args.no_hinf else "synthesized (default weights)"),
+               "results": [{k: r[k] for k in keys} for r in rows]}
+        if sampled is not None:
+            out["sampled"] = {**sampled.to_dict(), "summary": summary.to_dict(orient="records"),
+                              "plot": args.plot}
+        print_json(out)
         return 0
     _print_table(system, rows)
+    if summary is not None:
+        _print_sampled(sampled, summary, {_key(r["controller"], r["variant"]): r["label"]
+                                          for r in rows})
     return 0
 
 
@@ -143,3 +278,32 @@ def _print_table(system: str, rows: list[dict[str, Any]]) -> None:
             f"{_fmt(r['gain_margin_db'], '7.1f'):>7}  {'yes' if r['stable'] else 'NO'}\n"
         )
     out.write("units: J_arm kg*m^2, cut-off Hz, peak dB, PM deg, GM dB\n")
+
+
+def _range(r: Any, k: str, spec: str) -> str:
+    lo, hi = r[f"{k}_q05"], r[f"{k}_q95"]
+    return f"{_fmt(r[f'{k}_median'], spec)} [{_fmt(lo, spec)}, {_fmt(hi, spec)}]".strip()
+
+
+def _print_sampled(res: Any, summary: Any, labels: dict[str, str]) -> None:
+    out = sys.stdout
+    d = res.distribution
+    rel = ", ".join(f"{n} {100 * v:.3g} %" for n, v in d.relative_stderr().items())
+    out.write(f"\nover {len(res.samples)} plants drawn from the {d.source} (seed "
+              f"{res.samples.seed}; relative std: {rel}):\n"
+              "median [5 %, 95 %] over the stable samples; P(unst.) the unstable fraction\n")
+    head = (f"{'controller':<36} {'J_arm':>6} {'cut-off nom.':>12} {'cut-off':>24} "
+            f"{'peak':>20} {'PM':>20} {'P(unst.)':>8}")
+    out.write(head + "\n" + "-" * len(head) + "\n")
+    for _, r in summary.iterrows():
+        out.write(
+            f"{labels.get(r['controller'], r['controller'])[:36]:<36} {r['J_arm']:>6.3f} "
+            f"{_fmt(r['cutoff_hz_nominal'], '12.2f'):>12} {_range(r, 'cutoff_hz', '.2f'):>24} "
+            f"{_range(r, 'peak_db', '.2f'):>20} {_range(r, 'phase_margin_deg', '.1f'):>20} "
+            f"{100 * r['p_unstable']:>7.1f}%\n")
+    worst = summary.loc[summary["p_unstable"].idxmax()] if len(summary) else None
+    if worst is not None and worst["p_unstable"] > 0:
+        out.write(f"worst: {labels.get(worst['controller'], worst['controller'])} at J_arm "
+                  f"{worst['J_arm']:g}: unstable on {100 * worst['p_unstable']:.1f} % of the "
+                  f"samples (most unstable: sample {worst['worst_sample']}, max Re = "
+                  f"{worst['worst_max_real_pole']:.3g} rad/s)\n")

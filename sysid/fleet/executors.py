@@ -33,7 +33,8 @@ from typing import Any
 
 from sysid.fleet.row import FitOptions, error_row, fit_one
 
-__all__ = ["Task", "fit_on_worker", "heap_friendly_malloc", "run_dask", "run_processes",
+__all__ = ["Task", "fit_on_worker", "heap_friendly_malloc", "map_parts", "run_dask",
+           "run_processes",
            "run_serial"]
 
 log = logging.getLogger(__name__)
@@ -163,3 +164,51 @@ def run_dask(tasks: Sequence[Task], options: FitOptions, client: Any, *,
         remaining = list(getattr(ac, "futures", ()))
         if remaining:
             client.cancel(remaining)
+
+
+def _call_on_worker(func: Any, args: tuple) -> Any:
+    heap_friendly_malloc()
+    return func(*args)
+
+
+def map_parts(func: Any, args: Sequence[tuple], *, workers: int = 1, client: Any = None,
+              progress: Any = None) -> list[Any]:
+    """``[func(*a) for a in args]`` on the executors of a batch, results in input order.
+
+    For work split into parts that are independent (the sampled plants of
+    :mod:`sysid.robustness`): in this process (``workers`` ≤ 1, no client), in
+    ``workers`` local processes, or on the Dask cluster of ``client``. ``func`` and the
+    arguments must pickle. ``progress(done, total)`` is called as parts finish.
+    """
+    total = len(args)
+    results: list[Any] = [None] * total
+    done = 0
+    if client is not None:
+        from distributed import as_completed
+
+        futs = {client.submit(_call_on_worker, func, a, pure=False): k
+                for k, a in enumerate(args)}
+        for fut in as_completed(list(futs)):
+            results[futs[fut]] = fut.result()
+            done += 1
+            if progress is not None:
+                progress(done, total)
+        return results
+    if int(workers) <= 1 or total <= 1:
+        for k, a in enumerate(args):
+            results[k] = func(*a)
+            if progress is not None:
+                progress(k + 1, total)
+        return results
+    with ProcessPoolExecutor(max_workers=min(int(workers), total),
+                             mp_context=_context()) as pool:
+        futs = {pool.submit(func, *a): k for k, a in enumerate(args)}
+        pending = set(futs)
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                results[futs[fut]] = fut.result()
+                done += 1
+                if progress is not None:
+                    progress(done, total)
+    return results

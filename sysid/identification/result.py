@@ -431,7 +431,14 @@ class FitResult:
             fit_table["c_p"] = float(self.values["c_p"])
         if self.warnings:
             fit_table["warnings"] = list(self.warnings)
-        return ParameterFile(system=system, parameters=params, stderr=stderr, fit=fit_table)
+        free = [n for n in self.free if n in stderr]
+        correlation = {}
+        if len(free) > 1:
+            idx = [self.free.index(n) for n in free]
+            correlation = {"names": free, "matrix": [[float(self.correlation[i, j]) for j in idx]
+                                                     for i in idx]}
+        return ParameterFile(system=system, parameters=params, stderr=stderr, fit=fit_table,
+                             correlation=correlation)
 
     def to_toml(self, system: str | None = None) -> str:
         """The parameter file text (TOML, ``docs/architecture.md``) of a steering fit."""

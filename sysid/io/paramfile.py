@@ -6,7 +6,12 @@
     [parameters]   # every SteeringParameters field, SI
     b_s = 0.1414
     [stderr]       # optional, same keys; fixed parameters omitted
+    [correlation]  # optional: names (the free parameters), matrix (their correlation)
     [fit]          # optional: ok, reasons, channels, band_hz, rmse, nrmse, source files
+
+``[stderr]`` and ``[correlation]`` together are the fit's covariance of the free
+parameters (:meth:`ParameterFile.covariance`); :mod:`sysid.robustness` samples plants
+from it.
 
 ``[fit]`` of a file written by ``sysid fit`` carries the fit's verdict: ``ok``
 (bool) and ``reasons`` (why it failed its checks, empty when ok;
@@ -29,6 +34,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
+import numpy as np
 import tomli_w
 
 from sysid.errors import ParameterError
@@ -69,6 +75,7 @@ class ParameterFile:
     stderr: Mapping[str, float] = field(default_factory=dict)
     fit: Mapping[str, Any] = field(default_factory=dict)
     extra: Mapping[str, Any] = field(default_factory=dict)
+    correlation: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.system not in SYSTEMS:
@@ -76,6 +83,8 @@ class ParameterFile:
         unknown = [k for k in self.stderr if k not in SteeringParameters.names()]
         if unknown:
             raise ParameterError(f"[stderr]: unknown parameter names {unknown}")
+        object.__setattr__(self, "correlation", MappingProxyType(
+            _checked_correlation(self.correlation, self.stderr)))
         ok = self.fit.get("ok")
         if ok is not None and not isinstance(ok, bool):
             raise ParameterError(f"[fit] ok: expected true or false, got {ok!r}")
@@ -105,10 +114,35 @@ class ParameterFile:
         """Why that fit failed its checks (``[fit] reasons``; empty when ok or not recorded)."""
         return tuple(self.fit.get("reasons", ()))
 
+    def covariance(self) -> tuple[tuple[str, ...], np.ndarray]:
+        """The free parameters' names and covariance (SI units squared) from [stderr] and
+        [correlation]; without [correlation] the parameters are taken as uncorrelated.
+
+        Examples
+        --------
+        >>> from sysid.system.presets import EPAS
+        >>> pf = ParameterFile("epas", EPAS, stderr={"J_s": 0.001, "c_tb": 2.0},
+        ...                    correlation={"names": ["J_s", "c_tb"],
+        ...                                 "matrix": [[1.0, 0.5], [0.5, 1.0]]})
+        >>> names, cov = pf.covariance()
+        >>> names, float(cov[0, 1])
+        (('J_s', 'c_tb'), 0.001)
+        """
+        names = tuple(n for n in SteeringParameters.names() if n in self.stderr)
+        se = np.array([float(self.stderr[n]) for n in names])
+        corr = np.eye(len(names))
+        if self.correlation:
+            order = [list(self.correlation["names"]).index(n) for n in names]
+            corr = np.asarray(self.correlation["matrix"], dtype=float)[np.ix_(order, order)]
+        return names, corr * np.outer(se, se)
+
     def to_toml(self) -> str:
         doc: dict[str, Any] = {"system": self.system, "parameters": self.parameters.as_dict()}
         if self.stderr:
             doc["stderr"] = dict(self.stderr)
+        if self.correlation:
+            doc["correlation"] = {"names": list(self.correlation["names"]),
+                                  "matrix": [list(r) for r in self.correlation["matrix"]]}
         if self.fit:
             doc["fit"] = dict(self.fit)
         for key, value in self.extra.items():
@@ -130,14 +164,49 @@ class ParameterFile:
             params = SteeringParameters.from_dict(doc["parameters"])
         except ParameterError as exc:
             raise ParameterError(f"{source}: [parameters]: {exc}") from None
-        extra = {k: v for k, v in doc.items() if k not in ("system", "parameters", "stderr", "fit")}
-        return cls(
-            system=str(doc["system"]).lower(),
-            parameters=params,
-            stderr=doc.get("stderr", {}),
-            fit=doc.get("fit", {}),
-            extra=extra,
-        )
+        extra = {k: v for k, v in doc.items()
+                 if k not in ("system", "parameters", "stderr", "fit", "correlation")}
+        try:
+            return cls(
+                system=str(doc["system"]).lower(),
+                parameters=params,
+                stderr=doc.get("stderr", {}),
+                fit=doc.get("fit", {}),
+                extra=extra,
+                correlation=doc.get("correlation", {}),
+            )
+        except ParameterError as exc:
+            raise ParameterError(f"{source}: {exc}") from None
+
+
+def _checked_correlation(corr: Mapping[str, Any], stderr: Mapping[str, float]
+                         ) -> dict[str, Any]:
+    """[correlation] validated: names known and with a standard error, matrix square,
+    symmetric, unit diagonal, entries in [-1, 1] (NaN where not identifiable)."""
+    if not corr:
+        return {}
+    if set(corr) != {"names", "matrix"}:
+        raise ParameterError(f"[correlation]: expected the keys names and matrix, got "
+                             f"{sorted(corr)}")
+    names = [str(n) for n in corr["names"]]
+    missing = [n for n in names if n not in stderr]
+    if missing:
+        raise ParameterError(f"[correlation]: names {missing} have no [stderr] entry")
+    try:
+        m = np.asarray(corr["matrix"], dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError("[correlation] matrix: expected a square table of numbers") from None
+    k = len(names)
+    if m.shape != (k, k):
+        raise ParameterError(f"[correlation] matrix: expected {k}x{k} for {k} names, got "
+                             f"shape {m.shape}")
+    fin = np.isfinite(m)
+    if (not np.array_equal(fin, fin.T) or np.any(np.abs(m[fin] - m.T[fin]) > 1e-9)
+            or np.any(np.abs(m[fin]) > 1 + 1e-9) or np.any(np.abs(np.diag(m)[np.isfinite(
+                np.diag(m))] - 1) > 1e-9)):
+        raise ParameterError("[correlation] matrix: expected a symmetric correlation matrix "
+                             "(unit diagonal, entries in [-1, 1])")
+    return {"names": tuple(names), "matrix": tuple(tuple(float(v) for v in r) for r in m)}
 
 
 def read_parameter_file(path: str | Path) -> ParameterFile:

@@ -18,6 +18,7 @@ Fig. 6b–c loop gains L0, L1, L1,H∞        :func:`plot_loop_gains`
 Fig. 8 tracking θp/θp,ref                 :func:`plot_tracking`
 Fig. 9a–b cut-off over J_arm              :func:`plot_cutoff_vs_arm_inertia`
 Fig. 9c–f step responses                  :func:`plot_step_responses`
+cut-off bands over the fit's uncertainty  :func:`plot_sampled_cutoff`
 tables of the report                      :func:`plot_table`
 the report's pages, the PDF               :mod:`sysid.plots.report_pages`
                                           (:func:`write_report_pdf`)
@@ -34,7 +35,7 @@ from sysid.plots.comparison import (
     plot_step_responses,
     plot_tracking,
 )
-from sysid.plots.robustness import plot_loop_gains, plot_root_locus
+from sysid.plots.robustness import plot_loop_gains, plot_root_locus, plot_sampled_cutoff
 from sysid.plots.tables import plot_table
 
 __all__ = [
@@ -45,6 +46,7 @@ __all__ = [
     "plot_cutoff_vs_arm_inertia",
     "plot_loop_gains",
     "plot_root_locus",
+    "plot_sampled_cutoff",
     "plot_step_responses",
     "plot_table",
     "plot_tracking",

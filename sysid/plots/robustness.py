@@ -16,7 +16,7 @@ from sysid.errors import ParameterError
 from sysid.plots._drawn import Drawn, resolve_axes
 from sysid.plots.style import freq_axis, legend, mag_db, phase_deg, styles_for
 
-__all__ = ["plot_loop_gains", "plot_root_locus"]
+__all__ = ["plot_loop_gains", "plot_root_locus", "plot_sampled_cutoff"]
 
 
 def _pole_table(J_arm: Any, poles: Any) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -154,4 +154,63 @@ def plot_loop_gains(
     if title:
         axes[0, 0].set_title(title)
     legend(axes[0, 0], loc="upper right")
+    return Drawn(fig, axes, lines)
+
+
+def plot_sampled_cutoff(table, nominal=None, *, quantiles: tuple[float, float] = (0.05, 0.95),
+                        labels: Mapping[str, str] | None = None, title: str | None = None,
+                        fig=None) -> Drawn:
+    """The cut-off over J_arm on plants sampled from the fit: median and a quantile band per
+    controller, with the probability of instability below (Fig. 3b/9 over the fit's spread).
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        Per-sample table of :func:`sysid.robustness.evaluate_samples` (``sample``,
+        ``controller``, ``J_arm``, ``cutoff_hz``, ``stable``).
+    nominal : pandas.DataFrame, optional
+        The same for the nominal plant: drawn as a thin dashed line.
+    quantiles : (float, float)
+        The band, default 5 %–95 % of the stable samples.
+
+    Returns
+    -------
+    Drawn
+        ``axes`` shape (2, 1): cut-off [Hz], probability of instability [%]; ``lines``
+        keyed by controller key.
+    """
+    fig, axes = resolve_axes(None, (2, 1), fig=fig, size=(6.4, 5.6), sharex="col")
+    a, b = axes[0, 0], axes[1, 0]
+    keys = list(dict.fromkeys(table["controller"]))
+    if not keys:
+        raise ParameterError("table: expected rows of at least one controller")
+    styles = styles_for(keys, labels)
+    lo, hi = quantiles
+    lines: dict[str, list] = {}
+    for key in keys:
+        rows = table[table["controller"] == key]
+        g = rows.groupby("J_arm", sort=True)
+        J = np.array(sorted(rows["J_arm"].unique()), dtype=float)
+        cut = g["cutoff_hz"]
+        med = cut.median().to_numpy(float)
+        q_lo, q_hi = cut.quantile(lo).to_numpy(float), cut.quantile(hi).to_numpy(float)
+        p_unst = 100.0 * (1.0 - g["stable"].mean().to_numpy(float))
+        st = styles[key]
+        art = a.plot(J, med, **st.kwargs(marker="o", markersize=2.5))
+        art.append(a.fill_between(J, q_lo, q_hi, color=st.color, alpha=0.2, lw=0))
+        if nominal is not None:
+            nom = nominal[nominal["controller"] == key].sort_values("J_arm")
+            art += a.plot(nom["J_arm"], nom["cutoff_hz"], color=st.color, lw=0.8, ls="--")
+        art += b.plot(J, p_unst, **st.kwargs(marker="o", markersize=2.5))
+        lines[key] = art
+    a.set_ylabel(r"tracking cut-off $f_c$ [Hz]")
+    a.set_ylim(bottom=0.0)
+    a.grid(True, alpha=0.4)
+    a.set_title(title or f"median and {100 * lo:.0f}–{100 * hi:.0f} % of the sampled plants"
+                + (" (dashed: nominal)" if nominal is not None else ""), fontsize=9)
+    b.set_xlabel(r"arm inertia $J_{arm}$ [kg m$^2$]")
+    b.set_ylabel("P(unstable) [%]")
+    b.set_ylim(-2.0, 102.0)
+    b.grid(True, alpha=0.4)
+    legend(a, ncol=2 if len(keys) > 2 else 1)
     return Drawn(fig, axes, lines)

@@ -230,27 +230,29 @@ def _interconnect(A, Bw, Bu, Cm, Ak, Bk, Ck, D, n_ref):
 
     Controller: xk' = Ak xk + Bk v, u = Ck xk + D[0] v + D[1] v' + D[2] v'' (the terms in
     s and s², zero for a proper or a discrete controller; D[2] on r only). The same
-    algebra holds for x[k+1] in discrete time.
+    algebra holds for x[k+1] in discrete time. The plant matrices may carry leading batch
+    dimensions ``S`` (many plants, one controller): every result then has them too.
 
     Returns
     -------
-    Acl : (n, n)
+    Acl : (S..., n, n)
         The loop on X = [x, xk].
-    Bcl : (3, n, n_ref + n_w)
+    Bcl : (3, S..., n, n_ref + n_w)
         Input terms of [r, w], [r, w]', [r, w]''.
-    Ku : (1, n); Du : (3, 1, n_ref + n_w)
+    Ku : (S..., 1, n); Du : (3, S..., 1, n_ref + n_w)
         The control law u = Ku X + Σ_p Du[p] [r, w]^(p).
     """
-    nx, nk, nw = A.shape[0], Ak.shape[0], Bw.shape[1]
+    S = np.broadcast_shapes(A.shape[:-2], Bw.shape[:-2], Bu.shape[:-2], Cm.shape[:-2])
+    nx, nk, nw = A.shape[-1], Ak.shape[0], Bw.shape[-1]
     D0r, D0y = D[0][:, :n_ref], D[0][:, n_ref:]
     D1r, D1y = D[1][:, :n_ref], D[1][:, n_ref:]
     D2r = D[2][:, :n_ref]
     Bkr, Bky = Bk[:, :n_ref], Bk[:, n_ref:]
 
-    denom = 1.0 - float((D1y @ Cm @ Bu)[0, 0])
-    if abs(denom) < 1e-12:
+    denom = 1.0 - (D1y @ Cm @ Bu)[..., 0, 0]
+    if np.any(np.abs(denom) < 1e-12):
         raise ParameterError("controller's measured-derivative terms make the loop singular")
-    g = 1.0 / denom
+    g = (1.0 / denom)[..., None, None]
     # u = Kx x + Kk xk + Kr0 r + Kr1 r' + Kr2 r'' + Kd w
     Kx = g * (D0y @ Cm + D1y @ Cm @ A)
     Kk = g * Ck
@@ -258,22 +260,22 @@ def _interconnect(A, Bw, Bu, Cm, Ak, Bk, Ck, D, n_ref):
     Kd = g * (D1y @ Cm @ Bw)
 
     n = nx + nk
-    Acl = np.zeros((n, n))
-    Acl[:nx, :nx] = A + Bu @ Kx
-    Acl[:nx, nx:] = Bu @ Kk
-    Acl[nx:, :nx] = Bky @ Cm
-    Acl[nx:, nx:] = Ak
-    Bcl = np.zeros((3, n, n_ref + nw))
+    Acl = np.zeros(S + (n, n))
+    Acl[..., :nx, :nx] = A + Bu @ Kx
+    Acl[..., :nx, nx:] = Bu @ Kk
+    Acl[..., nx:, :nx] = Bky @ Cm
+    Acl[..., nx:, nx:] = Ak
+    Bcl = np.zeros((3,) + S + (n, n_ref + nw))
     for p in range(3):
-        Bcl[p, :nx, :n_ref] = Bu @ Kr[p]
-    Bcl[0, :nx, n_ref:] = Bw + Bu @ Kd
-    Bcl[0, nx:, :n_ref] = Bkr
-    Ku = np.zeros((1, n))
-    Ku[:, :nx], Ku[:, nx:] = Kx, Kk
-    Du = np.zeros((3, 1, n_ref + nw))
+        Bcl[p, ..., :nx, :n_ref] = Bu @ Kr[p]
+    Bcl[0, ..., :nx, n_ref:] = Bw + Bu @ Kd
+    Bcl[0, ..., nx:, :n_ref] = Bkr
+    Ku = np.zeros(S + (1, n))
+    Ku[..., :nx], Ku[..., nx:] = Kx, Kk
+    Du = np.zeros((3,) + S + (1, n_ref + nw))
     for p in range(3):
-        Du[p, :, :n_ref] = Kr[p]
-    Du[0, :, n_ref:] = Kd
+        Du[p, ..., :n_ref] = Kr[p]
+    Du[0, ..., n_ref:] = Kd
     return Acl, Bcl, Ku, Du
 
 
@@ -443,8 +445,7 @@ def close_loop(model: SteeringModel, controller: Realizable) -> ClosedLoop:
         Acl, Bcl, Ccl, Dcl, inputs=(r.reference, "M_arm", "M_d"), outputs=CL_OUTPUTS,
         states=states,
     )
-    uses_theta_p = bool(r.D0[0, 1] or r.D1[0, 1] or np.any(r.B[:, 1]))
-    if model.c_p == 0.0 and not uses_theta_p:
+    if model.c_p == 0.0 and not uses_theta_p(r):
         cl = _remove_rigid_body_mode(cl)
     return cl
 
@@ -468,6 +469,59 @@ def _remove_rigid_body_mode(cl: ClosedLoop) -> ClosedLoop:
         cl.D[:, out_keep, :], inputs=cl.inputs,
         outputs=tuple(cl.outputs[i] for i in out_keep), states=states, rigid_body_mode=True,
     )
+
+
+def uses_theta_p(r: Any) -> bool:
+    """Whether a controller realization reads θp (else, with c_p = 0 and a free wheel, the
+    rigid rotation is a pole at 0 removed from the loop; module docstring)."""
+    return bool(r.D0[0, 1] or r.D1[0, 1] or np.any(r.B[:, 1]))
+
+
+def closed_loop_poles(params: Any, controller: Realizable, *, J_arm: Any = 0.0) -> np.ndarray:
+    """Eigenvalues of :func:`close_loop`'s loop for many plants at once (c_p = 0).
+
+    Parameters
+    ----------
+    params : SteeringParameters or mapping of arrays
+        The plants: a mapping of the seven fields whose arrays broadcast (with
+        ``J_arm``) to a batch shape S.
+    controller : Realizable
+        One controller for every plant.
+    J_arm : float or array_like
+        Arm inertia per plant, kg·m².
+
+    Returns
+    -------
+    numpy.ndarray
+        (S..., n) complex: the same loop matrix as :func:`close_loop` on
+        ``SteeringModel(plant, J_arm)``, the rigid-body pole removed the same way.
+
+    Examples
+    --------
+    >>> from sysid.system.presets import EPAS, EPAS_GAINS
+    >>> from sysid.controllers import ClassicalPosition
+    >>> k = ClassicalPosition.from_gains(EPAS_GAINS)
+    >>> lam = closed_loop_poles(EPAS, k, J_arm=np.array([0.0, 0.057]))
+    >>> one = close_loop(SteeringModel(EPAS, J_arm=0.057), k).poles()
+    >>> bool(np.allclose(np.sort_complex(lam[1]), np.sort_complex(one)))
+    True
+    """
+    v = params.as_dict() if isinstance(params, SteeringParameters) else params
+    p = 1.0 / (np.asarray(v["J_s"], dtype=float) + np.asarray(J_arm, dtype=float))
+    A, B = plant_matrices(v, p)
+    Cm = measurement_matrix(v)
+    r = controller.realization()
+    Acl = _interconnect(A, B[..., :2], B[..., 2:3], Cm, r.A, r.B, r.C, (r.D0, r.D1, r.D2),
+                        1)[0]
+    if not uses_theta_p(r):
+        # the free rotation (c_p = 0): coordinates θs − θp, ωs, θp, ωp, xk; θp drops out
+        n = Acl.shape[-1]
+        T = np.eye(n)
+        T[0, 2] = 1.0
+        Az = np.linalg.inv(T) @ Acl @ T
+        keep = [i for i in range(n) if i != 2]
+        Acl = Az[..., keep, :][..., :, keep]
+    return np.linalg.eigvals(Acl)
 
 
 # -- the p = 1/(J_s + J_arm)-parametrized loop (eq. 19) ----------------------------------------

@@ -65,38 +65,52 @@ def check_freq_hz(freq_hz: object) -> np.ndarray:
 
 
 def plant_matrices(
-    params: SteeringParameters, p: float, *, c_p: float = 0.0
+    params: SteeringParameters | Mapping[str, Any], p: Any, *, c_p: Any = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
     """(A, B) of eq. (2) with the wheel-side inertia given as p = 1/(J_s + J_arm).
 
     p = 0 is the limit J_arm → ∞ of Remark 3.2 (the wheel held by the driver's
-    inertia); B has the columns [M_arm, M_d, M_mot].
+    inertia); B has the columns [M_arm, M_d, M_mot]. ``params`` may be a mapping of
+    arrays (and ``p``, ``c_p`` arrays) that broadcast to a batch shape ``S``: A and B then
+    have the shapes ``S + (4, 4)`` and ``S + (4, 3)`` (many plants at once,
+    :mod:`sysid.robustness`).
     """
-    c, k = params.c_tb, params.k_tb
-    A = np.array(
-        [
-            [0.0, 1.0, 0.0, 0.0],
-            [-c * p, -(params.b_s + k) * p, c * p, k * p],
-            [0.0, 0.0, 0.0, 1.0],
-            [c / params.J_p, k / params.J_p, -(c + c_p) / params.J_p,
-             -(params.b_p + k) / params.J_p],
-        ]
-    )
-    B = np.array(
-        [
-            [0.0, 0.0, 0.0],
-            [p, 0.0, 0.0],
-            [0.0, 0.0, 0.0],
-            [0.0, -1.0 / params.J_p, params.i_mot / params.J_p],
-        ]
-    )
+    v = params.as_dict() if isinstance(params, SteeringParameters) else params
+    c, k, J_p = (np.asarray(v[n], dtype=float) for n in ("c_tb", "k_tb", "J_p"))
+    b_s, b_p, i_mot = (np.asarray(v[n], dtype=float) for n in ("b_s", "b_p", "i_mot"))
+    p, c_p = np.asarray(p, dtype=float), np.asarray(c_p, dtype=float)
+    shape = np.broadcast_shapes(c.shape, k.shape, J_p.shape, b_s.shape, b_p.shape,
+                                i_mot.shape, p.shape, c_p.shape)
+    A = np.zeros(shape + (4, 4))
+    A[..., 0, 1] = 1.0
+    A[..., 1, 0] = -c * p
+    A[..., 1, 1] = -(b_s + k) * p
+    A[..., 1, 2] = c * p
+    A[..., 1, 3] = k * p
+    A[..., 2, 3] = 1.0
+    A[..., 3, 0] = c / J_p
+    A[..., 3, 1] = k / J_p
+    A[..., 3, 2] = -(c + c_p) / J_p
+    A[..., 3, 3] = -(b_p + k) / J_p
+    B = np.zeros(shape + (4, 3))
+    B[..., 1, 0] = p
+    B[..., 3, 1] = -1.0 / J_p
+    B[..., 3, 2] = i_mot / J_p
     return A, B
 
 
-def measurement_matrix(params: SteeringParameters) -> np.ndarray:
-    """Rows of the measured outputs [θp, ωp, M_tb] over x = [θs, ωs, θp, ωp]."""
-    c, k = params.c_tb, params.k_tb
-    return np.array([[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0], [c, k, -c, -k]])
+def measurement_matrix(params: SteeringParameters | Mapping[str, Any]) -> np.ndarray:
+    """Rows of the measured outputs [θp, ωp, M_tb] over x = [θs, ωs, θp, ωp].
+
+    Batched like :func:`plant_matrices`: shape ``S + (3, 4)`` for a mapping of arrays.
+    """
+    v = params.as_dict() if isinstance(params, SteeringParameters) else params
+    c, k = np.broadcast_arrays(np.asarray(v["c_tb"], dtype=float),
+                               np.asarray(v["k_tb"], dtype=float))
+    Cm = np.zeros(c.shape + (3, 4))
+    Cm[..., 0, 2] = Cm[..., 1, 3] = 1.0
+    Cm[..., 2, 0], Cm[..., 2, 1], Cm[..., 2, 2], Cm[..., 2, 3] = c, k, -c, -k
+    return Cm
 
 
 def response(

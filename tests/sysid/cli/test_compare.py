@@ -75,3 +75,60 @@ def test_synth_takes_the_system_from_the_parameter_file(tmp_path, capsys):
     assert doc["inputs"] == ["theta_p_ref", "theta_p", "omega_p", "M_tb"] and doc["order"] == 5
     assert main(["synth", "-o", str(out)]) == 2
     assert "--system" in capsys.readouterr().err
+
+
+def _fit_file(tmp_path, rel=0.01):
+    from sysid.io.paramfile import ParameterFile, write_parameter_file
+    from sysid.system.presets import FFB
+
+    se = {n: rel * getattr(FFB, n) for n in ("b_s", "J_s", "c_tb", "k_tb", "b_p", "J_p")}
+    path = tmp_path / "ffb.toml"
+    write_parameter_file(path, ParameterFile("ffb", FFB, stderr=se))
+    return path
+
+
+def test_samples_json_and_plot(tmp_path, capsys):
+    path = _fit_file(tmp_path)
+    png = tmp_path / "bands.png"
+    assert main(["compare", "--params", str(path), "--no-hinf", "--samples", "40",
+                 "--seed", "4", "--arm-inertia", "0,0.057", "--workers", "1",
+                 "--plot", str(png), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    sampled = doc["sampled"]
+    assert sampled["samples"] == 40 and sampled["seed"] == 4
+    assert sampled["distribution"]["relative_std"]["J_s"] == pytest.approx(0.01, rel=1e-9)
+    rows = sampled["summary"]
+    assert {r["J_arm"] for r in rows} == {0.0, 0.057}
+    nominal = {(r["controller"], r["J_arm"]): r for r in doc["results"]
+               if r["variant"] == "ideal"}
+    for r in rows:
+        assert 0.0 <= r["p_unstable"] <= 1.0
+        nom = nominal.get((r["controller"], r["J_arm"]))
+        if nom is not None and nom["cutoff_hz"] is not None:
+            assert r["cutoff_hz_nominal"] == pytest.approx(nom["cutoff_hz"], rel=1e-9)
+            # 1 % parameter spread: the cut-off moves by about that much, not more than 10 %
+            assert r["cutoff_hz_q05"] <= r["cutoff_hz_median"] <= r["cutoff_hz_q95"]
+            assert r["cutoff_hz_q95"] < 1.1 * nom["cutoff_hz"]
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("argv, reason", [
+    (["--samples", "10", "--system", "ffb"], "--params FILE"),
+    (["--system", "ffb", "--plot", "x.png"], "only with --samples"),
+    (["--system", "ffb", "--samples", "-3"], "N >= 0"),
+])
+def test_sampling_arguments_checked(argv, reason, capsys):
+    assert main(["compare", "--no-hinf", *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and reason in err[0]
+
+
+def test_samples_from_a_preset_file_without_stderr_is_one_line(tmp_path, capsys):
+    from sysid.io.paramfile import ParameterFile, write_parameter_file
+    from sysid.system.presets import EPAS
+
+    path = tmp_path / "p.toml"
+    write_parameter_file(path, ParameterFile("epas", EPAS))
+    assert main(["compare", "--params", str(path), "--no-hinf", "--samples", "5"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no [stderr]" in err[0]
