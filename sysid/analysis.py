@@ -29,13 +29,16 @@ from sysid.system.model import SteeringModel
 from sysid.system.parameters import SteeringParameters
 
 _HALF_POWER = 1.0 / math.sqrt(2.0)
-#: Dense search grid of the cut-off definition (Hz).
-CUTOFF_GRID_HZ = np.logspace(-1, np.log10(500.0), 6000)
-#: Grid on which margin crossings are bracketed (Hz); each is then solved to rounding.
-MARGIN_GRID_HZ = np.logspace(-3, np.log10(2000.0), 8000)
-#: Bisection steps that shrink a bracket of one grid step to below a rounding error of
-#: log10 f (the grid steps are < 1e-3 decade: 1e-3 · 2^-45 ≈ 3e-17).
-_BISECTION_STEPS = 45
+#: Grid on which margin crossings are bracketed (Hz; 1500 points per decade); each is then
+#: solved to rounding.
+MARGIN_GRID_HZ = np.logspace(-3, np.log10(2000.0), 9500)
+#: Dense search grid of the cut-off definition (Hz): the part of :data:`MARGIN_GRID_HZ` from
+#: 0.1 to 500 Hz, so that many loops are evaluated on one grid (:mod:`sysid.robustness`).
+CUTOFF_GRID_HZ = MARGIN_GRID_HZ[(MARGIN_GRID_HZ >= 0.1) & (MARGIN_GRID_HZ <= 500.0)]
+#: Roots in log10 f are solved to this bracket width or step (decades; 2e-14 decades is
+#: a relative 5e-14 in f) within at most this many steps.
+_ROOT_XTOL = 2e-14
+_ROOT_MAX_STEPS = 120
 
 
 def _tracked_output(controller: Controller) -> str:
@@ -247,19 +250,45 @@ def bisect_log_frequency(func: Callable[[np.ndarray, np.ndarray], np.ndarray], i
 
     ``func(idx, f_hz)`` evaluates function ``idx[q]`` at ``f_hz[q]`` for every q; entry q's
     root lies in [lo[q], hi[q]] (log10 Hz) with func of opposite signs at the two ends.
-    Plain bisection, vectorized over the entries (scipy's root finders take one function
-    at a time, and thousands of loops are solved together here), to rounding.
+    The Illinois variant of regula falsi, vectorized over the entries (scipy's root
+    finders take one function at a time, and thousands of loops are solved together
+    here); the bracket is kept, so it never leaves it, and where six steps did not quarter
+    the bracket the next is a bisection. Solved until the bracket or the last step is
+    below :data:`_ROOT_XTOL` decades (f to ≈ 5e-14 relative).
     """
-    lo, hi = np.array(lo, dtype=float), np.array(hi, dtype=float)
-    if lo.size == 0:
-        return lo
-    s_lo = np.sign(func(idx, 10.0**lo))
-    for _ in range(_BISECTION_STEPS):
-        mid = 0.5 * (lo + hi)
-        same = np.sign(func(idx, 10.0**mid)) == s_lo
-        lo = np.where(same, mid, lo)
-        hi = np.where(same, hi, mid)
-    return 0.5 * (lo + hi)
+    a, b = np.array(lo, dtype=float), np.array(hi, dtype=float)
+    if a.size == 0:
+        return a
+    fa, fb = func(idx, 10.0**a), func(idx, 10.0**b)
+    side = np.zeros(a.size, dtype=int)            # which end moved last (Illinois)
+    last = np.full(a.size, np.nan)                # the previous iterate
+    width0 = b - a                                # bracket at the last safeguard check
+    todo = np.ones(a.size, dtype=bool)
+    for step in range(_ROOT_MAX_STEPS):
+        q = np.nonzero(todo)[0]
+        if q.size == 0:
+            break
+        with np.errstate(invalid="ignore", divide="ignore"):
+            x = b[q] - fb[q] * (b[q] - a[q]) / (fb[q] - fa[q])
+        bad = ~np.isfinite(x) | (x <= a[q]) | (x >= b[q])
+        if step % 6 == 5:   # safeguard: bisect where six steps did not quarter the bracket
+            bad |= (b[q] - a[q]) > 0.25 * width0[q]
+            width0[q] = b[q] - a[q]
+        x = np.where(bad, 0.5 * (a[q] + b[q]), x)
+        fx = func(idx[q], 10.0**x)
+        left = np.sign(fx) == np.sign(fa[q])      # the root is in [x, b]
+        # Illinois: halve the stale end's value when the same end is kept twice
+        fb[q[left & (side[q] == 1)]] *= 0.5
+        fa[q[~left & (side[q] == -1)]] *= 0.5
+        qa, qb = q[left], q[~left]
+        a[qa], fa[qa], side[qa] = x[left], fx[left], 1
+        b[qb], fb[qb], side[qb] = x[~left], fx[~left], -1
+        # converged: bracket closed, or the iterate stopped moving (superlinear steps)
+        done = (b[q] - a[q] <= _ROOT_XTOL) | (np.abs(x - last[q]) <= _ROOT_XTOL) | (fx == 0)
+        last[q] = x
+        a[q[done]] = b[q[done]] = x[done]
+        todo[q[done]] = False
+    return 0.5 * (a + b)
 
 
 def _per_loop_min(loop: np.ndarray, key: np.ndarray, values: tuple[np.ndarray, ...], m: int

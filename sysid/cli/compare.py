@@ -46,7 +46,9 @@ values with the covariance of the parameter file ([stderr] and [correlation]), o
 (designed on the nominal plant) and every J_arm. The table gives the nominal value, the
 median and the 5-95 % range over the stable samples, and the probability of instability;
 --sigma K widens every standard deviation K times. Runs in --workers local processes
-(default: the CPU count) or on a Dask cluster (--scheduler ADDR or SYSID_SCHEDULER).
+(default: the CPU count from 20000 loops = samples x J_arm x controllers on; fewer run in
+this process, faster than starting workers) or on a Dask cluster (--scheduler ADDR or
+SYSID_SCHEDULER).
 JSON: "system", "units" (of J_arm) and one row per controller, variant and J_arm;
 with --samples also "sampled": the distribution, the seed and one summary row per
 controller and J_arm.
@@ -85,7 +87,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--plot", metavar="FILE",
                    help="PNG of the cut-off bands and the instability probability over J_arm")
     g.add_argument("--workers", type=int, metavar="N",
-                   help="local worker processes (default: the CPU count)")
+                   help="local worker processes (default: the CPU count from 20000 loops "
+                        "on, else this process)")
     g.add_argument("--scheduler", metavar="ADDR",
                    help="Dask scheduler address (default: SYSID_SCHEDULER if set)")
     p.set_defaults(func=run)
@@ -178,8 +181,10 @@ def _sampled(args: argparse.Namespace, system: str, ctrls: dict, J_arm: list[flo
         client = Client(scheduler)
     try:
         grid = sorted(set(J_arm) | set(PLOT_J_ARM)) if args.plot else J_arm
+        loops = args.samples * len(grid) * len(keyed)
+        workers = args.workers or ((os.cpu_count() or 1) if loops >= PARALLEL_LOOPS else 1)
         res = compare_samples(dist, keyed, grid, n=args.samples, seed=args.seed,
-                              workers=args.workers or os.cpu_count() or 1, client=client,
+                              workers=workers, client=client,
                               progress=lambda d, t: bar.note(f"{d}/{t} parts"))
     finally:
         if client is not None:
@@ -189,6 +194,10 @@ def _sampled(args: argparse.Namespace, system: str, ctrls: dict, J_arm: list[flo
     keep = res.summary["J_arm"].isin(J_arm)
     return res, res.summary[keep].reset_index(drop=True)
 
+
+#: Loops (samples x J_arm x controllers) from which worker processes pay off by default:
+#: starting them costs about 2 s, a loop about 1 ms (benchmarks/bench_robustness.py).
+PARALLEL_LOOPS = 20000
 
 #: J_arm grid of the --plot figure, kg*m^2 (with those of --arm-inertia).
 PLOT_J_ARM = tuple(float(j) for j in (0.0, 0.01, 0.02, 0.03, 0.04, 0.057, 0.07, 0.085, 0.1))

@@ -7,7 +7,7 @@ For m plants (samples × J_arm) and one controller, everything the comparison ta
   the loop matrix of :func:`~sysid.system.loops.close_loop`, stacked);
 * the tracking response from the closed forms of the plant (:func:`sysid.system.model.response`)
   and the controller's response u = H_r r + H_θ θp + H_ω ωp + H_M M_tb: with the loop
-  gain broken at the motor torque L = −(H_θ G23 + H_ω G33 + H_M G43)
+  gain broken at the motor torque L = −(H_θ G23 + H_ω G33 + H_M G43), G33 = s G23
   (:func:`sysid.analysis.plant_input_loop_gain`), θp/θp,ref = G23 H_r/(1 + L) and, for
   the torque PI, M_tb/M_tb,ref = G43 H_r/(1 + L) (eq. 17);
 * the cut-off and peak on :data:`sysid.analysis.CUTOFF_GRID_HZ` with the definitions of
@@ -51,8 +51,9 @@ COLUMNS = ("sample", "controller", "J_arm", "stable", "max_real_pole", "cutoff_h
            "phase_crossover_hz")
 #: The metrics :func:`summarize` gives quantiles of.
 METRICS = ("cutoff_hz", "peak_db", "phase_margin_deg", "gain_margin_db")
-_CHANNELS = ("G23", "G33", "G43")
-#: Loops per vectorized pass (bounds the memory: ≈ 2 MB per loop).
+#: The plant channels from M_mot that the loop needs; G33 = s·G23 (ωp = s θp, eq. 2).
+_CHANNELS = ("G23", "G43")
+#: Loops per vectorized pass (bounds the memory: ≈ 1 MB per loop).
 CHUNK = 256
 
 
@@ -63,12 +64,12 @@ def _plants(values: np.ndarray, J_arm: np.ndarray, extra_axis: bool) -> dict[str
 
 
 def _plant_grid(values: np.ndarray, J_arm: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """(m, 3, n_f): G23, G33, G43 of each plant on the grid f (Hz)."""
+    """(m, 2, n_f): G23, G43 of each plant on the grid f (Hz)."""
     return response(_plants(values, J_arm, True), 2j * np.pi * f, _CHANNELS)
 
 
 def _plant_at(values: np.ndarray, J_arm: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """(q, 3): G23, G33, G43 of plant q at its own frequency f[q] (Hz)."""
+    """(q, 2): G23, G43 of plant q at its own frequency f[q] (Hz)."""
     return response(_plants(values, J_arm, True), 2j * np.pi * f[:, None], _CHANNELS)[:, :, 0]
 
 
@@ -96,14 +97,16 @@ def evaluate_loops(values: np.ndarray, J_arm: np.ndarray, controllers: Mapping[s
     values = np.asarray(values, dtype=float)
     J_arm = np.asarray(J_arm, dtype=float)
     m = values.shape[0]
-    f, fm = CUTOFF_GRID_HZ, MARGIN_GRID_HZ
-    G = _plant_grid(values, J_arm, f)             # (m, 3, n_f): G23, G33, G43
-    Gm = _plant_grid(values, J_arm, fm)
+    fm = MARGIN_GRID_HZ
+    cut = np.nonzero(np.isin(fm, CUTOFF_GRID_HZ))[0]        # the cut-off grid inside it
+    f = fm[cut]
+    G = _plant_grid(values, J_arm, fm)                       # (m, 2, n_f): G23, G43
+    sm = 2j * np.pi * fm
     x = np.log10(f)
     out = {}
     for name, controller in controllers.items():
         r = controller.realization()
-        tracked = 2 if controller.reference == "M_tb_ref" else 0      # G43 or G23
+        tracked = 1 if controller.reference == "M_tb_ref" else 0      # G43 or G23
         lam = closed_loop_poles(_plants(values, J_arm, False), controller, J_arm=0.0)
         max_real = lam.real.max(axis=-1)
         stable = max_real < 0.0
@@ -112,12 +115,13 @@ def evaluate_loops(values: np.ndarray, J_arm: np.ndarray, controllers: Mapping[s
                ) -> tuple[np.ndarray, np.ndarray]:
             Gq = _plant_at(values[q], J_arm[q], fq)
             H = r.response(fq)
-            return -(H[1] * Gq[:, 0] + H[2] * Gq[:, 1] + H[3] * Gq[:, 2]), H[0] * Gq[:, tracked]
+            L = -((H[1] + 2j * np.pi * fq * H[2]) * Gq[:, 0] + H[3] * Gq[:, 1])
+            return L, H[0] * Gq[:, tracked]
 
-        # tracking response on the cut-off grid (f ≥ 0.1 Hz, as tracking_metrics)
-        H = r.response(f)
-        L = -(H[1] * G[:, 0] + H[2] * G[:, 1] + H[3] * G[:, 2])
-        mag = np.abs(H[0] * G[:, tracked] / (1.0 + L))
+        H = r.response(fm)
+        L = -((H[1] + sm * H[2]) * G[:, 0] + H[3] * G[:, 1])     # (m, n_f)
+        # tracking response on the cut-off grid, as tracking_metrics
+        mag = np.abs(H[0, cut] * G[:, tracked, cut] / (1.0 + L[:, cut]))
         ipk = np.argmax(mag, axis=1)
         peak_db = 20.0 * np.log10(mag[np.arange(m), ipk])
         peak_hz = f[ipk]
@@ -131,9 +135,7 @@ def evaluate_loops(values: np.ndarray, J_arm: np.ndarray, controllers: Mapping[s
 
         cutoff = np.full(m, np.nan)
         cutoff[q] = 10.0 ** bisect_log_frequency(excess, q, x[i - 1], x[i])
-        Hm = r.response(fm)
-        Lm = -(Hm[1] * Gm[:, 0] + Hm[2] * Gm[:, 1] + Hm[3] * Gm[:, 2])
-        mar = margins_batch(lambda qq, fq, at=at: at(qq, fq)[0], Lm, fm)
+        mar = margins_batch(lambda qq, fq, at=at: at(qq, fq)[0], L, fm)
         for a in (cutoff, peak_db, peak_hz):
             a[~stable] = np.nan
         out[name] = {"stable": stable, "max_real_pole": max_real, "cutoff_hz": cutoff,
