@@ -53,6 +53,12 @@ def register(subparsers: Any) -> None:
                    help="table from `sysid batch` (.parquet or .csv): write the fleet report")
     p.add_argument("--limits", metavar="FILE",
                    help="production limits (TOML) for the fleet report of --batch")
+    p.add_argument("--samples", type=int, default=500, metavar="N",
+                   help="plants drawn from the fit's uncertainty for the robustness page "
+                        "(default: %(default)s; 0: no page)")
+    p.add_argument("--robust-controller", metavar="FILE",
+                   help="an H-infinity controller file of `sysid synth --robust-to-fit`, shown "
+                        "beside the nominal design on the robustness page")
     p.add_argument("--date", help="date printed on the title page (default: from the inputs)")
     p.add_argument("-o", "--output", required=True, metavar="PDF", help="output PDF path")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
@@ -67,6 +73,8 @@ def run(args: argparse.Namespace) -> int:
     from sysid.system.presets import parameters_for
 
     t0 = time.perf_counter()
+    if args.samples < 0:
+        raise ParameterError(f"--samples: expected N >= 0, got {args.samples}")
     if args.batch or args.limits:
         return _run_batch(args, t0)
     if args.logs and args.params:
@@ -106,13 +114,23 @@ def run(args: argparse.Namespace) -> int:
         else:
             bar.next("H-infinity left out")
             notes.append("H-infinity design left out (--no-hinf).")
-        options = report.ReportOptions(alpha1p_negative=args.alpha1p, date=args.date)
+        robust = None
+        if args.robust_controller:
+            robust = load_controller(args.robust_controller)
+            if robust.system is not None and robust.system != pf.system:
+                raise ParameterError(f"--robust-controller {args.robust_controller}: a "
+                                     f"controller for {robust.system!r}, but the report is of "
+                                     f"{pf.system!r}")
+            sources.append(args.robust_controller)
+        options = report.ReportOptions(alpha1p_negative=args.alpha1p, date=args.date,
+                                       samples=args.samples)
         bar.next("compute")
         content = report.compute_report(
             pf, hinf=hinf, fit=None if logged is None else logged.fit,
             measured=None if logged is None else logged.measured,
             measured_controllers=None if logged is None else logged.measured_controllers,
-            sources=sources, notes=notes, options=options, progress=bar.note)
+            sources=sources, notes=notes, options=options, progress=bar.note,
+            robust_hinf=robust)
         bar.next("render PDF")
         with bar.ticking():
             titles = write_report_pdf(content, args.output)

@@ -12,8 +12,13 @@ knows of it::
       "discrete": {"dt": 0.001, "A": ..., "B": ..., "C": ..., "D": ...},
       "full_order": {"A": ..., "B": ..., "C": ..., "D": ...},
       "gamma_design": 5.68, "gamma_achieved": 5.68, "order_full": 13, "order": 5,
-      "reduction_error": 0.045, "reduction_error_hz": 9.8, "weights": "tuned"
+      "reduction_error": 0.045, "reduction_error_hz": 9.8, "weights": "tuned",
+      "robust": {"sigma": 2.0, "design_plants": 7, "verified_samples": 2000, ...}
     }
+
+``robust`` (a design over the fitted uncertainty, ``sysid synth --robust-to-fit``) is a
+flat object of numbers and strings: what it was designed on and how it was verified
+(:class:`sysid.robustness.design.RobustDesign`).
 
 Only ``inputs`` (if given, as above) and ``continuous`` are required; every other key
 may be absent or ``null``. Keys the reader does not know are an error, so that what is
@@ -51,7 +56,7 @@ OUTPUTS = ("M_mot",)
 #: Top-level keys of a controller file, in the order they are written.
 KEYS = ("inputs", "outputs", "system", "continuous", "discrete", "full_order", "gamma_design",
         "gamma_achieved", "order_full", "order", "reduction_error", "reduction_error_hz",
-        "weights")
+        "weights", "robust")
 #: Weight sets the reader can rebuild from their name and the system.
 NAMED_WEIGHTS = {"paper": paper_weights, "tuned": tuned_weights}
 
@@ -82,6 +87,9 @@ class ControllerFile:
         controller, and the frequency of that peak, Hz.
     weights : str
         Name of the weight set of the design (``"tuned"``, ``"paper"`` …), "" if unknown.
+    robust : mapping or None
+        For a design over the fitted uncertainty: the design set and the verification on
+        fresh samples (numbers and strings).
     source : str
         Where the content came from (the file's name when read); not written.
 
@@ -106,6 +114,7 @@ class ControllerFile:
     reduction_error: float | None = None
     reduction_error_hz: float | None = None
     weights: str = ""
+    robust: Mapping[str, Any] | None = None
     source: str = ""
 
     def __post_init__(self) -> None:
@@ -136,6 +145,15 @@ class ControllerFile:
                                          f"got {_clip(value)}")
                 object.__setattr__(self, key, int(value))
         object.__setattr__(self, "weights", str(self.weights))
+        if self.robust is not None:
+            if not isinstance(self.robust, Mapping) or not all(
+                    isinstance(v, str | int | float | bool) or v is None
+                    for v in self.robust.values()):
+                raise ParameterError(f"robust: expected an object of numbers and strings, "
+                                     f"got {_clip(self.robust)}")
+            from types import MappingProxyType
+
+            object.__setattr__(self, "robust", MappingProxyType(dict(self.robust)))
 
     # -- conversion --------------------------------------------------------------------------
     @classmethod
@@ -169,7 +187,8 @@ class ControllerFile:
                     "order_full": self.order_full, "order": self.order,
                     "reduction_error": self.reduction_error,
                     "reduction_error_hz": self.reduction_error_hz,
-                    "weights": self.weights or None})
+                    "weights": self.weights or None,
+                    "robust": None if self.robust is None else dict(self.robust)})
         return {k: doc[k] for k in KEYS if doc.get(k) is not None}
 
     @classmethod
@@ -223,7 +242,7 @@ class ControllerFile:
                 order_full=_number(doc, "order_full", where),
                 reduction_error=_number(doc, "reduction_error", where),
                 reduction_error_hz=_number(doc, "reduction_error_hz", where),
-                weights=weights or "", source=source,
+                weights=weights or "", robust=doc.get("robust"), source=source,
             )
         except ParameterError as exc:
             if str(exc).startswith(where):
@@ -258,6 +277,7 @@ class ControllerFile:
             "reduction_error": self.reduction_error,
             "reduction_error_hz": self.reduction_error_hz, "weights": self.weights,
             "source": self.source, "system": self.system, "h": self.h,
+            "robust": None if self.robust is None else dict(self.robust),
         }
 
 

@@ -52,7 +52,8 @@ from sysid.system.presets import gains_for, parameters_for
 
 __all__ = ["PAGES", "controller_page", "cutoff_table_page", "fig3_page", "fig5_page",
            "fig6_page", "fig8_page", "fig9_page", "fit_pages", "gain_rows", "parameter_page",
-           "report_pdf_bytes", "stable_up_to_text", "title_page", "write_report_pdf"]
+           "report_pdf_bytes", "robust_design_sentence", "robustness_pages",
+           "stable_up_to_text", "title_page", "write_report_pdf"]
 
 
 def _fmt(v: Any, digits: int = 4) -> str:
@@ -470,6 +471,66 @@ def cutoff_table_page(data: ReportContent) -> Figure:
     return fig
 
 
+def robustness_pages(data: ReportContent) -> list[Figure]:
+    """The controllers on plants sampled from the fit's uncertainty: the banded cut-off and
+    the probability of instability over J_arm, and a table per controller (no page without
+    a fitted uncertainty)."""
+    res = data.sampled
+    if res is None:
+        return []
+    d = res.distribution
+    rel = ", ".join(f"{n} {100 * v:.2g} %" for n, v in d.relative_stderr().items())
+    caption = (f"Every controller (designed on the nominal plant) on {len(res.samples)} plants "
+               f"drawn from the {d.source} (log-normal around the fitted values, seed "
+               f"{res.samples.seed}; relative standard deviations {rel}). Top: median and "
+               "5-95 % of the cut-off of the stable samples over J_arm (dashed: the nominal "
+               "plant); below: the fraction of samples whose loop is unstable. Table: per "
+               "controller the nominal cut-off and the sampled median [5 %, 95 %] at J_arm = 0, "
+               "and the probability of instability at each J_arm.")
+    if data.robust_hinf is not None:
+        caption += " " + robust_design_sentence(data.robust_hinf)
+    fig = _page(f"Robustness over the fitted uncertainty ({data.system.upper()})", caption)
+    gs = fig.add_gridspec(2, 1, height_ratios=[1.6, 1.0])
+    sub = gs[0].subgridspec(2, 1, height_ratios=[1.6, 1.0], hspace=0.08)
+    ax_top = fig.add_subplot(sub[0])
+    ax_bot = fig.add_subplot(sub[1], sharex=ax_top)
+    from sysid.plots.robustness import plot_sampled_cutoff
+
+    plot_sampled_cutoff(res.table, res.nominal, labels=data.labels, ax=(ax_top, ax_bot))
+    summ = res.summary
+    J = sorted(summ["J_arm"].unique())
+    shown = [j for j in J if j in (0.0, 0.03, 0.057, 0.1)] or J[:4]
+    header = ["controller", _pretty("f_c nominal [Hz]"), _pretty("f_c sampled [Hz]")] + [
+        f"P(unstable), {j:g}" for j in shown]
+    rows = []
+    for key in dict.fromkeys(summ["controller"]):
+        r0 = summ[(summ.controller == key) & (summ.J_arm == J[0])].iloc[0]
+        spread = (f"{_fmt(r0['cutoff_hz_median'], 3)} [{_fmt(r0['cutoff_hz_q05'], 3)}, "
+                  f"{_fmt(r0['cutoff_hz_q95'], 3)}]")
+        cells = [_short(data.labels.get(key, key)), _fmt(r0["cutoff_hz_nominal"], 3), spread]
+        for j in shown:
+            p = float(summ[(summ.controller == key) & (summ.J_arm == j)]["p_unstable"].iloc[0])
+            cells.append(f"{100 * p:.1f} %")
+        rows.append(cells)
+    widths = [0.3, 0.13, 0.21] + [0.36 / len(shown)] * len(shown)
+    plot_table(rows, header, col_widths=widths, font_size=7.5,
+               title=_pretty(f"cut-off at J_arm = {J[0]:g} kg m^2; probability of instability "
+                             "at J_arm = " + ", ".join(f"{j:g}" for j in shown) + " kg m^2"),
+               ax=fig.add_subplot(gs[1]))
+    return [fig]
+
+
+def robust_design_sentence(cf: Any) -> str:
+    """What the robust H∞ design was designed on and how it was verified, in words."""
+    info = dict(getattr(cf, "robust", None) or {})
+    if not info:
+        return "The robust H∞ design is shown beside the nominal one."
+    return (f"The robust H∞ design was designed on {info.get('design_plants', '?')} plants "
+            f"(nominal and ±{info.get('sigma', '?')}σ of the fit) and verified stable on "
+            f"{info.get('verified_stable', '?')} of {info.get('verified_samples', '?')} fresh "
+            "samples.")
+
+
 def fit_pages(data: ReportContent) -> list[Figure]:
     """Fig. 2: measured against model FRFs of the fit (:func:`sysid.plots.fit.plot_fit`).
 
@@ -497,7 +558,7 @@ def fit_pages(data: ReportContent) -> list[Figure]:
 #: The page functions of the report, in order (each returns a figure or a list of them).
 PAGES: tuple[Callable[[ReportContent], Figure | list[Figure]], ...] = (
     title_page, parameter_page, fit_pages, controller_page, fig3_page, fig5_page, fig6_page,
-    fig8_page, fig9_page, cutoff_table_page)
+    fig8_page, fig9_page, cutoff_table_page, robustness_pages)
 
 
 def report_pdf_bytes(data: ReportContent) -> tuple[bytes, list[str]]:

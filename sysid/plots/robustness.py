@@ -159,7 +159,7 @@ def plot_loop_gains(
 
 def plot_sampled_cutoff(table, nominal=None, *, quantiles: tuple[float, float] = (0.05, 0.95),
                         labels: Mapping[str, str] | None = None, title: str | None = None,
-                        fig=None) -> Drawn:
+                        ax=None, fig=None) -> Drawn:
     """The cut-off over J_arm on plants sampled from the fit: median and a quantile band per
     controller, with the probability of instability below (Fig. 3b/9 over the fit's spread).
 
@@ -172,6 +172,8 @@ def plot_sampled_cutoff(table, nominal=None, *, quantiles: tuple[float, float] =
         The same for the nominal plant: drawn as a thin dashed line.
     quantiles : (float, float)
         The band, default 5 %–95 % of the stable samples.
+    ax : pair of Axes, optional
+        Where to draw (cut-off, probability); a new figure otherwise.
 
     Returns
     -------
@@ -179,7 +181,8 @@ def plot_sampled_cutoff(table, nominal=None, *, quantiles: tuple[float, float] =
         ``axes`` shape (2, 1): cut-off [Hz], probability of instability [%]; ``lines``
         keyed by controller key.
     """
-    fig, axes = resolve_axes(None, (2, 1), fig=fig, size=(6.4, 5.6), sharex="col")
+    fig, axes = resolve_axes(ax, (2, 1), fig=fig, size=(6.4, 5.6), sharex="col",
+                             height_ratios=None if ax is not None else (1.6, 1.0))
     a, b = axes[0, 0], axes[1, 0]
     keys = list(dict.fromkeys(table["controller"]))
     if not keys:

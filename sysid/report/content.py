@@ -54,6 +54,10 @@ C_P_GRID = tuple(np.linspace(0.0, 100.0, 21))
 J_ARM_GRID_FIG3 = tuple(np.linspace(0.0, 0.1, 21))
 #: J_arm grid of the root locus (0, a log grid, and the limit J_arm → ∞), kg·m².
 LOCUS_J_ARM = (0.0, *np.geomspace(1e-3, 10.0, 60), math.inf)
+#: J_arm grid of the robustness page (the controllers on plants sampled from the fit), kg·m².
+ROBUST_J_ARM = (0.0, 0.01, 0.02, 0.03, 0.045, 0.057, 0.075, 0.1)
+#: Plants sampled from the fit's uncertainty for the robustness page.
+ROBUST_SAMPLES = 500
 
 
 @dataclass(frozen=True)
@@ -75,6 +79,11 @@ class ReportOptions:
         Grids of Fig. 3a (N·m/rad) and 3b (kg·m²).
     locus_J_arm : tuple of float
         Grid of the root locus, kg·m² (``inf``: the limit J_arm → ∞).
+    samples, samples_seed : int
+        Plants drawn from the fit's uncertainty for the robustness page, and their seed
+        (0 samples: no page).
+    robust_J_arm : tuple of float
+        J_arm grid of the robustness page, kg·m².
     title : str
     date : str or None
         Date printed on the title page; None:
@@ -90,6 +99,9 @@ class ReportOptions:
     locus_J_arm: tuple[float, ...] = LOCUS_J_ARM
     title: str = "Steering identification and position-control report"
     date: str | None = None
+    samples: int = ROBUST_SAMPLES
+    samples_seed: int = 0
+    robust_J_arm: tuple[float, ...] = ROBUST_J_ARM
 
 
 @dataclass(frozen=True)
@@ -134,6 +146,13 @@ class ReportContent:
         Measured θp/θp,ref of closed-loop logs (Fig. 8).
     hinf : ControllerFile or None
         The H∞ design.
+    sampled : SampledComparison or None
+        The controllers on plants drawn from the fit's uncertainty
+        (:func:`sysid.robustness.compare_samples`); None without [stderr] in the
+        parameter file or with ``options.samples = 0``.
+    robust_hinf : ControllerFile or None
+        An H∞ design over the fitted uncertainty (``sysid synth --robust-to-fit``), shown
+        beside the nominal one on the robustness page.
     fit : FitResult or None
         The fit behind the parameter file (Fig. 2).
     sources : tuple of str
@@ -162,6 +181,8 @@ class ReportContent:
     margins: Mapping[str, analysis.Margins]
     measured: Mapping[str, tuple] = field(default_factory=dict)
     hinf: ControllerFile | None = None
+    sampled: Any = None
+    robust_hinf: ControllerFile | None = None
     fit: FitResult | None = None
     sources: tuple[str, ...] = ()
     notes: tuple[str, ...] = ()
@@ -188,9 +209,36 @@ class ReportContent:
             "alpha1p_negative": {"value": self.alpha1p.value, "source": self.alpha1p.source},
             "controllers": list(self.controllers),
             "hinf": None if self.hinf is None else self.hinf.summary(),
+            "sampled": None if self.sampled is None else _json_records(self.sampled.to_dict()),
             "cutoff_table": [dict(r) for r in self.cutoff_table],
             "sources": list(self.sources), "notes": list(self.notes), "date": self.date,
         }
+
+
+def _json_records(obj: Any) -> Any:
+    """NaN → None in the nested records of a sampled comparison (JSON has no NaN)."""
+    if isinstance(obj, dict):
+        return {k: _json_records(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_json_records(v) for v in obj]
+    if isinstance(obj, float) and math.isnan(obj):
+        return None
+    if isinstance(obj, np.generic):
+        return _json_records(obj.item())
+    return obj
+
+
+def sampled_comparison(parameter_file: ParameterFile, controllers: Mapping[str, Controller],
+                       options: ReportOptions) -> Any:
+    """The controllers on ``options.samples`` plants drawn from the fit (None when the
+    parameter file has no [stderr] or no samples are asked for)."""
+    from sysid.robustness import PlantDistribution, compare_samples
+
+    if not options.samples or not parameter_file.stderr:
+        return None
+    dist = PlantDistribution.from_parameter_file(parameter_file)
+    return compare_samples(dist, controllers, options.robust_J_arm, n=options.samples,
+                           seed=options.samples_seed)
 
 
 def root_locus(params: SteeringParameters, controller: Controller,
@@ -257,7 +305,7 @@ def compute_report(
     fit: FitResult | None = None, measured: Mapping[str, Any] | None = None,
     measured_controllers: Mapping[str, Controller] | None = None, sources: Sequence[str] = (),
     notes: Sequence[str] = (), options: ReportOptions | None = None,
-    progress: Callable[[str], None] | None = None,
+    progress: Callable[[str], None] | None = None, robust_hinf: ControllerFile | None = None,
 ) -> ReportContent:
     """Compute every response, sweep and table the report shows.
 
@@ -284,6 +332,9 @@ def compute_report(
     options : ReportOptions, optional
     progress : callable, optional
         Called with a short stage name before each stage (the CLI's progress bar).
+    robust_hinf : ControllerFile, optional
+        An H∞ design over the fitted uncertainty, beside the nominal one on the
+        robustness page.
 
     Returns
     -------
@@ -343,12 +394,24 @@ def compute_report(
     margins = {r["controller"]: analysis.Margins(r["phase_margin_deg"], r["gain_margin_db"],
                                                  None, None)
                for r in table if r["J_arm"] == 0.0}
+    sampled = None
+    if opt.samples and parameter_file.stderr:
+        step(f"controllers on {opt.samples} plants sampled from the fit")
+        on_samples = {k: c for k, c in controllers.items() if k != "torque_feedback_pos"}
+        if robust_hinf is not None:
+            on_samples["hinf_robust"] = robust_hinf.controller
+            labels["hinf_robust"] = "H∞ (robust to the fit)"
+        sampled = sampled_comparison(parameter_file, on_samples, opt)
+    elif opt.samples:
+        notes_out.append("No robustness page: the parameter file has no [stderr] (no fitted "
+                         "uncertainty to sample plants from).")
     sources = tuple(str(s) for s in sources)
     return ReportContent(
         system=system, parameter_file=parameter_file, controllers=controllers, labels=labels,
         alpha1p=choice, freq_hz=f, tracking=tracking, closed_loop=closed, targets=targets,
         loop_gains=gains_L, locus=locus, locus_controller=locus_key, sweep_J_arm=sweep,
         fig3_c_p=fig3_c, fig3_J_arm=fig3_j, steps=steps, cutoff_table=table, margins=margins,
-        measured=dict(measured or {}), hinf=hinf, fit=fit, sources=sources,
+        measured=dict(measured or {}), hinf=hinf, sampled=sampled, robust_hinf=robust_hinf,
+        fit=fit, sources=sources,
         notes=tuple(notes_out), date=opt.date or input_date(sources), options=opt,
     )

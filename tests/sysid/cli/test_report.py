@@ -43,13 +43,19 @@ def test_cli_params_and_controller(tmp_path, capsys):
     ctrl = _controller_file(tmp_path)
     out = tmp_path / "out" / "report.pdf"
     rc = main(["report", "--params", str(pf), "--controller", str(ctrl), "-o", str(out),
-               "--date", "2026-01-01", "--json"])
+               "--date", "2026-01-01", "--json", "--samples", "30",
+               "--robust-controller", str(ctrl)])
     assert rc == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["system"] == "epas" and summary["hinf"]["gamma_achieved"] == 2.4
     assert summary["hinf"]["reduction_error"] == 0.04
-    assert summary["date"] == "2026-01-01" and len(summary["pages"]) == 9
-    assert summary["sources"] == [str(pf), str(ctrl)]
+    assert summary["date"] == "2026-01-01" and len(summary["pages"]) == 10
+    assert summary["pages"][-1].startswith("Robustness over the fitted uncertainty")
+    sampled = summary["sampled"]
+    assert sampled["samples"] == 30
+    assert {r["controller"] for r in sampled["summary"]} >= {"classical", "hinf",
+                                                              "hinf_robust"}
+    assert summary["sources"] == [str(pf), str(ctrl), str(ctrl)]
     assert out.read_bytes().startswith(b"%PDF")
     assert not [p for p in out.parent.iterdir() if p.name.endswith(".tmp")]
     assert "0.04 at 9.8 Hz" in _pdf_text(out)
@@ -89,7 +95,10 @@ def test_cli_from_a_closed_loop_log(tmp_path, capsys):
     summary = json.loads(capsys.readouterr().out)
     assert summary["system"] == "ffb" and summary["sources"] == [str(log)]
     assert any(n.startswith("Fig. 8 measured 'classical'") for n in summary["notes"])
-    assert len(summary["pages"]) == 10 and summary["pages"][2].startswith("Fig. 2")
+    assert len(summary["pages"]) == 11 and summary["pages"][2].startswith("Fig. 2")
+    # the fit's covariance: the controllers on plants drawn from it (default 500)
+    assert summary["pages"][-1].startswith("Robustness over the fitted uncertainty")
+    assert summary["sampled"]["samples"] == 500
     # the fitted parameters, not the presets, are in the report
     assert summary["parameters"] != FFB.as_dict()
     text = _pdf_text(out)

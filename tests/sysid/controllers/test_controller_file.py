@@ -40,7 +40,9 @@ def full_content() -> ControllerFile:
         discrete=euler(np.asarray(k.A), np.asarray(k.B), np.asarray(k.C), np.asarray(k.D),
                        1e-3),
         h=1e-3, system="epas", gamma_design=2.5, gamma_achieved=2.4, order=2, order_full=4,
-        reduction_error=0.04, reduction_error_hz=9.8, weights="paper", source="k.json")
+        reduction_error=0.04, reduction_error_hz=9.8, weights="paper",
+        robust={"sigma": 2.0, "design_plants": 7, "verified_stable": 1999,
+                "verified_samples": 2000, "source": "fit covariance"}, source="k.json")
 
 
 def _fields(cf: ControllerFile) -> dict:

@@ -18,7 +18,8 @@ from sysid.system.presets import EPAS, EPAS_GAINS
 #: Coarse grids: the content of every page, in a few seconds.
 FAST = report.ReportOptions(J_arm=(0.0, 0.057, 0.1), table_J_arm=(0.0, 0.057), date="test",
                             c_p=(0.0, 50.0), fig3_J_arm=(0.0, 0.1),
-                            locus_J_arm=(0.0, 0.01, 0.1, 1.0, math.inf))
+                            locus_J_arm=(0.0, 0.01, 0.1, 1.0, math.inf), samples=60,
+                            robust_J_arm=(0.0, 0.057, 0.1))
 
 
 @pytest.fixture(scope="session")

@@ -18,7 +18,7 @@ def test_render_is_deterministic_and_readable(epas_data, pdf_text):
     assert pdf1 == pdf2
     assert pdf1.startswith(b"%PDF")
     assert b"CreationDate" not in pdf1
-    assert len(re.findall(rb"/Type /Page\b", pdf1)) == len(titles) == 9
+    assert len(re.findall(rb"/Type /Page\b", pdf1)) == len(titles) == 10
     assert titles[0].startswith("Steering identification")
     text = pdf_text(pdf1)
     for needle in ("EPAS", "0.035", "0.0007", "Table I", "0.541", "Fig. 3", "Fig. 5",
@@ -29,14 +29,16 @@ def test_render_is_deterministic_and_readable(epas_data, pdf_text):
 def test_pages_are_figures(epas_data):
     figs = [page(epas_data) for page in report_pages.PAGES]
     assert figs[2] == []  # no fit: no Fig. 2 page
-    assert [f.texts[0].get_text()[:6] for f in figs if f != []][4:] == [
-        "Fig. 5", "Fig. 6", "Fig. 8", "Fig. 9", "Cut-of"]
+    assert len(figs[-1]) == 1  # [stderr] in the file: one robustness page
+    flat = [f for page in figs for f in (page if isinstance(page, list) else [page])]
+    assert [f.texts[0].get_text()[:6] for f in flat][4:] == [
+        "Fig. 5", "Fig. 6", "Fig. 8", "Fig. 9", "Cut-of", "Robust"]
 
 
 def test_write_report_pdf_is_atomic(epas_data, tmp_path):
     out = tmp_path / "out" / "r.pdf"
     titles = report_pages.write_report_pdf(epas_data, out)
-    assert out.read_bytes().startswith(b"%PDF") and len(titles) == 9
+    assert out.read_bytes().startswith(b"%PDF") and len(titles) == 10
     assert not [p for p in out.parent.iterdir() if p.name != "r.pdf"]
 
 
