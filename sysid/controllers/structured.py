@@ -22,6 +22,17 @@ controller). After each solve the exact H∞ norm is recomputed by SLICOT ab13dd
 frequency is added to the grid and the solve repeated until the grid maximum is within
 ``rtol`` of the exact norm.
 
+Several design plants (``plants``: the nominal one plus, e.g., plants drawn from a fit's
+uncertainty) give one K0 for all of them: each plant has its own generalized plant P0_i
+(eq. 16), its own loops (eq. 19 on a J_arm grid from its J_s, p → 0, the ZOH/Euler loop of
+Remark 3.1) and its own tracking and sensitivity bounds, in one :class:`EpigraphObjective`
+per plant; :class:`MultiPlantObjective` stacks them, so that t bounds max_i max_ω σ̄ and
+the constraints are the union (the disc once). The grid is shared and refined at the
+peak of the plant with the largest exact norm. The solver is local: a design for more
+plants can end *below* a nominal-only design from another start; what holds is that the
+nominal design started from the multi-plant K0 ends at most ``rtol`` above that K0's
+nominal norm.
+
 References
 ----------
 Apkarian & Noll (2006), Nonsmooth H∞ synthesis, IEEE TAC 51(1); Chugh et al. eq. (16),
@@ -31,6 +42,7 @@ Apkarian & Noll (2006), Nonsmooth H∞ synthesis, IEEE TAC 51(1); Chugh et al. e
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -466,7 +478,54 @@ class StructuredResult:
     info: dict = field(default_factory=dict)
 
 
-class EpigraphObjective:
+class _Epigraph:
+    """The SLSQP callbacks of the epigraph problem min t s.t. t ≥ σ_k (k active), cons ≥ 0,
+    in the variables y = [θ/scale, t], over whatever ``_eval`` caches: ``sig`` (K,),
+    ``dsig`` (K, P), ``cons`` (M,), ``dcons`` (M, P); ``active`` indexes ``sig``."""
+
+    scale: np.ndarray
+    active: np.ndarray
+    best: tuple[float, np.ndarray] | None
+    sig: np.ndarray
+    dsig: np.ndarray
+    cons: np.ndarray
+    dcons: np.ndarray
+
+    def _eval(self, y: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def theta(self, y: np.ndarray) -> np.ndarray:
+        return y[:-1] * self.scale
+
+    def _keep_if_best(self, y: np.ndarray) -> None:
+        """Remember y if it is feasible and its grid maximum the lowest so far."""
+        gmax = float(np.max(self.sig))
+        if (np.all(np.isfinite(self.cons)) and np.all(np.isfinite(self.sig))
+                and np.min(self.cons) >= 0 and (self.best is None or gmax < self.best[0])):
+            self.best = (gmax, y.copy())
+
+    # SLSQP callbacks: y = [scaled theta, t]
+    def f(self, y):
+        return y[-1]
+
+    def df(self, y):
+        g = np.zeros_like(y)
+        g[-1] = 1.0
+        return g
+
+    def c(self, y):
+        self._eval(y)
+        return np.concatenate([y[-1] - self.sig[self.active], self.cons])
+
+    def dc(self, y):
+        self._eval(y)
+        N = self.active.size
+        J1 = np.hstack([-self.dsig[self.active], np.ones((N, 1))])
+        J2 = np.hstack([self.dcons, np.zeros((self.dcons.shape[0], 1))])
+        return np.vstack([J1, J2])
+
+
+class EpigraphObjective(_Epigraph):
     """Cached values and gradients of the epigraph problem in scaled variables.
 
     Parameters
@@ -488,21 +547,22 @@ class EpigraphObjective:
     disc_eps : float
         Required margin of the disc constraint.
     track : list of TrackingPeak, optional
+    disc : bool, default True
+        Include the disc constraint (a property of K0 alone: of the plants of a
+        :class:`MultiPlantObjective` only the first carries it).
     """
 
     def __init__(self, form: ModalForm, s: np.ndarray, Pr: tuple, loop: LoopMaps, h: float,
                  scale: np.ndarray, stab_eps: float, n_eig: int, disc_eps: float,
-                 track: list[tuple] | None = None):
+                 track: list[tuple] | None = None, disc: bool = True):
         self.form, self.s, self.Pr, self.loop, self.h = form, s, Pr, loop, h
         self.scale, self.stab_eps, self.n_eig, self.disc_eps = scale, stab_eps, n_eig, disc_eps
         self.track = track or []
+        self.disc = disc
         self._key = None
         self.best: tuple[float, np.ndarray] | None = None   # best feasible (grid γ, y)
         self.active = np.arange(s.size)                      # frequencies in the epigraph
         self.evaluations = 0
-
-    def theta(self, y: np.ndarray) -> np.ndarray:
-        return y[:-1] * self.scale
 
     def _eval(self, y: np.ndarray) -> None:
         key = y.tobytes()
@@ -574,9 +634,10 @@ class EpigraphObjective:
                            lambda lam, dl: np.real(np.conj(lam) * dl) / np.abs(lam))
         vals.append((1.0 - mod) / self.h - float(np.min(self.stab_eps)))
         grads.append(-g / self.h)
-        gd, dgd = form.disc_margin(th, self.h, grad=True)
-        vals.append(gd - self.disc_eps)
-        grads.append(dgd)
+        if self.disc:
+            gd, dgd = form.disc_margin(th, self.h, grad=True)
+            vals.append(gd - self.disc_eps)
+            grads.append(dgd)
         for con in self.track:
             fv, fg = con(th, K, dK)
             vals.append(con.peak - fv)
@@ -584,30 +645,71 @@ class EpigraphObjective:
         self.cons = np.concatenate(vals)
         self.dcons = np.vstack(grads) * self.scale[None, :]
         self.evaluations += 1
-        gmax = float(np.max(sig))
-        if (np.all(np.isfinite(self.cons)) and np.all(np.isfinite(sig))
-                and np.min(self.cons) >= 0 and (self.best is None or gmax < self.best[0])):
-            self.best = (gmax, y.copy())
+        self._keep_if_best(y)
 
-    # SLSQP callbacks: y = [scaled theta, t]
-    def f(self, y):
-        return y[-1]
 
-    def df(self, y):
-        g = np.zeros_like(y)
-        g[-1] = 1.0
-        return g
+class MultiPlantObjective(_Epigraph):
+    """The epigraph problem over several design plants, composed of one
+    :class:`EpigraphObjective` per plant (same ``form``, ``scale`` and ``h``).
 
-    def c(self, y):
-        self._eval(y)
-        return np.concatenate([y[-1] - self.sig[self.active], self.cons])
+    ``sig`` stacks every plant's σ̄(F_l(P0_i, K0)) on its grid (plant-major), so t bounds
+    the maximum over plants and frequencies; ``cons`` is the union of the plants'
+    constraints in their order (the disc only once, carried by the first plant: build the
+    others with ``disc=False``). With a single member every value is the member's own,
+    bit for bit.
 
-    def dc(self, y):
-        self._eval(y)
-        N = self.active.size
-        J1 = np.hstack([-self.dsig[self.active], np.ones((N, 1))])
-        J2 = np.hstack([self.dcons, np.zeros((self.dcons.shape[0], 1))])
-        return np.vstack([J1, J2])
+    Parameters
+    ----------
+    members : sequence of EpigraphObjective
+        The nominal plant's first.
+
+    Raises
+    ------
+    ParameterError
+        No member, or members with different parameter scalings.
+
+    Examples
+    --------
+    >>> MultiPlantObjective(())
+    Traceback (most recent call last):
+    ...
+    sysid.errors.ParameterError: MultiPlantObjective: expected at least one plant
+    """
+
+    def __init__(self, members):
+        self.members = tuple(members)
+        if not self.members:
+            raise ParameterError("MultiPlantObjective: expected at least one plant")
+        self.scale = self.members[0].scale
+        if any(m.scale is not self.scale and not np.array_equal(m.scale, self.scale)
+               for m in self.members):
+            raise ParameterError("MultiPlantObjective: the plants' parameter scalings differ")
+        sizes = [m.s.size for m in self.members]
+        #: sig[offsets[i]:offsets[i + 1]] are plant i's values
+        self.offsets = np.concatenate([[0], np.cumsum(sizes)])
+        self._key = None
+        self.best: tuple[float, np.ndarray] | None = None
+        self.active = np.arange(self.offsets[-1])
+        self.evaluations = 0
+
+    def plant_sig(self, i: int) -> np.ndarray:
+        """σ̄ on plant i's grid at the last evaluated point."""
+        return self.sig[self.offsets[i]:self.offsets[i + 1]]
+
+    def _eval(self, y: np.ndarray) -> None:
+        key = y.tobytes()
+        if key == self._key:
+            return
+        self._key = key
+        for m in self.members:
+            m._eval(y)
+        ms = self.members
+        self.sig = np.concatenate([m.sig for m in ms])
+        self.dsig = np.vstack([m.dsig for m in ms])
+        self.cons = np.concatenate([m.cons for m in ms])
+        self.dcons = np.vstack([m.dcons for m in ms])
+        self.evaluations += 1
+        self._keep_if_best(y)
 
 
 def _top_eigs_batch(Ms: np.ndarray, dM: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -649,10 +751,14 @@ def _top_eigs(M, dM, k, fval, fgrad):
     return out_v, out_g
 
 
-def _phase_one(obj: EpigraphObjective, y: np.ndarray, bounds: list, maxiter: int,
-               margin: float = 1e-7) -> tuple[np.ndarray, int]:
+#: τ sought by the phase-1 solve (every constraint ≥ τ at its end).
+_PHASE_ONE_MARGIN = 1e-7
+
+
+def _phase_one(obj: _Epigraph, y: np.ndarray, bounds: list, maxiter: int,
+               margin: float = _PHASE_ONE_MARGIN) -> tuple[np.ndarray, int, float]:
     """Maximize τ ≤ ``margin`` subject to every non-γ constraint ≥ τ (a strictly feasible
-    start when τ reaches the margin)."""
+    start when τ reaches the margin): the point, SLSQP's iterations and its final τ."""
     import scipy.optimize
 
     obj._eval(y)
@@ -676,7 +782,7 @@ def _phase_one(obj: EpigraphObjective, y: np.ndarray, bounds: list, maxiter: int
                                   options={"maxiter": maxiter, "ftol": 1e-12})
     out = sol.x.copy()
     out[-1] = 0.0
-    return out, int(sol.nit)
+    return out, int(sol.nit), float(sol.x[-1])
 
 
 def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
@@ -690,12 +796,14 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
                     tracking_peak: float | None = None,
                     tracking_J_arm: tuple[float, ...] = (0.0, 0.057),
                     sensitivity_peak: float | None = None,
-                    sensitivity_J_arm: tuple[float, ...] = (0.0, 0.057)) -> StructuredResult:
+                    sensitivity_J_arm: tuple[float, ...] = (0.0, 0.057),
+                    plants: Sequence[SteeringParameters] = ()) -> StructuredResult:
     """Fixed-order H∞ design of K0 from a start controller (module docstring).
 
     Parameters
     ----------
     params : SteeringParameters
+        The nominal design plant.
     weights : HinfWeights
     start : control.StateSpace or (A, B, C, D)
         Start K0 on ν (its pole structure fixes ``form`` unless given).
@@ -719,25 +827,54 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
         Number of rightmost eigenvalues constrained per loop.
     maxiter, restarts : SLSQP iterations per run; runs (restarted from the best feasible
         point while it improves).
-    rtol, max_refine : grid-vs-exact tolerance; number of grid refinements.
+    rtol, max_refine : grid-vs-exact tolerance; number of grid refinements. The returned
+        γ is the exact norm; the grid maximum the solver minimized is within ``rtol`` of it
+        unless the refinements ran out (``info["grid_converged"]``).
     tracking_peak : float, optional
         If given, max |θp/θp,ref| ≤ tracking_peak (linear) at every J_arm of
         ``tracking_J_arm`` over 0.1–100 Hz (:class:`TrackingPeak`).
     sensitivity_peak : float, optional
         If given, max |1/(1 + L)| ≤ sensitivity_peak for the loop broken at the motor
         torque, at every J_arm of ``sensitivity_J_arm`` (margins; :class:`TrackingPeak`).
+    plants : sequence of SteeringParameters, default ()
+        Further design plants besides ``params`` (e.g. drawn from a fit's uncertainty).
+        Each gets its own eq. (16) plant P0_i, its own loops of eq. (19) (p grid from its
+        J_s, p → 0, the ZOH/Euler loop of Remark 3.1) and its own tracking and sensitivity
+        constraints; the objective is max over plants and frequencies of σ̄(F_l(P0_i, K0))
+        (:class:`MultiPlantObjective`), the disc is imposed once. The frequency grid is
+        shared and refined at the peak of the plant with the largest exact norm.
 
     Returns
     -------
     StructuredResult
-        ``gamma`` is the exact ‖F_l(P0, K0)‖∞ (ab13dd). The caller still runs the full
+        ``gamma`` is the largest exact ‖F_l(P0_i, K0)‖∞ (ab13dd) over the design plants,
+        ``peak_hz`` that plant's peak; ``info["gamma_per_plant"]`` has every plant's, the
+        nominal first, ``info["n_plants"]`` their number. The caller still runs the full
         verification (:func:`sysid.controllers.synthesis.synthesize_hinf`).
 
     Raises
     ------
     InfeasibleError
-        SLSQP ends without a point satisfying the constraints, or the loop with P0 is
-        unstable.
+        SLSQP ends without a point satisfying the constraints, or the loop with some P0_i
+        is unstable.
+    ParameterError
+        An entry of ``plants`` is not a SteeringParameters.
+
+    References
+    ----------
+    Chugh et al., eq. (16) (the objective), eq. (19) and Remark 3.2 (the J_arm grid and
+    p → 0), Remark 3.1 (disc and Euler controller).
+
+    Examples
+    --------
+    >>> from sysid.system.presets import EPAS
+    >>> from sysid.controllers.weights import tuned_weights
+    >>> from sysid.controllers.synthesis import default_hinf_synthesis
+    >>> K0 = default_hinf_synthesis("epas").K0_reduced                     # doctest: +SKIP
+    >>> r = structured_hinf(EPAS, tuned_weights("epas"), K0,
+    ...                     plants=[EPAS.replace(J_s=1.3 * EPAS.J_s)])      # doctest: +SKIP
+    >>> r.info["n_plants"], r.gamma == max(r.info["gamma_per_plant"])      # doctest: +SKIP
+    (2, True)
     """
     import control
     import scipy.optimize
@@ -745,6 +882,11 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
     from sysid.controllers.hinf import closed_loop_check, hinf_norm, lft_matrices
 
     t0 = time.perf_counter()
+    design = [params, *plants]
+    for i, pl in enumerate(design):
+        if not isinstance(pl, SteeringParameters):
+            raise ParameterError(f"{'params' if i == 0 else f'plants[{i - 1}]'}: expected "
+                                 f"SteeringParameters, got {type(pl).__name__}")
     if isinstance(start, tuple):
         A0, B0, C0, D0 = start
     else:
@@ -754,12 +896,12 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
         ncp = int(np.sum(lam.imag > 1e-9 * np.maximum(1.0, np.abs(lam))))
         form = ModalForm(ncp, lam.size - 2 * ncp)
     theta0 = form.from_statespace(A0, B0, C0, D0, h)
-    P0 = generalized_plant(params, weights)
+    P0s = [generalized_plant(pl, weights) for pl in design]
     f = np.geomspace(1e-5, 500.0, 180) if freq_hz is None else np.asarray(freq_hz, float)
-    p_grid = np.array([1.0 / (params.J_s + j) for j in J_arm] + [0.0])
     eps_p = np.array([max(stab_eps, decay_rate) if j <= decay_J_max else stab_eps
                       for j in J_arm])
-    loop = LoopMaps(params, weights.T_f, h, p_grid)
+    loops = [LoopMaps(pl, weights.T_f, h, np.array([1.0 / (pl.J_s + j) for j in J_arm] + [0.0]))
+             for pl in design]
     logm = form.log_mask()
     scale = np.where(logm, 1.0, np.maximum(np.abs(theta0), 1e-6))
     grp = np.abs(theta0[~logm])
@@ -769,42 +911,59 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
     bounds.append((0.0, None))
     status = "no solve"
     it_total = 0
-    s = 2j * np.pi * f
 
-    def _track(s):
+    def _track(pl):
+        # the constraints have their own grids (``form`` given): independent of s
         out = []
         if tracking_peak is not None:
-            out.append(TrackingPeak(params, weights.T_f, None, tracking_peak, tracking_J_arm,
+            out.append(TrackingPeak(pl, weights.T_f, None, tracking_peak, tracking_J_arm,
                                     form=form))
         if sensitivity_peak is not None:
-            out.append(TrackingPeak(params, weights.T_f, None, sensitivity_peak,
+            out.append(TrackingPeak(pl, weights.T_f, None, sensitivity_peak,
                                     sensitivity_J_arm, form=form,
                                     quantity="input_sensitivity"))
         return out
 
-    obj = EpigraphObjective(form, s, partitioned_response(P0, s, 3, 1), loop, h, scale,
-                            eps_p, n_eig, disc_eps, _track(s))
+    tracks = [_track(pl) for pl in design]
+
+    def _objective(f):
+        s = 2j * np.pi * f
+        return MultiPlantObjective(
+            EpigraphObjective(form, s, partitioned_response(P, s, 3, 1), loop, h, scale, eps_p,
+                              n_eig, disc_eps, track, disc=(i == 0))
+            for i, (P, loop, track) in enumerate(zip(P0s, loops, tracks, strict=True)))
+
+    obj = _objective(f)
     obj._eval(y)
-    if np.min(obj.cons) < 0:
-        y, it = _phase_one(obj, y, bounds, maxiter)
+    # phase 1; repeated (at most twice) only where SLSQP stopped with τ at the margin and
+    # the constraints still violated: its own tolerance calls the point feasible ("positive
+    # directional derivative", −2e-6 on a sensitivity bound of a second EPAS plant), and
+    # the next run from there gets inside
+    for _ in range(3):
+        if np.min(obj.cons) >= 0:
+            break
+        y, it, tau = _phase_one(obj, y, bounds, maxiter)
         it_total += it
+        obj._eval(y)
+        if tau < 0.5 * _PHASE_ONE_MARGIN:
+            break
     obj._eval(y)
     if np.min(obj.cons) < 0:
         raise InfeasibleError(f"structured: no feasible start (min constraint "
                               f"{np.min(obj.cons):.3g})")
     cons = [{"type": "ineq", "fun": None, "jac": None}]
     history: list[tuple[float, float]] = []
+    converged = False
     for _ in range(max_refine + 1):
-        s = 2j * np.pi * f
-        obj = EpigraphObjective(form, s, partitioned_response(P0, s, 3, 1), loop, h, scale,
-                                eps_p, n_eig, disc_eps, _track(s))
+        obj = _objective(f)
         obj._eval(y)
         prev = np.inf
         stalls = 0
         for _restart in range(restarts):
             start_y = y.copy() if obj.best is None else obj.best[1].copy()
             obj._eval(start_y)
-            # epigraph on the frequencies near the peak only (the others are far below)
+            # epigraph on the (plant, frequency) points near the peak only (the others are
+            # far below)
             near = np.nonzero(obj.sig >= active_fraction * np.max(obj.sig))[0]
             obj.active = np.union1d(obj.active if _restart else near, near)
             start_y[-1] = float(np.max(obj.sig)) * 1.001
@@ -834,18 +993,26 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
         th = obj.theta(y)
         A, B, C, D = form.matrices(th)
         K = control.ss(A, B, C, D)
-        g, margin, _ = closed_loop_check(P0, K, 3, 1)
+        gammas = []
+        for i, P0 in enumerate(P0s):
+            g_i, margin, _ = closed_loop_check(P0, K, 3, 1)
+            if not np.isfinite(g_i):
+                which = "" if i == 0 else f" of design plant {i}"
+                raise InfeasibleError(f"structured: loop with eq. 16{which} unstable "
+                                      f"({margin:.3g}); SLSQP: {status}")
+            gammas.append(float(g_i))
+        worst = int(np.argmax(gammas))
+        g = gammas[worst]
         grid_max = float(np.max(obj.sig))
-        if not np.isfinite(g):
-            raise InfeasibleError(f"structured: loop with eq. 16 unstable ({margin:.3g}); "
-                                  f"SLSQP: {status}")
-        _, w_peak = hinf_norm(*lft_matrices(P0, K, 3, 1))
+        _, w_peak = hinf_norm(*lft_matrices(P0s[worst], K, 3, 1))
         if g <= grid_max * (1 + rtol):
+            converged = True
             break
         # the exact peak may sit at (or numerically near) DC, where P0 has its integrators:
         # add a point just below the grid instead of s = 0
         f_new = max(w_peak / (2 * np.pi), 0.1 * f[0])
         if not np.isfinite(f_new) or np.min(np.abs(f - f_new)) <= 1e-9 * f_new:
+            converged = True
             break    # peak at ω → ∞ (feedthrough) or already on the grid: γ is exact anyway
         f = np.sort(np.append(f, f_new))
     viol = float(np.min(obj.cons))
@@ -855,4 +1022,6 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
                             peak_hz=float(w_peak / (2 * np.pi)), iterations=it_total,
                             solve_time_s=time.perf_counter() - t0, status=status,
                             info={"grid_points": int(f.size), "min_constraint": viol,
-                                  "evaluations": obj.evaluations, "history": history})
+                                  "evaluations": obj.evaluations, "history": history,
+                                  "n_plants": len(design), "gamma_per_plant": gammas,
+                                  "worst_plant": worst, "grid_converged": converged})

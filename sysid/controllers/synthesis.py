@@ -18,6 +18,13 @@ controller of eq. 16 is unstable for FFb), so γ is backed off along a fixed lad
 Where no balanced reduction holds the whole J_arm range (FFb at 5 states; EPAS over
 [0, 10] kg·m²), the 5-state K0 is designed directly by the structured fixed-order engine
 (:mod:`sysid.controllers.structured`) from those reductions, and verified the same way.
+
+With ``design_plants`` (e.g. plants drawn from a fit's uncertainty) one 5-state K0 is
+designed for the nominal plant and all of them: the Riccati ladder and the reductions
+(nominal plant only) provide the starts, the structured design minimizes the largest
+‖F_l(P0_i, K0)‖∞ over the plants, and every check above is repeated on every plant.
+A previous result (``start``) warm-starts that design, for adaptive rounds that add
+plants one batch at a time.
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ from __future__ import annotations
 import functools
 import logging
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -77,7 +85,9 @@ class HinfSynthesis:
         Design γ (= factor·γ*), and ‖F_l(P, K0)‖∞ on the plant without regularization.
         For a structured design (``info["design"] == "structured"``) both are the exact
         norm of the implemented 5-state K0 on the plant without regularization (the
-        full-order controller's is ``info["gamma_full_order"]``).
+        full-order controller's is ``info["gamma_full_order"]``). With design plants
+        (``info["design_plants"]`` > 0) the largest of those norms over the nominal and
+        the design plants (each in ``info["gamma_per_plant"]``, the nominal first).
     gamma_achieved_reduced : float
         Same for the reduced K0.
     gamma_factor : float
@@ -90,7 +100,10 @@ class HinfSynthesis:
         ``"K0"``, ``"K0_reduced"``, ``"closed_loop"`` (J_arm = 0, full), ``"discrete"``.
     stable_up_to : dict
         Largest J_arm (of the check grid; inf = including p → 0) with stable loops,
-        ``"full"`` and ``"reduced"``.
+        ``"full"`` and ``"reduced"``. This, ``eigenvalues`` and ``reduction_error`` are of
+        the nominal plant; with design plants the reduced loop has passed the same checks
+        on each of them (``info["zoh_spectral_radius"]`` is then the largest over the
+        plants).
     hinf : HinfResult
         The engine result at γ design.
     solve_time_s : float
@@ -146,6 +159,9 @@ class HinfSynthesis:
             "engine": self.hinf.info.get("engine"),
             "controller_max_disc_distance": float(np.max(
                 Disc(self.h).distance(self.eigenvalues["K0"]))),
+            "design_plants": int(self.info.get("design_plants", 0)),
+            "gamma_per_plant": [float(g) for g in self.info.get("gamma_per_plant",
+                                                                (self.gamma_achieved_reduced,))],
         }
 
 
@@ -193,7 +209,9 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
                     require_robust: bool = False, max_reduction_error: float = 0.25,
                     reductions: tuple[str, ...] = ("residualization", "truncation"),
                     structured: str = "auto", structured_options: dict | None = None,
-                    name: str = "hinf", progress: Any = None) -> HinfSynthesis:
+                    name: str = "hinf", progress: Any = None,
+                    design_plants: Sequence[SteeringParameters] = (),
+                    start: HinfSynthesis | Any | None = None) -> HinfSynthesis:
     """H∞ position controller with torque feedback (paper section III-B), verified.
 
     Parameters
@@ -221,11 +239,12 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
         Largest accepted ‖G_c − G_c^a‖∞ (tracking at J_arm = 0.03) of the reduction.
     structured : {"auto", "never", "always"}
         Fixed-order design of K0 (:func:`sysid.controllers.structured.structured_hinf`):
-        ``"auto"`` runs it when no reduction of the ladder holds the whole J_arm grid,
-        starting from the balanced reductions of the full-order controllers; ``"always"``
-        also when one does (the better verified γ wins). Its result passes the same checks;
-        the reduction error is reported against the full-order controller it started from
-        but not bounded by ``max_reduction_error`` (it is a design, not an approximation).
+        ``"auto"`` runs it when no reduction of the ladder holds the whole J_arm grid (or
+        when ``design_plants`` or ``start`` is given), starting from the balanced
+        reductions of the full-order controllers; ``"always"`` also when one does (the
+        better verified γ wins). Its result passes the same checks; the reduction error is
+        reported against the full-order controller it started from but not bounded by
+        ``max_reduction_error`` (it is a design, not an approximation).
     structured_options : dict, optional
         Keyword arguments of ``structured_hinf`` (default :data:`STRUCTURED_DEFAULTS`),
         plus ``max_starts`` (default 3).
@@ -233,15 +252,40 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
         Name of the returned controllers.
     progress : callable, optional
         Called with a short stage name before each stage (the CLI's progress bar).
+    design_plants : sequence of SteeringParameters, default ()
+        Further plants the controller must hold on besides ``params`` (``plants`` of
+        ``structured_hinf``). The Riccati ladder and its reductions design for ``params``
+        only, so with design plants the result is always the structured design: γ design =
+        γ achieved = the largest exact ‖F_l(P0_i, K0)‖∞ over ``params`` and the design
+        plants, and every check (disc, stability of the reduced loop on the J_arm grid and
+        p → 0, eq. 16 loop, ZOH/Euler loop) is made on every plant. ``info`` gets
+        ``"gamma_per_plant"`` (nominal first) and ``"zoh_per_plant"``; ``"design_plants"``
+        is ``len(design_plants)``. No fallback to a candidate that is not robust.
+    start : HinfSynthesis or control.StateSpace, optional
+        Warm start of the structured design: its ``K0_reduced`` (or the K0 on ν itself,
+        ``order`` states) is tried before the ladder's starts (in addition to
+        ``max_starts``; ``info["structured"]["start"] == "warm start"`` if it is taken).
+        Only that K0 is used: the full-order reference of the reported reduction error
+        (``controller_full``, ``hinf``, ``gamma_factor``) is the first ladder start's of
+        this run (γ*'s if there is none), so that the result describes this plant.
+        With ``design_plants`` and a robust nominal reduction from the ladder, that
+        reduction is the next start.
 
     Returns
     -------
     HinfSynthesis
+        ``info["design_plants"]`` and ``info["gamma_per_plant"]`` always (0 and one value
+        without design plants).
 
     Raises
     ------
     InfeasibleError
-        No factor of the ladder gives a controller that passes every check.
+        No factor of the ladder gives a controller that passes every check (with
+        ``design_plants``: no structured design passes every check on every plant).
+    ParameterError
+        ``structured`` unknown, or ``"never"`` with ``design_plants`` or ``start``; a
+        design plant that is not a SteeringParameters; a ``start`` without A, B, C, D or
+        with other than ``order`` states.
 
     References
     ----------
@@ -259,6 +303,18 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
     from sysid.controllers.statespace import StateSpaceController
 
     t0 = time.perf_counter()
+    if structured not in ("auto", "never", "always"):
+        raise ParameterError(
+            f"structured: expected 'auto', 'never' or 'always', got {structured!r}")
+    extra = tuple(design_plants)
+    for i, pl in enumerate(extra):
+        if not isinstance(pl, SteeringParameters):
+            raise ParameterError(f"design_plants[{i}]: expected SteeringParameters, got "
+                                 f"{type(pl).__name__}")
+    warm = _warm_start(start, order)
+    if structured == "never" and (extra or warm is not None):
+        raise ParameterError("structured='never' with design_plants or start: only the "
+                             "structured design holds on several plants or takes a start")
     step = progress or (lambda _stage: None)
     step("gamma* (Riccati)")
     reg = Regularization() if regularization is None else regularization
@@ -304,17 +360,25 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
                 best_partial = (reach, cand)
         if chosen is not None:
             break
-    if structured not in ("auto", "never", "always"):
-        raise ParameterError(
-            f"structured: expected 'auto', 'never' or 'always', got {structured!r}")
-    if structured == "always" or (structured == "auto" and chosen is None):
+    if structured == "always" or (structured == "auto" and (
+            chosen is None or extra or warm is not None)):
         step("structured K0")
+        first = []
+        if warm is not None:
+            first.append(warm)
+        if extra and chosen is not None:
+            # the robust nominal reduction is the natural start for the plant set
+            first.append((chosen["f"], chosen["method"], chosen["res"], chosen["K0"],
+                          chosen["kp"], chosen["Kr"]))
         cand = _structured_candidate(params, weights, P0, stable_K0, other_K0, best_partial,
                                      order, h, grid, failures, STRUCTURED_DEFAULTS
-                                     if structured_options is None else structured_options)
-        if cand is not None and (chosen is None or cand["g_red"] < chosen["g_red"]):
+                                     if structured_options is None else structured_options,
+                                     plants=extra, first=first, star=star)
+        if extra:
+            chosen = cand          # the reduction route holds for the nominal plant only
+        elif cand is not None and (chosen is None or cand["g_red"] < chosen["g_red"]):
             chosen = cand
-    if chosen is None and best_partial is not None and not require_robust:
+    if chosen is None and best_partial is not None and not require_robust and not extra:
         chosen = best_partial[1]
     if chosen is not None:
         step("verify")
@@ -350,13 +414,34 @@ def synthesize_hinf(params: SteeringParameters, weights: HinfWeights, *, h: floa
                   "gamma_full_order": res.gamma_achieved,
                   "structured": c.get("structured_info", {}),
                   "full_order_in_disc": c.get("full_order_in_disc", True),
-                  "regularization": str(reg)},
+                  "regularization": str(reg), "design_plants": len(extra),
+                  "gamma_per_plant": c.get("gamma_per_plant", [float(g_red)]),
+                  "zoh_per_plant": c.get("zoh_per_plant", [float(rho)])},
         )
+    if extra:
+        raise InfeasibleError(
+            f"synthesize_hinf ({weights.name}): no structured design passed every check on "
+            f"the nominal plant and {len(extra)} design plants; gamma* = {gstar:.4g}; "
+            f"failures: {'; '.join(failures)}")
     raise InfeasibleError(
         f"synthesize_hinf ({weights.name}): no gamma factor in {gamma_ladder} passed every "
         f"check; gamma* = {gstar:.4g}; failures: {'; '.join(failures)}"
         + (f"; best non-robust candidate stable up to J_arm = {best_partial[0]}"
            if best_partial else ""))
+
+
+def _warm_start(start, order: int):
+    """The K0 on ν of a warm start (:func:`synthesize_hinf` ``start``), or None."""
+    if start is None:
+        return None
+    K = start.K0_reduced if isinstance(start, HinfSynthesis) else start
+    if not all(hasattr(K, k) for k in "ABCD"):
+        raise ParameterError(f"start: expected an HinfSynthesis or a state-space K0 with A, "
+                             f"B, C, D, got {type(start).__name__}")
+    n = np.atleast_2d(np.asarray(K.A, dtype=float)).shape[0]
+    if n != order:
+        raise ParameterError(f"start: K0 has {n} states, expected order = {order}")
+    return start
 
 
 def _candidate(params, weights, P0, res, K0, kp, order, method, h, grid, max_err, failures,
@@ -373,8 +458,12 @@ def _candidate(params, weights, P0, res, K0, kp, order, method, h, grid, max_err
 
 
 def _check_candidate(params, weights, P0, res, K0, kp, Kr, method, h, grid, max_err, failures,
-                     tag, full_robust: bool = True):
-    """Every check of a (K0, reduced K0) pair; the candidate's data, or None."""
+                     tag, full_robust: bool = True, reference: bool = True):
+    """Every check of a (K0, reduced K0) pair; the candidate's data, or None.
+
+    With ``reference=False`` (a design plant of a structured design: the full-order K0 was
+    designed for the nominal plant) only the implemented, reduced controller is checked;
+    ``sw_full`` is then None and the reduction error not computed (NaN)."""
     from sysid.controllers.hinf import closed_loop_check
     from sysid.robustness import arm_inertia_sweep
 
@@ -389,9 +478,12 @@ def _check_candidate(params, weights, P0, res, K0, kp, Kr, method, h, grid, max_
     # loop can be stable on a coarse grid and not between its points
     dense = np.union1d(grid, np.concatenate([[0.0], np.geomspace(1e-4, 10.0, 60)]))
     dense = dense[dense <= max(10.0, float(np.max(grid)))]
-    sw_full = arm_inertia_sweep(params, full, J_arm=dense)
+    sw_full = arm_inertia_sweep(params, full, J_arm=dense) if reference else None
     sw_red = arm_inertia_sweep(params, red, J_arm=dense)
-    if not (sw_full.max_real[0] < 0 and sw_red.max_real[0] < 0):
+    if not reference and not sw_red.max_real[0] < 0:
+        failures.append(f"{tag}: loop unstable at J_arm = 0 ({sw_red.max_real[0]:.3g})")
+        return None
+    if reference and not (sw_full.max_real[0] < 0 and sw_red.max_real[0] < 0):
         failures.append(f"{tag}: loop unstable at J_arm = 0 (full {sw_full.max_real[0]:.3g}, "
                         f"reduced {sw_red.max_real[0]:.3g})")
         return None
@@ -407,16 +499,18 @@ def _check_candidate(params, weights, P0, res, K0, kp, Kr, method, h, grid, max_
     if not np.all(np.abs(dp) <= 1 + 1e-12):
         failures.append(f"{tag}: discrete controller eigenvalue outside the unit circle")
         return None
-    err, _ = reduction_error(params, full, red)
-    if not err <= max_err:
+    err = reduction_error(params, full, red)[0] if reference else float("nan")
+    if reference and not err <= max_err:
         failures.append(f"{tag}: reduction error {err:.3g} > {max_err}")
         return None
     # a structured K0 is a design of its own: the implemented (reduced) loop must be robust,
     # the full-order controller it started from is only the reference of the reported error
-    robust = sw_red.robustly_stable and (sw_full.robustly_stable or not full_robust)
+    robust = sw_red.robustly_stable and (not reference or sw_full.robustly_stable
+                                         or not full_robust)
     if not robust:
-        failures.append(f"{tag}: not stable over J_arm (full up to {sw_full.stable_up_to}, "
-                        f"reduced up to {sw_red.stable_up_to})")
+        full_reach = f"full up to {sw_full.stable_up_to}, " if reference else ""
+        failures.append(f"{tag}: not stable over J_arm ({full_reach}reduced up to "
+                        f"{sw_red.stable_up_to})")
     return {"res": res, "f": res.gamma_design, "K0": K0, "Kr": Kr, "kp": kp, "krp": krp,
             "full": full, "red": red, "disc": disc, "dp": dp, "sw_full": sw_full,
             "sw_red": sw_red, "g_red": float(g_red), "rho": rho, "robust": robust,
@@ -424,14 +518,17 @@ def _check_candidate(params, weights, P0, res, K0, kp, Kr, method, h, grid, max_
 
 
 def _structured_candidate(params, weights, P0, stable_K0, other_K0, best_partial, order, h,
-                          grid, failures, options):
+                          grid, failures, options, *, plants=(), first=(), star=None):
     """Fixed-order K0 from the balanced reductions of the full-order controllers.
 
-    Starts, in order: the best non-robust reduction of the ladder; balanced truncation and
-    residualization of every full-order K0 in the disc; then, as a last resort, of the
-    others (K0 with eigenvalues outside the disc: stable ones directly, unstable ones with
-    their unstable part kept, python-control ``balred``/SLICOT ab09md) — the modal form
-    moves any start pole outside the disc just inside it.
+    Starts, in order: ``first`` (a warm start: an HinfSynthesis, a K0, or a start tuple);
+    the best non-robust reduction of the ladder; balanced truncation and residualization
+    of every full-order K0 in the disc; then, as a last resort, of the others (K0 with
+    eigenvalues outside the disc: stable ones directly, unstable ones with their unstable
+    part kept, python-control ``balred``/SLICOT ab09md) — the modal form moves any start
+    pole outside the disc just inside it. The ``first`` starts are tried in addition to
+    ``max_starts``. With ``plants`` the design holds on all of them (``structured_hinf``
+    ``plants``) and every check is repeated on each (:func:`_check_on_plants`).
     """
     import control
 
@@ -462,34 +559,73 @@ def _structured_candidate(params, weights, P0, stable_K0, other_K0, best_partial
             except Exception:  # noqa: BLE001 - a start that cannot be formed is skipped
                 continue
             starts.append((f, method, res, K0, kp, Kr0))
+    warm = [_start_tuple(s, starts, star) for s in first]
     opts = dict(options)
-    max_starts = int(opts.pop("max_starts", 3))
+    max_starts = int(opts.pop("max_starts", 3)) + len(warm)
     tried = 0
-    for f, method, res, K0, kp, Kr0 in starts:
+    for f, method, res, K0, kp, Kr0 in warm + starts:
         if tried >= max_starts:
             break
         tried += 1
-        tag = f"{f}/{method}"
+        tag = method if method == "warm start" else f"{f}/{method}"
         try:
-            st = structured_hinf(params, weights, Kr0, h=h, **opts)
+            st = structured_hinf(params, weights, Kr0, h=h, plants=plants, **opts)
         except (SysidError, ValueError, np.linalg.LinAlgError) as exc:
             # a degenerate start (defective modes, failed solve) is skipped, never returned
             failures.append(f"structured from {tag}: {exc}")
             continue
-        cand = _check_candidate(params, weights, P0, res, K0, kp, st.K0, "structured", h,
-                                grid, float("inf"), failures, f"structured from {tag}",
-                                full_robust=False)
+        cand = _check_on_plants(params, weights, P0, plants, res, K0, kp, st.K0, h, grid,
+                                failures, f"structured from {tag}")
         if cand is None:
-            continue
-        if not cand["robust"]:
             continue
         cand.update(f=f, design="structured", full_order_in_disc=bool(_in_disc(kp, h)),
                     gamma_structured=st.gamma,
                     structured_info={"start": tag, "gamma": st.gamma, "peak_hz": st.peak_hz,
                                      "iterations": st.iterations,
-                                     "solve_time_s": st.solve_time_s, "status": st.status})
+                                     "solve_time_s": st.solve_time_s, "status": st.status,
+                                     "n_plants": st.info["n_plants"],
+                                     "gamma_per_plant": st.info["gamma_per_plant"]})
         return cand
     return None
+
+
+def _start_tuple(start, starts, star):
+    """(f, method, HinfResult, full-order K0, its eigenvalues, K0 to start from) of a warm
+    start: a start tuple as it is; of an HinfSynthesis its ``K0_reduced``, of a K0 itself,
+    with the first ladder start's full-order controller (else γ*'s) as the reference of
+    the reported reduction error, so that every field of the result but K0 comes from
+    this run's plant."""
+    if isinstance(start, tuple):
+        return start
+    K = start.K0_reduced if isinstance(start, HinfSynthesis) else start
+    if starts:
+        f, _, res, K0, kp, _ = starts[0]
+    else:
+        f, res, K0 = 1.0, star, star.controller
+        kp = np.linalg.eigvals(np.asarray(K0.A))
+    return (f, "warm start", res, K0, kp, K)
+
+
+def _check_on_plants(params, weights, P0, plants, res, K0, kp, Kr, h, grid, failures, tag):
+    """Every check of a structured K0 on the nominal plant and on each of ``plants``; the
+    nominal candidate's data with γ, ZOH spectral radius the worst over the plants (and
+    the per-plant values), or None (reason in failures)."""
+    cand = _check_candidate(params, weights, P0, res, K0, kp, Kr, "structured", h, grid,
+                            float("inf"), failures, tag, full_robust=False)
+    if cand is None or not cand["robust"]:
+        return None
+    gammas, rhos = [cand["g_red"]], [float(cand["rho"])]
+    for i, pl in enumerate(plants, start=1):
+        ci = _check_candidate(pl, weights, generalized_plant(pl, weights), res, K0, kp, Kr,
+                              "structured", h, grid, float("inf"), failures,
+                              f"{tag} on design plant {i}", full_robust=False, reference=False)
+        if ci is None or not ci["robust"]:
+            return None
+        gammas.append(ci["g_red"])
+        rhos.append(float(ci["rho"]))
+    cand.update(g_red=float(max(gammas)), rho=float(max(rhos)), gamma_per_plant=gammas,
+                zoh_per_plant=rhos)
+    return cand
 
 
 #: Default reduced order of K0 per system: 5 as in the paper. For FFb no balanced reduction
