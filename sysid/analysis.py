@@ -28,7 +28,8 @@ from sysid.system.loops import ClosedLoop, close_loop
 from sysid.system.model import SteeringModel
 from sysid.system.parameters import SteeringParameters
 
-_HALF_POWER = 1.0 / math.sqrt(2.0)
+#: |T| at the cut-off: −3 dB.
+HALF_POWER = 1.0 / math.sqrt(2.0)
 #: Grid on which margin crossings are bracketed (Hz; 1500 points per decade); each is then
 #: solved to rounding.
 MARGIN_GRID_HZ = np.logspace(-3, np.log10(2000.0), 9500)
@@ -131,7 +132,7 @@ def tracking_metrics(system: Any, *, f_min_hz: float = 0.1) -> TrackingMetrics:
             raise ParameterError(f"cutoff_hz: fewer than 2 frequencies above {f_min_hz} Hz")
     peak_i = int(np.argmax(mag))
     peak_db, peak_hz = 20.0 * np.log10(mag[peak_i]), float(f[peak_i])
-    below = mag < _HALF_POWER
+    below = mag < HALF_POWER
     if below[0] or not below.any():
         return TrackingMetrics(math.nan, float(peak_db), peak_hz)
     i = int(np.argmax(below))  # first grid point below -3 dB; i >= 1
@@ -139,14 +140,14 @@ def tracking_metrics(system: Any, *, f_min_hz: float = 0.1) -> TrackingMetrics:
         from scipy.optimize import brentq
 
         lf = brentq(
-            lambda x: abs(func(np.array([10.0**x]))[0]) - _HALF_POWER,
+            lambda x: abs(func(np.array([10.0**x]))[0]) - HALF_POWER,
             np.log10(f[i - 1]), np.log10(f[i]), xtol=1e-12,
         )
         cutoff = 10.0**lf
     else:  # interpolate the magnitude in dB over log frequency
         x0, x1 = np.log10(f[i - 1]), np.log10(f[i])
         y0, y1 = 20 * np.log10(mag[i - 1]), 20 * np.log10(mag[i])
-        target = 20 * np.log10(_HALF_POWER)
+        target = 20 * np.log10(HALF_POWER)
         cutoff = 10.0 ** (x0 + (target - y0) * (x1 - x0) / (y1 - y0))
     return TrackingMetrics(float(cutoff), float(peak_db), peak_hz)
 

@@ -21,9 +21,19 @@ weights: 'tuned' (default; Table IV rescaled, see docs/hinf-reproduction.md), 'p
 (Table IV as printed), 'classical' (fitted to the plant's classical closed loop, III-B),
 or a JSON/TOML file with every HinfWeights field.
 
+  sysid synth --params fit-out/ffb/parameters.toml --robust-to-fit --sigma 2 -o k.json
+      one controller for the nominal plant and the plants at +-2 sigma of the fit
+
 --json: the synthesis summary with "system" and "output"; "stable_up_to" holds the
 largest J_arm (kg*m^2) with stable loops, "full" and "reduced", null meaning stable
 over the whole J_arm range checked, including J_arm -> infinity.
+
+--robust-to-fit (needs --params with [stderr]): the structured 5-state design on the
+nominal plant and the plants at +-K sigma (--sigma K, default 2) along the --directions
+principal directions of the fit's covariance, plus, for up to --rounds rounds, the most
+unstable of --screen samples at K sigma it fails on; verified on --verify fresh samples
+(stability for J_arm up to 1 kg*m^2 and gamma on each) beside the nominal design's
+failure rate on the same samples. The controller file gets a "robust" section.
 """
 
 
@@ -46,6 +56,20 @@ def register(subparsers: Any) -> None:
                    help="reduced order of K0, from 1 to the full order (13 for the shipped "
                         "weights; default 5)")
     p.add_argument("--json", action="store_true", help="print the synthesis summary as JSON")
+    g = p.add_argument_group("robust to the fitted uncertainty")
+    g.add_argument("--robust-to-fit", action="store_true",
+                   help="design over plants chosen from the fit's uncertainty")
+    g.add_argument("--sigma", type=float, default=2.0, metavar="K",
+                   help="the design and the samples at K x the fitted spread (default 2)")
+    g.add_argument("--directions", type=int, default=3, metavar="N",
+                   help="principal directions of the covariance in the design set (default 3)")
+    g.add_argument("--screen", type=int, default=500, metavar="N",
+                   help="screening samples per round (default 500)")
+    g.add_argument("--rounds", type=int, default=3, metavar="N",
+                   help="screening rounds (default 3)")
+    g.add_argument("--verify", type=int, default=2000, metavar="N",
+                   help="fresh samples of the verification (default 2000)")
+    g.add_argument("--seed", type=int, default=0, help="seed of the samples (default 0)")
     p.set_defaults(func=run)
 
 
@@ -97,6 +121,8 @@ def run(args: argparse.Namespace) -> int:
     check_output_file(args.output, "-o")
     if args.mat:
         check_output_file(args.mat, "--mat")
+    if args.robust_to_fit:
+        return _run_robust(args)
     with stages(3, "parameters and weights") as bar:
         args.system, params = resolve_system(args.system, args.params)
         weights = load_weights(args.weights, args.system, params)
@@ -133,4 +159,71 @@ def run(args: argparse.Namespace) -> int:
               f"reduction error "
               f"{res.reduction_error:.4f} at {res.reduction_error_hz:.2f} Hz; stable up to "
               f"J_arm = {_stable_text(res.stable_up_to['reduced'])}; wrote {args.output}")
+    return 0
+
+
+def _run_robust(args: argparse.Namespace) -> int:
+    """``--robust-to-fit``: :func:`sysid.robustness.design.robust_hinf`."""
+    import dataclasses
+    import math
+
+    from sysid.cli._common import print_json, read_params, stages
+    from sysid.controllers.controller_file import (
+        ControllerFile,
+        write_controller,
+        write_controller_mat,
+    )
+    from sysid.controllers.synthesis import DEFAULT_ORDER, cached_synthesis
+    from sysid.robustness import PlantDistribution
+    from sysid.robustness.design import robust_hinf
+
+    if not args.params:
+        raise ParameterError("--robust-to-fit: give --params FILE (a fit with [stderr])")
+    if not (math.isfinite(args.sigma) and args.sigma > 0):
+        raise ParameterError(f"--sigma: expected a finite K > 0, got {args.sigma}")
+    for name in ("directions", "screen", "verify"):
+        if getattr(args, name) < 1:
+            raise ParameterError(f"--{name}: expected N >= 1, got {getattr(args, name)}")
+    if args.rounds < 0:
+        raise ParameterError(f"--rounds: expected N >= 0, got {args.rounds}")
+    pf = read_params(args.params)
+    if args.system and args.system != pf.system:
+        raise ParameterError(f"--system {args.system} contradicts the parameter file's "
+                             f"system {pf.system!r}")
+    args.system = pf.system
+    dist = PlantDistribution.from_parameter_file(pf)
+    weights = load_weights(args.weights, args.system, pf.parameters)
+    order = DEFAULT_ORDER[args.system] if args.order is None else args.order
+    with stages(4, "nominal design") as bar:
+        with bar.ticking():
+            nominal = cached_synthesis(args.system, pf.parameters, weights)
+        bar.next("robust design")
+        with bar.ticking():
+            rd = robust_hinf(dist, weights, sigma=args.sigma, n_directions=args.directions,
+                             screen=args.screen, rounds=args.rounds, verify=args.verify,
+                             seed=args.seed, nominal_controller=nominal.controller,
+                             progress=bar.note, h=args.h, order=order)
+        bar.next("write controller file")
+        content = dataclasses.replace(
+            ControllerFile.from_synthesis(rd.synthesis, system=args.system),
+            robust=rd.summary())
+        written = write_controller(args.output, content)
+        if args.mat:
+            write_controller_mat(args.mat, written)
+        bar.next("done")
+    summary = {"system": args.system, **rd.synthesis.summary(), "robust": rd.summary(),
+               "nominal_gamma_achieved": nominal.gamma_achieved, "output": str(args.output)}
+    if args.json:
+        print_json(summary)
+        return 0
+    r = rd.summary()
+    n = r["verified_samples"]
+    print(f"H-inf {args.system}, robust to the fit ({weights.name} weights): designed on "
+          f"{r['design_plants']} plants (nominal and {args.sigma:g} sigma; {r['rounds']} "
+          f"screening rounds); gamma {r['gamma_design_plants']:.4f} on them (nominal design "
+          f"{nominal.gamma_achieved:.4f}); on {n} fresh samples at {args.sigma:g} sigma: "
+          f"stable {r['verified_stable']}/{n} (nominal design "
+          f"{r.get('nominal_design_stable', '?')}/{n}), gamma median "
+          f"{r['gamma_verified_median']:.4f}, 95 % {r['gamma_verified_q95']:.4f}; "
+          f"wrote {args.output}")
     return 0

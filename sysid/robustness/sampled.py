@@ -31,8 +31,8 @@ import numpy as np
 import pandas as pd
 
 from sysid.analysis import (
-    _HALF_POWER,
     CUTOFF_GRID_HZ,
+    HALF_POWER,
     MARGIN_GRID_HZ,
     bisect_log_frequency,
     margins_batch,
@@ -125,13 +125,13 @@ def evaluate_loops(values: np.ndarray, J_arm: np.ndarray, controllers: Mapping[s
         ipk = np.argmax(mag, axis=1)
         peak_db = 20.0 * np.log10(mag[np.arange(m), ipk])
         peak_hz = f[ipk]
-        below = mag < _HALF_POWER
+        below = mag < HALF_POWER
         q = np.nonzero(below.any(axis=1) & ~below[:, 0])[0]
         i = np.argmax(below[q], axis=1)
 
         def excess(qq: np.ndarray, fq: np.ndarray, at=at) -> np.ndarray:
             Lq, Nq = at(qq, fq)
-            return np.abs(Nq / (1.0 + Lq)) - _HALF_POWER
+            return np.abs(Nq / (1.0 + Lq)) - HALF_POWER
 
         cutoff = np.full(m, np.nan)
         cutoff[q] = 10.0 ** bisect_log_frequency(excess, q, x[i - 1], x[i])
