@@ -62,3 +62,44 @@ def test_synth_with_classical_weights(tmp_path, capsys):
     assert doc["weights"] == "classical" and doc["order"] == 5
     assert summary["gamma_achieved"] <= summary["gamma_design"] * (1 + 1e-3)
     assert arm_inertia_sweep(FFB, load_controller(out).controller).robustly_stable
+
+
+def test_synth_robust_to_fit_writes_the_robust_section(tmp_path, capsys):
+    from sysid.cli import main
+    from sysid.controllers.controller_file import load_controller
+    from sysid.io.paramfile import ParameterFile, write_parameter_file
+    from sysid.system.presets import FFB
+
+    pf = tmp_path / "ffb.toml"
+    write_parameter_file(pf, ParameterFile("ffb", FFB, stderr={"c_tb": 0.05 * FFB.c_tb,
+                                                              "J_s": 0.02 * FFB.J_s}))
+    out = tmp_path / "k.json"
+    assert main(["synth", "--params", str(pf), "--robust-to-fit", "--directions", "1",
+                 "--rounds", "0", "--verify", "40", "-o", str(out), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    robust = doc["robust"]
+    assert robust["design_plants"] == 3 and robust["sigma"] == 2.0
+    assert robust["verified_samples"] == 40
+    assert 0 <= robust["nominal_design_stable"] <= 40
+    cf = load_controller(out)
+    assert dict(cf.robust) == robust and cf.system == "ffb"
+    assert cf.gamma_achieved == pytest.approx(robust["gamma_design_plants"], rel=1e-12)
+
+
+@pytest.mark.parametrize("argv, reason", [
+    (["--system", "ffb", "--robust-to-fit"], "give --params"),
+    (["--params", "PRESET", "--robust-to-fit"], "no [stderr]"),
+    (["--params", "PRESET", "--robust-to-fit", "--sigma", "-1"], "--sigma"),
+])
+def test_synth_robust_bad_arguments(argv, reason, tmp_path, capsys):
+    from sysid.cli import main
+    from sysid.io.paramfile import ParameterFile, write_parameter_file
+    from sysid.system.presets import EPAS
+
+    pf = tmp_path / "p.toml"
+    write_parameter_file(pf, ParameterFile("epas", EPAS))
+    argv = [str(pf) if a == "PRESET" else a for a in argv]
+    assert main(["synth", *argv, "-o", str(tmp_path / "k.json")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and reason in err[0]
+    assert not (tmp_path / "k.json").exists()
