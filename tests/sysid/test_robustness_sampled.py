@@ -118,18 +118,20 @@ def _hand_loop(v: dict, J_arm: float, k: ClassicalPosition) -> np.ndarray:
     return np.linalg.eigvals(A)
 
 
-def test_ffb_classical_instability_probability_and_hand_check():
+def test_ffb_classical_instability_probability_and_hand_check(shipped_fits):
+    """The shipped FFb fit's covariance, scaled until the classical loop fails on 5-95 %
+    of the samples near its J_arm limit; ten samples closed by hand agree one by one."""
+    base = PlantDistribution.from_parameter_file(shipped_fits["ffb"])
+    nominal = base.nominal
     k = ClassicalPosition.from_gains(FFB_GAINS)
     # J_arm just below the nominal loop's stability limit: the fitted spread then decides
     lo, hi = 0.0, 1.0
     for _ in range(40):
         mid = 0.5 * (lo + hi)
-        stable = closed_loop_poles(FFB, k, J_arm=mid).real.max() < 0
+        stable = closed_loop_poles(nominal, k, J_arm=mid).real.max() < 0
         lo, hi = (mid, hi) if stable else (lo, mid)
     J = 0.98 * lo
-    rel = {"b_s": 0.02, "J_s": 0.01, "c_tb": 0.005, "k_tb": 0.03, "b_p": 0.02, "J_p": 0.005}
-    base = PlantDistribution(FFB, FREE, np.diag([rel[n] ** 2 for n in FREE]))
-    for scale in (1, 2, 4, 8, 16, 32, 64):
+    for scale in 2.0 ** np.arange(13):
         res = compare_samples(base.scaled(scale), {"classical": k}, [J], n=400, seed=11)
         p = float(res.summary["p_unstable"].iloc[0])
         if 0.05 <= p <= 0.95:
@@ -236,3 +238,45 @@ def test_worker_processes_and_a_local_dask_cluster_give_the_serial_table():
             distributed.Client(cluster) as client:
         dask = evaluate_samples(s, ctrls, (0.0, 0.057), client=client)
     assert serial.equals(dask)
+
+
+@pytest.fixture(scope="module")
+def shipped_fits(tmp_path_factory):
+    """Parameter files of `sysid fit` on one shipped log of each system ([correlation] in)."""
+    from pathlib import Path
+
+    from sysid.cli import main
+    from sysid.io.paramfile import read_parameter_file
+
+    data = Path(__file__).resolve().parents[2] / "datasets"
+    out = tmp_path_factory.mktemp("fits")
+    logs = [data / "epas_open_loop_p11_bundled_zstd.mcap",
+            data / "ffb_closed_loop_p23_bundled_zstd.mcap"]
+    assert main(["fit", *map(str, logs), "-o", str(out)]) == 0
+    return {s: read_parameter_file(out / s / "parameters.toml") for s in ("epas", "ffb")}
+
+
+def test_shipped_epas_fit_median_cutoff_is_the_nominal_within_2_percent(shipped_fits):
+    pf = shipped_fits["epas"]
+    assert set(pf.correlation["names"]) == set(FREE)
+    dist = PlantDistribution.from_parameter_file(pf)
+    ctrls = _controllers(EPAS_GAINS)
+    res = compare_samples(dist, ctrls, J_ARM, n=300, seed=9)
+    for _, r in res.summary.iterrows():
+        if r["stable_nominal"]:
+            assert abs(r["cutoff_hz_median"] / r["cutoff_hz_nominal"] - 1) < 0.02, r
+
+
+def test_fitted_covariance_is_the_fit_results(shipped_fits):
+    """The distribution's log-covariance is FitResult.log_covariance() of the same fit
+    (through the parameter file's [stderr] and [correlation])."""
+    import sysid
+
+    pf = shipped_fits["epas"]
+    log = pf.fit["files"][0]
+    result = sysid.fit(sysid.load(log))
+    C = result.log_covariance()
+    d = PlantDistribution.from_parameter_file(pf)
+    order = [result.free.index(n) for n in d.names]
+    np.testing.assert_allclose(d.log_covariance, C[np.ix_(order, order)], rtol=1e-6,
+                               atol=1e-6 * np.abs(C).max())
