@@ -37,3 +37,22 @@ def test_docs_referenced_from_readme_exist():
     for doc in set(re.findall(r"`(docs/[\w./-]+\.md)`", readme)):
         assert (ROOT / doc).is_file(), doc
     assert "docs/signal-maps.md" in readme
+
+
+def test_robustness_guide_example_runs(tmp_path, monkeypatch):
+    """The Python block of docs/robustness.md, on a parameter file with [stderr]."""
+    from sysid.io.paramfile import ParameterFile, write_parameter_file
+    from sysid.system.presets import EPAS
+
+    text = (ROOT / "docs" / "robustness.md").read_text(encoding="utf-8")
+    (block,) = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    (tmp_path / "fit-out" / "epas").mkdir(parents=True)
+    se = {n: 0.01 * getattr(EPAS, n) for n in ("b_s", "J_s", "c_tb", "k_tb", "b_p", "J_p")}
+    write_parameter_file(tmp_path / "fit-out" / "epas" / "parameters.toml",
+                         ParameterFile("epas", EPAS, stderr=se))
+    monkeypatch.chdir(tmp_path)
+    scope: dict = {}
+    exec(compile(block, "docs/robustness.md", "exec"), scope)  # noqa: S102 - the doc's code
+    res = scope["res"]
+    assert len(res.table) == 500 * 2 * 2
+    assert set(res.summary["controller"]) == {"classical", "torque_pi"}
