@@ -8,7 +8,8 @@ Same logs (a simulated fleet, ``sysid.simulation.fleet.write_fleet``: ``--n`` un
 the three tables must agree row by row. Printed: wall time, speed-up over serial (the
 target is >= 1.7x on 2 cores), throughput in logs per minute per core, the scheduler
 overhead per task (a batch of no-op tasks through the same executor), and the peak RSS
-of a worker process.
+of a worker process (sampled every 0.1 s with psutil; the serial figure is this process's
+getrusage high-water mark, log generation included when the logs are made here).
 
     python benchmarks/bench_batch.py               # 200 logs of 60 s (long: generation ~4 min)
     python benchmarks/bench_batch.py --n 20        # a quick run
@@ -144,12 +145,17 @@ def main(argv: list[str] | None = None) -> int:
         client.run(_warm)  # started and warm, as a standing cluster is
         print(f"cluster workers warmed (imports) in {time.perf_counter() - t0:.1f} s, "
               "outside the timed batch")
-        t0 = time.perf_counter()
-        cluster_table = sysid.batch(paths, out / "dask.parquet", client=client, limits=limits,
-                                    progress=False)
-        wall = time.perf_counter() - t0
-        rss = client.run(_peak_rss_mb)
-        results["2-worker LocalCluster"] = (wall, 2, max(rss.values()))
+        # a spawned worker's getrusage(ru_maxrss) keeps its parent's high-water mark across
+        # exec (Linux), so the workers' resident set is sampled instead
+        pids = set(client.run(os.getpid).values())
+        with _ChildRSS() as rss_dask:
+            t0 = time.perf_counter()
+            cluster_table = sysid.batch(paths, out / "dask.parquet", client=client,
+                                        limits=limits, progress=False)
+            wall = time.perf_counter() - t0
+        worker_rss = max((v for pid, v in rss_dask.peak.items() if pid in pids),
+                         default=float("nan"))
+        results["2-worker LocalCluster"] = (wall, 2, worker_rss)
         client.gather(client.map(_noop, range(20), pure=False))
         t0 = time.perf_counter()
         client.gather(client.map(_noop, range(1000), pure=False))

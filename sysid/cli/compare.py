@@ -230,6 +230,8 @@ def run(args: argparse.Namespace) -> int:
     if args.fits and not args.params and not args.system:
         args.system = read_params(args.fits[0], "--fits").system
     system, params = resolve_system(args.system, args.params)
+    if args.fits and not args.params:
+        params = _distribution(args, system).nominal   # the centre of the per-log fits
     hinf: Any = not args.no_hinf
     if args.controller:
         hinf = load_hinf(args.controller, system)

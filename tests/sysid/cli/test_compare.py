@@ -132,3 +132,27 @@ def test_samples_from_a_preset_file_without_stderr_is_one_line(tmp_path, capsys)
     assert main(["compare", "--params", str(path), "--no-hinf", "--samples", "5"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no [stderr]" in err[0]
+
+
+def test_samples_from_per_log_fits(tmp_path, capsys):
+    from sysid.io.paramfile import ParameterFile, write_parameter_file
+    from sysid.system.presets import EPAS
+
+    files = []
+    for k, js in enumerate((0.033, 0.035, 0.036)):
+        path = tmp_path / f"log{k}.toml"
+        write_parameter_file(path, ParameterFile("epas", EPAS.replace(J_s=js),
+                                                 stderr={"J_s": 0.01 * js}))
+        files.append(str(path))
+    assert main(["compare", "--fits", *files, "--no-hinf", "--samples", "30",
+                 "--arm-inertia", "0", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    dist = doc["sampled"]["distribution"]
+    assert dist["source"] == "spread of 3 per-log fits" and dist["uncertain"] == ["J_s"]
+    centre = (0.033 * 0.035 * 0.036) ** (1 / 3)
+    assert dist["nominal"]["J_s"] == pytest.approx(centre)
+    # the nominal table is of that centre too (not of the preset)
+    (nom,) = [r for r in doc["results"] if r["controller"] == "classical"
+              and r["variant"] == "ideal"]
+    (smp,) = [r for r in doc["sampled"]["summary"] if r["controller"] == "classical"]
+    assert smp["cutoff_hz_nominal"] == pytest.approx(nom["cutoff_hz"], rel=1e-9)

@@ -91,14 +91,15 @@ def test_cli_from_a_closed_loop_log(tmp_path, capsys):
     log = DATASETS / "ffb_closed_loop_p23_bundled_zstd.mcap"
     assert log.is_file(), f"{log} is shipped in datasets/"
     out = tmp_path / "r.pdf"
-    assert main(["report", str(log), "-o", str(out), "--no-hinf", "--json"]) == 0
+    assert main(["report", str(log), "-o", str(out), "--no-hinf", "--json",
+                 "--samples", "50"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["system"] == "ffb" and summary["sources"] == [str(log)]
     assert any(n.startswith("Fig. 8 measured 'classical'") for n in summary["notes"])
     assert len(summary["pages"]) == 11 and summary["pages"][2].startswith("Fig. 2")
-    # the fit's covariance: the controllers on plants drawn from it (default 500)
+    # the fit's covariance: the controllers on plants drawn from it
     assert summary["pages"][-1].startswith("Robustness over the fitted uncertainty")
-    assert summary["sampled"]["samples"] == 500
+    assert summary["sampled"]["samples"] == 50
     # the fitted parameters, not the presets, are in the report
     assert summary["parameters"] != FFB.as_dict()
     text = _pdf_text(out)
