@@ -101,6 +101,7 @@ def test_infeasible_raises():
 
 
 @pytest.mark.slow
+@pytest.mark.paper_lmi
 def test_lmi_with_the_disc_on_the_ffb_plant():
     """The paper's problem: regularized FFb eq. 16 with |1 + hλ| ≤ 1, h = 1 ms, default
     options. Every unbounded start fails in Clarabel (the near-optimal X, Y are unbounded,
