@@ -156,3 +156,17 @@ def test_samples_from_per_log_fits(tmp_path, capsys):
               and r["variant"] == "ideal"]
     (smp,) = [r for r in doc["sampled"]["summary"] if r["controller"] == "classical"]
     assert smp["cutoff_hz_nominal"] == pytest.approx(nom["cutoff_hz"], rel=1e-9)
+
+
+def test_samples_on_a_dask_scheduler_equal_this_process(tmp_path, capsys):
+    distributed = pytest.importorskip("distributed")
+    path = _fit_file(tmp_path, rel=0.03)
+    argv = ["compare", "--params", str(path), "--no-hinf", "--samples", "24", "--seed", "2",
+            "--arm-inertia", "0,0.1", "--json"]
+    assert main([*argv, "--workers", "1"]) == 0
+    here = json.loads(capsys.readouterr().out)["sampled"]["summary"]
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, host="127.0.0.1") as cluster:
+        assert main([*argv, "--scheduler", cluster.scheduler_address]) == 0
+    there = json.loads(capsys.readouterr().out)["sampled"]["summary"]
+    assert there == here
