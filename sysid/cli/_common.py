@@ -209,6 +209,11 @@ def _writable_ancestor(path: Path, option: str, wanted: Path) -> None:
         raise PermissionError(f"{option} {wanted}: the directory {probe} is not writable")
 
 
+def scheduler_address(given: str | None) -> str | None:
+    """The Dask scheduler of ``--scheduler``, else of ``SYSID_SCHEDULER``, else None (local)."""
+    return given or os.environ.get("SYSID_SCHEDULER") or None
+
+
 def check_output_dir(path: str | os.PathLike, option: str) -> Path:
     """``path`` can be used (or created) as an output directory; raise an OSError otherwise.
 

@@ -18,6 +18,7 @@ from sysid.cli._common import (
     fit_arguments,
     load_gains,
     print_json,
+    scheduler_address,
 )
 from sysid.errors import ParameterError
 
@@ -119,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError("--retry-errors needs --resume")
     if args.workers is not None and args.workers < 1:
         raise ParameterError(f"--workers: expected N >= 1, got {args.workers}")
-    scheduler = args.scheduler or os.environ.get("SYSID_SCHEDULER") or None
+    scheduler = scheduler_address(args.scheduler)
     fitted = 0
 
     def count(row: dict) -> None:

@@ -15,6 +15,7 @@ from sysid.cli._common import (
     print_json,
     read_params,
     resolve_system,
+    scheduler_address,
     stages,
 )
 from sysid.controllers import ClassicalPosition, StaticTorqueFeedback, TorquePI
@@ -173,7 +174,7 @@ def _sampled(args: argparse.Namespace, system: str, ctrls: dict, J_arm: list[flo
 
     dist = _distribution(args, system)
     keyed = {_key(name, variant): c for (name, variant), c in ctrls.items()}
-    scheduler = args.scheduler or os.environ.get("SYSID_SCHEDULER") or None
+    scheduler = scheduler_address(args.scheduler)
     client = None
     if scheduler:
         from distributed import Client

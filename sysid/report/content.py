@@ -230,12 +230,10 @@ def _json_records(obj: Any) -> Any:
 
 def sampled_comparison(parameter_file: ParameterFile, controllers: Mapping[str, Controller],
                        options: ReportOptions) -> Any:
-    """The controllers on ``options.samples`` plants drawn from the fit (None when the
-    parameter file has no [stderr] or no samples are asked for)."""
+    """The controllers on ``options.samples`` plants drawn from the fit (the parameter file
+    must carry [stderr])."""
     from sysid.robustness import PlantDistribution, compare_samples
 
-    if not options.samples or not parameter_file.stderr:
-        return None
     dist = PlantDistribution.from_parameter_file(parameter_file)
     return compare_samples(dist, controllers, options.robust_J_arm, n=options.samples,
                            seed=options.samples_seed)

@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 
 from sysid.errors import ParameterError
-from sysid.robustness.distribution import NAMES, PlantDistribution, PlantSamples
+from sysid.robustness.distribution import PlantDistribution, PlantSamples, parameter_columns
 from sysid.system.loops import closed_loop_poles
 
 __all__ = ["VERIFY_J_ARM", "RobustDesign", "robust_hinf", "stability_over_samples"]
@@ -45,8 +45,8 @@ def stability_over_samples(samples: PlantSamples | np.ndarray, controller: Any,
                            J_arm: tuple[float, ...] = VERIFY_J_ARM) -> np.ndarray:
     """Worst closed-loop real part over ``J_arm`` per sample ((n,), < 0: stable on all)."""
     values = samples.values if isinstance(samples, PlantSamples) else np.asarray(samples)
-    cols = {n: values[:, k][:, None] for k, n in enumerate(NAMES)}
-    lam = closed_loop_poles(cols, controller, J_arm=np.asarray(J_arm, dtype=float)[None, :])
+    lam = closed_loop_poles(parameter_columns(values, column_axis=True), controller,
+                            J_arm=np.asarray(J_arm, dtype=float)[None, :])
     return lam.real.max(axis=-1).max(axis=-1)
 
 

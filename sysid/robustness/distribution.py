@@ -26,9 +26,19 @@ from sysid.errors import ParameterError
 from sysid.frozen import freeze_fields
 from sysid.system.parameters import SteeringParameters
 
-__all__ = ["PlantDistribution", "PlantSamples"]
+__all__ = ["PlantDistribution", "PlantSamples", "parameter_columns"]
 
 NAMES = SteeringParameters.names()
+
+
+def parameter_columns(values: np.ndarray, *, column_axis: bool = False
+                      ) -> dict[str, np.ndarray]:
+    """(n, 7) parameters as ``{name: (n,) array}``, the batched form the model functions
+    take (:func:`sysid.system.model.response`, :func:`sysid.system.loops.closed_loop_poles`);
+    ``column_axis`` gives each array a trailing axis of length 1 (to broadcast against a
+    grid)."""
+    return {n: (values[:, k, None] if column_axis else values[:, k])
+            for k, n in enumerate(NAMES)}
 
 
 @dataclass(frozen=True, eq=False)

@@ -38,7 +38,12 @@ from sysid.analysis import (
     margins_batch,
 )
 from sysid.errors import ParameterError
-from sysid.robustness.distribution import NAMES, PlantDistribution, PlantSamples
+from sysid.robustness.distribution import (
+    NAMES,
+    PlantDistribution,
+    PlantSamples,
+    parameter_columns,
+)
 from sysid.system.loops import closed_loop_poles
 from sysid.system.model import response
 
@@ -57,20 +62,16 @@ _CHANNELS = ("G23", "G43")
 CHUNK = 256
 
 
-def _plants(values: np.ndarray, J_arm: np.ndarray, extra_axis: bool) -> dict[str, np.ndarray]:
-    cols = {n: values[:, k] for k, n in enumerate(NAMES)}
-    cols["J_s"] = cols["J_s"] + J_arm
-    return {n: (c[:, None] if extra_axis else c) for n, c in cols.items()}
-
-
 def _plant_grid(values: np.ndarray, J_arm: np.ndarray, f: np.ndarray) -> np.ndarray:
     """(m, 2, n_f): G23, G43 of each plant on the grid f (Hz)."""
-    return response(_plants(values, J_arm, True), 2j * np.pi * f, _CHANNELS)
+    return response(parameter_columns(values, column_axis=True), 2j * np.pi * f, _CHANNELS,
+                    J_arm=J_arm[:, None])
 
 
 def _plant_at(values: np.ndarray, J_arm: np.ndarray, f: np.ndarray) -> np.ndarray:
     """(q, 2): G23, G43 of plant q at its own frequency f[q] (Hz)."""
-    return response(_plants(values, J_arm, True), 2j * np.pi * f[:, None], _CHANNELS)[:, :, 0]
+    return response(parameter_columns(values, column_axis=True), 2j * np.pi * f[:, None],
+                    _CHANNELS, J_arm=J_arm[:, None])[:, :, 0]
 
 
 def evaluate_loops(values: np.ndarray, J_arm: np.ndarray, controllers: Mapping[str, Any]
@@ -107,7 +108,7 @@ def evaluate_loops(values: np.ndarray, J_arm: np.ndarray, controllers: Mapping[s
     for name, controller in controllers.items():
         r = controller.realization()
         tracked = 1 if controller.reference == "M_tb_ref" else 0      # G43 or G23
-        lam = closed_loop_poles(_plants(values, J_arm, False), controller, J_arm=0.0)
+        lam = closed_loop_poles(parameter_columns(values), controller, J_arm=J_arm)
         max_real = lam.real.max(axis=-1)
         stable = max_real < 0.0
 

@@ -450,17 +450,21 @@ def close_loop(model: SteeringModel, controller: Realizable) -> ClosedLoop:
     return cl
 
 
+def _rigid_body_coordinates(n: int) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """x = T z with z = [θs − θp, ωs, θp, ωp, xk]: (T, T⁻¹, the kept states, all but θp)."""
+    T = np.eye(n)  # theta_s = z0 + z2
+    T[0, 2] = 1.0
+    return T, np.linalg.inv(T), [i for i in range(n) if i != 2]
+
+
 def _remove_rigid_body_mode(cl: ClosedLoop) -> ClosedLoop:
     """Drop the free rotation: coordinates z = [θs − θp, ωs, θp, ωp, xk], then drop θp."""
     n = cl.A.shape[0]
-    T = np.eye(n)  # x = T z: theta_s = z0 + z2
-    T[0, 2] = 1.0
-    Tinv = np.linalg.inv(T)
+    T, Tinv, keep = _rigid_body_coordinates(n)
     Az = Tinv @ cl.A @ T
     Cz = cl.C @ T
     if np.any(Az[:, 2][np.arange(n) != 2]) or np.any(np.delete(Cz[:, 2], 1)):
         raise ParameterError("internal: rigid-body mode is not decoupled")  # pragma: no cover
-    keep = [i for i in range(n) if i != 2]
     out_keep = [i for i, name in enumerate(cl.outputs) if name != "theta_p"]
     Bz = np.stack([Tinv @ cl.B[p] for p in range(3)])
     states = ("twist", *cl.states[1:2], *cl.states[3:])
@@ -513,14 +517,9 @@ def closed_loop_poles(params: Any, controller: Realizable, *, J_arm: Any = 0.0) 
     r = controller.realization()
     Acl = _interconnect(A, B[..., :2], B[..., 2:3], Cm, r.A, r.B, r.C, (r.D0, r.D1, r.D2),
                         1)[0]
-    if not uses_theta_p(r):
-        # the free rotation (c_p = 0): coordinates θs − θp, ωs, θp, ωp, xk; θp drops out
-        n = Acl.shape[-1]
-        T = np.eye(n)
-        T[0, 2] = 1.0
-        Az = np.linalg.inv(T) @ Acl @ T
-        keep = [i for i in range(n) if i != 2]
-        Acl = Az[..., keep, :][..., :, keep]
+    if not uses_theta_p(r):  # the free rotation (c_p = 0) drops out, as in close_loop
+        T, Tinv, keep = _rigid_body_coordinates(Acl.shape[-1])
+        Acl = (Tinv @ Acl @ T)[..., keep, :][..., :, keep]
     return np.linalg.eigvals(Acl)
 
 
