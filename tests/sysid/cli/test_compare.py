@@ -158,15 +158,31 @@ def test_samples_from_per_log_fits(tmp_path, capsys):
     assert smp["cutoff_hz_nominal"] == pytest.approx(nom["cutoff_hz"], rel=1e-9)
 
 
-def test_samples_on_a_dask_scheduler_equal_this_process(tmp_path, capsys):
-    distributed = pytest.importorskip("distributed")
+def test_samples_on_a_dask_scheduler_equal_this_process(tmp_path):
+    """In a child process: a Dask client leaves threads behind, and later tests of this
+    process (the MCAP loader's fork split) need it single-threaded."""
+    pytest.importorskip("distributed")
     path = _fit_file(tmp_path, rel=0.03)
-    argv = ["compare", "--params", str(path), "--no-hinf", "--samples", "24", "--seed", "2",
-            "--arm-inertia", "0,0.1", "--json"]
-    assert main([*argv, "--workers", "1"]) == 0
-    here = json.loads(capsys.readouterr().out)["sampled"]["summary"]
+    script = f"""
+import contextlib, io, json, distributed
+from sysid.cli import main
+argv = ["compare", "--params", {str(path)!r}, "--no-hinf", "--samples", "24", "--seed", "2",
+        "--arm-inertia", "0,0.1", "--json"]
+def run(extra):
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main([*argv, *extra]) == 0
+    return json.loads(out.getvalue())["sampled"]["summary"]
+if __name__ == "__main__":
+    here = run(["--workers", "1"])
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None, host="127.0.0.1") as cluster:
-        assert main([*argv, "--scheduler", cluster.scheduler_address]) == 0
-    there = json.loads(capsys.readouterr().out)["sampled"]["summary"]
-    assert there == here
+        there = run(["--scheduler", cluster.scheduler_address])
+    print(json.dumps({{"equal": there == here, "rows": len(here)}}))
+"""
+    (tmp_path / "run.py").write_text(script)
+    proc = subprocess.run([sys.executable, str(tmp_path / "run.py")], capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    doc = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert doc == {"equal": True, "rows": 8}
