@@ -44,8 +44,8 @@ from frf.inputs import as_input, as_outputs, check_finite, check_fs, detrender, 
 from frf.uncertainty import bin_correlation, effective_averages, response_variance
 
 __all__ = [
-    "ESTIMATORS", "Spectra", "cross_spectra", "estimate", "from_spectra", "sweep_kernel_hz",
-    "sweep_response",
+    "ESTIMATORS", "Spectra", "SweepNodes", "cross_spectra", "estimate", "from_spectra",
+    "sweep_kernel_hz", "sweep_nodes", "sweep_ratios", "sweep_response",
 ]
 
 ESTIMATORS = ("H1", "H2", "Hv", "sweep")
@@ -340,11 +340,11 @@ def sweep_kernel_hz(n: int, nperseg: int, fs: float) -> float:
     return fine_hz * math.sqrt(float(np.sum(taps * offsets**2)))
 
 
-def sweep_response(u: Any, y: Any, nperseg: int) -> np.ndarray:
+def sweep_response(u: Any, y: Any, nperseg: int, *, extend: str = "hold") -> np.ndarray:
     """The full-record response of a transient excitation, averaged onto the Welch grid.
 
-    One DFT of the whole record (each signal less its mean, extended with its last
-    value to ``k·nperseg`` samples, ``k = ceil(n / nperseg)``), the ratio ``Y_i/U_i``
+    One DFT of the whole record (each signal less its mean, extended to ``k·nperseg``
+    samples, ``k = ceil(n / nperseg)``, with its last value or with zeros), the ratio ``Y_i/U_i``
     on every fine bin, and its average over the ``k`` fine bins around each bin of
     the Welch grid ``m·fs/nperseg`` (trapezoid weights, :func:`sweep_kernel_hz`).
     The ratios are averaged, not the spectra: weights of ``|U_i|²`` would make the
@@ -367,6 +367,14 @@ def sweep_response(u: Any, y: Any, nperseg: int) -> np.ndarray:
     y : ndarray (n, k_out)
     nperseg : int
         The Welch segment whose grid the result is on.
+    extend : {"hold", "zero"}
+        How the record is extended to ``k·nperseg`` samples. "hold": with the last
+        values (exact when the system rests at both ends). "zero": with zeros — the
+        form whose error, when the system does not rest at the ends at zero, is a
+        known linear family: the plant's free responses from the record's first and
+        last states and a step per output (the transient term of Pintelon,
+        Schoukens & Vandersteen, IEEE Trans. Autom. Control 42(12), 1997;
+        :func:`sweep_nodes` gives what a model needs to fit them).
 
     Returns
     -------
@@ -378,24 +386,103 @@ def sweep_response(u: Any, y: Any, nperseg: int) -> np.ndarray:
     2nd ed., §2.4 (the empirical transfer function estimate of a transient
     record) and §2.6 (leakage of windowed segments).
     """
-    n = u.size
-    k, offsets, taps = _sweep_taps(n, nperseg)
-    ext = k * nperseg - n
-    uu = np.concatenate([u, np.repeat(u[-1:], ext)]) - u.mean()
-    yy = np.concatenate([y, np.repeat(y[-1:], ext, axis=0)], axis=0) - y.mean(axis=0)
+    uu, yy = _extended(u, y, nperseg, extend)
     U = scipy.fft.rfft(uu)
     with np.errstate(divide="ignore", invalid="ignore"):
         R = scipy.fft.rfft(yy, axis=0).T / U[None, :]
-    n_bins = nperseg // 2 + 1
-    out = np.zeros((y.shape[1], n_bins), dtype=complex)
-    weight = np.zeros(n_bins)
-    centre = k * np.arange(n_bins)
-    for offset, w in zip(offsets, taps, strict=True):
-        j = centre + offset
-        ok = (j >= 0) & (j < U.size)
-        out[:, ok] += w * R[:, j[ok]]
-        weight[ok] += w
-    return out / weight[None, :]
+    nodes = _nodes(u.size, nperseg, U.size)
+    return np.sum(nodes.weight[None, :, :] * R[:, nodes.index], axis=-1)
+
+
+def _extended(u: np.ndarray, y: np.ndarray, nperseg: int, extend: str):
+    n = u.size
+    k = -(-n // nperseg)
+    ext = k * nperseg - n
+    if extend == "hold":
+        uu = np.concatenate([u, np.repeat(u[-1:], ext)]) - u.mean()
+        yy = np.concatenate([y, np.repeat(y[-1:], ext, axis=0)], axis=0) - y.mean(axis=0)
+    elif extend == "zero":
+        # the input's mean is taken off the whole extended record (the DC bin only): a
+        # mean taken off the record alone would be an input the plant never had
+        uu = np.concatenate([u, np.zeros(ext)])
+        uu = uu - uu.mean()
+        # the outputs as they are: a level (an offset, a plant at rest off zero) is then the
+        # step c·S(z) of the transient term, zero for a plant at rest at zero
+        yy = np.concatenate([y, np.zeros((ext, y.shape[1]))], axis=0)
+    else:
+        raise ShapeError(f"extend: expected 'hold' or 'zero', got {extend!r}")
+    return uu, yy
+
+
+@dataclass(frozen=True)
+class SweepNodes:
+    """Where :func:`sweep_response` reads each bin of the Welch grid on the record's DFT.
+
+    Bin ``m`` of the result is ``Σ_o weight[m, o] · Y[index[m, o]] / U[index[m, o]]``
+    over the ``n_fft``-point DFT of the extended record (``rfft`` bins).
+
+    Attributes
+    ----------
+    index : ndarray (n_bins, n_taps), int
+        Fine DFT bins (clipped into range where the weight is 0).
+    weight : ndarray (n_bins, n_taps)
+        Kernel weights, summing to 1 over each row.
+    n_fft : int
+        Length of the extended record.
+    input_dft : ndarray (n_bins, n_taps), complex
+        ``U`` at those bins (the input's DFT as :func:`sweep_response` divides by it).
+    """
+
+    index: np.ndarray
+    weight: np.ndarray
+    n_fft: int
+    input_dft: np.ndarray | None = None
+
+
+def _nodes(n: int, nperseg: int, n_rfft: int) -> SweepNodes:
+    k, offsets, taps = _sweep_taps(n, nperseg)
+    centre = k * np.arange(nperseg // 2 + 1)
+    j = centre[:, None] + offsets[None, :]
+    ok = (j >= 0) & (j < n_rfft)
+    w = np.where(ok, taps[None, :], 0.0)
+    return SweepNodes(np.clip(j, 0, n_rfft - 1), w / w.sum(axis=1, keepdims=True), k * nperseg)
+
+
+def sweep_ratios(u: Any, y: Any, nperseg: int, *, extend: str = "hold") -> np.ndarray:
+    """``Y/U`` at the nodes of :func:`sweep_nodes`: (k_out, n_bins, n_taps), complex.
+
+    :func:`sweep_response` is their weighted sum over the last axis; a correction
+    that varies across a bin's nodes (e.g. one that depends on another measured
+    ratio) is applied here, node by node, before that sum.
+    """
+    u = np.asarray(u, dtype=float).ravel()
+    y = np.asarray(y, dtype=float)
+    y = y[:, None] if y.ndim == 1 else y
+    uu, yy = _extended(u, y, int(nperseg), extend)
+    U = scipy.fft.rfft(uu)
+    nodes = _nodes(u.size, int(nperseg), U.size)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return scipy.fft.rfft(yy, axis=0).T[:, nodes.index] / U[nodes.index][None]
+
+
+def sweep_nodes(u: Any, nperseg: int, *, extend: str = "hold") -> SweepNodes:
+    """The fine DFT bins and weights behind each bin of :func:`sweep_response`.
+
+    A model of the record's transient (the free response from the states at the
+    record's ends, which a log of a plant that does not rest there holds) is
+    seen in the estimate through these: ``Σ_o weight · T(z_o) / U(z_o)``.
+
+    Examples
+    --------
+    >>> nodes = sweep_nodes(np.sin(np.arange(1000) / 7.0), 250)
+    >>> nodes.index.shape, nodes.n_fft, bool(np.allclose(nodes.weight.sum(axis=1), 1.0))
+    ((126, 5), 1000, True)
+    """
+    u = np.asarray(u, dtype=float).ravel()
+    uu, _ = _extended(u, u[:, None], int(nperseg), extend)
+    U = scipy.fft.rfft(uu)
+    nodes = _nodes(u.size, int(nperseg), U.size)
+    return dataclasses.replace(nodes, input_dft=U[nodes.index])
 
 
 def _band_mask(freq_hz: np.ndarray, band: Any) -> np.ndarray | None:

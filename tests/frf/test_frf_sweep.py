@@ -97,3 +97,48 @@ def test_kernel_hz_by_hand():
     u = _tapered_chirp(5.0)
     r = sweep_response(u, u[:, None], u.size)
     assert np.allclose(r[0, 1:100], 1.0)
+
+
+def test_zero_extended_record_error_is_the_transient_term():
+    """A record cut mid-sweep from a plant not at rest: with ``extend="zero"`` the error is
+    exactly the free response from the states at the record's ends and the output's level.
+
+    For x[n+1] = A x[n] + B u[n], y = C x + D u over N samples, then zeros to L: the DFT is
+    Y = G U + Φ(z)(v₀ + z⁻ᴺ v₁) + c S(z), Φ(z) = C (zI − A)⁻¹ z, v₀ = x(0), v₁ = −x(N)
+    (the zeros cut the plant's free motion from x(N) off), and the output's level c
+    (a sensor offset, 0.05 here) times S(z) = (1 − z⁻ᴺ)/(1 − z⁻¹).
+    Each point sees it through its nodes (frf.sweep_nodes): the estimate equals that
+    sum to rounding.
+    """
+    b, a = _plant()
+    A, B, C, D = scipy.signal.tf2ss(b, a)
+    u = _tapered_chirp(40.0)[: 33_333]  # cut before the sweep ends: the plant is moving
+    x0 = np.array([0.3, -0.2])
+    x = np.empty((u.size + 1, 2))
+    x[0] = x0
+    for n in range(u.size):
+        x[n + 1] = A @ x[n] + B[:, 0] * u[n]
+    y = (x[:-1] @ C.T)[:, 0] + D[0, 0] * u + 0.05
+    nps = 10_000
+    est = sweep_response(u, y[:, None], nps, extend="zero")[0]
+    nodes = frf.spectral.sweep_nodes(u, nps, extend="zero")
+    N, L = u.size, nodes.n_fft
+    v0, v1 = x0, -x[-1]
+    z = np.exp(2j * np.pi * nodes.index / L)
+    resolvent = np.linalg.inv(z[..., None, None] * np.eye(2) - A)
+    phi = np.einsum("i,bkij->bkj", C[0], resolvent) * z[..., None]
+    G = np.einsum("i,bkij,j->bk", C[0], resolvent, B[:, 0]) + D[0, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        S = np.where(nodes.index == 0, N, (1 - z ** -N) / (1 - 1 / z))
+    T = phi @ v0 + (phi @ v1) * z ** -N + 0.05 * S
+    expected = np.sum(nodes.weight * (G + T / nodes.input_dft), axis=-1)
+    band = slice(int(0.5 * nps / FS), int(15.0 * nps / FS))
+    np.testing.assert_allclose(est[band], expected[band], rtol=1e-9)
+    # and the transient is no small error here: the estimate is off by far more without it
+    kernel_only = np.sum(nodes.weight * G, axis=-1)
+    assert np.max(np.abs(est[band] / kernel_only[band] - 1)) > 1e-3
+
+
+def test_extend_must_be_hold_or_zero():
+    with pytest.raises(ShapeError, match="extend"):
+        sweep_response(np.ones(100), np.ones((100, 1)), 50, extend="mirror")
