@@ -59,17 +59,18 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 import frf
 from sysid.errors import FitError, MissingSignalError, ParameterError
-from sysid.identification.data import FitData
+from sysid.identification.data import FitData, SweepKernel
 from sysid.identification.greybox import Sampling
 from sysid.identification.routes import (
     STEERING_LOOP_CHANNELS,
+    NodeRatios,
     controller_pair,
     indirect_fit_data,
 )
@@ -211,8 +212,7 @@ def hold_correction(H: frf.FRF, rack: frf.FRF, fs: float) -> frf.FRF:
     >>> bool(np.allclose(same.response, H.response, rtol=1e-15))
     True
     """
-    Z = Sampling(1.0 / fs, zoh=True).factor(H.freq_hz)
-    kappa = Z / (Z + (Z - 1.0) * rack.response[0, 0])
+    kappa = _hold_factor(rack.response[0, 0], H.freq_hz, fs)
     var = None if H.response_variance is None else \
         H.response_variance * np.abs(kappa)[None, None, :] ** 2
     settings = {**H.settings, "hold_correction": (
@@ -220,6 +220,12 @@ def hold_correction(H: frf.FRF, rack: frf.FRF, fs: float) -> frf.FRF:
         "by Z / (Z + (Z - 1) H_d), H_d = (M_d/i_mot)/u, Z the ZOH factor")}
     return dataclasses.replace(H, response=H.response * kappa[None, None, :],
                                response_variance=var, settings=settings)
+
+
+def _hold_factor(rack_response: np.ndarray, freq_hz: np.ndarray, fs: float) -> np.ndarray:
+    """κ = Z / (Z + (Z − 1)·H_d) of :func:`hold_correction`."""
+    Z = Sampling(1.0 / fs, zoh=True).factor(freq_hz)
+    return Z / (Z + (Z - 1.0) * rack_response)
 
 
 # -- helpers --------------------------------------------------------------------------------
@@ -490,6 +496,56 @@ def estimate_frf(
 
 
 # -- fit data -------------------------------------------------------------------------------
+def _record_response(recording: Recording, h: frf.FRF, i_mot: float
+                     ) -> tuple[frf.FRF, SweepKernel]:
+    """The open-loop sweep estimate the fit takes, and how it was formed from the record.
+
+    ``h`` is :func:`estimate_frf`'s (the record padded with its end values); the fit
+    takes the response of the record itself extended with zeros
+    (``frf.sweep_response(..., extend="zero")``, hold-corrected like ``h``). When the
+    plant does not rest at the record's ends — a rack load keeps an EPAS moving —
+    the error of that estimate is the free response from the end states and a
+    level per output, which the fit solves for (:class:`SweepKernel`); the padded
+    record's error has no form a model can follow. At rest both are exact. The
+    coherence and the random-error variance stay those of ``h``.
+    """
+    rec, _ = _contiguous(recording)
+    fs = float(rec.fs)
+    nps = int(h.settings["nperseg"])
+    outs = list(h.output_names)
+    u = _signal(rec, INPUT)
+    Y = np.column_stack([_signal(rec, s) for s in outs])
+    rack = RACK_TORQUE in rec.names
+    if rack:
+        m_d = _signal(rec, RACK_TORQUE) / float(h.settings.get("i_mot", i_mot))
+        u = u - m_d
+        Y = np.column_stack([Y, m_d])
+    ratios = frf.spectral.sweep_ratios(u, Y, nps, extend="zero")  # (k_out, n, n_taps)
+    nodes = frf.spectral.sweep_nodes(u, nps, extend="zero")
+    f_nodes = nodes.index * fs / nodes.n_fft
+    if rack:
+        # the hold correction node by node: κ varies across a bin's nodes as H_d does
+        # (≈ 1/f² at low frequency), and κ of the bin times the kernel's average would
+        # leave a c_p·T·σ²/f²-order error (1e-5 of the parameters at 1 kHz, 120 s)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            kappa = _hold_factor(ratios[-1], f_nodes, fs)
+        kappa = np.where(np.isfinite(kappa), kappa, 1.0)
+        # the motor torque's ZOH aliases, the rack torque's continuous action does not: the
+        # alias part of θ/u comes out of the correction times (1 + H_d), not once
+        # (c_p·T²/12J of gain on G33 otherwise)
+        alias_gain = np.sum(nodes.weight * (1.0 + ratios[-1]) * kappa, axis=-1)
+        alias_gain = np.where(np.isfinite(alias_gain), alias_gain, 1.0)
+    else:
+        kappa = np.ones(f_nodes.shape, dtype=complex)
+        alias_gain = np.ones(f_nodes.shape[0], dtype=complex)
+    with np.errstate(invalid="ignore"):  # bins where U = 0 (DC): NaN, out of every band
+        resp = np.sum(nodes.weight[None] * kappa[None] * ratios[: len(outs)], axis=-1)
+    kernel = SweepKernel(f_nodes, nodes.weight, nodes.input_dft, kappa, u.size, fs, alias_gain)
+    settings = {**h.settings, "kernel_hz": frf.spectral.sweep_kernel_hz(u.size, nps, fs),
+                "extend": "zero (the fit's record response)"}
+    return dataclasses.replace(h, response=resp[:, None, :], settings=settings), kernel
+
+
 def _with_kernel(sampling: Sampling, h: frf.FRF) -> Sampling:
     """The log's sampling with the estimate's frequency kernel (the sweep estimator's)."""
     kernel = float(h.settings.get("kernel_hz", 0.0) or 0.0)
@@ -616,13 +672,19 @@ def estimate(
         if not any(n in recording.names for n in PLANT_OUTPUTS):
             _require(recording, PLANT_OUTPUTS, "the open-loop fit")
         h = estimate_frf(recording, method="direct", i_mot=i_mot, **kw)
+        kernel = None
+        if h.estimator == "sweep":
+            h, kernel = _record_response(recording, h, i_mot)
         sampling = _with_kernel(sampling, h)
         info.update(input=h.settings["input"], rack_torque=RACK_TORQUE in recording.names,
                     frf=dict(h.settings))
         band_hz = None if h.settings["band_hz"] is None else tuple(h.settings["band_hz"])
-        return FitData.from_frf(_in_band(h, band_hz, meta.source), common_grid=True,
-                                source=meta.source, method="open_loop", sampling=sampling,
-                                excited_band_hz=band_hz, info=info)
+        h = _in_band(h, band_hz, meta.source)
+        if kernel is not None:
+            kernel = kernel.mask(np.rint(h.freq_hz * h.settings["nperseg"] / fs).astype(int))
+        return FitData.from_frf(h, common_grid=True, kernel=kernel, source=meta.source,
+                                method="open_loop", sampling=sampling, excited_band_hz=band_hz,
+                                info=info)
 
     spec = controller if controller is not None else meta.controller_spec()
     if spec is None:
@@ -653,5 +715,20 @@ def estimate(
         _in_band(h, band_hz, meta.source), names, common_grid=True, source=meta.source,
         method="closed_loop", sampling=sampling, excited_band_hz=band_hz, info=info,
         controller=ctrl)
+    nodes = _bin_ratios(recording, h, names) if h.estimator == "sweep" else None
     return indirect_fit_data(closed, controller_pair(ctrl, dt=dt_c, method=how),
-                             loop_channels=STEERING_LOOP_CHANNELS)
+                             loop_channels=STEERING_LOOP_CHANNELS, nodes=nodes)
+
+
+def _bin_ratios(recording: Recording, h: frf.FRF, names: Mapping[tuple[str, str], str]
+                ) -> NodeRatios:
+    """The reference sweep estimate's ratios at its DFT bins (the record padded as in ``h``)."""
+    rec, _ = _contiguous(recording)
+    nps, pad = int(h.settings["nperseg"]), int(h.settings["padding"])
+    outs = list(h.output_names)
+    r = _padded(_signal(rec, REFERENCE), pad)
+    Y = _padded(np.column_stack([_signal(rec, s) for s in outs]), pad)
+    ratios = frf.spectral.sweep_ratios(r, Y, nps)
+    nodes = frf.spectral.sweep_nodes(r, nps)
+    return NodeRatios(np.asarray(h.freq_hz, dtype=float), nodes.index * float(rec.fs) / nodes.n_fft,
+                      nodes.weight, {names[(o, REFERENCE)]: ratios[k] for k, o in enumerate(outs)})

@@ -11,7 +11,7 @@ several logs of one system, as ``sysid fit`` fits them, in
 :mod:`sysid.identification.pipeline`.
 """
 
-from sysid.identification.data import ChannelData, FitData
+from sysid.identification.data import ChannelData, FitData, SweepKernel
 from sysid.identification.fitter import DEFAULT_CHANNELS, MIN_COHERENCE, fit, steering_model
 from sysid.identification.greybox import (
     GreyBoxModel,
@@ -34,6 +34,7 @@ __all__ = [
     "ParameterSpec",
     "Sampling",
     "SteeringGreyBox",
+    "SweepKernel",
     "TwoInertia",
     "fit",
     "steering_model",

@@ -23,7 +23,102 @@ from sysid.frozen import read_only
 from sysid.identification.greybox import Sampling
 from sysid.system.model import INPUTS, OUTPUTS
 
-__all__ = ["ChannelData", "FitData", "steering_channel"]
+__all__ = ["ChannelData", "FitData", "SweepKernel", "steering_channel"]
+
+
+@dataclass(frozen=True)
+class SweepKernel:
+    """How each point of a sweep estimate is formed from the record's DFT.
+
+    Point m of the estimate is ``Σ_o weight[m, o] · correction[m, o] · Y(z_o)/U(z_o)`` over
+    the DFT bins ``z_o = exp(j2π nodes_hz[m, o]/fs)`` of the record extended with zeros
+    (``frf.sweep_response(..., extend="zero")``; ``correction`` is the estimate's own
+    factor, e.g. the hold correction). A model is seen through it exactly: its
+    response averaged over the nodes with these weights. And a log whose plant does
+    not rest at the record's ends (a rack load keeps an EPAS moving) has, beside
+    ``G·U``, the transient ``Φ(z)·(v₀ + z⁻ᴺ v₁) + c·S(z)`` in its DFT:
+    ``Φ(z) = C (zI − A_d)⁻¹ z`` the plant's free response, ``v₀``, ``v₁`` real state
+    vectors (the states at the record's ends), ``S(z) = (1 − z⁻ᴺ)/(1 − z⁻¹)`` a step
+    over the record and ``c`` the output's level — the transient term of Pintelon,
+    Schoukens & Vandersteen (IEEE Trans. Autom. Control 42(12), 1997) for the DFT
+    of a finite record. The estimate sees it as ``Σ_o coef · (…)(z_o)``
+    (:attr:`coef`); the fit solves for ``v₀``, ``v₁``, ``c`` beside the parameters
+    (:mod:`sysid.identification.fitter`).
+
+    Parameters
+    ----------
+    nodes_hz : ndarray (n, n_taps)
+        Frequencies of the DFT bins each point averages, Hz.
+    weight : ndarray (n, n_taps)
+        The kernel's weights (each row sums to 1).
+    input_dft : ndarray (n, n_taps), complex
+        The input's DFT at the nodes.
+    correction : ndarray (n, n_taps), complex
+        The estimate's own factor at each node (ones if none).
+    record_samples : int
+        N, the record's length before the zeros.
+    fs : float
+        Sampling rate, Hz.
+    alias_gain : ndarray (n,), complex, optional
+        How the plant's aliasing (the zero-order-hold sum beyond its first term,
+        :meth:`~sysid.identification.greybox.Sampling.alias_tail`) enters the
+        corrected estimate: the kernel's average of ``(1 + H_d)·κ`` with a logged rack torque
+        (:func:`sysid.estimation.hold_correction`; the rack torque acts continuously,
+        so only the motor torque's part aliases), ones otherwise.
+    """
+
+    nodes_hz: np.ndarray
+    weight: np.ndarray
+    input_dft: np.ndarray
+    correction: np.ndarray
+    record_samples: int
+    fs: float
+    alias_gain: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        f = np.asarray(self.nodes_hz, dtype=float)
+        w = np.asarray(self.weight, dtype=float)
+        U = np.asarray(self.input_dft, dtype=complex)
+        c = np.asarray(self.correction, dtype=complex)
+        if f.ndim != 2 or any(a.shape != f.shape for a in (w, U, c)):
+            raise FitError(f"sweep kernel: nodes_hz {f.shape}, weight {w.shape}, input_dft "
+                           f"{U.shape} and correction {c.shape} must be one (n, n_taps) shape")
+        if not (int(self.record_samples) > 0 and float(self.fs) > 0):
+            raise FitError(f"sweep kernel: expected record_samples > 0 and fs > 0, got "
+                           f"{self.record_samples}, {self.fs}")
+        g = np.ones(f.shape[:1], dtype=complex) if self.alias_gain is None else \
+            np.asarray(self.alias_gain, dtype=complex).ravel()
+        if g.shape != f.shape[:1]:
+            raise FitError(f"sweep kernel: alias_gain {g.shape}, expected {f.shape[:1]}")
+        for name, v in (("nodes_hz", f), ("weight", w), ("input_dft", U), ("correction", c),
+                        ("alias_gain", g)):
+            object.__setattr__(self, name, read_only(v))
+        object.__setattr__(self, "record_samples", int(self.record_samples))
+        object.__setattr__(self, "fs", float(self.fs))
+
+    def __len__(self) -> int:
+        return self.nodes_hz.shape[0]
+
+    def mask(self, keep: np.ndarray) -> SweepKernel:
+        """The kernel of the points where ``keep`` (bool, or indices) holds."""
+        return SweepKernel(self.nodes_hz[keep], self.weight[keep], self.input_dft[keep],
+                           self.correction[keep], self.record_samples, self.fs,
+                           self.alias_gain[keep])
+
+    @property
+    def coef(self) -> np.ndarray:
+        """``correction · weight / U`` at the nodes: a term T(z) of the DFT adds Σ_o coef·T(z_o)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            c = self.correction * self.weight / self.input_dft
+        return np.where(np.isfinite(c), c, 0.0)
+
+    def step(self) -> np.ndarray:
+        """``Σ_o coef · S(z_o)``: how an output's level enters each point (n,)."""
+        zi = np.exp(-2j * np.pi * self.nodes_hz / self.fs)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            S = (1.0 - zi ** self.record_samples) / (1.0 - zi)
+        S = np.where(np.isfinite(S), S, float(self.record_samples))  # z = 1: N
+        return np.sum(self.coef * S, axis=-1)
 
 
 @dataclass(frozen=True)
@@ -31,7 +126,9 @@ class ChannelData:
     """One measured channel: ``freq_hz`` (n,), complex ``response`` (n,), optional extras.
 
     ``variance`` is E|Ĥ − H|² of the complex estimate (inf where uninformative);
-    ``coherence`` the magnitude-squared coherence behind it.
+    ``coherence`` the magnitude-squared coherence behind it; ``kernel`` how a sweep
+    estimate formed it from the record (:class:`SweepKernel`: the model seen exactly
+    through it, and the record's transient fitted).
     """
 
     channel: str
@@ -39,6 +136,7 @@ class ChannelData:
     response: np.ndarray
     coherence: np.ndarray | None = None
     variance: np.ndarray | None = None
+    kernel: SweepKernel | None = None
 
     def __post_init__(self) -> None:
         f = np.asarray(self.freq_hz, dtype=float).ravel()
@@ -52,6 +150,9 @@ class ChannelData:
                 if v.shape != f.shape:
                     raise FitError(f"{self.channel}: {name} shape {v.shape} != {f.shape}")
                 object.__setattr__(self, name, read_only(v))
+        if self.kernel is not None and len(self.kernel) != f.size:
+            raise FitError(f"{self.channel}: a sweep kernel of {len(self.kernel)} points, the "
+                           f"channel has {f.size}")
         object.__setattr__(self, "freq_hz", read_only(f))
         object.__setattr__(self, "response", read_only(H))
 
@@ -61,6 +162,7 @@ class ChannelData:
             self.channel, self.freq_hz[keep], self.response[keep],
             None if self.coherence is None else self.coherence[keep],
             None if self.variance is None else self.variance[keep],
+            None if self.kernel is None else self.kernel.mask(keep),
         )
 
 
@@ -186,6 +288,7 @@ class FitData:
         channel_map: Mapping[tuple[str, str], str] | None = None,
         *,
         common_grid: bool = False,
+        kernel: SweepKernel | None = None,
         **kwargs: Any,
     ) -> FitData:
         """From an ``frf.FRF``: each (output, input) pair becomes a channel.
@@ -195,8 +298,8 @@ class FitData:
         unless ``channel_map`` names them. Bins with a NaN response or infinite
         variance are left out — per channel, or, with ``common_grid``, wherever any
         channel has one (one grid for every channel, as the indirect route needs).
-        ``FRF.excited`` gives the default band. Further keywords are fields of
-        :class:`FitData`.
+        ``FRF.excited`` gives the default band. ``kernel`` (on the FRF's grid) goes
+        with every channel. Further keywords are fields of :class:`FitData`.
         """
         f = np.asarray(frf_obj.freq_hz, dtype=float)
         R = np.asarray(frf_obj.response)
@@ -225,7 +328,7 @@ class FitData:
                 keep = common & np.isfinite(H)
                 if v is not None:
                     keep &= np.isfinite(v)
-                chd = ChannelData(name, f, H, c, v)
+                chd = ChannelData(name, f, H, c, v, kernel)
                 chans.append(chd.mask(keep))
         excited = getattr(frf_obj, "excited", None)
         if excited is not None and "excited_band_hz" not in kwargs:

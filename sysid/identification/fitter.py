@@ -19,6 +19,7 @@ default model of measured steering data.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -26,10 +27,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 from scipy.optimize import least_squares
+from threadpoolctl import threadpool_limits
 
 from sysid.errors import FitError, ParameterError
-from sysid.identification.data import FitData, as_fit_data
+from sysid.identification.data import FitData, SweepKernel, as_fit_data
 from sysid.identification.greybox import GreyBoxModel, SteeringGreyBox
 from sysid.identification.result import FitResult
 from sysid.system.parameters import SteeringParameters
@@ -61,6 +64,84 @@ class _Block:
     v: np.ndarray | None  # variance shape per real component (None: residual-based)
     norm: float  # ‖w H‖
     model: GreyBoxModel
+    kernel: SweepKernel | None = None
+
+
+class _TransientFit:
+    """The transient terms of one log's channels, solved by linear least squares at each x.
+
+    Variable projection (Golub & Pereyra 1973): for given parameters the free
+    responses Φ(z)·(v₀ + z⁻ᴺ v₁) (one state for all the log's channels) and a level
+    per channel (:class:`~sysid.identification.data.SweepKernel`) enter the
+    residual linearly, so they are solved for rather than searched, each channel's
+    rows scaled by 1/‖wH‖ as in the NRMSE. Finite differences of the projected
+    residual are then the Jacobian of the reduced problem, and the fit's
+    covariance accounts for the terms fitted. Φ(z) = C V diag(z/(z − λ_d)) V⁻¹ from
+    the modes of the model's A (λ_d = exp(λ·dt)): no solve per frequency.
+    """
+
+    def __init__(self, model: GreyBoxModel, blocks: list[_Block], idx: list[int]) -> None:
+        self.model = model
+        self.idx = idx
+        self.channels = tuple(blocks[i].channel for i in idx)
+        self.dt = 1.0 / blocks[idx[0]].kernel.fs
+        delay = 0.0 if model.sampling is None else float(model.sampling.delay_s)
+        # the nodes and weights of a point are the log's, whichever channel keeps it
+        freq = np.unique(np.concatenate([blocks[i].freq_hz for i in idx]))
+        self.pos = [np.searchsorted(freq, blocks[i].freq_hz) for i in idx]
+        nodes = np.zeros((freq.size, blocks[idx[0]].kernel.nodes_hz.shape[1]))
+        coef = np.zeros(nodes.shape, dtype=complex)
+        for i, pos in zip(idx, self.pos, strict=True):
+            nodes[pos], coef[pos] = blocks[i].kernel.nodes_hz, blocks[i].kernel.coef
+        n_rec = blocks[idx[0]].kernel.record_samples
+        self.zi = np.exp(-2j * np.pi * nodes * self.dt)
+        c0 = coef * np.exp(-2j * np.pi * nodes * delay)  # the sensors' delay
+        self.c01T = np.stack([c0, c0 * self.zi ** n_rec], axis=1)  # junctions at 0, N: (n, 2, T)
+        self.level = [blocks[i].kernel.step() for i in idx]
+        self.scale = [blocks[i].w / blocks[i].norm for i in idx]
+        self.norm = [blocks[i].norm for i in idx]
+
+    def terms(self, vals: np.ndarray, errors: list[np.ndarray], shared: bool = False
+              ) -> list[np.ndarray]:
+        """The fitted terms per channel (unweighted, (k, n_b) each) for the batch ``vals``.
+
+        ``errors``: the channels' weighted residuals w·(H_model − H) without them.
+        ``shared``: one basis, that of ``vals[0]``, for the whole batch (a finite-difference
+        stencil around it: the basis moves with the parameters only through the slow
+        free-response modes, and its change times the small fitted terms is of second
+        order — Kaufman's simplification of the projected Jacobian, 1975).
+        """
+        A, C = self.model.free_response(vals[:1] if shared else vals, self.channels)
+        lam, V = np.linalg.eig(A)
+        Vi = np.linalg.inv(V)
+        lam_d = np.exp(lam * self.dt)
+        kb, n = lam.shape
+        m = len(self.idx)
+        M = 1.0 / (1.0 - lam_d[:, None, None, :] * self.zi[None, :, :, None])  # z/(z − λ_d)
+        S = np.moveaxis(self.c01T @ M, 2, 0)  # per junction and mode: Σ_o c·z/(z − λ_d)
+        bases = []
+        G = np.zeros((kb, 2 * n + m, 2 * n + m))
+        h = np.zeros((errors[0].shape[0], 2 * n + m))
+        for j in range(m):
+            CV = np.einsum("ks,ksi->ki", C[:, j, :], V)[:, None, :]  # the channel's row, modal
+            free = [(S[q][:, self.pos[j]] * CV) @ Vi for q in (0, 1)]
+            level = np.zeros(free[0].shape[:2] + (m,), dtype=complex)
+            level[:, :, j] = self.level[j]
+            B = np.concatenate([*free, level], axis=-1)
+            bases.append(B)
+            # normal equations of the real least squares min ‖r + D v‖, D = (w/‖wH‖)·B
+            DH = np.ascontiguousarray(np.conj(self.scale[j][None, :, None] * B).transpose(0, 2, 1))
+            G += np.real(DH @ DH.conj().transpose(0, 2, 1))
+            h += np.real(DH @ (errors[j] / self.norm[j])[..., None])[..., 0]
+        # the terms' columns are near-collinear (the integrator's free response at the two
+        # ends differs from θp's level term by nothing): a pseudo-inverse of the column-scaled
+        # normal matrix, eigenvalues below 1e-12 of the largest dropped
+        cs = np.sqrt(np.maximum(np.diagonal(G, axis1=1, axis2=2), 1e-300))
+        ev, Q = np.linalg.eigh(G / (cs[:, :, None] * cs[:, None, :]))
+        inv = np.where(ev > 1e-12 * ev[:, -1:], 1.0 / np.where(ev > 0, ev, 1.0), 0.0)
+        QT = Q.transpose(0, 2, 1)
+        coef = -(Q @ (inv * (QT @ (h / cs)[..., None])[..., 0])[..., None])[..., 0] / cs
+        return [(B @ coef[..., None])[..., 0] for B in bases]
 
 
 class _Problem:
@@ -82,6 +163,14 @@ class _Problem:
                 g[2].append(i)
             else:
                 self.groups.append((b.model, b.freq_hz, [i]))
+        # logs whose channels carry transient terms, for models with a free response
+        self.transients: list[_TransientFit] = []
+        for log in sorted({b.index for b in blocks}):
+            idx = [i for i, b in enumerate(blocks) if b.index == log and b.kernel is not None]
+            if idx and all(blocks[i].kernel.fs == blocks[idx[0]].kernel.fs for i in idx) \
+                    and blocks[idx[0]].model.free_response(
+                        self.base[None, :], (blocks[idx[0]].channel,)) is not None:
+                self.transients.append(_TransientFit(blocks[idx[0]].model, blocks, idx))
 
     def full(self, x: np.ndarray) -> np.ndarray:
         x = np.atleast_2d(x)
@@ -89,44 +178,68 @@ class _Problem:
         out[:, self.free_idx] = np.exp(x)
         return out
 
-    def predict(self, x: np.ndarray) -> list[np.ndarray]:
-        """Model response per block, (k, n_b) for a batch x (k, n_free)."""
+    def predict(self, x: np.ndarray, transient: bool | str = True) -> list[np.ndarray]:
+        """Model response per block, (k, n_b) for a batch x (k, n_free).
+
+        ``transient``: with the record's transient terms fitted at x (the logs that
+        carry a :class:`~sysid.identification.data.SweepKernel`), as the data hold them;
+        ``"shared"``: with the basis of x[0] for the whole batch (a stencil around it).
+        """
         vals = self.full(x)
         out: list[np.ndarray] = [None] * len(self.blocks)  # type: ignore[list-item]
         for model, f, idx in self.groups:
-            H = model.frequency_response(vals, f, tuple(self.blocks[i].channel for i in idx))
+            chans = tuple(self.blocks[i].channel for i in idx)
+            kern = self.blocks[idx[0]].kernel
+            if kern is None:
+                H = model.frequency_response(vals, f, chans)
+            else:
+                # the model through the estimate's own kernel, node by node: the two-point
+                # form of Sampling.through_kernel is exact to σ², and its σ⁴ rest is 1e-4
+                # of a 1/f² response at the lowest points of a 60-s sweep (3e-6 of b_s + b_p)
+                Hn = model.sampled_response(vals, kern.nodes_hz.ravel(), chans)
+                H = np.sum(Hn.reshape(Hn.shape[:2] + kern.nodes_hz.shape) * kern.weight, axis=-1)
+                if np.any(kern.alias_gain != 1.0):
+                    H = H + (kern.alias_gain - 1.0) * model.alias_response(vals, f, chans)
             for k, i in enumerate(idx):
                 out[i] = H[:, k]
+        if transient and self.transients:
+            for tf in self.transients:
+                errs = [self.blocks[i].w * (out[i] - self.blocks[i].H) for i in tf.idx]
+                for i, T in zip(tf.idx, tf.terms(vals, errs, shared=transient == "shared"),
+                                strict=True):
+                    out[i] = out[i] + T
         return out
 
-    def errors(self, x: np.ndarray) -> list[np.ndarray]:
-        return [b.w * (Hm - b.H) for b, Hm in zip(self.blocks, self.predict(x), strict=True)]
+    def errors(self, x: np.ndarray, transient: bool | str = True) -> list[np.ndarray]:
+        return [b.w * (Hm - b.H)
+                for b, Hm in zip(self.blocks, self.predict(x, transient), strict=True)]
 
-    def costs(self, x: np.ndarray) -> np.ndarray:
+    def costs(self, x: np.ndarray, transient: bool = True) -> np.ndarray:
         """Summed NRMSE (mean over logs) for a batch x (k, n_free)."""
         total = 0.0
-        for b, e in zip(self.blocks, self.errors(x), strict=True):
+        for b, e in zip(self.blocks, self.errors(x, transient), strict=True):
             total = total + np.sqrt(np.sum(np.abs(e) ** 2, axis=-1)) / b.norm
         return total / self.n_files
 
-    def d_errors(self, x: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    def d_errors(self, x: np.ndarray, transient: bool = True
+                 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
         """Errors at x and their central-difference derivatives (n_free, n_b) in log-parameters."""
         p = x.size
         X = np.concatenate([x[None, :], x + _LOG_STEP * np.eye(p), x - _LOG_STEP * np.eye(p)])
-        E = self.errors(X)
+        E = self.errors(X, "shared" if transient else False)
         e0 = [Eb[0] for Eb in E]
         dE = [(Eb[1 : p + 1] - Eb[p + 1 :]) / (2 * _LOG_STEP) for Eb in E]
         return e0, dE
 
     # -- stage 1: sum of squared NRMSE (smooth, robust start) --------------------------------
-    def res_sq(self, x):
+    def res_sq(self, x, transient=True):
         out = [e / (b.norm * math.sqrt(self.n_files))
-               for b, e in zip(self.blocks, self.errors(x[None, :]), strict=True)]
+               for b, e in zip(self.blocks, self.errors(x[None, :], transient), strict=True)]
         z = np.concatenate([o[0] for o in out])
         return np.concatenate([z.real, z.imag])
 
-    def jac_sq(self, x):
-        _, dE = self.d_errors(x)
+    def jac_sq(self, x, transient=True):
+        _, dE = self.d_errors(x, transient)
         J = np.concatenate([d / (b.norm * math.sqrt(self.n_files))
                             for b, d in zip(self.blocks, dE, strict=True)], axis=1)
         return np.concatenate([J.real, J.imag], axis=1).T
@@ -135,13 +248,13 @@ class _Problem:
     def _a(self, b: _Block, e: np.ndarray) -> float:
         return self.n_files * max(float(np.linalg.norm(e)), 1e-12 * b.norm) * b.norm
 
-    def res_sum(self, x):
-        z = np.concatenate([e[0] / math.sqrt(self._a(b, e[0]))
-                            for b, e in zip(self.blocks, self.errors(x[None, :]), strict=True)])
+    def res_sum(self, x, transient=True):
+        z = np.concatenate([e[0] / math.sqrt(self._a(b, e[0])) for b, e
+                            in zip(self.blocks, self.errors(x[None, :], transient), strict=True)])
         return np.concatenate([z.real, z.imag])
 
-    def jac_sum(self, x):
-        e0, dE = self.d_errors(x)
+    def jac_sum(self, x, transient=True):
+        e0, dE = self.d_errors(x, transient)
         cols = []
         for b, e, d in zip(self.blocks, e0, dE, strict=True):
             a = self._a(b, e)
@@ -333,7 +446,7 @@ def _blocks(model, datasets, channels, band, weighting, min_coherence, min_point
             if norm == 0:
                 raise FitError(f"{d.source}: {ch}: the measured response is zero in the band")
             blocks.append(_Block(k, ch, np.asarray(c.freq_hz), H, w,
-                                 _variance_shape(c, H, noise), norm, m))
+                                 _variance_shape(c, H, noise), norm, m, c.kernel))
     return blocks
 
 
@@ -352,7 +465,7 @@ def _starts(problem: _Problem, datasets, n_random: int, rng) -> list[np.ndarray]
             g + rng.uniform(-span, span, size=(n_random, g.size)) for g in guesses
         ])
         pts = np.clip(pts, problem.lb + 1e-6, problem.ub - 1e-6)
-        cost = problem.costs(pts)
+        cost = problem.costs(pts, transient=False)  # a screen: the terms are small
         order = np.argsort(np.where(np.isfinite(cost), cost, np.inf))
         picked = 0
         for i in order:
@@ -366,15 +479,16 @@ def _starts(problem: _Problem, datasets, n_random: int, rng) -> list[np.ndarray]
     return starts
 
 
-def _stage(problem: _Problem, x0: np.ndarray, max_nfev: int, summed: bool, tol: float = 1e-10):
+def _stage(problem: _Problem, x0: np.ndarray, max_nfev: int, summed: bool, tol: float = 1e-10,
+           transient: bool = True):
     # LSMR trust-region steps: the Jacobian is tall and thin (2·n_points × n_free), and a
     # dense SVD of it per iteration costs more than the model itself
     kw = dict(bounds=(problem.lb, problem.ub), method="trf", x_scale="jac", xtol=tol,
-              ftol=tol, gtol=tol, max_nfev=max_nfev, tr_solver="lsmr")
+              ftol=tol, gtol=tol, max_nfev=max_nfev, tr_solver="lsmr", args=(transient,))
     fun, jac = (problem.res_sum, problem.jac_sum) if summed else (problem.res_sq, problem.jac_sq)
     r = least_squares(fun, x0, jac=jac, **kw)
     x = np.clip(r.x, problem.lb, problem.ub)
-    return x, float(problem.costs(x[None])[0]), int(r.nfev)
+    return x, float(problem.costs(x[None], transient)[0]), int(r.nfev)
 
 
 def _search(problem: _Problem, starts: list[np.ndarray], max_nfev: int):
@@ -386,8 +500,9 @@ def _search(problem: _Problem, starts: list[np.ndarray], max_nfev: int):
     """
     screened, nfev = [], 0
     for x0 in starts:
-        try:
-            x, c, n = _stage(problem, x0, max(20, max_nfev // 3), summed=False, tol=1e-6)
+        try:  # the screen leaves the transient terms out: they are small, and cost 3x
+            x, c, n = _stage(problem, x0, max(20, max_nfev // 3), summed=False, tol=1e-6,
+                             transient=False)
         except (ValueError, FloatingPointError, np.linalg.LinAlgError):
             continue
         nfev += n
@@ -438,13 +553,47 @@ def _bartlett_lags(S: np.ndarray) -> int:
                    S.shape[1] - 1))
 
 
-def _hac(S: np.ndarray, lags: int) -> np.ndarray:
-    """Σ_i Σ_j k(|i−j|) s_i s_jᵀ with Bartlett weights k(l) = 1 − l/(L+1) (Newey–West 1987)."""
-    B = S @ S.T
-    for lag in range(1, lags + 1):
+def _hac(S: np.ndarray, lags: int, known: int = 0) -> np.ndarray:
+    """Σ_i Σ_j k(|i−j|) s_i s_jᵀ with Bartlett weights k(l) = 1 − l/(L+1) (Newey–West 1987).
+
+    Lags up to ``known`` — those the estimate itself correlates, neighbouring points that
+    share DFT bins of its kernel — take the full weight 1 (a truncated kernel there: their
+    covariance is a property of the estimator, not a smooth misfit to be damped).
+    """
+    B = S @ S.T  # Newey–West (positive semi-definite for any L), then the known lags' rest
+    K = np.zeros_like(B)
+    for lag in range(1, max(lags, known) + 1):
         G = S[:, lag:] @ S[:, :-lag].T
-        B += (1.0 - lag / (lags + 1.0)) * (G + G.T)
+        bartlett = max(1.0 - lag / (lags + 1.0), 0.0)
+        B += bartlett * (G + G.T)
+        if lag <= known:
+            K += (1.0 - bartlett) * (G + G.T)
+    if known:
+        # a truncated kernel need not be positive definite. In the directions where the
+        # known lags' full weight would take B below half its Newey–West value (where the
+        # fitted transient terms make neighbouring scores alternate) B is held at that
+        # half; every other direction takes them in full. With K v = μ B v (V
+        # B-orthonormal): B + K = B V diag(1 + μ) Vᵀ B, and 1 + μ is floored at 1/2.
+        try:
+            mu, V = scipy.linalg.eigh(K, B)
+        except (np.linalg.LinAlgError, ValueError):
+            return B
+        BV = B @ V
+        B = (BV * np.maximum(1.0 + mu, 0.5)) @ BV.T
     return B
+
+
+def _shared_bins(kernel: SweepKernel | None) -> int:
+    """1 when neighbouring points of a sweep estimate share a DFT bin of its kernel, else 0.
+
+    An even number of fine bins per point puts a half-weight bin on each edge, shared with
+    the next point: their errors correlate by w_edge²/Σw² (0.07 for four bins).
+    """
+    if kernel is None or len(kernel) < 2:
+        return 0
+    nodes = kernel.nodes_hz
+    step = np.diff(nodes[0]).min() if nodes.shape[1] > 1 else np.inf
+    return int(np.any(nodes[1:, 0] <= nodes[:-1, -1] + 0.5 * step))
 
 
 def _statistics(problem: _Problem, x: np.ndarray, noise: str):
@@ -459,8 +608,10 @@ def _statistics(problem: _Problem, x: np.ndarray, noise: str):
       B is their Newey–West (Bartlett) long-run covariance, the lags chosen by
       Andrews' plug-in (neighbouring bins of an FRF estimate are correlated by the
       estimate's kernel and by any smooth misfit, so an independent-point
-      estimate is too small). Times n/(n − p). This is the default.
-    * ``"residual"`` — the same with no lags (White): independent frequencies.
+      estimate is too small); the lag at which a sweep estimate's neighbouring points
+      share a DFT bin of its kernel (:func:`_shared_bins`) at full weight, whatever
+      the plug-in says. Times n/(n − p). This is the default.
+    * ``"residual"`` — the same with no plug-in lags (White), the kernel's lag kept.
     * ``"frf"``/``"constant"`` — ``J diag(σ²) Jᵀ`` with σ² the FRF's variance shape
       (or constant) per channel, scaled by the robust residual variance;
       independent frequencies.
@@ -499,8 +650,9 @@ def _statistics(problem: _Problem, x: np.ndarray, noise: str):
             B += W**2 * (Jr * sigma2[None, :]) @ Jr.T
         if noise in ("hac", "residual"):
             L = _bartlett_lags(S) if noise == "hac" else 0
-            lags.append(L)
-            B += _hac(S, L) * (n_freq / max(n_freq - p, 1))
+            known = _shared_bins(problem.blocks[idx[0]].kernel)
+            lags.append(max(L, known))
+            B += _hac(S, L, known) * (n_freq / max(n_freq - p, 1))
     scale = np.sqrt(np.maximum(np.diag(A), 1e-300))
     As = A / np.outer(scale, scale)
     singular = np.linalg.cond(As) > 1e12
@@ -515,6 +667,48 @@ def _statistics(problem: _Problem, x: np.ndarray, noise: str):
     with np.errstate(divide="ignore", invalid="ignore"):
         corr = cov / np.outer(sd, sd)
     return cov, corr, False, lags
+
+
+def _transient_summary(problem: _Problem, x: np.ndarray, preds: list[np.ndarray],
+                       datasets: Sequence[FitData]) -> dict[str, Any] | None:
+    """How large the fitted transient terms are: ‖T‖/‖H‖ per log and channel, and a note."""
+    if not problem.transients:
+        return None
+    bare = problem.predict(x[None, :], transient=False)
+    size: dict[str, dict[str, float]] = {}
+    for tf in problem.transients:
+        for i in tf.idx:
+            b = problem.blocks[i]
+            rel = float(np.linalg.norm(preds[i][0] - bare[i][0]) / np.linalg.norm(b.H))
+            size.setdefault(datasets[b.index].source, {})[b.channel] = rel
+    src, ch = max(((s, c) for s, d in size.items() for c in d), key=lambda t: size[t[0]][t[1]])
+    return {"relative_size": size, "terms_per_log": [
+                2 * problem.model.free_response(problem.base[None, :], tf.channels)[0].shape[-1]
+                + len(tf.idx) for tf in problem.transients],
+            "text": (f"the record's transient (the plant moving at the record's ends) was fitted "
+                     "beside the parameters (the free responses from the states at both ends and "
+                     f"a level per channel); at most {size[src][ch]:.2%} of a channel's "
+                     f"response ({ch}, {Path(src).name})")}
+
+
+def _without_transient(datasets: Sequence[FitData], blocks: list[_Block],
+                       preds: list[np.ndarray], problem: _Problem, x: np.ndarray
+                       ) -> list[FitData]:
+    """The measured data with the fitted record transient taken out, for the figures."""
+    bare = problem.predict(x[None, :], transient=False)
+    out = list(datasets)
+    for tf in problem.transients:
+        for i in tf.idx:
+            b = blocks[i]
+            d = out[b.index]
+            c = d.get(b.channel)
+            pos = np.searchsorted(c.freq_hz, b.freq_hz)
+            H = np.array(c.response)
+            H[pos] = H[pos] - (preds[i][0] - bare[i][0])
+            chans = tuple(dataclasses.replace(cd, response=H) if cd.channel == b.channel else cd
+                          for cd in d.channel_data)
+            out[b.index] = d.replace(channel_data=chans)
+    return out
 
 
 def _pair_text(a: str, b: str, C: np.ndarray, rho: float) -> str:
@@ -549,7 +743,7 @@ def _directions(names: Sequence[str], C: np.ndarray) -> dict[str, Any]:
         return " ".join(terms)
 
     worst, best = combo(V[:, -1]), combo(V[:, 0])
-    sd_worst, sd_best = math.sqrt(w[-1]), math.sqrt(w[0])
+    sd_worst, sd_best = math.sqrt(max(w[-1], 0.0)), math.sqrt(max(w[0], 0.0))
     return {
         "eigenvalues": w.tolist(), "names": list(names),
         "least": {"combination": worst, "stderr": sd_worst},
@@ -728,8 +922,11 @@ def fit(
     problem = _Problem(gb, blocks, len(datasets))
 
     rng = np.random.default_rng(seed)
-    starts = _starts(problem, datasets, int(n_random), rng)
-    finals, nfev = _search(problem, starts, max_nfev)
+    # one BLAS thread: the products here are small and many, and threads cost more than
+    # they give (the transient terms' 11-column normal equations took 8x longer on two)
+    with threadpool_limits(limits=1, user_api="blas"):
+        starts = _starts(problem, datasets, int(n_random), rng)
+        finals, nfev = _search(problem, starts, max_nfev)
     if not finals:
         raise FitError("fit: every local search failed (non-finite model response)")
     finals.sort(key=lambda t: t[0])
@@ -758,12 +955,13 @@ def fit(
         rmse[ch], nrmse[ch], npts[ch] = math.sqrt(num / n), math.sqrt(num / den), n
     f_all = np.concatenate([b.freq_hz for b in blocks])
     band_used = (float(f_all.min()), float(f_all.max()))
+    transient = _transient_summary(problem, best_x, preds, datasets)
 
     warnings = list(notes)
     per_file = np.zeros(len(datasets))
     for b, Hm in zip(blocks, preds, strict=True):
         per_file[b.index] += float(np.linalg.norm(b.w * (Hm[0] - b.H))) / b.norm
-    info_notes: list[str] = []
+    info_notes: list[str] = [transient["text"]] if transient else []
     consistency = None
     if len(datasets) > 1 and not singular:
         consistency = _consistency(
@@ -820,6 +1018,7 @@ def fit(
                             f"band {band_used[0]:.3g}–{band_used[1]:.3g} Hz: the parameters it "
                             f"sets ({', '.join(names) or 'none free'}) are weakly identifiable")
     samp = blocks[0].model.sampling
+    shown = _without_transient(datasets, blocks, preds, problem, best_x) if transient else datasets
     return FitResult(
         values=values,
         stderr=stderr,
@@ -843,7 +1042,7 @@ def fit(
         sampling=None if samp is None else samp.describe(),
         files=tuple(d.source for d in datasets),
         model=blocks[0].model,
-        data=tuple(d.subset(chans) for d in datasets),
+        data=tuple(d.subset(chans) for d in shown),
         weighting=weighting,
         nfev=nfev,
         system=system or datasets[0].info.get("system"),
@@ -851,7 +1050,7 @@ def fit(
         extra={"cost_per_file": dict(zip((d.source for d in datasets), per_file.tolist(),
                                          strict=True)),
                "noise_model": noise, "hac_lags": lags, "notes": tuple(info_notes),
-               "consistency": consistency,
+               "consistency": consistency, "transient": transient,
                "identifiability": None if singular else identifiability,
                "agreement": (f"{int(agreeing)} of {len(starts)} local searches reached the best "
                              "cost (within 0.1 %, parameters within 2 %)")},

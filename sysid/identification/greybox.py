@@ -30,7 +30,14 @@ from typing import Any
 import numpy as np
 
 from sysid.errors import ParameterError
-from sysid.system.model import check_freq_hz, response, torsion_modes_hz
+from sysid.system.model import (
+    check_freq_hz,
+    measurement_matrix,
+    parse_channel,
+    plant_matrices,
+    response,
+    torsion_modes_hz,
+)
 from sysid.system.parameters import SteeringParameters
 
 __all__ = [
@@ -231,6 +238,18 @@ class GreyBoxModel:
         """Which parameters each characteristic frequency mainly sets (for the warnings)."""
         return {}
 
+    def free_response(self, values: np.ndarray, channels: Sequence[str]
+                      ) -> tuple[np.ndarray, np.ndarray] | None:
+        """(A, C) of the model's states, for its free response in ``channels``.
+
+        ``values`` is a batch (k, n_params) in spec order; A is (k, n, n), continuous
+        time, and C (k, n_channels, n) the rows of the channels' outputs. A model with
+        these lets the fit take the record's transient out of a sweep estimate
+        (:class:`~sysid.identification.data.TransientTerms`); None (the default): it
+        cannot, and the transient stays in the residual.
+        """
+        return None
+
     # -- shared ------------------------------------------------------------------------------
     @property
     def names(self) -> tuple[str, ...]:
@@ -318,12 +337,7 @@ class GreyBoxModel:
         if samp is None:
             H = self._response(p, 2j * np.pi * f, chans)
         else:
-            h1 = None
-            if samp.zoh:
-                # h1 = lim s·G(s), read off far above every mode and the sample rate
-                # (its error h2/Ω is 1e-6 of h1 for the steering model)
-                big = _MARKOV_HZ / samp.dt
-                h1 = 2j * np.pi * big * self._response(p, np.array([2j * np.pi * big]), chans)
+            h1 = self._markov(p, chans) if samp.zoh else None
 
             def sampled(ff):
                 out = self._response(p, 2j * np.pi * ff, chans) * samp.factor(ff)
@@ -331,6 +345,26 @@ class GreyBoxModel:
 
             H = samp.through_kernel(sampled, f)
         return H if batch else H[0]
+
+    def _markov(self, p: Mapping[str, np.ndarray], chans: Sequence[str]) -> np.ndarray:
+        # h1 = lim s·G(s), read off far above every mode and the sample rate
+        # (its error h2/Ω is 1e-6 of h1 for the steering model)
+        big = _MARKOV_HZ / self.sampling.dt
+        return 2j * np.pi * big * self._response(p, np.array([2j * np.pi * big]), chans)
+
+    def alias_response(self, values: np.ndarray, freq_hz: Any,
+                       channels: Sequence[str]) -> np.ndarray:
+        """The aliasing part of :meth:`frequency_response`: ``h1 · alias_tail`` (k, n_ch, n).
+
+        Zero without a zero-order hold. ``values`` is a batch (k, n_params).
+        """
+        f = check_freq_hz(freq_hz)
+        chans = self.check_channels(channels)
+        arr, _ = self._value_array(values)
+        if self.sampling is None or not self.sampling.zoh:
+            return np.zeros((arr.shape[0], len(chans), f.size), dtype=complex)
+        p = {n: arr[:, i : i + 1] for i, n in enumerate(self.names)}
+        return self._markov(p, chans) * self.sampling.alias_tail(f)
 
     def sampled_response(self, values: Any, freq_hz: Any,
                          channels: Sequence[str] | str | None = None) -> np.ndarray:
@@ -444,6 +478,16 @@ class SteeringGreyBox(GreyBoxModel):
 
     def characteristic_frequencies(self, values):
         return torsion_modes_hz(values)
+
+    def free_response(self, values, channels):
+        """(A, C) of eq. (2) over x = [θs, ωs, θp, ωp], batched; C the channels' output rows."""
+        v = {n: np.asarray(values)[:, i] for i, n in enumerate(self.names)}
+        c_p = v.get("c_p", 0.0)
+        A, _ = plant_matrices(v, 1.0 / v["J_s"], c_p=c_p)
+        C_all = np.concatenate([np.broadcast_to([0.0, 1.0, 0.0, 0.0], A.shape[:-2] + (1, 4)),
+                                measurement_matrix(v)], axis=-2)
+        rows = [parse_channel(ch)[0] for ch in channels]
+        return A, C_all[..., rows, :]
 
     def characteristic_parameters(self):
         # the antiresonance √(c_tb/J_s) and the low-frequency inertia line fix J_s, c_tb and

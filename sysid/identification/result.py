@@ -88,7 +88,8 @@ class FitResult:
     files : tuple of str
     model : GreyBoxModel
     data : tuple of FitData
-        The measured FRFs on the fit grid (for plots and residuals).
+        The measured FRFs on the fit grid (for plots and residuals), with the record's
+        transient taken out where the fit solved for it (``extra["transient"]``).
     extra : mapping
         Further results, e.g. ``{"direct": <FitResult of the direct closed-loop fit>}``.
 
@@ -376,6 +377,7 @@ class FitResult:
             "warnings": list(self.warnings),
             "notes": list(self.extra.get("notes", ())),
             "consistency": _json_safe(self.extra.get("consistency")),
+            "transient": _json_safe(self.extra.get("transient")),
             "identifiability": _json_safe(self.extra.get("identifiability")),
             "noise_model": self.extra.get("noise_model"),
             "at_bound": list(self.at_bound),

@@ -16,7 +16,7 @@ discrete controller as executed on the rig, evaluated at z = e^{jωT}):
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -29,6 +29,7 @@ from sysid.identification.greybox import GreyBoxModel, ParameterSpec, Sampling
 __all__ = [
     "STEERING_LOOP_CHANNELS",
     "ClosedLoopGreyBox",
+    "NodeRatios",
     "controller_pair",
     "indirect_fit_data",
     "indirect_response",
@@ -88,18 +89,40 @@ def indirect_response(T: np.ndarray, C_r: np.ndarray, C_y: np.ndarray) -> np.nda
     return T / S
 
 
+@dataclass(frozen=True)
+class NodeRatios:
+    """A sweep estimate's ratios Y/U at its kernel's DFT bins (``frf.sweep_ratios``).
+
+    ``ratios[channel]`` is (n, n_taps) over ``nodes_hz`` (n, n_taps) for the points of
+    ``grid_hz`` (n,); a point of the estimate is ``Σ_o weight·ratio``.
+    """
+
+    grid_hz: np.ndarray
+    nodes_hz: np.ndarray
+    weight: np.ndarray
+    ratios: Mapping[str, np.ndarray]
+
+
 def indirect_fit_data(
     closed: FitData,
     pair: ControllerPair,
     *,
     loop_channels: dict[str, str] | None = None,
     max_amplification: float | None = 30.0,
+    nodes: NodeRatios | None = None,
 ) -> FitData:
     """Plant FitData (e.g. G23, G33, G43) from closed-loop FitData (y/r channels).
 
     Every measurement the controller feeds back must be measured (its T
     channel present), on one common grid. The variance is propagated to first
     order by ``frf.closed_loop.indirect_from_frf``.
+
+    ``nodes`` (a sweep estimate's ratios at its DFT bins): the plant is taken out
+    of the loop bin by bin, G = T/(C_r − C_y·T) at every bin, and then averaged
+    with the estimate's kernel — so the plant estimate is seen through the kernel
+    the model is (``Sampling.kernel_hz``). The inversion of the kernel's average
+    is not the average of the inversion: the difference, ½σ² of the map's
+    curvature, biased c_tb by ~1e-4 (0.5–1 of its standard error) on 120-s sweeps.
 
     Where the loop gain is high, S = u/r = C_r − C_y·T is a small difference of
     large terms and a relative error ε in T becomes ε·Σ|C_y T|/|S| in G: points
@@ -131,6 +154,8 @@ def indirect_fit_data(
     C_y = np.atleast_2d(C_y)
     S = C_r - np.sum(C_y * T, axis=0)
     G, var = _indirect(f, T, parts, C_r, C_y)
+    if nodes is not None:
+        G = _indirect_by_bin(f, nodes, list(loop.values()), pair, G)
     amp = np.sum(np.abs(C_y * T), axis=0) / np.abs(S)
     keep = np.isfinite(amp) & np.all(np.isfinite(G), axis=0)
     if max_amplification is not None:
@@ -154,6 +179,23 @@ def indirect_fit_data(
     info["indirect_points_dropped"] = int(np.count_nonzero(~keep))
     return FitData(tuple(chans), closed.source, "indirect", closed.sampling,
                    closed.excited_band_hz, info, closed=closed, controller=closed.controller)
+
+
+def _indirect_by_bin(f, nodes: NodeRatios, channels, pair, G):
+    """The kernel's average of G = T/(C_r − C_y·T) taken at every DFT bin (see above)."""
+    rows = np.searchsorted(nodes.grid_hz, f)
+    rows = np.clip(rows, 0, nodes.grid_hz.size - 1)
+    if not np.allclose(nodes.grid_hz[rows], f, rtol=1e-12, atol=0):
+        raise FitError("indirect route: the bin ratios are not on the closed-loop grid")
+    fn = nodes.nodes_hz[rows]
+    Tn = np.stack([np.asarray(nodes.ratios[c])[rows] for c in channels])  # (k, n, taps)
+    C_r, C_y = pair(fn.ravel())
+    C_r = np.asarray(C_r).reshape(fn.shape)
+    C_y = np.atleast_2d(C_y).reshape((-1,) + fn.shape)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        Gn = Tn / (C_r - np.sum(C_y * Tn, axis=0))[None]
+    Gb = np.sum(nodes.weight[rows][None] * Gn, axis=-1)
+    return np.where(np.isfinite(Gb), Gb, G)
 
 
 def _indirect(f, T, parts, C_r, C_y):

@@ -1,6 +1,7 @@
 """The fit's statistics: error bars per route, the "logs disagree" test, what correlations mean."""
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -52,16 +53,24 @@ def test_no_disagreement_on_the_shipped_logs_of_one_plant(epas_shipped):
 
 
 def test_correlation_notes_say_which_combination_is_fixed(epas_shipped):
-    """J_s, c_tb (and J_p) move together: their ratio is fixed far better than each."""
+    """A pair that moves together (the shipped EPAS log: b_s and b_p, the low-frequency
+    line fixes their total) is named with its combination (ratio for ρ > 0, product for
+    ρ < 0, in log-parameters) and that combination's standard error, as the covariance
+    gives it."""
     r = epas_shipped
-    assert ("J_s", "c_tb") in r.correlated
-    note = next(n for n in r.extra["notes"] if n.startswith("J_s and c_tb"))
-    assert "c_tb/J_s is identified to" in note
-    assert not any(w.startswith("J_s and c_tb") for w in r.warnings)  # both are usable
+    assert r.correlated
+    a, b = r.correlated[0]
     C = r.log_covariance()
-    i, j = r.free.index("J_s"), r.free.index("c_tb")
-    sd_ratio = math.sqrt(C[i, i] + C[j, j] - 2 * C[i, j])
-    assert sd_ratio < 0.2 * min(math.sqrt(C[i, i]), math.sqrt(C[j, j]))
+    i, j = r.free.index(a), r.free.index(b)
+    rho = C[i, j] / math.sqrt(C[i, i] * C[j, j])
+    assert abs(rho) > 0.99
+    note = next(n for n in r.extra["notes"] if n.startswith(f"{a} and {b}"))
+    combo = f"{b}/{a}" if rho > 0 else f"{a}·{b}"
+    assert f"{combo} is identified to" in note
+    assert not any(w.startswith(f"{a} and {b}") for w in r.warnings)  # both are usable
+    sd_combo = math.sqrt(C[i, i] + C[j, j] - 2 * math.copysign(1.0, rho) * C[i, j])
+    stated = float(re.search(r"is identified to ([0-9.eE+-]+) %", note).group(1)) / 100
+    assert stated == pytest.approx(sd_combo, rel=0.05)  # printed to two digits
     # the least identified combination is the covariance's top eigenvector
     ident = r.extra["identifiability"]
     w = np.linalg.eigvalsh(C)
