@@ -386,12 +386,8 @@ def sweep_response(u: Any, y: Any, nperseg: int, *, extend: str = "hold") -> np.
     2nd ed., §2.4 (the empirical transfer function estimate of a transient
     record) and §2.6 (leakage of windowed segments).
     """
-    uu, yy = _extended(u, y, nperseg, extend)
-    U = scipy.fft.rfft(uu)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        R = scipy.fft.rfft(yy, axis=0).T / U[None, :]
-    nodes = _nodes(u.size, nperseg, U.size)
-    return np.sum(nodes.weight[None, :, :] * R[:, nodes.index], axis=-1)
+    nodes = _read(u, y, nperseg, extend)
+    return np.sum(nodes.weight[None] * nodes.ratios, axis=-1)
 
 
 def _extended(u: np.ndarray, y: np.ndarray, nperseg: int, extend: str):
@@ -431,38 +427,46 @@ class SweepNodes:
         Length of the extended record.
     input_dft : ndarray (n_bins, n_taps), complex
         ``U`` at those bins (the input's DFT as :func:`sweep_response` divides by it).
+    ratios : ndarray (k_out, n_bins, n_taps), complex, or None
+        ``Y/U`` at those bins (:func:`sweep_ratios`; None from :func:`sweep_nodes`).
     """
 
     index: np.ndarray
     weight: np.ndarray
     n_fft: int
-    input_dft: np.ndarray | None = None
+    input_dft: np.ndarray
+    ratios: np.ndarray | None = None
 
 
-def _nodes(n: int, nperseg: int, n_rfft: int) -> SweepNodes:
-    k, offsets, taps = _sweep_taps(n, nperseg)
-    centre = k * np.arange(nperseg // 2 + 1)
-    j = centre[:, None] + offsets[None, :]
-    ok = (j >= 0) & (j < n_rfft)
+def _read(u: Any, y: Any, nperseg: int, extend: str) -> SweepNodes:
+    """The nodes of the extended record's DFT, U there, and Y/U there when ``y`` is given."""
+    u = np.asarray(u, dtype=float).ravel()
+    nperseg = int(nperseg)
+    if y is not None:
+        y = np.asarray(y, dtype=float)
+        y = y[:, None] if y.ndim == 1 else y
+    uu, yy = _extended(u, u[:, None] if y is None else y, nperseg, extend)
+    U = scipy.fft.rfft(uu)
+    k, offsets, taps = _sweep_taps(u.size, nperseg)
+    j = k * np.arange(nperseg // 2 + 1)[:, None] + offsets[None, :]
+    ok = (j >= 0) & (j < U.size)
     w = np.where(ok, taps[None, :], 0.0)
-    return SweepNodes(np.clip(j, 0, n_rfft - 1), w / w.sum(axis=1, keepdims=True), k * nperseg)
+    index = np.clip(j, 0, U.size - 1)
+    ratios = None
+    if y is not None:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratios = scipy.fft.rfft(yy, axis=0).T[:, index] / U[index][None]
+    return SweepNodes(index, w / w.sum(axis=1, keepdims=True), k * nperseg, U[index], ratios)
 
 
-def sweep_ratios(u: Any, y: Any, nperseg: int, *, extend: str = "hold") -> np.ndarray:
-    """``Y/U`` at the nodes of :func:`sweep_nodes`: (k_out, n_bins, n_taps), complex.
+def sweep_ratios(u: Any, y: Any, nperseg: int, *, extend: str = "hold") -> SweepNodes:
+    """:func:`sweep_nodes` with ``Y/U`` at the nodes (``ratios``, (k_out, n_bins, n_taps)).
 
     :func:`sweep_response` is their weighted sum over the last axis; a correction
     that varies across a bin's nodes (e.g. one that depends on another measured
-    ratio) is applied here, node by node, before that sum.
+    ratio) is applied to them, node by node, before that sum.
     """
-    u = np.asarray(u, dtype=float).ravel()
-    y = np.asarray(y, dtype=float)
-    y = y[:, None] if y.ndim == 1 else y
-    uu, yy = _extended(u, y, int(nperseg), extend)
-    U = scipy.fft.rfft(uu)
-    nodes = _nodes(u.size, int(nperseg), U.size)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return scipy.fft.rfft(yy, axis=0).T[:, nodes.index] / U[nodes.index][None]
+    return _read(u, y, nperseg, extend)
 
 
 def sweep_nodes(u: Any, nperseg: int, *, extend: str = "hold") -> SweepNodes:
@@ -478,11 +482,7 @@ def sweep_nodes(u: Any, nperseg: int, *, extend: str = "hold") -> SweepNodes:
     >>> nodes.index.shape, nodes.n_fft, bool(np.allclose(nodes.weight.sum(axis=1), 1.0))
     ((126, 5), 1000, True)
     """
-    u = np.asarray(u, dtype=float).ravel()
-    uu, _ = _extended(u, u[:, None], int(nperseg), extend)
-    U = scipy.fft.rfft(uu)
-    nodes = _nodes(u.size, int(nperseg), U.size)
-    return dataclasses.replace(nodes, input_dft=U[nodes.index])
+    return _read(u, None, nperseg, extend)
 
 
 def _band_mask(freq_hz: np.ndarray, band: Any) -> np.ndarray | None:

@@ -229,6 +229,15 @@ def _hold_factor(rack_response: np.ndarray, freq_hz: np.ndarray, fs: float) -> n
 
 
 # -- helpers --------------------------------------------------------------------------------
+def _net_input(rec: Recording, gear: float | None) -> tuple[np.ndarray, np.ndarray | None]:
+    """(u, M_d/i_mot): the net input M_mot − M_d/i_mot with a gear ratio, else (M_mot, None)."""
+    u = _signal(rec, INPUT)
+    if gear is None:
+        return u, None
+    m_d = _signal(rec, RACK_TORQUE) / gear
+    return u - m_d, m_d
+
+
 def _require(rec: Recording, names: Sequence[str], what: str) -> None:
     missing = [n for n in names if n not in rec.names]
     if missing:
@@ -462,16 +471,14 @@ def estimate_frf(
     Y = _padded(np.column_stack([_signal(rec, s) for s in outs]), pad)
     notes: dict[str, Any] = {"input": excitation}
     if method == "direct":
-        u = _signal(rec, INPUT)
         rack = RACK_TORQUE in rec.names
+        gear = _i_mot(rec, system, i_mot) if rack else None
+        if rack and gear is None:
+            raise ParameterError(
+                f"{source}: M_d is logged, and the net input M_mot - M_d/i_mot needs the "
+                "gear ratio i_mot; give the system or i_mot (or log them)")
+        u, m_d = _net_input(rec, gear)
         if rack:
-            gear = _i_mot(rec, system, i_mot)
-            if gear is None:
-                raise ParameterError(
-                    f"{source}: M_d is logged, and the net input M_mot - M_d/i_mot needs the "
-                    "gear ratio i_mot; give the system or i_mot (or log them)")
-            m_d = _signal(rec, RACK_TORQUE) / gear
-            u = u - m_d
             Y = np.column_stack([Y, _padded(m_d, pad)])
             kw["output_units"] = [*kw["output_units"], units.get(INPUT, "")]
             notes["input"] = "M_mot - M_d/i_mot (net pinion input / i_mot)"
@@ -513,15 +520,11 @@ def _record_response(recording: Recording, h: frf.FRF, i_mot: float
     fs = float(rec.fs)
     nps = int(h.settings["nperseg"])
     outs = list(h.output_names)
-    u = _signal(rec, INPUT)
-    Y = np.column_stack([_signal(rec, s) for s in outs])
     rack = RACK_TORQUE in rec.names
-    if rack:
-        m_d = _signal(rec, RACK_TORQUE) / float(h.settings.get("i_mot", i_mot))
-        u = u - m_d
-        Y = np.column_stack([Y, m_d])
-    ratios = frf.spectral.sweep_ratios(u, Y, nps, extend="zero")  # (k_out, n, n_taps)
-    nodes = frf.spectral.sweep_nodes(u, nps, extend="zero")
+    u, m_d = _net_input(rec, float(h.settings.get("i_mot", i_mot)) if rack else None)
+    Y = np.column_stack([_signal(rec, s) for s in outs] + ([m_d] if rack else []))
+    nodes = frf.spectral.sweep_ratios(u, Y, nps, extend="zero")
+    ratios = nodes.ratios  # (k_out, n, n_taps)
     f_nodes = nodes.index * fs / nodes.n_fft
     if rack:
         # the hold correction node by node: κ varies across a bin's nodes as H_d does
@@ -728,7 +731,7 @@ def _bin_ratios(recording: Recording, h: frf.FRF, names: Mapping[tuple[str, str]
     outs = list(h.output_names)
     r = _padded(_signal(rec, REFERENCE), pad)
     Y = _padded(np.column_stack([_signal(rec, s) for s in outs]), pad)
-    ratios = frf.spectral.sweep_ratios(r, Y, nps)
-    nodes = frf.spectral.sweep_nodes(r, nps)
+    nodes = frf.spectral.sweep_ratios(r, Y, nps)
     return NodeRatios(np.asarray(h.freq_hz, dtype=float), nodes.index * float(rec.fs) / nodes.n_fft,
-                      nodes.weight, {names[(o, REFERENCE)]: ratios[k] for k, o in enumerate(outs)})
+                      nodes.weight, {names[(o, REFERENCE)]: nodes.ratios[k]
+                                     for k, o in enumerate(outs)})

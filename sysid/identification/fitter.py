@@ -80,10 +80,12 @@ class _TransientFit:
     the modes of the model's A (λ_d = exp(λ·dt)): no solve per frequency.
     """
 
-    def __init__(self, model: GreyBoxModel, blocks: list[_Block], idx: list[int]) -> None:
+    def __init__(self, model: GreyBoxModel, blocks: list[_Block], idx: list[int],
+                 n_states: int) -> None:
         self.model = model
         self.idx = idx
         self.channels = tuple(blocks[i].channel for i in idx)
+        self.n_terms = 2 * n_states + len(idx)  # v₀, v₁ and a level per channel
         self.dt = 1.0 / blocks[idx[0]].kernel.fs
         delay = 0.0 if model.sampling is None else float(model.sampling.delay_s)
         # the nodes and weights of a point are the log's, whichever channel keeps it
@@ -167,10 +169,12 @@ class _Problem:
         self.transients: list[_TransientFit] = []
         for log in sorted({b.index for b in blocks}):
             idx = [i for i, b in enumerate(blocks) if b.index == log and b.kernel is not None]
-            if idx and all(blocks[i].kernel.fs == blocks[idx[0]].kernel.fs for i in idx) \
-                    and blocks[idx[0]].model.free_response(
-                        self.base[None, :], (blocks[idx[0]].channel,)) is not None:
-                self.transients.append(_TransientFit(blocks[idx[0]].model, blocks, idx))
+            if not idx or any(blocks[i].kernel.fs != blocks[idx[0]].kernel.fs for i in idx):
+                continue
+            model = blocks[idx[0]].model
+            free = model.free_response(self.base[None, :], (blocks[idx[0]].channel,))
+            if free is not None:
+                self.transients.append(_TransientFit(model, blocks, idx, free[0].shape[-1]))
 
     def full(self, x: np.ndarray) -> np.ndarray:
         x = np.atleast_2d(x)
@@ -669,12 +673,14 @@ def _statistics(problem: _Problem, x: np.ndarray, noise: str):
     return cov, corr, False, lags
 
 
-def _transient_summary(problem: _Problem, x: np.ndarray, preds: list[np.ndarray],
+def _transient_summary(problem: _Problem, preds: list[np.ndarray], bare: list[np.ndarray] | None,
                        datasets: Sequence[FitData]) -> dict[str, Any] | None:
-    """How large the fitted transient terms are: ‖T‖/‖H‖ per log and channel, and a note."""
-    if not problem.transients:
+    """How large the fitted transient terms are: ‖T‖/‖H‖ per log and channel, and a note.
+
+    ``preds``/``bare``: the model per block at the optimum with and without the terms.
+    """
+    if bare is None:
         return None
-    bare = problem.predict(x[None, :], transient=False)
     size: dict[str, dict[str, float]] = {}
     for tf in problem.transients:
         for i in tf.idx:
@@ -682,24 +688,20 @@ def _transient_summary(problem: _Problem, x: np.ndarray, preds: list[np.ndarray]
             rel = float(np.linalg.norm(preds[i][0] - bare[i][0]) / np.linalg.norm(b.H))
             size.setdefault(datasets[b.index].source, {})[b.channel] = rel
     src, ch = max(((s, c) for s, d in size.items() for c in d), key=lambda t: size[t[0]][t[1]])
-    return {"relative_size": size, "terms_per_log": [
-                2 * problem.model.free_response(problem.base[None, :], tf.channels)[0].shape[-1]
-                + len(tf.idx) for tf in problem.transients],
+    return {"relative_size": size, "terms_per_log": [tf.n_terms for tf in problem.transients],
             "text": (f"the record's transient (the plant moving at the record's ends) was fitted "
                      "beside the parameters (the free responses from the states at both ends and "
                      f"a level per channel); at most {size[src][ch]:.2%} of a channel's "
                      f"response ({ch}, {Path(src).name})")}
 
 
-def _without_transient(datasets: Sequence[FitData], blocks: list[_Block],
-                       preds: list[np.ndarray], problem: _Problem, x: np.ndarray
-                       ) -> list[FitData]:
+def _without_transient(datasets: Sequence[FitData], problem: _Problem, preds: list[np.ndarray],
+                       bare: list[np.ndarray]) -> list[FitData]:
     """The measured data with the fitted record transient taken out, for the figures."""
-    bare = problem.predict(x[None, :], transient=False)
     out = list(datasets)
     for tf in problem.transients:
         for i in tf.idx:
-            b = blocks[i]
+            b = problem.blocks[i]
             d = out[b.index]
             c = d.get(b.channel)
             pos = np.searchsorted(c.freq_hz, b.freq_hz)
@@ -955,7 +957,8 @@ def fit(
         rmse[ch], nrmse[ch], npts[ch] = math.sqrt(num / n), math.sqrt(num / den), n
     f_all = np.concatenate([b.freq_hz for b in blocks])
     band_used = (float(f_all.min()), float(f_all.max()))
-    transient = _transient_summary(problem, best_x, preds, datasets)
+    bare = problem.predict(best_x[None, :], transient=False) if problem.transients else None
+    transient = _transient_summary(problem, preds, bare, datasets)
 
     warnings = list(notes)
     per_file = np.zeros(len(datasets))
@@ -1018,7 +1021,7 @@ def fit(
                             f"band {band_used[0]:.3g}–{band_used[1]:.3g} Hz: the parameters it "
                             f"sets ({', '.join(names) or 'none free'}) are weakly identifiable")
     samp = blocks[0].model.sampling
-    shown = _without_transient(datasets, blocks, preds, problem, best_x) if transient else datasets
+    shown = _without_transient(datasets, problem, preds, bare) if transient else datasets
     return FitResult(
         values=values,
         stderr=stderr,

@@ -245,7 +245,7 @@ class GreyBoxModel:
         ``values`` is a batch (k, n_params) in spec order; A is (k, n, n), continuous
         time, and C (k, n_channels, n) the rows of the channels' outputs. A model with
         these lets the fit take the record's transient out of a sweep estimate
-        (:class:`~sysid.identification.data.TransientTerms`); None (the default): it
+        (:class:`~sysid.identification.data.SweepKernel`); None (the default): it
         cannot, and the transient stays in the residual.
         """
         return None

@@ -193,7 +193,7 @@ def _indirect_by_bin(f, nodes: NodeRatios, channels, pair, G):
     C_r = np.asarray(C_r).reshape(fn.shape)
     C_y = np.atleast_2d(C_y).reshape((-1,) + fn.shape)
     with np.errstate(divide="ignore", invalid="ignore"):
-        Gn = Tn / (C_r - np.sum(C_y * Tn, axis=0))[None]
+        Gn = indirect_response(Tn, C_r, C_y)
     Gb = np.sum(nodes.weight[rows][None] * Gn, axis=-1)
     return np.where(np.isfinite(Gb), Gb, G)
 
