@@ -118,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     limits = directory / "limits.toml"
     out = Path(tempfile.mkdtemp(prefix="sysid-bench-out-"))
     cores = os.cpu_count() or 1
-    print(f"{cores} CPU(s); load average {os.getloadavg()[0]:.1f} at the start")
+    load_start = os.getloadavg()[0]
+    print(f"{cores} CPU(s); load average {load_start:.1f} at the start")
     results = {}
 
     t0 = time.perf_counter()
@@ -188,9 +189,11 @@ def main(argv: list[str] | None = None) -> int:
         s = base / results[name][0]
         verdict = "met" if s >= 1.7 else "NOT met"
         print(f"speed-up target >= 1.7x on 2 cores, {name}: {s:.2f}x, {verdict}")
-    if os.getloadavg()[0] > cores:
-        print(f"note: load average {os.getloadavg()[0]:.1f} > {cores} CPUs: other work ran "
-              "during the benchmark and the speed-ups are understated")
+    if load_start > 0.5:
+        # the load average at the end counts this benchmark's own workers; at the start it
+        # is other work, which takes cores from the parallel runs more than from the serial
+        print(f"note: load average {load_start:.1f} at the start: other work was running and "
+              "the speed-ups may be understated")
     if tmp is not None:
         tmp.cleanup()
     return 0 if (same_local and same_dask) else 1

@@ -6,8 +6,9 @@ sensor and rack-load noise times 1 and 5), seeded trials of a randomly
 scaled plant; printed per parameter: the fraction of estimates within
 ±1.96 σ of the truth (nominal 0.95), within ±1 σ (0.68), the mean and the
 spread of the z-scores; and the pooled fraction. Then the "logs disagree"
-test over pairs of logs of one plant (false alarms; stated rate 1 %) and of
-plants 10 % apart in c_tb (detections).
+test over pairs of logs of one plant (false alarms; stated rate at most 1 %), of
+plants 10 % apart in c_tb and of plants a few standard errors apart (``--near``;
+detections).
 
     python benchmarks/coverage_fit.py                       # 100 seeds, both levels, ~30 min
     python benchmarks/coverage_fit.py --seeds 20 --routes open_loop,direct --pairs 0
@@ -50,6 +51,9 @@ def main(argv=None) -> int:
     ap.add_argument("--first-seed", type=int, default=1000)
     ap.add_argument("--noise-scales", default="1,5")
     ap.add_argument("--pairs", type=int, default=100, help="pairs for the disagreement test")
+    ap.add_argument("--near", type=float, default=5e-5,
+                    help="a small relative c_tb difference for the power of the test (5e-5: 3 to "
+                         "8 combined standard errors on these plants at the shipped noise)")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     args = ap.parse_args(argv)
     routes = [r for r in args.routes.split(",") if r]
@@ -85,9 +89,11 @@ def main(argv=None) -> int:
             t0 = time.perf_counter()
             same = list(pool.map(_pair, [(s, 1.0) for s in pair_seeds]))
             apart = list(pool.map(_pair, [(s, 1.1) for s in pair_seeds]))
+            near = list(pool.map(_pair, [(s, 1.0 + args.near) for s in pair_seeds]))
             print(f"\nlogs disagree, {args.pairs} pairs each, {time.perf_counter() - t0:.0f} s: "
-                  f"false alarms on one plant {np.mean(same):.3f} (stated 0.01), detections "
-                  f"at c_tb +10 % {np.mean(apart):.3f}")
+                  f"false alarms on one plant {np.mean(same):.3f} (stated at most 0.01), "
+                  f"detections at c_tb +10 % {np.mean(apart):.3f}, at c_tb {args.near:+.1e} "
+                  f"{np.mean(near):.3f}")
     return 0
 
 

@@ -756,19 +756,30 @@ def _directions(names: Sequence[str], C: np.ndarray) -> dict[str, Any]:
 
 
 def _consistency(datasets, gb, x_joint: dict[str, float], options: dict[str, Any]):
-    """A χ² test that several logs are of one plant: the per-log fits against their errors.
+    """A test that several logs are of one plant: the per-log fits, parameter by parameter.
 
-    Each log is fitted alone (started at the joint optimum); with x_k its
-    log-parameters and C_k their covariance, x̄ the precision-weighted mean,
-    ``Q = Σ_k (x_k − x̄)ᵀ C_k⁻¹ (x_k − x̄)`` is χ² with (K − 1)·p degrees of
-    freedom when the logs share the parameters and the standard errors are
-    right (Cochran's homogeneity test, multivariate). The warning fires at
-    p < :data:`DISAGREE_ALPHA`, so on logs of one plant at that rate.
+    Each log is fitted alone (started at the joint optimum). For each
+    parameter, with x_k its log-value in log k and s_k² its variance,
+    ``Q_i = Σ_k (x_k − x̄)² / s_k²`` about the precision-weighted mean x̄ is χ²
+    with K − 1 degrees of freedom when the logs share the parameter and its
+    standard errors are right (Cochran's homogeneity test; for two logs Q_i is
+    the squared difference over its combined variance). The test's p-value is
+    the smallest p_i times the number of parameters (Bonferroni), so on logs
+    of one plant the warning, at p < :data:`DISAGREE_ALPHA`, fires at most at
+    that rate.
+
+    Why per parameter and not the multivariate Q over the full covariances:
+    that one also weighs the best-identified combinations (b_s + b_p to 5e-7
+    relative on an EPAS sweep), where the method's own residual biases, a few
+    1e-6 and different between a 120-s and a 60-s log, exceed the noise.
+    Measured, it alarmed on 12 of 100 pairs of one plant at a stated 1 %.
+    The per-parameter form rests only on each parameter's own standard error,
+    whose coverage the coverage study measures (0.93-0.95 on every route).
     """
     from scipy.stats import chi2
 
     start = gb.with_specs(**{n: {"initial": math.exp(v)} for n, v in x_joint.items()})
-    xs, Cs, names = [], [], list(x_joint)
+    xs, ses, names = [], [], list(x_joint)
     for d in datasets:
         try:
             r = fit(d, model=start, n_random=0, **options)
@@ -776,36 +787,40 @@ def _consistency(datasets, gb, x_joint: dict[str, float], options: dict[str, Any
             return {"untested": f"{d.source} alone could not be fitted ({exc}); whether the "
                                 "logs are of one plant was not tested"}
         C = r.log_covariance()
-        if not np.all(np.isfinite(C)):
+        if not np.all(np.isfinite(C)) or np.any(np.diag(C) <= 0.0):
             return {"untested": f"{d.source} alone does not identify every parameter; whether "
                                 "the logs are of one plant was not tested"}
         xs.append(np.log([r.values[n] for n in names]))
-        Cs.append(C)
-    P = [np.linalg.inv(C) for C in Cs]
-    xbar = np.linalg.solve(sum(P), sum(Pk @ xk for Pk, xk in zip(P, xs, strict=True)))
-    Q = float(sum((xk - xbar) @ Pk @ (xk - xbar) for Pk, xk in zip(P, xs, strict=True)))
-    dof = (len(xs) - 1) * len(names)
-    pval = float(chi2.sf(Q, dof))
-    # the parameter and the pair of logs that differ most, in combined standard errors
-    worst = (0.0, names[0], 0, 1)
-    for i, n in enumerate(names):
-        for a in range(len(xs)):
-            for b in range(a + 1, len(xs)):
-                z = (xs[a][i] - xs[b][i]) / math.sqrt(Cs[a][i, i] + Cs[b][i, i])
-                if abs(z) > abs(worst[0]):
-                    worst = (z, n, a, b)
-    z, n, a, b = worst
+        ses.append(np.sqrt(np.diag(C)))
+    X, S = np.array(xs), np.array(ses)  # (logs, parameters)
+    P = 1.0 / S**2
+    xbar = np.sum(P * X, axis=0) / np.sum(P, axis=0)
+    Q = np.sum(P * (X - xbar) ** 2, axis=0)
+    dof = len(xs) - 1
+    p_each = chi2.sf(Q, dof)
+    pval = float(min(1.0, len(names) * float(p_each.min())))
+    i = int(np.argmax(Q))
+    n = names[i]
+    # the pair of logs that differ most in that parameter, in combined standard errors
+    z, a, b = max((((X[a, i] - X[b, i]) / math.hypot(S[a, i], S[b, i]), a, b)
+                   for a in range(len(xs)) for b in range(a + 1, len(xs))),
+                  key=lambda t: abs(t[0]))
     src = [Path(d.source).name for d in datasets]
-    ratio = math.exp(xs[a][names.index(n)] - xs[b][names.index(n)]) - 1.0
+    ratio = math.exp(X[a, i] - X[b, i]) - 1.0
     message = (f"the logs disagree: their separate fits differ by more than their standard "
-               f"errors allow (χ² = {Q:.1f} on {dof} degrees of freedom, p = {pval:.2g}; "
-               f"most: {n} {ratio:+.1%} between {src[a]} and {src[b]}, {abs(z):.1f} σ): they "
-               "may not be of one plant; compare them with --per-file")
-    return {"chi2": Q, "dof": dof, "p_value": pval, "alpha": DISAGREE_ALPHA,
-            "largest": {"parameter": n, "z": z, "relative_difference": ratio,
+               f"errors allow (most: {n} {ratio:+.1%} between {src[a]} and {src[b]}, "
+               f"{abs(z):.1f} σ; p = {pval:.2g} over {len(names)} parameters): they may not be "
+               "of one plant; compare them with --per-file")
+    return {"test": "Cochran's Q per parameter, Bonferroni over the parameters",
+            "dof": dof, "p_value": pval, "alpha": DISAGREE_ALPHA,
+            "parameters": {m: {"chi2": float(q), "p_value": float(pe)}
+                           for m, q, pe in zip(names, Q, p_each, strict=True)},
+            "largest": {"parameter": n, "z": float(z), "relative_difference": ratio,
                         "logs": [src[a], src[b]]},
             "per_log": {s: dict(zip(names, np.exp(x).tolist(), strict=True))
                         for s, x in zip(src, xs, strict=True)},
+            "per_log_log_stderr": {s: dict(zip(names, se.tolist(), strict=True))
+                                   for s, se in zip(src, ses, strict=True)},
             "message": message}
 
 

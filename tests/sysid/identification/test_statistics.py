@@ -36,20 +36,32 @@ def test_error_bars_cover_the_truth_on_every_route(route):
 
 @pytest.mark.slow
 def test_logs_disagree_fires_on_different_plants_and_rarely_on_one():
-    """Stated false-alarm rate 1 %: over 8 pairs of one plant, 2 or more alarms would
-    have probability 0.3 %; logs of plants 10 % apart in c_tb are hundreds of σ apart."""
+    """Stated false-alarm rate at most 1 %: over 8 pairs of one plant, 2 or more alarms
+    would have probability 0.3 %; logs of plants 10 % apart in c_tb are hundreds of σ apart."""
     same = sum(disagreement_trial(seed) for seed in range(700, 708))
     assert same <= 1, same
     assert all(disagreement_trial(seed, c_tb_ratio=1.1) for seed in range(700, 703))
 
 
 def test_no_disagreement_on_the_shipped_logs_of_one_plant(epas_shipped):
+    from scipy.stats import chi2
+
     c = epas_shipped.extra["consistency"]
-    assert c["dof"] == 6 and c["alpha"] == DISAGREE_ALPHA
+    assert c["dof"] == 1 and c["alpha"] == DISAGREE_ALPHA
     assert c["p_value"] >= DISAGREE_ALPHA
     assert not any(w.startswith("the logs disagree") for w in epas_shipped.warnings)
-    # the statistic by hand from the per-log values is what the test reports
-    assert set(c["per_log"]) == {p.name for p in DATASETS.glob("epas_*.mcap")}
+    logs = sorted(c["per_log"])
+    assert logs == sorted(p.name for p in DATASETS.glob("epas_*.mcap"))
+    # the statistic by hand: per parameter, two logs, Q = (ln x_a - ln x_b)^2 / (s_a^2 + s_b^2)
+    (a, b), s = logs, c["per_log_log_stderr"]
+    p_each = {}
+    for n, v in c["parameters"].items():
+        q = math.log(c["per_log"][a][n] / c["per_log"][b][n]) ** 2 / (s[a][n] ** 2 + s[b][n] ** 2)
+        assert v["chi2"] == pytest.approx(q, rel=1e-9)
+        p_each[n] = chi2.sf(q, 1)
+    assert len(p_each) == 6
+    assert c["p_value"] == pytest.approx(min(1.0, 6 * min(p_each.values())), rel=1e-9)
+    assert c["largest"]["parameter"] == max(p_each, key=lambda n: c["parameters"][n]["chi2"])
 
 
 def test_correlation_notes_say_which_combination_is_fixed(epas_shipped):
