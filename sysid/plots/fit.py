@@ -149,7 +149,7 @@ def plot_fit(result: Any, *, channels: Sequence[str] | None = None, n_model: int
             entries.append(((*lm, *mb), "model" + (f", {100 * level:g} % band" if mb else "")))
         name = _LABELS.get(ch, ch)
         head = f"{ch}: {name}" if ch.startswith("G") else name
-        a_mag.set_title(f"{head}  (NRMSE {result.nrmse.get(ch, float('nan')):.3f})",
+        a_mag.set_title(f"{head}  (NRMSE {result.nrmse.get(ch, float('nan')):.2g})",
                         fontsize="medium")
         a_mag.set_ylabel(magnitude_label(ch))
         a_ph.set_ylabel("phase [deg]")
