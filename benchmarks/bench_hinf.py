@@ -43,6 +43,7 @@ Clarabel solve ends ``optimal_inaccurate`` and it returns no controller.
 
     python benchmarks/bench_hinf.py            # all groups (about 5 min on 2 cores)
     python benchmarks/bench_hinf.py --quick    # textbook + paper only
+    python benchmarks/bench_hinf.py --no-paper # textbook + random only
     python benchmarks/bench_hinf.py --json out.json
 """
 
@@ -451,6 +452,8 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="textbook and paper plants only")
+    ap.add_argument("--no-paper", action="store_true",
+                    help="leave out the paper plants (minutes each for the LMI engine)")
     ap.add_argument("--random", type=int, default=30, metavar="N",
                     help="number of random plants (default 30)")
     ap.add_argument("--seed", type=int, default=20240, help="seed of the random plants")
@@ -485,7 +488,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\nrandom plants: {len(cases)} drawn (seed {args.seed}), {rejected} draw(s) "
               f"rejected, {time.perf_counter() - t0:.1f} s")
         groups.append(("random", cases, args.repeat or 1))
-    groups.append(("paper", hinf_plants.paper_cases(), args.repeat or 3))
+    if not args.no_paper:
+        groups.append(("paper", hinf_plants.paper_cases(), args.repeat or 3))
 
     all_rows, summaries = [], {}
     for title, cases, repeat in groups:
