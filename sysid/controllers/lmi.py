@@ -16,19 +16,8 @@ which is the textbook [[−X_v, X_v + hA_v], [·, −X_v]] ⪯ 0 after the congr
 [[I, 0], [I, I]] and a 1/√h scaling: its information is O(1), not O(h) buried in an
 O(1) cancellation.
 
-Without a region (and so also for the disc through its exact map, the default) each pass
-first tries the *eliminated* form: γ minimized over X, Y alone, the controller variables
-projected out (Gahinet & Apkarian 1994, Thm. 4.3; :func:`_eliminated_lmis`), and the
-controller formed in closed form from X, Y (:func:`_explicit`), at a γ backed off by
-0.01–0.5 %, then verified. It is the smaller SDP (n = 15: 241 variables against 497, PSD
-blocks of ≈ n + 4 and 2n against 2n + 5 and 2n; Clarabel 2–3× faster) and needs no
-second one. Where it gives no verified controller within the back-off (near-singular
-I − XY whose reduced-order reconstruction misses), the pass solves the full form below,
-and the later passes skip the eliminated one.
-
-Steps of the full form (each measured; see docs/hinf-reproduction.md and
-:func:`lmi_hinf`): frequency and I/O/state scaling; minimize γ (X, Y optionally bounded);
-recover the controller with
+Steps (each measured; see docs/hinf-reproduction.md and :func:`lmi_hinf`): frequency
+and I/O/state scaling; minimize γ (X, Y optionally bounded); recover the controller with
 N Mᵀ = I − XY split by an SVD and linear solves, and verify it; only if it misses γ_min
 by more than the back-off, re-solve at (1 + ``backoff``)·γ_min maximizing t with
 [[Y, I], [I, X]] ⪰ tI (conditioning of I − XY) and keep the better verified controller;
@@ -340,8 +329,7 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
         start_opts = settings if i_start == 0 else dict(_DEFAULTS, **settings)
         cand, more = _passes(P0, b, nmeas, ncon, region, xy_bound, strict, start_opts,
                              backoff, conditioning, passes, autoscale, eq,
-                             None if gamma_ref is None else gamma_ref * (1 + backoff),
-                             eliminate=i_start == 0)
+                             None if gamma_ref is None else gamma_ref * (1 + backoff))
         if cand is not None:
             cand["bound"] = xy_bound
             fallback_solved = xy_bound != bound
@@ -360,7 +348,6 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
         raise InfeasibleError(f"lmi: gamma {gamma:.4g} above gamma_max {gamma_max:g}")
     info["status"] = best["status"]
     info["equilibration"] = best["equilibrate"]
-    info["form"] = best.get("form", "linearizing variables")
     for key in ("gamma_min", "recovery_cond", "X_norm", "Y_norm", "t_conditioning"):
         if key in best:
             info[key] = best[key]
@@ -396,14 +383,12 @@ def _riccati_reference(P, nmeas: int, ncon: int) -> float | None:
 
 
 def _passes(P, b, nmeas, ncon, region, bound, strict, settings, backoff, conditioning,
-            passes: int, autoscale: bool, equilibrate: bool, good_enough: float | None,
-            eliminate: bool = True):
+            passes: int, autoscale: bool, equilibrate: bool, good_enough: float | None):
     """Solve, re-balance and re-solve; the best verified pass and a history of all.
 
     ``autoscale``: start from unit-norm control/measurement channels and an Osborne
     balancing of the states (else from the plant's own coordinates). ``good_enough``: stop
-    at a pass whose verified norm is at most this (the reference γ* plus the back-off).
-    ``eliminate``: try the eliminated form first (:func:`_core`), until it fails once."""
+    at a pass whose verified norm is at most this (the reference γ* plus the back-off)."""
     import control
 
     from sysid.controllers.lft import closed_loop_check
@@ -436,9 +421,7 @@ def _passes(P, b, nmeas, ncon, region, bound, strict, settings, backoff, conditi
 
     for k in range(passes + 1):
         res = _core(Ti @ A @ T, Ti @ B1, Ti @ B2s, C1 @ T, C2s @ T, D11, D12s, D21s,
-                    region, bound, strict, opts, backoff, conditioning, verify, eliminate)
-        # where the eliminated form gave no controller, the later passes skip it
-        eliminate = eliminate and res.get("form") == "eliminated"
+                    region, bound, strict, opts, backoff, conditioning, verify)
         tag = (f"{'scaled' if autoscale else 'plain'} eq={'on' if equilibrate else 'off'} "
                f"pass {k}: {res['status']}")
         if res.get("K") is None:
@@ -504,20 +487,10 @@ def _balancing(X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _core(A, B1, B2, C1, C2, D11, D12, D21, region, bound, strict, solver_opts,
-          backoff, conditioning, verify, eliminate: bool = True) -> dict[str, Any]:
+          backoff, conditioning, verify) -> dict[str, Any]:
     """One pass: minimize γ, recover and verify (``verify(K) -> norm``, inf if unstable);
     the conditioning solve at (1 + backoff)·γ_min only if that controller misses γ_min by
-    more than it; the better verified of the two is returned.
-
-    Without a region the eliminated form (:func:`_core_eliminated`) is tried first; only
-    where it gives no controller within (1 + backoff)·γ_min are the linearizing variables
-    solved for."""
-    if region is None and eliminate:
-        res = _core_eliminated(A, B1, B2, C1, C2, D11, D12, D21, bound, strict, solver_opts,
-                               backoff, verify)
-        if res.get("K") is not None:
-            return res
-        eliminated_status = res["status"]
+    more than it; the better verified of the two is returned."""
     n = A.shape[0]
     nw, nz = B1.shape[1], C1.shape[0]
     nu, ny = B2.shape[1], C2.shape[0]
@@ -588,8 +561,6 @@ def _core(A, B1, B2, C1, C2, D11, D12, D21, region, bound, strict, solver_opts,
 
     p = build(False)
     status1, x = p.solve({"g": 1.0}, solver_opts)
-    if region is None and eliminate:
-        status1 = f"{status1} (eliminated form: {eliminated_status})"
     info: dict[str, Any] = {"status": status1}
     if x is None:
         return info
@@ -616,171 +587,6 @@ def _core(A, B1, B2, C1, C2, D11, D12, D21, region, bound, strict, solver_opts,
         info.update(cond, gamma=gmin * (1 + backoff), gamma_verified=g_cond, status=status2,
                     t_conditioning=float(p2.value(x2, "t")[0, 0]))
     return info
-
-
-def _null(M: np.ndarray) -> np.ndarray:
-    """Orthonormal basis of the null space of M (columns; SVD, as scipy.linalg.null_space)."""
-    import scipy.linalg
-
-    return scipy.linalg.null_space(M)
-
-
-def _projected(p: _Lmis, L: dict[str, Any], T: np.ndarray, strict: float) -> None:
-    """Replace the LMI L by Tᵀ L T (a congruence onto the columns of T), strict margin added."""
-    L["F"] = T.T @ L["F"] @ T
-    L["F0"] = T.T @ L["F0"] @ T + strict * np.eye(T.shape[1])
-
-
-def _eliminated_lmis(A, B1, B2, C1, C2, D11, D12, D21, bound, strict) -> _Lmis:
-    """The H∞ LMIs in X, Y and γ alone (Gahinet & Apkarian 1994, Thm. 4.3).
-
-    With N_Y a basis of the null space of [B2ᵀ, D12ᵀ] and N_X of [C2, D21]:
-
-        diag(N_Y, I)ᵀ [[AY + YAᵀ, YC1ᵀ, B1], [C1Y, −γI, D11], [B1ᵀ, D11ᵀ, −γI]] diag(N_Y, I) ≺ 0,
-        diag(N_X, I)ᵀ [[AᵀX + XA, XB1, C1ᵀ], [B1ᵀX, −γI, D11ᵀ], [C1, D11, −γI]] diag(N_X, I) ≺ 0,
-        [[Y, I], [I, X]] ⪰ εI,
-
-    the controller variables projected out. Written by hand for the same reason as the
-    full form (:class:`_Lmis`); it is the smaller problem: 2·n(n+1)/2 + 1 variables
-    against n² more, and blocks of n + n_w + n_z − n_u and − n_y against one of 2n + n_w +
-    n_z (n = 15: 241 variables, 346 ms against 1165 ms in Clarabel on one plant)."""
-    n = A.shape[0]
-    nw, nz = B1.shape[1], C1.shape[0]
-    In = np.eye(n)
-    p = _Lmis([("X", n), ("Y", n), ("g", (1, 1))])
-    ig = p.index["g"][0]
-    # Y side, rows [x, z, w]
-    L = p.lmi([n, nz, nw])
-    p.term(L, "Y", A, In, 0, 0)
-    p.term(L, "Y", C1, In, 1, 0)
-    p.const(L, B1, 0, 2)
-    p.const(L, D11, 1, 2)
-    L["F"][ig, n:, n:] -= np.eye(nz + nw)
-    NY = _null(np.hstack([B2.T, D12.T]))
-    T = np.zeros((n + nz + nw, NY.shape[1] + nw))
-    T[:n + nz, :NY.shape[1]] = NY
-    T[n + nz:, NY.shape[1]:] = np.eye(nw)
-    _projected(p, L, T, strict)
-    # X side, rows [x, w, z]
-    L = p.lmi([n, nw, nz])
-    p.term(L, "X", In, A, 0, 0)
-    p.term(L, "X", In, B1, 0, 1)
-    p.const(L, C1.T, 0, 2)
-    p.const(L, D11.T, 1, 2)
-    L["F"][ig, n:, n:] -= np.eye(nz + nw)
-    NX = _null(np.hstack([C2, D21]))
-    T = np.zeros((n + nw + nz, NX.shape[1] + nz))
-    T[:n + nw, :NX.shape[1]] = NX
-    T[n + nw:, NX.shape[1]:] = np.eye(nz)
-    _projected(p, L, T, strict)
-    V = p.lmi([n, n])
-    p.term(V, "Y", -0.5 * In, In, 0, 0)
-    p.term(V, "X", -0.5 * In, In, 1, 1)
-    p.const(V, -In, 1, 0)
-    V["F0"] += strict * np.eye(2 * n)
-    if bound is not None:
-        for name in ("X", "Y"):
-            Bd = p.lmi([n])
-            p.term(Bd, name, 0.5 * In, In, 0, 0)
-            Bd["F0"] -= bound * In
-    return p
-
-
-def _explicit(A, B1, B2, C1, C2, D11, D12, D21, X, Y, gamma: float):
-    """A controller (Ak, Bk, Ck, Dk) for the Lyapunov pair X, Y at ``gamma``, or None.
-
-    The closed-loop Lyapunov matrix X_cl = [[X, N], [Nᵀ, I]] with N Nᵀ = X − Y⁻¹ (its
-    negligible directions dropped, which lowers the controller's order where I − XY is
-    near-singular) makes the bounded-real LMI of the closed loop affine in
-    Ω = [[Ak, Bk], [Ck, Dk]]: Ψ + U Ω V + (U Ω V)ᵀ ≺ 0 (Gahinet & Apkarian 1994, eq.
-    4.5). One solution in closed form (Skelton, Iwasaki & Grigoriadis 1998, Thm. 2.3.12
-    with L = 0, R = I/ρ): Ω = −ρ Uᵀ Φ Vᵀ (V Φ Vᵀ)⁻¹, Φ = (ρUUᵀ − Ψ)⁻¹, at twice (then ten
-    times) the smallest ρ that makes ρUUᵀ − Ψ ≻ 0. No library offers this step; it is
-    linear algebra only, no second SDP."""
-    n = A.shape[0]
-    nw, nz = B1.shape[1], C1.shape[0]
-    nu, ny = B2.shape[1], C2.shape[0]
-    Xn, Yn = _sym(X), _sym(Y)
-    # X_cl = [[X, N], [Nᵀ, I]] with N Nᵀ = X − Y⁻¹ ⪰ 0, the directions where X − Y⁻¹ is
-    # negligible dropped: a controller of that lower order (X − N Nᵀ ⪰ Y⁻¹ keeps X_cl ≻ 0)
-    try:
-        Yi = _sym(np.linalg.inv(Yn))
-    except np.linalg.LinAlgError:
-        return None
-    w, Vw = np.linalg.eigh(_sym(Xn - Yi))
-    keep = w > max(float(w.max()), 0.0) * 1e-9
-    if not np.any(keep):
-        return None
-    N = Vw[:, keep] * np.sqrt(w[keep])
-    nk = N.shape[1]
-    Z = np.zeros
-    Xcl = np.block([[Xn, N], [N.T, np.eye(nk)]])
-    A0 = np.block([[A, Z((n, nk))], [Z((nk, n + nk))]])
-    B0, C0 = np.vstack([B1, Z((nk, nw))]), np.hstack([C1, Z((nz, nk))])
-    Bb = np.block([[Z((n, nk)), B2], [np.eye(nk), Z((nk, nu))]])
-    Cb = np.block([[Z((nk, n)), np.eye(nk)], [C2, Z((ny, nk))]])
-    D12b, D21b = np.hstack([Z((nz, nk)), D12]), np.vstack([Z((nk, nw)), D21])
-    Psi = np.block([[A0.T @ Xcl + Xcl @ A0, Xcl @ B0, C0.T],
-                    [B0.T @ Xcl, -gamma * np.eye(nw), D11.T],
-                    [C0, D11, -gamma * np.eye(nz)]])
-    U = np.vstack([Xcl @ Bb, Z((nw, nk + nu)), D12b])
-    V = np.hstack([Cb, D21b, Z((nk + ny, nz))])
-    # the smallest ρ: in the basis [range U, null Uᵀ], ρUUᵀ − Ψ ≻ 0 iff −Ψ22 ≻ 0 (the
-    # eliminated LMI, which X, Y satisfy) and ρS² ≻ Ψ11 + Ψ12 (−Ψ22)⁻¹ Ψ21
-    Ur, S, _ = np.linalg.svd(U, full_matrices=True)
-    r = int(np.sum(S > S[0] * 1e-12)) if S.size else 0
-    Q = Ur.T @ _sym(Psi) @ Ur
-    P11, P12, P22 = Q[:r, :r], Q[:r, r:], Q[r:, r:]
-    try:
-        if P22.size and np.max(np.linalg.eigvalsh(P22)) >= 0:
-            return None
-        Sc = P11 + (P12 @ np.linalg.solve(-P22, P12.T) if P22.size else 0.0)
-        Si = 1.0 / S[:r]
-        rho_min = max(float(np.max(np.linalg.eigvalsh(_sym(Si[:, None] * Sc * Si[None, :])))),
-                      0.0)
-        for rho in (2.0 * rho_min + 1e-12, 10.0 * rho_min + 1e-12):
-            Mr = _sym(rho * U @ U.T - Psi)
-            np.linalg.cholesky(Mr)
-            Phi = _sym(np.linalg.inv(Mr))
-            Om = -rho * U.T @ Phi @ V.T @ np.linalg.inv(V @ Phi @ V.T)
-            if np.all(np.isfinite(Om)):
-                return Om[:nk, :nk], Om[:nk, nk:], Om[nk:, :nk], Om[nk:, nk:]
-    except np.linalg.LinAlgError:
-        return None
-    return None
-
-
-def _core_eliminated(A, B1, B2, C1, C2, D11, D12, D21, bound, strict, solver_opts, backoff,
-                     verify) -> dict[str, Any]:
-    """One pass in the eliminated form: minimize γ over X, Y (:func:`_eliminated_lmis`);
-    the controller in closed form (:func:`_explicit`) at γ_min·(1 + backoff/50), (1 +
-    backoff/5) and (1 + backoff), each verified. Returns a controller only if its verified
-    norm is within (1 + backoff)·γ_min, the full form's own acceptance (else ``K`` is
-    absent and the caller solves the full form).
-
-    No conditioning solve here: on the 30 random plants of the benchmark a second solve
-    maximizing t in [[Y, I], [I, X]] ⪰ tI never turned a miss into a controller (the
-    misses have a near-singular I − XY at γ_min, and their reconstructions from the
-    conditioned pair still missed the back-off), so it only added a solve to every miss."""
-    p = _eliminated_lmis(A, B1, B2, C1, C2, D11, D12, D21, bound, strict)
-    status, x = p.solve({"g": 1.0}, solver_opts)
-    if x is None:
-        return {"status": status}
-    gmin = float(p.value(x, "g")[0, 0])
-    target = gmin * (1 + backoff)
-    X, Y = _sym(p.value(x, "X")), _sym(p.value(x, "Y"))
-    for g in (gmin * (1 + backoff * f) for f in (0.02, 0.2, 1.0)):
-        K = _explicit(A, B1, B2, C1, C2, D11, D12, D21, X, Y, g)
-        if K is None:
-            continue
-        gv = verify(K)
-        if gv <= target * (1 + 1e-9):
-            sv = np.linalg.svd(np.eye(A.shape[0]) - X @ Y, compute_uv=False)
-            return {"K": K, "X": X, "Y": Y, "status": status, "form": "eliminated",
-                    "gamma_min": gmin, "gamma": g, "gamma_verified": gv,
-                    "recovery_cond": float(sv[0] / sv[-1]),
-                    "X_norm": float(np.linalg.norm(X, 2)), "Y_norm": float(np.linalg.norm(Y, 2))}
-    return {"status": f"{status}, no controller within (1 + backoff) gamma_min"}
 
 
 def _recover(A, B2, C2, X, Y, Ah, Bh, Ch, Dh) -> dict[str, Any]:

@@ -139,36 +139,3 @@ def test_lmi_accuracy_warning_silent_within_its_accuracy(case):
         warnings.simplefilter("error", LmiAccuracyWarning)
         r = hinfsyn(make(), nm, nc, method="lmi")
     assert r.info["gamma_excess"] <= 0.01
-
-
-def test_eliminated_form_agrees_with_the_linearizing_variables():
-    """Gahinet & Apkarian (1994): the LMIs in X, Y alone (controller variables projected
-    out) and the change-of-variables LMIs have the same γ optimum. Two formulations, two
-    Clarabel solves, on the seeded plants whose eliminated pass gives a controller: γ_min
-    agrees to the solvers' accuracy (1e-9 tolerances, strictness 1e-8; 1e-5 relative
-    asked), and the closed-form controller from X, Y meets its back-off on a norm
-    recomputed by SLICOT's ab13dd (closed_loop_check), of order at most the plant's."""
-    from sysid.controllers import lmi
-    from sysid.controllers.augmentation import partition
-
-    used = 0
-    for seed in RANDOM_SEEDS:
-        P, nm, nc = seeded_regular_plant(seed)
-        b = partition(P, nm, nc)
-        args = [b[k] for k in ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21")]
-
-        def verify(K, P=P, nm=nm, nc=nc):
-            g, margin, _ = closed_loop_check(P, control.ss(*K), nm, nc)
-            return g if margin < 0 else np.inf
-
-        e = lmi._core_eliminated(*args, None, 1e-8, {}, 0.005, verify)
-        if "K" not in e:
-            continue
-        used += 1
-        full = lmi._core(*args, None, None, 1e-8, {}, 0.005, False, verify, eliminate=False)
-        np.testing.assert_allclose(e["gamma_min"], full["gamma_min"], rtol=1e-5)
-        assert e["gamma_verified"] <= e["gamma_min"] * 1.005 * (1 + 1e-9)
-        assert e["gamma_verified"] >= full["gamma_min"] * (1 - 1e-5)
-        assert e["K"][0].shape[0] <= P.nstates
-    # unscaled, 9 of the 34 seeded plants take the eliminated path (measured): it is used
-    assert used >= 6, used
