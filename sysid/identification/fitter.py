@@ -808,7 +808,7 @@ def _consistency(datasets, gb, x_joint: dict[str, float], options: dict[str, Any
     src = [Path(d.source).name for d in datasets]
     ratio = math.exp(X[a, i] - X[b, i]) - 1.0
     message = (f"the logs disagree: their separate fits differ by more than their standard "
-               f"errors allow (most: {n} {ratio:+.1%} between {src[a]} and {src[b]}, "
+               f"errors allow (most: {n} {100 * ratio:+.2g} % between {src[a]} and {src[b]}, "
                f"{abs(z):.1f} σ; p = {pval:.2g} over {len(names)} parameters): they may not be "
                "of one plant; compare them with --per-file")
     return {"test": "Cochran's Q per parameter, Bonferroni over the parameters",
