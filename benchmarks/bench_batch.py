@@ -127,6 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     serial = sysid.batch(paths, out / "serial.parquet", workers=1, limits=limits,
                          progress=False)
     serial_walls = [time.perf_counter() - t0]
+    serial_rss = _peak_rss_mb()  # before the cluster's client adds to this process
 
     with _ChildRSS() as rss_local:  # the pool's start and imports are inside the time
         t0 = time.perf_counter()
@@ -173,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     sysid.batch(paths, out / "serial2.parquet", workers=1, limits=limits, progress=False)
     serial_walls.append(time.perf_counter() - t0)
-    results = {"serial": (sum(serial_walls) / 2, 1, _peak_rss_mb()), **results}
+    results = {"serial": (sum(serial_walls) / 2, 1, serial_rss), **results}
 
     cols = [c for c in serial.columns if c not in SAME_COLUMNS_EXCLUDED]
     same_local = serial[cols].equals(local[cols])

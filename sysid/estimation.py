@@ -503,8 +503,7 @@ def estimate_frf(
 
 
 # -- fit data -------------------------------------------------------------------------------
-def _record_response(recording: Recording, h: frf.FRF, i_mot: float
-                     ) -> tuple[frf.FRF, SweepKernel]:
+def _record_response(recording: Recording, h: frf.FRF) -> tuple[frf.FRF, SweepKernel]:
     """The open-loop sweep estimate the fit takes, and how it was formed from the record.
 
     ``h`` is :func:`estimate_frf`'s (the record padded with its end values); the fit
@@ -521,7 +520,8 @@ def _record_response(recording: Recording, h: frf.FRF, i_mot: float
     nps = int(h.settings["nperseg"])
     outs = list(h.output_names)
     rack = RACK_TORQUE in rec.names
-    u, m_d = _net_input(rec, float(h.settings.get("i_mot", i_mot)) if rack else None)
+    # the gear ratio estimate_frf resolved (it refuses a logged M_d without one)
+    u, m_d = _net_input(rec, float(h.settings["i_mot"]) if rack else None)
     Y = np.column_stack([_signal(rec, s) for s in outs] + ([m_d] if rack else []))
     nodes = frf.spectral.sweep_ratios(u, Y, nps, extend="zero")
     ratios = nodes.ratios  # (k_out, n, n_taps)
@@ -677,7 +677,7 @@ def estimate(
         h = estimate_frf(recording, method="direct", i_mot=i_mot, **kw)
         kernel = None
         if h.estimator == "sweep":
-            h, kernel = _record_response(recording, h, i_mot)
+            h, kernel = _record_response(recording, h)
         sampling = _with_kernel(sampling, h)
         info.update(input=h.settings["input"], rack_torque=RACK_TORQUE in recording.names,
                     frf=dict(h.settings))
