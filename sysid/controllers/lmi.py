@@ -211,13 +211,16 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
        controller is formed and its closed-loop norm recomputed (ab13dd): the *best
        verified* pass is kept, never simply the last;
     3. a solver's "optimal" is not taken on trust: the best verified γ is compared with the
-       Riccati γ* (SLICOT, verified search) and, while more than :data:`GAMMA_RTOL` above
-       it, the passes are repeated from the plant's own coordinates, with Clarabel's
+       Riccati γ* (SLICOT; :class:`_RiccatiCheck`: one refused probe at γ/(1 + tol) where
+       that settles it, else the verified search) and, while more than :data:`GAMMA_RTOL`
+       above it, the passes are repeated from the plant's own coordinates, with Clarabel's
        equilibration switched the other way, and (without ``bound``) with the bounds
        :data:`FALLBACK_BOUNDS` on X and Y;
     4. a γ still above γ*·(1 + GAMMA_RTOL) is reported (``info["gamma_excess"]``) with an
        :class:`LmiAccuracyWarning`, and a bound on X, Y that saturates is reported
        (``info["bound_saturated"]``), as MATLAB's LMI log prints its f-radius saturation.
+       ``info["gamma_riccati"]`` is γ* where it was searched, else None, and
+       ``info["gamma_riccati_lower"]`` the largest γ SLICOT refused.
 
     Parameters
     ----------
@@ -305,9 +308,8 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
     b = _blocks(P, nmeas, ncon)
     P0 = control.ss(P.A, P.B, P.C, np.block([[b["D11"], b["D12"]],
                                              [b["D21"], np.zeros_like(b["D22"])]]))
-    gamma_ref = _riccati_reference(P0, nmeas, ncon) if reference else None
-    info: dict[str, Any] = {"engine": "clarabel", "scaled": bool(scale),
-                            "gamma_riccati": gamma_ref}
+    check = _RiccatiCheck(P0, nmeas, ncon) if reference else None
+    info: dict[str, Any] = {"engine": "clarabel", "scaled": bool(scale)}
     settings = dict(solver_opts or {})
     equilibrate = bool(settings.pop("equilibrate_enable", False))
     # starts in order: scaled then plain coordinates, each with equilibration off then on;
@@ -315,30 +317,39 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
     # bound, and no start within it, bound X and Y (near-optimal X, Y can be unbounded:
     # eq. 16; EPAS with the disc +4.3 % unbounded, +0.7 % at 1e6) until one bound solves.
     passes = balance_passes if scale else 0
+    # a pass is good enough within the back-off of γ* plus the Riccati search's rounding
+    # slack: a conditioned pass ends at (1 + backoff)·γ_min with γ_min ≈ γ*, and a probe
+    # at exactly γ* would decide on rounding
+    pass_rtol = backoff + riccati.ROUNDING_SLACK
     starts = [(autoscale, eq, xy_bound)
               for xy_bound in ((bound, *FALLBACK_BOUNDS) if bound is None else (bound,))
               for eq in (equilibrate, not equilibrate)
               for autoscale in ((True, False) if scale else (False,))]
-    best, history, fallback_solved = None, [], False
+    best, history, solved_fallback = None, [], None
     for i_start, (autoscale, eq, xy_bound) in enumerate(starts):
-        if fallback_solved and xy_bound != best["bound"]:
+        if solved_fallback is not None and xy_bound != solved_fallback:
             break  # a fallback bound solved: a tighter one only costs γ
-        # the first start with the fast settings (:data:`_SETTINGS`); the later ones, which
-        # only the hard plants reach, with Clarabel's own defaults (auto linear solver,
-        # chordal decomposition), the settings the paper-plant figures were measured with
-        start_opts = settings if i_start == 0 else dict(_DEFAULTS, **settings)
+        # the first start with the fast settings (:data:`_SETTINGS`) and Â projected out
+        # (:func:`_core`); the later ones, which only the hard plants reach, with
+        # Clarabel's own defaults (auto linear solver, chordal decomposition) and the
+        # full LMI: the settings and the form the paper-plant figures were measured with
+        # (the split form there: FFb +6.0 % against +1.9 %, EPAS +0.65 % against +0.45 %)
+        fast = i_start == 0
+        start_opts = settings if fast else dict(_DEFAULTS, **settings)
         cand, more = _passes(P0, b, nmeas, ncon, region, xy_bound, strict, start_opts,
                              backoff, conditioning, passes, autoscale, eq,
-                             None if gamma_ref is None else gamma_ref * (1 + backoff))
+                             None if check is None else lambda g: check.within(g, pass_rtol),
+                             split=fast)
         if cand is not None:
             cand["bound"] = xy_bound
-            fallback_solved = xy_bound != bound
+            if xy_bound != bound and solved_fallback is None:
+                solved_fallback = xy_bound
         history += more
         if cand is not None and (best is None
                                  or cand["gamma_verified"] < best["gamma_verified"]):
             best = cand
-        if best is not None and (gamma_ref is None or best["gamma_verified"]
-                                 <= gamma_ref * (1 + GAMMA_RTOL)):
+        if best is not None and (check is None
+                                 or check.within(best["gamma_verified"], GAMMA_RTOL) is not False):
             break
     info["balance_history"] = "; ".join(history)
     if best is None:
@@ -357,12 +368,12 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
         info["bound"] = float(best["bound"])
         info["bound_saturated"] = bool(max(best["X_norm"], best["Y_norm"])
                                        >= 0.99 * best["bound"])
-    if gamma_ref is not None:
-        info["gamma_excess"] = gamma / gamma_ref - 1
-        if info["gamma_excess"] > GAMMA_RTOL:
+    if check is not None:
+        info.update(check.report(gamma))
+        if info.get("gamma_riccati") is not None and info["gamma_excess"] > GAMMA_RTOL:
             saturated = " (bound on X, Y saturated)" if info.get("bound_saturated") else ""
             warnings.warn(f"lmi: gamma {gamma:.6g} is {100 * info['gamma_excess']:.2f} % above "
-                          f"the Riccati gamma* {gamma_ref:.6g}{saturated}",
+                          f"the Riccati gamma* {info['gamma_riccati']:.6g}{saturated}",
                           LmiAccuracyWarning, stacklevel=3)
     K = best["K"]
     if np.any(b["D22"]):
@@ -371,24 +382,80 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
     return K, float(gamma), info
 
 
-def _riccati_reference(P, nmeas: int, ncon: int) -> float | None:
-    """Verified Riccati γ* of the same plant (None where SLICOT cannot solve it)."""
-    from sysid.controllers import riccati
+class _RiccatiCheck:
+    """The comparison with SLICOT's Riccati γ* (step 3), probed only as far as needed.
 
-    try:
-        return float(riccati.riccati_hinf(P, nmeas, ncon)[1])
-    except (InfeasibleError, ValueError, np.linalg.LinAlgError) as exc:
-        log.info("lmi: no Riccati reference (%s)", exc)
-        return None
+    A verified LMI norm g is within a relative ``tol`` of γ* when SLICOT, asked for a
+    controller at g/(1 + tol), refuses for γ (:data:`riccati.GAMMA_CODES`), returns a
+    loop that is not stable, or one whose verified norm misses g/(1 + tol) by more than
+    :data:`riccati.ROUNDING_SLACK`: the evidence the Riccati search itself reads as a
+    lower bound of γ* (:func:`sysid.controllers.riccati.riccati_hinf`, its second phase
+    for the miss). One probe then does the work of the search's ≈ 20 verified ones, which
+    were most of the engine's time on small plants. Where SLICOT's controller meets
+    g/(1 + tol) instead, the LMI is more than ``tol`` above a verified norm: γ* is then
+    searched in full, once, and compared.
+    """
+
+    def __init__(self, P, nmeas: int, ncon: int) -> None:
+        self.args = (P, nmeas, ncon)
+        self.lower = 0.0  # largest γ at which SLICOT refused for γ or did not stabilize
+        self.gamma_star: float | None = None
+        self.unavailable: str | None = None  # why SLICOT gives no reference
+        self.probes = 0
+
+    def within(self, g: float, tol: float) -> bool | None:
+        """g ≤ (1 + tol)·γ*? None where SLICOT cannot solve the plant at any γ."""
+        from sysid.controllers import riccati
+
+        if self.unavailable is None and self.gamma_star is None:
+            target = g / (1 + tol)
+            if self.lower >= target:
+                return True
+            self.probes += 1
+            res, why = riccati.try_gamma(*self.args, target, None)
+            if res is None and riccati.refused_for_plant(why):
+                self.unavailable = why
+            elif res is None or res[1] > target * (1 + riccati.ROUNDING_SLACK):
+                self.lower = target  # a refusal, an unstable loop or a missed target
+                return True
+            else:  # SLICOT meets g/(1 + tol): search γ* itself
+                self._search()
+        if self.unavailable is not None:
+            return None
+        return g <= self.gamma_star * (1 + tol)
+
+    def _search(self) -> None:
+        from sysid.controllers import riccati
+
+        try:
+            _, gstar, info = riccati.riccati_hinf(*self.args)
+        except (InfeasibleError, ValueError, np.linalg.LinAlgError) as exc:
+            self.unavailable = str(exc)
+            return
+        self.gamma_star = float(gstar)
+        self.lower = max(self.lower, float(info["gamma_lower"]))
+        self.probes += int(info["steps"])
+
+    def report(self, gamma: float) -> dict[str, Any]:
+        """``gamma_riccati`` (γ*, where it was searched), ``gamma_riccati_lower`` and
+        ``gamma_excess``: γ/γ* − 1, or its upper bound γ/γ_lower − 1 where one refusal
+        settled the check (γ* not searched)."""
+        if self.unavailable is not None:
+            log.info("lmi: no Riccati reference (%s)", self.unavailable)
+            return {"gamma_riccati": None, "riccati_probes": self.probes}
+        ref = self.gamma_star if self.gamma_star is not None else self.lower
+        return {"gamma_riccati": self.gamma_star, "gamma_riccati_lower": self.lower,
+                "gamma_excess": gamma / ref - 1, "riccati_probes": self.probes}
 
 
 def _passes(P, b, nmeas, ncon, region, bound, strict, settings, backoff, conditioning,
-            passes: int, autoscale: bool, equilibrate: bool, good_enough: float | None):
+            passes: int, autoscale: bool, equilibrate: bool, good_enough, split: bool):
     """Solve, re-balance and re-solve; the best verified pass and a history of all.
 
     ``autoscale``: start from unit-norm control/measurement channels and an Osborne
-    balancing of the states (else from the plant's own coordinates). ``good_enough``: stop
-    at a pass whose verified norm is at most this (the reference γ* plus the back-off)."""
+    balancing of the states (else from the plant's own coordinates). ``good_enough(g)``:
+    stop at a pass whose verified norm g it accepts (within the back-off of γ*).
+    ``split``: solve with Â projected out (:func:`_core`)."""
     import control
 
     from sysid.controllers.lft import closed_loop_check
@@ -421,7 +488,7 @@ def _passes(P, b, nmeas, ncon, region, bound, strict, settings, backoff, conditi
 
     for k in range(passes + 1):
         res = _core(Ti @ A @ T, Ti @ B1, Ti @ B2s, C1 @ T, C2s @ T, D11, D12s, D21s,
-                    region, bound, strict, opts, backoff, conditioning, verify)
+                    region, bound, strict, opts, backoff, conditioning, verify, split)
         tag = (f"{'scaled' if autoscale else 'plain'} eq={'on' if equilibrate else 'off'} "
                f"pass {k}: {res['status']}")
         if res.get("K") is None:
@@ -434,7 +501,7 @@ def _passes(P, b, nmeas, ncon, region, bound, strict, settings, backoff, conditi
             gained = best is None or g < best["gamma_verified"] * (1 - 1e-3)
             if best is None or g < best["gamma_verified"]:
                 best = res
-            if not gained or (good_enough is not None and g <= good_enough):
+            if not gained or (good_enough is not None and good_enough(g)):
                 break
         if k == passes:
             break
@@ -487,42 +554,31 @@ def _balancing(X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _core(A, B1, B2, C1, C2, D11, D12, D21, region, bound, strict, solver_opts,
-          backoff, conditioning, verify) -> dict[str, Any]:
+          backoff, conditioning, verify, split: bool = False) -> dict[str, Any]:
     """One pass: minimize γ, recover and verify (``verify(K) -> norm``, inf if unstable);
     the conditioning solve at (1 + backoff)·γ_min only if that controller misses γ_min by
-    more than it; the better verified of the two is returned."""
+    more than it; the better verified of the two is returned.
+
+    With ``split`` (and no region), Â is projected out of the SDP and formed afterwards
+    (:func:`_free_block`): the bounded-real LMI, rows [x_Y, x_X, w, z], has Â alone in
+    its (x_X, x_Y) block, so it holds for some Â iff its two principal sub-LMIs without
+    the x_X rows and without the x_Y rows hold (projection lemma, Gahinet & Apkarian
+    1994, §4). The same γ optimum and the same X, Y, B̂, Ĉ, D̂, from a smaller problem:
+    n² fewer variables and two blocks of n + n_w + n_z instead of one of 2n + n_w + n_z
+    (n = 15: 272 variables against 497; Clarabel 0.36 s against 0.69 s on one plant)."""
     n = A.shape[0]
-    nw, nz = B1.shape[1], C1.shape[0]
     nu, ny = B2.shape[1], C2.shape[0]
     In = np.eye(n)
+    split = split and region is None
 
     def build(with_t: bool) -> _Lmis:
-        names = [("X", n), ("Y", n), ("Ah", (n, n)), ("Bh", (n, ny)), ("Ch", (nu, n)),
-                 ("Dh", (nu, ny)), ("g", (1, 1))] + ([("t", (1, 1))] if with_t else [])
+        names = ([("X", n), ("Y", n)] + ([] if split else [("Ah", (n, n))])
+                 + [("Bh", (n, ny)), ("Ch", (nu, n)), ("Dh", (nu, ny)), ("g", (1, 1))]
+                 + ([("t", (1, 1))] if with_t else []))
         p = _Lmis(names)
-        # bounded-real LMI of the closed loop in the linearizing variables, rows
-        # [x (Y side), x (X side), w, z]
-        L = p.lmi([n, n, nw, nz])
-        p.term(L, "Y", A, In, 0, 0)
-        p.term(L, "Ch", B2, In, 0, 0)
-        p.term(L, "Ah", In, In, 1, 0)
-        p.const(L, A, 0, 1)
-        p.term(L, "Dh", B2, C2, 0, 1)
-        p.term(L, "X", In, A, 1, 1)
-        p.term(L, "Bh", In, C2, 1, 1)
-        p.const(L, B1, 0, 2)
-        p.term(L, "Dh", B2, D21, 0, 2)
-        p.term(L, "X", In, B1, 1, 2)
-        p.term(L, "Bh", In, D21, 1, 2)
-        p.term(L, "Y", C1, In, 3, 0)
-        p.term(L, "Ch", D12, In, 3, 0)
-        p.const(L, C1, 3, 1)
-        p.term(L, "Dh", D12, C2, 3, 1)
-        p.const(L, D11, 3, 2)
-        p.term(L, "Dh", D12, D21, 3, 2)
-        ig = p.index["g"][0]
-        L["F"][ig, 2 * n:, 2 * n:] -= np.eye(nw + nz)
-        L["F0"] += strict * np.eye(L["F0"].shape[0])
+        data = (A, B1, B2, C1, C2, D11, D12, D21, strict)
+        for rows in ((("xY", "w", "z"), ("xX", "w", "z")) if split else (BLOCKS,)):
+            _bounded_real(p, *data, rows=rows)
         # [[Y, I], [I, X]] ⪰ εI (⪰ tI in the conditioning solve)
         V = p.lmi([n, n])
         p.term(V, "Y", -0.5 * In, In, 0, 0)
@@ -557,7 +613,10 @@ def _core(A, B1, B2, C1, C2, D11, D12, D21, region, bound, strict, solver_opts,
         return p
 
     def values(p, x):
-        return [p.value(x, name) for name in ("X", "Y", "Ah", "Bh", "Ch", "Dh")]
+        X, Y, Bh, Ch, Dh = (p.value(x, name) for name in ("X", "Y", "Bh", "Ch", "Dh"))
+        Ah = (_free_block(A, B1, B2, C1, C2, D11, D12, D21, X, Y, Bh, Ch, Dh,
+                          float(p.value(x, "g")[0, 0])) if split else p.value(x, "Ah"))
+        return [X, Y, Ah, Bh, Ch, Dh]
 
     p = build(False)
     status1, x = p.solve({"g": 1.0}, solver_opts)
@@ -587,6 +646,59 @@ def _core(A, B1, B2, C1, C2, D11, D12, D21, region, bound, strict, solver_opts,
         info.update(cond, gamma=gmin * (1 + backoff), gamma_verified=g_cond, status=status2,
                     t_conditioning=float(p2.value(x2, "t")[0, 0]))
     return info
+
+
+#: Blocks of the bounded-real LMI in the linearizing variables (Scherer, Gahinet & Chilali
+#: 1997, eq. 3.9 with −γI on w and z): state rows of the Y side and of the X side, w, z.
+BLOCKS = ("xY", "xX", "w", "z")
+
+
+def _bounded_real(p: _Lmis, A, B1, B2, C1, C2, D11, D12, D21, strict: float,
+                  rows: tuple[str, ...] = BLOCKS) -> None:
+    """The bounded-real LMI of the closed loop, or its principal sub-LMI on the block rows
+    ``rows`` (:data:`BLOCKS`; the split form of :func:`_core` takes (xY, w, z) and (xX, w,
+    z)). Each entry: (variable, or None for data, left, right, block row, block column)
+    for left·V·right (or the data) and its transpose."""
+    n, nw, nz = A.shape[0], B1.shape[1], C1.shape[0]
+    In = np.eye(n)
+    entries = (("Y", A, In, "xY", "xY"), ("Ch", B2, In, "xY", "xY"),
+               ("Ah", In, In, "xX", "xY"),
+               (None, A, None, "xY", "xX"), ("Dh", B2, C2, "xY", "xX"),
+               ("X", In, A, "xX", "xX"), ("Bh", In, C2, "xX", "xX"),
+               (None, B1, None, "xY", "w"), ("Dh", B2, D21, "xY", "w"),
+               ("X", In, B1, "xX", "w"), ("Bh", In, D21, "xX", "w"),
+               ("Y", C1, In, "z", "xY"), ("Ch", D12, In, "z", "xY"),
+               (None, C1, None, "z", "xX"), ("Dh", D12, C2, "z", "xX"),
+               (None, D11, None, "z", "w"), ("Dh", D12, D21, "z", "w"))
+    size = {"xY": n, "xX": n, "w": nw, "z": nz}
+    at = {block: k for k, block in enumerate(rows)}
+    L = p.lmi([size[block] for block in rows])
+    for name, left, right, i, j in entries:
+        if i in at and j in at:
+            if name is None:
+                p.const(L, left, at[i], at[j])
+            else:
+                p.term(L, name, left, right, at[i], at[j])
+    first_w = sum(size[block] for block in rows[:at["w"]])
+    L["F"][p.index["g"][0], first_w:, first_w:] -= np.eye(nw + nz)
+    L["F0"] += strict * np.eye(L["F0"].shape[0])
+
+
+def _free_block(A, B1, B2, C1, C2, D11, D12, D21, X, Y, Bh, Ch, Dh, gamma: float
+                ) -> np.ndarray:
+    """Â for the split LMIs' solution (:func:`_core` with ``split``).
+
+    With the bounded-real LMI as [[P, Mᵀ, S_Y], [M, R, S_X], [S_Yᵀ, S_Xᵀ, T]] (rows x_Y,
+    x_X, (w, z)), M = Â + (A + B₂D̂C₂)ᵀ, the choice M = S_X T⁻¹ S_Yᵀ makes the Schur
+    complement of T block diagonal, diag(P − S_Y T⁻¹ S_Yᵀ, R − S_X T⁻¹ S_Xᵀ): negative
+    definite exactly when the two sub-LMIs are (T ≺ 0 is a block of each). The LMI then
+    holds with the sub-LMIs' own margin. Closed form, one linear solve with T."""
+    Dcl = D11 + D12 @ Dh @ D21
+    nw, nz = B1.shape[1], C1.shape[0]
+    T = np.block([[-gamma * np.eye(nw), Dcl.T], [Dcl, -gamma * np.eye(nz)]])
+    SY = np.hstack([B1 + B2 @ Dh @ D21, (C1 @ Y + D12 @ Ch).T])
+    SX = np.hstack([X @ B1 + Bh @ D21, (C1 + D12 @ Dh @ C2).T])
+    return SX @ np.linalg.solve(T, SY.T) - (A + B2 @ Dh @ C2).T
 
 
 def _recover(A, B2, C2, X, Y, Ah, Bh, Ch, Dh) -> dict[str, Any]:

@@ -50,17 +50,32 @@ def _slycot_call(P, nmeas: int, ncon: int, gamma: float, dt: float | None):
     return K, np.atleast_1d(rcond)
 
 
-def _try(P, nmeas: int, ncon: int, gamma: float, dt: float | None):
+#: sb10fd / sb10dd INFO codes that depend on γ (6: controller not admissible, γ too small;
+#: 7, 8: the X or Y Riccati equation not solved). The others (1–5, 9: rank conditions on
+#: the plant, an SVD failure) hold whatever γ: such a refusal says nothing of γ*.
+GAMMA_CODES = frozenset({6, 7, 8})
+
+
+def refused_for_plant(why: str) -> bool:
+    """Whether a refusal reason from :func:`try_gamma` is a property of the plant, not of γ."""
+    return why.startswith("slycot (plant")
+
+
+def try_gamma(P, nmeas: int, ncon: int, gamma: float, dt: float | None):
     """SLICOT's controller at ``gamma``, classified by its own verified closed loop.
 
     Returns ``(K, g, rcond)`` for any *stabilizing* controller, with g = ‖F_l(P, K)‖∞
     recomputed by ab13dd (g may exceed ``gamma`` by rounding near γ*), or ``None`` and the
-    reason: a refusal, a non-finite controller or a loop that is not stable.
+    reason: a refusal (``"slycot (gamma|plant, info k): …"``, see :data:`GAMMA_CODES`), a
+    non-finite controller or a loop that is not stable.
     """
     try:
         K, rcond = _slycot_call(P, nmeas, ncon, gamma, dt)
     except Exception as exc:  # slycot raises SlycotArithmeticError / ValueError per info code
-        return None, f"slycot: {str(exc).splitlines()[0][:120]}"
+        code = getattr(exc, "info", None)
+        kind = "gamma" if code in GAMMA_CODES else "plant"
+        first = str(exc).strip().partition("\n")[0]
+        return None, f"slycot ({kind}, info {code}): {first[:120]}"
     if not np.all(np.isfinite(np.asarray(K.A))):
         return None, "non-finite controller"
     try:
@@ -150,7 +165,7 @@ def riccati_hinf(P, nmeas: int, ncon: int, *, region=None, rtol: float = 1e-4,
     if region is not None:
         info["engine"] = "slycot.sb10fd after lambda = mu/(1 - h mu/2) (exact disc)"
     if gamma is not None:
-        res, why = _try(Pw, nmeas, ncon, float(gamma), dt)
+        res, why = try_gamma(Pw, nmeas, ncon, float(gamma), dt)
         if res is not None and not res[1] <= float(gamma) * (1 + 1e-6):
             res, why = None, f"norm {res[1]:.6g} > gamma"
         if res is None:
@@ -158,7 +173,7 @@ def riccati_hinf(P, nmeas: int, ncon: int, *, region=None, rtol: float = 1e-4,
         K, g, rcond = res
         info.update(status="fixed gamma", gamma_star=None, steps=1)
         return _finish(K, float(gamma), region, info, rcond)
-    search = _Search(lambda g: _try(Pw, nmeas, ncon, g, dt))
+    search = _Search(lambda g: try_gamma(Pw, nmeas, ncon, g, dt))
     # bracket: up from 1 by factors of 4 until a stabilizing candidate, else down from 1
     trial = 1.0
     while search.best is None and trial <= gamma_max:
@@ -185,7 +200,7 @@ def riccati_hinf(P, nmeas: int, ncon: int, *, region=None, rtol: float = 1e-4,
                 gamma_bracket=(lower, gstar), steps=search.steps)
     if gamma_factor != 1.0:
         target = gstar * gamma_factor
-        res, why = _try(Pw, nmeas, ncon, target, dt)
+        res, why = try_gamma(Pw, nmeas, ncon, target, dt)
         if res is None:
             raise InfeasibleError(f"riccati: {gamma_factor}·gamma* not achievable ({why})")
         K, g, rcond = res

@@ -139,3 +139,99 @@ def test_lmi_accuracy_warning_silent_within_its_accuracy(case):
         warnings.simplefilter("error", LmiAccuracyWarning)
         r = hinfsyn(make(), nm, nc, method="lmi")
     assert r.info["gamma_excess"] <= 0.01
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_riccati_check_agrees_with_the_search(case):
+    """The LMI engine's one-probe comparison with SLICOT says what the full verified
+    search says: a norm 0.2 % above γ* is within 0.5 % of it, one 3 % above is not, and
+    the lower bound it records is below the searched γ*."""
+    from sysid.controllers.lmi import _RiccatiCheck
+
+    make, nm, nc, _ = CASES[case]
+    P = make()
+    gstar = hinfsyn(P, nm, nc, method="riccati").gamma_design
+    near = _RiccatiCheck(P, nm, nc)
+    assert near.within(gstar * 1.002, 0.005) is True
+    assert near.probes == 1 and near.gamma_star is None
+    assert near.lower < gstar * (1 + 2e-4)  # the search's rtol 1e-4, twice
+    far = _RiccatiCheck(P, nm, nc)
+    assert far.within(gstar * 1.03, 0.005) is False
+    np.testing.assert_allclose(far.gamma_star, gstar, rtol=2e-4)
+    report = far.report(gstar * 1.03)
+    np.testing.assert_allclose(report["gamma_excess"], 1.03 * gstar / far.gamma_star - 1,
+                               rtol=1e-12)
+
+
+def test_riccati_check_without_a_reference():
+    """A plant SLICOT rejects at any γ (D21 = 0, noise-free measurement: [A − jωI, B1;
+    C2, D21] loses row rank, its info 2) gives no reference: within() is None and the
+    report has no excess, rather than a vacuous bound."""
+    from sysid.controllers.lmi import _RiccatiCheck
+
+    P = skogestad_ex211()
+    D = np.array(P.D, dtype=float)
+    D[2, 0] = 0.0  # D21
+    check = _RiccatiCheck(control.ss(P.A, P.B, P.C, D), 1, 1)
+    assert check.within(10.0, 0.01) is None
+    assert check.unavailable.startswith("slycot (plant, info 2)")
+    assert check.report(10.0) == {"gamma_riccati": None, "riccati_probes": 1}
+
+
+def test_synthesis_runs_on_one_blas_thread(monkeypatch):
+    """hinfsyn limits every loaded BLAS (numpy's, scipy's and slycot's OpenBLAS) to one
+    thread while the engine runs, and restores the previous limits after."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from sysid.controllers import lmi
+
+    def blas_threads():
+        return {(i["filepath"], i["num_threads"]) for i in threadpool_info()
+                if i["user_api"] == "blas"}
+
+    seen = []
+    engine = lmi.lmi_hinf
+
+    def spy(*args, **kwargs):
+        seen.append(blas_threads())
+        return engine(*args, **kwargs)
+
+    monkeypatch.setattr(lmi, "lmi_hinf", spy)
+    with threadpool_limits(limits=2, user_api="blas"):  # whatever the suite runs with
+        before = blas_threads()
+        hinfsyn(ex211(), 1, 1, method="lmi")
+        after = blas_threads()
+    assert {path for path, _ in seen[0]} >= {path for path, _ in before}
+    assert {threads for _, threads in seen[0]} == {1}
+    assert after == before
+
+
+def test_split_form_agrees_with_the_full_lmi():
+    """Projecting Â out of the bounded-real LMI (two principal sub-LMIs, Â formed after in
+    closed form) is exact: on the seeded plants where both forms are solved to Clarabel's
+    full tolerances (1e-9, strictness 1e-8; unscaled, so half the solves end only
+    AlmostSolved, whose objective carries no such accuracy) γ_min agrees to 1e-5
+    relative; on every plant the split's controller, with the closed-form Â, stabilizes
+    the loop at a norm recomputed by SLICOT's ab13dd that meets its own γ_min up to the
+    back-off."""
+    from sysid.controllers import lmi
+    from sysid.controllers.augmentation import partition
+
+    solved = 0
+    for seed in range(8):
+        P, nm, nc = seeded_regular_plant(seed)
+        b = partition(P, nm, nc)
+        args = [b[k] for k in ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21")]
+
+        def verify(K, P=P, nm=nm, nc=nc):
+            g, margin, _ = closed_loop_check(P, control.ss(*K), nm, nc)
+            return g if margin < 0 else np.inf
+
+        split = lmi._core(*args, None, None, 1e-8, {}, 0.005, True, verify, split=True)
+        full = lmi._core(*args, None, None, 1e-8, {}, 0.005, True, verify, split=False)
+        assert split["gamma_verified"] <= split["gamma_min"] * 1.005 * (1 + 1e-6), seed
+        if split["status"] == full["status"] == "optimal":
+            solved += 1
+            np.testing.assert_allclose(split["gamma_min"], full["gamma_min"], rtol=1e-5)
+            assert split["gamma_verified"] >= full["gamma_min"] * (1 - 1e-5)
+    assert solved >= 2, solved  # 4 of the 8 on the Haswell kernel, 3 on Sandybridge (measured)
