@@ -104,8 +104,9 @@ def test_infeasible_raises():
 @pytest.mark.paper_lmi
 def test_lmi_with_the_disc_on_the_ffb_plant():
     """The paper's problem: regularized FFb eq. 16 with |1 + hλ| ≤ 1, h = 1 ms, default
-    options. Every unbounded start fails in Clarabel (the near-optimal X, Y are unbounded,
-    docs/hinf-reproduction.md); the engine bounds X, Y and returns a verified controller,
+    options. The unbounded starts fail in Clarabel or end far above γ* (the split first
+    start +6 %: the near-optimal X, Y are unbounded, docs/hinf-reproduction.md); the
+    engine bounds X, Y and returns a verified controller,
     never below the Riccati γ* of the same disc problem, poles in the disc, and an accuracy
     warning exactly when the excess exceeds the stated 1 %. The excess itself moves with
     the BLAS kernel (measured +1.11 % Haswell, +2.00 % Sandybridge, bound 1e6 not
