@@ -615,7 +615,8 @@ def _core(A, B1, B2, C1, C2, D11, D12, D21, region, bound, strict, solver_opts,
     def values(p, x):
         X, Y, Bh, Ch, Dh = (p.value(x, name) for name in ("X", "Y", "Bh", "Ch", "Dh"))
         Ah = (_free_block(A, B1, B2, C1, C2, D11, D12, D21, X, Y, Bh, Ch, Dh,
-                          float(p.value(x, "g")[0, 0])) if split else p.value(x, "Ah"))
+                          float(p.value(x, "g")[0, 0]), strict)
+              if split else p.value(x, "Ah"))
         return [X, Y, Ah, Bh, Ch, Dh]
 
     p = build(False)
@@ -684,18 +685,20 @@ def _bounded_real(p: _Lmis, A, B1, B2, C1, C2, D11, D12, D21, strict: float,
     L["F0"] += strict * np.eye(L["F0"].shape[0])
 
 
-def _free_block(A, B1, B2, C1, C2, D11, D12, D21, X, Y, Bh, Ch, Dh, gamma: float
-                ) -> np.ndarray:
+def _free_block(A, B1, B2, C1, C2, D11, D12, D21, X, Y, Bh, Ch, Dh, gamma: float,
+                strict: float) -> np.ndarray:
     """Â for the split LMIs' solution (:func:`_core` with ``split``).
 
     With the bounded-real LMI as [[P, Mᵀ, S_Y], [M, R, S_X], [S_Yᵀ, S_Xᵀ, T]] (rows x_Y,
     x_X, (w, z)), M = Â + (A + B₂D̂C₂)ᵀ, the choice M = S_X T⁻¹ S_Yᵀ makes the Schur
     complement of T block diagonal, diag(P − S_Y T⁻¹ S_Yᵀ, R − S_X T⁻¹ S_Xᵀ): negative
-    definite exactly when the two sub-LMIs are (T ≺ 0 is a block of each). The LMI then
-    holds with the sub-LMIs' own margin. Closed form, one linear solve with T."""
+    definite exactly when the two sub-LMIs are (T ≺ 0 is a block of each). Taken with
+    T + εI (ε = ``strict``, the margin the sub-LMIs were solved with), the full LMI holds
+    with that same margin. Closed form, one linear solve."""
     Dcl = D11 + D12 @ Dh @ D21
     nw, nz = B1.shape[1], C1.shape[0]
     T = np.block([[-gamma * np.eye(nw), Dcl.T], [Dcl, -gamma * np.eye(nz)]])
+    T += strict * np.eye(nw + nz)
     SY = np.hstack([B1 + B2 @ Dh @ D21, (C1 @ Y + D12 @ Ch).T])
     SX = np.hstack([X @ B1 + Bh @ D21, (C1 + D12 @ Dh @ C2).T])
     return SX @ np.linalg.solve(T, SY.T) - (A + B2 @ Dh @ C2).T
