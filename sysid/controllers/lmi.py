@@ -613,11 +613,11 @@ def _core(A, B1, B2, C1, C2, D11, D12, D21, region, bound, strict, solver_opts,
         return p
 
     def values(p, x):
-        X, Y, Bh, Ch, Dh = (p.value(x, name) for name in ("X", "Y", "Bh", "Ch", "Dh"))
-        Ah = (_free_block(A, B1, B2, C1, C2, D11, D12, D21, X, Y, Bh, Ch, Dh,
-                          float(p.value(x, "g")[0, 0]), strict)
-              if split else p.value(x, "Ah"))
-        return [X, Y, Ah, Bh, Ch, Dh]
+        v = {name: p.value(x, name) for name in ("X", "Y", "Bh", "Ch", "Dh")}
+        v["Ah"] = (_free_block(A, B1, B2, C1, C2, D11, D12, D21, v,
+                               float(p.value(x, "g")[0, 0]), strict)
+                   if split else p.value(x, "Ah"))
+        return [v[name] for name in ("X", "Y", "Ah", "Bh", "Ch", "Dh")]
 
     p = build(False)
     status1, x = p.solve({"g": 1.0}, solver_opts)
@@ -654,27 +654,33 @@ def _core(A, B1, B2, C1, C2, D11, D12, D21, region, bound, strict, solver_opts,
 BLOCKS = ("xY", "xX", "w", "z")
 
 
+def _bounded_real_entries(A, B1, B2, C1, C2, D11, D12, D21) -> tuple:
+    """The bounded-real LMI's entries, each (variable, or None for data, left, right, block
+    row, block column): left·V·right (or the data) there and its transpose opposite, the
+    −γI on (w, z) apart. The one definition the SDP (:func:`_bounded_real`) and the
+    closed-form Â (:func:`_free_block`) are both read from."""
+    In = np.eye(A.shape[0])
+    return (("Y", A, In, "xY", "xY"), ("Ch", B2, In, "xY", "xY"),
+            ("Ah", In, In, "xX", "xY"),
+            (None, A, None, "xY", "xX"), ("Dh", B2, C2, "xY", "xX"),
+            ("X", In, A, "xX", "xX"), ("Bh", In, C2, "xX", "xX"),
+            (None, B1, None, "xY", "w"), ("Dh", B2, D21, "xY", "w"),
+            ("X", In, B1, "xX", "w"), ("Bh", In, D21, "xX", "w"),
+            ("Y", C1, In, "z", "xY"), ("Ch", D12, In, "z", "xY"),
+            (None, C1, None, "z", "xX"), ("Dh", D12, C2, "z", "xX"),
+            (None, D11, None, "z", "w"), ("Dh", D12, D21, "z", "w"))
+
+
 def _bounded_real(p: _Lmis, A, B1, B2, C1, C2, D11, D12, D21, strict: float,
                   rows: tuple[str, ...] = BLOCKS) -> None:
     """The bounded-real LMI of the closed loop, or its principal sub-LMI on the block rows
     ``rows`` (:data:`BLOCKS`; the split form of :func:`_core` takes (xY, w, z) and (xX, w,
-    z)). Each entry: (variable, or None for data, left, right, block row, block column)
-    for left·V·right (or the data) and its transpose."""
+    z)), with the strictness margin ``strict``."""
     n, nw, nz = A.shape[0], B1.shape[1], C1.shape[0]
-    In = np.eye(n)
-    entries = (("Y", A, In, "xY", "xY"), ("Ch", B2, In, "xY", "xY"),
-               ("Ah", In, In, "xX", "xY"),
-               (None, A, None, "xY", "xX"), ("Dh", B2, C2, "xY", "xX"),
-               ("X", In, A, "xX", "xX"), ("Bh", In, C2, "xX", "xX"),
-               (None, B1, None, "xY", "w"), ("Dh", B2, D21, "xY", "w"),
-               ("X", In, B1, "xX", "w"), ("Bh", In, D21, "xX", "w"),
-               ("Y", C1, In, "z", "xY"), ("Ch", D12, In, "z", "xY"),
-               (None, C1, None, "z", "xX"), ("Dh", D12, C2, "z", "xX"),
-               (None, D11, None, "z", "w"), ("Dh", D12, D21, "z", "w"))
     size = {"xY": n, "xX": n, "w": nw, "z": nz}
     at = {block: k for k, block in enumerate(rows)}
     L = p.lmi([size[block] for block in rows])
-    for name, left, right, i, j in entries:
+    for name, left, right, i, j in _bounded_real_entries(A, B1, B2, C1, C2, D11, D12, D21):
         if i in at and j in at:
             if name is None:
                 p.const(L, left, at[i], at[j])
@@ -685,23 +691,32 @@ def _bounded_real(p: _Lmis, A, B1, B2, C1, C2, D11, D12, D21, strict: float,
     L["F0"] += strict * np.eye(L["F0"].shape[0])
 
 
-def _free_block(A, B1, B2, C1, C2, D11, D12, D21, X, Y, Bh, Ch, Dh, gamma: float,
-                strict: float) -> np.ndarray:
-    """Â for the split LMIs' solution (:func:`_core` with ``split``).
+def _free_block(A, B1, B2, C1, C2, D11, D12, D21, values: dict[str, np.ndarray],
+                gamma: float, strict: float) -> np.ndarray:
+    """Â for the split LMIs' solution ``values`` (X, Y, B̂, Ĉ, D̂; :func:`_core` with
+    ``split``).
 
-    With the bounded-real LMI as [[P, Mᵀ, S_Y], [M, R, S_X], [S_Yᵀ, S_Xᵀ, T]] (rows x_Y,
-    x_X, (w, z)), M = Â + (A + B₂D̂C₂)ᵀ, the choice M = S_X T⁻¹ S_Yᵀ makes the Schur
-    complement of T block diagonal, diag(P − S_Y T⁻¹ S_Yᵀ, R − S_X T⁻¹ S_Xᵀ): negative
-    definite exactly when the two sub-LMIs are (T ≺ 0 is a block of each). Taken with
-    T + εI (ε = ``strict``, the margin the sub-LMIs were solved with), the full LMI holds
-    with that same margin. Closed form, one linear solve."""
-    Dcl = D11 + D12 @ Dh @ D21
-    nw, nz = B1.shape[1], C1.shape[0]
-    T = np.block([[-gamma * np.eye(nw), Dcl.T], [Dcl, -gamma * np.eye(nz)]])
-    T += strict * np.eye(nw + nz)
-    SY = np.hstack([B1 + B2 @ Dh @ D21, (C1 @ Y + D12 @ Ch).T])
-    SX = np.hstack([X @ B1 + Bh @ D21, (C1 + D12 @ Dh @ C2).T])
-    return SX @ np.linalg.solve(T, SY.T) - (A + B2 @ Dh @ C2).T
+    With the bounded-real LMI plus εI (ε = ``strict``, the margin the sub-LMIs were solved
+    with) as [[P, Mᵀ, S_Y], [M, R, S_X], [S_Yᵀ, S_Xᵀ, T]] (rows x_Y, x_X, (w, z)) and
+    M = Â + M₀, the choice M = S_X T⁻¹ S_Yᵀ makes the Schur complement of T block
+    diagonal, diag(P − S_Y T⁻¹ S_Yᵀ, R − S_X T⁻¹ S_Xᵀ): negative definite exactly when the
+    two sub-LMIs are (T ≺ 0 is a block of each), so the full LMI holds with the same
+    margin. The blocks are the LMI evaluated at ``values`` with Â = 0; one linear solve."""
+    n, nw, nz = A.shape[0], B1.shape[1], C1.shape[0]
+    at = dict(zip(BLOCKS, np.cumsum([0, n, n, nw]), strict=True))
+    size = {"xY": n, "xX": n, "w": nw, "z": nz}
+    block = {b: slice(at[b], at[b] + size[b]) for b in BLOCKS}
+    L = strict * np.eye(2 * n + nw + nz)
+    for name, left, right, i, j in _bounded_real_entries(A, B1, B2, C1, C2, D11, D12, D21):
+        if name == "Ah":
+            continue
+        entry = left if name is None else left @ values[name] @ right
+        L[block[i], block[j]] += entry
+        L[block[j], block[i]] += entry.T
+    r = slice(2 * n, None)
+    L[r, r] -= gamma * np.eye(nw + nz)
+    return L[block["xX"], r] @ np.linalg.solve(L[r, r], L[block["xY"], r].T) \
+        - L[block["xX"], block["xY"]]
 
 
 def _recover(A, B2, C2, X, Y, Ah, Bh, Ch, Dh) -> dict[str, Any]:
