@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import threading
 
 import numpy as np
 import pytest
@@ -241,6 +242,9 @@ def test_two_process_split_equals_serial(tmp_path, mk, monkeypatch, layout):
     p = getattr(mk, layout)(tmp_path / "x.mcap", vals, chunk_size=2048)
     serial = load(p)
     monkeypatch.setattr(mcap_load, "PARALLEL_MIN_BYTES", 0)
+    # a pytest-xdist worker may still hold a thread of an earlier test (a Dask client's),
+    # which can_split rightly refuses to fork beside; the split itself is what is tested
+    monkeypatch.setattr(threading, "active_count", lambda: 1)
     assert mcap_load.can_split(str(p))
     split = load(p)
     assert split.signals.equals(serial.signals)
@@ -264,6 +268,9 @@ def test_two_process_split_child_failure_falls_back(tmp_path, mk, monkeypatch):
         return real(*args, **kw)
 
     monkeypatch.setattr(mcap_load, "PARALLEL_MIN_BYTES", 0)
+    # a pytest-xdist worker may still hold a thread of an earlier test (a Dask client's),
+    # which can_split rightly refuses to fork beside; the split itself is what is tested
+    monkeypatch.setattr(threading, "active_count", lambda: 1)
     monkeypatch.setattr(mcap_load, "read_mcap_contents", failing_in_child)
     _assert_exact(load(p), vals, mk.stamps(900))
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import functools
 import json
+import threading
 
 import numpy as np
 import pytest
@@ -189,6 +190,9 @@ def test_two_process_split_without_repeated_records(tmp_path, mk, monkeypatch, l
     else:
         write_json(p, vals, t, mk.METADATA, options, bundled=True)
     monkeypatch.setattr(mcap_load, "PARALLEL_MIN_BYTES", 0)
+    # a pytest-xdist worker may still hold a thread of an earlier test (a Dask client's),
+    # which can_split rightly refuses to fork beside; the split itself is what is tested
+    monkeypatch.setattr(threading, "active_count", lambda: 1)
     assert mcap_load.can_split(str(p))
     _assert_exact(load(p), vals, t)
 
