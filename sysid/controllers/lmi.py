@@ -73,6 +73,8 @@ _FALLBACKS = ({"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9, "max_
                "static_regularization_constant": 1e-7, "chordal_decomposition_enable": False,
                "direct_solve_method": "qdldl"})
 _STATUS = {"Solved": "optimal", "AlmostSolved": "optimal_inaccurate"}
+#: Settings that change how Clarabel factors its KKT systems, not which iterates it takes.
+_PERFORMANCE_ONLY = frozenset({"direct_solve_method", "max_threads"})
 
 
 def _svec(M: np.ndarray) -> np.ndarray:
@@ -160,14 +162,25 @@ class _Lmis:
             q[self.index[name][0]] = w
         Pq = sp.csc_matrix((self.nvar, self.nvar))
         status = "not solved"
+        failed = []  # the settings of the attempts that ran and failed, solver aside
         for attempt in (dict(_SETTINGS, **solver_opts),
                         *(dict(f, **solver_opts) for f in _FALLBACKS)):
             settings = clarabel.DefaultSettings()
             settings.verbose = False
             for key, value in attempt.items():
-                if key in ("direct_solve_method", "max_threads") and not hasattr(settings, key):
+                if key in _PERFORMANCE_ONLY and not hasattr(settings, key):
                     continue  # performance only; absent from older Clarabel builds
                 setattr(settings, key, value)
+            # an attempt whose settings, the linear solver aside, equal a failed one's
+            # follows the same iterates to the same failure: not repeated. (The later
+            # starts' settings override the fallbacks' solver, so their first fallback
+            # was the failed solve again: FFb eq. 16 with the disc, 10 repeats, 18 s of
+            # 400.) A solve that raised has not failed on its iterates and is not counted.
+            path = {key: getattr(settings, key) for key in dir(settings)
+                    if not key.startswith("_") and key not in _PERFORMANCE_ONLY
+                    and isinstance(getattr(settings, key), (bool, int, float, str))}
+            if path in failed:
+                continue
             try:
                 sol = clarabel.DefaultSolver(Pq, q, A, b, cones, settings).solve()
             except (RuntimeError, ValueError) as exc:  # e.g. a linear solver not built in
@@ -176,6 +189,7 @@ class _Lmis:
             status = _STATUS.get(str(sol.status), f"solver_error: {sol.status}")
             if status in ("optimal", "optimal_inaccurate"):
                 return status, np.asarray(sol.x, dtype=float)
+            failed.append(path)
         return status, None
 
 

@@ -236,3 +236,42 @@ def test_split_form_agrees_with_the_full_lmi():
             np.testing.assert_allclose(split["gamma_min"], full["gamma_min"], rtol=1e-5)
             assert split["gamma_verified"] >= full["gamma_min"] * (1 - 1e-5)
     assert solved >= 2, solved  # 4 of the 8 on the Haswell kernel, 3 on Sandybridge (measured)
+
+
+def test_a_failed_solve_is_not_retried_with_only_another_linear_solver(monkeypatch):
+    """The retries after a failed solve (lmi._FALLBACKS) skip an attempt whose settings
+    differ from a failed one's only in the linear solver (the same iterates, the same
+    failure), but not one after a solver that could not run at all."""
+    import clarabel
+
+    from sysid.controllers import lmi
+
+    calls = []
+
+    class Failing:  # Clarabel's solver, ending every solve in NumericalError
+        def __init__(self, P, q, A, b, cones, settings):
+            calls.append((settings.direct_solve_method, settings.tol_feas))
+            if settings.direct_solve_method == "missing":
+                raise RuntimeError("linear solver 'missing' not built in")
+
+        def solve(self):
+            return type("Solution", (), {"status": "NumericalError", "x": []})()
+
+    monkeypatch.setattr(clarabel, "DefaultSolver", Failing)
+    p = lmi._Lmis([("X", 1), ("g", (1, 1))])
+    L = p.lmi([1])
+    p.term(L, "X", np.eye(1), np.eye(1), 0, 0)
+    # the later starts' settings (Clarabel's own linear solver choice, chordal on, which
+    # override the fallbacks' solver): the first fallback, the same tolerances with
+    # chordal on, would repeat the failed solve; the second, looser, runs
+    status, x = p.solve({"g": 1.0}, dict(lmi._DEFAULTS))
+    assert x is None and status == "solver_error: NumericalError"
+    assert calls == [("auto", 1e-9), ("auto", 1e-7)]
+    calls.clear()
+    # the first start's settings (faer, chordal off): the fallbacks differ, all three run
+    p.solve({"g": 1.0}, {})
+    assert calls == [("faer", 1e-9), ("qdldl", 1e-9), ("qdldl", 1e-7)]
+    calls.clear()
+    # a solver that raised has not failed on the iterates: the same settings run again
+    p.solve({"g": 1.0}, dict(lmi._DEFAULTS, direct_solve_method="missing"))
+    assert calls == [("missing", 1e-9), ("missing", 1e-9), ("missing", 1e-7)]
