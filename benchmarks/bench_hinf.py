@@ -17,9 +17,10 @@ Ex. 3.8a–c, Scherer, Gahinet & Chilali (1997) Ex. 7; *random* — seeded regul
 2–15 states; *paper* — the regularized eq. (16) of EPAS and FFb, without region and with
 ``Disc(1e-3)`` (our engines only: dkpy has no pole region).
 
-For every (plant, engine): the wall time (best of ``--repeat``, no further repeats after
-a run over 10 s; for ours it includes ``hinfsyn``'s own verification, for dkpy the
-``P.lft(K)`` it returns), and γ recomputed here, independently of what the engine
+For every (plant, engine): the wall time (the fastest of ``--children`` forked children,
+each its best of ``--repeat``; no further repeats or children after a run over 10 s; for
+ours it includes ``hinfsyn``'s own verification, for dkpy the ``P.lft(K)`` it returns),
+and γ recomputed here, independently of what the engine
 claims, as ‖F_l(P, K)‖∞ of the returned controller on the synthesis plant P (SLICOT
 ab13dd via ``closed_loop_check``). A loop that is not stable is reported "destab.", a
 pole outside the requested disc "outside", any exception (or dkpy returning no
@@ -59,7 +60,7 @@ import sys
 import time
 import warnings
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -167,14 +168,37 @@ def _first_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text[0][:110] if text else ''}"
 
 
-def run_engine(engine: str, case, repeat: int, timeout_s: float) -> Outcome:
-    """:func:`measure` in a forked child that is killed after ``timeout_s`` (0: in this
-    process, no limit): an engine stuck in its solver costs the run ``timeout_s``, no more.
+def run_engine(engine: str, case, repeat: int, timeout_s: float, children: int = 1
+               ) -> Outcome:
+    """The fastest of up to ``children`` forked children, each running :func:`measure`
+    and killed after ``timeout_s`` (0: once, in this process, no limit): an engine stuck
+    in its solver costs the run ``timeout_s``, no more.
+
+    A child's best of ``repeat`` still varies from child to child (a fresh process's
+    caches, thread pools and page faults: 21-36 ms between children for one 21 ms plant,
+    for either engine), so the minimum is taken over children as over repeats. A failure
+    ends the children (it is the engine's answer); so does a run over
+    :data:`REPEAT_CAP_S`.
     """
     if engine == "dkpy" and case.region is not None:
         return Outcome(engine, "n/a", error="dkpy has no pole region")
     if not timeout_s:
         return measure(engine, case, repeat)
+    best = None
+    for _ in range(max(1, children)):
+        outcome = _in_child(engine, case, repeat, timeout_s)
+        if not outcome.ok:
+            return outcome if best is None else best
+        runs = outcome.runs + (best.runs if best is not None else 0)
+        if best is None or outcome.time_s < best.time_s:
+            best = outcome
+        best = replace(best, runs=runs)
+        if outcome.time_s > REPEAT_CAP_S:
+            break
+    return best
+
+
+def _in_child(engine: str, case, repeat: int, timeout_s: float) -> Outcome:
     ctx = multiprocessing.get_context("fork")
     recv, send = ctx.Pipe(duplex=False)
     child = ctx.Process(target=_measure_into, args=(send, engine, case, repeat), daemon=True)
@@ -238,8 +262,8 @@ def measure(engine: str, case, repeat: int) -> Outcome:
     return Outcome(status="ok", gamma=g, max_real_pole=margin, **done)
 
 
-def run_case(case, repeat: int, timeout_s: float) -> Row:
-    outcomes = {e: run_engine(e, case, repeat, timeout_s) for e in ENGINES}
+def run_case(case, repeat: int, timeout_s: float, children: int = 1) -> Row:
+    outcomes = {e: run_engine(e, case, repeat, timeout_s, children) for e in ENGINES}
     return Row(case.group, case.name, int(case.P.nstates), case.nmeas, case.ncon,
                None if case.region is None else case.region.h, outcomes)
 
@@ -459,6 +483,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=20240, help="seed of the random plants")
     ap.add_argument("--repeat", type=int, default=None, metavar="N",
                     help="best of N runs (default 1 for the random plants, 3 otherwise)")
+    ap.add_argument("--children", type=int, default=3, metavar="N",
+                    help="fastest of N forked children per engine and plant, each its best "
+                         "of --repeat (default 3; 1 for a run over 10 s)")
     ap.add_argument("--timeout", type=float, default=60.0, metavar="S",
                     help="kill an engine's runs on one plant after S seconds (default 60; "
                          "0: no limit, in-process)")
@@ -493,8 +520,9 @@ def main(argv: list[str] | None = None) -> int:
 
     all_rows, summaries = [], {}
     for title, cases, repeat in groups:
-        rows = [run_case(c, repeat, args.timeout) for c in cases]
-        print_table(f"{title} (best of {repeat}, 1 after a run over {REPEAT_CAP_S:g} s; "
+        rows = [run_case(c, repeat, args.timeout, args.children) for c in cases]
+        print_table(f"{title} (best of {repeat} in each of {args.children} children, 1 after "
+                    f"a run over {REPEAT_CAP_S:g} s; "
                     f"timeout {args.timeout:g} s)", rows)
         all_rows += rows
         summaries[title] = group_summary(rows)
