@@ -61,7 +61,10 @@ def _blocks(P, nmeas: int, ncon: int) -> dict[str, np.ndarray]:
 _SETTINGS = {"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9, "max_iter": 500,
              "direct_solve_method": "faer", "max_threads": 1,
              "chordal_decomposition_enable": False}
-#: Clarabel's own defaults for the keys :data:`_SETTINGS` changes (the later starts).
+#: Clarabel's own defaults for the keys :data:`_SETTINGS` changes (the later starts). The
+#: paper plants' iterates depend on the thread count: on one thread (half the CPU time)
+#: γ over γ* was +0.67 / +2.38 / +5.76 / +1.10 % (EPAS, EPAS disc, FFb, FFb disc) against
+#: +0.45 / +0.44 / +1.93 / +1.85 % with every core (docs/hinf-reproduction.md).
 _DEFAULTS = {"direct_solve_method": "auto", "max_threads": 0,
              "chordal_decomposition_enable": True}
 #: The retries after a failed first solve: QDLDL with chordal decomposition (the settings
