@@ -76,7 +76,7 @@ _FALLBACKS = ({"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9, "max_
                "static_regularization_constant": 1e-7, "chordal_decomposition_enable": False,
                "direct_solve_method": "qdldl"})
 _STATUS = {"Solved": "optimal", "AlmostSolved": "optimal_inaccurate"}
-#: Settings that change how Clarabel factors its KKT systems, not which iterates it takes.
+#: Performance settings that older Clarabel builds do not have (skipped there).
 _PERFORMANCE_ONLY = frozenset({"direct_solve_method", "max_threads"})
 
 
@@ -165,7 +165,7 @@ class _Lmis:
             q[self.index[name][0]] = w
         Pq = sp.csc_matrix((self.nvar, self.nvar))
         status = "not solved"
-        failed = []  # the settings of the attempts that ran and failed, solver aside
+        failed = []  # the settings of the attempts that ran and failed
         for attempt in (dict(_SETTINGS, **solver_opts),
                         *(dict(f, **solver_opts) for f in _FALLBACKS)):
             settings = clarabel.DefaultSettings()
@@ -174,13 +174,13 @@ class _Lmis:
                 if key in _PERFORMANCE_ONLY and not hasattr(settings, key):
                     continue  # performance only; absent from older Clarabel builds
                 setattr(settings, key, value)
-            # an attempt whose settings, the linear solver aside, equal a failed one's
-            # follows the same iterates to the same failure: not repeated. (The later
-            # starts' settings override the fallbacks' solver, so their first fallback
-            # was the failed solve again: FFb eq. 16 with the disc, 10 repeats, 18 s of
-            # 400.) A solve that raised has not failed on its iterates and is not counted.
+            # an attempt with exactly the settings of a failed one repeats its iterates to
+            # the same failure: not run. (The later starts' settings override the
+            # fallbacks' linear solver, which made their first fallback the failed solve
+            # again: FFb eq. 16 with the disc, 10 repeats, 18 s of 400.) A solve that
+            # raised has not failed on its iterates and is not counted.
             path = {key: getattr(settings, key) for key in dir(settings)
-                    if not key.startswith("_") and key not in _PERFORMANCE_ONLY
+                    if not key.startswith("_")
                     and isinstance(getattr(settings, key), (bool, int, float, str))}
             if path in failed:
                 continue

@@ -238,10 +238,10 @@ def test_split_form_agrees_with_the_full_lmi():
     assert solved >= 2, solved  # 4 of the 8 on the Haswell kernel, 3 on Sandybridge (measured)
 
 
-def test_a_failed_solve_is_not_retried_with_only_another_linear_solver(monkeypatch):
+def test_a_failed_solve_is_not_retried_with_the_same_settings(monkeypatch):
     """The retries after a failed solve (lmi._FALLBACKS) skip an attempt whose settings
-    differ from a failed one's only in the linear solver (the same iterates, the same
-    failure), but not one after a solver that could not run at all."""
+    equal a failed one's (the same iterates, the same failure), but not one after a solve
+    that could not run at all."""
     import clarabel
 
     from sysid.controllers import lmi
