@@ -109,8 +109,9 @@ def test_lmi_with_the_disc_on_the_ffb_plant():
     engine bounds X, Y and returns a verified controller,
     never below the Riccati γ* of the same disc problem, poles in the disc, and an accuracy
     warning exactly when the excess exceeds the stated 1 %. The excess itself moves with
-    the BLAS kernel (measured +1.11 % Haswell, +2.00 % Sandybridge, bound 1e6 not
-    saturated): the 5 % asserted is a regression bound, not the engine's accuracy here."""
+    the solver's path (bound 1e6 not saturated): +1.85 % on Haswell, +1.10 % with Clarabel
+    on one thread, +2.00 % on Sandybridge when first measured (docs/hinf-reproduction.md);
+    the 5 % asserted is a regression bound, not the engine's accuracy here."""
     from sysid.controllers.examples import paper_plant
     from sysid.controllers.lmi import FALLBACK_BOUNDS, GAMMA_RTOL, LmiAccuracyWarning
 
