@@ -157,6 +157,23 @@ def write_protobuf(path: Path, vals: dict, t=None, *, compression="zstd") -> Pat
     return path
 
 
+@pytest.fixture
+def force_split(monkeypatch):
+    """A call that makes the MCAP loader split any file over two processes from then on:
+    whatever its size, and in a pytest-xdist worker that still holds a thread of an
+    earlier test (a Dask client's), beside which ``can_split`` rightly refuses to fork;
+    the split itself is what is tested."""
+    import threading
+
+    from sysid.io import mcap_load
+
+    def force() -> None:
+        monkeypatch.setattr(mcap_load, "PARALLEL_MIN_BYTES", 0)
+        monkeypatch.setattr(threading, "active_count", lambda: 1)
+
+    return force
+
+
 @pytest.fixture(scope="session")
 def mk():
     """The writers and constants above, as one namespace."""

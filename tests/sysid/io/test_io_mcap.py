@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import threading
 
 import numpy as np
 import pytest
@@ -234,17 +233,14 @@ def test_per_topic_json_and_ros2_agree_with_bundled(tmp_path, mk):
 
 
 @pytest.mark.parametrize("layout", ["bundled", "per_topic_json", "per_topic_ros2"])
-def test_two_process_split_equals_serial(tmp_path, mk, monkeypatch, layout):
+def test_two_process_split_equals_serial(tmp_path, mk, force_split, layout):
     """Large files are decoded by two processes; the result must not depend on it."""
     from sysid.io import mcap_load
 
     vals = mk.values(900, ("M_mot", "theta_p", "omega_p"))
     p = getattr(mk, layout)(tmp_path / "x.mcap", vals, chunk_size=2048)
     serial = load(p)
-    monkeypatch.setattr(mcap_load, "PARALLEL_MIN_BYTES", 0)
-    # a pytest-xdist worker may still hold a thread of an earlier test (a Dask client's),
-    # which can_split rightly refuses to fork beside; the split itself is what is tested
-    monkeypatch.setattr(threading, "active_count", lambda: 1)
+    force_split()
     assert mcap_load.can_split(str(p))
     split = load(p)
     assert split.signals.equals(serial.signals)
@@ -252,7 +248,8 @@ def test_two_process_split_equals_serial(tmp_path, mk, monkeypatch, layout):
     _assert_exact(split, vals, mk.stamps(900))
 
 
-def test_two_process_split_child_failure_falls_back(tmp_path, mk, monkeypatch):
+def test_two_process_split_child_failure_falls_back(tmp_path, mk, monkeypatch,
+                                                    force_split):
     import os
 
     from sysid.io import mcap_load
@@ -267,10 +264,7 @@ def test_two_process_split_child_failure_falls_back(tmp_path, mk, monkeypatch):
             raise RuntimeError("child dies")
         return real(*args, **kw)
 
-    monkeypatch.setattr(mcap_load, "PARALLEL_MIN_BYTES", 0)
-    # a pytest-xdist worker may still hold a thread of an earlier test (a Dask client's),
-    # which can_split rightly refuses to fork beside; the split itself is what is tested
-    monkeypatch.setattr(threading, "active_count", lambda: 1)
+    force_split()
     monkeypatch.setattr(mcap_load, "read_mcap_contents", failing_in_child)
     _assert_exact(load(p), vals, mk.stamps(900))
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import functools
 import json
-import threading
 
 import numpy as np
 import pytest
@@ -178,7 +177,8 @@ def test_summary_without_channel_or_schema_records_is_detected(tmp_path, mk, nam
 
 
 @pytest.mark.parametrize("layout", ["bundled_json", "ros2"])
-def test_two_process_split_without_repeated_records(tmp_path, mk, monkeypatch, layout):
+def test_two_process_split_without_repeated_records(tmp_path, mk, monkeypatch,
+                                                    force_split, layout):
     """Channels declared only in the first chunks: the split must not lose the later ones."""
     from sysid.io import mcap_load
 
@@ -189,10 +189,7 @@ def test_two_process_split_without_repeated_records(tmp_path, mk, monkeypatch, l
         write_ros2(p, vals, t, mk.METADATA, options, monkeypatch)
     else:
         write_json(p, vals, t, mk.METADATA, options, bundled=True)
-    monkeypatch.setattr(mcap_load, "PARALLEL_MIN_BYTES", 0)
-    # a pytest-xdist worker may still hold a thread of an earlier test (a Dask client's),
-    # which can_split rightly refuses to fork beside; the split itself is what is tested
-    monkeypatch.setattr(threading, "active_count", lambda: 1)
+    force_split()
     assert mcap_load.can_split(str(p))
     _assert_exact(load(p), vals, t)
 
