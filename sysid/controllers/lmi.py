@@ -76,8 +76,8 @@ _FALLBACKS = ({"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9, "max_
                "static_regularization_constant": 1e-7, "chordal_decomposition_enable": False,
                "direct_solve_method": "qdldl"})
 _STATUS = {"Solved": "optimal", "AlmostSolved": "optimal_inaccurate"}
-#: Performance settings that older Clarabel builds do not have (skipped there).
-_PERFORMANCE_ONLY = frozenset({"direct_solve_method", "max_threads"})
+#: Settings older Clarabel builds do not have (not set there).
+_NEWER_SETTINGS = frozenset({"direct_solve_method", "max_threads"})
 
 
 def _svec(M: np.ndarray) -> np.ndarray:
@@ -171,8 +171,8 @@ class _Lmis:
             settings = clarabel.DefaultSettings()
             settings.verbose = False
             for key, value in attempt.items():
-                if key in _PERFORMANCE_ONLY and not hasattr(settings, key):
-                    continue  # performance only; absent from older Clarabel builds
+                if key in _NEWER_SETTINGS and not hasattr(settings, key):
+                    continue  # an older Clarabel build: its one linear solver and threads
                 setattr(settings, key, value)
             # an attempt with exactly the settings of a failed one repeats its iterates to
             # the same failure: not run. (The later starts' settings override the
