@@ -177,8 +177,10 @@ def run_engine(engine: str, case, repeat: int, timeout_s: float, children: int =
     A child's best of ``repeat`` still varies from child to child (a fresh process's
     caches, thread pools and page faults: 21-36 ms between children for one 21 ms plant,
     for either engine), so the minimum is taken over children as over repeats. A failure
-    ends the children (it is the engine's answer); so does a run over
-    :data:`REPEAT_CAP_S`.
+    ends the children: in the first child it is the engine's answer and is returned; in a
+    later one, after a success (a child that hung or died: a fork hazard of the harness,
+    the same problem having solved), the fastest success is kept. A run over
+    :data:`REPEAT_CAP_S` ends them too.
     """
     if engine == "dkpy" and case.region is not None:
         return Outcome(engine, "n/a", error="dkpy has no pole region")
