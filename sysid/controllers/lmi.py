@@ -17,8 +17,10 @@ which is the textbook [[−X_v, X_v + hA_v], [·, −X_v]] ⪯ 0 after the congr
 O(1) cancellation.
 
 Steps (each measured; see docs/hinf-reproduction.md and :func:`lmi_hinf`): frequency
-and I/O/state scaling; minimize γ (X, Y optionally bounded); recover the controller with
-N Mᵀ = I − XY split by an SVD and linear solves, and verify it; only if it misses γ_min
+and I/O/state scaling; minimize γ (X, Y optionally bounded; in the first start a quick
+solve first, without iterative refinement, kept when "Solved" and its controller
+verifies: :data:`_QUICK`); recover the controller with N Mᵀ = I − XY split by an SVD
+and linear solves, and verify it; only if it misses γ_min
 by more than the back-off, re-solve at (1 + ``backoff``)·γ_min maximizing t with
 [[Y, I], [I, X]] ⪰ tI (conditioning of I − XY) and keep the better verified controller;
 re-balance by a full congruence from X, Y and repeat, keeping the best verified pass;
@@ -31,6 +33,7 @@ engine instead (``region_form="mobius"``); the congruent form above is
 
 from __future__ import annotations
 
+import functools
 import logging
 import time
 import warnings
@@ -75,22 +78,47 @@ _FALLBACKS = ({"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9, "max_
               {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7, "max_iter": 500,
                "static_regularization_constant": 1e-7, "chordal_decomposition_enable": False,
                "direct_solve_method": "qdldl"})
+#: The first start's first γ-min solve (:func:`_core`), kept only when it ends "Solved"
+#: and its controller meets γ_min up to the back-off; else the solve is run again with
+#: :data:`_SETTINGS`, along the path it took before. Iterative refinement was 40 % of
+#: Clarabel's time on the plants solved in 11–20 iterations (its residual products and
+#: second solves). Without it the iterates are the same until the residuals reach
+#: ≈ 1e-8; then the hard plants crawl (81 iterations became 487), hence tolerances 1e-8
+#: and the cap. Measured on the first solves of 30 random and 5 textbook plants, of
+#: which 17 end "Solved" with refinement: without it, 14 at 1e-9 (SGC97 Ex. 7
+#: AlmostSolved after 60 iterations against 21), 28 at 1e-8 and 30 at 1e-7; but at 1e-7
+#: 8 controllers miss γ_min by more than the back-off (+0.5 % through the conditioning
+#: solve), at 1e-8 one. At 1e-8 the slowest plant that dkpy also solves takes 32
+#: iterations (rand04); 2 of the 28 take more than 40.
+_QUICK = {"iterative_refinement_enable": False, "max_iter": 40,
+          "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8}
 _STATUS = {"Solved": "optimal", "AlmostSolved": "optimal_inaccurate"}
 #: Settings older Clarabel builds do not have (not set there).
 _NEWER_SETTINGS = frozenset({"direct_solve_method", "max_threads"})
 
 
+@functools.lru_cache(maxsize=64)
+def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(k, l), k ≤ l: the free entries of a symmetric n×n variable, in :func:`_svec` order.
+    Cached: ``np.tril_indices`` was 1 ms of a 7 ms synthesis on a 3-state plant."""
+    l, k = np.tril_indices(n)
+    k.flags.writeable = l.flags.writeable = False
+    return k, l
+
+
+@functools.lru_cache(maxsize=64)
+def _svec_weights(m: int) -> np.ndarray:
+    k, l = _pairs(m)
+    w = np.where(k == l, 1.0, np.sqrt(2.0))
+    w.flags.writeable = False
+    return w
+
+
 def _svec(M: np.ndarray) -> np.ndarray:
     """Clarabel's ``PSDTriangleConeT`` vector of the symmetric matrices in ``M[..., m, m]``:
     the upper triangle column by column, off-diagonal entries times √2."""
-    j, i = np.tril_indices(M.shape[-1])
-    return M[..., i, j] * np.where(i == j, 1.0, np.sqrt(2.0))
-
-
-def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """(k, l), k ≤ l: the free entries of a symmetric n×n variable, in :func:`_svec` order."""
-    l, k = np.tril_indices(n)
-    return k, l
+    k, l = _pairs(M.shape[-1])
+    return M[..., l, k] * _svec_weights(M.shape[-1])
 
 
 class _Lmis:
@@ -149,11 +177,12 @@ class _Lmis:
         V[l, k] = x[a:b]
         return V
 
-    def solve(self, objective: dict[str, float], solver_opts: dict[str, Any]
-              ) -> tuple[str, np.ndarray | None]:
+    def solve(self, objective: dict[str, float], solver_opts: dict[str, Any],
+              quick: bool = False) -> tuple[str, np.ndarray | None]:
         """Minimize Σ objective[name]·name (scalar variables) subject to every LMI; returns
         the status ("optimal", "optimal_inaccurate", or why not) and the solution. A failed
-        first solve is retried with :data:`_FALLBACKS`."""
+        first solve is retried with :data:`_FALLBACKS`. ``quick``: the one attempt of
+        :data:`_QUICK` instead, its solution returned only when "Solved"."""
         import clarabel
         import scipy.sparse as sp
 
@@ -166,8 +195,10 @@ class _Lmis:
         Pq = sp.csc_matrix((self.nvar, self.nvar))
         status = "not solved"
         failed = []  # the settings of the attempts that ran and failed
-        for attempt in (dict(_SETTINGS, **solver_opts),
-                        *(dict(f, **solver_opts) for f in _FALLBACKS)):
+        attempts = ([{**_SETTINGS, **_QUICK, **solver_opts}] if quick else
+                    [dict(_SETTINGS, **solver_opts),
+                     *(dict(f, **solver_opts) for f in _FALLBACKS)])
+        for attempt in attempts:
             settings = clarabel.DefaultSettings()
             settings.verbose = False
             for key, value in attempt.items():
@@ -179,10 +210,7 @@ class _Lmis:
             # fallbacks' linear solver, which made their first fallback the failed solve
             # again: FFb eq. 16 with the disc, 10 repeats, 18 s of 400.) A solve that
             # raised has not failed on its iterates and is not counted.
-            path = {key: getattr(settings, key) for key in dir(settings)
-                    if not key.startswith("_")
-                    and isinstance(getattr(settings, key), (bool, int, float, str))}
-            if path in failed:
+            if failed and _path(settings) in failed:
                 continue
             try:
                 sol = clarabel.DefaultSolver(Pq, q, A, b, cones, settings).solve()
@@ -190,10 +218,17 @@ class _Lmis:
                 status = f"solver_error: {str(exc).splitlines()[0][:100]}"
                 continue
             status = _STATUS.get(str(sol.status), f"solver_error: {sol.status}")
-            if status in ("optimal", "optimal_inaccurate"):
+            if status == "optimal" or (status == "optimal_inaccurate" and not quick):
                 return status, np.asarray(sol.x, dtype=float)
-            failed.append(path)
+            failed.append(_path(settings))
         return status, None
+
+
+def _path(settings) -> dict[str, Any]:
+    """Every scalar Clarabel setting: what decides a solve's iterates."""
+    return {key: getattr(settings, key) for key in dir(settings)
+            if not key.startswith("_")
+            and isinstance(getattr(settings, key), (bool, int, float, str))}
 
 
 class LmiAccuracyWarning(UserWarning):
@@ -346,17 +381,18 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
     for i_start, (autoscale, eq, xy_bound) in enumerate(starts):
         if solved_fallback is not None and xy_bound != solved_fallback:
             break  # a fallback bound solved: a tighter one only costs γ
-        # the first start with the fast settings (:data:`_SETTINGS`) and Â projected out
-        # (:func:`_core`); the later ones, which only the hard plants reach, with
-        # Clarabel's own defaults (auto linear solver, chordal decomposition) and the
-        # full LMI: the settings and the form the paper-plant figures were measured with
-        # (the split form there: FFb +6.0 % against +1.9 %, EPAS +0.65 % against +0.45 %)
+        # the first start with the fast settings (:data:`_SETTINGS`, a :data:`_QUICK`
+        # first attempt) and Â projected out (:func:`_core`); the later ones, which only
+        # the hard plants reach, with Clarabel's own defaults (auto linear solver, chordal
+        # decomposition) and the full LMI: the settings and the form the paper-plant
+        # figures were measured with (the split form there: FFb +6.0 % against +1.9 %,
+        # EPAS +0.65 % against +0.45 %)
         fast = i_start == 0
         start_opts = settings if fast else dict(_DEFAULTS, **settings)
         cand, more = _passes(P0, b, nmeas, ncon, region, xy_bound, strict, start_opts,
                              backoff, conditioning, passes, autoscale, eq,
                              None if check is None else lambda g: check.within(g, pass_rtol),
-                             split=fast)
+                             fast=fast)
         if cand is not None:
             cand["bound"] = xy_bound
             if xy_bound != bound and solved_fallback is None:
@@ -466,13 +502,13 @@ class _RiccatiCheck:
 
 
 def _passes(P, b, nmeas, ncon, region, bound, strict, settings, backoff, conditioning,
-            passes: int, autoscale: bool, equilibrate: bool, good_enough, split: bool):
+            passes: int, autoscale: bool, equilibrate: bool, good_enough, fast: bool):
     """Solve, re-balance and re-solve; the best verified pass and a history of all.
 
     ``autoscale``: start from unit-norm control/measurement channels and an Osborne
     balancing of the states (else from the plant's own coordinates). ``good_enough(g)``:
     stop at a pass whose verified norm g it accepts (within the back-off of γ*).
-    ``split``: solve with Â projected out (:func:`_core`)."""
+    ``fast``: solve with Â projected out and a quick first attempt (:func:`_core`)."""
     import control
 
     from sysid.controllers.lft import closed_loop_check
@@ -505,7 +541,7 @@ def _passes(P, b, nmeas, ncon, region, bound, strict, settings, backoff, conditi
 
     for k in range(passes + 1):
         res = _core(Ti @ A @ T, Ti @ B1, Ti @ B2s, C1 @ T, C2s @ T, D11, D12s, D21s,
-                    region, bound, strict, opts, backoff, conditioning, verify, split)
+                    region, bound, strict, opts, backoff, conditioning, verify, fast)
         tag = (f"{'scaled' if autoscale else 'plain'} eq={'on' if equilibrate else 'off'} "
                f"pass {k}: {res['status']}")
         if res.get("K") is None:
@@ -571,22 +607,24 @@ def _balancing(X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _core(A, B1, B2, C1, C2, D11, D12, D21, region, bound, strict, solver_opts,
-          backoff, conditioning, verify, split: bool = False) -> dict[str, Any]:
+          backoff, conditioning, verify, fast: bool = False) -> dict[str, Any]:
     """One pass: minimize γ, recover and verify (``verify(K) -> norm``, inf if unstable);
     the conditioning solve at (1 + backoff)·γ_min only if that controller misses γ_min by
     more than it; the better verified of the two is returned.
 
-    With ``split`` (and no region), Â is projected out of the SDP and formed afterwards
-    (:func:`_free_block`): the bounded-real LMI, rows [x_Y, x_X, w, z], has Â alone in
-    its (x_X, x_Y) block, so it holds for some Â iff its two principal sub-LMIs without
-    the x_X rows and without the x_Y rows hold (projection lemma, Gahinet & Apkarian
-    1994, §4). The same γ optimum and the same X, Y, B̂, Ĉ, D̂, from a smaller problem:
-    n² fewer variables and two blocks of n + n_w + n_z instead of one of 2n + n_w + n_z
-    (n = 15: 272 variables against 497; Clarabel 0.36 s against 0.69 s on one plant)."""
+    With ``fast``, the γ-min solve is first the quick attempt (:data:`_QUICK`), kept when
+    its controller meets γ_min up to the back-off, and (with no region) Â is projected
+    out of the SDP and formed afterwards (:func:`_free_block`): the bounded-real LMI, rows
+    [x_Y, x_X, w, z], has Â alone in its (x_X, x_Y) block, so it holds for some Â iff its
+    two principal sub-LMIs without the x_X rows and without the x_Y rows hold (projection
+    lemma, Gahinet & Apkarian 1994, §4). The same γ optimum and the same X, Y, B̂, Ĉ, D̂,
+    from a smaller problem: n² fewer variables and two blocks of n + n_w + n_z instead of
+    one of 2n + n_w + n_z (n = 15: 272 variables against 497; Clarabel 0.36 s against
+    0.69 s on one plant)."""
     n = A.shape[0]
     nu, ny = B2.shape[1], C2.shape[0]
     In = np.eye(n)
-    split = split and region is None
+    split = fast and region is None
 
     def build(with_t: bool) -> _Lmis:
         names = ([("X", n), ("Y", n)] + ([] if split else [("Ah", (n, n))])
@@ -637,18 +675,25 @@ def _core(A, B1, B2, C1, C2, D11, D12, D21, region, bound, strict, solver_opts,
         return [v[name] for name in ("X", "Y", "Ah", "Bh", "Ch", "Dh")]
 
     p = build(False)
-    status1, x = p.solve({"g": 1.0}, solver_opts)
-    info: dict[str, Any] = {"status": status1}
-    if x is None:
-        return info
-    gmin = float(p.value(x, "g")[0, 0])
-    info["gamma_min"] = gmin
-    # the γ-min solution's controller first: where it meets γ_min up to the back-off, the
-    # conditioning solve is not needed (one solve, as the references do)
-    cand = _recover(A, B2, C2, *values(p, x))
-    g_cand = verify(cand["K"])
-    info.update(cand, gamma=gmin, gamma_verified=g_cand, status=status1)
-    if not conditioning or g_cand <= gmin * (1 + backoff):
+    info: dict[str, Any] = {}
+    for quick in (True, False) if fast else (False,):
+        status1, x = p.solve({"g": 1.0}, solver_opts, quick=quick)
+        info["status"] = status1
+        if x is None:
+            continue
+        gmin = float(p.value(x, "g")[0, 0])
+        info["gamma_min"] = gmin
+        # the γ-min solution's controller first: where it meets γ_min up to the back-off,
+        # the conditioning solve is not needed (one solve, as the references do); a quick
+        # solution is kept only then, else the γ-min solve is run in full
+        cand = _recover(A, B2, C2, *values(p, x))
+        g_cand = verify(cand["K"])
+        info.update(cand, gamma=gmin, gamma_verified=g_cand, status=status1)
+        if g_cand <= gmin * (1 + backoff):
+            return info
+        if not quick:
+            break
+    if x is None or not conditioning:
         return info
     p2 = build(True)
     Lg = p2.lmi([1])  # γ ≤ (1 + backoff)·γ_min
@@ -711,7 +756,7 @@ def _bounded_real(p: _Lmis, A, B1, B2, C1, C2, D11, D12, D21, strict: float,
 def _free_block(A, B1, B2, C1, C2, D11, D12, D21, values: dict[str, np.ndarray],
                 gamma: float, strict: float) -> np.ndarray:
     """Â for the split LMIs' solution ``values`` (X, Y, B̂, Ĉ, D̂; :func:`_core` with
-    ``split``).
+    ``fast``).
 
     With the bounded-real LMI plus εI (ε = ``strict``, the margin the sub-LMIs were solved
     with) as [[P, Mᵀ, S_Y], [M, R, S_X], [S_Yᵀ, S_Xᵀ, T]] (rows x_Y, x_X, (w, z)) and

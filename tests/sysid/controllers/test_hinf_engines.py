@@ -229,14 +229,119 @@ def test_split_form_agrees_with_the_full_lmi():
             g, margin, _ = closed_loop_check(P, control.ss(*K), nm, nc)
             return g if margin < 0 else np.inf
 
-        split = lmi._core(*args, None, None, 1e-8, {}, 0.005, True, verify, split=True)
-        full = lmi._core(*args, None, None, 1e-8, {}, 0.005, True, verify, split=False)
+        split = lmi._core(*args, None, None, 1e-8, {}, 0.005, True, verify, fast=True)
+        full = lmi._core(*args, None, None, 1e-8, {}, 0.005, True, verify, fast=False)
         assert split["gamma_verified"] <= split["gamma_min"] * 1.005 * (1 + 1e-6), seed
         if split["status"] == full["status"] == "optimal":
             solved += 1
             np.testing.assert_allclose(split["gamma_min"], full["gamma_min"], rtol=1e-5)
             assert split["gamma_verified"] >= full["gamma_min"] * (1 - 1e-5)
     assert solved >= 2, solved  # 4 of the 8 on the Haswell kernel, 3 on Sandybridge (measured)
+
+
+def _core_on_seed(seed: int, **kw):
+    """lmi._core on seeded_regular_plant(seed), unscaled, and its verify function."""
+    from sysid.controllers import lmi
+    from sysid.controllers.augmentation import partition
+
+    P, nm, nc = seeded_regular_plant(seed)
+    b = partition(P, nm, nc)
+    args = [b[k] for k in ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21")]
+
+    def verify(K):
+        g, margin, _ = closed_loop_check(P, control.ss(*K), nm, nc)
+        return g if margin < 0 else np.inf
+
+    return lmi._core(*args, None, None, 1e-8, {}, 0.005, True, kw.pop("verify", verify),
+                     **kw)
+
+
+class _Recording:
+    """Clarabel's solver, recording (iterative refinement on?, status) of every solve;
+    ``force`` rewrites the status of the solves without refinement (the quick ones)."""
+
+    def __init__(self, real, calls, force=None):
+        self.real, self.calls, self.force = real, calls, force
+
+    def __call__(self, P, q, A, b, cones, settings):
+        solver, calls, force = self.real(P, q, A, b, cones, settings), self.calls, self.force
+        refine = settings.iterative_refinement_enable
+
+        class Solve:
+            def solve(self):
+                sol = solver.solve()
+                status = force if force is not None and not refine else str(sol.status)
+                calls.append((refine, status))
+                return type("Solution", (), {"status": status, "x": sol.x})()
+        return Solve()
+
+
+def test_the_quick_attempt_agrees_with_the_full_solve(monkeypatch):
+    """The first start's quick attempt (lmi._QUICK: no iterative refinement, tolerances
+    1e-8) is kept only "Solved" and with a controller that meets its γ_min up to the
+    back-off; where it is kept, its γ_min agrees with the full solve's (lmi._SETTINGS,
+    1e-9) to 1e-5 relative, the agreement of two Clarabel optima of the same LMIs at
+    these tolerances (as the split form's), and the solve ran without refinement."""
+    import clarabel
+
+    from sysid.controllers import lmi
+
+    real = clarabel.DefaultSolver
+    kept = 0
+    for seed in range(8):
+        calls = []
+        monkeypatch.setattr(clarabel, "DefaultSolver", _Recording(real, calls))
+        quick = _core_on_seed(seed, fast=True)
+        with monkeypatch.context() as m:  # the quick attempt made the full one
+            m.setattr(lmi, "_QUICK", {})
+            full = _core_on_seed(seed, fast=True)
+        if calls[0] == (False, "Solved") and quick["status"] == "optimal" \
+                and quick["gamma_verified"] <= quick["gamma_min"] * 1.005:
+            kept += 1
+            assert calls[1][0] is True  # the next solve is the full one's
+            if full["status"] == "optimal":
+                np.testing.assert_allclose(quick["gamma_min"], full["gamma_min"], rtol=1e-5)
+        else:  # not kept: the full γ-min solve followed, with refinement
+            assert any(refine for refine, _ in calls[1:]), (seed, calls)
+    assert kept >= 2, kept  # 5 of the 8 on the Haswell kernel, 3 on Sandybridge (measured)
+
+
+def test_a_quick_solve_is_kept_only_solved_and_verified(monkeypatch):
+    """A quick solve that ends AlmostSolved, or whose controller misses γ_min by more than
+    the back-off, is dropped: the γ-min solve is run again in full, and its result is the
+    one without the quick attempt."""
+    import clarabel
+
+    from sysid.controllers import lmi
+
+    real = clarabel.DefaultSolver
+    seed = 0
+    with monkeypatch.context() as m:
+        m.setattr(lmi, "_QUICK", {"iterative_refinement_enable": False, "max_iter": 0})
+        reference = _core_on_seed(seed, fast=True)  # the quick attempt fails at once
+    calls = []
+    monkeypatch.setattr(clarabel, "DefaultSolver",
+                        _Recording(real, calls, force="AlmostSolved"))
+    res = _core_on_seed(seed, fast=True)
+    assert calls[0] == (False, "AlmostSolved") and calls[1][0] is True
+    np.testing.assert_allclose(res["gamma_min"], reference["gamma_min"], rtol=1e-12)
+
+    calls.clear()
+    monkeypatch.setattr(clarabel, "DefaultSolver", _Recording(real, calls))
+    P, nm, nc = seeded_regular_plant(seed)
+    verified = []
+
+    def verify_missing_first(K):  # the quick solution's controller "misses"
+        verified.append(K)
+        if len(verified) == 1:
+            return np.inf
+        g, margin, _ = closed_loop_check(P, control.ss(*K), nm, nc)
+        return g if margin < 0 else np.inf
+
+    res = _core_on_seed(seed, fast=True, verify=verify_missing_first)
+    assert calls[0] == (False, "Solved") and calls[1][0] is True
+    np.testing.assert_allclose(res["gamma_min"], reference["gamma_min"], rtol=1e-12)
+    assert res["gamma_verified"] <= res["gamma_min"] * 1.005
 
 
 def test_a_failed_solve_is_not_retried_with_the_same_settings(monkeypatch):
