@@ -676,11 +676,14 @@ def _core(A, B1, B2, C1, C2, D11, D12, D21, region, bound, strict, solver_opts,
 
     p = build(False)
     info: dict[str, Any] = {}
+    x = None
     for quick in (True, False) if fast else (False,):
-        status1, x = p.solve({"g": 1.0}, solver_opts, quick=quick)
-        info["status"] = status1
-        if x is None:
+        status, solution = p.solve({"g": 1.0}, solver_opts, quick=quick)
+        if solution is None:  # a quick solution that missed is kept if the full one fails:
+            if x is None:     # the conditioning solve starts from it
+                info["status"] = status
             continue
+        status1, x = status, solution
         gmin = float(p.value(x, "g")[0, 0])
         info["gamma_min"] = gmin
         # the γ-min solution's controller first: where it meets γ_min up to the back-off,

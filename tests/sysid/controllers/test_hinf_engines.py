@@ -258,19 +258,21 @@ def _core_on_seed(seed: int, **kw):
 
 class _Recording:
     """Clarabel's solver, recording (iterative refinement on?, status) of every solve;
-    ``force`` rewrites the status of the solves without refinement (the quick ones)."""
+    ``force`` rewrites the status of the solves without refinement (the quick ones),
+    ``force_full`` that of the others."""
 
-    def __init__(self, real, calls, force=None):
-        self.real, self.calls, self.force = real, calls, force
+    def __init__(self, real, calls, force=None, force_full=None):
+        self.real, self.calls, self.force = real, calls, {False: force, True: force_full}
 
     def __call__(self, P, q, A, b, cones, settings):
-        solver, calls, force = self.real(P, q, A, b, cones, settings), self.calls, self.force
+        solver, calls = self.real(P, q, A, b, cones, settings), self.calls
         refine = settings.iterative_refinement_enable
+        force = self.force[bool(refine)]
 
         class Solve:
             def solve(self):
                 sol = solver.solve()
-                status = force if force is not None and not refine else str(sol.status)
+                status = force if force is not None else str(sol.status)
                 calls.append((refine, status))
                 return type("Solution", (), {"status": status, "x": sol.x})()
         return Solve()
@@ -342,6 +344,16 @@ def test_a_quick_solve_is_kept_only_solved_and_verified(monkeypatch):
     assert calls[0] == (False, "Solved") and calls[1][0] is True
     np.testing.assert_allclose(res["gamma_min"], reference["gamma_min"], rtol=1e-12)
     assert res["gamma_verified"] <= res["gamma_min"] * 1.005
+
+    # the full solves all fail after such a quick one: the quick solution is what is left
+    calls.clear()
+    verified.clear()
+    monkeypatch.setattr(clarabel, "DefaultSolver",
+                        _Recording(real, calls, force_full="NumericalError"))
+    res = _core_on_seed(seed, fast=True, verify=verify_missing_first)
+    assert calls[0] == (False, "Solved") and all(refine for refine, _ in calls[1:])
+    assert res["K"] is not None and np.isinf(res["gamma_verified"])
+    assert res["status"].startswith("optimal (conditioning solver_error")
 
 
 def test_a_failed_solve_is_not_retried_with_the_same_settings(monkeypatch):
