@@ -694,8 +694,6 @@ def _core(A, B1, B2, C1, C2, D11, D12, D21, region, bound, strict, solver_opts,
         info.update(cand, gamma=gmin, gamma_verified=g_cand, status=status1)
         if g_cand <= gmin * (1 + backoff):
             return info
-        if not quick:
-            break
     if x is None or not conditioning:
         return info
     p2 = build(True)

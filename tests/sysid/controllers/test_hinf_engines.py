@@ -216,21 +216,10 @@ def test_split_form_agrees_with_the_full_lmi():
     relative; on every plant the split's controller, with the closed-form Â, stabilizes
     the loop at a norm recomputed by SLICOT's ab13dd that meets its own γ_min up to the
     back-off."""
-    from sysid.controllers import lmi
-    from sysid.controllers.augmentation import partition
-
     solved = 0
     for seed in range(8):
-        P, nm, nc = seeded_regular_plant(seed)
-        b = partition(P, nm, nc)
-        args = [b[k] for k in ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21")]
-
-        def verify(K, P=P, nm=nm, nc=nc):
-            g, margin, _ = closed_loop_check(P, control.ss(*K), nm, nc)
-            return g if margin < 0 else np.inf
-
-        split = lmi._core(*args, None, None, 1e-8, {}, 0.005, True, verify, fast=True)
-        full = lmi._core(*args, None, None, 1e-8, {}, 0.005, True, verify, fast=False)
+        split = _core_on_seed(seed, fast=True)
+        full = _core_on_seed(seed, fast=False)
         assert split["gamma_verified"] <= split["gamma_min"] * 1.005 * (1 + 1e-6), seed
         if split["status"] == full["status"] == "optimal":
             solved += 1
@@ -240,7 +229,8 @@ def test_split_form_agrees_with_the_full_lmi():
 
 
 def _core_on_seed(seed: int, **kw):
-    """lmi._core on seeded_regular_plant(seed), unscaled, and its verify function."""
+    """lmi._core on seeded_regular_plant(seed), unscaled, with a controller verified by
+    SLICOT's ab13dd on the plant (``verify=`` replaces that)."""
     from sysid.controllers import lmi
     from sysid.controllers.augmentation import partition
 
