@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 
 from sysid.cli import main
-from tests.sysid.fleet_data import (
+from tests.sysid.fleet.fleet_data import (
     C_TB_HIGH,
     ERRORS,
     FIT_FAILED,

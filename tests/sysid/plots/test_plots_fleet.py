@@ -12,7 +12,7 @@ import pytest
 
 from sysid.errors import ParameterError
 from sysid.plots import fleet as F
-from tests.sysid.fleet_data import (
+from tests.sysid.fleet.fleet_data import (
     C_TB_HIGH,
     ERRORS,
     FIT_FAILED,

@@ -14,7 +14,7 @@ import pytest
 from sysid.errors import ParameterError
 from sysid.fleet.limits import Limits, flag_outliers, read_limits
 from sysid.report import fleet
-from tests.sysid.fleet_data import (
+from tests.sysid.fleet.fleet_data import (
     C_TB_HIGH,
     ERRORS,
     FIT_FAILED,

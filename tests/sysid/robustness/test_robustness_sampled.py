@@ -248,7 +248,7 @@ def shipped_fits(tmp_path_factory):
     from sysid.cli import main
     from sysid.io.paramfile import read_parameter_file
 
-    data = Path(__file__).resolve().parents[2] / "datasets"
+    data = Path(__file__).resolve().parents[3] / "datasets"
     out = tmp_path_factory.mktemp("fits")
     logs = [data / "epas_open_loop_p11_bundled_zstd.mcap",
             data / "ffb_closed_loop_p23_bundled_zstd.mcap"]
