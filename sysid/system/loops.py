@@ -50,7 +50,13 @@ import scipy.linalg
 from sysid.errors import ParameterError
 from sysid.frozen import freeze_fields
 from sysid.system.model import OUTPUTS as PLANT_OUTPUTS
-from sysid.system.model import SteeringModel, check_freq_hz, measurement_matrix, plant_matrices
+from sysid.system.model import (
+    STATES,
+    SteeringModel,
+    check_freq_hz,
+    measurement_matrix,
+    plant_matrices,
+)
 from sysid.system.parameters import SteeringParameters
 
 CL_OUTPUTS = (*PLANT_OUTPUTS, "M_mot", "e")
@@ -58,6 +64,28 @@ CL_OUTPUTS = (*PLANT_OUTPUTS, "M_mot", "e")
 LOOP_OUTPUTS = (*PLANT_OUTPUTS, "M_mot")
 #: Number of measured plant outputs a controller sees: θp, ωp, M_tb.
 N_MEASURED = 3
+
+# -- block offsets of the closed-loop state and of the controller's input ---------------------
+#: The plant state x = [θs, ωs, θp, ωp] of eq. (2). It is the first block of every
+#: closed-loop state that :func:`close_loop`, :func:`closed_loop_p`, :func:`loop_matrix_p` and
+#: :func:`sampled_loop` build, X = [x, xk] (the controller's states xk follow; the sampled
+#: loop with ``delay`` appends the delayed measurements after xk).
+PLANT_STATES = STATES
+#: Number of plant states: X[:N_PLANT_STATES] is x, X[N_PLANT_STATES:] the controller's part.
+N_PLANT_STATES = len(PLANT_STATES)
+#: Index of θp in x: X[THETA_P_STATE:N_PLANT_STATES] is the pinion block [θp, ωp], the part
+#: of the plant that stays coupled to the controller as p = 1/(J_s + J_arm) → 0 (Remark 3.2).
+THETA_P_STATE = PLANT_STATES.index("theta_p")
+#: The inputs v of a controller with one reference channel, in order: the reference
+#: (θp,ref, or M_tb,ref for the torque controller), then the measured outputs
+#: y_m = [θp, ωp, M_tb], the rows of :func:`~sysid.system.model.measurement_matrix`.
+CONTROLLER_INPUTS = ("theta_p_ref", "theta_p", "omega_p", "M_tb")
+#: Number of reference channels in :data:`CONTROLLER_INPUTS`.
+N_REF = len(CONTROLLER_INPUTS) - N_MEASURED
+#: v[MEASURED_INPUTS] = y_m: the columns of a controller's B and D that read the plant.
+MEASURED_INPUTS = slice(N_REF, N_REF + N_MEASURED)
+#: Index of the reference, θp, ωp and M_tb in v = :data:`CONTROLLER_INPUTS`.
+REF_INPUT, THETA_P_INPUT, OMEGA_P_INPUT, M_TB_INPUT = range(len(CONTROLLER_INPUTS))
 
 
 class Realizable(Protocol):
