@@ -1,9 +1,9 @@
 """Coverage of the fit's standard errors, every route, and the false-alarm rate of "logs disagree".
 
-For each route of :mod:`sysid.coverage` (open loop, indirect and direct closed
-loop, two logs jointly, per file) and each noise level (the shipped logs'
-sensor and rack-load noise times 1 and 5), seeded trials of a randomly
-scaled plant; printed per parameter: the fraction of estimates within
+For each route of the harness ``tests/sysid/identification/coverage_harness.py``
+(open loop, indirect and direct closed loop, two logs jointly, per file) and
+each noise level (the shipped logs' sensor and rack-load noise times 1 and 5),
+seeded trials of a randomly scaled plant; printed per parameter: the fraction of estimates within
 ±1.96 σ of the truth (nominal 0.95), within ±1 σ (0.68), the mean and the
 spread of the z-scores; and the pooled fraction. Then the "logs disagree"
 test over pairs of logs of one plant (false alarms; stated rate at most 1 %), of
@@ -24,9 +24,15 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+# The study's harness lives with the tests that run a few of its seeds; run as
+# ``python benchmarks/coverage_fit.py`` the repository root is not on sys.path.
+_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+if _ROOT not in sys.path:
+    sys.path.insert(0, _ROOT)
+
 
 def _trial(args):
-    from sysid.coverage import trial
+    from tests.sysid.identification.coverage_harness import trial
 
     route, seed, scale = args
     try:
@@ -36,14 +42,14 @@ def _trial(args):
 
 
 def _pair(args):
-    from sysid.coverage import disagreement_trial
+    from tests.sysid.identification.coverage_harness import disagreement_trial
 
     seed, ratio = args
     return disagreement_trial(seed, ratio)
 
 
 def main(argv=None) -> int:
-    from sysid.coverage import ROUTES
+    from tests.sysid.identification.coverage_harness import ROUTES
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--routes", default=",".join(ROUTES))

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import sysid
-from sysid.coverage import ROUTES, disagreement_trial, trial
 from sysid.identification.fitter import DISAGREE_ALPHA
 from sysid.identification.pipeline import fit_logs
+from tests.sysid.identification.coverage_harness import ROUTES, disagreement_trial, trial
 
 DATASETS = Path(sysid.__file__).parents[1] / "datasets"
 

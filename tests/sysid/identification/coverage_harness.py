@@ -16,7 +16,11 @@ estimate, its standard error and the truth. Over many seeds the fraction with
 EPAS rack-load noise. :func:`disagreement_trial` runs the "logs disagree"
 test on two logs of one plant, or of two plants whose c_tb differ.
 
-``benchmarks/coverage_fit.py`` runs the study; the slow tests run a few seeds.
+``benchmarks/coverage_fit.py`` runs the study; the slow tests
+(``test_statistics.py``) run a few seeds. A test harness, not library code: it
+lives beside the tests that use it and is imported as
+``tests.sysid.identification.coverage_harness`` with the repository root on
+``sys.path``.
 """
 
 from __future__ import annotations
