@@ -1,4 +1,4 @@
-"""Shared test configuration: matplotlib off-screen, paths to shared data."""
+"""Shared test configuration: matplotlib off-screen, the path to the real data."""
 
 import os
 from pathlib import Path
@@ -22,12 +22,11 @@ def pytest_configure(config):
             os.environ.setdefault(name, "1")
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = REPO.parent / "shared"
-REAL_DATA = SHARED / "data" / "real"
+#: Public real measurements the repository holds (see datasets/real/ATTRIBUTION.md).
+REAL_DATA = REPO / "datasets" / "real"
 
 
 @pytest.fixture(scope="session")
 def real_data_dir() -> Path:
-    if not REAL_DATA.is_dir():
-        pytest.skip(f"shared real data not found at {REAL_DATA}")
+    """``datasets/real/`` of this checkout: the real measurements (always present)."""
     return REAL_DATA
