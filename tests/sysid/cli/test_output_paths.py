@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from sysid.cli import _reason, main
+from sysid.cli import main
 from sysid.io.paramfile import read_parameter_file
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -133,13 +133,29 @@ def test_fit_checks_the_system_directory_before_fitting(tmp_path, capsys, blocke
     assert "NOT A RESULT" not in err
 
 
-def test_os_errors_are_one_line_without_temporary_file_names(tmp_path):
-    tmp = tmp_path / ".parameters.toml.k2j3l.tmp"
-    assert _reason(PermissionError(13, "Permission denied", str(tmp))) == (
-        f"cannot write in {tmp_path}: Permission denied")
-    assert _reason(OSError(28, "No space left on device", str(tmp_path / "k.json"))) == (
-        f"{tmp_path / 'k.json'}: No space left on device")
-    assert _reason(FileExistsError("-o x: exists\nsecond line")) == "-o x: exists"
+@pytest.mark.parametrize("exc, line", [
+    (PermissionError(13, "Permission denied", ".parameters.toml.k2j3l.tmp"),
+     "cannot write in {out}: Permission denied"),
+    (OSError(28, "No space left on device", "k.json"), "{out}/k.json: No space left on device"),
+    (FileExistsError("-o x: exists\nsecond line"), "-o x: exists"),
+])
+def test_os_errors_are_one_line_without_temporary_file_names(tmp_path, capsys, monkeypatch,
+                                                             exc, line):
+    """A verb failing with an OS error: exit 2 and one line on stderr naming the file the
+    user asked for, never the atomic writer's temporary file."""
+    import sysid.cli.fit
+
+    out = tmp_path / "out"
+    if exc.filename:
+        exc.filename = str(out / exc.filename)
+
+    def failing(args):
+        raise exc
+
+    monkeypatch.setattr(sysid.cli.fit, "run", failing)
+    assert main(["fit", str(EPAS_LOG), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"sysid fit: error: {line.format(out=out)}\n"
 
 
 # --- 2. fit writes DIR/<system>/, however many systems -----------------------------------
