@@ -9,7 +9,8 @@ Engines
     exactly on the image of the disc under λ = μ/(1 − hμ/2)
     (:func:`sysid.controllers.riccati.disc_to_lhp`).
 ``"lmi"``
-    Gahinet & Apkarian (1994) with cvxpy + Clarabel (:mod:`sysid.controllers.lmi`),
+    Gahinet & Apkarian (1994) solved by Clarabel directly, its conic form built by hand
+    (:mod:`sysid.controllers.lmi`; cvxpy is not used),
     scaled, re-balanced and checked against the Riccati γ*; the disc through the same
     exact map, or (``region_form="chilali"``) the region LMI of Chilali & Gahinet (1996).
 
