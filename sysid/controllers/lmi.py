@@ -33,15 +33,22 @@ engine instead (``region_form="mobius"``); the congruent form above is
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
+import math
 import time
 import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from sysid.errors import InfeasibleError, VerificationError
+from sysid.controllers import riccati
+from sysid.controllers.options import with_overrides
+from sysid.errors import InfeasibleError, ParameterError, VerificationError
+from sysid.frozen import read_only
 
 log = logging.getLogger(__name__)
 
@@ -56,40 +63,26 @@ def _blocks(P, nmeas: int, ncon: int) -> dict[str, np.ndarray]:
     return partition(P, nmeas, ncon)
 
 
-#: Clarabel settings of every solve. ``faer`` on one thread: the KKT systems here are small
-#: and dense, where a second thread only waits on a busy core (measured 14–25 ms against
-#: 28–62 ms per iteration at n = 15, 2 cores under load). No chordal decomposition: the
-#: sparse identity blocks of [[Y, I], [I, X]] invite one that only adds overlapping cones
-#: (9 random plants: 2.5 s against 3.7 s in all, and rand04 +0.00 % against +0.50 %).
+#: Clarabel settings of every solve: ``faer`` on one thread and no chordal decomposition,
+#: the faster on these small dense problems (measured: docs/hinf-reproduction.md).
 _SETTINGS = {"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9, "max_iter": 500,
              "direct_solve_method": "faer", "max_threads": 1,
              "chordal_decomposition_enable": False}
-#: Clarabel's own defaults for the keys :data:`_SETTINGS` changes (the later starts). The
-#: paper plants' iterates depend on the thread count: on one thread (half the CPU time)
-#: γ over γ* was +0.67 / +2.38 / +5.76 / +1.10 % (EPAS, EPAS disc, FFb, FFb disc) against
-#: +0.45 / +0.44 / +1.93 / +1.85 % with every core (docs/hinf-reproduction.md).
+#: Clarabel's own defaults for the keys :data:`_SETTINGS` changes (the later starts: the
+#: settings the paper-plant figures were measured with; docs/hinf-reproduction.md).
 _DEFAULTS = {"direct_solve_method": "auto", "max_threads": 0,
              "chordal_decomposition_enable": True}
-#: The retries after a failed first solve: QDLDL with chordal decomposition (the settings
-#: through cvxpy before; faer ends in NumericalError on every unbounded start of the paper
-#: plants), then looser tolerances and more regularization.
+#: The retries after a failed first solve: QDLDL with chordal decomposition, then looser
+#: tolerances and more regularization (faer fails on the paper plants' unbounded starts).
 _FALLBACKS = ({"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9, "max_iter": 500,
                "direct_solve_method": "qdldl"},
               {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7, "max_iter": 500,
                "static_regularization_constant": 1e-7, "chordal_decomposition_enable": False,
                "direct_solve_method": "qdldl"})
 #: The first start's first γ-min solve (:func:`_core`), kept only when it ends "Solved"
-#: and its controller meets γ_min up to the back-off; else the solve is run again with
-#: :data:`_SETTINGS`, along the path it took before. Iterative refinement was 40 % of
-#: Clarabel's time on the plants solved in 11–20 iterations (its residual products and
-#: second solves). Without it the iterates are the same until the residuals reach
-#: ≈ 1e-8; then the hard plants crawl (81 iterations became 487), hence tolerances 1e-8
-#: and the cap. Measured on the first solves of 30 random and 5 textbook plants, of
-#: which 17 end "Solved" with refinement: without it, 14 at 1e-9 (SGC97 Ex. 7
-#: AlmostSolved after 60 iterations against 21), 28 at 1e-8 and 30 at 1e-7; but at 1e-7
-#: 8 controllers miss γ_min by more than the back-off (+0.5 % through the conditioning
-#: solve), at 1e-8 one. At 1e-8 the slowest plant that dkpy also solves takes 32
-#: iterations (rand04); 2 of the 28 take more than 40.
+#: and its controller meets γ_min up to the back-off: no iterative refinement (most of
+#: Clarabel's time on easy plants), hence tolerances 1e-8 and an iteration cap
+#: (measured: docs/hinf-reproduction.md, "LMI engine: solver settings").
 _QUICK = {"iterative_refinement_enable": False, "max_iter": 40,
           "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8}
 _STATUS = {"Solved": "optimal", "AlmostSolved": "optimal_inaccurate"}
@@ -239,17 +232,200 @@ class LmiAccuracyWarning(UserWarning):
 GAMMA_RTOL = 0.01
 
 #: Bounds on X and Y tried, in the scaled coordinates, when the unbounded problem fails or
-#: ends above the stated accuracy (FFb eq. 16 with the disc: γ +4.7 % at 1e6, +19 % at 1e4).
+#: ends above the stated accuracy (the paper plants' near-optimal X, Y are unbounded).
 FALLBACK_BOUNDS = (1e6, 1e4)
 
+#: The region forms of :func:`lmi_hinf`.
+REGION_FORMS = ("mobius", "chilali")
 
-def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
-             backoff: float = 0.005, bound: float | None = None, scale: bool = True,
-             balance_passes: int = 6, conditioning: bool = True,
-             solver_opts: dict[str, Any] | None = None, strict: float = 1e-8,
-             freq_scale: float | str | None = "auto", region_form: str = "mobius",
-             reference: bool = True) -> tuple[Any, float, dict]:
-    """LMI synthesis; returns (K, γ_design, info) with u = K ν (D22 handled by a loop shift).
+
+@dataclass(frozen=True)
+class LmiOptions:
+    """Options of :func:`lmi_hinf` (each also accepted as a keyword argument).
+
+    Attributes
+    ----------
+    gamma_max : float, default 1e7
+        Largest γ accepted.
+    backoff : float, default 0.005
+        Relative γ back-off of the conditioning step, run only when the γ-min solution's
+        controller misses γ_min by more than it; that step's γ_design = (1 + backoff)·γ_min.
+    bound : float, optional
+        Bound on X and Y (in the scaled coordinates of each pass). Unbounded by default,
+        with :data:`FALLBACK_BOUNDS` tried in turn if no unbounded start gives a controller
+        within :data:`GAMMA_RTOL` of γ*, until one gives a controller.
+    scale : bool, default True
+        Scaling and balancing passes (steps 1–2 of :func:`lmi_hinf`).
+    balance_passes : int, default 6
+        Number of re-balanced passes after the first.
+    conditioning : bool, default True
+        Run the second, conditioning solve of each pass.
+    solver_opts : mapping, default {}
+        Extra Clarabel settings (read-only); ``equilibrate_enable`` chooses the first
+        starts' equilibration.
+    strict : float, default 1e-8
+        Relative strictness margin of the LMIs.
+    freq_scale : float, "auto" or None, default "auto"
+        Solve for G(ω0·s) instead of G(s), ω0 = ``freq_scale`` rad/s (A/ω0, B/√ω0, C/√ω0:
+        the H∞ norm is unchanged) and map the controller back. ``"auto"``: ω0 = the largest
+        |eigenvalue| of A, which brings the plant's fastest mode to 1 (measured on the
+        paper plants: docs/hinf-reproduction.md).
+    region_form : {"mobius", "chilali"}, default "mobius"
+        How a region is imposed (:func:`lmi_hinf`).
+    reference : bool, default True
+        Compare with the Riccati γ* (step 3 of :func:`lmi_hinf`).
+
+    Raises
+    ------
+    ParameterError
+        A value out of its range.
+
+    Examples
+    --------
+    >>> LmiOptions(backoff=0.01).balance_passes
+    6
+    >>> LmiOptions(region_form="circle")
+    Traceback (most recent call last):
+    ...
+    sysid.errors.ParameterError: lmi: region_form: expected 'mobius' or 'chilali', got 'circle'
+    """
+
+    gamma_max: float = 1e7
+    backoff: float = 0.005
+    bound: float | None = None
+    scale: bool = True
+    balance_passes: int = 6
+    conditioning: bool = True
+    solver_opts: Mapping[str, Any] = field(default_factory=dict)
+    strict: float = 1e-8
+    freq_scale: float | str | None = "auto"
+    region_form: str = "mobius"
+    reference: bool = True
+
+    def __post_init__(self) -> None:
+        if self.region_form not in REGION_FORMS:
+            raise ParameterError(f"lmi: region_form: expected 'mobius' or 'chilali', got "
+                                 f"{self.region_form!r}")
+        for key in ("gamma_max", "backoff", "strict"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int | float) \
+                    or not math.isfinite(value) or value < 0 or (key == "gamma_max"
+                                                                 and value == 0):
+                raise ParameterError(f"lmi: {key}: expected a finite number "
+                                     f"{'> 0' if key == 'gamma_max' else '>= 0'}, "
+                                     f"got {value!r}")
+        if self.bound is not None and not _positive(self.bound):
+            raise ParameterError(f"lmi: bound: expected None or a finite number > 0, got "
+                                 f"{self.bound!r}")
+        if isinstance(self.balance_passes, bool) or not isinstance(self.balance_passes, int) \
+                or self.balance_passes < 0:
+            raise ParameterError(f"lmi: balance_passes: expected an integer >= 0, got "
+                                 f"{self.balance_passes!r}")
+        if not (self.freq_scale is None or self.freq_scale == "auto"
+                or _positive(self.freq_scale)):
+            raise ParameterError(f"lmi: freq_scale: expected 'auto', None or a finite "
+                                 f"number > 0 (rad/s), got {self.freq_scale!r}")
+        if not isinstance(self.solver_opts, Mapping | None):
+            raise ParameterError(f"lmi: solver_opts: expected a mapping of Clarabel "
+                                 f"settings, got {type(self.solver_opts).__name__}")
+        object.__setattr__(self, "solver_opts", read_only(dict(self.solver_opts or {})))
+
+
+def _positive(value: Any) -> bool:
+    return (not isinstance(value, bool) and isinstance(value, int | float)
+            and math.isfinite(value) and value > 0)
+
+
+@dataclass(frozen=True)
+class LmiDiagnostics(Mapping):
+    """What :func:`lmi_hinf` measured, read-only; also a mapping of the set fields (the
+    ``info`` of :class:`sysid.controllers.hinf.HinfResult` is built from it).
+
+    Attributes
+    ----------
+    engine : str
+        ``"clarabel"``.
+    scaled : bool
+        Scaling and balancing passes ran (``scale``).
+    balance_history : str
+        One entry per pass of every start, ``"; "``-separated.
+    status : str
+        The kept pass's solver status.
+    equilibration : bool
+        Clarabel's equilibration in the kept pass.
+    certificate : str
+        ``"lmi"``, or ``"verified norm (lmi solution inaccurate)"`` where the verified
+        norm is above the LMI γ.
+    solve_time_s : float
+    gamma_min, recovery_cond, X_norm, Y_norm : float or None
+        The kept pass's γ-min optimum, cond(I − XY) of the recovery, ‖X‖₂, ‖Y‖₂.
+    t_conditioning : float or None
+        max t of the conditioning solve, where its controller was kept.
+    bound : float or None
+        Bound on X, Y of the kept pass; ``bound_saturated``: whether it binds.
+    reference : bool
+        The Riccati γ* was consulted (``riccati_probes`` SLICOT calls);
+        ``gamma_riccati`` is γ* where it was searched (else None), ``gamma_riccati_lower``
+        the largest γ SLICOT refused, ``gamma_excess`` γ/γ* − 1 (or its bound
+        γ/γ_lower − 1 where one refusal settled the check); the last two None where SLICOT
+        gives no reference.
+    freq_scale : float or None
+        ω0 of a frequency-scaled solve, rad/s.
+    region_form : str or None
+        How the region was imposed, where ``region_form="mobius"`` mapped it.
+    """
+
+    engine: str
+    scaled: bool
+    balance_history: str
+    status: str
+    equilibration: bool
+    certificate: str
+    solve_time_s: float
+    gamma_min: float | None = None
+    recovery_cond: float | None = None
+    X_norm: float | None = None
+    Y_norm: float | None = None
+    t_conditioning: float | None = None
+    bound: float | None = None
+    bound_saturated: bool | None = None
+    reference: bool = False
+    gamma_riccati: float | None = None
+    gamma_riccati_lower: float | None = None
+    gamma_excess: float | None = None
+    riccati_probes: int | None = None
+    freq_scale: float | None = None
+    region_form: str | None = None
+
+    #: The keys in the order the engine's info dict had them.
+    _ORDER = ("engine", "scaled", "balance_history", "status", "equilibration", "gamma_min",
+              "recovery_cond", "X_norm", "Y_norm", "t_conditioning", "certificate", "bound",
+              "bound_saturated", "gamma_riccati", "gamma_riccati_lower", "gamma_excess",
+              "riccati_probes", "solve_time_s", "freq_scale", "region_form")
+
+    def _present(self, key: str) -> bool:
+        if key in ("gamma_riccati", "riccati_probes"):
+            return self.reference
+        if key in ("gamma_riccati_lower", "gamma_excess"):
+            return self.reference and getattr(self, key) is not None
+        return getattr(self, key) is not None
+
+    def __getitem__(self, key: str) -> Any:
+        if key not in self._ORDER or not self._present(key):
+            raise KeyError(key)
+        return getattr(self, key)
+
+    def __iter__(self):
+        return (key for key in self._ORDER if self._present(key))
+
+    def __len__(self) -> int:
+        return sum(1 for _ in self)
+
+
+def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, options: LmiOptions | None = None,
+             **overrides: Any) -> tuple[Any, float, LmiDiagnostics]:
+    """LMI synthesis; returns (K, γ_design, diagnostics) with u = K ν (D22 handled by a loop
+    shift).
 
     What makes it accurate on badly scaled plants (each step measured; see
     docs/hinf-reproduction.md):
@@ -268,17 +444,16 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
        above it, the passes are repeated from the plant's own coordinates, with Clarabel's
        equilibration switched the other way, and (without ``bound``) with the bounds
        :data:`FALLBACK_BOUNDS` on X and Y;
-    4. a γ still above γ*·(1 + GAMMA_RTOL) is reported (``info["gamma_excess"]``) with an
+    4. a γ still above γ*·(1 + GAMMA_RTOL) is reported (``gamma_excess``) with an
        :class:`LmiAccuracyWarning`, and a bound on X, Y that saturates is reported
-       (``info["bound_saturated"]``), as MATLAB's LMI log prints its f-radius saturation.
-       ``info["gamma_riccati"]`` is γ* where it was searched, else None, and
-       ``info["gamma_riccati_lower"]`` the largest γ SLICOT refused.
+       (``bound_saturated``), as MATLAB's LMI log prints its f-radius saturation.
 
     Parameters
     ----------
     P : control.StateSpace
         Continuous generalized plant.
     nmeas, ncon : int
+        Number of measurements (last outputs) and controls (last inputs).
     region : Disc, optional
         Closed-loop poles in |1 + hλ| ≤ 1. ``region_form="mobius"`` (default) solves the
         LMI on the exact image of the disc, λ = μ/(1 − hμ/2) (the same map as the Riccati
@@ -286,116 +461,157 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
         construction and γ the norm on the circle, an upper bound of the continuous norm by
         maximum modulus. ``"chilali"`` imposes the region LMI of Chilali & Gahinet (1996)
         in its congruent O(1) form instead (module docstring), sharing the Lyapunov matrix.
-    gamma_max : float
-    backoff : float, default 0.005
-        Relative γ back-off of the conditioning step, run only when the γ-min solution's
-        controller misses γ_min by more than it; that step's γ_design = (1 + backoff)·γ_min.
-    bound : float, optional
-        Bound on X and Y (in the scaled coordinates of each pass). Unbounded by default,
-        with :data:`FALLBACK_BOUNDS` tried in turn if no unbounded start gives a controller
-        within :data:`GAMMA_RTOL` of γ*, until one gives a controller.
-    scale : bool
-        Scaling and balancing passes (steps 1–2).
-    balance_passes : int
-        Number of re-balanced passes after the first.
-    conditioning : bool
-        Run the second, conditioning solve of each pass.
-    solver_opts : dict
-        Extra Clarabel settings.
-    strict : float
-        Relative strictness margin of the LMIs.
-    freq_scale : float, "auto" or None
-        Solve for G(ω0·s) instead of G(s), ω0 = ``freq_scale`` rad/s (A/ω0, B/√ω0,
-        C/√ω0: the H∞ norm is unchanged) and map the controller back. ``"auto"``: ω0 =
-        the largest |eigenvalue| of A, which brings the plant's fastest mode to 1 (the
-        paper plants: 200 / 298.8 rad/s; unbounded, EPAS +15 % → +0.4 % above γ*; measured
-        at ω0 = 300, FFb from solver failure to +5.1 %, while at 298.8 it still fails and
-        needs the bound fallback; the textbook cases are unchanged).
-    region_form : {"mobius", "chilali"}
-    reference : bool
-        Compare with the Riccati γ* (step 3).
+    options : LmiOptions, optional
+        Default ``LmiOptions()``.
+    **overrides
+        Any field of :class:`LmiOptions` (``backoff=0.01``, …), applied on ``options``.
+
+    Returns
+    -------
+    K : control.StateSpace
+    gamma : float
+        γ design: the larger of the LMI γ and the verified closed-loop norm.
+    diagnostics : LmiDiagnostics
 
     Raises
     ------
+    ParameterError
+        A discrete plant, ``nmeas``/``ncon`` not within the plant's channels, an unknown
+        keyword, an option out of range, or a ``freq_scale`` with the chilali region form.
     InfeasibleError
         No pass produced a stabilizing controller, or γ above ``gamma_max``.
+
+    Examples
+    --------
+    >>> import control
+    >>> P = control.augw(control.tf([1], [1, 1]), control.tf([1], [1, 1e-2]),
+    ...                  control.tf([0.1], [1]))
+    >>> lmi_hinf(P, 1, 1, backof=0.01)
+    Traceback (most recent call last):
+    ...
+    sysid.errors.ParameterError: lmi_hinf: unknown option 'backof' (options: gamma_max, \
+backoff, bound, scale, balance_passes, conditioning, solver_opts, strict, freq_scale, \
+region_form, reference)
     """
-    import control
-
-    from sysid.controllers import riccati
-
     t0 = time.perf_counter()
+    opts = with_overrides(options, LmiOptions, overrides, "lmi_hinf")
+    _check_problem(P, nmeas, ncon, region, opts)
+    if region is not None and opts.region_form == "mobius":
+        return _via_disc_map(P, nmeas, ncon, region, opts)
+    w0 = _frequency_scale(P, region, opts.freq_scale)
+    if w0 is not None:
+        return _via_frequency_scale(P, nmeas, ncon, w0, opts)
+    return _solve(P, nmeas, ncon, region, opts, t0)
+
+
+def _check_problem(P, nmeas: int, ncon: int, region, opts: LmiOptions) -> None:
+    """ParameterError for a problem :func:`lmi_hinf` cannot pose."""
     if P.dt not in (0, None):
-        raise InfeasibleError("lmi: only continuous plants are supported")
-    if region_form not in ("mobius", "chilali"):
-        raise InfeasibleError(f"lmi: region_form: expected 'mobius' or 'chilali', "
-                              f"got {region_form!r}")
-    # the two exact transformations below re-enter with the same options
-    same = dict(gamma_max=gamma_max, backoff=backoff, bound=bound, scale=scale,
-                balance_passes=balance_passes, conditioning=conditioning,
-                solver_opts=solver_opts, strict=strict, reference=reference)
-    if region is not None and region_form == "mobius":
-        Ks, gamma, info = lmi_hinf(riccati.disc_to_lhp(P, region.h), nmeas, ncon,
-                                   freq_scale=freq_scale, **same)
-        info["region_form"] = "mobius: lambda = mu/(1 - h mu/2), exact disc"
-        return riccati.disc_to_lhp(Ks, -region.h), gamma, info
+        raise ParameterError(f"lmi: only continuous plants are supported, got dt = {P.dt!r}")
+    for name, value, total, what in (("nmeas", nmeas, P.noutputs, "outputs"),
+                                     ("ncon", ncon, P.ninputs, "inputs")):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) \
+                or not 1 <= value < total:
+            raise ParameterError(f"lmi: {name}: expected an integer in [1, {total - 1}] "
+                                 f"(the plant has {total} {what}), got {value!r}")
+    if region is not None and not _positive(getattr(region, "h", None)):
+        raise ParameterError(f"lmi: region: expected a Disc or None, got {region!r}")
+    if region is not None and opts.region_form == "chilali" and opts.freq_scale not in (
+            None, "auto"):
+        raise ParameterError("lmi: freq_scale with the chilali region form is not supported")
+
+
+def _via_disc_map(P, nmeas: int, ncon: int, region, opts: LmiOptions):
+    """The region by the exact disc → half-plane map: solve on the image, map K back."""
+    Ks, gamma, diag = lmi_hinf(riccati.disc_to_lhp(P, region.h), nmeas, ncon, options=opts)
+    diag = dataclasses.replace(diag, region_form="mobius: lambda = mu/(1 - h mu/2), exact disc")
+    return riccati.disc_to_lhp(Ks, -region.h), gamma, diag
+
+
+def _frequency_scale(P, region, freq_scale) -> float | None:
+    """ω0 of the time scaling, or None (the chilali region is stated in the plant's time)."""
     if freq_scale == "auto" and region is not None:
-        freq_scale = None  # the Chilali–Gahinet region is stated in the plant's own time
+        return None
     if freq_scale == "auto":
         eig = np.abs(np.linalg.eigvals(np.asarray(P.A, dtype=float))) if P.nstates else [0]
         w0 = float(np.max(eig))
-        freq_scale = w0 if np.isfinite(w0) and abs(np.log10(max(w0, 1e-300))) > 0.3 else None
-    if freq_scale is not None:
-        if region is not None:
-            raise InfeasibleError("lmi: freq_scale with the chilali region form is not supported")
-        w0 = float(freq_scale)
-        r0 = np.sqrt(w0)
-        A, B, C, D = (np.asarray(m, dtype=float) for m in (P.A, P.B, P.C, P.D))
-        Ks, gamma, info = lmi_hinf(control.ss(A / w0, B / r0, C / r0, D), nmeas, ncon,
-                                   freq_scale=None, **same)
-        Ak, Bk, Ck, Dk = (np.atleast_2d(np.asarray(m, dtype=float)) for m in
-                          (Ks.A, Ks.B, Ks.C, Ks.D))
-        info["freq_scale"] = w0
-        return control.ss(Ak * w0, Bk * r0, Ck * r0, Dk), gamma, info
+        return w0 if np.isfinite(w0) and abs(np.log10(max(w0, 1e-300))) > 0.3 else None
+    return None if freq_scale is None else float(freq_scale)
+
+
+def _via_frequency_scale(P, nmeas: int, ncon: int, w0: float, opts: LmiOptions):
+    """Solve for G(ω0·s) (the H∞ norm unchanged) and map the controller back."""
+    import control
+
+    r0 = np.sqrt(w0)
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (P.A, P.B, P.C, P.D))
+    Ks, gamma, diag = lmi_hinf(control.ss(A / w0, B / r0, C / r0, D), nmeas, ncon,
+                               options=dataclasses.replace(opts, freq_scale=None))
+    Ak, Bk, Ck, Dk = (np.atleast_2d(np.asarray(m, dtype=float)) for m in
+                      (Ks.A, Ks.B, Ks.C, Ks.D))
+    diag = dataclasses.replace(diag, freq_scale=w0)
+    return control.ss(Ak * w0, Bk * r0, Ck * r0, Dk), gamma, diag
+
+
+def _solve(P, nmeas: int, ncon: int, region, opts: LmiOptions, t0: float):
+    """The engine proper on a continuous plant in its own time: every start, the best
+    verified controller, its diagnostics."""
+    import control
+
     b = _blocks(P, nmeas, ncon)
     P0 = control.ss(P.A, P.B, P.C, np.block([[b["D11"], b["D12"]],
                                              [b["D21"], np.zeros_like(b["D22"])]]))
-    check = _RiccatiCheck(P0, nmeas, ncon) if reference else None
-    info: dict[str, Any] = {"engine": "clarabel", "scaled": bool(scale)}
-    settings = dict(solver_opts or {})
+    check = _RiccatiCheck(P0, nmeas, ncon) if opts.reference else None
+    best, history = _best_start(P0, b, nmeas, ncon, region, opts, check)
+    if best is None:
+        raise InfeasibleError(f"lmi: no pass gave a stabilizing controller ({history[-1]})")
+    gamma = max(best["gamma"], best["gamma_verified"])
+    if gamma > opts.gamma_max:
+        raise InfeasibleError(f"lmi: gamma {gamma:.4g} above gamma_max {opts.gamma_max:g}")
+    K = best["K"]
+    if np.any(b["D22"]):
+        K = control.feedback(K, control.ss([], [], [], b["D22"]), sign=-1)
+    diag = _diagnostics(best, gamma, history, opts, check, time.perf_counter() - t0)
+    return K, float(gamma), diag
+
+
+def _starts(opts: LmiOptions, equilibrate: bool) -> list[tuple[bool, bool, float | None]]:
+    """(autoscale, equilibrate, bound on X, Y) of every start, in order: scaled then plain
+    coordinates, each with equilibration off then on; without a bound of the caller's, the
+    unbounded starts, then each of :data:`FALLBACK_BOUNDS`."""
+    bounds = (opts.bound, *FALLBACK_BOUNDS) if opts.bound is None else (opts.bound,)
+    return [(autoscale, eq, xy_bound)
+            for xy_bound in bounds
+            for eq in (equilibrate, not equilibrate)
+            for autoscale in ((True, False) if opts.scale else (False,))]
+
+
+def _best_start(P0, b, nmeas: int, ncon: int, region, opts: LmiOptions, check):
+    """The best verified pass over the starts (:func:`_starts`), stopping at the first
+    within the stated accuracy of γ*; and the history of every pass."""
+    settings = dict(opts.solver_opts)
     equilibrate = bool(settings.pop("equilibrate_enable", False))
-    # starts in order: scaled then plain coordinates, each with equilibration off then on;
-    # stop at the first verified controller within the stated accuracy of γ*. Without a
-    # bound, and no start within it, bound X and Y (near-optimal X, Y can be unbounded:
-    # eq. 16; EPAS with the disc +4.3 % unbounded, +0.7 % at 1e6) until one bound solves.
-    passes = balance_passes if scale else 0
+    passes = opts.balance_passes if opts.scale else 0
     # a pass is good enough within the back-off of γ* plus the Riccati search's rounding
     # slack: a conditioned pass ends at (1 + backoff)·γ_min with γ_min ≈ γ*, and a probe
     # at exactly γ* would decide on rounding
-    pass_rtol = backoff + riccati.ROUNDING_SLACK
-    starts = [(autoscale, eq, xy_bound)
-              for xy_bound in ((bound, *FALLBACK_BOUNDS) if bound is None else (bound,))
-              for eq in (equilibrate, not equilibrate)
-              for autoscale in ((True, False) if scale else (False,))]
+    pass_rtol = opts.backoff + riccati.ROUNDING_SLACK
+    good_enough = None if check is None else (lambda g: check.within(g, pass_rtol))
     best, history, solved_fallback = None, [], None
-    for i_start, (autoscale, eq, xy_bound) in enumerate(starts):
+    for i_start, (autoscale, eq, xy_bound) in enumerate(_starts(opts, equilibrate)):
         if solved_fallback is not None and xy_bound != solved_fallback:
             break  # a fallback bound solved: a tighter one only costs γ
-        # the first start with the fast settings (:data:`_SETTINGS`, a :data:`_QUICK`
-        # first attempt) and Â projected out (:func:`_core`); the later ones, which only
-        # the hard plants reach, with Clarabel's own defaults (auto linear solver, chordal
-        # decomposition) and the full LMI: the settings and the form the paper-plant
-        # figures were measured with (the split form there: FFb +6.0 % against +1.9 %,
-        # EPAS +0.65 % against +0.45 %)
+        # the first start fast (:data:`_SETTINGS`, a :data:`_QUICK` first attempt, Â
+        # projected out); the later ones, which only the hard plants reach, with
+        # Clarabel's own defaults and the full LMI, where those did better (measured)
         fast = i_start == 0
         start_opts = settings if fast else dict(_DEFAULTS, **settings)
-        cand, more = _passes(P0, b, nmeas, ncon, region, xy_bound, strict, start_opts,
-                             backoff, conditioning, passes, autoscale, eq,
-                             None if check is None else lambda g: check.within(g, pass_rtol),
-                             fast=fast)
+        cand, more = _passes(P0, b, nmeas, ncon, region, xy_bound, opts.strict, start_opts,
+                             opts.backoff, opts.conditioning, passes, autoscale, eq,
+                             good_enough, fast=fast)
         if cand is not None:
             cand["bound"] = xy_bound
-            if xy_bound != bound and solved_fallback is None:
+            if xy_bound != opts.bound and solved_fallback is None:
                 solved_fallback = xy_bound
         history += more
         if cand is not None and (best is None
@@ -404,35 +620,32 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, gamma_max: float = 1e7,
         if best is not None and (check is None
                                  or check.within(best["gamma_verified"], GAMMA_RTOL) is not False):
             break
-    info["balance_history"] = "; ".join(history)
-    if best is None:
-        raise InfeasibleError(f"lmi: no pass gave a stabilizing controller ({history[-1]})")
-    gamma = max(best["gamma"], best["gamma_verified"])
-    if gamma > gamma_max:
-        raise InfeasibleError(f"lmi: gamma {gamma:.4g} above gamma_max {gamma_max:g}")
-    info["status"] = best["status"]
-    info["equilibration"] = best["equilibrate"]
-    for key in ("gamma_min", "recovery_cond", "X_norm", "Y_norm", "t_conditioning"):
-        if key in best:
-            info[key] = best[key]
-    info["certificate"] = ("lmi" if best["gamma_verified"] <= best["gamma"] * (1 + 1e-6)
-                           else "verified norm (lmi solution inaccurate)")
+    return best, history
+
+
+def _diagnostics(best: dict[str, Any], gamma: float, history: list[str], opts: LmiOptions,
+                 check, elapsed: float) -> LmiDiagnostics:
+    """The kept pass's figures, the bound's saturation and the comparison with γ* (with an
+    :class:`LmiAccuracyWarning` above :data:`GAMMA_RTOL`)."""
+    fields = {key: best[key] for key in ("gamma_min", "recovery_cond", "X_norm", "Y_norm",
+                                         "t_conditioning") if key in best}
+    certificate = ("lmi" if best["gamma_verified"] <= best["gamma"] * (1 + 1e-6)
+                   else "verified norm (lmi solution inaccurate)")
     if best["bound"] is not None:
-        info["bound"] = float(best["bound"])
-        info["bound_saturated"] = bool(max(best["X_norm"], best["Y_norm"])
-                                       >= 0.99 * best["bound"])
+        fields["bound"] = float(best["bound"])
+        fields["bound_saturated"] = bool(max(best["X_norm"], best["Y_norm"])
+                                         >= 0.99 * best["bound"])
     if check is not None:
-        info.update(check.report(gamma))
-        if info.get("gamma_riccati") is not None and info["gamma_excess"] > GAMMA_RTOL:
-            saturated = " (bound on X, Y saturated)" if info.get("bound_saturated") else ""
-            warnings.warn(f"lmi: gamma {gamma:.6g} is {100 * info['gamma_excess']:.2f} % above "
-                          f"the Riccati gamma* {info['gamma_riccati']:.6g}{saturated}",
-                          LmiAccuracyWarning, stacklevel=3)
-    K = best["K"]
-    if np.any(b["D22"]):
-        K = control.feedback(K, control.ss([], [], [], b["D22"]), sign=-1)
-    info["solve_time_s"] = time.perf_counter() - t0
-    return K, float(gamma), info
+        fields.update(check.report(gamma), reference=True)
+        if fields.get("gamma_riccati") is not None and fields["gamma_excess"] > GAMMA_RTOL:
+            saturated = " (bound on X, Y saturated)" if fields.get("bound_saturated") else ""
+            warnings.warn(f"lmi: gamma {gamma:.6g} is {100 * fields['gamma_excess']:.2f} % "
+                          f"above the Riccati gamma* {fields['gamma_riccati']:.6g}{saturated}",
+                          LmiAccuracyWarning, stacklevel=5)
+    return LmiDiagnostics(engine="clarabel", scaled=bool(opts.scale),
+                          balance_history="; ".join(history), status=best["status"],
+                          equilibration=best["equilibrate"], certificate=certificate,
+                          solve_time_s=elapsed, **fields)
 
 
 class _RiccatiCheck:
@@ -458,8 +671,6 @@ class _RiccatiCheck:
 
     def within(self, g: float, tol: float) -> bool | None:
         """g ≤ (1 + tol)·γ*? None where SLICOT cannot solve the plant at any γ."""
-        from sysid.controllers import riccati
-
         if self.unavailable is None and self.gamma_star is None:
             target = g / (1 + tol)
             if self.lower >= target:
@@ -478,8 +689,6 @@ class _RiccatiCheck:
         return g <= self.gamma_star * (1 + tol)
 
     def _search(self) -> None:
-        from sysid.controllers import riccati
-
         try:
             _, gstar, info = riccati.riccati_hinf(*self.args)
         except (InfeasibleError, ValueError, np.linalg.LinAlgError) as exc:
@@ -618,63 +827,11 @@ def _core(A, B1, B2, C1, C2, D11, D12, D21, region, bound, strict, solver_opts,
     [x_Y, x_X, w, z], has Â alone in its (x_X, x_Y) block, so it holds for some Â iff its
     two principal sub-LMIs without the x_X rows and without the x_Y rows hold (projection
     lemma, Gahinet & Apkarian 1994, §4). The same γ optimum and the same X, Y, B̂, Ĉ, D̂,
-    from a smaller problem: n² fewer variables and two blocks of n + n_w + n_z instead of
-    one of 2n + n_w + n_z (n = 15: 272 variables against 497; Clarabel 0.36 s against
-    0.69 s on one plant)."""
-    n = A.shape[0]
-    nu, ny = B2.shape[1], C2.shape[0]
-    In = np.eye(n)
+    from a smaller problem (n² fewer variables, two smaller blocks; measured:
+    docs/hinf-reproduction.md)."""
+    data = (A, B1, B2, C1, C2, D11, D12, D21)
     split = fast and region is None
-
-    def build(with_t: bool) -> _Lmis:
-        names = ([("X", n), ("Y", n)] + ([] if split else [("Ah", (n, n))])
-                 + [("Bh", (n, ny)), ("Ch", (nu, n)), ("Dh", (nu, ny)), ("g", (1, 1))]
-                 + ([("t", (1, 1))] if with_t else []))
-        p = _Lmis(names)
-        data = (A, B1, B2, C1, C2, D11, D12, D21, strict)
-        for rows in ((("xY", "w", "z"), ("xX", "w", "z")) if split else (BLOCKS,)):
-            _bounded_real(p, *data, rows=rows)
-        # [[Y, I], [I, X]] ⪰ εI (⪰ tI in the conditioning solve)
-        V = p.lmi([n, n])
-        p.term(V, "Y", -0.5 * In, In, 0, 0)
-        p.term(V, "X", -0.5 * In, In, 1, 1)
-        p.const(V, -In, 1, 0)
-        if with_t:
-            V["F"][p.index["t"][0]] += np.eye(2 * n)
-        else:
-            V["F0"] += strict * np.eye(2 * n)
-        if bound is not None:
-            for name in ("X", "Y"):
-                Bd = p.lmi([n])
-                p.term(Bd, name, 0.5 * In, In, 0, 0)
-                Bd["F0"] -= bound * In
-        if region is not None:  # [[−X_v, √h A_v], [√h A_vᵀ, A_v + A_vᵀ]] ⪯ 0
-            rh = np.sqrt(region.h)
-            R = p.lmi([n, n, n, n])
-            p.term(R, "Y", -0.5 * In, In, 0, 0)
-            p.term(R, "X", -0.5 * In, In, 1, 1)
-            p.const(R, -In, 1, 0)
-            for (i, j), s in (((0, 2), rh), ((2, 2), 1.0)):  # A_v11 = AY + B2Ĉ
-                p.term(R, "Y", s * A, In, i, j)
-                p.term(R, "Ch", s * B2, In, i, j)
-            for (i, j), s in (((0, 3), rh), ((2, 3), 1.0)):  # A_v12 = A + B2D̂C2
-                p.const(R, s * A, i, j)
-                p.term(R, "Dh", s * B2, C2, i, j)
-            for (i, j), s in (((1, 2), rh), ((3, 2), 1.0)):  # A_v21 = Â
-                p.term(R, "Ah", s * In, In, i, j)
-            for (i, j), s in (((1, 3), rh), ((3, 3), 1.0)):  # A_v22 = XA + B̂C2
-                p.term(R, "X", s * In, A, i, j)
-                p.term(R, "Bh", s * In, C2, i, j)
-        return p
-
-    def values(p, x):
-        v = {name: p.value(x, name) for name in ("X", "Y", "Bh", "Ch", "Dh")}
-        v["Ah"] = (_free_block(A, B1, B2, C1, C2, D11, D12, D21, v,
-                               float(p.value(x, "g")[0, 0]), strict)
-                   if split else p.value(x, "Ah"))
-        return [v[name] for name in ("X", "Y", "Ah", "Bh", "Ch", "Dh")]
-
-    p = build(False)
+    p = _pass_lmis(data, region, bound, strict, split, with_t=False)
     info: dict[str, Any] = {}
     x = None
     for quick in (True, False) if fast else (False,):
@@ -689,14 +846,26 @@ def _core(A, B1, B2, C1, C2, D11, D12, D21, region, bound, strict, solver_opts,
         # the γ-min solution's controller first: where it meets γ_min up to the back-off,
         # the conditioning solve is not needed (one solve, as the references do); a quick
         # solution is kept only then, else the γ-min solve is run in full
-        cand = _recover(A, B2, C2, *values(p, x))
+        cand = _recover(A, B2, C2, *_pass_values(p, x, data, split, strict))
         g_cand = verify(cand["K"])
         info.update(cand, gamma=gmin, gamma_verified=g_cand, status=status1)
         if g_cand <= gmin * (1 + backoff):
             return info
     if x is None or not conditioning:
         return info
-    p2 = build(True)
+    return _conditioned(info, data, region, bound, strict, split, solver_opts, backoff,
+                        verify, status1, g_cand)
+
+
+def _conditioned(info: dict[str, Any], data: tuple, region, bound, strict: float,
+                 split: bool, solver_opts, backoff: float, verify, status1: str,
+                 g_cand: float) -> dict[str, Any]:
+    """The conditioning solve of :func:`_core`: max t with [[Y, I], [I, X]] ⪰ tI at
+    γ ≤ (1 + backoff)·γ_min; ``info`` updated with its controller where that verifies
+    better than the γ-min solution's (norm ``g_cand``)."""
+    A, B2, C2 = data[0], data[2], data[4]
+    gmin = info["gamma_min"]
+    p2 = _pass_lmis(data, region, bound, strict, split, with_t=True)
     Lg = p2.lmi([1])  # γ ≤ (1 + backoff)·γ_min
     Lg["F"][p2.index["g"][0]] = 1.0
     Lg["F0"][0, 0] = -gmin * (1 + backoff)
@@ -704,12 +873,76 @@ def _core(A, B1, B2, C1, C2, D11, D12, D21, region, bound, strict, solver_opts,
     if x2 is None:
         info["status"] = f"{status1} (conditioning {status2})"
         return info
-    cond = _recover(A, B2, C2, *values(p2, x2))
+    cond = _recover(A, B2, C2, *_pass_values(p2, x2, data, split, strict))
     g_cond = verify(cond["K"])
     if g_cond < g_cand:
         info.update(cond, gamma=gmin * (1 + backoff), gamma_verified=g_cond, status=status2,
                     t_conditioning=float(p2.value(x2, "t")[0, 0]))
     return info
+
+
+def _pass_lmis(data: tuple, region, bound, strict: float, split: bool,
+               with_t: bool) -> _Lmis:
+    """The LMIs of one solve of :func:`_core`: the bounded-real LMI (or its two split
+    sub-LMIs), [[Y, I], [I, X]] ⪰ εI (⪰ tI in the conditioning solve, ``with_t``), the
+    bound on X and Y, and the chilali region."""
+    A, B1, B2, C1, C2, D11, D12, D21 = data
+    n = A.shape[0]
+    nu, ny = B2.shape[1], C2.shape[0]
+    In = np.eye(n)
+    names = ([("X", n), ("Y", n)] + ([] if split else [("Ah", (n, n))])
+             + [("Bh", (n, ny)), ("Ch", (nu, n)), ("Dh", (nu, ny)), ("g", (1, 1))]
+             + ([("t", (1, 1))] if with_t else []))
+    p = _Lmis(names)
+    for rows in ((("xY", "w", "z"), ("xX", "w", "z")) if split else (BLOCKS,)):
+        _bounded_real(p, *data, strict, rows=rows)
+    # [[Y, I], [I, X]] ⪰ εI (⪰ tI in the conditioning solve)
+    V = p.lmi([n, n])
+    p.term(V, "Y", -0.5 * In, In, 0, 0)
+    p.term(V, "X", -0.5 * In, In, 1, 1)
+    p.const(V, -In, 1, 0)
+    if with_t:
+        V["F"][p.index["t"][0]] += np.eye(2 * n)
+    else:
+        V["F0"] += strict * np.eye(2 * n)
+    if bound is not None:
+        for name in ("X", "Y"):
+            Bd = p.lmi([n])
+            p.term(Bd, name, 0.5 * In, In, 0, 0)
+            Bd["F0"] -= bound * In
+    if region is not None:
+        _chilali_lmi(p, A, B2, C2, region.h)
+    return p
+
+
+def _chilali_lmi(p: _Lmis, A, B2, C2, h: float) -> None:
+    """[[−X_v, √h A_v], [√h A_vᵀ, A_v + A_vᵀ]] ⪯ 0 (module docstring)."""
+    In = np.eye(A.shape[0])
+    rh = np.sqrt(h)
+    R = p.lmi([In.shape[0]] * 4)
+    p.term(R, "Y", -0.5 * In, In, 0, 0)
+    p.term(R, "X", -0.5 * In, In, 1, 1)
+    p.const(R, -In, 1, 0)
+    for (i, j), s in (((0, 2), rh), ((2, 2), 1.0)):  # A_v11 = AY + B2Ĉ
+        p.term(R, "Y", s * A, In, i, j)
+        p.term(R, "Ch", s * B2, In, i, j)
+    for (i, j), s in (((0, 3), rh), ((2, 3), 1.0)):  # A_v12 = A + B2D̂C2
+        p.const(R, s * A, i, j)
+        p.term(R, "Dh", s * B2, C2, i, j)
+    for (i, j), s in (((1, 2), rh), ((3, 2), 1.0)):  # A_v21 = Â
+        p.term(R, "Ah", s * In, In, i, j)
+    for (i, j), s in (((1, 3), rh), ((3, 3), 1.0)):  # A_v22 = XA + B̂C2
+        p.term(R, "X", s * In, A, i, j)
+        p.term(R, "Bh", s * In, C2, i, j)
+
+
+def _pass_values(p: _Lmis, x: np.ndarray, data: tuple, split: bool,
+                 strict: float) -> list[np.ndarray]:
+    """X, Y, Â, B̂, Ĉ, D̂ of a solution (Â in closed form where it was projected out)."""
+    v = {name: p.value(x, name) for name in ("X", "Y", "Bh", "Ch", "Dh")}
+    v["Ah"] = (_free_block(*data, v, float(p.value(x, "g")[0, 0]), strict)
+               if split else p.value(x, "Ah"))
+    return [v[name] for name in ("X", "Y", "Ah", "Bh", "Ch", "Dh")]
 
 
 #: Blocks of the bounded-real LMI in the linearizing variables (Scherer, Gahinet & Chilali

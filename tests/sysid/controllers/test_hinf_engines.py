@@ -145,39 +145,51 @@ def test_lmi_accuracy_warning_silent_within_its_accuracy(case):
 
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_riccati_check_agrees_with_the_search(case):
-    """The LMI engine's one-probe comparison with SLICOT says what the full verified
-    search says: a norm 0.2 % above γ* is within 0.5 % of it, one 3 % above is not, and
-    the lower bound it records is below the searched γ*."""
-    from sysid.controllers.lmi import _RiccatiCheck
-
+    """The LMI engine's comparison with SLICOT says what the full verified search says.
+    A norm near γ* is settled by one refused probe: no search, a recorded lower bound
+    below the searched γ* and an excess bound γ/γ_lower − 1 no smaller than the true one."""
     make, nm, nc, _ = CASES[case]
     P = make()
     gstar = hinfsyn(P, nm, nc, method="riccati").gamma_design
-    near = _RiccatiCheck(P, nm, nc)
-    assert near.within(gstar * 1.002, 0.005) is True
-    assert near.probes == 1 and near.gamma_star is None
-    assert near.lower < gstar * (1 + 2e-4)  # the search's rtol 1e-4, twice
-    far = _RiccatiCheck(P, nm, nc)
-    assert far.within(gstar * 1.03, 0.005) is False
-    np.testing.assert_allclose(far.gamma_star, gstar, rtol=2e-4)
-    report = far.report(gstar * 1.03)
-    np.testing.assert_allclose(report["gamma_excess"], 1.03 * gstar / far.gamma_star - 1,
-                               rtol=1e-12)
+    near = hinfsyn(P, nm, nc, method="lmi")
+    info = near.info
+    assert info["riccati_probes"] == 1 and info["gamma_riccati"] is None
+    assert info["gamma_riccati_lower"] < gstar * (1 + 2e-4)  # the search's rtol 1e-4, twice
+    np.testing.assert_allclose(info["gamma_excess"],
+                               near.gamma_design / info["gamma_riccati_lower"] - 1, rtol=1e-12)
+    assert info["gamma_excess"] >= near.gamma_design / gstar - 1 - 2e-4
 
 
-def test_riccati_check_without_a_reference():
+def test_riccati_check_searches_when_the_lmi_is_far_above():
+    """A norm far above γ* (X, Y bounded to 10: the LMI cannot reach γ*): SLICOT meets the
+    probe, so γ* is searched in full, once, and the excess is γ/γ* − 1."""
+    from sysid.controllers.lmi import LmiAccuracyWarning
+
+    P = skogestad_ex211()
+    gstar = hinfsyn(P, 1, 1, method="riccati").gamma_design
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", LmiAccuracyWarning)
+        far = hinfsyn(P, 1, 1, method="lmi", bound=10.0)
+    info = far.info
+    assert far.gamma_design > gstar * 1.03
+    np.testing.assert_allclose(info["gamma_riccati"], gstar, rtol=2e-4)
+    assert info["riccati_probes"] > 1
+    np.testing.assert_allclose(info["gamma_excess"],
+                               far.gamma_design / info["gamma_riccati"] - 1, rtol=1e-12)
+
+
+def test_riccati_check_without_a_reference(caplog):
     """A plant SLICOT rejects at any γ (D21 = 0, noise-free measurement: [A − jωI, B1;
-    C2, D21] loses row rank, its info 2) gives no reference: within() is None and the
-    report has no excess, rather than a vacuous bound."""
-    from sysid.controllers.lmi import _RiccatiCheck
-
+    C2, D21] loses row rank, its info 2) gives no reference: the diagnostics have no
+    excess, rather than a vacuous bound, and the log says why."""
     P = skogestad_ex211()
     D = np.array(P.D, dtype=float)
     D[2, 0] = 0.0  # D21
-    check = _RiccatiCheck(control.ss(P.A, P.B, P.C, D), 1, 1)
-    assert check.within(10.0, 0.01) is None
-    assert check.unavailable.startswith("slycot (plant, info 2)")
-    assert check.report(10.0) == {"gamma_riccati": None, "riccati_probes": 1}
+    with caplog.at_level("INFO", logger="sysid.controllers.lmi"):
+        r = hinfsyn(control.ss(P.A, P.B, P.C, D), 1, 1, method="lmi")
+    assert r.info["gamma_riccati"] is None and r.info["riccati_probes"] == 1
+    assert "gamma_excess" not in r.info and "gamma_riccati_lower" not in r.info
+    assert "no Riccati reference (slycot (plant, info 2)" in caplog.text
 
 
 def test_synthesis_runs_on_one_blas_thread(monkeypatch):
@@ -383,3 +395,66 @@ def test_a_failed_solve_is_not_retried_with_the_same_settings(monkeypatch):
     # a solver that raised has not failed on the iterates: the same settings run again
     p.solve({"g": 1.0}, dict(lmi._DEFAULTS, direct_solve_method="missing"))
     assert calls == [("missing", 1e-9), ("missing", 1e-9), ("missing", 1e-7)]
+
+
+@pytest.mark.parametrize("kwargs", [
+    {"backof": 0.01},                       # no such option
+    {"region_form": "circle"},
+    {"backoff": -0.1},
+    {"gamma_max": 0.0},
+    {"strict": float("nan")},
+    {"bound": -1.0},
+    {"balance_passes": 1.5},
+    {"freq_scale": -300.0},
+    {"solver_opts": ["max_iter", 10]},
+    {"options": {"backoff": 0.01}},         # not an LmiOptions
+])
+def test_lmi_rejects_bad_options(kwargs):
+    """Every bad option is a ParameterError raised before any solve, naming the option."""
+    from sysid.controllers.lmi import lmi_hinf
+    from sysid.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=next(iter(kwargs)).rstrip("f")):
+        lmi_hinf(ex211(), 1, 1, **kwargs)
+
+
+@pytest.mark.parametrize("nmeas, ncon, bad", [(0, 1, "nmeas"), (1, 0, "ncon"), (3, 1, "nmeas"),
+                                              (1, 2, "ncon"), (1.0, 1, "nmeas"),
+                                              (True, 1, "nmeas")])
+def test_lmi_rejects_bad_channel_counts(nmeas, ncon, bad):
+    """Ex. 2.11 has 3 outputs and 2 inputs: a measurement or control count outside
+    [1, outputs − 1] / [1, inputs − 1], or not an integer, is a ParameterError."""
+    from sysid.controllers.lmi import lmi_hinf
+    from sysid.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=bad):
+        lmi_hinf(ex211(), nmeas, ncon)
+
+
+def test_lmi_rejects_a_discrete_plant_and_a_bad_region():
+    from sysid.controllers.lmi import lmi_hinf
+    from sysid.errors import ParameterError
+
+    P = ex211()
+    with pytest.raises(ParameterError, match="continuous"):
+        lmi_hinf(control.c2d(P, 0.01), 1, 1)
+    with pytest.raises(ParameterError, match="region"):
+        lmi_hinf(P, 1, 1, region=1e-3)
+
+
+def test_lmi_options_object_and_keywords_agree():
+    """An LmiOptions object and the same options as keywords pose the same problem: the
+    same γ, bit for bit; the options object is left unchanged by the keywords."""
+    from sysid.controllers.lmi import LmiOptions, lmi_hinf
+
+    P = ex211()
+    base = LmiOptions(balance_passes=1, reference=False)
+    _, g_obj, d_obj = lmi_hinf(P, 1, 1, options=base)
+    _, g_kw, d_kw = lmi_hinf(P, 1, 1, balance_passes=1, reference=False)
+    _, g_mixed, _ = lmi_hinf(P, 1, 1, options=LmiOptions(balance_passes=6), balance_passes=1,
+                             reference=False)
+    assert g_obj == g_kw == g_mixed
+    assert d_obj.balance_history == d_kw.balance_history and "gamma_riccati" not in d_obj
+    assert base.balance_passes == 1 and LmiOptions().balance_passes == 6
+    with pytest.raises(AttributeError):
+        d_obj.gamma_min = 0.0
