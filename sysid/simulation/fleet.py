@@ -121,81 +121,32 @@ def write_fleet(
     import tomli_w
 
     from sysid.io.atomic import atomic_path, write_text
-    from sysid.io.mcap_writer import write_mcap
 
-    if system not in ("epas", "ffb"):
-        raise ParameterError(f"fleet: system must be 'epas' or 'ffb', got {system!r}")
+    tol = _check_fleet(system, n, spread, tolerance)
     n = int(n)
-    if n < 1:
-        raise ParameterError(f"fleet: expected n >= 1 units, got {n}")
-    if not (math.isfinite(spread) and spread >= 0):
-        raise ParameterError(f"fleet: spread must be finite and >= 0, got {spread}")
-    tol = 6.0 * spread if tolerance is None else float(tolerance)
-    if not tol > 0:
-        raise ParameterError("fleet: tolerance must be > 0 (give spread > 0 or tolerance=)")
     nominal = parameters_for(system) if nominal is None else nominal
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
-
     free = list(range(n))
-
-    def pick(spec: int | Sequence[int] | None, default: int, what: str) -> list[int]:
-        if spec is None:
-            spec = default
-        if isinstance(spec, int | np.integer):
-            k = int(spec)
-            if k > len(free):
-                raise ParameterError(f"fleet: {k} {what} units asked, {len(free)} left of {n}")
-            chosen = sorted(int(i) for i in rng.choice(free, size=k, replace=False))
-        else:
-            chosen = sorted(int(i) for i in spec)
-            bad = [i for i in chosen if i not in free]
-            if bad:
-                raise ParameterError(f"fleet: {what} units {bad} out of range or already used")
-        for i in chosen:
-            free.remove(i)
-        return chosen
-
-    bad_files = pick(corrupt, 1, "corrupt")
-    off = pick(out_of_tolerance, max(1, n // 20), "out-of-tolerance")
-    far = pick(outliers, 0, "outlier")
+    bad_files = _pick_units(rng, free, n, corrupt, 1, "corrupt")
+    off = _pick_units(rng, free, n, out_of_tolerance, max(1, n // 20), "out-of-tolerance")
+    far = _pick_units(rng, free, n, outliers, 0, "outlier")
     values = nominal.as_dict()
     f_stop = f_stop if f_stop is not None else (20.0 if system == "epas" else 15.0)
     amplitude = 0.4 if system == "epas" else math.radians(1.0)
     sweep = Sweep(f_start, f_stop, duration_s, amplitude)
     rows = []
     for i in range(n):
-        z = np.clip(rng.standard_normal(len(FLEET_PARAMETERS)), -2.0, 2.0)
-        unit = dict(values)
-        for p, zi in zip(FLEET_PARAMETERS, z, strict=True):
-            unit[p] = values[p] * (1.0 + spread * float(zi))
-        planted_off = planted_far = ""
-        sign = 1.0 if rng.uniform() < 0.5 else -1.0
-        if i in off:
-            planted_off = FLEET_PARAMETERS[off.index(i) % len(FLEET_PARAMETERS)]
-            unit[planted_off] = values[planted_off] * (1.0 + sign * 1.5 * tol)
-        elif i in far:
-            planted_far = FLEET_PARAMETERS[(far.index(i) + 2) % len(FLEET_PARAMETERS)]
-            unit[planted_far] = values[planted_far] * (1.0 + sign * 0.85 * tol)
+        unit, planted_off, planted_far = _draw_unit(rng, values, spread, tol, i, off, far)
         params = SteeringParameters.from_dict(unit)
         name = f"unit_{i:04d}.mcap"
         start_ns = START_TIME_NS + i * UNIT_PERIOD_S * 1_000_000_000
         generator = (f"sysid.simulation.fleet.write_fleet(n={n}, spread={spread!r}, "
                      f"seed={seed}, system={system!r}, duration_s={duration_s!r}) unit {i}")
         sim_seed = int(seed) * 100_003 + i
-        if system == "epas":
-            result = simulate_epas_open_loop(params, sweep=sweep, seed=sim_seed,
-                                             start_time_ns=start_ns, generator=generator)
-        else:
-            result = simulate_ffb_closed_loop(params, sweep=sweep, seed=sim_seed,
-                                              start_time_ns=start_ns, generator=generator)
-        path = write_mcap(out / name, result, layout="bundled", compression="zstd",
-                          message_index=False)
-        if i in bad_files:
-            data = _corrupt(path.read_bytes(), rng)
-            with atomic_path(path) as tmp:
-                tmp.write_bytes(data)
+        _write_unit(out / name, system, params, sweep, sim_seed, start_ns, generator,
+                    rng if i in bad_files else None)
         rows.append({
             "file": name, "unit": i, "system": system, "seed": sim_seed,
             "corrupt": i in bad_files, "out_of_tolerance": planted_off,
@@ -209,3 +160,76 @@ def write_fleet(
         truth.to_csv(tmp, index=False)
     write_text(out / "limits.toml", tomli_w.dumps(fleet_limits(nominal, tol, system=system)))
     return truth
+
+
+def _check_fleet(system: str, n: int, spread: float, tolerance: float | None) -> float:
+    """Validate :func:`write_fleet`'s arguments; the relative tolerance of the limits."""
+    if system not in ("epas", "ffb"):
+        raise ParameterError(f"fleet: system must be 'epas' or 'ffb', got {system!r}")
+    n = int(n)
+    if n < 1:
+        raise ParameterError(f"fleet: expected n >= 1 units, got {n}")
+    if not (math.isfinite(spread) and spread >= 0):
+        raise ParameterError(f"fleet: spread must be finite and >= 0, got {spread}")
+    tol = 6.0 * spread if tolerance is None else float(tolerance)
+    if not tol > 0:
+        raise ParameterError("fleet: tolerance must be > 0 (give spread > 0 or tolerance=)")
+    return tol
+
+
+def _pick_units(rng: np.random.Generator, free: list[int], n: int,
+                spec: int | Sequence[int] | None, default: int, what: str) -> list[int]:
+    """The units planted as ``what``: ``spec`` of them drawn from ``free`` (a count, default
+    ``default``) or the indices given; they leave ``free`` (which is updated in place)."""
+    if spec is None:
+        spec = default
+    if isinstance(spec, int | np.integer):
+        k = int(spec)
+        if k > len(free):
+            raise ParameterError(f"fleet: {k} {what} units asked, {len(free)} left of {n}")
+        chosen = sorted(int(i) for i in rng.choice(free, size=k, replace=False))
+    else:
+        chosen = sorted(int(i) for i in spec)
+        bad = [i for i in chosen if i not in free]
+        if bad:
+            raise ParameterError(f"fleet: {what} units {bad} out of range or already used")
+    for i in chosen:
+        free.remove(i)
+    return chosen
+
+
+def _draw_unit(rng: np.random.Generator, values: dict, spread: float, tol: float, i: int,
+               off: list[int], far: list[int]) -> tuple[dict, str, str]:
+    """Unit ``i``'s parameter values, with the parameter put out of tolerance (if ``i`` is in
+    ``off``) or planted as an outlier (if in ``far``); "" where none."""
+    z = np.clip(rng.standard_normal(len(FLEET_PARAMETERS)), -2.0, 2.0)
+    unit = dict(values)
+    for p, zi in zip(FLEET_PARAMETERS, z, strict=True):
+        unit[p] = values[p] * (1.0 + spread * float(zi))
+    planted_off = planted_far = ""
+    sign = 1.0 if rng.uniform() < 0.5 else -1.0
+    if i in off:
+        planted_off = FLEET_PARAMETERS[off.index(i) % len(FLEET_PARAMETERS)]
+        unit[planted_off] = values[planted_off] * (1.0 + sign * 1.5 * tol)
+    elif i in far:
+        planted_far = FLEET_PARAMETERS[(far.index(i) + 2) % len(FLEET_PARAMETERS)]
+        unit[planted_far] = values[planted_far] * (1.0 + sign * 0.85 * tol)
+    return unit, planted_off, planted_far
+
+
+def _write_unit(path: Path, system: str, params: SteeringParameters, sweep: Sweep,
+                sim_seed: int, start_ns: int, generator: str,
+                corrupt_rng: np.random.Generator | None) -> None:
+    """Simulate one unit's sweep into the log ``path``; corrupt it with ``corrupt_rng``."""
+    from sysid.io.atomic import atomic_path
+    from sysid.io.mcap_writer import write_mcap
+
+    simulate = simulate_epas_open_loop if system == "epas" else simulate_ffb_closed_loop
+    result = simulate(params, sweep=sweep, seed=sim_seed, start_time_ns=start_ns,
+                      generator=generator)
+    path = write_mcap(path, result, layout="bundled", compression="zstd",
+                      message_index=False)
+    if corrupt_rng is not None:
+        data = _corrupt(path.read_bytes(), corrupt_rng)
+        with atomic_path(path) as tmp:
+            tmp.write_bytes(data)
