@@ -3,7 +3,9 @@
 :func:`fit` (public as :func:`sysid.fit`) minimizes the summed NRMSE (the definition
 in ``docs/architecture.md``) and returns a frozen :class:`FitResult`. It takes the
 measured data as :class:`FitData` (from :func:`sysid.estimate`, the estimation
-stage), FRFs, arrays, or recordings (estimated first). Models:
+stage), FRFs, arrays, or recordings (estimated first), with its options as a
+frozen :class:`FitSettings` (or keyword arguments) and its diagnostics as a frozen
+:class:`FitDiagnostics` (``FitResult.diagnostics``). Models:
 :class:`SteeringGreyBox` (2-DOF model, i_mot fixed, optional c_p),
 :class:`MassDamper`, :class:`TwoInertia`, or any :class:`GreyBoxModel` subclass;
 closed-loop routes (indirect and direct) in :mod:`sysid.identification.routes`;
@@ -12,6 +14,7 @@ several logs of one system, as ``sysid fit`` fits them, in
 """
 
 from sysid.identification.data import ChannelData, FitData, SweepKernel
+from sysid.identification.diagnostics import FitDiagnostics
 from sysid.identification.fitter import DEFAULT_CHANNELS, MIN_COHERENCE, fit, steering_model
 from sysid.identification.greybox import (
     GreyBoxModel,
@@ -21,6 +24,7 @@ from sysid.identification.greybox import (
     SteeringGreyBox,
     TwoInertia,
 )
+from sysid.identification.options import FitSettings
 from sysid.identification.result import FitResult
 
 __all__ = [
@@ -28,7 +32,9 @@ __all__ = [
     "MIN_COHERENCE",
     "ChannelData",
     "FitData",
+    "FitDiagnostics",
     "FitResult",
+    "FitSettings",
     "GreyBoxModel",
     "MassDamper",
     "ParameterSpec",

@@ -15,6 +15,15 @@ parameter set explains all logs.
 Recordings are estimated by the estimation stage (:func:`sysid.estimate`) first;
 without a model, steering logs get :func:`steering_model`, the one rule for the
 default model of measured steering data.
+
+The options come in as a frozen :class:`~sysid.identification.options.FitSettings`
+(or as keyword arguments laid over it); what the fit found out about itself goes out
+as a frozen :class:`~sysid.identification.diagnostics.FitDiagnostics` in the result.
+In between, pure functions over staged, frozen objects: :func:`_prepare` (data,
+model, channels, fit grid), :func:`_multistart` (the starts and local searches),
+:func:`_statistics_at` (covariance, standard errors), :func:`_quality` (RMSE, NRMSE,
+the transient), :func:`_diagnose` (warnings and notes: consistency of several logs,
+bounds, identifiability, band) and :func:`_result`.
 """
 
 from __future__ import annotations
@@ -31,23 +40,31 @@ import scipy.linalg
 from scipy.optimize import least_squares
 from threadpoolctl import threadpool_limits
 
-from sysid.errors import FitError, ParameterError
+from sysid.errors import FitError
 from sysid.identification.data import FitData, SweepKernel, as_fit_data
+from sysid.identification.diagnostics import (
+    Candidate,
+    Combination,
+    Consistency,
+    Disagreement,
+    FitDiagnostics,
+    Identifiability,
+    ParameterTest,
+    TransientTerms,
+)
 from sysid.identification.greybox import GreyBoxModel, SteeringGreyBox
+from sysid.identification.options import MIN_COHERENCE, FitSettings, with_keywords
 from sysid.identification.result import FitResult
 from sysid.system.parameters import SteeringParameters
 
-__all__ = ["DEFAULT_CHANNELS", "DISAGREE_ALPHA", "MIN_COHERENCE", "fit", "steering_model"]
+__all__ = ["DEFAULT_CHANNELS", "DISAGREE_ALPHA", "MIN_COHERENCE", "FitSettings", "fit",
+           "steering_model"]
 
 DEFAULT_CHANNELS = ("G23", "G33", "G43")
-#: Points with a lower coherence are left out of the fit.
-MIN_COHERENCE = 0.2
-_WEIGHTINGS = (None, "none", "coherence", "error", "relative")
 _LOG_STEP = 1e-6
 _CORR_LIMIT = 0.99
 _REL_STDERR_LIMIT = 0.25
 _CHI2_1_MEDIAN = 0.4549364231195724  # median of the chi-squared distribution, 1 dof
-_NOISE_MODELS = ("auto", "hac", "residual", "frf", "constant")
 #: False-alarm rate of the test that several logs are of one plant (:func:`_consistency`).
 DISAGREE_ALPHA = 0.01
 
@@ -495,12 +512,14 @@ def _stage(problem: _Problem, x0: np.ndarray, max_nfev: int, summed: bool, tol: 
     return x, float(problem.costs(x[None], transient)[0]), int(r.nfev)
 
 
-def _search(problem: _Problem, starts: list[np.ndarray], max_nfev: int):
+def _search(problem: _Problem, starts: list[np.ndarray], max_nfev: int
+            ) -> tuple[list[Candidate], int]:
     """Screen every start (sum of squared NRMSE, loose tolerance), then converge the best two.
 
     The two best are run to tight tolerance on the sum of squared NRMSE (stage 1)
-    and then on the summed NRMSE itself (stage 2). Returns the final (cost, x) of
-    every start and the number of model evaluations.
+    and then on the summed NRMSE itself (stage 2). Returns where every start ended
+    (:class:`~sysid.identification.diagnostics.Candidate`, best first) and the number
+    of model evaluations.
     """
     screened, nfev = [], 0
     for x0 in starts:
@@ -524,8 +543,8 @@ def _search(problem: _Problem, starts: list[np.ndarray], max_nfev: int):
                 nfev += n
                 if np.isfinite(c2) and c2 <= c:
                     c, x = c2, x2
-        finals.append((c, x))
-    finals.sort(key=lambda t: t[0])
+        finals.append(Candidate(c, x))
+    finals.sort(key=lambda t: t.cost)
     return finals, nfev
 
 
@@ -674,7 +693,7 @@ def _statistics(problem: _Problem, x: np.ndarray, noise: str):
 
 
 def _transient_summary(problem: _Problem, preds: list[np.ndarray], bare: list[np.ndarray] | None,
-                       datasets: Sequence[FitData]) -> dict[str, Any] | None:
+                       datasets: Sequence[FitData]) -> TransientTerms | None:
     """How large the fitted transient terms are: ‖T‖/‖H‖ per log and channel, and a note.
 
     ``preds``/``bare``: the model per block at the optimum with and without the terms.
@@ -688,11 +707,12 @@ def _transient_summary(problem: _Problem, preds: list[np.ndarray], bare: list[np
             rel = float(np.linalg.norm(preds[i][0] - bare[i][0]) / np.linalg.norm(b.H))
             size.setdefault(datasets[b.index].source, {})[b.channel] = rel
     src, ch = max(((s, c) for s, d in size.items() for c in d), key=lambda t: size[t[0]][t[1]])
-    return {"relative_size": size, "terms_per_log": [tf.n_terms for tf in problem.transients],
-            "text": (f"the record's transient (the plant moving at the record's ends) was fitted "
-                     "beside the parameters (the free responses from the states at both ends and "
-                     f"a level per channel); at most {size[src][ch]:.2%} of a channel's "
-                     f"response ({ch}, {Path(src).name})")}
+    return TransientTerms(
+        relative_size=size, terms_per_log=tuple(tf.n_terms for tf in problem.transients),
+        text=(f"the record's transient (the plant moving at the record's ends) was fitted "
+              "beside the parameters (the free responses from the states at both ends and "
+              f"a level per channel); at most {size[src][ch]:.2%} of a channel's "
+              f"response ({ch}, {Path(src).name})"))
 
 
 def _without_transient(datasets: Sequence[FitData], problem: _Problem, preds: list[np.ndarray],
@@ -728,7 +748,7 @@ def _pct(x: float) -> str:
     return f"{100.0 * x:.2g} %"
 
 
-def _directions(names: Sequence[str], C: np.ndarray) -> dict[str, Any]:
+def _directions(names: Sequence[str], C: np.ndarray) -> Identifiability:
     """The best and the least identified combinations of the log-parameters.
 
     The eigenvectors of the log-parameter covariance (the inverse of the scaled
@@ -746,16 +766,15 @@ def _directions(names: Sequence[str], C: np.ndarray) -> dict[str, Any]:
 
     worst, best = combo(V[:, -1]), combo(V[:, 0])
     sd_worst, sd_best = math.sqrt(max(w[-1], 0.0)), math.sqrt(max(w[0], 0.0))
-    return {
-        "eigenvalues": w.tolist(), "names": list(names),
-        "least": {"combination": worst, "stderr": sd_worst},
-        "best": {"combination": best, "stderr": sd_best},
-        "text": (f"least identified combination {worst} (relative standard error "
-                 f"{_pct(sd_worst)}); best {best} ({_pct(sd_best)})"),
-    }
+    return Identifiability(
+        eigenvalues=tuple(w.tolist()), names=tuple(names),
+        least=Combination(worst, sd_worst), best=Combination(best, sd_best),
+        text=(f"least identified combination {worst} (relative standard error "
+              f"{_pct(sd_worst)}); best {best} ({_pct(sd_best)})"))
 
 
-def _consistency(datasets, gb, x_joint: dict[str, float], options: dict[str, Any]):
+def _consistency(datasets: Sequence[FitData], gb: GreyBoxModel, x_joint: dict[str, float],
+                 channels: tuple[str, ...], settings: FitSettings) -> Consistency:
     """A test that several logs are of one plant: the per-log fits, parameter by parameter.
 
     Each log is fitted alone (started at the joint optimum). For each
@@ -780,16 +799,17 @@ def _consistency(datasets, gb, x_joint: dict[str, float], options: dict[str, Any
 
     start = gb.with_specs(**{n: {"initial": math.exp(v)} for n, v in x_joint.items()})
     xs, ses, names = [], [], list(x_joint)
+    alone = dataclasses.replace(settings, n_random=0)
     for d in datasets:
         try:
-            r = fit(d, model=start, n_random=0, **options)
+            r = fit(d, model=start, channels=channels, options=alone)
         except FitError as exc:
-            return {"untested": f"{d.source} alone could not be fitted ({exc}); whether the "
-                                "logs are of one plant was not tested"}
+            return Consistency(untested=f"{d.source} alone could not be fitted ({exc}); "
+                                        "whether the logs are of one plant was not tested")
         C = r.log_covariance()
         if not np.all(np.isfinite(C)) or np.any(np.diag(C) <= 0.0):
-            return {"untested": f"{d.source} alone does not identify every parameter; whether "
-                                "the logs are of one plant was not tested"}
+            return Consistency(untested=f"{d.source} alone does not identify every parameter; "
+                                        "whether the logs are of one plant was not tested")
         xs.append(np.log([r.values[n] for n in names]))
         ses.append(np.sqrt(np.diag(C)))
     X, S = np.array(xs), np.array(ses)  # (logs, parameters)
@@ -811,36 +831,316 @@ def _consistency(datasets, gb, x_joint: dict[str, float], options: dict[str, Any
                f"errors allow (most: {n} {100 * ratio:+.2g} % between {src[a]} and {src[b]}, "
                f"{abs(z):.1f} σ; p = {pval:.2g} over {len(names)} parameters): they may not be "
                "of one plant; compare them with --per-file")
-    return {"test": "Cochran's Q per parameter, Bonferroni over the parameters",
-            "dof": dof, "p_value": pval, "alpha": DISAGREE_ALPHA,
-            "parameters": {m: {"chi2": float(q), "p_value": float(pe)}
-                           for m, q, pe in zip(names, Q, p_each, strict=True)},
-            "largest": {"parameter": n, "z": float(z), "relative_difference": ratio,
-                        "logs": [src[a], src[b]]},
-            "per_log": {s: dict(zip(names, np.exp(x).tolist(), strict=True))
-                        for s, x in zip(src, xs, strict=True)},
-            "per_log_log_stderr": {s: dict(zip(names, se.tolist(), strict=True))
-                                   for s, se in zip(src, ses, strict=True)},
-            "message": message}
+    return Consistency(
+        test="Cochran's Q per parameter, Bonferroni over the parameters",
+        dof=dof, p_value=pval, alpha=DISAGREE_ALPHA,
+        parameters={m: ParameterTest(float(q), float(pe))
+                    for m, q, pe in zip(names, Q, p_each, strict=True)},
+        largest=Disagreement(n, float(z), ratio, (src[a], src[b])),
+        per_log={s: dict(zip(names, np.exp(x).tolist(), strict=True))
+                 for s, x in zip(src, xs, strict=True)},
+        per_log_log_stderr={s: dict(zip(names, se.tolist(), strict=True))
+                            for s, se in zip(src, ses, strict=True)},
+        message=message)
+
+
+# -- the fit, in stages: prepare → search → statistics → quality → diagnose → result -----------
+@dataclass(frozen=True, eq=False)
+class _Prepared:
+    """The fit's inputs resolved: the data, the model, the channels, the options, the problem."""
+
+    datasets: tuple[FitData, ...]
+    model: GreyBoxModel
+    channels: tuple[str, ...]
+    notes: tuple[str, ...]  # about the channels (the first warnings)
+    settings: FitSettings  # min_points and the noise model resolved
+    problem: _Problem
+
+
+@dataclass(frozen=True, eq=False)
+class _Multistart:
+    """Where the local searches ended (best first), how many agreed, and their cost."""
+
+    candidates: tuple[Candidate, ...]
+    starts_tried: int
+    agreeing: int
+    nfev: int
+
+    @property
+    def best(self) -> Candidate:
+        return self.candidates[0]
+
+
+@dataclass(frozen=True, eq=False)
+class _Statistics:
+    """The covariance of the log-parameters at the optimum, and the values and stderrs."""
+
+    cov: np.ndarray
+    corr: np.ndarray
+    singular: bool
+    lags: tuple[int, ...]
+    values: dict[str, float]
+    stderr: dict[str, float | None]
+
+
+@dataclass(frozen=True, eq=False)
+class _Quality:
+    """The fit quality at the optimum (unweighted, all logs together) and the transient."""
+
+    preds: list[np.ndarray]
+    bare: list[np.ndarray] | None  # the model without the transient terms
+    rmse: dict[str, float]
+    nrmse: dict[str, float]
+    n_points: dict[str, int]
+    band_hz: tuple[float, float]
+    cost_per_file: tuple[float, ...]
+    transient: TransientTerms | None
+
+
+@dataclass(frozen=True, eq=False)
+class _Diagnosis:
+    """What the result says about itself: warnings, notes and the parameters they name."""
+
+    warnings: tuple[str, ...]
+    notes: tuple[str, ...]
+    at_bound: tuple[str, ...]
+    weak: tuple[str, ...]
+    correlated: tuple[tuple[str, str], ...]
+    consistency: Consistency | None
+    identifiability: Identifiability | None
+    characteristic_hz: dict[str, float]
+
+
+def _prepare(data: Any, model: Any, channels: Sequence[str] | None,
+             settings: FitSettings) -> _Prepared:
+    """The data as FitData, the model, the channels and the fit grid's blocks."""
+    datasets = _measured(data)
+    gb = _resolve_model(model, datasets)
+    if not gb.free_names:
+        raise FitError(f"{type(gb).__name__}: every parameter is fixed; nothing to fit")
+    chans, notes = _resolve_channels(channels, gb, datasets)
+    band = settings.band
+    if band is not None and not 0 <= band[0] < band[1]:
+        raise FitError(f"band: expected 0 <= f0 < f1 Hz, got {band}")
+    n_free = len(gb.free_names)
+    min_points = max(6, n_free) if settings.min_points is None else int(settings.min_points)
+    settings = dataclasses.replace(settings, min_points=min_points,
+                                   noise=settings.resolved_noise)
+    blocks = _blocks(gb, datasets, chans, band, settings.weighting,
+                     float(settings.min_coherence), min_points, settings.noise)
+    return _Prepared(tuple(datasets), gb, chans, tuple(notes), settings,
+                     _Problem(gb, blocks, len(datasets)))
+
+
+def _multistart(prep: _Prepared) -> _Multistart:
+    """The starts (physical guesses, the best of a random search) and the local searches."""
+    problem, settings = prep.problem, prep.settings
+    rng = np.random.default_rng(settings.seed)
+    # one BLAS thread: the products here are small and many, and threads cost more than
+    # they give (the transient terms' 11-column normal equations took 8x longer on two)
+    with threadpool_limits(limits=1, user_api="blas"):
+        starts = _starts(problem, list(prep.datasets), int(settings.n_random), rng)
+        finals, nfev = _search(problem, starts, settings.max_nfev)
+    if not finals:
+        raise FitError("fit: every local search failed (non-finite model response)")
+    best = finals[0]
+    tol = max(1e-3 * best.cost, 1e-6)
+    agreeing = sum(1 for c in finals if c.cost <= best.cost + tol
+                   and np.max(np.abs(c.log_values - best.log_values)) < 0.02)
+    return _Multistart(tuple(finals), len(starts), int(agreeing), nfev)
+
+
+def _statistics_at(prep: _Prepared, x: np.ndarray) -> _Statistics:
+    """The sandwich covariance at ``x`` (:func:`_statistics`), the values and their stderrs."""
+    problem = prep.problem
+    cov, corr, singular, lags = _statistics(problem, x, prep.settings.noise)
+    values = dict(zip(prep.model.names, problem.full(x)[0].tolist(), strict=True))
+    stderr: dict[str, float | None] = {n: None for n in prep.model.names}
+    for i, n in enumerate(problem.free):
+        stderr[n] = float(values[n] * math.sqrt(cov[i, i])) if np.isfinite(cov[i, i]) \
+            else math.inf
+    return _Statistics(cov, corr, bool(singular), tuple(lags), values, stderr)
+
+
+def _quality(prep: _Prepared, x: np.ndarray) -> _Quality:
+    """RMSE and NRMSE per channel, the band used, each log's cost and the transient's size."""
+    problem, blocks = prep.problem, prep.problem.blocks
+    preds = problem.predict(x[None, :])
+    rmse, nrmse, npts = {}, {}, {}
+    for ch in prep.channels:
+        num = den = 0.0
+        n = 0
+        for b, Hm in zip(blocks, preds, strict=True):
+            if b.channel == ch:
+                num += float(np.sum(np.abs(Hm[0] - b.H) ** 2))
+                den += float(np.sum(np.abs(b.H) ** 2))
+                n += b.H.size
+        rmse[ch], nrmse[ch], npts[ch] = math.sqrt(num / n), math.sqrt(num / den), n
+    f_all = np.concatenate([b.freq_hz for b in blocks])
+    bare = problem.predict(x[None, :], transient=False) if problem.transients else None
+    per_file = np.zeros(len(prep.datasets))
+    for b, Hm in zip(blocks, preds, strict=True):
+        per_file[b.index] += float(np.linalg.norm(b.w * (Hm[0] - b.H))) / b.norm
+    return _Quality(preds, bare, rmse, nrmse, npts, (float(f_all.min()), float(f_all.max())),
+                    tuple(per_file.tolist()),
+                    _transient_summary(problem, preds, bare, prep.datasets))
+
+
+def _bound_warnings(prep: _Prepared, x: np.ndarray) -> tuple[list[str], list[str]]:
+    """The free parameters that ended on a bound, and a warning for each."""
+    problem, gb = prep.problem, prep.model
+    at_bound, warnings = [], []
+    for i, n in enumerate(problem.free):
+        if x[i] - problem.lb[i] < 1e-3:
+            at_bound.append(n)
+            warnings.append(f"{n} ended on its lower bound {gb.spec(n).lower:g}: the fit is "
+                            "constrained there, the value is not an interior optimum")
+        elif problem.ub[i] - x[i] < 1e-3:
+            at_bound.append(n)
+            warnings.append(f"{n} ended on its upper bound {gb.spec(n).upper:g}: the fit is "
+                            "constrained there, the value is not an interior optimum")
+    return at_bound, warnings
+
+
+def _identifiability(free: tuple[str, ...], stats: _Statistics, weak: set[str]
+                     ) -> tuple[list[str], list[str], list[tuple[str, str]],
+                                Identifiability | None]:
+    """Warnings and notes on weak and correlated parameters; adds the weak ones to ``weak``.
+
+    Returns the warnings, the notes, the correlated pairs and the identified
+    combinations (None when the Jacobian is singular).
+    """
+    warnings: list[str] = []
+    notes: list[str] = []
+    correlated: list[tuple[str, str]] = []
+    if stats.singular:
+        weak.update(free)
+        warnings.append("the Jacobian is singular at the optimum: the parameters are not "
+                        "identifiable from these channels")
+        return warnings, notes, correlated, None
+    values, cov, corr = stats.values, stats.cov, stats.corr
+    for n in free:
+        se = stats.stderr[n]
+        if se is not None and (not math.isfinite(se) or se / values[n] > _REL_STDERR_LIMIT):
+            weak.add(n)
+            warnings.append(f"{n} is weakly identifiable: relative standard error "
+                            f"{se / values[n]:.0%}")
+    for i, a in enumerate(free):
+        for j in range(i + 1, len(free)):
+            if abs(corr[i, j]) > _CORR_LIMIT:
+                b_ = free[j]
+                correlated.append((a, b_))
+                text = _pair_text(a, b_, cov[np.ix_([i, j], [i, j])], corr[i, j])
+                if a in weak or b_ in weak:
+                    warnings.append(text + "; only that combination is usable")
+                else:
+                    notes.append(text)
+    identifiability = _directions(free, cov)
+    if correlated:
+        notes.append(identifiability.text)
+    return warnings, notes, correlated, identifiability
+
+
+def _band_warnings(prep: _Prepared, band_hz: tuple[float, float], values: dict[str, float],
+                   weak: set[str]) -> tuple[dict[str, float], list[str]]:
+    """Characteristic frequencies outside the fitted band: the parameters they set are weak."""
+    gb, free = prep.model, prep.problem.free
+    char = gb.characteristic_frequencies(values)
+    sets = gb.characteristic_parameters()
+    warnings = []
+    for key, fk in char.items():
+        if not band_hz[0] <= fk <= band_hz[1]:
+            names = [n for n in sets.get(key, ()) if n in free]
+            weak.update(names)
+            warnings.append(f"{key.replace('_hz', '')} at {fk:.3g} Hz lies outside the fitted "
+                            f"band {band_hz[0]:.3g}–{band_hz[1]:.3g} Hz: the parameters it "
+                            f"sets ({', '.join(names) or 'none free'}) are weakly identifiable")
+    return char, warnings
+
+
+def _diagnose(prep: _Prepared, x: np.ndarray, stats: _Statistics, quality: _Quality
+              ) -> _Diagnosis:
+    """Warnings (what limits the result) and notes (what to know), in the result's order.
+
+    Several logs: the consistency test (:func:`_consistency`); parameters on a bound;
+    a singular Jacobian, weak and correlated parameters; characteristic frequencies
+    outside the fitted band.
+    """
+    warnings = list(prep.notes)
+    notes: list[str] = [quality.transient.text] if quality.transient else []
+    consistency = None
+    if len(prep.datasets) > 1 and not stats.singular:
+        consistency = _consistency(
+            prep.datasets, prep.model, dict(zip(prep.problem.free, x.tolist(), strict=True)),
+            prep.channels, prep.settings)
+        if consistency.untested:
+            notes.append(consistency.untested)
+        elif consistency.disagree:
+            warnings.append(consistency.message)
+    at_bound, bound_warnings = _bound_warnings(prep, x)
+    warnings += bound_warnings
+    weak: set[str] = set()
+    ident_warnings, ident_notes, correlated, identifiability = _identifiability(
+        prep.problem.free, stats, weak)
+    warnings += ident_warnings
+    notes += ident_notes
+    char, band_warnings = _band_warnings(prep, quality.band_hz, stats.values, weak)
+    warnings += band_warnings
+    return _Diagnosis(tuple(warnings), tuple(notes), tuple(at_bound),
+                      tuple(n for n in prep.problem.free if n in weak), tuple(correlated),
+                      consistency, identifiability, char)
+
+
+def _result(prep: _Prepared, search: _Multistart, stats: _Statistics, quality: _Quality,
+            diagnosis: _Diagnosis) -> FitResult:
+    """The :class:`FitResult` of the staged fit."""
+    gb, problem, settings = prep.model, prep.problem, prep.settings
+    datasets = prep.datasets
+    samp = problem.blocks[0].model.sampling
+    shown = (_without_transient(datasets, problem, quality.preds, quality.bare)
+             if quality.transient else datasets)
+    diagnostics = FitDiagnostics(
+        singular=stats.singular, noise_model=settings.noise, hac_lags=stats.lags,
+        cost_per_file=dict(zip((d.source for d in datasets), quality.cost_per_file,
+                               strict=True)),
+        notes=diagnosis.notes, candidates=search.candidates,
+        agreement=(f"{search.agreeing} of {search.starts_tried} local searches reached the "
+                   "best cost (within 0.1 %, parameters within 2 %)"),
+        consistency=diagnosis.consistency, transient=quality.transient,
+        identifiability=diagnosis.identifiability)
+    return FitResult(
+        values=stats.values, stderr=stats.stderr, free=problem.free, correlation=stats.corr,
+        rmse=quality.rmse, nrmse=quality.nrmse, cost=float(search.best.cost),
+        band_hz=quality.band_hz, channels=prep.channels,
+        units={s.name: s.unit for s in gb.parameters},
+        meanings={s.name: s.meaning for s in gb.parameters},
+        n_points=quality.n_points, starts_tried=search.starts_tried,
+        starts_agreeing=search.agreeing, warnings=diagnosis.warnings,
+        at_bound=diagnosis.at_bound, weakly_identifiable=diagnosis.weak,
+        correlated=diagnosis.correlated, method=settings.method or datasets[0].method,
+        sampling=None if samp is None else samp.describe(),
+        files=tuple(d.source for d in datasets), model=problem.blocks[0].model,
+        data=tuple(d.subset(prep.channels) for d in shown), weighting=settings.weighting,
+        nfev=search.nfev, system=settings.system or datasets[0].info.get("system"),
+        characteristic_hz=diagnosis.characteristic_hz, diagnostics=diagnostics)
 
 
 def fit(
     data: Any,
     model: GreyBoxModel | SteeringParameters | None = None,
     channels: Sequence[str] | None = DEFAULT_CHANNELS,
-    band: tuple[float, float] | None = None,
-    weighting: str | None = None,
     *,
-    min_coherence: float = MIN_COHERENCE,
-    min_points: int | None = None,
-    n_random: int = 256,
-    seed: int = 0,
-    max_nfev: int = 80,
-    system: str | None = None,
-    method: str | None = None,
-    noise: str = "auto",
+    options: FitSettings | None = None,
+    **kwargs: Any,
 ) -> FitResult:
     """Fit a grey-box model to measured FRFs by minimizing the summed NRMSE (section II-B).
+
+    The cost is the paper's (section II-B, the parameters "estimated by minimizing
+    the sum of normalized RMSE in G23, G33 and G43 between the measured and the
+    model FRF" of eq. (2)): J(θ) = Σ_c ‖w·(H_c(θ) − H_c,meas)‖₂ / ‖w·H_c,meas‖₂
+    over the channels c, complex (phase counts), w the weighting (1: the NRMSE of
+    ``docs/architecture.md``); several logs: the mean over the logs of each log's J.
+    It is minimized in log-parameters within the specs' bounds from several starts.
 
     Parameters
     ----------
@@ -857,41 +1157,21 @@ def fit(
     channels : sequence of str
         Channels in the cost (default G23, G33, G43; a user model's own channels
         are used when it has none of these).
-    band : (f0, f1) Hz, optional
-        Fit band; default the data's excitation band, else all points.
-    weighting : {None, "coherence", "error", "relative"}
-        None: the plain NRMSE (docs/architecture.md); "coherence": each point weighted by
-        γ²; "error": by the inverse random-error bound of the FRF; "relative":
-        by 1/|H_meas| (relative complex error, every frequency counts alike —
-        for responses spanning decades, e.g. angle per torque).
-    min_coherence : float
-        Points with a lower coherence are left out (default :data:`MIN_COHERENCE`).
-    min_points : int, optional
-        Fewest points per channel (default max(6, number of free parameters)).
-    n_random : int
-        Random-search samples around each physical guess (0: guesses only).
-    seed : int
-        Seed of the random search (the fit is deterministic).
-    max_nfev : int
-        Evaluations per local search.
-    system : str, optional
-        ``"epas"``/``"ffb"``, carried into the result and parameter file.
-    method : str, optional
-        Label of how the data were obtained (default from the data).
-    noise : {"auto", "hac", "residual", "frf", "constant"}
-        Noise model behind the standard errors (see ``_statistics``). "hac"
-        (the default, "auto"): the residuals with their correlation across
-        frequency (Newey–West, Andrews' lags), which covers the FRF's random
-        error and a misfit alike; "residual": the same with independent
-        frequencies (White); "frf": the shape across frequency from the FRF's
-        random error (variance, else coherence), "constant": constant per
-        channel, both scaled per channel by the robust residual variance and
-        independent across frequency.
+    options : FitSettings, optional
+        How to fit (:class:`~sysid.identification.options.FitSettings`: band,
+        weighting, min_coherence, min_points, n_random, seed, max_nfev, system,
+        method, noise); default ``FitSettings()``.
+    **kwargs
+        Any field of :class:`~sysid.identification.options.FitSettings`, laid over
+        ``options`` (``dataclasses.replace``): ``fit(d, band=(0.5, 15))`` is
+        ``fit(d, options=FitSettings(band=(0.5, 15)))``.
 
     Returns
     -------
     FitResult
-        For closed-loop logs the indirect fit; ``sysid fit``
+        With :attr:`~FitResult.diagnostics` (the singular flag, the multistart's
+        candidates, the consistency test of several logs, …). For closed-loop logs
+        the indirect fit; ``sysid fit``
         (:func:`sysid.identification.pipeline.fit_logs`) also reports the direct
         closed-loop fit beside it.
 
@@ -899,9 +1179,12 @@ def fit(
     ------
     FitError
         Too few frequency points in the band, coherence below the threshold
-        everywhere, channels not measured, nothing finite to fit.
+        everywhere, channels not measured, nothing finite to fit, a band that is
+        not 0 <= f0 < f1.
     ParameterError
-        An unknown weighting or noise model.
+        A bad option (an unknown weighting or noise model, …; see
+        :class:`~sysid.identification.options.FitSettings`), a keyword that is not a
+        field of FitSettings (it is named), ``options`` not a FitSettings.
 
     References
     ----------
@@ -910,166 +1193,21 @@ def fit(
     Examples
     --------
     >>> import numpy as np
-    >>> from sysid.identification import MassDamper, fit
+    >>> from sysid.identification import FitSettings, MassDamper, fit
     >>> md = MassDamper.create(m=1.0, b=1.0)
     >>> f = np.logspace(-1, 1, 40)
     >>> H = md.frequency_response({"m": 2.5, "b": 4.0}, f, ("x",))[0]
     >>> r = fit({"x": (f, H)}, model=md)
     >>> round(r.values["m"], 6), round(r.values["b"], 6)
     (2.5, 4.0)
+    >>> quick = fit({"x": (f, H)}, model=md, options=FitSettings(n_random=0))
+    >>> quick.starts_tried, quick.diagnostics.singular  # MassDamper's two guesses
+    (2, False)
     """
-    if weighting not in _WEIGHTINGS:
-        raise ParameterError(f"weighting: expected one of {_WEIGHTINGS}, got {weighting!r}")
-    datasets = _measured(data)
-    gb = _resolve_model(model, datasets)
-    if not gb.free_names:
-        raise FitError(f"{type(gb).__name__}: every parameter is fixed; nothing to fit")
-    chans, notes = _resolve_channels(channels, gb, datasets)
-    if band is not None:
-        band = (float(band[0]), float(band[1]))
-        if not 0 <= band[0] < band[1]:
-            raise FitError(f"band: expected 0 <= f0 < f1 Hz, got {band}")
-    n_free = len(gb.free_names)
-    min_points = max(6, n_free) if min_points is None else int(min_points)
-    if noise not in _NOISE_MODELS:
-        raise ParameterError(f"noise: expected one of {_NOISE_MODELS}, got {noise!r}")
-    noise = "hac" if noise == "auto" else noise
-    blocks = _blocks(gb, datasets, chans, band, weighting, float(min_coherence), min_points,
-                     noise)
-    problem = _Problem(gb, blocks, len(datasets))
-
-    rng = np.random.default_rng(seed)
-    # one BLAS thread: the products here are small and many, and threads cost more than
-    # they give (the transient terms' 11-column normal equations took 8x longer on two)
-    with threadpool_limits(limits=1, user_api="blas"):
-        starts = _starts(problem, datasets, int(n_random), rng)
-        finals, nfev = _search(problem, starts, max_nfev)
-    if not finals:
-        raise FitError("fit: every local search failed (non-finite model response)")
-    finals.sort(key=lambda t: t[0])
-    best_c, best_x = finals[0]
-    agreeing = sum(1 for c, x in finals
-                   if c <= best_c + max(1e-3 * best_c, 1e-6) and np.max(np.abs(x - best_x)) < 0.02)
-
-    cov, corr, singular, lags = _statistics(problem, best_x, noise)
-    values = dict(zip(gb.names, problem.full(best_x)[0].tolist(), strict=True))
-    stderr: dict[str, float | None] = {n: None for n in gb.names}
-    for i, n in enumerate(problem.free):
-        stderr[n] = float(values[n] * math.sqrt(cov[i, i])) if np.isfinite(cov[i, i]) \
-            else math.inf
-
-    # fit quality, unweighted, all logs together
-    preds = problem.predict(best_x[None, :])
-    rmse, nrmse, npts = {}, {}, {}
-    for ch in chans:
-        num = den = 0.0
-        n = 0
-        for b, Hm in zip(blocks, preds, strict=True):
-            if b.channel == ch:
-                num += float(np.sum(np.abs(Hm[0] - b.H) ** 2))
-                den += float(np.sum(np.abs(b.H) ** 2))
-                n += b.H.size
-        rmse[ch], nrmse[ch], npts[ch] = math.sqrt(num / n), math.sqrt(num / den), n
-    f_all = np.concatenate([b.freq_hz for b in blocks])
-    band_used = (float(f_all.min()), float(f_all.max()))
-    bare = problem.predict(best_x[None, :], transient=False) if problem.transients else None
-    transient = _transient_summary(problem, preds, bare, datasets)
-
-    warnings = list(notes)
-    per_file = np.zeros(len(datasets))
-    for b, Hm in zip(blocks, preds, strict=True):
-        per_file[b.index] += float(np.linalg.norm(b.w * (Hm[0] - b.H))) / b.norm
-    info_notes: list[str] = [transient["text"]] if transient else []
-    consistency = None
-    if len(datasets) > 1 and not singular:
-        consistency = _consistency(
-            datasets, gb, dict(zip(problem.free, best_x.tolist(), strict=True)),
-            dict(channels=chans, band=band, weighting=weighting, min_coherence=min_coherence,
-                 min_points=min_points, max_nfev=max_nfev, noise=noise, seed=seed))
-        if consistency.get("untested"):
-            info_notes.append(consistency["untested"])
-        elif consistency["p_value"] < DISAGREE_ALPHA:
-            warnings.append(consistency["message"])
-    at_bound = []
-    for i, n in enumerate(problem.free):
-        if best_x[i] - problem.lb[i] < 1e-3:
-            at_bound.append(n)
-            warnings.append(f"{n} ended on its lower bound {gb.spec(n).lower:g}: the fit is "
-                            "constrained there, the value is not an interior optimum")
-        elif problem.ub[i] - best_x[i] < 1e-3:
-            at_bound.append(n)
-            warnings.append(f"{n} ended on its upper bound {gb.spec(n).upper:g}: the fit is "
-                            "constrained there, the value is not an interior optimum")
-    weak = set()
-    correlated: list[tuple[str, str]] = []
-    if singular:
-        weak.update(problem.free)
-        warnings.append("the Jacobian is singular at the optimum: the parameters are not "
-                        "identifiable from these channels")
-    else:
-        for n in problem.free:
-            se = stderr[n]
-            if se is not None and (not math.isfinite(se) or se / values[n] > _REL_STDERR_LIMIT):
-                weak.add(n)
-                warnings.append(f"{n} is weakly identifiable: relative standard error "
-                                f"{se / values[n]:.0%}")
-        for i, a in enumerate(problem.free):
-            for j in range(i + 1, len(problem.free)):
-                if abs(corr[i, j]) > _CORR_LIMIT:
-                    b_ = problem.free[j]
-                    correlated.append((a, b_))
-                    text = _pair_text(a, b_, cov[np.ix_([i, j], [i, j])], corr[i, j])
-                    if a in weak or b_ in weak:
-                        warnings.append(text + "; only that combination is usable")
-                    else:
-                        info_notes.append(text)
-        identifiability = _directions(problem.free, cov)
-        if correlated:
-            info_notes.append(identifiability["text"])
-    char = gb.characteristic_frequencies(values)
-    sets = gb.characteristic_parameters()
-    for key, fk in char.items():
-        if not band_used[0] <= fk <= band_used[1]:
-            names = [n for n in sets.get(key, ()) if n in problem.free]
-            weak.update(names)
-            warnings.append(f"{key.replace('_hz', '')} at {fk:.3g} Hz lies outside the fitted "
-                            f"band {band_used[0]:.3g}–{band_used[1]:.3g} Hz: the parameters it "
-                            f"sets ({', '.join(names) or 'none free'}) are weakly identifiable")
-    samp = blocks[0].model.sampling
-    shown = _without_transient(datasets, problem, preds, bare) if transient else datasets
-    return FitResult(
-        values=values,
-        stderr=stderr,
-        free=problem.free,
-        correlation=corr,
-        rmse=rmse,
-        nrmse=nrmse,
-        cost=float(best_c),
-        band_hz=band_used,
-        channels=chans,
-        units={s.name: s.unit for s in gb.parameters},
-        meanings={s.name: s.meaning for s in gb.parameters},
-        n_points=npts,
-        starts_tried=len(starts),
-        starts_agreeing=int(agreeing),
-        warnings=tuple(warnings),
-        at_bound=tuple(at_bound),
-        weakly_identifiable=tuple(n for n in problem.free if n in weak),
-        correlated=tuple(correlated),
-        method=method or datasets[0].method,
-        sampling=None if samp is None else samp.describe(),
-        files=tuple(d.source for d in datasets),
-        model=blocks[0].model,
-        data=tuple(d.subset(chans) for d in shown),
-        weighting=weighting,
-        nfev=nfev,
-        system=system or datasets[0].info.get("system"),
-        characteristic_hz=char,
-        extra={"cost_per_file": dict(zip((d.source for d in datasets), per_file.tolist(),
-                                         strict=True)),
-               "noise_model": noise, "hac_lags": lags, "notes": tuple(info_notes),
-               "consistency": consistency, "transient": transient,
-               "identifiability": None if singular else identifiability,
-               "agreement": (f"{int(agreeing)} of {len(starts)} local searches reached the best "
-                             "cost (within 0.1 %, parameters within 2 %)")},
-    )
+    settings = with_keywords(options, kwargs)
+    prep = _prepare(data, model, channels, settings)
+    search = _multistart(prep)
+    x = search.best.log_values
+    stats = _statistics_at(prep, x)
+    quality = _quality(prep, x)
+    return _result(prep, search, stats, quality, _diagnose(prep, x, stats, quality))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings as _warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -12,6 +13,7 @@ import numpy as np
 
 from sysid.errors import ParameterError
 from sysid.frozen import read_only, thawed
+from sysid.identification.diagnostics import FitDiagnostics
 from sysid.identification.gates import band_excess
 from sysid.identification.greybox import GreyBoxModel, SteeringGreyBox
 from sysid.system.model import channel_units
@@ -32,9 +34,6 @@ NRMSE_LIMIT = 0.2
 #: checks: its ±1.96 σ interval then includes zero and every value of the same order,
 #: so the number says nothing about the plant.
 REL_STDERR_LIMIT = 1.0
-
-#: The fitter's wording of a singular Jacobian at the optimum (FitResult.warnings).
-_SINGULAR = "Jacobian is singular"
 
 
 def _finite_or_none(v: Any) -> float | None:
@@ -89,9 +88,17 @@ class FitResult:
     model : GreyBoxModel
     data : tuple of FitData
         The measured FRFs on the fit grid (for plots and residuals), with the record's
-        transient taken out where the fit solved for it (``extra["transient"]``).
-    extra : mapping
-        Further results, e.g. ``{"direct": <FitResult of the direct closed-loop fit>}``.
+        transient taken out where the fit solved for it (``diagnostics.transient``).
+    diagnostics : FitDiagnostics
+        How the fit went: the singular flag, the noise model, the multistart's
+        candidates, the consistency test of several logs, the fitted transient, the
+        identifiability of parameter combinations, notes.
+    direct : FitResult or None
+        The direct closed-loop fit reported beside an indirect one
+        (:func:`~sysid.identification.pipeline.fit_logs`).
+
+    The mapping ``extra`` of earlier versions is a deprecated read-only view of
+    :attr:`diagnostics` and :attr:`direct` (:attr:`extra`).
 
     Every mapping is read-only (``types.MappingProxyType``, nested ones too), the
     arrays are not writeable; :meth:`summary` gives plain JSON-safe containers.
@@ -138,13 +145,14 @@ class FitResult:
     nfev: int = 0
     system: str | None = None
     characteristic_hz: Mapping[str, float] = field(default_factory=dict)
-    extra: Mapping[str, Any] = field(default_factory=dict, repr=False)
+    diagnostics: FitDiagnostics = field(default_factory=FitDiagnostics, repr=False)
+    direct: FitResult | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "correlation",
                            read_only(np.asarray(self.correlation, dtype=float)))
         for name in ("values", "stderr", "rmse", "nrmse", "units", "meanings", "n_points",
-                     "characteristic_hz", "extra"):
+                     "characteristic_hz"):
             object.__setattr__(self, name, read_only(dict(getattr(self, name))))
         for name in ("free", "band_hz", "channels", "warnings", "at_bound",
                      "weakly_identifiable", "files", "data", "correlated"):
@@ -174,7 +182,8 @@ class FitResult:
         * the fitted band, where a log has data, reaches outside that log's excited
           band (``FitData.excited_band_hz``) by more than
           :data:`~sysid.identification.gates.BAND_TOLERANCE` (a fit forced there);
-        * the Jacobian was singular at the optimum (no parameter is identifiable);
+        * the Jacobian was singular at the optimum (``diagnostics.singular``: no
+          parameter is identifiable);
         * a free parameter ended on a bound (:attr:`at_bound`);
         * a free parameter's relative standard error exceeds :data:`REL_STDERR_LIMIT`
           (100 %), or its standard error is not finite (not identifiable);
@@ -188,7 +197,7 @@ class FitResult:
                 name = Path(str(getattr(d, "source", "<data>"))).name
                 out.append(f"the fit band {used[0]:.3g}–{used[1]:.3g} Hz lies outside the "
                            f"excited band {excited[0]:.3g}–{excited[1]:.3g} Hz of {name}")
-        singular = any(_SINGULAR in w for w in self.warnings) or self._singular_covariance()
+        singular = self.diagnostics.singular
         if singular:
             out.append("the Jacobian is singular at the optimum: no parameter is identifiable")
         out += [f"{n} ended on a bound of its allowed range" for n in self.at_bound]
@@ -236,14 +245,6 @@ class FitResult:
         lo = max(float(self.band_hz[0]), min(float(x.min()) for x in f))
         hi = min(float(self.band_hz[1]), max(float(x.max()) for x in f))
         return (lo, hi) if lo <= hi else None
-
-    def _singular_covariance(self) -> bool:
-        n = len(self.free)
-        if n == 0:
-            return False
-        se_inf = all(not math.isfinite(self.relative_stderr(k)) for k in self.free)
-        off = self.correlation[~np.eye(n, dtype=bool)]
-        return bool(se_inf and (n == 1 or np.all(~np.isfinite(off))))
 
     # -- uncertainty of the model response -----------------------------------------------------
     def log_covariance(self) -> np.ndarray:
@@ -341,13 +342,25 @@ class FitResult:
         return self.model.to_parameters(self.values)
 
     @property
-    def direct(self) -> FitResult | None:
-        """The direct closed-loop fit reported beside the indirect one (if any)."""
-        return self.extra.get("direct")
+    def extra(self) -> Mapping[str, Any]:
+        """Deprecated: the :attr:`diagnostics` (and :attr:`direct`) as a read-only mapping.
+
+        The keys and values it held before the typed fields: ``cost_per_file``,
+        ``noise_model``, ``hac_lags``, ``notes``, ``consistency``, ``transient``,
+        ``identifiability``, ``agreement`` and, with a direct fit, ``direct``. Read
+        :attr:`diagnostics` instead; reading this warns (DeprecationWarning).
+        """
+        _warnings.warn("FitResult.extra is deprecated; read FitResult.diagnostics (and "
+                       "FitResult.direct) instead", DeprecationWarning, stacklevel=2)
+        out = self.diagnostics.as_extra()
+        if self.direct is not None:
+            out["direct"] = self.direct
+        return read_only(out)
 
     # -- output --------------------------------------------------------------------------------
     def summary(self) -> dict[str, Any]:
         """JSON-safe summary (NaN/inf written as None)."""
+        diag = self.diagnostics
         params = {}
         for name, value in self.values.items():
             fixed = name not in self.free
@@ -375,11 +388,11 @@ class FitResult:
             "starts_agreeing": int(self.starts_agreeing),
             "starts": self.starts_sentence(),
             "warnings": list(self.warnings),
-            "notes": list(self.extra.get("notes", ())),
-            "consistency": _json_safe(self.extra.get("consistency")),
-            "transient": _json_safe(self.extra.get("transient")),
-            "identifiability": _json_safe(self.extra.get("identifiability")),
-            "noise_model": self.extra.get("noise_model"),
+            "notes": list(diag.notes),
+            "consistency": _json_safe(_plain(diag.consistency)),
+            "transient": _json_safe(_plain(diag.transient)),
+            "identifiability": _json_safe(_plain(diag.identifiability)),
+            "noise_model": diag.noise_model,
             "at_bound": list(self.at_bound),
             "weakly_identifiable": list(self.weakly_identifiable),
             "correlated": [list(p) for p in self.correlated],
@@ -391,7 +404,7 @@ class FitResult:
             "characteristic_hz": {k: _finite_or_none(v) for k, v in self.characteristic_hz.items()},
             "files": list(self.files),
             "cost_per_file": {k: _finite_or_none(v)
-                              for k, v in self.extra.get("cost_per_file", {}).items()},
+                              for k, v in diag.cost_per_file.items()},
         }
         if self.direct is not None:
             out["direct_closed_loop"] = self.direct.summary()
@@ -476,7 +489,7 @@ class FitResult:
                      f"{self.band_hz[1]:g} Hz")
         lines.append(f"multistart: {self.starts_sentence()}")
         lines.extend(f"warning: {w}" for w in self.warnings)
-        lines.extend(f"note: {n}" for n in self.extra.get("notes", ()))
+        lines.extend(f"note: {n}" for n in self.diagnostics.notes)
         return "\n".join(lines)
 
     def starts_sentence(self) -> str:
@@ -577,6 +590,11 @@ def _json_safe(obj: Any) -> Any:
     if isinstance(obj, np.integer):
         return int(obj)
     return obj
+
+
+def _plain(part: Any) -> Any:
+    """A diagnostics part as its plain mapping (None stays None)."""
+    return None if part is None else part.as_dict()
 
 
 def _unit(channel: str) -> str:

@@ -1,6 +1,7 @@
 """The fitter on FRFs computed from known models (tiers a, c, d) and its typed errors."""
 
 import copy
+import dataclasses
 import json
 import math
 import tomllib
@@ -8,7 +9,7 @@ import tomllib
 import numpy as np
 import pytest
 
-from sysid.errors import FitError
+from sysid.errors import FitError, ParameterError
 from sysid.identification import (
     FitData,
     MassDamper,
@@ -103,11 +104,16 @@ def test_result_is_read_only_all_the_way_down():
         sampling=Sampling(1e-3))
     r = fit(data, model=SteeringGreyBox.create(EPAS))
     for mapping in (r.values, r.stderr, r.rmse, r.nrmse, r.units, r.meanings, r.n_points,
-                    r.characteristic_hz, r.extra, r.extra["cost_per_file"], r.sampling,
+                    r.characteristic_hz, r.diagnostics.cost_per_file, r.sampling,
                     r.data[0].info, r.data[0].info["notes"]):
         with pytest.raises(TypeError):
             mapping["x"] = 1.0
     assert isinstance(r.data[0].info["notes"]["a"], tuple)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        r.diagnostics.singular = True
+    assert isinstance(r.diagnostics.notes, tuple) and isinstance(r.diagnostics.candidates, tuple)
+    with pytest.raises(ValueError):
+        r.diagnostics.candidates[0].log_values[0] = 0.0
     with pytest.raises(ValueError):
         r.data[0].get("G33").response[0] = 0.0
     assert isinstance(r.warnings, tuple) and isinstance(r.band_hz, tuple)
@@ -194,7 +200,7 @@ def test_typed_errors():
         fit(low, model=gb)
     with pytest.raises(FitError, match="model"):
         fit(data)
-    with pytest.raises(ValueError):
+    with pytest.raises(ParameterError, match="weighting: expected one of .* got 'bogus'"):
         fit(data, model=gb, weighting="bogus")
 
 

@@ -134,16 +134,35 @@ def test_at_bound_rule():
 
 
 def test_singular_jacobian_rule(clean):
+    """The diagnostics' flag says the Jacobian was singular, not the warnings' wording."""
     n = len(clean.free)
     corr = np.full((n, n), np.nan)
     np.fill_diagonal(corr, 1.0)
     sing = dataclasses.replace(
         clean, stderr={k: (math.inf if k in clean.free else None) for k in clean.values},
-        correlation=corr,
-        warnings=("the Jacobian is singular at the optimum: the parameters are not "
-                  "identifiable from these channels",))
+        correlation=corr, diagnostics=dataclasses.replace(clean.diagnostics, singular=True))
     assert sing.reasons == ("the Jacobian is singular at the optimum: no parameter is "
                             "identifiable",)  # said once, not once per parameter
+    worded = dataclasses.replace(
+        clean, warnings=("the Jacobian is singular at the optimum: the parameters are not "
+                         "identifiable from these channels",))
+    assert worded.ok  # a warning's text is no verdict
+
+
+def test_a_singular_fit_sets_the_flag():
+    """v/F = g/(m s + b) is unchanged when g, m and b are scaled alike: with the gain
+    free, ln g - ln m and ln g - ln b are all the data fix, so the Jacobian in
+    log-parameters has the null direction (1, 1, 1)."""
+    f = np.linspace(0.5, 5.0, 60)
+    md = MassDamper.create().with_specs(gain={"fixed": False, "lower": 1e-3, "upper": 1e3})
+    r = fit(_data(f, excited=(0.5, 5.0)), model=md, n_random=0)
+    assert r.diagnostics.singular and r.diagnostics.identifiability is None
+    assert set(r.weakly_identifiable) == {"m", "b", "gain"}
+    assert r.reasons == ("the Jacobian is singular at the optimum: no parameter is "
+                         "identifiable",)
+    # what the data do fix: the ratios, b/m = 3/2 and g/m = 1/2 for the truth m = 2, b = 3
+    assert r.values["b"] / r.values["m"] == pytest.approx(B / M, rel=0.02)
+    assert r.values["gain"] / r.values["m"] == pytest.approx(1.0 / M, rel=0.02)
 
 
 def test_band_rule_fires_only_outside_the_excited_band():

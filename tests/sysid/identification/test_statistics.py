@@ -46,22 +46,26 @@ def test_logs_disagree_fires_on_different_plants_and_rarely_on_one():
 def test_no_disagreement_on_the_shipped_logs_of_one_plant(epas_shipped):
     from scipy.stats import chi2
 
-    c = epas_shipped.extra["consistency"]
-    assert c["dof"] == 1 and c["alpha"] == DISAGREE_ALPHA
-    assert c["p_value"] >= DISAGREE_ALPHA
+    c = epas_shipped.diagnostics.consistency
+    assert c.untested is None and c.dof == 1 and c.alpha == DISAGREE_ALPHA
+    assert c.p_value >= DISAGREE_ALPHA and not c.disagree
     assert not any(w.startswith("the logs disagree") for w in epas_shipped.warnings)
-    logs = sorted(c["per_log"])
+    logs = sorted(c.per_log)
     assert logs == sorted(p.name for p in DATASETS.glob("epas_*.mcap"))
     # the statistic by hand: per parameter, two logs, Q = (ln x_a - ln x_b)^2 / (s_a^2 + s_b^2)
-    (a, b), s = logs, c["per_log_log_stderr"]
+    (a, b), s = logs, c.per_log_log_stderr
     p_each = {}
-    for n, v in c["parameters"].items():
-        q = math.log(c["per_log"][a][n] / c["per_log"][b][n]) ** 2 / (s[a][n] ** 2 + s[b][n] ** 2)
-        assert v["chi2"] == pytest.approx(q, rel=1e-9)
+    for n, v in c.parameters.items():
+        q = math.log(c.per_log[a][n] / c.per_log[b][n]) ** 2 / (s[a][n] ** 2 + s[b][n] ** 2)
+        assert v.chi2 == pytest.approx(q, rel=1e-9)
+        assert v.p_value == pytest.approx(chi2.sf(q, 1), rel=1e-9)
         p_each[n] = chi2.sf(q, 1)
     assert len(p_each) == 6
-    assert c["p_value"] == pytest.approx(min(1.0, 6 * min(p_each.values())), rel=1e-9)
-    assert c["largest"]["parameter"] == max(p_each, key=lambda n: c["parameters"][n]["chi2"])
+    assert c.p_value == pytest.approx(min(1.0, 6 * min(p_each.values())), rel=1e-9)
+    assert c.largest.parameter == max(p_each, key=lambda n: c.parameters[n].chi2)
+    assert set(c.largest.logs) == set(logs)
+    # the summary writes the same test as plain containers
+    assert epas_shipped.summary()["consistency"]["largest"]["parameter"] == c.largest.parameter
 
 
 def test_correlation_notes_say_which_combination_is_fixed(epas_shipped):
@@ -76,7 +80,7 @@ def test_correlation_notes_say_which_combination_is_fixed(epas_shipped):
     i, j = r.free.index(a), r.free.index(b)
     rho = C[i, j] / math.sqrt(C[i, i] * C[j, j])
     assert abs(rho) > 0.99
-    note = next(n for n in r.extra["notes"] if n.startswith(f"{a} and {b}"))
+    note = next(n for n in r.diagnostics.notes if n.startswith(f"{a} and {b}"))
     combo = f"{b}/{a}" if rho > 0 else f"{a}·{b}"
     assert f"{combo} is identified to" in note
     assert not any(w.startswith(f"{a} and {b}") for w in r.warnings)  # both are usable
@@ -84,10 +88,12 @@ def test_correlation_notes_say_which_combination_is_fixed(epas_shipped):
     stated = float(re.search(r"is identified to ([0-9.eE+-]+) %", note).group(1)) / 100
     assert stated == pytest.approx(sd_combo, rel=0.05)  # printed to two digits
     # the least identified combination is the covariance's top eigenvector
-    ident = r.extra["identifiability"]
+    ident = r.diagnostics.identifiability
     w = np.linalg.eigvalsh(C)
-    assert ident["least"]["stderr"] == pytest.approx(math.sqrt(w[-1]), rel=1e-6)
-    assert ident["best"]["stderr"] == pytest.approx(math.sqrt(max(w[0], 0.0)), rel=1e-3)
+    assert ident.names == r.free
+    assert ident.least.stderr == pytest.approx(math.sqrt(w[-1]), rel=1e-6)
+    assert ident.best.stderr == pytest.approx(math.sqrt(max(w[0], 0.0)), rel=1e-3)
+    assert ident.text in r.diagnostics.notes  # printed, since a pair is correlated
 
 
 def test_shipped_fits_cover_their_truth(epas_shipped):

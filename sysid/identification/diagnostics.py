@@ -1,0 +1,288 @@
+"""What a fit found out about itself: :class:`FitDiagnostics` and its parts (all frozen).
+
+A :class:`~sysid.identification.result.FitResult` carries them as ``diagnostics``:
+whether the Jacobian was singular at the optimum, the noise model behind the
+standard errors, every local search of the multistart (:class:`Candidate`), the
+test that several logs are of one plant (:class:`Consistency`), the size of the
+fitted record transient (:class:`TransientTerms`) and the best and least identified
+parameter combinations (:class:`Identifiability`). :meth:`FitDiagnostics.as_extra`
+gives them as the mapping ``FitResult.extra`` held before (deprecated).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sysid.frozen import read_only, thawed
+
+__all__ = ["Candidate", "Combination", "Consistency", "Disagreement", "FitDiagnostics",
+           "Identifiability", "ParameterTest", "TransientTerms"]
+
+
+@dataclass(frozen=True, eq=False)
+class Candidate:
+    """Where one local search of the multistart ended.
+
+    Attributes
+    ----------
+    cost : float
+        The summed NRMSE there (the fit's cost, mean over logs).
+    log_values : ndarray (n_free,)
+        Natural logarithms of the free parameters, in the order of ``FitResult.free``
+        (read-only).
+
+    Examples
+    --------
+    >>> c = Candidate(0.25, [0.0, 1.0])
+    >>> c.cost, c.log_values.tolist(), c.log_values.flags.writeable
+    (0.25, [0.0, 1.0], False)
+    """
+
+    cost: float
+    log_values: np.ndarray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "cost", float(self.cost))
+        object.__setattr__(self, "log_values",
+                           read_only(np.asarray(self.log_values, dtype=float)))
+
+
+@dataclass(frozen=True)
+class ParameterTest:
+    """Cochran's Q of one parameter over the per-log fits, and its p-value."""
+
+    chi2: float
+    p_value: float
+
+
+@dataclass(frozen=True)
+class Disagreement:
+    """The parameter whose per-log fits differ most, and the pair of logs that differ most.
+
+    Attributes
+    ----------
+    parameter : str
+    z : float
+        Their difference in combined standard errors.
+    relative_difference : float
+        exp(ln θ_a − ln θ_b) − 1.
+    logs : (str, str)
+        File names of the two logs.
+    """
+
+    parameter: str
+    z: float
+    relative_difference: float
+    logs: tuple[str, str]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "logs", tuple(self.logs))
+
+
+@dataclass(frozen=True, eq=False)
+class Consistency:
+    """The test that several logs are of one plant (a joint fit of two or more logs).
+
+    Either ``untested`` says why it was not run (a log that alone cannot be fitted or
+    does not identify every parameter), or the other fields hold the test: Cochran's
+    Q per parameter over the per-log fits, Bonferroni over the parameters.
+
+    Attributes
+    ----------
+    untested : str or None
+        Why the test was not run; None when it was.
+    test : str
+        The test's name.
+    dof : int
+        Degrees of freedom of each Q (logs − 1).
+    p_value : float
+        The smallest per-parameter p-value times the number of parameters (at most 1).
+    alpha : float
+        The false-alarm rate at which the logs are said to disagree.
+    parameters : mapping name -> ParameterTest
+    largest : Disagreement or None
+    per_log, per_log_log_stderr : mapping file name -> (mapping name -> float)
+        Each log's own fit: the values, and the standard errors of their logarithms.
+    message : str
+        The warning when the logs disagree.
+    """
+
+    untested: str | None = None
+    test: str = ""
+    dof: int = 0
+    p_value: float = math.nan
+    alpha: float = math.nan
+    parameters: Mapping[str, ParameterTest] = field(default_factory=dict)
+    largest: Disagreement | None = None
+    per_log: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+    per_log_log_stderr: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+    message: str = ""
+
+    def __post_init__(self) -> None:
+        for name in ("parameters", "per_log", "per_log_log_stderr"):
+            object.__setattr__(self, name, read_only(dict(getattr(self, name))))
+
+    @property
+    def disagree(self) -> bool:
+        """Whether the test ran and found the logs of different plants (p < alpha)."""
+        return self.untested is None and self.p_value < self.alpha
+
+    def as_dict(self) -> dict[str, Any]:
+        """The plain mapping (``FitResult.extra["consistency"]``, the summary's form)."""
+        if self.untested is not None:
+            return {"untested": self.untested}
+        lg = self.largest
+        return {"test": self.test, "dof": self.dof, "p_value": self.p_value,
+                "alpha": self.alpha,
+                "parameters": {n: {"chi2": t.chi2, "p_value": t.p_value}
+                               for n, t in self.parameters.items()},
+                "largest": None if lg is None else {
+                    "parameter": lg.parameter, "z": lg.z,
+                    "relative_difference": lg.relative_difference, "logs": list(lg.logs)},
+                "per_log": thawed(self.per_log),
+                "per_log_log_stderr": thawed(self.per_log_log_stderr),
+                "message": self.message}
+
+
+@dataclass(frozen=True, eq=False)
+class TransientTerms:
+    """The record transient fitted beside the parameters (sweep estimates with a kernel).
+
+    Attributes
+    ----------
+    relative_size : mapping source -> (mapping channel -> float)
+        ‖T‖/‖H‖ per log and channel at the optimum.
+    terms_per_log : tuple of int
+        Linear terms solved for per log (free responses at both ends, a level per
+        channel).
+    text : str
+        The note the result prints.
+    """
+
+    relative_size: Mapping[str, Mapping[str, float]]
+    terms_per_log: tuple[int, ...]
+    text: str
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "relative_size", read_only(dict(self.relative_size)))
+        object.__setattr__(self, "terms_per_log", tuple(int(n) for n in self.terms_per_log))
+
+    def as_dict(self) -> dict[str, Any]:
+        """The plain mapping (``FitResult.extra["transient"]``, the summary's form)."""
+        return {"relative_size": thawed(self.relative_size),
+                "terms_per_log": list(self.terms_per_log), "text": self.text}
+
+
+@dataclass(frozen=True)
+class Combination:
+    """A combination of log-parameters (``"+0.71 ln J_s -0.71 ln J_p"``) and its stderr."""
+
+    combination: str
+    stderr: float
+
+
+@dataclass(frozen=True, eq=False)
+class Identifiability:
+    """The best and the least identified combinations of the free log-parameters.
+
+    Attributes
+    ----------
+    eigenvalues : tuple of float
+        Of the log-parameter covariance, ascending (negative ones set to zero).
+    names : tuple of str
+        The free parameters, in the covariance's order.
+    least, best : Combination
+        Along the eigenvectors of the largest and the smallest eigenvalue.
+    text : str
+        The note the result prints when parameters are strongly correlated.
+    """
+
+    eigenvalues: tuple[float, ...]
+    names: tuple[str, ...]
+    least: Combination
+    best: Combination
+    text: str
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "eigenvalues", tuple(float(v) for v in self.eigenvalues))
+        object.__setattr__(self, "names", tuple(self.names))
+
+    def as_dict(self) -> dict[str, Any]:
+        """The plain mapping (``FitResult.extra["identifiability"]``, the summary's form)."""
+        return {"eigenvalues": list(self.eigenvalues), "names": list(self.names),
+                "least": {"combination": self.least.combination, "stderr": self.least.stderr},
+                "best": {"combination": self.best.combination, "stderr": self.best.stderr},
+                "text": self.text}
+
+
+@dataclass(frozen=True, eq=False)
+class FitDiagnostics:
+    """How the fit went, beyond the values and their uncertainty (``FitResult.diagnostics``).
+
+    Attributes
+    ----------
+    singular : bool
+        The Gauss–Newton Hessian was singular at the optimum: no parameter is
+        identifiable from these channels (the standard errors are infinite).
+    noise_model : str or None
+        The noise model behind the standard errors (``"hac"``, ``"residual"``,
+        ``"frf"``, ``"constant"``).
+    hac_lags : tuple of int
+        Newey–West lags per log and grid (``"hac"`` and ``"residual"``).
+    cost_per_file : mapping source -> float
+        Each log's summed NRMSE at the optimum (weighted as in the cost).
+    notes : tuple of str
+        Information that is no warning: the transient's size, correlated pairs of
+        well identified parameters, an untested consistency.
+    candidates : tuple of Candidate
+        Every local search that ended finite, best first.
+    agreement : str or None
+        How many local searches reached the best cost, in words.
+    consistency : Consistency or None
+        Several logs: the test that they are of one plant.
+    transient : TransientTerms or None
+        The record transient fitted beside the parameters.
+    identifiability : Identifiability or None
+        The best and least identified combinations (None when singular).
+
+    Examples
+    --------
+    >>> d = FitDiagnostics(singular=True, noise_model="hac", notes=["a note"])
+    >>> d.singular, d.notes
+    (True, ('a note',))
+    >>> sorted(d.as_extra())[:3]
+    ['agreement', 'consistency', 'cost_per_file']
+    """
+
+    singular: bool = False
+    noise_model: str | None = None
+    hac_lags: tuple[int, ...] = ()
+    cost_per_file: Mapping[str, float] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+    candidates: tuple[Candidate, ...] = ()
+    agreement: str | None = None
+    consistency: Consistency | None = None
+    transient: TransientTerms | None = None
+    identifiability: Identifiability | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "singular", bool(self.singular))
+        object.__setattr__(self, "hac_lags", tuple(int(n) for n in self.hac_lags))
+        object.__setattr__(self, "cost_per_file", read_only(dict(self.cost_per_file)))
+        object.__setattr__(self, "notes", tuple(self.notes))
+        object.__setattr__(self, "candidates", tuple(self.candidates))
+
+    def as_extra(self) -> dict[str, Any]:
+        """The mapping ``FitResult.extra`` held before these fields (same keys and values)."""
+        def plain(part: Any) -> Any:
+            return None if part is None else part.as_dict()
+
+        return {"cost_per_file": dict(self.cost_per_file), "noise_model": self.noise_model,
+                "hac_lags": list(self.hac_lags), "notes": self.notes,
+                "consistency": plain(self.consistency), "transient": plain(self.transient),
+                "identifiability": plain(self.identifiability), "agreement": self.agreement}
