@@ -24,7 +24,8 @@ import pandas as pd
 from sysid.controllers.base import Controller
 from sysid.errors import ParameterError
 from sysid.frozen import read_only
-from sysid.system.loops import ClosedLoop, close_loop
+from sysid.system.loops import ClosedLoop, close_loop, loop_gain_from_responses
+from sysid.system.loops import plant_input_loop_gain as plant_input_loop_gain  # its home
 from sysid.system.model import SteeringModel
 from sysid.system.parameters import SteeringParameters
 
@@ -196,16 +197,6 @@ def _closed_loop_metrics(cl: ClosedLoop, controller: Controller) -> TrackingMetr
 
 
 # -- loop gains and margins ----------------------------------------------------------------
-def plant_input_loop_gain(model: SteeringModel, controller: Controller, freq_hz) -> np.ndarray:
-    """Loop gain broken at the plant input M_mot: L = −Σ_j (∂u/∂y_j) G_j3, shape (n_freq,).
-
-    Every feedback path (θp, ωp, M_tb) is cut at M_mot; 1 + L is the return difference.
-    """
-    H = controller.realization().response(freq_hz)  # u / [ref, theta_p, omega_p, M_tb]
-    G = model.frequency_response(freq_hz, ("G23", "G33", "G43"))
-    return -np.sum(H[1:] * G, axis=0)
-
-
 def loop_gains(model: SteeringModel, controller: Controller, freq_hz) -> dict[str, np.ndarray]:
     """The position-loop gains of section III-A: L0 = K_θ G23, Δ, and L1 = L0 Δ.
 
@@ -219,10 +210,10 @@ def loop_gains(model: SteeringModel, controller: Controller, freq_hz) -> dict[st
     dict with keys "L0", "Delta", "L1", "L_input" (the plant-input loop gain).
     """
     H = controller.realization().response(freq_hz)
-    G23, G33, G43 = model.frequency_response(freq_hz, ("G23", "G33", "G43"))
-    L0 = -(H[1] * G23 + H[2] * G33)
-    delta = 1.0 / (1.0 - H[3] * G43)
-    return {"L0": L0, "Delta": delta, "L1": L0 * delta, "L_input": L0 - H[3] * G43}
+    G = model.frequency_response(freq_hz, ("G23", "G33", "G43"))
+    L0 = loop_gain_from_responses((H[1], H[2], 0.0), G)      # the torque path open
+    delta = 1.0 / (1.0 - H[3] * G[2])
+    return {"L0": L0, "Delta": delta, "L1": L0 * delta, "L_input": loop_gain_from_responses(H, G)}
 
 
 @dataclass(frozen=True)

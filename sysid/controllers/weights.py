@@ -210,24 +210,31 @@ def classical_targets(params: SteeringParameters, gains: Mapping[str, float],
 
     Returns the complex responses of ω_s, e_θ, M_tb and M_mot per unit θ_p,ref, for the
     classical controller (``"classical"``, Δ = 1) and the static torque feedback
-    (``"torque"``, eq. 5 with α1').
+    (``"torque"``, eq. 5 with α1'). The ideal PID of eq. (3) with the torque feedback is
+    u = K_θ θp,ref + H_θ θp + H_ω ωp + α1' M_tb with K_θ = β3 s² + β2 s + β1 + β0/s,
+    H_θ = −(β1 + β0/s), H_ω = −(β2 + β3 s); with the loop gain at the plant input
+    L = −(H_θ G23 + H_ω G33 + α1' G43) (:func:`sysid.system.loops.loop_gain_from_responses`)
+    the motor torque is M_mot/θp,ref = K_θ/(1 + L), every other output G_j3 times that, and
+    e_θ = 1 − θp/θp,ref = (1 − α1' G43)/(1 + L).
     """
+    from sysid.system.loops import loop_gain_from_responses
     from sysid.system.model import SteeringModel
 
     f = np.asarray(freq_hz, dtype=float)
     s = 2j * np.pi * f
     G = SteeringModel(params, J_arm=J_arm).response_matrix(f)
-    G13, G23, G43 = G[0, 2], G[1, 2], G[3, 2]
+    G13, G23, G33, G43 = G[0, 2], G[1, 2], G[2, 2], G[3, 2]
     K_theta = gains["beta3"] * s**2 + gains["beta2"] * s + gains["beta1"] + gains["beta0"] / s
+    H_theta = -(gains["beta1"] + gains["beta0"] / s)
+    H_omega = -(gains["beta2"] + gains["beta3"] * s)
     out: dict[str, np.ndarray] = {}
     for label, a1p in (("classical", 0.0), ("torque", float(gains.get("alpha1p", 0.0)))):
-        delta = 1.0 / (1.0 - a1p * G43)
-        L = K_theta * G23 * delta
-        Gc = L / (1.0 + L)
-        out[f"{label}:omega_s"] = Gc / G23 * G13
-        out[f"{label}:e"] = Gc / G23 / (delta * K_theta)
-        out[f"{label}:M_tb"] = Gc / G23 * G43
-        out[f"{label}:M_mot"] = Gc / G23
+        d = 1.0 + loop_gain_from_responses([H_theta, H_omega, a1p], (G23, G33, G43))
+        M_mot = K_theta / d
+        out[f"{label}:omega_s"] = G13 * M_mot
+        out[f"{label}:e"] = (1.0 - a1p * G43) / d
+        out[f"{label}:M_tb"] = G43 * M_mot
+        out[f"{label}:M_mot"] = M_mot
     return out
 
 

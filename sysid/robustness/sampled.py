@@ -8,7 +8,8 @@ For m plants (samples × J_arm) and one controller, everything the comparison ta
 * the tracking response from the closed forms of the plant (:func:`sysid.system.model.response`)
   and the controller's response u = H_r r + H_θ θp + H_ω ωp + H_M M_tb: with the loop
   gain broken at the motor torque L = −(H_θ G23 + H_ω G33 + H_M G43), G33 = s G23
-  (:func:`sysid.analysis.plant_input_loop_gain`), θp/θp,ref = G23 H_r/(1 + L) and, for
+  (:func:`sysid.system.loops.loop_gain_from_responses`, the one spelling of L, also behind
+  :func:`sysid.analysis.plant_input_loop_gain`), θp/θp,ref = G23 H_r/(1 + L) and, for
   the torque PI, M_tb/M_tb,ref = G43 H_r/(1 + L) (eq. 17);
 * the cut-off and peak on :data:`sysid.analysis.CUTOFF_GRID_HZ` with the definitions of
   :func:`sysid.analysis.tracking_metrics` (first fall through −3 dB solved to rounding;
@@ -44,7 +45,7 @@ from sysid.robustness.distribution import (
     PlantSamples,
     parameter_columns,
 )
-from sysid.system.loops import closed_loop_poles
+from sysid.system.loops import closed_loop_poles, loop_gain_from_responses
 from sysid.system.model import response
 
 __all__ = ["COLUMNS", "SampledComparison", "compare_samples", "evaluate_loops", "evaluate_samples",
@@ -116,11 +117,11 @@ def evaluate_loops(values: np.ndarray, J_arm: np.ndarray, controllers: Mapping[s
                ) -> tuple[np.ndarray, np.ndarray]:
             Gq = _plant_at(values[q], J_arm[q], fq)
             H = r.response(fq)
-            L = -((H[1] + 2j * np.pi * fq * H[2]) * Gq[:, 0] + H[3] * Gq[:, 1])
+            L = loop_gain_from_responses(H, (Gq[:, 0], 2j * np.pi * fq * Gq[:, 0], Gq[:, 1]))
             return L, H[0] * Gq[:, tracked]
 
         H = r.response(fm)
-        L = -((H[1] + sm * H[2]) * G[:, 0] + H[3] * G[:, 1])     # (m, n_f)
+        L = loop_gain_from_responses(H, (G[:, 0], sm * G[:, 0], G[:, 1]))     # (m, n_f)
         # tracking response on the cut-off grid, as tracking_metrics
         mag = np.abs(H[0, cut] * G[:, tracked, cut] / (1.0 + L[:, cut]))
         ipk = np.argmax(mag, axis=1)

@@ -312,6 +312,90 @@ def _plant_outputs(Cm: np.ndarray) -> np.ndarray:
     return np.vstack([[0.0, 1.0, 0.0, 0.0], Cm])
 
 
+# -- the loop gain at the plant input -----------------------------------------------------------
+
+
+def loop_gain_from_responses(H: Any, G: Any) -> np.ndarray:
+    """The loop gain broken at the plant input M_mot, from the responses of both sides.
+
+    With the controller u = H_r r + H_θ θp + H_ω ωp + H_M M_tb around the plant's
+    M_mot → [θp, ωp, M_tb], every feedback path cut at M_mot:
+
+        L = −(H_θ·G23 + H_ω·G33 + H_M·G43)
+
+    and 1 + L is the return difference, zero at the closed-loop poles. The one spelling
+    of this loop gain in the package; :func:`plant_input_loop_gain` evaluates it for a
+    model and a controller.
+
+    Parameters
+    ----------
+    H : array_like or sequence of array_like
+        The controller's responses u/v_j, one row per input of v = [ref…, θp, ωp, M_tb]
+        (:data:`CONTROLLER_INPUTS`, e.g. ``realization().response(freq_hz)``). Only the
+        last :data:`N_MEASURED` rows, [H_θ, H_ω, H_M], are read: any number of reference
+        rows may lead.
+    G : array_like or sequence of array_like
+        [G23, G33, G43]: θp, ωp and M_tb per unit M_mot (first axis of length 3).
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex L; the rows of ``H`` and ``G`` broadcast against each other (e.g. H rows
+        of shape (n_f,) with G rows of shape (m, n_f) for m plants and one controller).
+
+    Raises
+    ------
+    ParameterError
+        If ``H`` has fewer than N_MEASURED rows or ``G`` does not have three.
+
+    Examples
+    --------
+    A static feedback u = −(2 θp + 0.5 ωp) on G23 = 1, G33 = s, at s = 1j:
+
+    >>> L = loop_gain_from_responses([[1.0], [-2.0], [-0.5], [0.0]], [[1.0], [1j], [0.0]])
+    >>> complex(L[0])
+    (2+0.5j)
+    """
+    if len(H) < N_MEASURED or len(G) != N_MEASURED:
+        raise ParameterError(
+            f"loop gain: expected the controller's rows on {list(CONTROLLER_INPUTS)} (the last "
+            f"{N_MEASURED} used) and the plant's [G23, G33, G43], got {len(H)} and {len(G)} rows"
+        )
+    H_theta, H_omega, H_M = (np.asarray(h) for h in H[len(H) - N_MEASURED:])
+    G23, G33, G43 = (np.asarray(g) for g in G)
+    return -(H_theta * G23 + H_omega * G33 + H_M * G43)
+
+
+def plant_input_loop_gain(model: SteeringModel, controller: Realizable,
+                          freq_hz: np.ndarray) -> np.ndarray:
+    """Loop gain broken at the plant input M_mot: L = −Σ_j (∂u/∂y_j) G_j3, shape (n_freq,).
+
+    Every feedback path (θp, ωp, M_tb) is cut at M_mot; 1 + L is the return difference
+    (:func:`loop_gain_from_responses` on the controller's and the model's responses).
+
+    Parameters
+    ----------
+    model : SteeringModel
+    controller : Realizable
+        Anything whose ``realization()`` has ``response(freq_hz)``, the rows u/v_j on
+        [ref, θp, ωp, M_tb] (every controller of :mod:`sysid.controllers`).
+    freq_hz : array_like
+        Frequencies, Hz.
+
+    Examples
+    --------
+    >>> from sysid.system.presets import EPAS, EPAS_GAINS
+    >>> from sysid.controllers import ClassicalPosition
+    >>> L = plant_input_loop_gain(SteeringModel(EPAS), ClassicalPosition.from_gains(EPAS_GAINS),
+    ...                           [1.0, 100.0])
+    >>> bool(abs(L[0]) > 1.0 > abs(L[1]))
+    True
+    """
+    H = controller.realization().response(freq_hz)  # u / [ref, theta_p, omega_p, M_tb]
+    G = model.frequency_response(freq_hz, ("G23", "G33", "G43"))
+    return loop_gain_from_responses(H, G)
+
+
 # -- exact continuous loop ----------------------------------------------------------------------
 
 

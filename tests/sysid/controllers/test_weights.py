@@ -83,11 +83,41 @@ def test_fit_target_bounds_the_corner_of_a_pure_power():
     np.testing.assert_allclose(k * T_p, 0.3, rtol=0.05)
 
 
+#: Appendix C: each target channel's weight and its gain, zero and pole time constants.
+PAPER_TARGETS = {"omega_s": ("W_zd", "w_zd", "T_zd", "T_pd"),
+                 "e": ("W_z1", "w_z1", "T_z1", "T_p1"),
+                 "M_tb": ("W_z2", "w_z2", "T_z2", "T_p2"),
+                 "M_mot": ("W_zu", "w_zu", "T_zu", "T_pu")}
+
+
+@pytest.mark.parametrize("J_arm", [0.0, 0.057])
+@pytest.mark.parametrize("system", ["epas", "ffb"])
+def test_classical_targets_are_the_closed_loops_of_the_classical_controllers(system, J_arm):
+    """The targets of eq. (17) equal the exact closed loops (:func:`sysid.analysis.
+    closed_loop_responses`, built from the state-space interconnection) of the ideal PID of
+    eq. (3), without (Δ = 1) and with the static torque feedback α1' (eq. 5)."""
+    from sysid.analysis import closed_loop_responses
+    from sysid.controllers import ClassicalPosition, StaticTorqueFeedback
+    from sysid.controllers.weights import classical_targets
+    from sysid.system.model import SteeringModel
+    from sysid.system.presets import gains_for, parameters_for
+
+    params, gains = parameters_for(system), gains_for(system)
+    f = np.geomspace(0.1, 10.0, 50)
+    tg = classical_targets(params, gains, f, J_arm=J_arm)
+    model = SteeringModel(params, J_arm=J_arm)
+    for label, cls in (("classical", ClassicalPosition), ("torque", StaticTorqueFeedback)):
+        k = cls.from_gains(gains)
+        for channel, ref in closed_loop_responses(model, k, f).items():
+            np.testing.assert_allclose(tg[f"{label}:{channel}"], ref, rtol=1e-8,
+                                       err_msg=f"{label}:{channel}")
+
+
 @pytest.mark.parametrize("system", ["epas", "ffb"])
 def test_weights_from_classical_invert_the_classical_responses(system):
     """Weighted by the fitted weights the classical closed loop is ≈ 1 over the band, the
     weights are biproper with the 25 Hz cut-off, and W_zd lands near Table IV."""
-    from sysid.controllers.weights import _TARGETS, classical_targets, weights_from_classical
+    from sysid.controllers.weights import classical_targets, weights_from_classical
     from sysid.system.presets import gains_for, parameters_for
 
     params, gains = parameters_for(system), gains_for(system)
@@ -95,13 +125,12 @@ def test_weights_from_classical_invert_the_classical_responses(system):
     assert w.name == "classical" and w.w_int == 0.0
     f = np.geomspace(0.1, 10.0, 60)
     tg = classical_targets(params, gains, f)
-    name = {"omega_s": "W_zd", "e": "W_z1", "M_tb": "W_z2", "M_mot": "W_zu"}
-    for channel, (gain, tz, tp, _order) in _TARGETS.items():
+    for channel, (weight, gain, tz, tp) in PAPER_TARGETS.items():
         assert np.isfinite(getattr(w, gain)) and 1e-3 < getattr(w, gain) < 1e5
         np.testing.assert_allclose(getattr(w, tz), 1 / (2 * np.pi * 25.0), rtol=1e-12)
         assert getattr(w, tp) > getattr(w, tz)
         env = np.maximum(np.abs(tg[f"classical:{channel}"]), np.abs(tg[f"torque:{channel}"]))
-        weighted = np.abs(w.response(name[channel], f)) * env
+        weighted = np.abs(w.response(weight, f)) * env
         assert 0.6 < np.median(weighted) < 1.6
     paper = paper_weights(system)
     fz = np.array([1.0, 5.0, 20.0])
