@@ -13,6 +13,10 @@ controller on v = [ref, θp, ωp, M_tb]; three loops are built on it:
   :func:`zoh_plant`) with a discrete controller, e.g. the explicit Euler form of
   Remark 3.1, optionally fed one-sample-late measurements (:class:`SampledLoop`).
 
+Beside them, the one loop gain of the package in the frequency domain, broken at the plant
+input M_mot: L = −(H_θ G23 + H_ω G33 + H_M G43) (:func:`loop_gain_from_responses` on given
+responses, :func:`plant_input_loop_gain` for a model and a controller).
+
 Exact continuous loop
 ---------------------
 The closed loop keeps the exogenous inputs w = [ref, M_arm, M_d] and, for the
