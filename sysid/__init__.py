@@ -5,12 +5,14 @@ The pipeline of the paper "Robust H∞ Position Controller for Steering Systems"
 :func:`estimate` → :func:`fit` → :class:`SteeringParameters` → controllers
 (:mod:`sysid.controllers`) → :mod:`sysid.analysis` → figures and report.
 ``docs/architecture.md`` draws the stages and where each lives.
+
+``import sysid`` loads only the errors; every other public name is imported on
+first use (so the command line and ``import sysid`` start without numpy or pandas).
 """
 
 from __future__ import annotations
 
 import importlib
-import sys
 from typing import Any
 
 from sysid.errors import (
@@ -24,19 +26,17 @@ from sysid.errors import (
     UnstableLoopError,
     VerificationError,
 )
-from sysid.io.paramfile import ParameterFile, read_parameter_file, write_parameter_file
-from sysid.system import presets
-from sysid.system.model import SteeringModel
-from sysid.system.parameters import SteeringParameters
 
 __version__ = "0.1.0"
 
-# `sysid.presets` is a stable public name (Tables I, II); its home is sysid.system.presets.
-# Registered under the old module path too, so `from sysid.presets import EPAS` keeps working.
-sys.modules.setdefault("sysid.presets", presets)
-
-# Heavier parts are imported on first use: name -> module that defines it.
+# Imported on first use: name -> module that defines it (a module of that name: itself).
 _LAZY = {
+    "ParameterFile": "sysid.io.paramfile",
+    "read_parameter_file": "sysid.io.paramfile",
+    "write_parameter_file": "sysid.io.paramfile",
+    "SteeringModel": "sysid.system.model",
+    "SteeringParameters": "sysid.system.parameters",
+    "presets": "sysid.presets",
     "load": "sysid.io",
     "load_many": "sysid.io",
     "Recording": "sysid.recording",
@@ -54,9 +54,7 @@ _LAZY = {
 
 __all__ = [
     "FitError", "InfeasibleError", "LogFormatError", "MissingSignalError", "ParameterError",
-    "ParameterFile", "SignalMapError", "SteeringModel", "SteeringParameters", "SysidError",
-    "UnstableLoopError", "VerificationError", "presets", "read_parameter_file",
-    "write_parameter_file", *_LAZY,
+    "SignalMapError", "SysidError", "UnstableLoopError", "VerificationError", *_LAZY,
 ]
 
 
@@ -67,5 +65,7 @@ def __dir__() -> list[str]:
 def __getattr__(name: str) -> Any:
     if name in _LAZY:
         module = importlib.import_module(_LAZY[name])
-        return module if module.__name__ == f"sysid.{name}" else getattr(module, name)
+        value = module if module.__name__ == f"sysid.{name}" else getattr(module, name)
+        globals()[name] = value  # later look-ups skip this function
+        return value
     raise AttributeError(f"module 'sysid' has no attribute {name!r}")

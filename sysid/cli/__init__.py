@@ -1,23 +1,64 @@
 """The ``sysid`` command line: one sub-command per verb, each in its own module.
 
 Every verb module exposes ``register(subparsers)``, which adds its parser and
-sets ``func`` to a ``run(args) -> int``. Errors of the toolkit end the program
-with a one-line reason on stderr and exit status 2.
+sets ``func`` to a ``run(args) -> int``. Building the parser imports only the
+standard library and light modules of :mod:`sysid` (``sysid --help`` starts
+without numpy); a verb imports the library when it runs.
+
+Exit status: 0 success; 2 bad input (a usage error, or an error of the toolkit,
+reported as a one-line reason on stderr); 130 interrupted (Ctrl-C, SIGINT);
+143 terminated (SIGTERM).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import importlib.metadata
 import logging
+import signal
 import sys
+import threading
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 from sysid.errors import SysidError
 
 # Verb modules (sysid/cli/<verb>.py), registered in this order.
 _VERBS = ("fit", "batch", "frf", "simulate", "compare", "synth", "report")
+
+#: Exit statuses of :func:`main` when the run is interrupted: 128 + the signal's number,
+#: as a shell reports a program that a signal ended.
+EXIT_INTERRUPTED = 128 + signal.SIGINT
+EXIT_TERMINATED = 128 + signal.SIGTERM
+
+
+class Terminated(BaseException):
+    """SIGTERM arrived while :func:`main` ran (raised by the handler it installs).
+
+    A BaseException, as KeyboardInterrupt is, so that no ``except Exception`` of the
+    library swallows it; ``finally`` blocks and context managers still clean up.
+    """
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    raise Terminated(signum)
+
+
+@contextlib.contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    """While the block runs, SIGTERM raises :class:`Terminated` in the main thread (the
+    previous handler comes back afterwards; nothing is installed from other threads)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def version() -> str:
@@ -54,6 +95,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line ``sysid [-v] VERB ...`` on ``argv`` (default: ``sys.argv``).
+
+    Returns the exit status: 0 success, 2 bad input (argparse's usage errors exit with 2
+    through SystemExit), :data:`EXIT_INTERRUPTED` (130) on Ctrl-C and
+    :data:`EXIT_TERMINATED` (143) on SIGTERM, each with a one-line reason on stderr.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(
@@ -65,10 +112,17 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
-        return int(args.func(args) or 0)
+        with _sigterm_raises():
+            return int(args.func(args) or 0)
     except (SysidError, ValueError, OSError) as exc:
         sys.stderr.write(f"sysid {args.verb}: error: {_reason(exc)}\n")
         return 2
+    except KeyboardInterrupt:
+        sys.stderr.write(f"sysid {args.verb}: interrupted\n")
+        return EXIT_INTERRUPTED
+    except Terminated:
+        sys.stderr.write(f"sysid {args.verb}: terminated (SIGTERM)\n")
+        return EXIT_TERMINATED
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,5 +1,10 @@
 """Helpers shared by the CLI verbs: JSON output, progress on stderr, argument parsing,
-output paths checked before the work starts."""
+output paths checked before the work starts.
+
+Light at import (the standard library, :mod:`sysid.errors`, :mod:`sysid.progress`): the
+verbs' parsers are built from it without numpy; the library is imported inside the
+functions that use it.
+"""
 
 from __future__ import annotations
 
@@ -12,19 +17,20 @@ import sys
 import threading
 import time
 import tomllib
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from sysid.errors import ParameterError
 from sysid.progress import Progress
 
 
 def json_safe(obj: Any) -> Any:
-    """Convert numpy scalars/arrays and NaN/inf to JSON-safe Python values (NaN -> None)."""
-    if isinstance(obj, dict):
+    """Convert numpy scalars/arrays and NaN/inf to JSON-safe Python values (NaN -> None);
+    mappings (read-only views too) become dicts with ``str`` keys."""
+    import numpy as np
+
+    if isinstance(obj, Mapping):
         return {str(k): json_safe(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
         return [json_safe(v) for v in obj]
@@ -256,7 +262,6 @@ def read_params(path: str | os.PathLike, option: str = "--params"):
 
 def resolve_system(system: str | None, params_file: str | None):
     """(system, SteeringParameters) from --system and/or --params; a clash is an error."""
-    from sysid.errors import ParameterError
     from sysid.system import presets
 
     if params_file:

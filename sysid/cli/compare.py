@@ -8,7 +8,6 @@ import math
 import sys
 from typing import Any
 
-from sysid import analysis, presets
 from sysid.cli._common import (
     check_output_file,
     parse_float_list,
@@ -18,7 +17,6 @@ from sysid.cli._common import (
     scheduler_address,
     stages,
 )
-from sysid.controllers import ClassicalPosition, StaticTorqueFeedback, TorquePI
 from sysid.errors import ParameterError
 
 log = logging.getLogger(__name__)
@@ -66,7 +64,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         ),
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--system", choices=presets.SYSTEMS, help="system (default: from --params)")
+    p.add_argument("--system", choices=("epas", "ffb"), help="system (default: from --params)")
     p.add_argument("--params", metavar="FILE", help="parameter file (TOML) written by sysid fit")
     p.add_argument(
         "--arm-inertia", default="0,0.03,0.057,0.1", metavar="LIST",
@@ -101,6 +99,9 @@ def controllers_for(system: str, params, *, hinf: Any = True) -> dict[str, Any]:
     ``hinf``: True synthesizes the H-infinity controller (default weights), False leaves
     it out, a controller object (e.g. a controller file's) is used as it is.
     """
+    from sysid.controllers import ClassicalPosition, StaticTorqueFeedback, TorquePI
+    from sysid.system import presets
+
     gains = presets.gains_for(system)
     ctrls: dict[tuple[str, str], Any] = {
         ("classical", "ideal"): ClassicalPosition.from_gains(gains),
@@ -222,6 +223,8 @@ def _plot(res: Any, path: str, system: str, labels: dict[str, str]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from sysid import analysis
+
     J_arm = parse_float_list(args.arm_inertia, name="--arm-inertia")
     if any(j < 0 for j in J_arm):
         raise ParameterError(f"--arm-inertia: expected values >= 0 kg*m^2, got {J_arm}")

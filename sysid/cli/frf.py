@@ -16,7 +16,11 @@ from typing import Any
 
 from sysid.cli._common import check_output_dir, check_output_file, print_json, stages
 from sysid.errors import ParameterError
-from sysid.estimation import METHODS, PLANT_OUTPUTS, estimate_frf
+
+# sysid.estimation's METHODS and PLANT_OUTPUTS, spelled here so that the parser is built
+# without importing the library (tests/sysid/cli/test_lazy_imports.py checks they agree).
+METHODS = ("auto", "direct", "joint_io", "reference")
+PLANT_OUTPUTS = ("theta_p", "omega_p", "M_tb")
 
 EPILOG = """\
 examples:
@@ -88,6 +92,8 @@ def register(subparsers) -> None:
 
 def estimate_log(rec: Any, args: argparse.Namespace) -> tuple[Any, dict]:
     """The FRF of one recording and a JSON-safe description of how it was made."""
+    from sysid.estimation import estimate_frf
+
     outputs = None
     if args.outputs:
         outputs = [s.strip() for s in args.outputs.split(",") if s.strip()]

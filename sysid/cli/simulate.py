@@ -155,24 +155,11 @@ def truth_path(output: str | Path) -> Path:
     return out.with_name(f"{stem}.truth.toml")
 
 
-def run(args: argparse.Namespace) -> int:
-    from sysid.io.mcap_writer import write_mcap
-    from sysid.io.paramfile import write_parameter_file
-    from sysid.simulation import (
-        CoulombFriction,
-        RackLoad,
-        SensorSpec,
-        Sweep,
-        perturb_parameters,
-        simulate_epas_open_loop,
-        simulate_ffb_closed_loop,
-    )
+def _plant(args: argparse.Namespace):
+    """The true plant: ``--params`` (of the system ``--system``) or Table I, ``--perturb``ed."""
+    from sysid.simulation import perturb_parameters
     from sysid.system.presets import parameters_for
 
-    if args.population is not None:
-        return _population(args)
-    check_output_file(args.output, "-o")
-    check_output_file(truth_path(args.output), "-o")
     if args.params:
         pf = read_params(args.params)
         if pf.system != args.system:
@@ -185,6 +172,13 @@ def run(args: argparse.Namespace) -> int:
         params = parameters_for(args.system)
     if args.perturb is not None:
         params = perturb_parameters(params, args.perturb)
+    return params
+
+
+def _experiment(args: argparse.Namespace):
+    """The sweep (with the system's default stop frequency and amplitude) and the sensors."""
+    from sysid.simulation import SensorSpec, Sweep
+
     f_stop = args.f_stop if args.f_stop is not None else (20.0 if args.system == "epas" else 15.0)
     amplitude = args.amplitude
     if amplitude is None:
@@ -197,35 +191,34 @@ def run(args: argparse.Namespace) -> int:
         theta_p_noise_std=args.theta_noise, M_tb_noise_std=args.torque_noise,
         delay_samples=1 if args.delay else 0,
     )
-    generator = _generator(args)
-    signals = [s.strip() for s in args.signals.split(",") if s.strip()] if args.signals else None
-    t0 = time.perf_counter()
-    with stages(3, f"simulate {args.system} {args.duration:g} s") as bar:
-        with bar.ticking():
-            if args.system == "epas":
-                result = simulate_epas_open_loop(
-                    params, sweep=sweep, sensors=sensors, J_arm=args.J_arm, seed=args.seed,
-                    load=RackLoad(c_p=args.c_p, noise_std=args.load_std,
-                                  noise_bandwidth_hz=args.load_bandwidth),
-                    friction=CoulombFriction(torque=args.friction), generator=generator,
-                )
-            else:
-                result = simulate_ffb_closed_loop(
-                    params, sweep=sweep, sensors=sensors, J_arm=args.J_arm, seed=args.seed,
-                    generator=generator,
-                )
-        t_sim = time.perf_counter() - t0
-        bar.next(f"write {Path(args.output).name}")
-        with bar.ticking():
-            out = write_mcap(
-                args.output, result, layout=args.layout, compression=args.compression,
-                chunk_size=args.chunk_size, signals=signals,
-                message_index=not args.no_message_index,
-            )
-        truth = truth_path(out)
-        bar.next(f"write {truth.name}")
-        write_parameter_file(truth, result.parameter_file())
-    t_all = time.perf_counter() - t0
+    return sweep, sensors
+
+
+def _simulate(args: argparse.Namespace, params, sweep, sensors, generator: str):
+    """The simulation result of the EPAS open-loop or the FFb closed-loop experiment."""
+    from sysid.simulation import (
+        CoulombFriction,
+        RackLoad,
+        simulate_epas_open_loop,
+        simulate_ffb_closed_loop,
+    )
+
+    if args.system == "epas":
+        return simulate_epas_open_loop(
+            params, sweep=sweep, sensors=sensors, J_arm=args.J_arm, seed=args.seed,
+            load=RackLoad(c_p=args.c_p, noise_std=args.load_std,
+                          noise_bandwidth_hz=args.load_bandwidth),
+            friction=CoulombFriction(torque=args.friction), generator=generator,
+        )
+    return simulate_ffb_closed_loop(
+        params, sweep=sweep, sensors=sensors, J_arm=args.J_arm, seed=args.seed,
+        generator=generator,
+    )
+
+
+def _print_summary(args: argparse.Namespace, result, out: Path, truth: Path,
+                   signals: list[str] | None, t_sim: float, t_all: float) -> None:
+    """What was written, as JSON (``--json``) or as one line."""
     duration = result.n_samples / result.fs
     summary = {
         "output": str(out),
@@ -245,4 +238,34 @@ def run(args: argparse.Namespace) -> int:
             f"{duration:.0f} s in {t_sim:.2f} s ({summary['realtime_ratio_simulation']:.0f}x "
             f"real time)\n"
         )
+
+
+def run(args: argparse.Namespace) -> int:
+    from sysid.io.mcap_writer import write_mcap
+    from sysid.io.paramfile import write_parameter_file
+
+    if args.population is not None:
+        return _population(args)
+    check_output_file(args.output, "-o")
+    check_output_file(truth_path(args.output), "-o")
+    params = _plant(args)
+    sweep, sensors = _experiment(args)
+    generator = _generator(args)
+    signals = [s.strip() for s in args.signals.split(",") if s.strip()] if args.signals else None
+    t0 = time.perf_counter()
+    with stages(3, f"simulate {args.system} {args.duration:g} s") as bar:
+        with bar.ticking():
+            result = _simulate(args, params, sweep, sensors, generator)
+        t_sim = time.perf_counter() - t0
+        bar.next(f"write {Path(args.output).name}")
+        with bar.ticking():
+            out = write_mcap(
+                args.output, result, layout=args.layout, compression=args.compression,
+                chunk_size=args.chunk_size, signals=signals,
+                message_index=not args.no_message_index,
+            )
+        truth = truth_path(out)
+        bar.next(f"write {truth.name}")
+        write_parameter_file(truth, result.parameter_file())
+    _print_summary(args, result, out, truth, signals, t_sim, time.perf_counter() - t0)
     return 0
