@@ -139,102 +139,119 @@ def generalized_plant(params: SteeringParameters, weights: HinfWeights, *,
     reg = Regularization.none() if regularization is None else regularization
     Ap, Bp, Cp, _ = SteeringModel(params, J_arm=J_arm).matrices()
     # plant inputs [M_arm, M_d, M_mot], outputs [omega_s, theta_p, omega_p, M_tb]
-    wt = weights
-    blocks = {name: _first_order(*wt.coefficients(name))
-              for name in ("W_f", "W_d1", "W_d2", "W_zd", "W_z2", "W_zu")}
-    # W_z1 = w (1 + T_z s)^2/(1 + T_p s)^2 as a cascade of two first-order sections
-    z1a = _first_order([wt.w_z1 * wt.T_z1, wt.w_z1], [wt.T_p1, 1.0])
-    z1b = _first_order([wt.T_z1, 1.0], [wt.T_p1, 1.0])
-
     use_reg = reg.is_active
     # the integral output: design weight w_int (always) or the regularization penalty
-    w_int = max(wt.w_int, reg.integral_penalty if use_reg else 0.0)
+    w_int = max(weights.w_int, reg.integral_penalty if use_reg else 0.0)
     n_w = 3 + (5 if use_reg else 0)
     n_z = 4 + (1 if w_int > 0 else 0)
-    n = 13
-    A = np.zeros((n, n))
-    B = np.zeros((n, n_w + 1))
-    C = np.zeros((n_z + 3, n))
-    D = np.zeros((n_z + 3, n_w + 1))
-    # indices
-    ip = slice(0, 4)
-    i_f, i_d1, i_d2, i_int, i_zd, i_z1a, i_z1b, i_z2, i_zu = range(4, 13)
-    iu = n_w  # control column
-    # "signal" rows as (state coefficient row, input coefficient row)
-    def sig_plant(k: int) -> tuple[np.ndarray, np.ndarray]:
-        cx = np.zeros(n)
-        cx[ip] = Cp[k]
-        return cx, np.zeros(n_w + 1)
-
+    bld = _Assembly(np.zeros((N_STATES, N_STATES)), np.zeros((N_STATES, n_w + 1)), Cp)
     # plant dynamics
-    A[ip, ip] = Ap
-    B[ip, iu] = Bp[:, 2]
+    iu = n_w  # control column
+    bld.A[_PLANT, _PLANT] = Ap
+    bld.B[_PLANT, iu] = Bp[:, 2]
     if use_reg and reg.disturbance > 0:
-        B[ip, 6] = reg.disturbance * Bp[:, 0]
-        B[ip, 7] = reg.disturbance * Bp[:, 1]
+        bld.B[_PLANT, 6] = reg.disturbance * Bp[:, 0]
+        bld.B[_PLANT, 7] = reg.disturbance * Bp[:, 1]
+    rows, meas = _signals(bld, weights, reg, iu)
+    if n_z == 5:
+        rows.append((w_int * bld.state(_I_INT), np.zeros(n_w + 1)))
+    if use_reg and reg.noise > 0:
+        for k in range(3):
+            meas[k] = (meas[k][0], meas[k][1] + reg.noise * bld.unit_w(3 + k))
+    C = np.zeros((n_z + 3, N_STATES))
+    D = np.zeros((n_z + 3, n_w + 1))
+    for r_i, (cx, dw) in enumerate(rows + meas):
+        C[r_i] = cx
+        D[r_i] = dw
+    inputs = list(W_NAMES) + (list(REG_W_NAMES) if use_reg else []) + list(U_NAMES)
+    outputs = list(Z_NAMES) + (["z_i"] if n_z == 5 else []) + list(NU_NAMES)
+    return control.ss(bld.A, bld.B, C, D, states=list(STATES), inputs=inputs,
+                      outputs=outputs, name="P_eq16")
 
-    def add_filter(i: int, blk: tuple[np.ndarray, ...], in_x: np.ndarray, in_w: np.ndarray
-                   ) -> tuple[np.ndarray, np.ndarray]:
+
+#: The 13 states of :func:`generalized_plant`, in order.
+STATES = ("theta_s", "omega_s", "theta_p", "omega_p", "x_f", "x_d1", "x_d2", "x_int",
+          "x_zd", "x_z1a", "x_z1b", "x_z2", "x_zu")
+N_STATES = len(STATES)
+_PLANT = slice(0, 4)
+_I_F, _I_D1, _I_D2, _I_INT, _I_ZD, _I_Z1A, _I_Z1B, _I_Z2, _I_ZU = range(4, N_STATES)
+
+
+@dataclass
+class _Assembly:
+    """A and B of the generalized plant being assembled; every signal is a pair
+    (state row, input row) of its output equation."""
+
+    A: np.ndarray
+    B: np.ndarray
+    Cp: np.ndarray
+
+    def unit_w(self, j: int) -> np.ndarray:
+        v = np.zeros(self.B.shape[1])
+        v[j] = 1.0
+        return v
+
+    def state(self, i: int) -> np.ndarray:
+        x = np.zeros(self.A.shape[0])
+        x[i] = 1.0
+        return x
+
+    def plant_output(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        cx = np.zeros(self.A.shape[0])
+        cx[_PLANT] = self.Cp[k]
+        return cx, np.zeros(self.B.shape[1])
+
+    def add_filter(self, i: int, blk: tuple[np.ndarray, ...], in_x: np.ndarray,
+                   in_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """State ``i`` filters the signal (in_x, in_w) by the first-order ``blk``; its
+        output signal."""
         a, b, c, d = (float(m[0, 0]) for m in blk)
-        A[i, i] = a
-        A[i] += b * in_x
-        B[i] += b * in_w
+        self.A[i, i] = a
+        self.A[i] += b * in_x
+        self.B[i] += b * in_w
         out_x = d * in_x
         out_x = out_x.copy()
         out_x[i] += c
         return out_x, d * in_w
 
-    def unit_w(j: int) -> np.ndarray:
-        v = np.zeros(n_w + 1)
-        v[j] = 1.0
-        return v
 
-    zero_x = np.zeros(n)
+def _signals(bld: _Assembly, wt: HinfWeights, reg: Regularization, iu: int
+             ) -> tuple[list, list]:
+    """The weight filters, the error and its integrator (eq. 16, Fig. 4): the performance
+    outputs [z_d, z_1, z_2, z_u] and the measurements [ν1, ν2, ν3] as signals."""
+    blocks = {name: _first_order(*wt.coefficients(name))
+              for name in ("W_f", "W_d1", "W_d2", "W_zd", "W_z2", "W_zu")}
+    # W_z1 = w (1 + T_z s)^2/(1 + T_p s)^2 as a cascade of two first-order sections
+    z1a = _first_order([wt.w_z1 * wt.T_z1, wt.w_z1], [wt.T_p1, 1.0])
+    z1b = _first_order([wt.T_z1, 1.0], [wt.T_p1, 1.0])
+    zero_x = np.zeros(N_STATES)
     # noise filters: d1 = W_d1 n1, d2 = W_d2 n2; W_f r
-    d1_x, d1_w = add_filter(i_d1, blocks["W_d1"], zero_x, unit_w(0))
-    d2_x, d2_w = add_filter(i_d2, blocks["W_d2"], zero_x, unit_w(1))
-    rf_x, rf_w = add_filter(i_f, blocks["W_f"], zero_x, unit_w(2))
-    th_x, th_w = sig_plant(1)
-    om_x, om_w = sig_plant(2)
-    mt_x, mt_w = sig_plant(3)
-    ws_x, ws_w = sig_plant(0)
+    d1_x, d1_w = bld.add_filter(_I_D1, blocks["W_d1"], zero_x, bld.unit_w(0))
+    d2_x, d2_w = bld.add_filter(_I_D2, blocks["W_d2"], zero_x, bld.unit_w(1))
+    rf_x, rf_w = bld.add_filter(_I_F, blocks["W_f"], zero_x, bld.unit_w(2))
+    th_x, th_w = bld.plant_output(1)
+    om_x, om_w = bld.plant_output(2)
+    mt_x, mt_w = bld.plant_output(3)
+    ws_x, ws_w = bld.plant_output(0)
     # e = r - theta_p - d1
     e_x = -th_x - d1_x
-    e_w = unit_w(2) - th_w - d1_w
+    e_w = bld.unit_w(2) - th_w - d1_w
     # integrator on e
-    A[i_int] += e_x
-    B[i_int] += e_w
-    A[i_int, i_int] -= reg.integrator_shift
-    int_x = np.zeros(n)
-    int_x[i_int] = 1.0
+    bld.A[_I_INT] += e_x
+    bld.B[_I_INT] += e_w
+    bld.A[_I_INT, _I_INT] -= reg.integrator_shift
+    int_x = bld.state(_I_INT)
     # torque measurement
     mtd_x, mtd_w = mt_x + d2_x, mt_w + d2_w
     # performance outputs
-    zd = add_filter(i_zd, blocks["W_zd"], ws_x, ws_w)
-    z1m = add_filter(i_z1a, z1a, e_x, e_w)
-    z1 = add_filter(i_z1b, z1b, *z1m)
-    z2 = add_filter(i_z2, blocks["W_z2"], mtd_x, mtd_w)
-    zu = add_filter(i_zu, blocks["W_zu"], zero_x, unit_w(iu))
-    rows = [zd, z1, z2, zu]
-    if n_z == 5:
-        rows.append((w_int * int_x, np.zeros(n_w + 1)))
-    # measurements
-    nu1 = (int_x, np.zeros(n_w + 1))
-    nu2 = (rf_x - om_x, rf_w - om_w)
-    nu3 = (-mtd_x, -mtd_w)
-    meas = [nu1, nu2, nu3]
-    if use_reg and reg.noise > 0:
-        for k in range(3):
-            meas[k] = (meas[k][0], meas[k][1] + reg.noise * unit_w(3 + k))
-    for r_i, (cx, dw) in enumerate(rows + meas):
-        C[r_i] = cx
-        D[r_i] = dw
-    states = ["theta_s", "omega_s", "theta_p", "omega_p", "x_f", "x_d1", "x_d2", "x_int",
-              "x_zd", "x_z1a", "x_z1b", "x_z2", "x_zu"]
-    inputs = list(W_NAMES) + (list(REG_W_NAMES) if use_reg else []) + list(U_NAMES)
-    outputs = list(Z_NAMES) + (["z_i"] if n_z == 5 else []) + list(NU_NAMES)
-    return control.ss(A, B, C, D, states=states, inputs=inputs, outputs=outputs,
-                      name="P_eq16")
+    zd = bld.add_filter(_I_ZD, blocks["W_zd"], ws_x, ws_w)
+    z1m = bld.add_filter(_I_Z1A, z1a, e_x, e_w)
+    z1 = bld.add_filter(_I_Z1B, z1b, *z1m)
+    z2 = bld.add_filter(_I_Z2, blocks["W_z2"], mtd_x, mtd_w)
+    zu = bld.add_filter(_I_ZU, blocks["W_zu"], zero_x, bld.unit_w(iu))
+    n_in = bld.B.shape[1]
+    meas = [(int_x, np.zeros(n_in)), (rf_x - om_x, rf_w - om_w), (-mtd_x, -mtd_w)]
+    return [zd, z1, z2, zu], meas
 
 
 def partition(P, nmeas: int, ncon: int) -> dict[str, np.ndarray]:

@@ -41,17 +41,29 @@ Apkarian & Noll (2006), Nonsmooth H∞ synthesis, IEEE TAC 51(1); Chugh et al. e
 
 from __future__ import annotations
 
+import dataclasses
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from sysid.controllers.augmentation import generalized_plant
+from sysid.controllers.lft import closed_loop_check, hinf_norm, lft_matrices
+from sysid.controllers.options import with_overrides
 from sysid.controllers.weights import HinfWeights
 from sysid.errors import InfeasibleError, ParameterError
+from sysid.frozen import read_only
 from sysid.system.loops import (
+    CONTROLLER_INPUTS,
+    M_TB_INPUT,
+    MEASURED_INPUTS,
+    N_PLANT_STATES,
+    OMEGA_P_INPUT,
+    PLANT_STATES,
+    REF_INPUT,
+    THETA_P_STATE,
     closed_loop_p,
     euler,
     sampled_loop,
@@ -61,6 +73,8 @@ from sysid.system.loops import (
 from sysid.system.model import SteeringModel, measurement_matrix, plant_matrices
 from sysid.system.parameters import SteeringParameters
 
+#: Index of ω_p in the plant state (the row of the closed loop that M_mot drives).
+OMEGA_P_STATE = PLANT_STATES.index("omega_p")
 #: J_arm grid (kg·m²) of the stability constraints; p → 0 is always added.
 J_ARM_CONSTRAINT = (0.0, 0.003, 0.01, 0.02, 0.03, 0.057, 0.1, 0.2, 0.3, 0.5, 1.0, 2.0, 3.0,
                     5.0, 10.0)
@@ -377,22 +391,31 @@ class LoopMaps:
 
     def d_cl_all(self, dA, dB, dD):
         """d(closed-loop matrix)/dθ for K0 derivatives dA (P,n,n), dB (P,n,m), dD (P,1,m)
-        (C of K0 fixed): the implementable controller and the loop are affine in K0."""
+        (C of K0 fixed): the implementable controller and the loop are affine in K0.
+
+        The closed-loop state is [x, x_K0, x_int, x_f] (:data:`~sysid.system.loops.
+        N_PLANT_STATES` plant states first); the implementable controller reads
+        ν = C_s [x_int, x_f] + D_ν v on v = :data:`~sysid.system.loops.CONTROLLER_INPUTS`
+        (:func:`sysid.controllers.reduction.implementable`)."""
         T_f = self.T_f
         Cs = np.array([[1.0, 0.0], [0.0, -1.0 / T_f], [0.0, 0.0]])
-        Dn = np.array([[0.0, 0.0, 0.0, 0.0], [1.0 / T_f, 0.0, -1.0, 0.0],
-                       [0.0, 0.0, 0.0, -1.0]])
+        Dn = np.zeros((3, len(CONTROLLER_INPUTS)))
+        Dn[1, REF_INPUT] = 1.0 / T_f          # ν2 = W_f θp,ref − ωp
+        Dn[1, OMEGA_P_INPUT] = -1.0
+        Dn[2, M_TB_INPUT] = -1.0              # ν3 = −M_tb
         P, n = dA.shape[0], dA.shape[1]
-        nc = n + 2
-        out = np.zeros((P, 4 + nc, 4 + nc))
+        x = slice(0, N_PLANT_STATES)
+        xk = slice(N_PLANT_STATES, N_PLANT_STATES + n)     # K0's states
+        xs = slice(N_PLANT_STATES + n, None)               # the integrator and W_f
+        out = np.zeros((P, N_PLANT_STATES + n + 2, N_PLANT_STATES + n + 2))
         dBc = dB @ Dn                      # (P, n, 4)
         dDc = dD @ Dn                      # (P, 1, 4)
         dCc2 = dD @ Cs                     # (P, 1, 2): the integrator and W_f columns
-        out[:, :4, :4] = self.Bm[None, :, None] * (dDc[:, 0, 1:] @ self.Cy)[:, None, :]
-        out[:, :4, 4 + n:] = self.Bm[None, :, None] * dCc2[:, 0, None, :]
-        out[:, 4:4 + n, :4] = dBc[:, :, 1:] @ self.Cy
-        out[:, 4:4 + n, 4:4 + n] = dA
-        out[:, 4:4 + n, 4 + n:] = dB @ Cs
+        out[:, x, x] = self.Bm[None, :, None] * (dDc[:, 0, MEASURED_INPUTS] @ self.Cy)[:, None, :]
+        out[:, x, xs] = self.Bm[None, :, None] * dCc2[:, 0, None, :]
+        out[:, xk, x] = dBc[:, :, MEASURED_INPUTS] @ self.Cy
+        out[:, xk, xk] = dA
+        out[:, xk, xs] = dB @ Cs
         return out
 
 
@@ -463,6 +486,130 @@ class TrackingPeak:
 
 
 @dataclass(frozen=True)
+class StructuredOptions:
+    """Options of :func:`structured_hinf` (each also accepted as a keyword argument).
+
+    Attributes
+    ----------
+    form : ModalForm, optional
+        Parametrization of K0 (default: from the start's pole structure).
+    h : float, default 1e-3
+        Disc |1 + hλ| ≤ 1 and Euler/ZOH step, s.
+    J_arm : tuple of float, default :data:`J_ARM_CONSTRAINT`
+        Stability-constraint grid, kg·m² (p → 0 added).
+    freq_hz : tuple of float, optional
+        Initial frequency grid (default 180 points log-spaced 1e-5 … 500 Hz: the
+        near-cancelled integrator makes the peak sit at very low frequency for some
+        weights).
+    stab_eps : float, default 1e-6
+        Required stability margin −max Re λ (rad/s) at every grid point.
+    decay_rate, decay_J_max : float, default 0 and 1
+        Required decay −max Re λ ≥ decay_rate (rad/s) of the loop at the grid points with
+        J_arm ≤ decay_J_max (real integral action: without it the optimum nearly cancels
+        the integrator; docs/hinf-reproduction.md). Default off.
+    disc_eps : float, default 1e-3
+        Required margin of the disc constraint g (see :meth:`ModalForm.disc_margin`).
+    n_eig : int, default 3
+        Number of rightmost eigenvalues constrained per loop.
+    maxiter, restarts : int, default 30 and 20
+        SLSQP iterations per run; runs (restarted from the best feasible point while it
+        improves by 0.1 % or more).
+    active_fraction : float, default 0.6
+        Grid points with σ̄ ≥ this fraction of the maximum enter the epigraph.
+    time_budget_s : float, default inf
+        No restart begins after this time.
+    rtol, max_refine : float and int, default 1e-3 and 4
+        Grid-vs-exact tolerance; number of grid refinements. The returned γ is the exact
+        norm; the grid maximum the solver minimized is within ``rtol`` of it unless the
+        refinements ran out (:attr:`StructuredDiagnostics.grid_converged`).
+    tracking_peak : float, optional
+        If given, max |θp/θp,ref| ≤ tracking_peak (linear) at every J_arm of
+        ``tracking_J_arm`` over 0.1–100 Hz (:class:`TrackingPeak`).
+    sensitivity_peak : float, optional
+        If given, max |1/(1 + L)| ≤ sensitivity_peak for the loop broken at the motor
+        torque, at every J_arm of ``sensitivity_J_arm`` (margins; :class:`TrackingPeak`).
+    plants : tuple of SteeringParameters, default ()
+        Further design plants besides ``params`` (e.g. drawn from a fit's uncertainty).
+        Each gets its own eq. (16) plant P0_i, its own loops of eq. (19) (p grid from its
+        J_s, p → 0, the ZOH/Euler loop of Remark 3.1) and its own tracking and sensitivity
+        constraints; the objective is max over plants and frequencies of σ̄(F_l(P0_i, K0))
+        (:class:`MultiPlantObjective`), the disc is imposed once. The frequency grid is
+        shared and refined at the peak of the plant with the largest exact norm.
+
+    Examples
+    --------
+    >>> StructuredOptions(tracking_peak=1.4, J_arm=[0.0, 0.3]).J_arm
+    (0.0, 0.3)
+    """
+
+    form: ModalForm | None = None
+    h: float = 1e-3
+    J_arm: tuple[float, ...] = J_ARM_CONSTRAINT
+    freq_hz: tuple[float, ...] | None = None
+    stab_eps: float = 1e-6
+    decay_rate: float = 0.0
+    decay_J_max: float = 1.0
+    disc_eps: float = 1e-3
+    n_eig: int = 3
+    maxiter: int = 30
+    restarts: int = 20
+    active_fraction: float = 0.6
+    time_budget_s: float = float("inf")
+    rtol: float = 1e-3
+    max_refine: int = 4
+    tracking_peak: float | None = None
+    tracking_J_arm: tuple[float, ...] = (0.0, 0.057)
+    sensitivity_peak: float | None = None
+    sensitivity_J_arm: tuple[float, ...] = (0.0, 0.057)
+    plants: tuple[SteeringParameters, ...] = ()
+
+    def __post_init__(self) -> None:
+        for name in ("J_arm", "tracking_J_arm", "sensitivity_J_arm", "plants"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+        if self.freq_hz is not None:
+            object.__setattr__(self, "freq_hz",
+                               tuple(np.asarray(self.freq_hz, dtype=float).ravel().tolist()))
+
+
+@dataclass(frozen=True)
+class StructuredDiagnostics:
+    """What :func:`structured_hinf` measured (read-only).
+
+    Attributes
+    ----------
+    grid_points : int
+        Size of the final frequency grid.
+    min_constraint : float
+        Smallest constraint value at the result (≥ 0).
+    evaluations : int
+        Objective evaluations on the final grid.
+    history : tuple of (float, float)
+        (elapsed s, best grid maximum) after each SLSQP run.
+    n_plants : int
+        Number of design plants, the nominal one included.
+    gamma_per_plant : tuple of float
+        Exact ‖F_l(P0_i, K0)‖∞ of every design plant, the nominal first.
+    worst_plant : int
+        Index of the largest of them.
+    grid_converged : bool
+        The grid maximum is within ``rtol`` of the exact norm (or the peak is on the grid).
+    """
+
+    grid_points: int
+    min_constraint: float
+    evaluations: int
+    history: tuple[tuple[float, float], ...]
+    n_plants: int
+    gamma_per_plant: tuple[float, ...]
+    worst_plant: int
+    grid_converged: bool
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "history", tuple(tuple(h) for h in self.history))
+        object.__setattr__(self, "gamma_per_plant", tuple(self.gamma_per_plant))
+
+
+@dataclass(frozen=True)
 class StructuredResult:
     """Result of :func:`structured_hinf` (verified: see :func:`structured_hinf`)."""
 
@@ -475,7 +622,12 @@ class StructuredResult:
     iterations: int
     solve_time_s: float
     status: str
-    info: dict = field(default_factory=dict)
+    diagnostics: StructuredDiagnostics
+
+    @property
+    def info(self) -> Mapping[str, Any]:
+        """:attr:`diagnostics` as a read-only mapping of its fields."""
+        return read_only(dataclasses.asdict(self.diagnostics))
 
 
 class _Epigraph:
@@ -618,18 +770,20 @@ class EpigraphObjective(_Epigraph):
         grads.append(-g)
         if np.any(self.loop.p_grid == 0.0):
             # p -> 0: the wheel block decouples with both eigenvalues at 0 (Remark 3.2)
-            M0 = self.loop.cl(Kc, 0.0)[2:, 2:]
-            re, g = _top_eigs_batch(M0[None], dcl[:, 2:, 2:], self.n_eig)
+            M0 = self.loop.cl(Kc, 0.0)[THETA_P_STATE:, THETA_P_STATE:]
+            re, g = _top_eigs_batch(M0[None], dcl[:, THETA_P_STATE:, THETA_P_STATE:],
+                                    self.n_eig)
             vals.append(-re - float(np.min(self.stab_eps)))
             grads.append(-g)
         # Euler controller with the ZOH plant
         Md = self.loop.sampled(Kc)
         dMd = np.zeros((form.size,) + Md.shape)
-        # dcl row 3 (ω_p') carries B_mot·(dD_y C_y, dC_c): reuse it for the ZOH input vector
-        dMd[:, :4, :4] = np.einsum("a,pb->pab", self.loop.Bd, dcl[:, 3, :4] / self.loop.Bm[3])
-        dMd[:, :4, 4:] = np.einsum("a,pb->pab", self.loop.Bd, dcl[:, 3, 4:] / self.loop.Bm[3])
-        dMd[:, 4:, :4] = self.h * dcl[:, 4:, :4]
-        dMd[:, 4:, 4:] = self.h * dcl[:, 4:, 4:]
+        # dcl's ω_p' row carries B_mot·(dD_y C_y, dC_c): reuse it for the ZOH input vector
+        x, xc, w = slice(0, N_PLANT_STATES), slice(N_PLANT_STATES, None), OMEGA_P_STATE
+        dMd[:, x, x] = np.einsum("a,pb->pab", self.loop.Bd, dcl[:, w, x] / self.loop.Bm[w])
+        dMd[:, x, xc] = np.einsum("a,pb->pab", self.loop.Bd, dcl[:, w, xc] / self.loop.Bm[w])
+        dMd[:, xc, x] = self.h * dcl[:, xc, x]
+        dMd[:, xc, xc] = self.h * dcl[:, xc, xc]
         mod, g = _top_eigs(Md, dMd, self.n_eig, np.abs,
                            lambda lam, dl: np.real(np.conj(lam) * dl) / np.abs(lam))
         vals.append((1.0 - mod) / self.h - float(np.min(self.stab_eps)))
@@ -786,18 +940,8 @@ def _phase_one(obj: _Epigraph, y: np.ndarray, bounds: list, maxiter: int,
 
 
 def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
-                    form: ModalForm | None = None, h: float = 1e-3,
-                    J_arm: tuple[float, ...] = J_ARM_CONSTRAINT,
-                    freq_hz: np.ndarray | None = None, stab_eps: float = 1e-6,
-                    decay_rate: float = 0.0, decay_J_max: float = 1.0,
-                    disc_eps: float = 1e-3, n_eig: int = 3, maxiter: int = 30, restarts: int = 20,
-                    active_fraction: float = 0.6, time_budget_s: float = float("inf"),
-                    rtol: float = 1e-3, max_refine: int = 4,
-                    tracking_peak: float | None = None,
-                    tracking_J_arm: tuple[float, ...] = (0.0, 0.057),
-                    sensitivity_peak: float | None = None,
-                    sensitivity_J_arm: tuple[float, ...] = (0.0, 0.057),
-                    plants: Sequence[SteeringParameters] = ()) -> StructuredResult:
+                    options: StructuredOptions | None = None,
+                    **overrides: Any) -> StructuredResult:
     """Fixed-order H∞ design of K0 from a start controller (module docstring).
 
     Parameters
@@ -807,50 +951,19 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
     weights : HinfWeights
     start : control.StateSpace or (A, B, C, D)
         Start K0 on ν (its pole structure fixes ``form`` unless given).
-    form : ModalForm, optional
-    h : float
-        Disc |1 + hλ| ≤ 1 and Euler/ZOH step, s.
-    J_arm : tuple of float
-        Stability-constraint grid, kg·m² (p → 0 added).
-    freq_hz : ndarray, optional
-        Initial frequency grid (default 180 points log-spaced 1e-5 … 500 Hz: the near-cancelled
-        integrator makes the peak sit at very low frequency for some weights).
-    decay_rate, decay_J_max : float
-        Required decay −max Re λ ≥ decay_rate (rad/s) of the loop at the grid points with
-        J_arm ≤ decay_J_max (real integral action: without it the optimum nearly cancels
-        the integrator, a closed-loop pole at ≈ −5e-5 rad/s for EPAS). Default off.
-    stab_eps : float
-        Required stability margin −max Re λ (rad/s) at every grid point.
-    disc_eps : float
-        Required margin of the disc constraint g (see :meth:`ModalForm.disc_margin`).
-    n_eig : int
-        Number of rightmost eigenvalues constrained per loop.
-    maxiter, restarts : SLSQP iterations per run; runs (restarted from the best feasible
-        point while it improves).
-    rtol, max_refine : grid-vs-exact tolerance; number of grid refinements. The returned
-        γ is the exact norm; the grid maximum the solver minimized is within ``rtol`` of it
-        unless the refinements ran out (``info["grid_converged"]``).
-    tracking_peak : float, optional
-        If given, max |θp/θp,ref| ≤ tracking_peak (linear) at every J_arm of
-        ``tracking_J_arm`` over 0.1–100 Hz (:class:`TrackingPeak`).
-    sensitivity_peak : float, optional
-        If given, max |1/(1 + L)| ≤ sensitivity_peak for the loop broken at the motor
-        torque, at every J_arm of ``sensitivity_J_arm`` (margins; :class:`TrackingPeak`).
-    plants : sequence of SteeringParameters, default ()
-        Further design plants besides ``params`` (e.g. drawn from a fit's uncertainty).
-        Each gets its own eq. (16) plant P0_i, its own loops of eq. (19) (p grid from its
-        J_s, p → 0, the ZOH/Euler loop of Remark 3.1) and its own tracking and sensitivity
-        constraints; the objective is max over plants and frequencies of σ̄(F_l(P0_i, K0))
-        (:class:`MultiPlantObjective`), the disc is imposed once. The frequency grid is
-        shared and refined at the peak of the plant with the largest exact norm.
+    options : StructuredOptions, optional
+        Default ``StructuredOptions()``.
+    **overrides
+        Any field of :class:`StructuredOptions` (``tracking_peak=1.4``, …), applied on
+        ``options``.
 
     Returns
     -------
     StructuredResult
         ``gamma`` is the largest exact ‖F_l(P0_i, K0)‖∞ (ab13dd) over the design plants,
-        ``peak_hz`` that plant's peak; ``info["gamma_per_plant"]`` has every plant's, the
-        nominal first, ``info["n_plants"]`` their number. The caller still runs the full
-        verification (:func:`sysid.controllers.synthesis.synthesize_hinf`).
+        ``peak_hz`` that plant's peak; ``diagnostics.gamma_per_plant`` has every plant's,
+        the nominal first, ``diagnostics.n_plants`` their number. The caller still runs
+        the full verification (:func:`sysid.controllers.synthesis.synthesize_hinf`).
 
     Raises
     ------
@@ -858,7 +971,7 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
         SLSQP ends without a point satisfying the constraints, or the loop with some P0_i
         is unstable.
     ParameterError
-        An entry of ``plants`` is not a SteeringParameters.
+        An entry of ``plants`` is not a SteeringParameters, or a keyword names no option.
 
     References
     ----------
@@ -873,139 +986,38 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
     >>> K0 = default_hinf_synthesis("epas").K0_reduced                     # doctest: +SKIP
     >>> r = structured_hinf(EPAS, tuned_weights("epas"), K0,
     ...                     plants=[EPAS.replace(J_s=1.3 * EPAS.J_s)])      # doctest: +SKIP
-    >>> r.info["n_plants"], r.gamma == max(r.info["gamma_per_plant"])      # doctest: +SKIP
+    >>> d = r.diagnostics                                                  # doctest: +SKIP
+    >>> d.n_plants, r.gamma == max(d.gamma_per_plant)                      # doctest: +SKIP
     (2, True)
     """
-    import control
-    import scipy.optimize
-
-    from sysid.controllers.hinf import closed_loop_check, hinf_norm, lft_matrices
-
     t0 = time.perf_counter()
-    design = [params, *plants]
+    opts = with_overrides(options, StructuredOptions, overrides, "structured_hinf")
+    design = [params, *opts.plants]
     for i, pl in enumerate(design):
         if not isinstance(pl, SteeringParameters):
             raise ParameterError(f"{'params' if i == 0 else f'plants[{i - 1}]'}: expected "
                                  f"SteeringParameters, got {type(pl).__name__}")
-    if isinstance(start, tuple):
-        A0, B0, C0, D0 = start
-    else:
-        A0, B0, C0, D0 = (np.asarray(getattr(start, k), dtype=float) for k in "ABCD")
-    if form is None:
-        lam = np.linalg.eigvals(np.atleast_2d(A0))
-        ncp = int(np.sum(lam.imag > 1e-9 * np.maximum(1.0, np.abs(lam))))
-        form = ModalForm(ncp, lam.size - 2 * ncp)
-    theta0 = form.from_statespace(A0, B0, C0, D0, h)
-    P0s = [generalized_plant(pl, weights) for pl in design]
-    f = np.geomspace(1e-5, 500.0, 180) if freq_hz is None else np.asarray(freq_hz, float)
-    eps_p = np.array([max(stab_eps, decay_rate) if j <= decay_J_max else stab_eps
-                      for j in J_arm])
-    loops = [LoopMaps(pl, weights.T_f, h, np.array([1.0 / (pl.J_s + j) for j in J_arm] + [0.0]))
-             for pl in design]
-    logm = form.log_mask()
-    scale = np.where(logm, 1.0, np.maximum(np.abs(theta0), 1e-6))
-    grp = np.abs(theta0[~logm])
-    scale[~logm] = np.maximum(scale[~logm], 0.05 * np.sqrt(np.mean(grp ** 2)))
-    y = np.append(theta0 / scale, 0.0)
-    bounds = [((np.log(1e-4), np.log(1.999 / h)) if lm else (None, None)) for lm in logm]
-    bounds.append((0.0, None))
-    status = "no solve"
-    it_total = 0
-
-    def _track(pl):
-        # the constraints have their own grids (``form`` given): independent of s
-        out = []
-        if tracking_peak is not None:
-            out.append(TrackingPeak(pl, weights.T_f, None, tracking_peak, tracking_J_arm,
-                                    form=form))
-        if sensitivity_peak is not None:
-            out.append(TrackingPeak(pl, weights.T_f, None, sensitivity_peak,
-                                    sensitivity_J_arm, form=form,
-                                    quantity="input_sensitivity"))
-        return out
-
-    tracks = [_track(pl) for pl in design]
-
-    def _objective(f):
-        s = 2j * np.pi * f
-        return MultiPlantObjective(
-            EpigraphObjective(form, s, partitioned_response(P, s, 3, 1), loop, h, scale, eps_p,
-                              n_eig, disc_eps, track, disc=(i == 0))
-            for i, (P, loop, track) in enumerate(zip(P0s, loops, tracks, strict=True)))
-
-    obj = _objective(f)
-    obj._eval(y)
-    # phase 1; repeated (at most twice) only where SLSQP stopped with τ at the margin and
-    # the constraints still violated: its own tolerance calls the point feasible ("positive
-    # directional derivative", −2e-6 on a sensitivity bound of a second EPAS plant), and
-    # the next run from there gets inside
-    for _ in range(3):
-        if np.min(obj.cons) >= 0:
-            break
-        y, it, tau = _phase_one(obj, y, bounds, maxiter)
-        it_total += it
-        obj._eval(y)
-        if tau < 0.5 * _PHASE_ONE_MARGIN:
-            break
-    obj._eval(y)
-    if np.min(obj.cons) < 0:
-        raise InfeasibleError(f"structured: no feasible start (min constraint "
-                              f"{np.min(obj.cons):.3g})")
-    cons = [{"type": "ineq", "fun": None, "jac": None}]
+    form, theta0 = _start_form(start, opts.form, opts.h)
+    prob, y = _problem(design, weights, form, theta0, opts)
+    f = (np.geomspace(1e-5, 500.0, 180) if opts.freq_hz is None
+         else np.asarray(opts.freq_hz, float))
+    y, it_total = _feasible_start(prob.objective(f), y, prob.bounds, opts.maxiter)
     history: list[tuple[float, float]] = []
-    converged = False
-    for _ in range(max_refine + 1):
-        obj = _objective(f)
+    status, converged = "no solve", False
+    for _ in range(opts.max_refine + 1):
+        obj = prob.objective(f)
         obj._eval(y)
-        prev = np.inf
-        stalls = 0
-        for _restart in range(restarts):
-            start_y = y.copy() if obj.best is None else obj.best[1].copy()
-            obj._eval(start_y)
-            # epigraph on the (plant, frequency) points near the peak only (the others are
-            # far below)
-            near = np.nonzero(obj.sig >= active_fraction * np.max(obj.sig))[0]
-            obj.active = np.union1d(obj.active if _restart else near, near)
-            start_y[-1] = float(np.max(obj.sig)) * 1.001
-            cons[0]["fun"], cons[0]["jac"] = obj.c, obj.dc
-            sol = scipy.optimize.minimize(obj.f, start_y, jac=obj.df, method="SLSQP",
-                                          bounds=bounds, constraints=cons,
-                                          options={"maxiter": maxiter, "ftol": 1e-10})
-            it_total += int(sol.nit)
-            status = str(sol.message)
-            obj._eval(sol.x)
-            if obj.best is None:
-                break
-            history.append((time.perf_counter() - t0, obj.best[0]))
-            if obj.best[0] > prev * (1 - 1e-3):
-                stalls += 1
-                if stalls >= 1:
-                    break
-            else:
-                stalls = 0
-            prev = min(prev, obj.best[0])
-            if time.perf_counter() - t0 > time_budget_s:
-                break
-        if obj.best is None:
-            raise InfeasibleError(f"structured: SLSQP left the feasible set ({status})")
+        status, iterations = _runs(obj, y, prob.bounds, opts, t0, history, status)
+        it_total += iterations
         y = obj.best[1].copy()
         obj._eval(y)
         th = obj.theta(y)
-        A, B, C, D = form.matrices(th)
-        K = control.ss(A, B, C, D)
-        gammas = []
-        for i, P0 in enumerate(P0s):
-            g_i, margin, _ = closed_loop_check(P0, K, 3, 1)
-            if not np.isfinite(g_i):
-                which = "" if i == 0 else f" of design plant {i}"
-                raise InfeasibleError(f"structured: loop with eq. 16{which} unstable "
-                                      f"({margin:.3g}); SLSQP: {status}")
-            gammas.append(float(g_i))
+        K, gammas = _exact_norms(prob.P0s, form, th, status)
         worst = int(np.argmax(gammas))
         g = gammas[worst]
         grid_max = float(np.max(obj.sig))
-        _, w_peak = hinf_norm(*lft_matrices(P0s[worst], K, 3, 1))
-        if g <= grid_max * (1 + rtol):
+        _, w_peak = hinf_norm(*lft_matrices(prob.P0s[worst], K, 3, 1))
+        if g <= grid_max * (1 + opts.rtol):
             converged = True
             break
         # the exact peak may sit at (or numerically near) DC, where P0 has its integrators:
@@ -1018,10 +1030,162 @@ def structured_hinf(params: SteeringParameters, weights: HinfWeights, start, *,
     viol = float(np.min(obj.cons))
     if viol < 0:
         raise InfeasibleError(f"structured: constraints violated ({viol:.3g}); SLSQP: {status}")
+    diagnostics = StructuredDiagnostics(
+        grid_points=int(f.size), min_constraint=viol, evaluations=obj.evaluations,
+        history=history, n_plants=len(design), gamma_per_plant=gammas, worst_plant=worst,
+        grid_converged=converged)
     return StructuredResult(K0=K, theta=th, form=form, gamma=float(g), gamma_grid=grid_max,
                             peak_hz=float(w_peak / (2 * np.pi)), iterations=it_total,
                             solve_time_s=time.perf_counter() - t0, status=status,
-                            info={"grid_points": int(f.size), "min_constraint": viol,
-                                  "evaluations": obj.evaluations, "history": history,
-                                  "n_plants": len(design), "gamma_per_plant": gammas,
-                                  "worst_plant": worst, "grid_converged": converged})
+                            diagnostics=diagnostics)
+
+
+def _start_form(start, form: ModalForm | None, h: float) -> tuple[ModalForm, np.ndarray]:
+    """The modal form (default: the start's pole structure) and the start's θ in it."""
+    if isinstance(start, tuple):
+        A0, B0, C0, D0 = start
+    else:
+        A0, B0, C0, D0 = (np.asarray(getattr(start, k), dtype=float) for k in "ABCD")
+    if form is None:
+        lam = np.linalg.eigvals(np.atleast_2d(A0))
+        ncp = int(np.sum(lam.imag > 1e-9 * np.maximum(1.0, np.abs(lam))))
+        form = ModalForm(ncp, lam.size - 2 * ncp)
+    return form, form.from_statespace(A0, B0, C0, D0, h)
+
+
+@dataclass(frozen=True, eq=False)
+class _Problem:
+    """The data of one structured design that does not depend on the frequency grid."""
+
+    form: ModalForm
+    scale: np.ndarray
+    bounds: list
+    P0s: list
+    loops: list
+    tracks: list
+    eps_p: np.ndarray
+    opts: StructuredOptions
+
+    def objective(self, f: np.ndarray) -> MultiPlantObjective:
+        """The epigraph problem on the grid ``f`` (Hz), one member per design plant."""
+        s = 2j * np.pi * f
+        o = self.opts
+        return MultiPlantObjective(
+            EpigraphObjective(self.form, s, partitioned_response(P, s, 3, 1), loop, o.h,
+                              self.scale, self.eps_p, o.n_eig, o.disc_eps, track,
+                              disc=(i == 0))
+            for i, (P, loop, track) in enumerate(zip(self.P0s, self.loops, self.tracks,
+                                                     strict=True)))
+
+
+def _problem(design: list, weights: HinfWeights, form: ModalForm, theta0: np.ndarray,
+             opts: StructuredOptions) -> tuple[_Problem, np.ndarray]:
+    """Plants, loops and constraints of every design plant, the scaling of θ and its
+    bounds; and the scaled start y = [θ0/scale, t = 0]."""
+    P0s = [generalized_plant(pl, weights) for pl in design]
+    eps_p = np.array([max(opts.stab_eps, opts.decay_rate) if j <= opts.decay_J_max
+                      else opts.stab_eps for j in opts.J_arm])
+    loops = [LoopMaps(pl, weights.T_f, opts.h,
+                      np.array([1.0 / (pl.J_s + j) for j in opts.J_arm] + [0.0]))
+             for pl in design]
+    logm = form.log_mask()
+    scale = np.where(logm, 1.0, np.maximum(np.abs(theta0), 1e-6))
+    grp = np.abs(theta0[~logm])
+    scale[~logm] = np.maximum(scale[~logm], 0.05 * np.sqrt(np.mean(grp ** 2)))
+    y = np.append(theta0 / scale, 0.0)
+    bounds = [((np.log(1e-4), np.log(1.999 / opts.h)) if lm else (None, None)) for lm in logm]
+    bounds.append((0.0, None))
+    tracks = [_peak_constraints(pl, weights.T_f, form, opts) for pl in design]
+    return _Problem(form, scale, bounds, P0s, loops, tracks, eps_p, opts), y
+
+
+def _peak_constraints(pl: SteeringParameters, T_f: float, form: ModalForm,
+                      opts: StructuredOptions) -> list[TrackingPeak]:
+    """The tracking and sensitivity bounds of one plant (each on its own grid: ``form``
+    given, so independent of the objective's)."""
+    out = []
+    if opts.tracking_peak is not None:
+        out.append(TrackingPeak(pl, T_f, None, opts.tracking_peak, opts.tracking_J_arm,
+                                form=form))
+    if opts.sensitivity_peak is not None:
+        out.append(TrackingPeak(pl, T_f, None, opts.sensitivity_peak, opts.sensitivity_J_arm,
+                                form=form, quantity="input_sensitivity"))
+    return out
+
+
+def _feasible_start(obj: _Epigraph, y: np.ndarray, bounds: list,
+                    maxiter: int) -> tuple[np.ndarray, int]:
+    """A start satisfying every constraint (phase 1 where y does not) and SLSQP's
+    iterations; InfeasibleError where none is found."""
+    iterations = 0
+    obj._eval(y)
+    # repeated (at most twice) only where SLSQP stopped with τ at the margin and the
+    # constraints still violated: its own tolerance can call such a point feasible
+    for _ in range(3):
+        if np.min(obj.cons) >= 0:
+            break
+        y, it, tau = _phase_one(obj, y, bounds, maxiter)
+        iterations += it
+        obj._eval(y)
+        if tau < 0.5 * _PHASE_ONE_MARGIN:
+            break
+    obj._eval(y)
+    if np.min(obj.cons) < 0:
+        raise InfeasibleError(f"structured: no feasible start (min constraint "
+                              f"{np.min(obj.cons):.3g})")
+    return y, iterations
+
+
+def _runs(obj: _Epigraph, y: np.ndarray, bounds: list, opts: StructuredOptions, t0: float,
+          history: list, status: str) -> tuple[str, int]:
+    """The SLSQP runs on one grid, each restarted from the best feasible point, until one
+    gains less than 0.1 % (or the time budget is spent): SLSQP's last message and its
+    iterations; ``history`` gets (elapsed s, best grid maximum) per run."""
+    import scipy.optimize
+
+    cons = [{"type": "ineq", "fun": obj.c, "jac": obj.dc}]
+    prev = np.inf
+    iterations = 0
+    for restart in range(opts.restarts):
+        start_y = y.copy() if obj.best is None else obj.best[1].copy()
+        obj._eval(start_y)
+        # epigraph on the (plant, frequency) points near the peak only (the others are
+        # far below)
+        near = np.nonzero(obj.sig >= opts.active_fraction * np.max(obj.sig))[0]
+        obj.active = np.union1d(obj.active if restart else near, near)
+        start_y[-1] = float(np.max(obj.sig)) * 1.001
+        sol = scipy.optimize.minimize(obj.f, start_y, jac=obj.df, method="SLSQP",
+                                      bounds=bounds, constraints=cons,
+                                      options={"maxiter": opts.maxiter, "ftol": 1e-10})
+        iterations += int(sol.nit)
+        status = str(sol.message)
+        obj._eval(sol.x)
+        if obj.best is None:
+            break
+        history.append((time.perf_counter() - t0, obj.best[0]))
+        if obj.best[0] > prev * (1 - 1e-3):
+            break
+        prev = min(prev, obj.best[0])
+        if time.perf_counter() - t0 > opts.time_budget_s:
+            break
+    if obj.best is None:
+        raise InfeasibleError(f"structured: SLSQP left the feasible set ({status})")
+    return status, iterations
+
+
+def _exact_norms(P0s: list, form: ModalForm, th: np.ndarray,
+                 status: str) -> tuple[Any, list[float]]:
+    """K0 of θ and its exact ‖F_l(P0_i, K0)‖∞ on every design plant; InfeasibleError
+    where a loop is unstable."""
+    import control
+
+    K = control.ss(*form.matrices(th))
+    gammas = []
+    for i, P0 in enumerate(P0s):
+        g_i, margin, _ = closed_loop_check(P0, K, 3, 1)
+        if not np.isfinite(g_i):
+            which = "" if i == 0 else f" of design plant {i}"
+            raise InfeasibleError(f"structured: loop with eq. 16{which} unstable "
+                                  f"({margin:.3g}); SLSQP: {status}")
+        gammas.append(float(g_i))
+    return K, gammas

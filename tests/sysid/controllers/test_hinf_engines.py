@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from sysid.controllers.examples import TEXTBOOK, seeded_regular_plant, skogestad_ex211
-from sysid.controllers.hinf import Disc, closed_loop_check, hinfsyn
+from sysid.controllers.hinf import hinfsyn
+from sysid.controllers.lft import Disc, closed_loop_check
 from sysid.errors import InfeasibleError
 
 control = pytest.importorskip("control")
@@ -76,7 +77,7 @@ def test_disc_riccati_bound_is_on_the_circle():
     P = ex211()
     h = 0.05
     r = hinfsyn(P, 1, 1, method="riccati", region=Disc(h))
-    from sysid.controllers.hinf import lft_matrices
+    from sysid.controllers.lft import lft_matrices
 
     A, B, C, D = lft_matrices(P, r.controller, 1, 1)
     theta = np.linspace(1e-4, np.pi, 4000)

@@ -4,25 +4,25 @@ plants drawn from a fit's uncertainty (``structured_hinf(plants=...)``,
 
 from __future__ import annotations
 
-import inspect
-
 import numpy as np
 import pytest
 
 from sysid import analysis
 from sysid.controllers.augmentation import generalized_plant
-from sysid.controllers.hinf import closed_loop_check, hinf_norm, lft_matrices
+from sysid.controllers.lft import closed_loop_check, hinf_norm, lft_matrices
 from sysid.controllers.structured import (
     J_ARM_CONSTRAINT,
     EpigraphObjective,
     LoopMaps,
     ModalForm,
     MultiPlantObjective,
+    StructuredOptions,
     partitioned_response,
     structured_hinf,
 )
 from sysid.controllers.synthesis import (
     STRUCTURED_DEFAULTS,
+    SynthesisOptions,
     default_hinf_synthesis,
     synthesize_hinf,
 )
@@ -36,7 +36,7 @@ H = 1e-3
 #: J_arm (kg·m²) at which every loop is closed independently (sysid.system.loops.close_loop)
 J_ARM_LOOP = (0.0, 0.057, 1.0)
 #: the structured solver's grid-vs-exact tolerance, the bound of every γ comparison below
-RTOL = inspect.signature(structured_hinf).parameters["rtol"].default
+RTOL = StructuredOptions().rtol
 
 
 def _stable_everywhere(params, controller) -> bool:
@@ -85,9 +85,8 @@ def test_composite_stacks_sigma_and_takes_the_disc_once():
     multi = MultiPlantObjective([_member(FFB, w, theta, s),
                                  _member(other, w, theta, s, disc=False)])
     y = np.append(theta, 3.0)
-    a._eval(y)
-    b._eval(y)
-    multi._eval(y)
+    for obj in (a, b, multi):
+        obj.c(y)  # evaluates (and caches sig and cons) at y
     np.testing.assert_array_equal(multi.plant_sig(0), a.sig)
     np.testing.assert_array_equal(multi.plant_sig(1), b.sig)
     np.testing.assert_array_equal(multi.cons, np.concatenate([a.cons, b.cons]))
@@ -107,7 +106,17 @@ def test_no_extra_plant_gives_the_single_plant_design():
         r = structured_hinf(FFB, w, K0, plants=plants, **opts)
         np.testing.assert_array_equal(r.theta, ref.theta)
         assert r.gamma == ref.gamma and r.iterations == ref.iterations
-        assert r.info["n_plants"] == 1 and r.info["gamma_per_plant"] == [r.gamma]
+        assert r.diagnostics.n_plants == 1 and r.diagnostics.gamma_per_plant == (r.gamma,)
+        assert r.info["gamma_per_plant"] == (r.gamma,)
+        with pytest.raises(TypeError):
+            r.info["n_plants"] = 2
+    # the same options as an object: the same design, bit for bit
+    same = structured_hinf(FFB, w, K0, options=StructuredOptions(**opts))
+    np.testing.assert_array_equal(same.theta, ref.theta)
+    assert same.gamma == ref.gamma and same.diagnostics.history[-1][1] == \
+        ref.diagnostics.history[-1][1]
+    with pytest.raises(ParameterError, match="restart"):
+        structured_hinf(FFB, w, K0, restart=2)
     syn = default_hinf_synthesis("ffb")
     assert syn.info["design_plants"] == 0
     assert syn.info["gamma_per_plant"] == (syn.gamma_achieved_reduced,)
@@ -124,6 +133,29 @@ def test_arguments_are_checked_before_any_solve():
         synthesize_hinf(FFB, w, start=syn.K0)
     with pytest.raises(ParameterError):
         structured_hinf(FFB, w, syn.K0_reduced, plants=[1.0])
+    with pytest.raises(ParameterError, match="structured"):
+        synthesize_hinf(FFB, w, structured="sometimes")
+    with pytest.raises(ParameterError, match="unknown option 'orders'"):
+        synthesize_hinf(FFB, w, orders=5)
+    with pytest.raises(ParameterError, match="expected SynthesisOptions"):
+        synthesize_hinf(FFB, w, options={"order": 5})
+
+
+def test_synthesis_options_object_and_keywords_agree():
+    """SynthesisOptions and the same options as keywords give the same design (the
+    default FFb synthesis, cached, against one through an options object), and the
+    diagnostics are read-only."""
+    syn = default_hinf_synthesis("ffb")
+    again = synthesize_hinf(FFB, tuned_weights("ffb"), options=SynthesisOptions(order=4),
+                            order=5)
+    assert again.gamma_achieved == syn.gamma_achieved
+    np.testing.assert_array_equal(again.K0_reduced.A, syn.K0_reduced.A)
+    assert again.info == syn.info | {"structured": again.info["structured"]}
+    assert again.diagnostics.failures == syn.diagnostics.failures
+    with pytest.raises(TypeError):
+        again.info["design"] = "reduction"
+    with pytest.raises(AttributeError):
+        again.diagnostics.design = "reduction"
 
 
 # -- (b) EPAS with two extra plants: γ and stability verified independently -------------------
@@ -205,7 +237,7 @@ def test_more_plants_cannot_beat_the_nominal_optimum(epas_multi):
     np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(form.matrices(theta)[0])),
                                np.sort_complex(np.linalg.eigvals(K.A)), rtol=1e-12)
     nominal = structured_hinf(EPAS, w, K, **STRUCTURED_DEFAULTS)
-    assert nominal.info["grid_converged"]
+    assert nominal.diagnostics.grid_converged
     g_multi_on_nominal = closed_loop_check(generalized_plant(EPAS, w), K, 3, 1)[0]
     assert r.gamma_achieved >= g_multi_on_nominal
     assert g_multi_on_nominal >= nominal.gamma / (1 + RTOL)

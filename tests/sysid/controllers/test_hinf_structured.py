@@ -105,6 +105,42 @@ def test_constraint_jacobian_against_finite_differences():
         np.testing.assert_allclose(J[:, i], fd, rtol=2e-3, atol=2e-4 * np.abs(J).max())
 
 
+@pytest.mark.parametrize("nc, nr", [(1, 3), (2, 1)])
+def test_closed_loop_derivative_against_finite_differences(nc, nr):
+    """LoopMaps.d_cl_all against central differences of A'_cl(p) of eq. (19), built by
+    sysid.system.loops.closed_loop_p from the implementable controller of K0(θ), at every
+    p of a J_arm grid and at p → 0: the offsets of the plant, K0, integrator and W_f
+    blocks agree with the loop's own state order."""
+    from types import SimpleNamespace
+
+    from sysid.controllers.reduction import implementable
+
+    w = tuned_weights("ffb")
+    rng = np.random.default_rng(5 + nc)
+    form = ModalForm(nc, nr)
+    theta = form.from_statespace(*_random_k0(rng, nc, nr), H)
+    p_grid = np.array([1 / (FFB.J_s + j) for j in (0.0, 0.057, 1.0)] + [0.0])
+    loop = LoopMaps(FFB, w.T_f, H, p_grid)
+
+    def a_cl(th, p):
+        A, B, C, D = form.matrices(th)
+        K = implementable(SimpleNamespace(A=A, B=B, C=C, D=D, nstates=A.shape[0]), w.T_f)
+        return closed_loop_p(FFB, K, p).A
+
+    dcl = loop.d_cl_all(*form.matrix_derivatives(theta))
+    assert dcl.shape == (form.size, 4 + form.order + 2, 4 + form.order + 2)
+    for p in p_grid:
+        for i in range(form.size):
+            step = 1e-6 * max(1.0, abs(theta[i]))
+            tp, tm = theta.copy(), theta.copy()
+            tp[i] += step
+            tm[i] -= step
+            fd = (a_cl(tp, p) - a_cl(tm, p)) / (2 * step)
+            scale = max(np.abs(fd).max(), np.abs(dcl[i]).max(), 1.0)
+            np.testing.assert_allclose(dcl[i], fd, rtol=1e-6, atol=1e-7 * scale,
+                                       err_msg=f"p = {p}, parameter {i}")
+
+
 def test_tracking_peak_against_state_space_loop():
     """|θp/θp,ref| of TrackingPeak equals the loop of sysid.system.loops (eq. 19)."""
     from types import SimpleNamespace

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from sysid.controllers.controller_file import ControllerFile
-from sysid.controllers.hinf import Disc
+from sysid.controllers.lft import Disc
 from sysid.controllers.synthesis import DEFAULT_ORDER, default_hinf_synthesis, synthesize_hinf
 from sysid.controllers.weights import paper_weights
 from sysid.errors import InfeasibleError
@@ -133,7 +133,7 @@ def test_default_designs_are_structured_five_state(synth):
     assert r.order == 5
     # γ of the 5-state K0 is its norm on eq. 16 without regularization, recomputed here
     from sysid.controllers.augmentation import generalized_plant
-    from sysid.controllers.hinf import closed_loop_check
+    from sysid.controllers.lft import closed_loop_check
 
     g, margin, _ = closed_loop_check(generalized_plant(parameters_for(system), r.weights),
                                      r.K0_reduced, 3, 1)
