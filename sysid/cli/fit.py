@@ -191,118 +191,141 @@ def _table(result, heading: str) -> str:
     return "\n".join(lines)
 
 
-def _with_excited_band(data, excited):
-    """``data`` (estimated with --band) carrying the log's detected excited band again."""
-    closed = data.closed
-    if closed is not None:
-        closed = closed.replace(excited_band_hz=excited)
-    return data.replace(excited_band_hz=excited, closed=closed)
-
-
-def run(args: argparse.Namespace) -> int:
-    import sysid.io
-    from sysid.estimation import estimate
-    from sysid.identification.gates import check_band, check_system
-    from sysid.identification.pipeline import fit_logs
-
-    band, channels = fit_arguments(args)
-    controller = load_gains(args.gains) if args.gains else None
-    if controller is not None and not args.closed_loop:
-        args.closed_loop = True
-    paths = [Path(p) for p in args.logs]
+def _check_paths(logs) -> list[Path]:
+    """The log arguments as paths, each an existing file."""
+    paths = [Path(p) for p in logs]
     for p in paths:
         if not p.exists():
             raise FileNotFoundError(f"log not found: {p}")
         if p.is_dir():
             raise IsADirectoryError(f"{p} is a directory; give the log files (e.g. {p}/*.mcap)")
+    return paths
 
-    from sysid.cli._common import check_output_dir
 
-    out_dir = check_output_dir(args.output, "-o")
-    total = 2 * len(paths) + (len(paths) if args.per_file else 1)
+def _log_stages(bar: Progress):
+    """``progress`` of one log's :func:`~sysid.identification.prepare.prepare_log` on the bar:
+    the load starts the log's two steps, the FRF estimate ends the first."""
+    steps = iter((0, 1))
+    return lambda label: bar.advance(next(steps), label)
+
+
+def _prepare(paths: list[Path], args: argparse.Namespace, controller, band, bar: Progress
+             ) -> list:
+    """Every log loaded, checked (--system, --band) and estimated: its FitData."""
+    from sysid.identification.prepare import prepare_log
+
     logs = []
-    with Progress(total, "loading") as bar:
-        for p in paths:
-            bar.advance(0, f"load {p.name}")
-            rec = sysid.io.load(p, signals=args.signals)
-            check_system(args.system, rec, label="--system")
-            bar.advance(1, f"FRF {p.name}")
-            kw = {"system": args.system, "i_mot": args.i_mot, "controller": controller,
-                  "closed_loop": True if args.closed_loop else None}
-            data = estimate(rec, **kw)  # without --band: the detected excited band
-            if band is not None:
-                if not args.force:
-                    check_band(band, [data], label="--band",
-                               hint="pass --force to fit anyway")
-                data = _with_excited_band(estimate(rec, band=band, **kw), data.excited_band_hz)
-            logs.append(data)
-            bar.advance(1)
-        _check_outputs(out_dir, logs, args.per_file)
-        groups: dict[str, list] = {}
-        for lg in logs:
-            groups.setdefault(lg.system, []).append(lg)
-        results = []
-        if args.per_file:
-            for lg in logs:
-                bar.advance(0, f"fit {Path(lg.source).name}")
-                results.append(fit_logs([lg], channels=channels, band=band))
-                bar.advance(1)
-        else:
-            for system, group in groups.items():
-                bar.advance(0, f"fit {system} ({len(group)} logs)")
-                results.append(fit_logs(group, channels=channels, band=band))
-            bar.advance(1)
+    for p in paths:
+        prepared = prepare_log(
+            p, signals=args.signals, system=args.system, i_mot=args.i_mot,
+            controller=controller, closed_loop=True if args.closed_loop else None, band=band,
+            force=args.force, system_label="--system", band_label="--band",
+            band_hint="pass --force to fit anyway", progress=_log_stages(bar))
+        logs.append(prepared.data)
+        bar.advance(1)
+    return logs
 
-    failed = [r for r in results if not r.ok]
-    for r in failed:
+
+def _fit(logs: list, per_file: bool, channels, band, bar: Progress) -> list:
+    """One fit per log (``per_file``), else one per system over its logs."""
+    from sysid.identification.pipeline import fit_logs
+
+    results = []
+    if per_file:
+        for lg in logs:
+            bar.advance(0, f"fit {Path(lg.source).name}")
+            results.append(fit_logs([lg], channels=channels, band=band))
+            bar.advance(1)
+        return results
+    groups: dict[str, list] = {}
+    for lg in logs:
+        groups.setdefault(lg.system, []).append(lg)
+    for system, group in groups.items():
+        bar.advance(0, f"fit {system} ({len(group)} logs)")
+        results.append(fit_logs(group, channels=channels, band=band))
+    bar.advance(1)
+    return results
+
+
+def _warn_failed(results) -> None:
+    """A warning on stderr for every fit that failed its checks (written all the same)."""
+    for r in results:
+        if r.ok:
+            continue
         where = ", ".join(Path(f).name for f in r.files)
         sys.stderr.write(f"sysid fit: warning: NOT A RESULT ({r.system}, {where}): "
                          + "; ".join(r.reasons) + " (written with ok = false)\n")
 
-    written_by: list[list[str]] = [
-        _write(r, _result_dir(out_dir, r.system, r.files[0], args.per_file)) for r in results]
-    written = [w for ws in written_by for w in ws]
 
-    if args.json:
-        if args.per_file:
-            by_system: dict[str, list] = {}
-            for r in results:
-                by_system.setdefault(r.system, []).append(r)
-            spread = {s: _spread(rs) for s, rs in by_system.items()}
-            if len(spread) == 1:
-                spread = next(iter(spread.values()))
-            print_json({"fits": [_json_object(r, w) for r, w in zip(results, written_by,
-                                                                     strict=True)],
-                        "spread": spread, "written": written})
-        elif len(results) == 1:
-            print_json(_json_object(results[0], written))
-        else:
-            print_json({"fits": [_json_object(r, w) for r, w in zip(results, written_by,
-                                                                    strict=True)],
-                        "written": written})
-        return 0
+def _by_system(results) -> dict[str, list]:
+    by_system: dict[str, list] = {}
+    for r in results:
+        by_system.setdefault(r.system, []).append(r)
+    return by_system
+
+
+def _print_json(results, written_by: list[list[str]], per_file: bool) -> None:
+    written = [w for ws in written_by for w in ws]
+    fits = [_json_object(r, w) for r, w in zip(results, written_by, strict=True)]
+    if per_file:
+        spread = {s: _spread(rs) for s, rs in _by_system(results).items()}
+        if len(spread) == 1:
+            spread = next(iter(spread.values()))
+        print_json({"fits": fits, "spread": spread, "written": written})
+    elif len(results) == 1:
+        print_json(_json_object(results[0], written))
+    else:
+        print_json({"fits": fits, "written": written})
+
+
+def _print_spread(out, results) -> None:
+    """Per system, the spread of the per-file fits (mean, std, rel std, min, max)."""
+    for s, rs in _by_system(results).items():
+        sp = _spread(rs)
+        out.write(f"{s}: spread over {len(rs)} logs\n")
+        out.write(f"{'symbol':<8} {'mean':>12} {'std':>11} {'rel std':>8} {'min':>11} "
+                  f"{'max':>11}\n")
+        for n, v in sp.items():
+            rel = v["rel_std"]
+            rel_txt = f"{100 * rel:.1f}%" if rel is not None and math.isfinite(rel) else "-"
+            std_txt = f"{v['std']:.4g}" if math.isfinite(v["std"]) else "-"
+            out.write(f"{n:<8} {v['mean']:>12.5g} {std_txt:>11} {rel_txt:>8} "
+                      f"{v['min']:>11.5g} {v['max']:>11.5g}\n")
+        out.write("\n")
+
+
+def _print_text(results, written: list[str], per_file: bool) -> None:
     out = sys.stdout
     for r in results:
         heading = f"{r.system}: {r.method} fit of {len(r.files)} log(s): " + ", ".join(
             Path(f).name for f in r.files)
         out.write(_table(r, heading) + "\n\n")
-    if args.per_file:
-        by_system = {}
-        for r in results:
-            by_system.setdefault(r.system, []).append(r)
-        for s, rs in by_system.items():
-            sp = _spread(rs)
-            out.write(f"{s}: spread over {len(rs)} logs\n")
-            out.write(f"{'symbol':<8} {'mean':>12} {'std':>11} {'rel std':>8} {'min':>11} "
-                      f"{'max':>11}\n")
-            for n, v in sp.items():
-                rel = v["rel_std"]
-                rel_txt = f"{100 * rel:.1f}%" if rel is not None and math.isfinite(rel) else "-"
-                std_txt = f"{v['std']:.4g}" if math.isfinite(v["std"]) else "-"
-                out.write(f"{n:<8} {v['mean']:>12.5g} {std_txt:>11} {rel_txt:>8} "
-                          f"{v['min']:>11.5g} {v['max']:>11.5g}\n")
-            out.write("\n")
+    if per_file:
+        _print_spread(out, results)
     out.write("wrote " + ", ".join(written) + "\n")
+
+
+def run(args: argparse.Namespace) -> int:
+    from sysid.cli._common import check_output_dir
+
+    band, channels = fit_arguments(args)
+    controller = load_gains(args.gains) if args.gains else None
+    if controller is not None and not args.closed_loop:
+        args.closed_loop = True
+    paths = _check_paths(args.logs)
+    out_dir = check_output_dir(args.output, "-o")
+    total = 2 * len(paths) + (len(paths) if args.per_file else 1)
+    with Progress(total, "loading") as bar:
+        logs = _prepare(paths, args, controller, band, bar)
+        _check_outputs(out_dir, logs, args.per_file)
+        results = _fit(logs, args.per_file, channels, band, bar)
+    _warn_failed(results)
+    written_by: list[list[str]] = [
+        _write(r, _result_dir(out_dir, r.system, r.files[0], args.per_file)) for r in results]
+    if args.json:
+        _print_json(results, written_by, args.per_file)
+    else:
+        _print_text(results, [w for ws in written_by for w in ws], args.per_file)
     return 0
 
 

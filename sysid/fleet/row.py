@@ -1,9 +1,9 @@
 """One log, one row: the per-log work of a batch (:func:`fit_one`), run by every executor.
 
 The same pipeline as ``sysid fit --per-file``: :func:`sysid.io.load` →
-:func:`sysid.estimation.estimate` → the gates (system, band) →
-:func:`sysid.identification.pipeline.fit_logs` on the one log. Every failure becomes an
-error row (:func:`error_row`); nothing a log holds can stop a batch.
+:func:`sysid.identification.prepare.prepare_log` (the gates: system, band; the FRF
+estimate) → :func:`sysid.identification.pipeline.fit_logs` on the one log. Every failure
+becomes an error row (:func:`error_row`); nothing a log holds can stop a batch.
 """
 
 from __future__ import annotations
@@ -139,27 +139,17 @@ def _float(v: Any) -> float:
 
 def _fit_row(path: Path, options: FitOptions, row: dict[str, Any]) -> None:
     import sysid.io
-    from sysid.estimation import estimate
-    from sysid.identification.gates import check_band, check_system
     from sysid.identification.pipeline import fit_logs
+    from sysid.identification.prepare import prepare_log
 
     rec = sysid.io.load(path, signals=options.signals)
-    row["system"] = rec.metadata.system
+    row["system"] = rec.metadata.system  # kept by the error row of a later failure
     start_ns = rec.metadata.start_time_ns
     row["start_time"] = start_ns / 1e9 if start_ns else math.nan
-    check_system(options.system, rec, label="system")
-    kw = {"system": options.system, "i_mot": options.i_mot, "controller": options.controller,
-          "closed_loop": options.closed_loop}
-    data = estimate(rec, **kw)
-    if options.band is not None:
-        if not options.force:
-            check_band(options.band, [data], label="band", hint="force=True fits anyway")
-        excited = data.excited_band_hz
-        data = estimate(rec, band=options.band, **kw)
-        closed = data.closed
-        if closed is not None:
-            closed = closed.replace(excited_band_hz=excited)
-        data = data.replace(excited_band_hz=excited, closed=closed)
+    data = prepare_log(rec, system=options.system, i_mot=options.i_mot,
+                       controller=options.controller, closed_loop=options.closed_loop,
+                       band=options.band, force=options.force, system_label="system",
+                       band_label="band", band_hint="force=True fits anyway").data
     result = fit_logs([data], channels=options.channels, band=options.band)
     row["system"] = result.system
     row["ok"] = bool(result.ok)
@@ -194,7 +184,7 @@ def fit_one(path: str | os.PathLike, options: FitOptions | None = None, *, order
     Returns
     -------
     dict
-        One row: the columns :data:`FIT_COLUMNS` (schema in :mod:`sysid.fleet`). A log
+        One row: the columns :data:`FIT_COLUMNS` (schema in ``docs/batch.md``). A log
         that cannot be read, lacks signals or cannot be fitted gives an error row:
         ``ok`` None, ``error_type`` the exception's class name (e.g. ``LogFormatError``),
         ``error`` its one-line message, the parameters NaN.

@@ -15,11 +15,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from sysid.controllers.base import Controller
-from sysid.estimation import estimate
-from sysid.identification.gates import check_system
 from sysid.identification.pipeline import fit_logs
+from sysid.identification.prepare import prepare_log
 from sysid.identification.result import FitResult
-from sysid.io import load
 from sysid.io.paramfile import ParameterFile
 from sysid.report.designs import report_key
 
@@ -81,7 +79,7 @@ def inputs_from_logs(paths: Sequence[str | os.PathLike], *, signals: str | None 
     ------
     ParameterError
         ``system`` contradicts the system recorded in a log
-        (:func:`~sysid.identification.gates.check_system`).
+        (:func:`~sysid.identification.prepare.prepare_log`).
 
     References
     ----------
@@ -91,10 +89,8 @@ def inputs_from_logs(paths: Sequence[str | os.PathLike], *, signals: str | None 
     notes: list[str] = []
     logs = []
     for path in paths:
-        step(f"load {Path(path).name}")
-        rec = load(path, signals=signals)
-        check_system(system, rec)
-        logs.append(estimate(rec, system=system))
+        step(f"load {Path(path).name}")  # one stage per log: its load and FRF estimate
+        logs.append(prepare_log(path, signals=signals, system=system).data)
     open_ = [f for f in logs if f.closed is None]
     closed = [f for f in logs if f.closed is not None]
     to_fit = open_ or closed
