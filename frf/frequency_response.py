@@ -14,6 +14,7 @@ import numbers
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -99,7 +100,8 @@ class FRF:
         ``"H1"``, ``"H2"``, ``"Hv"``, ``"periodic"``, ``"indirect"``,
         ``"joint_io"``, ``"model"`` or ``"arithmetic"``.
     settings : mapping
-        JSON-safe description of how the estimate was made (fs, nperseg, ...).
+        JSON-safe description of how the estimate was made (fs, nperseg, ...); kept as a
+        read-only mapping (a :class:`types.MappingProxyType` over a JSON-safe copy).
     n_independent : array_like or None, shape (n_freq,)
         Equivalent number of statistically independent averages n_d behind each
         frequency (see :func:`frf.uncertainty.effective_averages`).
@@ -190,7 +192,7 @@ class FRF:
         set_(self, "input_units", _units(self.input_units, n_in, "input_units"))
         set_(self, "output_units", _units(self.output_units, n_out, "output_units"))
         set_(self, "estimator", str(self.estimator))
-        set_(self, "settings", dict(_json_safe(dict(self.settings))))
+        set_(self, "settings", MappingProxyType(_json_safe(dict(self.settings))))
         if self.n_independent is not None:
             nd = np.asarray(self.n_independent, dtype=float)
             if nd.ndim == 0:
@@ -678,6 +680,16 @@ class FRF:
                 settings=meta["settings"],
                 **opt,
             )
+
+    def __getstate__(self) -> dict[str, Any]:
+        # a mappingproxy does not pickle (nor deep-copy): its contents as a dict instead
+        return {**self.__dict__, "settings": dict(self.settings)}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        for value in state.values():
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)  # unpickled arrays are fresh, writable copies
+        self.__dict__.update(state, settings=MappingProxyType(dict(state["settings"])))
 
     def __repr__(self) -> str:
         return (

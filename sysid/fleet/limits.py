@@ -30,6 +30,7 @@ import os
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -113,6 +114,17 @@ class Limits:
     max_nrmse: float | None = None
     system: str | None = None
     require_ok: bool = True
+
+    def __post_init__(self) -> None:
+        # read-only, like the frozen fields beside it (a copy: the caller's dict stays theirs)
+        object.__setattr__(self, "parameters", MappingProxyType(dict(self.parameters)))
+
+    def __getstate__(self) -> dict[str, Any]:
+        # a mappingproxy does not pickle (nor deep-copy): its contents as a dict instead
+        return {**self.__dict__, "parameters": dict(self.parameters)}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state, parameters=MappingProxyType(dict(state["parameters"])))
 
     @classmethod
     def from_dict(cls, doc: Mapping[str, Any], *, source: str = "limits") -> Limits:

@@ -5,6 +5,11 @@ object a line, flushed and fsynced), so a crash loses no finished fit; the table
 (Parquet, or CSV for a ``.csv`` name) is rewritten atomically (:mod:`sysid.io.atomic`)
 from time to time and at the end, when the journal is removed. :func:`read_rows` reads
 the table and a journal left behind, for ``resume``.
+
+The one reader (:func:`read_raw_table`) and normalizer (:func:`normalize`) of batch
+tables: :func:`read_table` and the fleet report (:mod:`sysid.report.fleet`) both read
+through them. The schema (columns, dtypes, meanings) is documented once, in
+``docs/batch.md``.
 """
 
 from __future__ import annotations
@@ -18,19 +23,22 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from sysid.errors import LogFormatError, ParameterError
 from sysid.fleet.row import COLUMNS, FIT_COLUMNS
 
-__all__ = ["ResultStore", "journal_path", "read_rows", "read_table", "table_format",
-           "write_table"]
+__all__ = ["ResultStore", "journal_path", "normalize", "read_raw_table", "read_rows",
+           "read_table", "table_format", "write_table"]
 
 log = logging.getLogger(__name__)
 
 _BOOL_OR_NONE = ("ok", "pass")
 _STRINGS = ("file", "hash", "system", "error_type", "error", "warnings", "reasons", "failing",
             "outlier_params")
+#: The text columns that are "" (not None) when empty.
+_TEXTS = ("warnings", "reasons", "failing", "outlier_params")
 
 
 def table_format(path: str | os.PathLike) -> str:
@@ -44,20 +52,98 @@ def journal_path(output: str | os.PathLike) -> Path:
     return out.with_name(out.name + ".partial.jsonl")
 
 
-def _bool_or_none(v: Any) -> bool | None:
-    if v is None or (isinstance(v, float) and math.isnan(v)) or v is pd.NA:
+def _tristate(v: Any) -> bool | None:
+    """True/False/None from a bool, 0/1, "true"/"false"/"1"/"0" ("" and missing: None).
+
+    Raises
+    ------
+    ValueError
+        Anything else.
+    """
+    if v is None or v is pd.NA or (isinstance(v, float) and math.isnan(v)):
         return None
-    if isinstance(v, str):
-        return {"true": True, "false": False}.get(v.strip().lower())
-    return bool(v)
+    if isinstance(v, bool | np.bool_):
+        return bool(v)
+    if isinstance(v, int | np.integer | float | np.floating) and v in (0, 1):
+        return bool(v)
+    if isinstance(v, str) and v.strip().lower() in ("true", "false", "1", "0", ""):
+        s = v.strip().lower()
+        return None if s == "" else s in ("true", "1")
+    raise ValueError(v)
 
 
-def normalize(table: pd.DataFrame) -> pd.DataFrame:
-    """The table in its documented dtypes (columns in :data:`~sysid.fleet.row.COLUMNS` order).
+def _tristates(values: pd.Series, column: str, strict: bool) -> list[bool | None]:
+    out = []
+    for k, v in enumerate(values.to_list()):
+        try:
+            out.append(_tristate(v))
+        except ValueError:
+            if strict:
+                raise ParameterError(f"column {column!r}: expected true/false or empty, got "
+                                     f"{v!r} (row {values.index[k]})") from None
+            out.append(None if isinstance(v, str) else bool(v))
+    return out
 
-    ``order`` int64; ``ok``/``pass`` object (True, False or None); strings object (None
-    where absent; ``warnings``, ``reasons``, ``failing``, ``outlier_params`` "" when
-    empty); ``outlier`` bool; every other column float64.
+
+def _numbers(values: pd.Series, column: str, strict: bool) -> pd.Series:
+    try:
+        return pd.to_numeric(values, errors="raise" if strict else "coerce").astype("float64")
+    except (ValueError, TypeError):
+        raise ParameterError(f"column {column!r}: expected numbers") from None
+
+
+def _order(values: pd.Series, strict: bool) -> pd.Series:
+    if not strict:
+        return values.astype("int64")
+    order = _numbers(values, "order", strict)
+    if not (np.isfinite(order).all() and (order == np.round(order)).all()):
+        raise ParameterError("column 'order': expected integers in every row")
+    return order.astype("int64")
+
+
+def _missing(v: Any) -> bool:
+    return v is None or v is pd.NA or v == "" or (isinstance(v, float) and math.isnan(v))
+
+
+def normalize(table: pd.DataFrame, *, strict: bool = False) -> pd.DataFrame:
+    """The table in the dtypes of its schema (``docs/batch.md``), columns in
+    :data:`~sysid.fleet.row.COLUMNS` order, then any others as they are.
+
+    ``order`` int64; ``ok``/``pass`` object (True, False or None; read from bools, 0/1
+    and "true"/"false"/"1"/"0" strings, empty as None); strings object (None where absent;
+    ``warnings``, ``reasons``, ``failing``, ``outlier_params`` "" when empty); ``outlier``
+    bool; every other column of the schema float64. The one normalizer of a batch table:
+    :func:`read_table` and the fleet report (:func:`sysid.report.fleet.check_fleet_table`)
+    both use it. Applying it twice gives the same table.
+
+    Parameters
+    ----------
+    table : DataFrame
+        Rows of a batch table (any index; the result has a new one).
+    strict : bool
+        Refuse values of the wrong kind instead of reading them as missing: ``order`` not
+        integers, ``ok``/``pass``/``outlier`` not true/false/empty, a numeric column
+        holding text.
+
+    Returns
+    -------
+    DataFrame
+
+    Raises
+    ------
+    ParameterError
+        ``strict`` and a value of the wrong kind (the message names the column).
+
+    Examples
+    --------
+    >>> t = normalize(pd.DataFrame({"file": ["a.mcap"], "order": [0.0], "ok": ["true"],
+    ...                             "c_tb": ["160.5"], "error": [""]}))
+    >>> list(t.columns), t.loc[0, "ok"], float(t.loc[0, "c_tb"]), t.loc[0, "error"]
+    (['order', 'file', 'ok', 'error', 'c_tb'], True, 160.5, None)
+    >>> normalize(pd.DataFrame({"order": [0], "ok": ["maybe"]}), strict=True)
+    Traceback (most recent call last):
+    ...
+    sysid.errors.ParameterError: column 'ok': expected true/false or empty, got 'maybe' (row 0)
     """
     out = pd.DataFrame(index=range(len(table)))
     src = table.reset_index(drop=True)
@@ -65,18 +151,16 @@ def normalize(table: pd.DataFrame) -> pd.DataFrame:
     for c in cols:
         s = src[c]
         if c == "order":
-            out[c] = s.astype("int64")
+            out[c] = _order(s, strict)
         elif c in _BOOL_OR_NONE:
-            out[c] = pd.Series([_bool_or_none(v) for v in s], dtype=object)
+            out[c] = pd.Series(_tristates(s, c, strict), dtype=object)
         elif c == "outlier":
-            out[c] = pd.Series([bool(_bool_or_none(v)) for v in s], dtype=bool)
+            out[c] = pd.Series([bool(v) for v in _tristates(s, c, strict)], dtype=bool)
         elif c in _STRINGS:
-            empty = "" if c in ("warnings", "reasons", "failing", "outlier_params") else None
-            out[c] = pd.Series([empty if v is None or v == "" or (isinstance(v, float)
-                                                               and math.isnan(v))
-                                else str(v) for v in s], dtype=object)
+            empty = "" if c in _TEXTS else None
+            out[c] = pd.Series([empty if _missing(v) else str(v) for v in s], dtype=object)
         elif c in COLUMNS:
-            out[c] = pd.to_numeric(s, errors="coerce").astype("float64")
+            out[c] = _numbers(s, c, strict)
         else:
             out[c] = s
     return out
@@ -109,23 +193,51 @@ def write_table(table: pd.DataFrame, path: str | os.PathLike) -> Path:
     return target
 
 
-def read_table(path: str | os.PathLike) -> pd.DataFrame:
-    """Read a batch table written by :func:`write_table` (dtypes as :func:`normalize`)."""
+def read_raw_table(path: str | os.PathLike) -> pd.DataFrame:
+    """The columns of a table file as stored (Parquet, or CSV for a ``.csv`` name), before
+    :func:`normalize`: the one reader of batch tables.
+
+    A CSV's text columns are read as text (an empty cell ""), its other columns of the
+    schema with an empty cell as NaN.
+
+    Raises
+    ------
+    LogFormatError
+        The file is not a readable table of its format.
+    ParameterError
+        A Parquet file and pyarrow is not installed.
+    FileNotFoundError
+        No file at ``path``.
+    """
     p = Path(path)
+    kind = table_format(p)
     try:
-        if table_format(p) == "csv":
-            raw = pd.read_csv(p, dtype={c: object for c in (*_STRINGS, *_BOOL_OR_NONE)},
-                              keep_default_na=False, na_values={
-                                  c: [""] for c in FIT_COLUMNS if c not in _STRINGS})
-        else:
-            raw = pd.read_parquet(p)
+        if kind == "csv":
+            return pd.read_csv(p, dtype={c: object for c in (*_STRINGS, *_BOOL_OR_NONE)},
+                               keep_default_na=False, na_values={
+                                   c: [""] for c in FIT_COLUMNS if c not in _STRINGS})
+        return pd.read_parquet(p)
+    except ImportError as exc:
+        raise ParameterError(f"{p}: reading parquet needs pyarrow ({exc})") from None
     except (ValueError, OSError) as exc:
         if isinstance(exc, FileNotFoundError):
             raise
-        raise LogFormatError(f"{p}: not a batch table ({exc})") from None
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise LogFormatError(f"{p}: not a readable {kind} table ({reason})") from None
+
+
+def read_table(path: str | os.PathLike) -> pd.DataFrame:
+    """Read a batch table written by :func:`write_table` (dtypes as :func:`normalize`).
+
+    Raises
+    ------
+    LogFormatError
+        Not a readable table, or one without the columns ``order``, ``file``, ``hash``.
+    """
+    raw = read_raw_table(path)
     missing = [c for c in ("order", "file", "hash") if c not in raw]
     if missing:
-        raise LogFormatError(f"{p}: not a batch table (no column {', '.join(missing)})")
+        raise LogFormatError(f"{path}: not a batch table (no column {', '.join(missing)})")
     return normalize(raw)
 
 

@@ -13,14 +13,10 @@ shows in one frozen :class:`FleetContent` (:func:`compute_fleet`). The pages are
 
 Rows of the table
 -----------------
-``order`` (int, production order), ``file``, ``hash``, ``system``, ``ok`` (True: the fit
-passed its checks; False: it failed them; None: an error row, the log could not be
-fitted), ``error_type``, ``error``, ``duration_s``, ``band_lo_hz``, ``band_hi_hz``, per
-parameter ``p`` of :class:`~sysid.system.parameters.SteeringParameters` the value ``p``
-and ``p_se`` (SI units, NaN when failed or fixed), ``nrmse_G23``, ``nrmse_G33``,
-``nrmse_G43``, ``cost``, ``warnings``, ``start_time`` (POSIX seconds or NaN), ``pass``
-and ``failing`` (present when the batch had limits), ``outlier`` and
-``outlier_params``.
+The table of ``sysid batch``, its columns and dtypes as documented in ``docs/batch.md``
+(section "The table"), read and normalized by :mod:`sysid.fleet.store`; the report
+needs the columns :data:`REQUIRED_COLUMNS` and refuses values of the wrong kind
+(:func:`check_fleet_table`).
 
 Limits
 ------
@@ -44,7 +40,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from sysid.errors import ParameterError
+from sysid.errors import LogFormatError, ParameterError
 from sysid.fleet.limits import (
     MIN_POPULATION,
     OUTLIER_THRESHOLD,
@@ -52,7 +48,9 @@ from sysid.fleet.limits import (
     Limits,
     apply_limits,
 )
+from sysid.fleet.store import normalize, read_raw_table
 from sysid.frozen import freeze_fields
+from sysid.jsonsafe import json_safe
 from sysid.system.parameters import SteeringParameters
 
 __all__ = ["FLEET_PARAMETERS", "NRMSE_COLUMNS", "REQUIRED_COLUMNS", "FleetContent",
@@ -100,6 +98,9 @@ def limits_summary(limits: Limits) -> dict[str, Any]:
 def read_fleet_table(path: str | os.PathLike, option: str = "--batch") -> pd.DataFrame:
     """Read a batch table (``.parquet``/``.pq`` or ``.csv``) and check it.
 
+    Read with :func:`sysid.fleet.store.read_raw_table`, checked by
+    :func:`check_fleet_table`; the messages name ``option`` and the path.
+
     Raises
     ------
     ParameterError
@@ -108,66 +109,30 @@ def read_fleet_table(path: str | os.PathLike, option: str = "--batch") -> pd.Dat
         No file at ``path``.
     """
     p = Path(path)
-    kind = _TABLE_SUFFIXES.get(p.suffix.lower())
-    if kind is None:
+    if p.suffix.lower() not in _TABLE_SUFFIXES:
         raise ParameterError(f"{option} {p}: expected a .parquet or .csv table from "
                              "`sysid batch`")
     if not p.is_file():
         raise FileNotFoundError(2, "No such file", str(p))
     try:
-        table = pd.read_parquet(p) if kind == "parquet" else pd.read_csv(p)
-    except ImportError as exc:
-        raise ParameterError(f"{option} {p}: reading parquet needs pyarrow ({exc})") from None
-    except (ValueError, OSError, UnicodeDecodeError, pd.errors.ParserError,
-            pd.errors.EmptyDataError) as exc:
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ParameterError(f"{option} {p}: not a readable {kind} table ({reason})") from None
-    try:
-        return check_fleet_table(table)
-    except ParameterError as exc:
-        raise ParameterError(f"{option} {p}: {exc}") from None
-
-
-def _tristate(values: pd.Series, column: str) -> pd.Series:
-    """True/False/None from bools, 0/1, 'true'/'false' strings, with missing as None."""
-    out = []
-    for k, v in zip(values.index, values.to_list(), strict=True):
-        if v is None or v is pd.NA or (isinstance(v, float) and math.isnan(v)):
-            out.append(None)
-        elif isinstance(v, bool | np.bool_):
-            out.append(bool(v))
-        elif isinstance(v, int | np.integer | float | np.floating) and v in (0, 1):
-            out.append(bool(v))
-        elif isinstance(v, str) and v.strip().lower() in ("true", "false", "1", "0", ""):
-            s = v.strip().lower()
-            out.append(None if s == "" else s in ("true", "1"))
-        else:
-            raise ParameterError(f"column {column!r}: expected true/false or empty, got {v!r} "
-                                 f"(row {k})")
-    return pd.Series(out, index=values.index, dtype=object)
-
-
-def _text(values: pd.Series, *, missing: str | None) -> pd.Series:
-    return pd.Series([missing if (v is None or v is pd.NA or (isinstance(v, float)
-                                                                and math.isnan(v))) else str(v)
-                      for v in values.to_list()], index=values.index, dtype=object)
-
-
-def _numbers(values: pd.Series, column: str) -> pd.Series:
-    try:
-        return pd.to_numeric(values, errors="raise").astype(float)
-    except (ValueError, TypeError):
-        raise ParameterError(f"column {column!r}: expected numbers") from None
+        return check_fleet_table(read_raw_table(p))
+    except (LogFormatError, ParameterError) as exc:
+        msg = str(exc)
+        raise ParameterError(f"{option} {msg if msg.startswith(str(p)) else f'{p}: {msg}'}"
+                             ) from None
 
 
 def check_fleet_table(table: pd.DataFrame) -> pd.DataFrame:
     """A checked, normalized copy of a batch table (the input is not changed).
 
-    ``ok`` and ``pass`` become True/False/None, ``outlier`` bool, numeric columns float,
-    text columns str (None where missing; ``outlier_params``, ``failing`` and
-    ``warnings`` ''); absent optional columns are added (``system`` None,
-    ``start_time`` and the NRMSE columns NaN); rows are sorted by ``order``.
-    Applying it twice gives the same table.
+    :func:`sysid.fleet.store.normalize` with ``strict`` (``ok`` and ``pass`` True/False/
+    None, ``outlier`` bool, numeric columns float, text columns str, None where missing;
+    ``outlier_params``, ``failing``, ``warnings``, ``reasons`` ''; a value of the wrong
+    kind refused), after the checks the report needs: the columns it reads
+    (:data:`REQUIRED_COLUMNS`), at least one row, ``order`` unique, ``file`` in every row.
+    Absent optional columns are added (``hash``, ``system``, ``error_type``, ``error``
+    None; ``warnings``, ``reasons`` ''; ``start_time``, the NRMSE columns and the other
+    numbers NaN); rows are sorted by ``order``. Applying it twice gives the same table.
 
     Raises
     ------
@@ -184,34 +149,23 @@ def check_fleet_table(table: pd.DataFrame) -> pd.DataFrame:
                              f"{', '.join(missing[:6])}{more}")
     if len(table) == 0:
         raise ParameterError("the table has no rows")
-    t = table.copy()
-    order = _numbers(t["order"], "order")
-    if not (np.isfinite(order).all() and (order == np.round(order)).all()):
-        raise ParameterError("column 'order': expected integers in every row")
-    if order.duplicated().any():
-        dup = sorted(set(order[order.duplicated()].astype(int)))[:5]
+    t = normalize(table, strict=True)
+    if t["order"].duplicated().any():
+        dup = sorted(set(t["order"][t["order"].duplicated()].tolist()))[:5]
         raise ParameterError(f"column 'order': duplicate values {dup}")
-    t["order"] = order.astype(np.int64)
-    t["ok"] = _tristate(t["ok"], "ok")
-    t["outlier"] = pd.Series([bool(v) for v in _tristate(t["outlier"], "outlier")],
-                             index=t.index, dtype=bool)
-    if "pass" in t.columns:
-        t["pass"] = _tristate(t["pass"], "pass")
-    for c in ("file", "hash", "system", "error_type", "error"):
-        t[c] = _text(t[c], missing=None) if c in t.columns else pd.Series(
-            [None] * len(t), index=t.index, dtype=object)
     if t["file"].isna().any():
         raise ParameterError("column 'file': empty in some rows")
-    for c in ("outlier_params", "failing", "warnings", "reasons"):
-        if c in t.columns:
-            t[c] = _text(t[c], missing="")
+    for c in ("hash", "system", "error_type", "error"):
+        if c not in t.columns:
+            t[c] = pd.Series([None] * len(t), index=t.index, dtype=object)
     for c in ("warnings", "reasons"):
         if c not in t.columns:
             t[c] = pd.Series([""] * len(t), index=t.index, dtype=object)
     numeric = [*FLEET_PARAMETERS, *(f"{p}_se" for p in FLEET_PARAMETERS), *NRMSE_COLUMNS,
                "start_time", "duration_s", "band_lo_hz", "band_hi_hz", "cost"]
     for c in numeric:
-        t[c] = _numbers(t[c], c) if c in t.columns else np.full(len(t), np.nan)
+        if c not in t.columns:
+            t[c] = np.full(len(t), np.nan)
     return t.sort_values("order", kind="stable").reset_index(drop=True)
 
 
@@ -529,9 +483,9 @@ class FleetContent:
         return _iso(a) if a == b else f"{_iso(a)} to {_iso(b)}"
 
     def summary(self) -> dict[str, Any]:
-        """JSON-safe: counts, system, time span, per-parameter robust bands, the files that
-        failed and the outliers."""
-        return {
+        """JSON-safe (:func:`sysid.jsonsafe.json_safe`: NaN as None): counts, system, time
+        span, per-parameter robust bands, the files that failed and the outliers."""
+        return json_safe({
             "system": self.system, "counts": dict(self.counts),
             "verdict_source": self.verdict_source,
             "time_span": None if self.time_span is None else list(self.time_span),
@@ -540,12 +494,10 @@ class FleetContent:
                            for p, b in self.bands.items()},
             "limits": None if self.limits is None else limits_summary(self.limits),
             "error_types": dict(self.error_types),
-            "failures": [{k: (None if isinstance(v, float) and math.isnan(v) else v)
-                          for k, v in r.items()}
-                         for r in self.failures.to_dict("records")],
+            "failures": self.failures.to_dict("records"),
             "outliers": self.outliers[["order", "file", "outlier_params"]].to_dict("records"),
             "notes": list(self.notes), "sources": dict(self.sources),
-        }
+        })
 
 
 def compute_fleet(table: pd.DataFrame, limits: Limits | Mapping | None = None, *,

@@ -41,6 +41,27 @@ def test_frozen_and_read_only():
         h.freq_hz[0] = 0.0
 
 
+def test_settings_are_read_only_and_survive_pickle_and_copy():
+    import copy
+    import pickle
+
+    given = {"nperseg": 256, "band_hz": [0.5, 20.0]}
+    h = _frf(settings=given)
+    with pytest.raises(TypeError):
+        h.settings["nperseg"] = 512  # type: ignore[index]
+    with pytest.raises(TypeError):
+        del h.settings["nperseg"]  # type: ignore[attr-defined]
+    given["nperseg"] = 1  # the caller's dict stays theirs: the FRF holds a copy
+    assert h.settings["nperseg"] == 256
+    assert {**h.settings, "x": 1} == {"nperseg": 256, "band_hz": [0.5, 20.0], "x": 1}
+    for back in (pickle.loads(pickle.dumps(h)), copy.deepcopy(h)):
+        assert dict(back.settings) == dict(h.settings)
+        with pytest.raises(TypeError):
+            back.settings["nperseg"] = 1  # type: ignore[index]
+        assert not back.response.flags.writeable
+        np.testing.assert_array_equal(back.response, h.response)
+
+
 def test_views():
     h = _frf()
     np.testing.assert_allclose(h.magnitude[0, 0], [np.sqrt(2), 2, 1, 0.5], rtol=1e-15)
