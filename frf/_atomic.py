@@ -1,25 +1,66 @@
-"""Atomic file output for :mod:`frf` (which must not import :mod:`sysid`)."""
+"""Atomic file output: a temporary file beside the target, renamed onto it when complete.
+
+The one implementation of the tree: :mod:`frf` writes its FRF files with it and
+:mod:`sysid.io.atomic` (which adds text output) is built on it, since :mod:`frf` must not
+import :mod:`sysid`.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
+__all__ = ["atomic_path", "write_bytes"]
 
-def write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file beside it and a rename."""
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on success rename it onto ``path``.
+
+    Nothing is left behind on failure, and an existing ``path`` is only replaced once the
+    new content is complete. The file gets the mode an ordinary ``open()`` would give it
+    (``0o666 & ~umask``; ``mkstemp`` alone creates ``0o600``). The parent directory is
+    created when missing.
+
+    Parameters
+    ----------
+    path : path-like
+        The file to write.
+
+    Yields
+    ------
+    Path
+        Where to write the content (an empty file, in ``path``'s directory).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> d = Path(tempfile.mkdtemp())
+    >>> with atomic_path(d / "a.txt") as tmp:
+    ...     _ = tmp.write_text("done")
+    >>> (d / "a.txt").read_text(), sorted(p.name for p in d.iterdir())
+    ('done', ['a.txt'])
+    """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    # mkstemp creates 0600; give the result the mode an ordinary open() would (0666 & ~umask)
+    os.close(fd)
+    tmp_path = Path(tmp)
     umask = os.umask(0)
     os.umask(umask)
-    os.fchmod(fd, 0o666 & ~umask)
+    os.chmod(tmp_path, 0o666 & ~umask)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, target)
+        yield tmp_path
+        os.replace(tmp_path, target)
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        if tmp_path.exists():
+            tmp_path.unlink()
+
+
+def write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (:func:`atomic_path`)."""
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)

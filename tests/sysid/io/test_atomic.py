@@ -26,3 +26,19 @@ def test_failure_leaves_nothing_and_keeps_old(tmp_path):
             raise RuntimeError("interrupted")
     assert path.read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["b.txt"]
+
+
+def test_failed_rename_keeps_the_old_file_and_leaves_nothing(tmp_path, monkeypatch):
+    from sysid.io.atomic import write_bytes
+
+    path = tmp_path / "new" / "c.bin"  # the missing directory is created
+    write_bytes(path, b"old")
+
+    def broken(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "replace", broken)
+    with pytest.raises(OSError, match="disk full"):
+        write_text(path, "new")
+    assert path.read_bytes() == b"old"
+    assert sorted(p.name for p in path.parent.iterdir()) == ["c.bin"]
