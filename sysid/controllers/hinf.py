@@ -165,8 +165,8 @@ def hinfsyn(P, nmeas: int, ncon: int, *, method: str = "lmi", region: Disc | Non
     if method not in ("lmi", "riccati"):
         raise ParameterError(f"method: expected 'lmi' or 'riccati', got {method!r}")
     # One BLAS thread: these matrices are small (n ≲ 30), where threads only add
-    # synchronization (sb10fd on Ex. 3.8: 0.27 ms on one thread, 70 ms on two busy cores),
-    # and the rounding, hence γ, then does not depend on the thread count.
+    # synchronization (measured: docs/hinf-reproduction.md), and the rounding, hence γ,
+    # then does not depend on the thread count.
     with _blas().limit(limits=1, user_api="blas"):
         if method == "riccati":
             K, gamma, info = riccati.riccati_hinf(P, nmeas, ncon, region=region,

@@ -199,10 +199,8 @@ class _Lmis:
                     continue  # an older Clarabel build: its one linear solver and threads
                 setattr(settings, key, value)
             # an attempt with exactly the settings of a failed one repeats its iterates to
-            # the same failure: not run. (The later starts' settings override the
-            # fallbacks' linear solver, which made their first fallback the failed solve
-            # again: FFb eq. 16 with the disc, 10 repeats, 18 s of 400.) A solve that
-            # raised has not failed on its iterates and is not counted.
+            # the same failure: not run (docs/hinf-reproduction.md). A solve that raised
+            # has not failed on its iterates and is not counted.
             if failed and _path(settings) in failed:
                 continue
             try:

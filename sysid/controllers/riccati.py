@@ -210,7 +210,7 @@ def riccati_hinf(P, nmeas: int, ncon: int, *, region=None, rtol: float = 1e-4,
 
 
 #: In the second bisection a stabilizing candidate within this relative excess over its
-#: trial γ counts as meeting it (rounding near γ*: 5e-5 measured on the FFb plant).
+#: trial γ counts as meeting it: rounding near γ* (measured: docs/hinf-reproduction.md).
 ROUNDING_SLACK = 1e-3
 
 
