@@ -17,30 +17,12 @@ import sys
 import threading
 import time
 import tomllib
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 from sysid.errors import ParameterError
 from sysid.progress import Progress
-
-
-def json_safe(obj: Any) -> Any:
-    """Convert numpy scalars/arrays and NaN/inf to JSON-safe Python values (NaN -> None);
-    mappings (read-only views too) become dicts with ``str`` keys."""
-    import numpy as np
-
-    if isinstance(obj, Mapping):
-        return {str(k): json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [json_safe(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return json_safe(obj.tolist())
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def agreed_json(obj: Any) -> Any:
@@ -71,8 +53,10 @@ def agreed_json(obj: Any) -> Any:
 
 
 def print_json(obj: Any) -> None:
-    """Print ``obj`` as JSON on stdout (NaN and inf written as null), in the conventions
-    of :func:`agreed_json`."""
+    """Print ``obj`` as JSON on stdout (:func:`sysid.jsonsafe.json_safe`: NaN and inf
+    written as null), in the conventions of :func:`agreed_json`."""
+    from sysid.jsonsafe import json_safe
+
     sys.stdout.write(json.dumps(agreed_json(json_safe(obj)), indent=2, allow_nan=False)
                      + "\n")
 
