@@ -112,7 +112,7 @@ def fit_logs(
             except FitError as exc:
                 log.warning("direct closed-loop fit failed: %s", exc)
             else:
-                result = dataclasses.replace(result, extra={**result.extra, "direct": d})
+                result = dataclasses.replace(result, direct=d)
     return result
 
 
