@@ -129,8 +129,8 @@ def hinfsyn(P, nmeas: int, ncon: int, *, method: str = "lmi", region: Disc | Non
     verify_rtol : float
         Accept when γ achieved on ``P`` ≤ γ design·(1 + verify_rtol).
     **options
-        Engine options (LMI: ``backoff``, ``scale``, ``solver_opts``; see
-        :func:`sysid.controllers.lmi.lmi_hinf`).
+        Engine options (LMI: ``options=LmiOptions(...)`` or its fields as keywords,
+        ``backoff``, ``scale``, ``solver_opts``, …; see :func:`sysid.controllers.lmi.lmi_hinf`).
 
     Returns
     -------

@@ -66,6 +66,7 @@ from sysid.system.loops import (
     THETA_P_STATE,
     closed_loop_p,
     euler,
+    loop_gain_from_responses,
     sampled_loop,
     transfer_matrix,
     zoh_plant,
@@ -422,8 +423,10 @@ class LoopMaps:
 class TrackingPeak:
     """Constraint max_ω |F(jω)| ≤ ``peak`` at given J_arm (smooth log-sum-exp bound).
 
-    With the implementable controller (integrator and W_f inside), K0 = [k1, k2, k3] and
-    d = 1 + G23 (k1/s + k2 s) + k3 G43 (the return difference at the plant input M_mot):
+    With the implementable controller (integrator and W_f inside), K0 = [k1, k2, k3] reads
+    θp, ωp and M_tb through u/θp = −k1/s, u/ωp = −k2, u/M_tb = −k3, and d = 1 + L is the
+    return difference at the plant input M_mot, L of
+    :func:`~sysid.system.loops.loop_gain_from_responses` (= G23 k1/s + G33 k2 + G43 k3):
 
     * ``quantity="tracking"``: F = θp/θp,ref = G23 (k1/s + k2 W_f)/d;
     * ``quantity="input_sensitivity"``: F = 1/d, the input sensitivity; max |1/d| ≤ M
@@ -455,7 +458,7 @@ class TrackingPeak:
         self.G = []
         for J in J_arm:
             G = SteeringModel(params, J_arm=J).response_matrix(ss.imag / (2 * np.pi))
-            self.G.append((G[1, 2], G[3, 2]))
+            self.G.append((G[1, 2], G[2, 2], G[3, 2]))     # G23, G33, G43
 
     def __call__(self, theta, K, dK):
         if self.form is not None:
@@ -464,9 +467,10 @@ class TrackingPeak:
             k, dk = K[self.idx], dK[self.idx]
         vals, grads = [], []
         s = self.s
-        for G23, G43 in self.G:
-            d = 1 + G23 * (k[:, 0] / s + k[:, 1] * s) + k[:, 2] * G43
-            dd = np.stack([G23 / s, G23 * s, G43], axis=1)
+        for G23, G33, G43 in self.G:
+            d = 1 + loop_gain_from_responses((-k[:, 0] / s, -k[:, 1], -k[:, 2]),
+                                             (G23, G33, G43))
+            dd = np.stack([G23 / s, G33, G43], axis=1)
             if self.quantity == "tracking":
                 n = k[:, 0] / s + k[:, 1] * self.Wf
                 T = G23 * n / d
