@@ -242,6 +242,8 @@ def read_table(path: str | os.PathLike) -> pd.DataFrame:
 
 
 def _json_value(v: Any) -> Any:
+    """A numpy scalar as its Python value, NaN kept (unlike :func:`sysid.jsonsafe.json_safe`):
+    the journal holds a row's values as they are (``allow_nan``), for :func:`read_rows`."""
     if hasattr(v, "item") and not isinstance(v, str | bytes):
         v = v.item()
     return v
