@@ -174,6 +174,101 @@ def test_no_private_name_imported_from_another_module():
     assert bad == []
 
 
+def _private(name: str) -> bool:
+    return name.startswith("_") and not name.startswith("__")
+
+
+def _private_uses(source: str, modules=MODULES) -> list[tuple[int, str]]:
+    """(line, what) for every private name of a project module that ``source`` reaches for.
+
+    Counted: ``from sysid.x import _y`` and ``import``/``from`` of a private module
+    (``sysid.cli._common``); an attribute ``m._y`` (or ``getattr(m, "_y")``,
+    ``monkeypatch.setattr(m, "_y", ...)``) where ``m`` is bound to a module of ``modules``
+    (``import sysid.x as m``, ``from sysid import x``, or the dotted ``sysid.x._y``). A test's
+    own helpers and the names of anything but sysid and frf are not counted.
+    """
+    tree = ast.parse(source)
+    bound: dict[str, str] = {}        # local name -> project module it is bound to
+    found: list[tuple[int, str]] = []
+
+    def own(module: str) -> bool:
+        return module.split(".")[0] in PACKAGES
+
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                if not own(a.name):
+                    continue
+                if any(_private(part) for part in a.name.split(".")):
+                    found.append((node.lineno, f"import {a.name}"))
+                if a.asname:
+                    bound[a.asname] = a.name
+                else:
+                    bound[a.name.split(".")[0]] = a.name.split(".")[0]
+        elif isinstance(node, ast.ImportFrom) and not node.level and own(node.module or ""):
+            for a in node.names:
+                if any(_private(part) for part in [*node.module.split("."), a.name]):
+                    found.append((node.lineno, f"from {node.module} import {a.name}"))
+                if f"{node.module}.{a.name}" in modules:
+                    bound[a.asname or a.name] = f"{node.module}.{a.name}"
+
+    def module_of(expr: ast.AST) -> str | None:
+        if isinstance(expr, ast.Name):
+            return bound.get(expr.id)
+        if isinstance(expr, ast.Attribute):
+            base = module_of(expr.value)
+            if base is not None and f"{base}.{expr.attr}" in modules:
+                return f"{base}.{expr.attr}"
+        return None
+
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and _private(node.attr):
+            base = module_of(node.value)
+            if base is not None:
+                found.append((node.lineno, f"{base}.{node.attr}"))
+        elif (isinstance(node, ast.Call) and len(node.args) >= 2
+              and isinstance(node.args[1], ast.Constant) and isinstance(node.args[1].value, str)
+              and _private(node.args[1].value)
+              and (isinstance(node.func, ast.Name) and node.func.id in ("getattr", "setattr")
+                   or isinstance(node.func, ast.Attribute) and node.func.attr == "setattr")):
+            base = module_of(node.args[0])
+            if base is not None:
+                found.append((node.lineno, f"{base}.{node.args[1].value}"))
+    return sorted(set(found))
+
+
+def test_the_private_name_finder_finds_each_form():
+    source = "\n".join([
+        "import sysid.system.loops as L",
+        "from sysid.system import model",
+        "from sysid.controllers.weights import _TARGETS, fit_target",
+        "from sysid.cli import _common",
+        "import frf",
+        "from tests.helpers import _local",
+        "def _mine(): return 1",
+        "x = L._plant_outputs, model.STATES, frf.estimate._welch, getattr(model, '_c')",
+        "monkeypatch.setattr(model, '_d', 1); _mine(); L.__name__; fit_target._cache",
+    ])
+    modules = {"sysid.system.loops", "sysid.system.model", "sysid.controllers.weights",
+               "sysid.cli._common", "frf", "frf.estimate"}
+    assert _private_uses(source, modules) == [
+        (3, "from sysid.controllers.weights import _TARGETS"),
+        (4, "from sysid.cli import _common"),
+        (8, "frf.estimate._welch"), (8, "sysid.system.loops._plant_outputs"),
+        (8, "sysid.system.model._c"),
+        (9, "sysid.system.model._d"),
+    ]
+
+
+def test_tests_import_no_private_name_of_the_packages():
+    """Tests go through the public API: no ``_name`` of sysid or frf, imported or reached
+    as a module attribute (the tests' own helpers may be private)."""
+    bad = [f"{path.relative_to(ROOT)}:{line}: {what}"
+           for path in sorted((ROOT / "tests").rglob("*.py"))
+           for line, what in _private_uses(path.read_text(encoding="utf-8"))]
+    assert bad == []
+
+
 def test_no_exported_name_is_also_a_submodule():
     bad = []
     for pkg_name in [m for m, p in MODULES.items() if p.name == "__init__.py"]:
