@@ -221,24 +221,30 @@ def test_synthesis_runs_on_one_blas_thread(monkeypatch):
     assert after == before
 
 
-def test_split_form_agrees_with_the_full_lmi():
+def test_split_form_meets_the_riccati_optimum():
     """Projecting Â out of the bounded-real LMI (two principal sub-LMIs, Â formed after in
-    closed form) is exact: on the seeded plants where both forms are solved to Clarabel's
-    full tolerances (1e-9, strictness 1e-8; unscaled, so half the solves end only
-    AlmostSolved, whose objective carries no such accuracy) γ_min agrees to 1e-5
-    relative; on every plant the split's controller, with the closed-form Â, stabilizes
-    the loop at a norm recomputed by SLICOT's ab13dd that meets its own γ_min up to the
-    back-off."""
+    closed form; the engine's first start) is exact: on the seeded plants where that solve
+    ends "optimal" (unscaled, one start: half of them end only optimal_inaccurate, whose
+    objective carries no such accuracy) γ_min is the H∞ optimum that SLICOT's Riccati
+    search brackets (γ* its upper end, within rtol 1e-4 of the optimum), and on every
+    plant the controller, with the closed-form Â, stabilizes the loop at a norm
+    recomputed by ab13dd that meets its own γ_min up to the back-off and is no smaller
+    than the optimum."""
+    from sysid.controllers.lmi import lmi_hinf
+
     solved = 0
     for seed in range(8):
-        split = _core_on_seed(seed, fast=True)
-        full = _core_on_seed(seed, fast=False)
-        assert split["gamma_verified"] <= split["gamma_min"] * 1.005 * (1 + 1e-6), seed
-        if split["status"] == full["status"] == "optimal":
+        P, nm, nc = seeded_regular_plant(seed)
+        gstar = hinfsyn(P, nm, nc, method="riccati").gamma_design
+        K, _, diag = lmi_hinf(P, nm, nc, scale=False, reference=False)
+        assert diag.balance_history.startswith("plain eq=off pass 0"), seed  # the first start
+        g, margin, _ = closed_loop_check(P, K, nm, nc)
+        assert margin < 0, seed
+        assert gstar * (1 - 1.1e-4) <= g <= diag.gamma_min * 1.005 * (1 + 1e-6), seed
+        if diag.status == "optimal":
             solved += 1
-            np.testing.assert_allclose(split["gamma_min"], full["gamma_min"], rtol=1e-5)
-            assert split["gamma_verified"] >= full["gamma_min"] * (1 - 1e-5)
-    assert solved >= 2, solved  # 4 of the 8 on the Haswell kernel, 3 on Sandybridge (measured)
+            assert gstar * (1 - 1.1e-4) <= diag.gamma_min <= gstar * (1 + 1e-5), seed
+    assert solved >= 2, solved  # 5 of the 8 on the Haswell kernel (measured)
 
 
 def _core_on_seed(seed: int, **kw):
