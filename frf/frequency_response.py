@@ -76,6 +76,16 @@ def _json_safe(obj: Any) -> Any:
     return repr(obj)
 
 
+def _frozen(obj: Any) -> Any:
+    """JSON-like data read-only all the way down: mappings as mapping proxies, lists as
+    tuples (:func:`_json_safe` turns them back into dicts and lists)."""
+    if isinstance(obj, Mapping):
+        return MappingProxyType({k: _frozen(v) for k, v in obj.items()})
+    if isinstance(obj, list | tuple):
+        return tuple(_frozen(v) for v in obj)
+    return obj
+
+
 @dataclass(frozen=True, eq=False)
 class FRF:
     """Frequency-response function estimate on a frequency grid.
@@ -101,7 +111,7 @@ class FRF:
         ``"joint_io"``, ``"model"`` or ``"arithmetic"``.
     settings : mapping
         JSON-safe description of how the estimate was made (fs, nperseg, ...); kept as a
-        read-only mapping (a :class:`types.MappingProxyType` over a JSON-safe copy).
+        read-only copy (mappings as :class:`types.MappingProxyType`, lists as tuples).
     n_independent : array_like or None, shape (n_freq,)
         Equivalent number of statistically independent averages n_d behind each
         frequency (see :func:`frf.uncertainty.effective_averages`).
@@ -192,7 +202,7 @@ class FRF:
         set_(self, "input_units", _units(self.input_units, n_in, "input_units"))
         set_(self, "output_units", _units(self.output_units, n_out, "output_units"))
         set_(self, "estimator", str(self.estimator))
-        set_(self, "settings", MappingProxyType(_json_safe(dict(self.settings))))
+        set_(self, "settings", _frozen(_json_safe(dict(self.settings))))
         if self.n_independent is not None:
             nd = np.asarray(self.n_independent, dtype=float)
             if nd.ndim == 0:
@@ -634,7 +644,7 @@ class FRF:
             "input_units": list(self.input_units),
             "output_units": list(self.output_units),
             "estimator": self.estimator,
-            "settings": dict(self.settings),
+            "settings": _json_safe(self.settings),
         }
         arrays: dict[str, np.ndarray] = {
             "freq_hz": self.freq_hz,
@@ -683,13 +693,13 @@ class FRF:
 
     def __getstate__(self) -> dict[str, Any]:
         # a mappingproxy does not pickle (nor deep-copy): its contents as a dict instead
-        return {**self.__dict__, "settings": dict(self.settings)}
+        return {**self.__dict__, "settings": _json_safe(self.settings)}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         for value in state.values():
             if isinstance(value, np.ndarray):
                 value.setflags(write=False)  # unpickled arrays are fresh, writable copies
-        self.__dict__.update(state, settings=MappingProxyType(dict(state["settings"])))
+        self.__dict__.update(state, settings=_frozen(state["settings"]))
 
     def __repr__(self) -> str:
         return (

@@ -45,15 +45,22 @@ def test_settings_are_read_only_and_survive_pickle_and_copy():
     import copy
     import pickle
 
-    given = {"nperseg": 256, "band_hz": [0.5, 20.0]}
+    given = {"nperseg": 256, "band_hz": [0.5, 20.0], "segment": {"parts": 2}}
     h = _frf(settings=given)
     with pytest.raises(TypeError):
         h.settings["nperseg"] = 512  # type: ignore[index]
     with pytest.raises(TypeError):
         del h.settings["nperseg"]  # type: ignore[attr-defined]
+    with pytest.raises(TypeError):  # read-only all the way down
+        h.settings["band_hz"][0] = 1.0  # type: ignore[index]
+    with pytest.raises(TypeError):
+        h.settings["segment"]["parts"] = 3  # type: ignore[index]
     given["nperseg"] = 1  # the caller's dict stays theirs: the FRF holds a copy
     assert h.settings["nperseg"] == 256
-    assert {**h.settings, "x": 1} == {"nperseg": 256, "band_hz": [0.5, 20.0], "x": 1}
+    assert {**h.settings, "x": 1} == {"nperseg": 256, "band_hz": (0.5, 20.0),
+                                      "segment": h.settings["segment"], "x": 1}
+    assert h.summary()["settings"] == {"nperseg": 256, "band_hz": [0.5, 20.0],
+                                       "segment": {"parts": 2}}
     for back in (pickle.loads(pickle.dumps(h)), copy.deepcopy(h)):
         assert dict(back.settings) == dict(h.settings)
         with pytest.raises(TypeError):
