@@ -191,6 +191,7 @@ def test_estimate_recovers_a_simulated_plant(epas_sim):
         assert np.median(rel) < 0.01, (ch, np.median(rel))
 
 
+@pytest.mark.slow
 def test_sysid_fit_takes_recordings(epas_sim):
     true, sim = epas_sim
     rec = recording_from_simulation(sim)

@@ -212,6 +212,7 @@ def test_estimate_defaults_are_those_of_sysid_fit():
     _same_fit_data(sysid.estimate(rec), cli)
 
 
+@pytest.mark.slow
 def test_fit_of_a_loaded_log_is_the_cli_fit(tmp_path, capsys):
     from sysid.cli import main
 
@@ -225,6 +226,7 @@ def test_fit_of_a_loaded_log_is_the_cli_fit(tmp_path, capsys):
         assert doc["parameters"][name]["value"] == pytest.approx(value, rel=1e-12, abs=0)
 
 
+@pytest.mark.slow
 def test_fit_of_two_recordings_is_the_joint_fit():
     recs = [sysid.load(EPAS_LOG), sysid.load(EPAS_LOG_2)]
     result = sysid.fit(recs)

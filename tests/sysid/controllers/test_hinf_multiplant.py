@@ -96,6 +96,7 @@ def test_composite_stacks_sigma_and_takes_the_disc_once():
                                   3.0 - np.concatenate([a.sig, b.sig]))
 
 
+@pytest.mark.slow
 def test_no_extra_plant_gives_the_single_plant_design():
     w = tuned_weights("ffb")
     K0 = default_hinf_synthesis("ffb").K0_reduced

@@ -57,6 +57,7 @@ def assert_same_rows(table: pd.DataFrame, reference: pd.DataFrame, columns=SAME)
 
 
 # -- the serial batch against the fleet's truth ----------------------------------------------
+@pytest.mark.slow
 def test_planted_units_are_exactly_the_failing_ones(fleet, serial):
     _, truth, _ = fleet
     assert len(serial) == N_LOGS and list(serial["order"]) == list(range(N_LOGS))
@@ -68,6 +69,7 @@ def test_planted_units_are_exactly_the_failing_ones(fleet, serial):
         assert serial.loc[r.unit, "failing"] == r.out_of_tolerance
 
 
+@pytest.mark.slow
 def test_corrupt_log_is_an_error_row(fleet, serial):
     _, truth, _ = fleet
     (bad,) = truth.index[truth["corrupt"]]
@@ -81,6 +83,7 @@ def test_corrupt_log_is_an_error_row(fleet, serial):
     assert good["error_type"].isna().all()
 
 
+@pytest.mark.slow
 def test_parameters_recover_the_truth_and_the_outlier_is_flagged(fleet, serial):
     _, truth, _ = fleet
     good = ~truth["corrupt"].to_numpy()
@@ -98,6 +101,7 @@ def test_parameters_recover_the_truth_and_the_outlier_is_flagged(fleet, serial):
     assert (serial.loc[good, "band_hi_hz"] > 15.0).all()
 
 
+@pytest.mark.slow
 def test_the_table_round_trips_as_parquet_and_csv(serial, tmp_path):
     for name in ("t.parquet", "t.csv"):
         sysid.fleet.write_table(serial, tmp_path / name)
@@ -221,6 +225,7 @@ class Interrupted(Exception):
     pass
 
 
+@pytest.mark.slow
 def test_resume_fits_only_the_rest(fleet, serial, tmp_path):
     d, _, paths = fleet
     subset = paths[:8]
@@ -249,6 +254,7 @@ def test_resume_fits_only_the_rest(fleet, serial, tmp_path):
     assert again == []
 
 
+@pytest.mark.slow
 def test_resume_retries_error_rows_on_request(fleet, tmp_path):
     _, truth, paths = fleet
     bad = paths[int(truth.index[truth["corrupt"]][0])]
@@ -264,6 +270,7 @@ def test_resume_retries_error_rows_on_request(fleet, tmp_path):
 
 
 # -- fit_one, limits, paths ------------------------------------------------------------------
+@pytest.mark.slow
 def test_fit_one_matches_the_row_of_the_batch(fleet, serial):
     _, _, paths = fleet
     row = sysid.fleet.fit_one(paths[3], order=3)
@@ -272,6 +279,7 @@ def test_fit_one_matches_the_row_of_the_batch(fleet, serial):
     assert set(row) == set(FIT_COLUMNS)
 
 
+@pytest.mark.slow
 def test_a_system_mismatch_is_an_error_row(fleet):
     row = sysid.fleet.fit_one(fleet[2][0], system="ffb")
     assert row["ok"] is None and row["error_type"] == "ParameterError"

@@ -43,6 +43,7 @@ def test_logs_disagree_fires_on_different_plants_and_rarely_on_one():
     assert all(disagreement_trial(seed, c_tb_ratio=1.1) for seed in range(700, 703))
 
 
+@pytest.mark.slow
 def test_no_disagreement_on_the_shipped_logs_of_one_plant(epas_shipped):
     from scipy.stats import chi2
 

@@ -34,6 +34,7 @@ def test_layout_labels_units_and_data(estimate):
     drawn.fig.canvas.draw()  # renders
 
 
+@pytest.mark.slow
 def test_cli_plot_writes_png(tmp_path):
     from sysid.cli import main
 

@@ -118,6 +118,7 @@ def _hand_loop(v: dict, J_arm: float, k: ClassicalPosition) -> np.ndarray:
     return np.linalg.eigvals(A)
 
 
+@pytest.mark.slow
 def test_ffb_classical_instability_probability_and_hand_check(shipped_fits):
     """The shipped FFb fit's covariance, scaled until the classical loop fails on 5-95 %
     of the samples near its J_arm limit; ten samples closed by hand agree one by one."""
@@ -224,6 +225,7 @@ def test_bad_inputs_are_typed_errors():
                          {"pi": TorquePI.from_gains(EPAS_GAINS)}, (-1.0,))
 
 
+@pytest.mark.slow
 def test_worker_processes_and_a_local_dask_cluster_give_the_serial_table():
     distributed = pytest.importorskip("distributed")
     d = PlantDistribution(FFB, FREE, np.diag([0.03 ** 2] * 6))
@@ -256,6 +258,7 @@ def shipped_fits(tmp_path_factory):
     return {s: read_parameter_file(out / s / "parameters.toml") for s in ("epas", "ffb")}
 
 
+@pytest.mark.slow
 def test_shipped_epas_fit_median_cutoff_is_the_nominal_within_2_percent(shipped_fits):
     pf = shipped_fits["epas"]
     assert set(pf.correlation["names"]) == set(FREE)
