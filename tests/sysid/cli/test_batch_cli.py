@@ -42,6 +42,7 @@ def test_population_writes_logs_truth_and_limits(fleet):
     assert lim.system == "epas" and lim.parameters["c_tb"].rel_tol == pytest.approx(0.3)
 
 
+@pytest.mark.slow
 def test_batch_with_limits_in_two_processes(fleet, tmp_path, capsys):
     d, truth = fleet
     out = tmp_path / "eol.csv"
@@ -84,6 +85,7 @@ def test_bad_input_exits_2_with_one_line(argv, message, capsys, tmp_path, monkey
     assert code == 2 and message in err and err.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_killed_cli_resumes_with_only_the_rest(fleet, tmp_path, capsys):
     d, _ = fleet
     out = tmp_path / "k.parquet"

@@ -43,12 +43,15 @@ def test_table_output(capsys, tmp_path):
     (["compare", "--system", "epas", "--arm-inertia", "-1"], "--arm-inertia"),
     (["compare", "--params", "/nonexistent.toml"], "not found"),
 ])
-def test_bad_arguments_exit_nonzero_with_one_line(argv, reason):
-    proc = subprocess.run([sys.executable, "-m", "sysid.cli", *argv], capture_output=True,
-                          text=True, check=False)
-    assert proc.returncode != 0
-    assert reason in proc.stderr
-    assert len(proc.stderr.strip().splitlines()) <= 3  # usage + one reason at most
+def test_bad_arguments_exit_nonzero_with_one_line(argv, reason, capsys):
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse's own errors: usage and the reason
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2
+    assert reason in err
+    assert len(err.strip().splitlines()) <= 3  # usage + one reason at most
 
 
 def test_system_contradicting_params_file(tmp_path, capsys):
@@ -61,9 +64,8 @@ def test_system_contradicting_params_file(tmp_path, capsys):
     assert "contradicts" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # the FFb synthesis
 def test_synth_takes_the_system_from_the_parameter_file(tmp_path, capsys):
-    import json as _json
-
     from sysid.io.paramfile import ParameterFile, write_parameter_file
     from sysid.system.presets import FFB
 
@@ -71,10 +73,15 @@ def test_synth_takes_the_system_from_the_parameter_file(tmp_path, capsys):
     write_parameter_file(path, ParameterFile("ffb", FFB))
     out = tmp_path / "k.json"
     assert main(["synth", "--params", str(path), "-o", str(out)]) == 0
-    doc = _json.loads(out.read_text())
+    doc = json.loads(out.read_text())
     assert doc["inputs"] == ["theta_p_ref", "theta_p", "omega_p", "M_tb"] and doc["order"] == 5
-    assert main(["synth", "-o", str(out)]) == 2
+    assert doc["system"] == "ffb"
+
+
+def test_synth_without_system_or_parameter_file(tmp_path, capsys):
+    assert main(["synth", "-o", str(tmp_path / "k.json")]) == 2
     assert "--system" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
 
 
 def _fit_file(tmp_path, rel=0.01):
@@ -87,6 +94,7 @@ def _fit_file(tmp_path, rel=0.01):
     return path
 
 
+@pytest.mark.slow
 def test_samples_json_and_plot(tmp_path, capsys):
     path = _fit_file(tmp_path)
     png = tmp_path / "bands.png"
@@ -158,6 +166,7 @@ def test_samples_from_per_log_fits(tmp_path, capsys):
     assert smp["cutoff_hz_nominal"] == pytest.approx(nom["cutoff_hz"], rel=1e-9)
 
 
+@pytest.mark.slow
 def test_samples_on_a_dask_scheduler_equal_this_process(tmp_path):
     """In a child process: a Dask client leaves threads behind, and later tests of this
     process (the MCAP loader's fork split) need it single-threaded."""

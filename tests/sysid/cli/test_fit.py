@@ -2,7 +2,6 @@
 
 import json
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -24,10 +23,10 @@ def _run(capsys, *argv):
     return code, out.out, out.err
 
 
-def test_shipped_logs_json_keys_files_and_time(tmp_path, capsys):
-    t0 = time.process_time()
+@pytest.mark.slow
+def test_shipped_logs_json_keys_and_files(tmp_path, capsys):
+    """The main job on every shipped log (its time: benchmarks/, not a unit test)."""
     code, out, _ = _run(capsys, *DATASETS, "-o", tmp_path, "--json")
-    cpu_s = time.process_time() - t0
     assert code == 0
     doc = json.loads(out)
     fits = doc["fits"] if "fits" in doc else [doc]
@@ -50,11 +49,11 @@ def test_shipped_logs_json_keys_files_and_time(tmp_path, capsys):
         assert pf.ok is True and pf.reasons == ()
         assert math.isclose(pf.parameters.J_s, f["parameters"]["J_s"]["value"], rel_tol=1e-12)
         assert (tmp_path / f["system"] / "fit.png").stat().st_size > 10_000
-    assert cpu_s < 15.0  # ≈ 5–9 s of CPU here (load, FRFs, fits, three figures)
 
 
 @pytest.mark.parametrize("system, names", [("epas", ("J_s", "J_p", "c_tb")),
                                            ("ffb", ("J_s", "c_tb"))])
+@pytest.mark.slow
 def test_per_file_recovers_each_truth_and_reports_spread(tmp_path, capsys, system, names):
     logs = [p for p in DATASETS if p.name.startswith(system)]
     code, out, _ = _run(capsys, *logs, "-o", tmp_path, "--json", "--per-file")
@@ -69,6 +68,7 @@ def test_per_file_recovers_each_truth_and_reports_spread(tmp_path, capsys, syste
             assert f["parameters"][n]["value"] == pytest.approx(getattr(truth, n), rel=0.05)
 
 
+@pytest.mark.slow
 def test_table_output(tmp_path, capsys):
     ffb = [p for p in DATASETS if p.name.startswith("ffb")][:1]
     code, out, _ = _run(capsys, *ffb, "-o", tmp_path, "--band", "0.5,13")
@@ -78,6 +78,7 @@ def test_table_output(tmp_path, capsys):
     assert (tmp_path / "ffb" / "parameters.toml").is_file()
 
 
+@pytest.mark.slow
 def test_gains_file_gives_the_same_fit_as_the_logged_controller(tmp_path, capsys):
     ffb = [p for p in DATASETS if p.name.startswith("ffb_closed_loop_p23")] or \
         [p for p in DATASETS if p.name.startswith("ffb")]
@@ -153,6 +154,7 @@ def test_system_without_metadata_is_no_contradiction(tmp_path, capsys):
     assert code == 2 and "contradicts" not in err and "missing" in err
 
 
+@pytest.mark.slow
 def test_forced_band_is_written_not_ok(tmp_path, capsys):
     code, out, err = _run(capsys, EPAS_LOG, "--system", "epas", "--band", "50,100", "--force",
                           "-o", tmp_path)
@@ -169,6 +171,7 @@ def test_forced_band_is_written_not_ok(tmp_path, capsys):
     assert (tmp_path / "epas" / "fit.png").is_file()
 
 
+@pytest.mark.slow
 def test_forced_band_json_verdict(tmp_path, capsys):
     code, out, _ = _run(capsys, EPAS_LOG, "--band", "50,100", "--force", "-o", tmp_path, "--json")
     assert code == 0
@@ -179,6 +182,7 @@ def test_forced_band_json_verdict(tmp_path, capsys):
         doc["reasons"])
 
 
+@pytest.mark.slow
 def test_band_inside_the_tolerance_passes_the_gate(tmp_path, capsys):
     ffb = [p for p in DATASETS if p.name.startswith("ffb")][:1]
     code, out, _ = _run(capsys, *ffb, "--band", "0.2,14", "-o", tmp_path, "--json")

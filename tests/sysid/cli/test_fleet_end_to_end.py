@@ -29,6 +29,7 @@ def fleet(tmp_path_factory) -> tuple[Path, pd.DataFrame, pd.DataFrame]:
     return d, truth, table
 
 
+@pytest.mark.slow
 def test_batch_then_report_names_the_planted_units(fleet):
     d, truth, table = fleet
     off = truth.loc[truth["out_of_tolerance"] != "", ["file", "out_of_tolerance"]]

@@ -1,8 +1,9 @@
 """The newcomer's CLI items: ``compare --controller``, a log given as ``--params``,
 progress on stderr, JSON outputs that agree across verbs, the ``frf --plot`` figure.
 
-Every test runs the ``sysid`` command in a subprocess; progress is drawn only when
-stderr is a terminal, so the progress tests give the command a pseudo-terminal.
+The verbs run in this process (``sysid.cli.main``); progress is drawn only when stderr
+is a terminal, so the progress tests give the command a pseudo-terminal in a subprocess,
+or a stderr that says it is one. The main job on one log runs as the ``sysid`` command.
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sysid.cli import main
+
 ROOT = Path(__file__).resolve().parents[3]
 EPAS_LOG = ROOT / "datasets" / "epas_open_loop_p11_bundled_zstd.mcap"
 FFB_LOG = ROOT / "datasets" / "ffb_closed_loop_p23_bundled_zstd.mcap"
@@ -24,9 +27,9 @@ FFB_LOG = ROOT / "datasets" / "ffb_closed_loop_p23_bundled_zstd.mcap"
 UNITS = {"N*m", "N*m/rad", "N*m*s/rad", "kg*m^2", "rad", "rad/s", "-", "Hz", "s"}
 
 
-def _sysid(*argv: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+def _sysid(*argv: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "sysid.cli", *map(str, argv)],
-                          capture_output=True, text=True, check=False, cwd=cwd, timeout=600)
+                          capture_output=True, text=True, check=False, timeout=600)
 
 
 def _sysid_tty(*argv: str) -> tuple[int, str, str]:
@@ -56,14 +59,21 @@ def _tree(root: Path) -> dict[str, bytes | None]:
             for p in sorted(root.rglob("*"))}
 
 
-def _one_line_error(proc: subprocess.CompletedProcess, verb: str, *needles: str) -> None:
-    assert proc.returncode == 2, proc.stderr
-    assert proc.stdout == ""
-    assert proc.stderr.count("\n") == 1 and proc.stderr.startswith(f"sysid {verb}: error: "), \
-        proc.stderr
-    assert "Traceback" not in proc.stderr
+def _main(capsys, *argv) -> tuple[int, str, str]:
+    """``sysid ARGV`` in this process: (exit code, stdout, stderr)."""
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _one_line_error(run: tuple[int, str, str], verb: str, *needles: str) -> None:
+    code, out, err = run
+    assert code == 2, err
+    assert out == ""
+    assert err.count("\n") == 1 and err.startswith(f"sysid {verb}: error: "), err
+    assert "Traceback" not in err
     for n in needles:
-        assert n in proc.stderr, proc.stderr
+        assert n in err, err
 
 
 def _bar_lines(stderr: str) -> list[str]:
@@ -98,13 +108,11 @@ def _check_agreed(doc: dict, verb: str) -> None:
         assert not (isinstance(value, str) and value.startswith("inf")), (verb, where, value)
 
 
-@pytest.fixture(scope="module")
-def epas_controller(tmp_path_factory) -> tuple[Path, dict]:
-    """``sysid synth --system epas -o k.json --json``, run once: (file, JSON summary)."""
-    out = tmp_path_factory.mktemp("synth") / "k.json"
-    proc = _sysid("synth", "--system", "epas", "-o", out, "--json")
-    assert proc.returncode == 0, proc.stderr
-    return out, json.loads(proc.stdout)
+@pytest.fixture
+def epas_controller(default_controller) -> tuple[Path, dict]:
+    """``sysid synth --system epas -o k.json --json``, run once per test run (tests/conftest.py):
+    (file, JSON summary)."""
+    return default_controller("epas")
 
 
 # --- 1. compare --controller ------------------------------------------------------------
@@ -114,14 +122,16 @@ def _hinf_rows(doc: dict) -> list[dict]:
     return [r for r in doc["results"] if r["controller"] == "hinf"]
 
 
-def test_compare_with_the_synth_controller_gives_the_synthesized_rows(epas_controller):
+@pytest.mark.slow  # compare's own synthesis (the file's is shared)
+def test_compare_with_the_synth_controller_gives_the_synthesized_rows(epas_controller,
+                                                                      capsys):
     path, _ = epas_controller
     arm = "0,0.057"
-    own = _sysid("compare", "--system", "epas", "--arm-inertia", arm, "--json")
-    given = _sysid("compare", "--system", "epas", "--arm-inertia", arm, "--controller", path,
-                   "--json")
-    assert own.returncode == 0 and given.returncode == 0, (own.stderr, given.stderr)
-    a, b = _hinf_rows(json.loads(own.stdout)), _hinf_rows(json.loads(given.stdout))
+    own = _main(capsys, "compare", "--system", "epas", "--arm-inertia", arm, "--json")
+    given = _main(capsys, "compare", "--system", "epas", "--arm-inertia", arm,
+                  "--controller", path, "--json")
+    assert own[0] == 0 and given[0] == 0, (own[2], given[2])
+    a, b = _hinf_rows(json.loads(own[1])), _hinf_rows(json.loads(given[1]))
     assert len(a) == len(b) == 2
     for ra, rb in zip(a, b, strict=True):
         assert ra["J_arm"] == rb["J_arm"] and ra["stable"] == rb["stable"]
@@ -130,22 +140,22 @@ def test_compare_with_the_synth_controller_gives_the_synthesized_rows(epas_contr
                 assert rb[k] is None, k
             else:
                 np.testing.assert_allclose(rb[k], ra[k], rtol=1e-6, atol=1e-9, err_msg=k)
-    assert json.loads(given.stdout)["hinf_source"] == str(path)
+    assert json.loads(given[1])["hinf_source"] == str(path)
 
 
-def test_compare_refuses_a_controller_of_the_other_system(epas_controller):
+def test_compare_refuses_a_controller_of_the_other_system(epas_controller, capsys):
     path, _ = epas_controller
-    proc = _sysid("compare", "--system", "ffb", "--controller", path, "--json")
-    _one_line_error(proc, "compare", str(path), "'epas'", "'ffb'")
+    run = _main(capsys, "compare", "--system", "ffb", "--controller", path, "--json")
+    _one_line_error(run, "compare", str(path), "'epas'", "'ffb'")
 
 
-def test_compare_refuses_a_file_that_is_no_controller(tmp_path):
+def test_compare_refuses_a_file_that_is_no_controller(tmp_path, capsys):
     bad = tmp_path / "k.json"
     bad.write_text('{"gains": 1}\n')
-    proc = _sysid("compare", "--system", "epas", "--controller", bad)
-    _one_line_error(proc, "compare", "k.json")
-    proc = _sysid("compare", "--system", "epas", "--controller", tmp_path / "missing.json")
-    _one_line_error(proc, "compare", "missing.json")
+    _one_line_error(_main(capsys, "compare", "--system", "epas", "--controller", bad),
+                    "compare", "k.json")
+    _one_line_error(_main(capsys, "compare", "--system", "epas", "--controller",
+                          tmp_path / "missing.json"), "compare", "missing.json")
 
 
 # --- 2. a log given as --params ---------------------------------------------------------
@@ -156,22 +166,25 @@ def test_compare_refuses_a_file_that_is_no_controller(tmp_path):
     ("synth", ["-o", "k.json"]),
     ("report", ["-o", "r.pdf"]),
 ])
-def test_a_log_as_params_is_one_line_naming_it(tmp_path, verb, extra):
+def test_a_log_as_params_is_one_line_naming_it(tmp_path, capsys, monkeypatch, verb, extra):
+    monkeypatch.chdir(tmp_path)
     before = _tree(tmp_path)
-    proc = _sysid(verb, "--params", EPAS_LOG, *extra, cwd=tmp_path)
-    _one_line_error(proc, verb, str(EPAS_LOG), "binary")
-    assert "utf-8" not in proc.stderr.lower()
+    run = _main(capsys, verb, "--params", EPAS_LOG, *extra)
+    _one_line_error(run, verb, str(EPAS_LOG), "binary")
+    assert "utf-8" not in run[2].lower()
     assert _tree(tmp_path) == before
 
 
 # --- 3. progress on stderr --------------------------------------------------------------
 
 
-def test_no_progress_when_stderr_is_not_a_terminal(tmp_path):
-    proc = _sysid("simulate", "--system", "epas", "--duration", "5", "-o", tmp_path / "s.mcap")
-    assert proc.returncode == 0 and proc.stderr == ""
+def test_no_progress_when_stderr_is_not_a_terminal(tmp_path, capsys):
+    code, _, err = _main(capsys, "simulate", "--system", "epas", "--duration", "5",
+                         "-o", tmp_path / "s.mcap")
+    assert code == 0 and err == ""
 
 
+@pytest.mark.slow  # the synthesis itself, reporting its stages (not the shared file)
 def test_synth_shows_its_stages(tmp_path):
     code, out, err = _sysid_tty("synth", "--system", "epas", "-o", tmp_path / "k.json")
     assert code == 0, err
@@ -182,16 +195,18 @@ def test_synth_shows_its_stages(tmp_path):
     assert "3/3 done" in states[-1]
 
 
-def test_simulate_shows_its_stages(tmp_path):
-    code, out, err = _sysid_tty("simulate", "--system", "ffb", "--duration", "20",
-                                "-o", tmp_path / "s.mcap")
+def test_simulate_shows_its_stages(tmp_path, terminal_stderr):
+    stderr = terminal_stderr()
+    code = main(["simulate", "--system", "ffb", "--duration", "5", "-o", str(tmp_path / "s.mcap")])
+    err = stderr.getvalue()
     assert code == 0, err
     states = _bar_lines(err)
-    for stage in ("simulate ffb 20 s", "write s.mcap", "write s.truth.toml"):
+    for stage in ("simulate ffb 5 s", "write s.mcap", "write s.truth.toml"):
         assert any(stage in s for s in states), (stage, states)
     assert "3/3 done" in states[-1]
 
 
+@pytest.mark.slow
 def test_frf_shows_its_stages(tmp_path):
     code, out, err = _sysid_tty("frf", EPAS_LOG, "-o", tmp_path, "--plot")
     assert code == 0, err
@@ -204,10 +219,14 @@ def test_frf_shows_its_stages(tmp_path):
     assert "4/4 done" in states[-1]
 
 
-def test_report_shows_its_stages_and_completes(tmp_path, epas_controller):
+@pytest.mark.slow
+def test_report_shows_its_stages_and_completes(tmp_path, epas_controller, coarse_report,
+                                               terminal_stderr):
     path, _ = epas_controller
-    code, out, err = _sysid_tty("report", "--system", "epas", "--controller", path,
-                                "-o", tmp_path / "r.pdf")
+    stderr = terminal_stderr()
+    code = main(["report", "--system", "epas", "--controller", str(path),
+                 "-o", str(tmp_path / "r.pdf")])
+    err = stderr.getvalue()
     assert code == 0, err
     states = _bar_lines(err)
     for stage in ("read inputs", "H-infinity controller file", "compute", "render PDF"):
@@ -227,26 +246,28 @@ def test_synth_json_has_the_system_and_a_numeric_stable_up_to(epas_controller):
     assert "null" in doc["stable_up_to_null"]
 
 
-def test_compare_json_agrees(epas_controller):
+def test_compare_json_agrees(epas_controller, capsys):
     path, _ = epas_controller
-    proc = _sysid("compare", "--system", "epas", "--arm-inertia", "0", "--controller", path,
-                  "--json")
-    assert proc.returncode == 0, proc.stderr
-    doc = json.loads(proc.stdout)
+    code, out, err = _main(capsys, "compare", "--system", "epas", "--arm-inertia", "0",
+                           "--controller", path, "--json")
+    assert code == 0, err
+    doc = json.loads(out)
     _check_agreed(doc, "compare")
     assert doc["system"] == "epas" and doc["units"] == {"J_arm": "kg*m^2"}
 
 
-def test_frf_json_agrees(tmp_path):
-    proc = _sysid("frf", FFB_LOG, "-o", tmp_path, "--json")
-    assert proc.returncode == 0, proc.stderr
-    doc = json.loads(proc.stdout)
+def test_frf_json_agrees(tmp_path, capsys):
+    code, out, err = _main(capsys, "frf", FFB_LOG, "-o", tmp_path, "--json")
+    assert code == 0, err
+    doc = json.loads(out)
     _check_agreed(doc, "frf")
     assert doc["system"] == "ffb" and doc["logs"][0]["system"] == "ffb"
     assert doc["logs"][0]["frf"]["units"]["M_tb"] == "N*m"
 
 
+@pytest.mark.slow
 def test_fit_json_lists_the_files_written(tmp_path):
+    """The main job as the ``sysid`` command (a subprocess), on one log."""
     out = tmp_path / "fit-out"
     proc = _sysid("fit", EPAS_LOG, "-o", out, "--json")
     assert proc.returncode == 0, proc.stderr
@@ -258,16 +279,17 @@ def test_fit_json_lists_the_files_written(tmp_path):
     assert str(out / "epas" / "parameters.toml") in written
 
 
-def test_simulate_and_report_json_agree(tmp_path, epas_controller):
+@pytest.mark.slow
+def test_simulate_and_report_json_agree(tmp_path, epas_controller, coarse_report, capsys):
     path, _ = epas_controller
-    proc = _sysid("simulate", "--system", "epas", "--duration", "5", "-o", tmp_path / "s.mcap",
-                  "--json")
-    assert proc.returncode == 0, proc.stderr
-    _check_agreed(json.loads(proc.stdout), "simulate")
-    proc = _sysid("report", "--system", "epas", "--controller", path, "-o", tmp_path / "r.pdf",
-                  "--json")
-    assert proc.returncode == 0, proc.stderr
-    doc = json.loads(proc.stdout)
+    code, out, err = _main(capsys, "simulate", "--system", "epas", "--duration", "5",
+                           "-o", tmp_path / "s.mcap", "--json")
+    assert code == 0, err
+    _check_agreed(json.loads(out), "simulate")
+    code, out, err = _main(capsys, "report", "--system", "epas", "--controller", path,
+                           "-o", tmp_path / "r.pdf", "--json")
+    assert code == 0, err
+    doc = json.loads(out)
     _check_agreed(doc, "report")
     assert doc["system"] == "epas"
 

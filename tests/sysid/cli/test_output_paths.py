@@ -1,4 +1,4 @@
-"""Issue 16, CLI: output paths checked before the work, ``fit`` always writes
+"""CLI: output paths checked before the work, ``fit`` always writes
 ``DIR/<system>/``, ``synth --order`` range-checked, ``sysid --version``, ``--params``
 given a log. Every refusal: exit 2, one line on stderr, nothing written."""
 
@@ -50,14 +50,11 @@ def _subprocess(*argv: str) -> subprocess.CompletedProcess:
 # --- 1. output paths checked before the work starts -------------------------------------
 
 
-def test_fit_output_an_existing_file_is_refused_before_the_fit(tmp_path):
+def test_fit_output_an_existing_file_is_refused_before_the_fit(tmp_path, capsys):
     target = tmp_path / "existing_file"
     target.write_text("keep me\n")
-    proc = _subprocess("fit", str(EPAS_LOG), "-o", str(target))
-    assert proc.returncode == 2
-    assert proc.stdout == ""
-    assert proc.stderr == (f"sysid fit: error: -o {target}: exists and is a file, not a "
-                           "directory\n")
+    err = _refused(capsys, tmp_path, ["fit", EPAS_LOG, "-o", target])
+    assert err == f"sysid fit: error: -o {target}: exists and is a file, not a directory\n"
     assert target.read_text() == "keep me\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["existing_file"]
 
@@ -107,16 +104,17 @@ def test_a_directory_that_is_not_writable(tmp_path, capsys, monkeypatch, verb_ar
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a read-only directory")
-def test_a_read_only_directory_for_real(tmp_path):
+def test_a_read_only_directory_for_real(tmp_path, capsys):
     ro = tmp_path / "ro"
     ro.mkdir()
     ro.chmod(0o555)
     try:
-        proc = _subprocess("synth", "--system", "epas", "-o", str(ro / "k.json"))
+        code = main(["synth", "--system", "epas", "-o", str(ro / "k.json")])
     finally:
         ro.chmod(0o755)
-    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
-    assert "not writable" in proc.stderr and list(ro.iterdir()) == []
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1
+    assert "not writable" in err and list(ro.iterdir()) == []
 
 
 @pytest.mark.parametrize("blocker, kind", [("epas", "file"),
@@ -161,6 +159,7 @@ def test_os_errors_are_one_line_without_temporary_file_names(tmp_path, capsys, m
 # --- 2. fit writes DIR/<system>/, however many systems -----------------------------------
 
 
+@pytest.mark.slow
 def test_fit_of_one_system_writes_the_system_directory_the_readme_reads(tmp_path, capsys):
     """README: `sysid fit datasets/epas_*.mcap -o fit-out`, then
     `sysid compare --params fit-out/epas/parameters.toml ...`."""
@@ -175,6 +174,7 @@ def test_fit_of_one_system_writes_the_system_directory_the_readme_reads(tmp_path
     assert "system: epas" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_fit_per_file_writes_system_and_log_directories(tmp_path, capsys):
     out = tmp_path / "o"
     assert main(["fit", str(EPAS_LOG), "-o", str(out), "--per-file"]) == 0
@@ -204,20 +204,24 @@ def test_synth_order_out_of_range(tmp_path, capsys, order):
              f"weights), got {order}")
 
 
-def test_synth_order_zero_subprocess(tmp_path):
-    proc = _subprocess("synth", "--system", "ffb", "--order", "0", "-o", str(tmp_path / "k"))
-    assert proc.returncode == 2 and proc.stdout == ""
-    assert proc.stderr.count("\n") == 1 and len(proc.stderr) < 200
+def test_synth_order_zero_ffb(tmp_path, capsys):
+    err = _refused(capsys, tmp_path, ["synth", "--system", "ffb", "--order", "0",
+                                      "-o", tmp_path / "k"], "--order")
+    assert len(err) < 200
     assert list(tmp_path.iterdir()) == []
 
 
 # --- 4. sysid --version -------------------------------------------------------------------
 
 
-def test_version():
+def test_version_and_help_subprocess():
     proc = _subprocess("--version")
     assert proc.returncode == 0
     assert proc.stdout == f"sysid {importlib.metadata.version('steering-sysid')}\n"
+    proc = _subprocess("--help")
+    assert proc.returncode == 0 and proc.stderr == ""
+    for verb in ("fit", "batch", "frf", "simulate", "compare", "synth", "report"):
+        assert f"    {verb} " in proc.stdout, proc.stdout
 
 
 # --- 5. --params given something that is not a parameter file ----------------------------

@@ -37,7 +37,8 @@ def _controller_file(tmp_path: Path) -> Path:
     return path
 
 
-def test_cli_params_and_controller(tmp_path, capsys):
+@pytest.mark.slow
+def test_cli_params_and_controller(tmp_path, capsys, coarse_report):
     pf = tmp_path / "p.toml"
     write_parameter_file(pf, ParameterFile("epas", EPAS, stderr={"J_s": 1e-3}))
     ctrl = _controller_file(tmp_path)
@@ -86,7 +87,7 @@ def test_cli_bad_controller_file_is_one_line(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_cli_from_a_closed_loop_log(tmp_path, capsys):
+def test_cli_from_a_closed_loop_log(tmp_path, capsys, coarse_report):
     """`sysid report LOG`: load, FRF, indirect fit, H∞, measured tracking in Fig. 8."""
     log = DATASETS / "ffb_closed_loop_p23_bundled_zstd.mcap"
     assert log.is_file(), f"{log} is shipped in datasets/"

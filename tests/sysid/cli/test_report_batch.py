@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -25,9 +24,11 @@ from tests.sysid.fleet.fleet_data import (
 )
 
 
-def _sysid(*argv) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "sysid.cli", *map(str, argv)],
-                          capture_output=True, text=True, timeout=300)
+def _main(capsys, *argv) -> tuple[int, str, str]:
+    """``sysid ARGV`` in this process: (exit code, stdout, stderr)."""
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
 
 
 @pytest.fixture
@@ -41,12 +42,14 @@ def inputs(tmp_path: Path) -> tuple[Path, Path]:
     return tmp_path / "results.parquet", tmp_path / "limits.toml"
 
 
-def test_batch_report_subprocess(inputs, tmp_path):
+@pytest.mark.slow
+def test_batch_report(inputs, tmp_path, capsys):
     table, limits = inputs
     out = tmp_path / "fleet.pdf"
-    proc = _sysid("report", "--batch", table, "--limits", limits, "-o", out, "--json")
-    assert proc.returncode == 0, proc.stderr
-    doc = json.loads(proc.stdout)
+    code, stdout, err = _main(capsys, "report", "--batch", table, "--limits", limits, "-o", out,
+                              "--json")
+    assert code == 0, err
+    doc = json.loads(stdout)
     assert doc["counts"]["logs"] == 60 and doc["counts"]["errors"] == 2
     assert doc["counts"]["fail"] == 4 and doc["system"] == "epas"
     # title, histograms, charts of J_s, c_tb and b_p, failures, outliers
@@ -67,14 +70,14 @@ def test_batch_report_subprocess(inputs, tmp_path):
             assert f"unit_{k:03d}.mcap" in text
 
 
-def test_bad_table_subprocess_exits_2_with_one_line(tmp_path):
+def test_bad_table_exits_2_with_one_line(tmp_path, capsys):
     bad = tmp_path / "results.csv"
     fleet_table().drop(columns=["ok"]).to_csv(bad, index=False)
     out = tmp_path / "fleet.pdf"
-    proc = _sysid("report", "--batch", bad, "-o", out)
-    assert proc.returncode == 2
-    assert proc.stderr.count("\n") == 1 and "missing column(s) ok" in proc.stderr
-    assert proc.stderr.startswith("sysid report: error: --batch ")
+    code, stdout, err = _main(capsys, "report", "--batch", bad, "-o", out)
+    assert code == 2 and stdout == ""
+    assert err.count("\n") == 1 and "missing column(s) ok" in err
+    assert err.startswith("sysid report: error: --batch ")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results.csv"]
 
 

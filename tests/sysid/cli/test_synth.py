@@ -1,4 +1,4 @@
-"""``sysid synth``: the controller file format of issue 7 and the .mat export."""
+"""``sysid synth``: the controller file format and the .mat export."""
 
 from __future__ import annotations
 
@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 
 
-def test_synth_writes_the_file_format(tmp_path, capsys):
+def test_synth_writes_the_file_format(default_controller):
+    """``sysid synth --system epas -o k.json --mat k.mat --json`` (run once per test run:
+    tests/conftest.py)."""
     import scipy.io
 
-    from sysid.cli import main
     from sysid.controllers.controller_file import load_controller
 
-    out, mat = tmp_path / "k.json", tmp_path / "k.mat"
-    assert main(["synth", "--system", "epas", "-o", str(out), "--mat", str(mat), "--json"]) == 0
-    summary = json.loads(capsys.readouterr().out)
+    out, summary = default_controller("epas")
+    mat = out.with_suffix(".mat")
     doc = json.loads(out.read_text())
     assert set(doc) == {"inputs", "outputs", "system", "continuous", "discrete", "full_order",
                         "gamma_design", "gamma_achieved", "order_full", "order",
@@ -64,6 +64,7 @@ def test_synth_with_classical_weights(tmp_path, capsys):
     assert arm_inertia_sweep(FFB, load_controller(out).controller).robustly_stable
 
 
+@pytest.mark.slow
 def test_synth_robust_to_fit_writes_the_robust_section(tmp_path, capsys):
     from sysid.cli import main
     from sysid.controllers.controller_file import load_controller

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import shutil
 import subprocess
 
@@ -15,25 +14,20 @@ from sysid.controllers.statespace import StateSpaceController
 from sysid.io.paramfile import ParameterFile
 from sysid.system.presets import EPAS, EPAS_GAINS
 
-#: Coarse grids: the content of every page, in a few seconds.
-FAST = report.ReportOptions(J_arm=(0.0, 0.057, 0.1), table_J_arm=(0.0, 0.057), date="test",
-                            c_p=(0.0, 50.0), fig3_J_arm=(0.0, 0.1),
-                            locus_J_arm=(0.0, 0.01, 0.1, 1.0, math.inf), samples=60,
-                            robust_J_arm=(0.0, 0.057, 0.1))
+
+@pytest.fixture(scope="session")
+def fast_options(coarse_report_grids) -> report.ReportOptions:
+    """Coarse grids (tests/conftest.py): the content of every page, in a few seconds."""
+    return report.ReportOptions(date="test", samples=60, **coarse_report_grids)
 
 
 @pytest.fixture(scope="session")
-def fast_options() -> report.ReportOptions:
-    return FAST
-
-
-@pytest.fixture(scope="session")
-def epas_data():
+def epas_data(fast_options):
     """The content of an EPAS report from a parameter file with stderr and fit quality."""
     pf = ParameterFile("epas", EPAS.replace(J_s=0.035), stderr={"J_s": 0.0007},
                        fit={"rmse": {"G33": 0.456, "G43": 0.541}, "nrmse": {"G33": 0.05},
                             "band_hz": [0.1, 20.0]})
-    return report.compute_report(pf, options=FAST, sources=["a.mcap"])
+    return report.compute_report(pf, options=fast_options, sources=["a.mcap"])
 
 
 @pytest.fixture
