@@ -247,22 +247,22 @@ def test_split_form_meets_the_riccati_optimum():
     assert solved >= 2, solved  # 5 of the 8 on the Haswell kernel (measured)
 
 
-def _core_on_seed(seed: int, **kw):
-    """lmi._core on seeded_regular_plant(seed), unscaled, with a controller verified by
-    SLICOT's ab13dd on the plant (``verify=`` replaces that)."""
-    from sysid.controllers import lmi
-    from sysid.controllers.augmentation import partition
+#: Clarabel settings that make the first start's quick attempt (no iterative refinement,
+#: tolerances 1e-8, at most 40 iterations) the full solve: refinement on, the full solve's
+#: tolerances and iteration cap.
+FULL_FIRST = {"iterative_refinement_enable": True, "max_iter": 500, "tol_gap_abs": 1e-9,
+              "tol_gap_rel": 1e-9, "tol_feas": 1e-9}
+
+
+def _first_start(seed: int, **opts):
+    """lmi_hinf on seeded_regular_plant(seed) in its own coordinates, without the Riccati
+    reference: one start (the first, with the quick attempt) where it gives a controller.
+    The plant, K and the diagnostics."""
+    from sysid.controllers.lmi import lmi_hinf
 
     P, nm, nc = seeded_regular_plant(seed)
-    b = partition(P, nm, nc)
-    args = [b[k] for k in ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21")]
-
-    def verify(K):
-        g, margin, _ = closed_loop_check(P, control.ss(*K), nm, nc)
-        return g if margin < 0 else np.inf
-
-    return lmi._core(*args, None, None, 1e-8, {}, 0.005, True, kw.pop("verify", verify),
-                     **kw)
+    K, _, diag = lmi_hinf(P, nm, nc, scale=False, reference=False, **opts)
+    return P, nm, nc, K, diag
 
 
 class _Recording:
@@ -288,96 +288,93 @@ class _Recording:
 
 
 def test_the_quick_attempt_agrees_with_the_full_solve(monkeypatch):
-    """The first start's quick attempt (lmi._QUICK: no iterative refinement, tolerances
-    1e-8) is kept only "Solved" and with a controller that meets its γ_min up to the
-    back-off; where it is kept, its γ_min agrees with the full solve's (lmi._SETTINGS,
-    1e-9) to 1e-5 relative, the agreement of two Clarabel optima of the same LMIs at
-    these tolerances (as the split form's), and the solve ran without refinement."""
+    """The first start's quick attempt (no iterative refinement, tolerances 1e-8) is kept
+    only "Solved" and with a controller that meets its γ_min up to the back-off — then it
+    is the run's only solve; where it is kept, its γ_min agrees with the full solve's
+    (1e-9, refinement on) to 1e-5 relative, the agreement of two Clarabel optima of the
+    same LMIs at these tolerances; where it is not, the full γ-min solve follows."""
     import clarabel
-
-    from sysid.controllers import lmi
 
     real = clarabel.DefaultSolver
     kept = 0
     for seed in range(8):
         calls = []
         monkeypatch.setattr(clarabel, "DefaultSolver", _Recording(real, calls))
-        quick = _core_on_seed(seed, fast=True)
-        with monkeypatch.context() as m:  # the quick attempt made the full one
-            m.setattr(lmi, "_QUICK", {})
-            full = _core_on_seed(seed, fast=True)
-        if calls[0] == (False, "Solved") and quick["status"] == "optimal" \
-                and quick["gamma_verified"] <= quick["gamma_min"] * 1.005:
+        quick = _first_start(seed)[-1]
+        n_quick = len(calls)
+        full = _first_start(seed, solver_opts=FULL_FIRST)[-1]
+        assert all(refine for refine, _ in calls[n_quick:]), (seed, calls)
+        if calls[0] == (False, "Solved") and n_quick == 1:
             kept += 1
-            assert calls[1][0] is True  # the next solve is the full one's
-            if full["status"] == "optimal":
-                np.testing.assert_allclose(quick["gamma_min"], full["gamma_min"], rtol=1e-5)
+            if full.status == "optimal":
+                np.testing.assert_allclose(quick.gamma_min, full.gamma_min, rtol=1e-5)
         else:  # not kept: the full γ-min solve followed, with refinement
-            assert any(refine for refine, _ in calls[1:]), (seed, calls)
+            assert any(refine for refine, _ in calls[1:n_quick]), (seed, calls)
     assert kept >= 2, kept  # 5 of the 8 on the Haswell kernel, 3 on Sandybridge (measured)
 
 
 def test_a_quick_solve_is_kept_only_solved_and_verified(monkeypatch):
     """A quick solve that ends AlmostSolved, or whose controller misses γ_min by more than
     the back-off, is dropped: the γ-min solve is run again in full, and its result is the
-    one without the quick attempt."""
+    one of a run whose first attempt is the full solve. Where the full solves then all
+    fail, no controller is left: the dropped quick one is never returned."""
     import clarabel
 
-    from sysid.controllers import lmi
+    from sysid.controllers import lft
 
-    real = clarabel.DefaultSolver
+    real, real_check = clarabel.DefaultSolver, lft.closed_loop_check
     seed = 0
-    with monkeypatch.context() as m:
-        m.setattr(lmi, "_QUICK", {"iterative_refinement_enable": False, "max_iter": 0})
-        reference = _core_on_seed(seed, fast=True)  # the quick attempt fails at once
+    reference = _first_start(seed, solver_opts=FULL_FIRST)[-1]
     calls = []
     monkeypatch.setattr(clarabel, "DefaultSolver",
                         _Recording(real, calls, force="AlmostSolved"))
-    res = _core_on_seed(seed, fast=True)
+    res = _first_start(seed)[-1]
     assert calls[0] == (False, "AlmostSolved") and calls[1][0] is True
-    np.testing.assert_allclose(res["gamma_min"], reference["gamma_min"], rtol=1e-12)
+    np.testing.assert_allclose(res.gamma_min, reference.gamma_min, rtol=1e-12)
+
+    verified = []
+
+    def miss_first(P, K, nmeas, ncon, **kw):  # the quick solution's controller "misses"
+        verified.append(K)
+        if len(verified) == 1:
+            return np.inf, 1.0, np.zeros(0, complex)
+        return real_check(P, K, nmeas, ncon, **kw)
 
     calls.clear()
     monkeypatch.setattr(clarabel, "DefaultSolver", _Recording(real, calls))
-    P, nm, nc = seeded_regular_plant(seed)
-    verified = []
-
-    def verify_missing_first(K):  # the quick solution's controller "misses"
-        verified.append(K)
-        if len(verified) == 1:
-            return np.inf
-        g, margin, _ = closed_loop_check(P, control.ss(*K), nm, nc)
-        return g if margin < 0 else np.inf
-
-    res = _core_on_seed(seed, fast=True, verify=verify_missing_first)
+    monkeypatch.setattr(lft, "closed_loop_check", miss_first)
+    P, nm, nc, K, res = _first_start(seed)
     assert calls[0] == (False, "Solved") and calls[1][0] is True
-    np.testing.assert_allclose(res["gamma_min"], reference["gamma_min"], rtol=1e-12)
-    assert res["gamma_verified"] <= res["gamma_min"] * 1.005
+    np.testing.assert_allclose(res.gamma_min, reference.gamma_min, rtol=1e-12)
+    g, margin, _ = real_check(P, K, nm, nc)
+    assert margin < 0 and g <= res.gamma_min * 1.005 * (1 + 1e-6)
 
-    # the full solves all fail after such a quick one: the quick solution is what is left
+    # the full solves all fail after such a quick one: no pass gives a controller
     calls.clear()
     verified.clear()
     monkeypatch.setattr(clarabel, "DefaultSolver",
                         _Recording(real, calls, force_full="NumericalError"))
-    res = _core_on_seed(seed, fast=True, verify=verify_missing_first)
+    with pytest.raises(InfeasibleError, match="no pass gave a stabilizing controller"):
+        _first_start(seed)
     assert calls[0] == (False, "Solved") and all(refine for refine, _ in calls[1:])
-    assert res["K"] is not None and np.isinf(res["gamma_verified"])
-    assert res["status"].startswith("optimal (conditioning solver_error")
 
 
 def test_a_failed_solve_is_not_retried_with_the_same_settings(monkeypatch):
-    """The retries after a failed solve (lmi._FALLBACKS) skip an attempt whose settings
-    equal a failed one's (the same iterates, the same failure), but not one after a solve
-    that could not run at all."""
+    """The retries after a failed solve skip an attempt whose settings equal a failed
+    one's (the same iterates, the same failure), but not one after a solve that could not
+    run at all. Clarabel ends every solve in NumericalError here, so lmi_hinf (one
+    coordinate system: 2 equilibrations × 3 bounds on X, Y = 6 starts) tries every
+    attempt of every start and raises."""
     import clarabel
 
-    from sysid.controllers import lmi
+    from sysid.controllers.lmi import FALLBACK_BOUNDS, lmi_hinf
 
     calls = []
 
     class Failing:  # Clarabel's solver, ending every solve in NumericalError
         def __init__(self, P, q, A, b, cones, settings):
-            calls.append((settings.direct_solve_method, settings.tol_feas))
+            calls.append((settings.direct_solve_method, settings.tol_feas,
+                          settings.iterative_refinement_enable))
             if settings.direct_solve_method == "missing":
                 raise RuntimeError("linear solver 'missing' not built in")
 
@@ -385,23 +382,25 @@ def test_a_failed_solve_is_not_retried_with_the_same_settings(monkeypatch):
             return type("Solution", (), {"status": "NumericalError", "x": []})()
 
     monkeypatch.setattr(clarabel, "DefaultSolver", Failing)
-    p = lmi._Lmis([("X", 1), ("g", (1, 1))])
-    L = p.lmi([1])
-    p.term(L, "X", np.eye(1), np.eye(1), 0, 0)
-    # the later starts' settings (Clarabel's own linear solver choice, chordal on, which
-    # override the fallbacks' solver): the first fallback, the same tolerances with
-    # chordal on, would repeat the failed solve; the second, looser, runs
-    status, x = p.solve({"g": 1.0}, dict(lmi._DEFAULTS))
-    assert x is None and status == "solver_error: NumericalError"
-    assert calls == [("auto", 1e-9), ("auto", 1e-7)]
-    calls.clear()
-    # the first start's settings (faer, chordal off): the fallbacks differ, all three run
-    p.solve({"g": 1.0}, {})
-    assert calls == [("faer", 1e-9), ("qdldl", 1e-9), ("qdldl", 1e-7)]
-    calls.clear()
+    n_starts = 2 * (1 + len(FALLBACK_BOUNDS))
+    with pytest.raises(InfeasibleError, match="NumericalError"):
+        lmi_hinf(ex211(), 1, 1, scale=False, reference=False)
+    # the first start: the quick attempt (no iterative refinement), then the full solve
+    # with faer and chordal decomposition off; its fallbacks differ from it: all run
+    assert calls[0][2] is False
+    assert calls[1:4] == [("faer", 1e-9, True), ("qdldl", 1e-9, True), ("qdldl", 1e-7, True)]
+    # the later starts' settings (Clarabel's own linear solver choice, chordal on) override
+    # the fallbacks' solver: the first fallback, the same tolerances with chordal on, would
+    # repeat the failed solve; the second, looser, runs
+    assert calls[4:] == [("auto", 1e-9, True), ("auto", 1e-7, True)] * (n_starts - 1)
     # a solver that raised has not failed on the iterates: the same settings run again
-    p.solve({"g": 1.0}, dict(lmi._DEFAULTS, direct_solve_method="missing"))
-    assert calls == [("missing", 1e-9), ("missing", 1e-9), ("missing", 1e-7)]
+    calls.clear()
+    with pytest.raises(InfeasibleError, match="not built in"):
+        lmi_hinf(ex211(), 1, 1, scale=False, reference=False,
+                 solver_opts={"direct_solve_method": "missing"})
+    assert [c[:2] for c in calls] == (
+        [("missing", 1e-8), ("missing", 1e-9), ("missing", 1e-9), ("missing", 1e-7)]
+        + [("missing", 1e-9), ("missing", 1e-9), ("missing", 1e-7)] * (n_starts - 1))
 
 
 @pytest.mark.parametrize("kwargs", [
