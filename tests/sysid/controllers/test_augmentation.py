@@ -121,7 +121,7 @@ def _perturbed(P, rel: float, seed: int):
 
 @pytest.mark.parametrize("params,weights", CASES)
 def test_gamma_star_holds_under_rounding(params, weights):
-    """γ* moves < 0.05 % under 1e-12 relative perturbations of the plant (issue 12).
+    """γ* moves < 0.05 % under 1e-12 relative perturbations of the plant.
 
     Rounding of that size is what another BLAS kernel or thread count does to the plant;
     the accepted stated accuracy of the search is its bracket, rtol 1e-4, so 5e-4 leaves
@@ -143,11 +143,13 @@ def test_riccati_search_keeps_a_stable_candidate_above_its_trial_gamma(monkeypat
     verification as infeasibility finds nothing; the rule on verified norms finds γ*.
     """
     import control
+    import slycot
 
     from sysid.controllers import riccati
 
-    def slicot(P, nmeas, ncon, gamma, dt):  # the controller remembers its trial γ
-        return control.ss([], [], [], [[gamma]]), np.ones(1)
+    def sb10fd(n, m, p, ncon, nmeas, gamma, A, B, C, D):  # K remembers its trial γ
+        return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[gamma]]), \
+            np.ones(4)
 
     def check(P, K, nmeas, ncon, dt=None):  # (norm, max Re of the loop, poles)
         gamma = float(np.asarray(K.D)[0, 0])
@@ -155,9 +157,10 @@ def test_riccati_search_keeps_a_stable_candidate_above_its_trial_gamma(monkeypat
             return np.inf, 1.0, np.array([1.0])
         return gamma * (1 + 5e-5), -1.0, np.array([-1.0])
 
-    monkeypatch.setattr(riccati, "_slycot_call", slicot)
+    monkeypatch.setattr(slycot, "sb10fd", sb10fd)
     monkeypatch.setattr(riccati, "closed_loop_check", check)
-    _, gstar, info = riccati.riccati_hinf(control.ss([], [], [], [[1.0]]), 1, 1, rtol=1e-5)
+    # D22 = 0: SLICOT's controller is returned without a loop shift
+    _, gstar, info = riccati.riccati_hinf(control.ss([], [], [], [[0.0]]), 1, 1, rtol=1e-5)
     assert 1.5 <= gstar <= 1.5 * (1 + 5e-5) * (1 + 1e-5)
     lo, hi = info["gamma_bracket"]
     assert lo <= 1.5 and hi == gstar

@@ -1,4 +1,4 @@
-"""One structured 5-state K0 for several plants (issue 14, item 3): the nominal plant plus
+"""One structured 5-state K0 for several plants: the nominal plant plus
 plants drawn from a fit's uncertainty (``structured_hinf(plants=...)``,
 ``synthesize_hinf(design_plants=..., start=...)``)."""
 
