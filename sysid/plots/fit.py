@@ -80,84 +80,27 @@ def plot_fit(result: Any, *, channels: Sequence[str] | None = None, n_model: int
     """
     chans = tuple(channels or result.channels)
     rows = 3 if show_coherence else 2
-    ratios = [2.0, 1.5, 1.0][:rows]
     fig, axes = resolve_axes(ax, (rows, len(chans)), fig=fig,
                              size=(4.2 * len(chans) + 0.8, 6.4 if rows == 3 else 5.2),
-                             sharex="col", height_ratios=ratios)
+                             sharex="col", height_ratios=[2.0, 1.5, 1.0][:rows])
     st = styles_for(["measured", "model"])
-    lines: dict[str, list] = {}
     f0, f1 = result.band_hz
     f_model = np.logspace(np.log10(f0), np.log10(f1), int(n_model))
-    z = 0.0
+    z = None
     if level is not None:
         from scipy.stats import norm
 
         z = float(norm.ppf(0.5 + float(level) / 2.0))
+    lines: dict[str, list] = {}
     entries: list[tuple[tuple, str]] = []  # legend: each curve with its band, one entry
     for c, ch in enumerate(chans):
-        a_mag, a_ph = axes[0, c], axes[1, c]
-        art: list = []
-        mband: list = []
-        for k, d in enumerate(result.data):
-            if ch not in d.channels:
-                continue
-            cd = d.get(ch)
-            lab = st["measured"].label if len(result.data) == 1 else \
-                f"measured: {Path(str(d.source)).stem}"
-            kw = st["measured"].kwargs(label=lab if c == 0 else "_nolegend_",
-                                       zorder=_MEASURED_ZORDER, markersize=3.0)
-            if len(result.data) > 1:  # one colour per log, none near the model's red
-                kw["color"] = _LOG_COLOURS[k % len(_LOG_COLOURS)]
-            (line,) = a_mag.plot(cd.freq_hz, mag_db(cd.response), **kw)
-            art.append(line)
-            kw = dict(kw, label="_nolegend_")
-            art += a_ph.plot(cd.freq_hz, phase_deg(cd.response), **kw)
-            band_k: list = []
-            if level is not None:
-                band_k = _measured_band(a_mag, a_ph, cd, z, kw["color"],
-                                        label=f"measured ±{z:.2f}σ" if c == 0 and k == 0
-                                        else "_nolegend_")
-                mband += band_k
-            if c == 0:
-                entries.append(((line, *band_k[:1]),
-                                lab + (f" ±{z:.2f}σ" if band_k else "")))
-            if show_coherence and cd.coherence is not None:
-                art += axes[2, c].plot(cd.freq_hz, cd.coherence, color=kw["color"],
-                                       linewidth=1.0)
+        col, legend = axes[:, c], entries if c == 0 else None
+        art, measured_band = _draw_measured(col, result, ch, st["measured"], z, legend)
         lines[f"measured:{ch}"] = art
-        h = result.response(ch, f_model)
-        kw = st["model"].kwargs(label="model" if c == 0 else "_nolegend_",
-                                zorder=_MODEL_ZORDER, linewidth=1.0)
-        lm = a_mag.plot(f_model, mag_db(h), **kw)
-        ph_meas = [phase_deg(d.get(ch).response) for d in result.data if ch in d.channels]
-        ph = phase_deg(h)
-        if ph_meas and np.isfinite(ph_meas[0]).any() and np.isfinite(ph).any():
-            # put the model on the measured phase branch near the first point
-            first = ph_meas[0][np.isfinite(ph_meas[0])][0]
-            f_first = result.data[0].get(ch).freq_hz[0]
-            ph = ph + 360.0 * np.round((first - np.interp(f_first, f_model, ph)) / 360.0)
-        lp = a_ph.plot(f_model, ph, **dict(kw, label="_nolegend_"))
-        lines[f"model:{ch}"] = lm + lp
+        lines.update(_draw_model(col, result, ch, f_model, st["model"], level, legend))
         if level is not None:
-            band = result.response_band(ch, f_model, level=level)
-            lines[f"model_band:{ch}"] = _model_band(
-                a_mag, a_ph, band, ph, kw["color"],
-                label=f"model {100 * level:g} % band" if c == 0 else "_nolegend_")
-            lines[f"measured_band:{ch}"] = mband
-        if c == 0:
-            mb = lines.get(f"model_band:{ch}", [])[:1]
-            entries.append(((*lm, *mb), "model" + (f", {100 * level:g} % band" if mb else "")))
-        name = _LABELS.get(ch, ch)
-        head = f"{ch}: {name}" if ch.startswith("G") else name
-        a_mag.set_title(f"{head}  (NRMSE {result.nrmse.get(ch, float('nan')):.2g})",
-                        fontsize="medium")
-        a_mag.set_ylabel(magnitude_label(ch))
-        a_ph.set_ylabel("phase [deg]")
-        if show_coherence:
-            axes[2, c].set_ylabel("coherence [-]")
-            axes[2, c].set_ylim(0.0, 1.05)
-        for r in range(rows):
-            freq_axis(axes[r, c], label=(r == rows - 1))
+            lines[f"measured_band:{ch}"] = measured_band
+        _label_column(col, ch, result.nrmse.get(ch, float("nan")))
     # where it covers no data, decided on the final layout: a fixed corner of the first
     # axes covered G23's antiresonance of the FFb and its 5-12 Hz of the EPAS
     order = [axes[0, :], axes[rows - 1, :], axes[1, :]] if rows == 3 else [axes[0, :],
@@ -171,6 +114,86 @@ def plot_fit(result: Any, *, channels: Sequence[str] | None = None, n_model: int
     if title:
         fig.suptitle(title, fontsize="medium")
     return Drawn(fig, axes, lines)
+
+
+def _draw_measured(col, result, ch: str, style, z: float | None, legend: list | None
+                   ) -> tuple[list, list]:
+    """Every log's measured ``ch`` into one column of axes (magnitude, phase, coherence).
+
+    With ``z`` (the normal quantile of the level) each log's random-error band too; with
+    ``legend`` (the first column) the legend entries are appended to it. Returns the
+    curves and the bands drawn.
+    """
+    several = len(result.data) > 1
+    art: list = []
+    bands: list = []
+    for k, d in enumerate(result.data):
+        if ch not in d.channels:
+            continue
+        cd = d.get(ch)
+        lab = f"measured: {Path(str(d.source)).stem}" if several else style.label
+        kw = style.kwargs(label=lab if legend is not None else "_nolegend_",
+                          zorder=_MEASURED_ZORDER, markersize=3.0)
+        if several:  # one colour per log, none near the model's red
+            kw["color"] = _LOG_COLOURS[k % len(_LOG_COLOURS)]
+        (line,) = col[0].plot(cd.freq_hz, mag_db(cd.response), **kw)
+        art.append(line)
+        kw = dict(kw, label="_nolegend_")
+        art += col[1].plot(cd.freq_hz, phase_deg(cd.response), **kw)
+        band_k: list = []
+        if z is not None:
+            band_k = _measured_band(col[0], col[1], cd, z, kw["color"],
+                                    label=f"measured ±{z:.2f}σ" if legend is not None and k == 0
+                                    else "_nolegend_")
+            bands += band_k
+        if legend is not None:
+            legend.append(((line, *band_k[:1]), lab + (f" ±{z:.2f}σ" if band_k else "")))
+        if len(col) > 2 and cd.coherence is not None:
+            art += col[2].plot(cd.freq_hz, cd.coherence, color=kw["color"], linewidth=1.0)
+    return art, bands
+
+
+def _draw_model(col, result, ch: str, f_model: np.ndarray, style, level: float | None,
+                legend: list | None) -> dict[str, list]:
+    """The model's ``ch`` (and its confidence band at ``level``) into the column's magnitude
+    and phase axes, the phase on the measured branch; the drawn artists keyed as
+    :func:`plot_fit` returns them."""
+    h = result.response(ch, f_model)
+    kw = style.kwargs(label="model" if legend is not None else "_nolegend_",
+                      zorder=_MODEL_ZORDER, linewidth=1.0)
+    lm = col[0].plot(f_model, mag_db(h), **kw)
+    ph = phase_deg(h)
+    first_log = next((d for d in result.data if ch in d.channels), None)
+    ph_meas = None if first_log is None else phase_deg(first_log.get(ch).response)
+    if ph_meas is not None and np.isfinite(ph_meas).any() and np.isfinite(ph).any():
+        # put the model on the measured phase branch near the first point
+        first = ph_meas[np.isfinite(ph_meas)][0]
+        f_first = result.data[0].get(ch).freq_hz[0]
+        ph = ph + 360.0 * np.round((first - np.interp(f_first, f_model, ph)) / 360.0)
+    lp = col[1].plot(f_model, ph, **dict(kw, label="_nolegend_"))
+    out = {f"model:{ch}": lm + lp}
+    band: list = []
+    if level is not None:
+        band = out[f"model_band:{ch}"] = _model_band(
+            col[0], col[1], result.response_band(ch, f_model, level=level), ph, kw["color"],
+            label=f"model {100 * level:g} % band" if legend is not None else "_nolegend_")
+    if legend is not None:
+        legend.append(((*lm, *band[:1]), "model" + (f", {100 * level:g} % band" if band else "")))
+    return out
+
+
+def _label_column(col, ch: str, nrmse: float) -> None:
+    """Title (channel and NRMSE), axis labels with units, log frequency axes."""
+    name = _LABELS.get(ch, ch)
+    head = f"{ch}: {name}" if ch.startswith("G") else name
+    col[0].set_title(f"{head}  (NRMSE {nrmse:.2g})", fontsize="medium")
+    col[0].set_ylabel(magnitude_label(ch))
+    col[1].set_ylabel("phase [deg]")
+    if len(col) > 2:
+        col[2].set_ylabel("coherence [-]")
+        col[2].set_ylim(0.0, 1.05)
+    for r, a in enumerate(col):
+        freq_axis(a, label=(r == len(col) - 1))
 
 
 def _model_band(a_mag, a_ph, band, phase_deg_drawn, color, *, label: str) -> list:

@@ -157,33 +157,13 @@ def plot_frf(h: Any, *, fig=None, title: str | None = None, note: str | None = N
         kw = style.kwargs(label="measured", linestyle="-", marker=None, linewidth=1.0)
         drawn = [ax_m.plot(fv[inv], mag[inv], **kw)[0], ax_p.plot(fv[inv], ph[inv], **kw)[0]]
         if not inv.all():
-            grey = {"color": OUTSIDE_COLOR, "lw": 0.6}
-            for part in (fv < fv[inv][0] if inv.any() else fv > 0,
-                         fv > fv[inv][-1] if inv.any() else fv < 0):
-                if part.any():
-                    ax_m.plot(fv[part], mag[part], **grey,
-                              label="outside the band (not excited)"
-                              if part[0] or not (fv < fv[inv][0]).any() else None)
-                    ax_p.plot(fv[part], ph[part], **grey)
-        if rel is not None:
-            err = np.asarray(rel)[i, j][view]
-            ok = np.isfinite(err) & np.isfinite(mag) & inv  # outside: noise, drawn grey
-            if ok.any():
-                width = 20 * np.log10(1 + 2 * err[ok & inv]) if (ok & inv).any() else None
-                if width is not None:
-                    err_size[col] = f"±2σ median ±{np.median(width):.2g} dB in band"
-                lo = mag_db(np.abs(resp) * np.clip(1 - 2 * err, 1e-3, None))
-                hi = mag_db(np.abs(resp) * (1 + 2 * err))
-                ax_m.fill_between(fv, lo, hi, where=ok, color="tab:blue", alpha=0.3, lw=0.6,
-                                  edgecolor="tab:blue", label="±2σ random error",
-                                  zorder=3)
-        if phase_std is not None:
-            sd = np.degrees(np.asarray(phase_std)[i, j][view])
-            ok = np.isfinite(sd) & np.isfinite(ph) & inv
-            if ok.any():
-                sd = np.clip(sd, 0, 180)
-                ax_p.fill_between(fv, ph - 2 * sd, ph + 2 * sd, where=ok, color="tab:blue",
-                                  alpha=0.3, lw=0.6, edgecolor="tab:blue", zorder=3)
+            _draw_outside(ax_m, ax_p, fv, mag, ph, inv)
+        size = _draw_error_bands(
+            ax_m, ax_p, fv, resp, mag, ph, inv,
+            None if rel is None else np.asarray(rel)[i, j][view],
+            None if phase_std is None else np.degrees(np.asarray(phase_std)[i, j][view]))
+        if size is not None:
+            err_size[col] = size
         _limits(ax_m, mag, inv)
         _limits(ax_p, ph, inv)
         unit = _unit_text(h.units.get(out, "")), _unit_text(h.units.get(inp, ""))
@@ -202,7 +182,52 @@ def plot_frf(h: Any, *, fig=None, title: str | None = None, note: str | None = N
         if band is not None and fv.size:
             ax_m.set_xlim(fv[0], fv[-1])
         lines[key] = drawn
-    # one legend for all panels, where it covers no data (decided on the final layout)
+    _legend_and_title(fig, axes, h, title, note)
+    return Drawn(fig, axes, lines)
+
+
+def _draw_outside(ax_m, ax_p, fv: np.ndarray, mag: np.ndarray, ph: np.ndarray,
+                  inv: np.ndarray) -> None:
+    """The estimate below and above the excited band ``inv``, in grey (one legend entry)."""
+    grey = {"color": OUTSIDE_COLOR, "lw": 0.6}
+    for part in (fv < fv[inv][0] if inv.any() else fv > 0,
+                 fv > fv[inv][-1] if inv.any() else fv < 0):
+        if part.any():
+            ax_m.plot(fv[part], mag[part], **grey,
+                      label="outside the band (not excited)"
+                      if part[0] or not (fv < fv[inv][0]).any() else None)
+            ax_p.plot(fv[part], ph[part], **grey)
+
+
+def _draw_error_bands(ax_m, ax_p, fv: np.ndarray, resp: np.ndarray, mag: np.ndarray,
+                      ph: np.ndarray, inv: np.ndarray, err: np.ndarray | None,
+                      sd_deg: np.ndarray | None) -> str | None:
+    """The ±2σ random-error bands inside the excited band ``inv`` (outside it the estimate
+    is noise, drawn grey): magnitude from the normalized error ``err``, phase from its
+    standard deviation ``sd_deg``. Returns the magnitude band's median width as text."""
+    size = None
+    if err is not None:
+        ok = np.isfinite(err) & np.isfinite(mag) & inv
+        if ok.any():
+            width = 20 * np.log10(1 + 2 * err[ok & inv]) if (ok & inv).any() else None
+            if width is not None:
+                size = f"±2σ median ±{np.median(width):.2g} dB in band"
+            lo = mag_db(np.abs(resp) * np.clip(1 - 2 * err, 1e-3, None))
+            hi = mag_db(np.abs(resp) * (1 + 2 * err))
+            ax_m.fill_between(fv, lo, hi, where=ok, color="tab:blue", alpha=0.3, lw=0.6,
+                              edgecolor="tab:blue", label="±2σ random error", zorder=3)
+    if sd_deg is not None:
+        ok = np.isfinite(sd_deg) & np.isfinite(ph) & inv
+        if ok.any():
+            sd = np.clip(sd_deg, 0, 180)
+            ax_p.fill_between(fv, ph - 2 * sd, ph + 2 * sd, where=ok, color="tab:blue",
+                              alpha=0.3, lw=0.6, edgecolor="tab:blue", zorder=3)
+    return size
+
+
+def _legend_and_title(fig, axes, h: Any, title: str | None, note: str | None) -> None:
+    """One legend for all panels, where it covers no data (decided on the final layout),
+    and the title with the note under it."""
     entries: dict[str, Any] = {}
     for ax in axes[0, :]:
         for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
@@ -212,10 +237,9 @@ def plot_frf(h: Any, *, fig=None, title: str | None = None, note: str | None = N
     head = title if title is not None else f"{h.estimator} estimate, {h.n_averages} average(s)"
     if note is None:
         note = NOTES.get(str((getattr(h, "settings", None) or {}).get("method", "")), "")
-    width = max(80, int(52 * len(pairs)))
+    width = max(80, int(52 * axes.shape[1]))
     text = head + ("\n" + "\n".join(textwrap.wrap(note, width)) if note else "")
     fig.suptitle(text, fontsize="medium" if not note else "small")
-    return Drawn(fig, axes, lines)
 
 
 def _limits(ax, y: np.ndarray, inside: np.ndarray) -> None:

@@ -213,7 +213,10 @@ def figure(n_rows: int = 1, n_cols: int = 1, *, size: tuple[float, float] | None
 
 def freq_axis(ax, *, label: bool = True) -> None:
     """Log frequency axis in Hz with a grid."""
+    from sysid.plots._ticks import ticks_in_view
+
     ax.set_xscale("log")
+    ticks_in_view(ax.xaxis)  # a log locator also returns a decade beyond each end
     if label:
         ax.set_xlabel("frequency [Hz]")
     ax.grid(True, which="major", alpha=0.5)
