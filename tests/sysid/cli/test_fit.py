@@ -182,7 +182,6 @@ def test_forced_band_json_verdict(tmp_path, capsys):
         doc["reasons"])
 
 
-@pytest.mark.slow
 def test_band_inside_the_tolerance_passes_the_gate(tmp_path, capsys):
     ffb = [p for p in DATASETS if p.name.startswith("ffb")][:1]
     code, out, _ = _run(capsys, *ffb, "--band", "0.2,14", "-o", tmp_path, "--json")

@@ -68,7 +68,6 @@ def test_mass_damper_and_two_inertia_through_the_same_api():
         assert r.values[n] == pytest.approx(v[n], rel=1e-6)
 
 
-@pytest.mark.slow
 def test_noisy_recovery_and_stderr_coverage_in_frf_domain():
     # tier (c): 2 % complex noise on the FRF, 24 seeds; |error| <= 1.96 stderr ~ 95 %
     true = _scaled(EPAS, 7)

@@ -27,7 +27,6 @@ def _rel(res, true, name):
 
 
 @pytest.mark.parametrize("seed", [11, 12])
-@pytest.mark.slow
 def test_epas_open_loop_recovery(seed):
     true, res = _fit("epas", seed)
     assert res.method == "open_loop" and res.sampling["zoh"] is True
@@ -79,7 +78,6 @@ def test_stderr_coverage_over_20_seeds(system):
     assert 0.67 <= np.std(z) <= 1.33, np.std(z)
 
 
-@pytest.mark.slow
 def test_epas_without_logged_rack_torque_fits_c_p():
     """Without M_d the rack stiffness stays in the loop: c_p is fitted beside the rest."""
     from sysid.recording import Recording

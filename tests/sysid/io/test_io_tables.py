@@ -149,7 +149,6 @@ def test_real_multisine(real_data_dir):
     assert rec.duration_s == pytest.approx(20.0, rel=1e-12)
 
 
-@pytest.mark.slow
 def test_mdf4_only_mapped_channels_with_raster(tmp_path):
     from asammdf import MDF, Signal
 
