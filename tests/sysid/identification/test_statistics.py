@@ -69,6 +69,7 @@ def test_no_disagreement_on_the_shipped_logs_of_one_plant(epas_shipped):
     assert epas_shipped.summary()["consistency"]["largest"]["parameter"] == c.largest.parameter
 
 
+@pytest.mark.slow
 def test_correlation_notes_say_which_combination_is_fixed(epas_shipped):
     """A pair that moves together (the shipped EPAS log: b_s and b_p, the low-frequency
     line fixes their total) is named with its combination (ratio for ρ > 0, product for
@@ -97,6 +98,7 @@ def test_correlation_notes_say_which_combination_is_fixed(epas_shipped):
     assert ident.text in r.diagnostics.notes  # printed, since a pair is correlated
 
 
+@pytest.mark.slow
 def test_shipped_fits_cover_their_truth(epas_shipped):
     """The shipped EPAS logs: every parameter within 3 σ of the manifest's truth."""
     import tomllib
