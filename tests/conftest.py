@@ -1,4 +1,6 @@
-"""Shared test configuration: matplotlib off-screen, the path to the real data."""
+"""Shared test configuration: matplotlib off-screen, one BLAS thread per xdist worker, the
+slow items no decorator marks, the path to the real data, the default H∞ controller files
+(synthesized once per run) and the coarse grids of the report."""
 
 import os
 from pathlib import Path
@@ -27,7 +29,6 @@ def pytest_configure(config):
 SLOW_ITEMS = frozenset({
     "sysid/plots/report_pages.py::sysid.plots.report_pages.report_pdf_bytes",
     "tests/test_docs.py::test_robustness_guide_example_runs",
-    "tests/sysid/report/test_pages.py::test_write_report_pdf_is_atomic",
 })
 
 

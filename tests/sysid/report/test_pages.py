@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 import re
 
+import pytest
+
 from sysid import report
 from sysid.controllers.controller_file import load_controller
 from sysid.io.paramfile import ParameterFile
@@ -35,6 +37,7 @@ def test_pages_are_figures(epas_data):
         "Fig. 5", "Fig. 6", "Fig. 8", "Fig. 9", "Cut-of", "Robust"]
 
 
+@pytest.mark.slow
 def test_write_report_pdf_is_atomic(epas_data, tmp_path):
     out = tmp_path / "out" / "r.pdf"
     titles = report_pages.write_report_pdf(epas_data, out)
