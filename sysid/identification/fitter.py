@@ -62,6 +62,7 @@ __all__ = ["DEFAULT_CHANNELS", "DISAGREE_ALPHA", "MIN_COHERENCE", "FitSettings",
 
 DEFAULT_CHANNELS = ("G23", "G33", "G43")
 _LOG_STEP = 1e-6
+_COST_BATCH = 32  # rows of parameter sets per model evaluation in _Problem.costs
 _CORR_LIMIT = 0.99
 _REL_STDERR_LIMIT = 0.25
 _CHI2_1_MEDIAN = 0.4549364231195724  # median of the chi-squared distribution, 1 dof
@@ -236,7 +237,16 @@ class _Problem:
                 for b, Hm in zip(self.blocks, self.predict(x, transient), strict=True)]
 
     def costs(self, x: np.ndarray, transient: bool = True) -> np.ndarray:
-        """Summed NRMSE (mean over logs) for a batch x (k, n_free)."""
+        """Summed NRMSE (mean over logs) for a batch x (k, n_free).
+
+        Evaluated :data:`_COST_BATCH` rows at a time: each row is computed alone, so the
+        result is the same, and the temporaries stay in cache (768 rows at once made
+        arrays of about 80 MB each and ran at memory speed, 3-4x slower).
+        """
+        x = np.atleast_2d(x)
+        if x.shape[0] > _COST_BATCH:
+            return np.concatenate([self.costs(x[i : i + _COST_BATCH], transient)
+                                   for i in range(0, x.shape[0], _COST_BATCH)])
         total = 0.0
         for b, e in zip(self.blocks, self.errors(x, transient), strict=True):
             total = total + np.sqrt(np.sum(np.abs(e) ** 2, axis=-1)) / b.norm
