@@ -9,36 +9,10 @@ A log that cannot be read or fitted is an error row; it never stops the batch.
 ``resume=True`` skips the logs whose content hash is already in ``output`` (or in the
 journal a killed run left beside it, ``<output>.partial.jsonl``).
 
-The table (one row per log, sorted by ``order``)
-------------------------------------------------
-=================  =========  ===========================================================
-column             type       meaning
-=================  =========  ===========================================================
-order              int        position of the log in the input list
-file               str        the path as given
-hash               str        SHA-256 (hex) of the file's content (None: unreadable)
-system             str/None   ``"epas"``/``"ffb"`` (None when the log did not load)
-ok                 bool/None  the fit passed its own checks (``FitResult.ok``); None: error
-error_type         str/None   class of the error of a failed log (``LogFormatError``, ...)
-error              str/None   its message, one line
-duration_s         float      wall time of the log's load, FRF estimate and fit, s
-band_lo_hz         float      fit band, Hz
-band_hi_hz         float
-<p>, <p>_se        float      each of b_s, J_s, c_tb, k_tb, b_p, J_p, i_mot (SI units) and
-                              its standard error; both NaN for an error row and for a
-                              parameter the fit held fixed (i_mot, known from the log)
-nrmse_G23 ...      float      NRMSE of G23, G33, G43 (NaN when not in the fit)
-cost               float      the fit's cost (NaN if absent)
-warnings           str        the fit's warnings, "; "-joined ("" if none)
-reasons            str        why ``ok`` is False, "; "-joined ("" if ok)
-start_time         float      POSIX time of the recording's first sample, s (NaN unknown)
-pass               bool/None  with limits: within every limit (None: error row)
-failing            str        with limits: what fails, comma-joined: parameter names,
-                              ``nrmse``, ``ok`` (fit not ok), ``system``
-outlier            bool       far from the population (robust z-score, see below) while
-                              passing the limits (or without limits)
-outlier_params     str        the parameters beyond the threshold, comma-joined
-=================  =========  ===========================================================
+The table
+---------
+One row per log, sorted by ``order``: its columns, their types and meanings are
+documented once, in ``docs/batch.md`` ("The table").
 
 Acceptance limits (TOML, :func:`~sysid.fleet.limits.read_limits`)
 -----------------------------------------------------------------
@@ -208,7 +182,7 @@ def batch(
     window: int | None = None,
     **fit_options: Any,
 ) -> pd.DataFrame:
-    """Fit every log on its own; one row per log (schema in :mod:`sysid.fleet`).
+    """Fit every log on its own; one row per log (schema in ``docs/batch.md``).
 
     Parameters
     ----------

@@ -16,6 +16,7 @@ from sysid.frozen import read_only, thawed
 from sysid.identification.diagnostics import FitDiagnostics
 from sysid.identification.gates import band_excess
 from sysid.identification.greybox import GreyBoxModel, SteeringGreyBox
+from sysid.jsonsafe import json_safe
 from sysid.system.model import channel_units
 from sysid.system.parameters import SteeringParameters
 
@@ -389,9 +390,9 @@ class FitResult:
             "starts": self.starts_sentence(),
             "warnings": list(self.warnings),
             "notes": list(diag.notes),
-            "consistency": _json_safe(_plain(diag.consistency)),
-            "transient": _json_safe(_plain(diag.transient)),
-            "identifiability": _json_safe(_plain(diag.identifiability)),
+            "consistency": json_safe(_plain(diag.consistency)),
+            "transient": json_safe(_plain(diag.transient)),
+            "identifiability": json_safe(_plain(diag.identifiability)),
             "noise_model": diag.noise_model,
             "at_bound": list(self.at_bound),
             "weakly_identifiable": list(self.weakly_identifiable),
@@ -577,19 +578,6 @@ class ResponseBand:
     @property
     def phase_upper_rad(self) -> np.ndarray:
         return self.phase_rad + self.z * self.phase_std_rad
-
-
-def _json_safe(obj: Any) -> Any:
-    """Nested dicts/lists/tuples of numbers and strings, non-finite floats as None."""
-    if isinstance(obj, Mapping):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, float | np.floating):
-        return _finite_or_none(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    return obj
 
 
 def _plain(part: Any) -> Any:

@@ -26,6 +26,7 @@ from sysid.controllers.weights import HinfWeights, paper_weights
 from sysid.frozen import freeze_fields
 from sysid.identification.result import FitResult
 from sysid.io.paramfile import ParameterFile
+from sysid.jsonsafe import json_safe
 from sysid.report.designs import controller_labels, report_controllers
 from sysid.report.inputs import input_date
 from sysid.robustness import ArmInertiaSweep, arm_inertia_sweep
@@ -209,23 +210,10 @@ class ReportContent:
             "alpha1p_negative": {"value": self.alpha1p.value, "source": self.alpha1p.source},
             "controllers": list(self.controllers),
             "hinf": None if self.hinf is None else self.hinf.summary(),
-            "sampled": None if self.sampled is None else _json_records(self.sampled.to_dict()),
+            "sampled": None if self.sampled is None else json_safe(self.sampled.to_dict()),
             "cutoff_table": [dict(r) for r in self.cutoff_table],
             "sources": list(self.sources), "notes": list(self.notes), "date": self.date,
         }
-
-
-def _json_records(obj: Any) -> Any:
-    """NaN → None in the nested records of a sampled comparison (JSON has no NaN)."""
-    if isinstance(obj, dict):
-        return {k: _json_records(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_json_records(v) for v in obj]
-    if isinstance(obj, float) and math.isnan(obj):
-        return None
-    if isinstance(obj, np.generic):
-        return _json_records(obj.item())
-    return obj
 
 
 def sampled_comparison(parameter_file: ParameterFile, controllers: Mapping[str, Controller],
