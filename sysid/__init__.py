@@ -45,6 +45,8 @@ _LAZY = {
     "batch": "sysid.fleet",
     "fleet": "sysid.fleet",
     "FitResult": "sysid.identification",
+    "FitSettings": "sysid.identification",
+    "FitDiagnostics": "sysid.identification",
     "analysis": "sysid.analysis",
     "controllers": "sysid.controllers",
     "theory": "sysid.theory",

@@ -3,7 +3,9 @@
 Classical designs (paper section II-C, III-A): :class:`ClassicalPosition`
 (eq. 3), :class:`StaticTorqueFeedback` (eq. 5), :class:`TorquePI`; any proper
 controller on [θp,ref, θp, ωp, M_tb]: :class:`StateSpaceController`.
-H∞ (section III-B): ``hinfsyn``, ``synthesize_hinf``, ``weights_from_classical``.
+H∞ (section III-B): ``hinfsyn``, ``synthesize_hinf``, ``weights_from_classical``; the
+solvers' frozen options in (``SynthesisOptions``, ``StructuredOptions``, ``LmiOptions``)
+and diagnostics out (``SynthesisDiagnostics``, ...).
 """
 
 from __future__ import annotations
@@ -22,6 +24,12 @@ _LAZY = {
     "hinfsyn": "sysid.controllers.hinf",
     "HinfResult": "sysid.controllers.hinf",
     "synthesize_hinf": "sysid.controllers.synthesis",
+    "SynthesisOptions": "sysid.controllers.synthesis",
+    "SynthesisDiagnostics": "sysid.controllers.synthesis",
+    "StructuredOptions": "sysid.controllers.structured",
+    "StructuredDiagnostics": "sysid.controllers.structured",
+    "LmiOptions": "sysid.controllers.lmi",
+    "LmiDiagnostics": "sysid.controllers.lmi",
     "HinfSynthesis": "sysid.controllers.synthesis",
     "default_hinf_controller": "sysid.controllers.synthesis",
     "ControllerFile": "sysid.controllers.controller_file",
