@@ -74,7 +74,7 @@ class ClassicalPosition(Controller):
     reference_derivatives : {"ideal", "filtered"}
         "ideal": θ̇p,ref and θ̈p,ref exactly known (feedforward); "filtered":
         taken through W_f(s) = s/(1 + T s) and W_f², as the H∞ controller gets
-        them (a fair comparison, issue 7 item 7).
+        them (a fair comparison of the two designs).
     reference_filter_T : float
         T of W_f, s (Table IV: 0.0106).
 

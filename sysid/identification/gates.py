@@ -4,7 +4,7 @@ Two requests make a fit meaningless however well the optimizer does, and are
 refused before fitting (``sysid fit`` exits 2 on them):
 
 * :func:`check_band` — a fit band outside the band the sweep excited. There the
-  measured FRF is noise, and the fit returns numbers (the issue's example: J_s =
+  measured FRF is noise, and the fit returns numbers (e.g. J_s =
   33.6 kg·m² ± 1.2e6 % from ``--band 50,100`` on a sweep ending at 19 Hz).
 * :func:`check_system` — a system (``"epas"``/``"ffb"``) that contradicts the one
   the recording carries in its metadata; the parameter file would then be labelled

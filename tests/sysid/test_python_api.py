@@ -27,7 +27,7 @@ EPAS_LOG_2 = ROOT / "datasets" / "epas_open_loop_p11_per_topic_json_zstd.mcap"
 SHORT = 300
 
 
-# -- item 3: the classical controller's state-space form -------------------------------------
+# -- the classical controller's state-space form ---------------------------------------------
 def test_state_space_error_names_every_option_at_once():
     c = ClassicalPosition.from_gains(FFB_GAINS)
     with pytest.raises(ParameterError) as info:
@@ -56,7 +56,7 @@ def test_filtered_feedback_alone_needs_only_the_reference_option():
     assert "omega_filter_hz" not in msg
 
 
-# -- item 4: from_spec and the controller file -----------------------------------------------
+# -- from_spec and the controller file -------------------------------------------------------
 @pytest.fixture(scope="module")
 def synth_file(tmp_path_factory) -> tuple[Path, object]:
     """A controller file as `sysid synth` writes it (its writer, on its default synthesis)."""
@@ -145,7 +145,7 @@ def test_load_controller_is_a_listed_public_name():
     assert {"fit", "estimate", "load"} <= set(dir(sysid))
 
 
-# -- item 5: the model in python-control's terms ---------------------------------------------
+# -- the model in python-control's terms -----------------------------------------------------
 def test_to_frd_equals_the_array_form():
     m = sysid.SteeringModel(EPAS, J_arm=0.02)
     f = np.logspace(-1, 2, 60)
@@ -188,7 +188,7 @@ def test_state_space_and_frd_work_with_python_control():
         plt.close("all")
 
 
-# -- item 6: sysid.fit / sysid.estimate on recordings are the CLI's ---------------------------
+# -- sysid.fit / sysid.estimate on recordings are the CLI's -----------------------------------
 def _same_fit_data(a, b) -> None:
     assert (a.channels, a.source, a.method, a.excited_band_hz) == (
         b.channels, b.source, b.method, b.excited_band_hz)

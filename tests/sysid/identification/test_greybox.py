@@ -58,7 +58,7 @@ def test_sampling_factor_hand_values():
     x = w * 1e-3 / 2
     want = np.exp(-1j * w * 2e-3) * np.exp(-1j * x) * np.sin(x) / x
     np.testing.assert_allclose(s.factor(f), want, rtol=1e-14)
-    # the brief's figure: ZOH alone at 20 Hz, 1 kHz is a ~6 % phase-equivalent error
+    # ZOH alone at 20 Hz, 1 kHz is a ~6 % phase-equivalent error
     assert abs(Sampling(1e-3).factor(np.array([20.0]))[0] - 1) == pytest.approx(0.0628, abs=5e-4)
     # θp (relative degree two): the first term is the whole sampled response to 1e-6
     gb = SteeringGreyBox.create(EPAS, sampling=s)
