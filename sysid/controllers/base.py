@@ -176,6 +176,13 @@ class Controller:
         """
         import control
 
+        A, B, C, D, inputs = self._matrices(derivative_inputs)
+        return control.ss(A, B, C, D, inputs=inputs, outputs=["M_mot"],
+                          states=list(self.realization().state_names), name=self.name)
+
+    def _matrices(self, derivative_inputs: bool
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[str]]:
+        """(A, B, C, D, input names) of :meth:`state_space`, without python-control."""
         r = self.realization()
         ref = self.reference
         if derivative_inputs:
@@ -188,12 +195,9 @@ class Controller:
             if not r.is_proper:
                 raise ParameterError(self.improper_message(derivative_inputs=False))
             D, B, inputs = r.D0, r.B, [ref, *MEASUREMENTS]
-        nk = r.order
-        return control.ss(
-            r.A if nk else np.zeros((0, 0)), B if nk else np.zeros((0, len(inputs))),
-            r.C if nk else np.zeros((1, 0)), D,
-            inputs=inputs, outputs=["M_mot"], states=list(r.state_names), name=self.name,
-        )
+        if not r.order:
+            return np.zeros((0, 0)), np.zeros((0, len(inputs))), np.zeros((1, 0)), D, inputs
+        return r.A, B, r.C, D, inputs
 
     def improper_message(self, *, derivative_inputs: bool) -> str:
         """Why :meth:`state_space` has no form for this controller, and every way out.
@@ -264,10 +268,16 @@ def two_dof_response(
         return H[0], -H[1:]
     r = controller.realization()
     derivative_inputs = not r.is_proper
-    sys_d = controller.discrete(dt, method, derivative_inputs=derivative_inputs)
+    if method == "euler":  # the rig's rule, here without python-control (its import costs
+        # more than the whole evaluation): the matrices of Controller.discrete, the same floats
+        if dt <= 0 or not np.isfinite(dt):
+            raise ParameterError(f"dt: expected a positive sample time in s, got {dt!r}")
+        A, B, C, D = euler(*controller._matrices(derivative_inputs)[:4], dt)
+    else:
+        sys_d = controller.discrete(dt, method, derivative_inputs=derivative_inputs)
+        A, B, C, D = (np.asarray(m, dtype=float) for m in (sys_d.A, sys_d.B, sys_d.C, sys_d.D))
     z = np.exp(2j * np.pi * f * dt)
-    n = sys_d.nstates
-    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys_d.A, sys_d.B, sys_d.C, sys_d.D))
+    n = A.shape[0]
     if n:
         H = transfer_matrix(A, B, C, D, z)[:, 0].T
     else:

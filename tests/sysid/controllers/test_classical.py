@@ -96,6 +96,30 @@ def test_euler_discretization_by_hand():
         np.testing.assert_allclose(a, b, rtol=5e-3)
 
 
+@pytest.mark.parametrize("gains", [EPAS_GAINS, FFB_GAINS], ids=["epas", "ffb"])
+def test_sampled_pair_is_python_controls_response_of_the_discrete_controller(gains):
+    """two_dof_response(dt=h) builds the Euler matrices itself; python-control's frequency
+    response of Controller.discrete(h) is the second implementation (z = e^{jωh}, the
+    reference derivatives as inputs jω·r and (jω)²·r where the controller takes them)."""
+    f = np.array([0.1, 1.0, 7.0, 30.0, 200.0])
+    s = 2j * np.pi * f
+    for c in [*all_controllers(gains), TorquePI(alpha0=-6, alpha1=-0.35)]:
+        derivative_inputs = not c.realization().is_proper
+        if np.any(c.realization().D1[0, 1:]):  # differentiates a measurement: no sampled form
+            with pytest.raises(ParameterError, match="no state-space form"):
+                two_dof_response(c, f, dt=1e-3)
+            continue
+        d = c.discrete(1e-3, derivative_inputs=derivative_inputs)
+        H = d(np.exp(s * 1e-3))[0]                               # (n_inputs, n_freq)
+        want_r = H[0] + s * H[1] + s**2 * H[2] if derivative_inputs else H[0]
+        want_y = -H[3:] if derivative_inputs else -H[1:]
+        C_r, C_y = two_dof_response(c, f, dt=1e-3)
+        np.testing.assert_allclose(C_r, want_r, rtol=1e-10, atol=1e-12 * np.max(np.abs(want_r)))
+        np.testing.assert_allclose(C_y, want_y, rtol=1e-10, atol=1e-12 * np.max(np.abs(want_y)))
+    with pytest.raises(ParameterError, match="positive sample time"):
+        two_dof_response(TorquePI(alpha0=-6, alpha1=-0.35), f, dt=0.0)
+
+
 @pytest.mark.parametrize("params,gains", SYSTEMS, ids=["epas", "ffb"])
 @pytest.mark.parametrize("J_arm", [0.0, 0.057])
 def test_exact_closed_loop_equals_loop_gain_formula(params, gains, J_arm):
