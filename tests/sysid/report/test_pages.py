@@ -14,6 +14,7 @@ from sysid.plots import report_pages
 from sysid.system.presets import EPAS
 
 
+@pytest.mark.slow
 def test_render_is_deterministic_and_readable(epas_data, pdf_text):
     pdf1, titles = report_pages.report_pdf_bytes(epas_data)
     pdf2, _ = report_pages.report_pdf_bytes(epas_data)
@@ -45,6 +46,7 @@ def test_write_report_pdf_is_atomic(epas_data, tmp_path):
     assert not [p for p in out.parent.iterdir() if p.name != "r.pdf"]
 
 
+@pytest.mark.slow
 def test_report_with_a_controller_file(controller_file, fast_options, pdf_text, tmp_path):
     path, _ = controller_file
     d = report.compute_report(ParameterFile("epas", EPAS), hinf=load_controller(path),

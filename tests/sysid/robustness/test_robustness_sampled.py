@@ -270,6 +270,7 @@ def test_shipped_epas_fit_median_cutoff_is_the_nominal_within_2_percent(shipped_
             assert abs(r["cutoff_hz_median"] / r["cutoff_hz_nominal"] - 1) < 0.02, r
 
 
+@pytest.mark.slow
 def test_fitted_covariance_is_the_fit_results(shipped_fits):
     """The distribution's log-covariance is FitResult.log_covariance() of the same fit
     (through the parameter file's [stderr] and [correlation])."""
