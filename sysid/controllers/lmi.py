@@ -46,9 +46,9 @@ from typing import Any
 import numpy as np
 
 from sysid.controllers import riccati
-from sysid.controllers.options import with_overrides
 from sysid.errors import InfeasibleError, ParameterError, VerificationError
 from sysid.frozen import read_only
+from sysid.options import with_overrides
 
 log = logging.getLogger(__name__)
 
@@ -487,9 +487,9 @@ def lmi_hinf(P, nmeas: int, ncon: int, *, region=None, options: LmiOptions | Non
     >>> lmi_hinf(P, 1, 1, backof=0.01)
     Traceback (most recent call last):
     ...
-    sysid.errors.ParameterError: lmi_hinf: unknown option 'backof' (options: gamma_max, \
-backoff, bound, scale, balance_passes, conditioning, solver_opts, strict, freq_scale, \
-region_form, reference)
+    sysid.errors.ParameterError: lmi_hinf(): unknown option 'backof': expected a field of \
+LmiOptions (gamma_max, backoff, bound, scale, balance_passes, conditioning, solver_opts, \
+strict, freq_scale, region_form, reference)
     """
     t0 = time.perf_counter()
     opts = with_overrides(options, LmiOptions, overrides, "lmi_hinf")

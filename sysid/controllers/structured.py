@@ -51,10 +51,10 @@ import numpy as np
 
 from sysid.controllers.augmentation import generalized_plant
 from sysid.controllers.lft import closed_loop_check, hinf_norm, lft_matrices
-from sysid.controllers.options import with_overrides
 from sysid.controllers.weights import HinfWeights
 from sysid.errors import InfeasibleError, ParameterError
 from sysid.frozen import read_only
+from sysid.options import with_overrides
 from sysid.system.loops import (
     CONTROLLER_INPUTS,
     M_TB_INPUT,

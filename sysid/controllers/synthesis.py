@@ -42,11 +42,11 @@ import numpy as np
 from sysid.controllers.augmentation import Regularization, generalized_plant
 from sysid.controllers.hinf import HinfResult, hinfsyn
 from sysid.controllers.lft import Disc, closed_loop_check, hinf_norm
-from sysid.controllers.options import with_overrides
 from sysid.controllers.reduction import implementable, reduce
 from sysid.controllers.weights import HinfWeights
 from sysid.errors import InfeasibleError, ParameterError, SysidError
 from sysid.frozen import freeze_fields, read_only
+from sysid.options import with_overrides
 from sysid.system.loops import closed_loop_p, euler, sampled_loop, zoh_plant
 from sysid.system.parameters import SteeringParameters
 

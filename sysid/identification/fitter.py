@@ -53,8 +53,9 @@ from sysid.identification.diagnostics import (
     TransientTerms,
 )
 from sysid.identification.greybox import GreyBoxModel, SteeringGreyBox
-from sysid.identification.options import MIN_COHERENCE, FitSettings, with_keywords
+from sysid.identification.options import MIN_COHERENCE, FitSettings
 from sysid.identification.result import FitResult
+from sysid.options import with_overrides
 from sysid.system.parameters import SteeringParameters
 
 __all__ = ["DEFAULT_CHANNELS", "DISAGREE_ALPHA", "MIN_COHERENCE", "FitSettings", "fit",
@@ -1214,7 +1215,7 @@ def fit(
     >>> quick.starts_tried, quick.diagnostics.singular  # MassDamper's two guesses
     (2, False)
     """
-    settings = with_keywords(options, kwargs)
+    settings = with_overrides(options, FitSettings, kwargs, "fit")
     prep = _prepare(data, model, channels, settings)
     search = _multistart(prep)
     x = search.best.log_values

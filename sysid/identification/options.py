@@ -1,15 +1,14 @@
 """The options of the parametric fit, :class:`FitSettings` (frozen; STYLE: no global state).
 
 :func:`sysid.fit` takes them as ``options=FitSettings(...)`` or as keyword arguments,
-which are laid over the options (``dataclasses.replace``); :func:`with_keywords` is
-that rule. The name differs from :class:`sysid.fleet.FitOptions`, which holds the
-options of one log's job in a batch (signal map, system, controller), not the
-solver's.
+which are laid over the options (``dataclasses.replace``) by
+:func:`sysid.options.with_overrides`, the rule of every solver. The name differs
+from :class:`sysid.fleet.FitOptions`, which holds the options of one log's job in a
+batch (signal map, system, controller), not the solver's.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import numbers
 from dataclasses import dataclass
@@ -17,7 +16,7 @@ from typing import Any
 
 from sysid.errors import ParameterError
 
-__all__ = ["MIN_COHERENCE", "NOISE_MODELS", "WEIGHTINGS", "FitSettings", "with_keywords"]
+__all__ = ["MIN_COHERENCE", "NOISE_MODELS", "WEIGHTINGS", "FitSettings"]
 
 #: Points with a lower coherence are left out of the fit.
 MIN_COHERENCE = 0.2
@@ -117,53 +116,6 @@ class FitSettings:
     def resolved_noise(self) -> str:
         """The noise model used: ``"auto"`` is ``"hac"``."""
         return "hac" if self.noise == "auto" else self.noise
-
-
-def with_keywords(options: FitSettings | None, keywords: dict[str, Any],
-                  where: str = "fit") -> FitSettings:
-    """``options`` (default :class:`FitSettings`) with the keyword arguments laid over them.
-
-    Parameters
-    ----------
-    options : FitSettings, optional
-    keywords : dict
-        Field names of :class:`FitSettings` and their values.
-    where : str
-        The function's name, for the error message.
-
-    Returns
-    -------
-    FitSettings
-
-    Raises
-    ------
-    ParameterError
-        A keyword that is not a field of :class:`FitSettings` (named, with the
-        fields), ``options`` not a :class:`FitSettings`, or a bad value.
-
-    Examples
-    --------
-    >>> with_keywords(FitSettings(seed=3), {"n_random": 0})
-    FitSettings(band=None, weighting=None, min_coherence=0.2, min_points=None, n_random=0, \
-seed=3, max_nfev=80, system=None, method=None, noise='auto')
-    >>> with_keywords(None, {"nrandom": 0})
-    Traceback (most recent call last):
-    ...
-    sysid.errors.ParameterError: fit(): unknown option 'nrandom': expected a field of \
-FitSettings (band, weighting, min_coherence, min_points, n_random, seed, max_nfev, system, \
-method, noise)
-    """
-    if options is None:
-        options = FitSettings()
-    elif not isinstance(options, FitSettings):
-        raise ParameterError(f"{where}(): options: expected a FitSettings, "
-                             f"got {type(options).__name__}")
-    names = [f.name for f in dataclasses.fields(FitSettings)]
-    unknown = [k for k in keywords if k not in names]
-    if unknown:
-        raise ParameterError(f"{where}(): unknown option {unknown[0]!r}: expected a field of "
-                             f"FitSettings ({', '.join(names)})")
-    return dataclasses.replace(options, **keywords) if keywords else options
 
 
 def _real(value: Any) -> bool:

@@ -138,7 +138,7 @@ def test_arguments_are_checked_before_any_solve():
         synthesize_hinf(FFB, w, structured="sometimes")
     with pytest.raises(ParameterError, match="unknown option 'orders'"):
         synthesize_hinf(FFB, w, orders=5)
-    with pytest.raises(ParameterError, match="expected SynthesisOptions"):
+    with pytest.raises(ParameterError, match="options: expected a SynthesisOptions, got dict"):
         synthesize_hinf(FFB, w, options={"order": 5})
 
 

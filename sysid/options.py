@@ -1,5 +1,6 @@
-"""Keyword arguments onto the frozen option objects of the H∞ solvers.
+"""Keyword arguments onto the frozen option objects of the solvers: one rule for all four.
 
+:func:`sysid.fit` (:class:`~sysid.identification.options.FitSettings`),
 :func:`sysid.controllers.lmi.lmi_hinf`, :func:`sysid.controllers.structured.structured_hinf`
 and :func:`sysid.controllers.synthesis.synthesize_hinf` take a frozen options object and
 still accept each option as a keyword argument: the keywords are applied on top of the
@@ -32,7 +33,7 @@ def with_overrides(options: T | None, cls: type[T], overrides: Mapping[str, Any]
     overrides : mapping
         Option names and values (the solver's ``**kwargs``).
     what : str
-        The solver's name, for the error message.
+        The solver's name, for the error message (``"fit"`` reads ``fit(): ...``).
 
     Returns
     -------
@@ -53,19 +54,21 @@ def with_overrides(options: T | None, cls: type[T], overrides: Mapping[str, Any]
     >>> with_overrides(None, Opts, {"rtl": 1e-4}, "solver")
     Traceback (most recent call last):
     ...
-    sysid.errors.ParameterError: solver: unknown option 'rtl' (options: rtol)
+    sysid.errors.ParameterError: solver(): unknown option 'rtl': expected a field of Opts (rtol)
     """
     if options is None:
         options = cls()
     elif not isinstance(options, cls):
-        raise ParameterError(f"{what}: options: expected {cls.__name__}, got "
+        raise ParameterError(f"{what}(): options: expected a {cls.__name__}, got "
                              f"{type(options).__name__}")
     if not overrides:
         return options
     names = [f.name for f in dataclasses.fields(cls)]
     unknown = [key for key in overrides if key not in names]
     if unknown:
-        raise ParameterError(f"{what}: unknown option{'s' if len(unknown) > 1 else ''} "
-                             f"{', '.join(repr(k) for k in unknown)} (options: "
-                             f"{', '.join(names)})")
+        many = len(unknown) > 1
+        raise ParameterError(f"{what}(): unknown option{'s' if many else ''} "
+                             f"{', '.join(repr(k) for k in unknown)}: expected "
+                             f"{'fields' if many else 'a field'} of {cls.__name__} "
+                             f"({', '.join(names)})")
     return dataclasses.replace(options, **overrides)
