@@ -16,40 +16,52 @@ closed_loop         indirect and joint input-output plant FRFs
 errors              typed errors (all subclass ValueError)
 """
 
-from frf import closed_loop, errors, excitation, grid, periodic, spectral, uncertainty
-from frf.errors import FRFError
-from frf.excitation import ExcitationBand, sweep_band
-from frf.frequency_response import FRF, load
-from frf.grid import SegmentPlan, log_grid, merge_log, segment_plan
-from frf.periodic import estimate_periodic, periodic_spectra
-from frf.spectral import ESTIMATORS, Spectra, cross_spectra, estimate, from_spectra, sweep_response
-from frf.uncertainty import effective_averages, random_error
+import importlib
+from typing import Any
 
-__all__ = [
-    "ESTIMATORS",
-    "FRF",
-    "ExcitationBand",
-    "FRFError",
-    "SegmentPlan",
-    "Spectra",
-    "closed_loop",
-    "cross_spectra",
-    "effective_averages",
-    "errors",
-    "estimate",
-    "estimate_periodic",
-    "excitation",
-    "from_spectra",
-    "grid",
-    "load",
-    "log_grid",
-    "merge_log",
-    "periodic",
-    "periodic_spectra",
-    "random_error",
-    "segment_plan",
-    "spectral",
-    "sweep_band",
-    "sweep_response",
-    "uncertainty",
-]
+# Imported on first use: name -> module that defines it (a module of that name: itself),
+# so that importing one light submodule (frf._atomic, frf.errors) does not load
+# scipy.signal with the estimators.
+_LAZY = {
+    "closed_loop": "frf.closed_loop",
+    "errors": "frf.errors",
+    "excitation": "frf.excitation",
+    "grid": "frf.grid",
+    "periodic": "frf.periodic",
+    "spectral": "frf.spectral",
+    "uncertainty": "frf.uncertainty",
+    "FRFError": "frf.errors",
+    "ExcitationBand": "frf.excitation",
+    "sweep_band": "frf.excitation",
+    "FRF": "frf.frequency_response",
+    "load": "frf.frequency_response",
+    "SegmentPlan": "frf.grid",
+    "log_grid": "frf.grid",
+    "merge_log": "frf.grid",
+    "segment_plan": "frf.grid",
+    "estimate_periodic": "frf.periodic",
+    "periodic_spectra": "frf.periodic",
+    "ESTIMATORS": "frf.spectral",
+    "Spectra": "frf.spectral",
+    "cross_spectra": "frf.spectral",
+    "estimate": "frf.spectral",
+    "from_spectra": "frf.spectral",
+    "sweep_response": "frf.spectral",
+    "effective_averages": "frf.uncertainty",
+    "random_error": "frf.uncertainty",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY})
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        module = importlib.import_module(_LAZY[name])
+        value = module if module.__name__ == f"frf.{name}" else getattr(module, name)
+        globals()[name] = value  # later look-ups skip this function
+        return value
+    raise AttributeError(f"module 'frf' has no attribute {name!r}")
