@@ -27,6 +27,11 @@ __all__ = ["FRF", "load"]
 _FORMAT = "frf-npz/1"
 
 
+#: The optional arrays of an FRF, as :meth:`FRF.save` writes them.
+_OPTIONAL_ARRAYS = ("coherence", "n_independent", "response_variance", "excited",
+                    "output_covariance", "dof", "distortion_variance")
+
+
 def _readonly(a: np.ndarray, copied: bool = False) -> np.ndarray:
     """A read-only array; copies unless ``copied`` says ``a`` is already a private copy."""
     a = a if copied else np.array(a, copy=True)
@@ -122,6 +127,20 @@ class FRF:
     excited : array_like of bool or None, shape (n_freq,)
         True where the excitation covered the frequency (see
         :func:`frf.excitation.sweep_band`); None when unknown.
+    output_covariance : array_like or None, shape (n_out, n_out, n_freq)
+        Single-input FRFs only: the noise covariance of the estimate across outputs,
+        E[(Ĥ_i − H_i) conj(Ĥ_j − H_j)] per frequency (Hermitian; its diagonal is
+        ``response_variance``). Outputs measured through one input share its noise
+        (the three steering channels): the fit needs the cross terms.
+    dof : array_like or None, shape (n_freq,)
+        Degrees of freedom of the (co)variance estimate per frequency: the residual
+        degrees of freedom of a local polynomial model, M − 1 for M periods, ...
+        (the spread of a variance estimate is about √(2/dof) of it); None when the
+        variance is not estimated from residuals or repetitions.
+    distortion_variance : array_like or None, shape (n_out, n_in, n_freq)
+        Periodic excitation: the variance of the nonlinear distortions of the best
+        linear approximation (from the non-excited lines), reported apart from the
+        noise variance ``response_variance``; None when not estimated.
 
     Raises
     ------
@@ -154,6 +173,9 @@ class FRF:
     n_independent: np.ndarray | None = None
     response_variance: np.ndarray | None = None
     excited: np.ndarray | None = None
+    output_covariance: np.ndarray | None = None
+    dof: np.ndarray | None = None
+    distortion_variance: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         f = np.asarray(self.freq_hz, dtype=float)
@@ -228,6 +250,36 @@ class FRF:
             if e.shape != f.shape or e.dtype != bool:
                 raise ShapeError(f"excited: expected a bool array of shape {f.shape}")
             set_(self, "excited", _readonly(e))
+        self._check_noise_fields(r.shape, finite)
+
+    def _check_noise_fields(self, shape: tuple[int, int, int], finite: np.ndarray) -> None:
+        """Validate and freeze ``output_covariance``, ``dof`` and ``distortion_variance``."""
+        n_out, n_in, n_freq = shape
+        set_ = object.__setattr__
+        if self.output_covariance is not None:
+            c = np.array(self.output_covariance, dtype=complex)
+            if n_in != 1 or c.shape != (n_out, n_out, n_freq):
+                raise ShapeError(f"output_covariance: expected shape {(n_out, n_out, n_freq)} "
+                                 f"(single-input FRFs only), got {c.shape}")
+            ok = np.all(finite[:, 0, :], axis=0)
+            if np.any(np.isnan(c[..., ok])):
+                raise NonFiniteError("output_covariance: NaN where the response is finite")
+            set_(self, "output_covariance", _readonly(c))
+        if self.dof is not None:
+            d = np.asarray(self.dof, dtype=float)
+            if d.ndim == 0:
+                d = np.full(n_freq, float(d))
+            if d.shape != (n_freq,) or np.any(np.isnan(d)) or np.any(d <= 0):
+                raise ShapeError(f"dof: expected positive values of shape {(n_freq,)}")
+            set_(self, "dof", _readonly(d))
+        if self.distortion_variance is not None:
+            v = np.asarray(self.distortion_variance, dtype=float)
+            if v.shape != shape:
+                raise ShapeError(f"distortion_variance: expected shape {shape}, got {v.shape}")
+            if np.any(np.isnan(v[finite])) or np.any(v[finite] < 0):
+                raise NonFiniteError("distortion_variance: must be >= 0 where the response "
+                                     "is finite")
+            set_(self, "distortion_variance", _readonly(v))
 
     # ------------------------------------------------------------------ shape
     @property
@@ -362,6 +414,12 @@ class FRF:
             response_variance=None
             if self.response_variance is None
             else self.response_variance[sel],
+            output_covariance=None
+            if self.output_covariance is None or len(ii) != 1
+            else self.output_covariance[np.ix_(io_, io_, np.arange(self.n_freq))],
+            distortion_variance=None
+            if self.distortion_variance is None
+            else self.distortion_variance[sel],
             output_names=tuple(self.output_names[i] for i in io_),
             output_units=tuple(self.output_units[i] for i in io_),
             input_names=tuple(self.input_names[i] for i in ii),
@@ -385,6 +443,13 @@ class FRF:
             if self.response_variance is None
             else self.response_variance[..., mask],
             excited=None if self.excited is None else self.excited[mask],
+            output_covariance=None
+            if self.output_covariance is None
+            else self.output_covariance[..., mask],
+            dof=None if self.dof is None else self.dof[mask],
+            distortion_variance=None
+            if self.distortion_variance is None
+            else self.distortion_variance[..., mask],
         )
 
     def select(self, f_min: float | None = None, f_max: float | None = None) -> FRF:
@@ -651,7 +716,7 @@ class FRF:
             "response": self.response,
             "metadata": np.array(json.dumps(meta, allow_nan=False)),
         }
-        for name in ("coherence", "n_independent", "response_variance", "excited"):
+        for name in _OPTIONAL_ARRAYS:
             value = getattr(self, name)
             if value is not None:
                 arrays[name] = value
@@ -676,8 +741,7 @@ class FRF:
                 raise ShapeError(
                     f"{os.fspath(path)}: unknown format {meta.get('format')!r}, expected {_FORMAT}"
                 )
-            opt = {k: z[k] for k in ("coherence", "n_independent", "response_variance", "excited")
-                   if k in z.files}
+            opt = {k: z[k] for k in _OPTIONAL_ARRAYS if k in z.files}
             return cls(
                 z["freq_hz"],
                 z["response"],
