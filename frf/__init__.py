@@ -11,6 +11,7 @@ spectral            Welch spectra, :func:`estimate` (H1, H2, Hv, sweep; coherenc
 uncertainty         Bendat & Piersol random-error bounds, n_d with overlap
 grid                log-spaced output grid (bin merging), nperseg trade-off
 excitation          start/stop frequency of a recorded sine sweep
+lpm                 the Local Polynomial Method: one record's FRF, transient and noise covariance
 periodic            period-synchronous averaging of multisine responses
 closed_loop         indirect and joint input-output plant FRFs
 errors              typed errors (all subclass ValueError)
@@ -27,6 +28,7 @@ _LAZY = {
     "errors": "frf.errors",
     "excitation": "frf.excitation",
     "grid": "frf.grid",
+    "lpm": "frf.lpm",
     "periodic": "frf.periodic",
     "spectral": "frf.spectral",
     "uncertainty": "frf.uncertainty",
@@ -39,6 +41,8 @@ _LAZY = {
     "log_grid": "frf.grid",
     "merge_log": "frf.grid",
     "segment_plan": "frf.grid",
+    "LocalPolynomial": "frf.lpm",
+    "local_polynomial": "frf.lpm",
     "estimate_periodic": "frf.periodic",
     "periodic_spectra": "frf.periodic",
     "ESTIMATORS": "frf.spectral",

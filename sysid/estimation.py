@@ -60,13 +60,14 @@ import dataclasses
 import json
 import logging
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 import frf
 from sysid.errors import FitError, MissingSignalError, ParameterError
-from sysid.identification.data import FitData, SweepKernel
+from sysid.identification.data import FitData, FrfNoise, SweepKernel
 from sysid.identification.greybox import Sampling
 from sysid.identification.routes import (
     STEERING_LOOP_CHANNELS,
@@ -173,7 +174,14 @@ def usable_band(band: Any, fs: float, nperseg: int) -> tuple[float, float] | Non
     if band is None:
         return None
     lo, hi = (band.f_lo_hz, band.f_hi_hz) if hasattr(band, "f_lo_hz") else band
-    return max(2.0 * float(lo), 4.0 * fs / nperseg), 0.95 * float(hi)
+    lo, hi = sorted((float(lo), float(hi)))
+    f_lo, f_hi = max(2.0 * lo, 4.0 * fs / nperseg), 0.95 * hi
+    if not f_lo < f_hi:
+        raise FitError(
+            f"the excitation sweeps {lo:.4g}-{hi:.4g} Hz: after its first octave, its last "
+            f"5 % and four bins of {fs / nperseg:.3g} Hz nothing is left ({f_lo:.4g} Hz is "
+            f"not below {f_hi:.4g} Hz); pass a band, or use a multisine's own estimator")
+    return f_lo, f_hi
 
 
 def hold_correction(H: frf.FRF, rack: frf.FRF, fs: float) -> frf.FRF:
@@ -218,8 +226,10 @@ def hold_correction(H: frf.FRF, rack: frf.FRF, fs: float) -> frf.FRF:
     settings = {**H.settings, "hold_correction": (
         "M_mot is held (ZOH) but M_d acts continuously: the net-input FRFs are multiplied "
         "by Z / (Z + (Z - 1) H_d), H_d = (M_d/i_mot)/u, Z the ZOH factor")}
+    cov = None if H.output_covariance is None else \
+        H.output_covariance * np.abs(kappa)[None, None, :] ** 2
     return dataclasses.replace(H, response=H.response * kappa[None, None, :],
-                               response_variance=var, settings=settings)
+                               response_variance=var, output_covariance=cov, settings=settings)
 
 
 def _hold_factor(rack_response: np.ndarray, freq_hz: np.ndarray, fs: float) -> np.ndarray:
@@ -348,6 +358,120 @@ def _padded(x: np.ndarray, pad: int) -> np.ndarray:
     return np.concatenate([np.repeat(x[:1], pad, axis=0), x, np.repeat(x[-1:], pad, axis=0)])
 
 
+# -- the local polynomial estimate ----------------------------------------------------------
+#: Estimators of :func:`estimate_frf`: frf's and the local polynomial method ("lpm").
+ESTIMATORS = (*frf.ESTIMATORS, "lpm")
+#: The excited band: where the input's spectrum, averaged over an LPM window, is within this
+#: factor of its largest value (-30 dB: a log sweep's density falls by 23 dB over 0.1-20 Hz).
+EXCITED_POWER_FRACTION = 1e-3
+
+
+def excited_band(x: np.ndarray, fs: float, lines: int = 2 * 12 + 1) -> tuple[float, float]:
+    """The band an excitation excites, from its spectrum: an ordered interval, Hz.
+
+    The record's periodogram averaged over ``lines`` neighbouring DFT lines; the band
+    runs from the lowest to the highest frequency where that average is within
+    :data:`EXCITED_POWER_FRACTION` of its largest value. Any excitation has one —
+    sweep, multisine, noise, stepped sine — and f_lo < f_hi by construction.
+
+    Raises
+    ------
+    FitError
+        The input excites no band: constant, or all its power in one or two lines
+        (a single sine); the message says where its power lies.
+
+    Examples
+    --------
+    A multisine on the odd multiples of 0.5 Hz from 1.5 to 9.5 Hz:
+
+    >>> t = np.arange(0.0, 40.0, 1e-3)
+    >>> x = sum(np.sin(2 * np.pi * 0.5 * k * t + k) for k in range(3, 20, 2))
+    >>> lo, hi = excited_band(x, 1000.0)
+    >>> 1.0 < lo < 1.5, 9.5 < hi < 10.0
+    (True, True)
+    """
+    x = np.asarray(x, dtype=float)
+    P = np.abs(np.fft.rfft(x - x.mean())) ** 2
+    P[0] = 0.0
+    if not np.any(P > 0):
+        raise FitError("the excitation is constant: it excites no frequency")
+    avg = np.convolve(P, np.ones(lines) / lines, mode="same")
+    on = np.flatnonzero(avg >= EXCITED_POWER_FRACTION * avg.max())
+    f = np.arange(P.size) * fs / x.size
+    lo, hi = float(f[on[0]]), float(f[on[-1]])
+    if on[-1] - on[0] < 2 * lines:
+        peak = float(f[int(np.argmax(P))])
+        raise FitError(f"the excitation excites only {lo:.4g}-{hi:.4g} Hz (its power peaks at "
+                       f"{peak:.4g} Hz): too narrow a band for an FRF; excite a band (a sweep, "
+                       "a multisine) or several frequencies (a stepped sine)")
+    return lo, hi
+
+
+@dataclass(frozen=True, eq=False)
+class LpmEstimate:
+    """A log's local-polynomial FRF (hold-corrected) and its noise model for the fit."""
+
+    frf: frf.FRF
+    noise: FrfNoise  # channels named by the outputs; mixing κ (the hold correction) or 1
+
+
+def _lpm_frf(rec: Recording, method: str, outs: list[str], band: Any, system: str | None,
+             i_mot: float | None, segment: dict | None) -> LpmEstimate:
+    """The local polynomial estimate of :func:`estimate_frf` (direct or reference method)."""
+    from frf.lpm import local_polynomial
+
+    fs = float(rec.fs)
+    units = dict(rec.metadata.units)
+    excitation = INPUT if method == "direct" else REFERENCE
+    Y = np.column_stack([_signal(rec, s) for s in outs])
+    notes: dict[str, Any] = {"input": excitation}
+    u, m_d, gear = _signal(rec, excitation), None, None
+    if method == "direct" and RACK_TORQUE in rec.names:
+        gear = _i_mot(rec, system, i_mot)
+        if gear is None:
+            raise ParameterError(
+                f"{rec.metadata.source}: M_d is logged, and the net input M_mot - M_d/i_mot "
+                "needs the gear ratio i_mot; give the system or i_mot (or log them)")
+        u, m_d = _net_input(rec, gear)
+        notes.update(input="M_mot - M_d/i_mot (net pinion input / i_mot)", i_mot=gear)
+    sweep = _detect(u, fs, rec.metadata.source, excitation) if band is None else None
+    if band is None:
+        band = (sweep.f_lo_hz, sweep.f_hi_hz) if sweep is not None else excited_band(u, fs)
+    else:
+        lo, hi = float(band[0]), float(band[1])
+        if not 0 <= lo < hi:
+            raise ParameterError(f"band: expected 0 <= f_lo < f_hi Hz, got {band}")
+        band = (lo, hi)
+    name = INPUT if method == "direct" else REFERENCE
+    if np.ptp(u) == 0.0:
+        raise frf.FRFError(f"{rec.metadata.source}: the input {name} is constant: it excites "
+                           "nothing to estimate an FRF from")
+    lp = local_polynomial(u, Y if m_d is None else np.column_stack([Y, m_d]), fs, band=band,
+                          input_name=name, output_names=outs + ([_NET_RACK] if gear else []),
+                          input_unit=units.get(name, ""),
+                          output_units=[units.get(s, "") for s in outs]
+                          + ([units.get(INPUT, "")] if gear else []))
+    h = lp.frf
+    k = len(outs)
+    kappa = np.ones(h.n_freq, dtype=complex)
+    if gear is not None:
+        kappa = _hold_factor(h.response[k, 0], h.freq_hz, fs)
+        kappa = np.where(np.isfinite(kappa), kappa, 1.0)
+        h = hold_correction(h[outs], h[_NET_RACK], fs)
+    excited = np.isfinite(h.response_variance).all(axis=(0, 1)) \
+        & (h.freq_hz >= band[0]) & (h.freq_hz <= band[1])
+    resolved = h.freq_hz[excited]
+    band_hz = [float(resolved[0]), float(resolved[-1])] if resolved.size else None
+    settings = {**h.settings, **notes, "method": method, "excitation": excitation,
+                "excited_band_hz": list(band), "band_hz": band_hz, "segment": segment,
+                "sweep": None if sweep is None else sweep.summary()}
+    h = dataclasses.replace(h, excited=excited, settings=settings)
+    noise = FrfNoise(tuple(outs), h.freq_hz, lp.lines, lp.influence,
+                     kappa[:, None, None] * np.eye(k)[None], lp.noise_covariance[:k, :k],
+                     np.asarray(h.dof))
+    return LpmEstimate(h, noise)
+
+
 # -- FRF ------------------------------------------------------------------------------------
 def estimate_frf(
     recording: Recording,
@@ -431,22 +555,26 @@ def estimate_frf(
     >>> h.settings["nperseg"], h.output_names, bool(np.allclose(h.excited_only().response, 2.0))
     (10000, ('M_tb',), True)
     """
-    if estimator is not None and estimator not in frf.ESTIMATORS:
-        raise ParameterError(f"estimator: expected one of {frf.ESTIMATORS}, got {estimator!r}")
+    if estimator is not None and estimator not in ESTIMATORS:
+        raise ParameterError(f"estimator: expected one of {ESTIMATORS}, got {estimator!r}")
     if points_per_decade is not None and not points_per_decade >= 0:
         raise ParameterError(f"points_per_decade: expected >= 0, got {points_per_decade}")
     rec, segment = _contiguous(recording)
     source = rec.metadata.source
     method = _method(rec, method)
-    if estimator is None:
-        excitation = _signal(rec, INPUT if method == "direct" else REFERENCE)
-        estimator = "sweep" if (not points_per_decade and method != "joint_io"
-                                and quiet_ends(excitation, fs=float(rec.fs))) else "H1"
+    if estimator is None:  # segment options ask for Welch; so do a log grid and joint_io
+        welch = points_per_decade or nperseg is not None or noverlap is not None
+        estimator = "H1" if welch or method == "joint_io" else "lpm"
+    if estimator == "lpm" and points_per_decade:
+        raise ParameterError("estimator 'lpm' is on the DFT's linear grid; drop "
+                             "points_per_decade, or choose 'H1' for a log grid")
     if method == "joint_io" and estimator != "H1":
         raise ParameterError(f"estimator {estimator!r}: the joint input-output method is H1 "
                              "(the ratio of two H1 estimates); choose method='reference' or "
                              "'direct' for another estimator")
     outs = _outputs(rec, outputs)
+    if estimator == "lpm":
+        return _lpm_frf(rec, method, outs, band, system, i_mot, segment).frf
     fs = float(rec.fs)
     n = len(rec)
     nps = segment_length(n, nperseg)
@@ -667,6 +795,8 @@ def estimate(
         closed_loop = (meta.experiment == "closed_loop") if meta.experiment else \
             REFERENCE in recording.names
     info: dict[str, Any] = {"system": system, "i_mot": i_mot, "fs_hz": fs, "source": meta.source}
+    if estimator is None:  # the fit's default: the record's response, transient fitted
+        estimator = "H1" if points_per_decade else "sweep"
     kw = {"nperseg": nperseg, "points_per_decade": points_per_decade, "band": band,
           "estimator": estimator}
 
@@ -674,6 +804,8 @@ def estimate(
         _require(recording, [INPUT], "the open-loop fit")
         if not any(n in recording.names for n in PLANT_OUTPUTS):
             _require(recording, PLANT_OUTPUTS, "the open-loop fit")
+        if estimator == "lpm":
+            return _lpm_fit_data(recording, i_mot, band, sampling, info)
         h = estimate_frf(recording, method="direct", i_mot=i_mot, **kw)
         kernel = None
         if h.estimator == "sweep":
@@ -721,6 +853,32 @@ def estimate(
     nodes = _bin_ratios(recording, h, names) if h.estimator == "sweep" else None
     return indirect_fit_data(closed, controller_pair(ctrl, dt=dt_c, method=how),
                              loop_channels=STEERING_LOOP_CHANNELS, nodes=nodes)
+
+
+def _lpm_fit_data(recording: Recording, i_mot: float, band: Any, sampling: Sampling,
+                  info: dict[str, Any]) -> FitData:
+    """Open-loop FitData from the local polynomial estimate, with its noise model."""
+    rec, segment = _contiguous(recording)
+    est = _lpm_frf(rec, "direct", _outputs(rec, None), band, None, i_mot, segment)
+    h = est.frf
+    info.update(input=h.settings["input"], rack_torque=RACK_TORQUE in rec.names,
+                frf=dict(h.settings))
+    band_hz = None if h.settings["band_hz"] is None else tuple(h.settings["band_hz"])
+    if band_hz is None:
+        raise FitError(f"{recording.metadata.source}: no line of the excited band "
+                       f"{h.settings['excited_band_hz']} Hz is resolved from the transient")
+    data = FitData.from_frf(_in_band(h, band_hz, recording.metadata.source), common_grid=True,
+                            source=recording.metadata.source, method="open_loop",
+                            sampling=sampling, excited_band_hz=band_hz, info=info)
+    return data.replace(noise=_channel_noise(est.noise, data))
+
+
+def _channel_noise(noise: FrfNoise, data: FitData) -> FrfNoise:
+    """``noise`` at the points of ``data`` (one common grid), its channels named as data's."""
+    f = data.channel_data[0].freq_hz
+    keep = np.isin(noise.freq_hz, f)
+    names = {o: data.channels[i] for i, o in enumerate(noise.channels)}
+    return dataclasses.replace(noise.mask(keep), channels=tuple(names[o] for o in noise.channels))
 
 
 def _bin_ratios(recording: Recording, h: frf.FRF, names: Mapping[tuple[str, str], str]

@@ -69,9 +69,11 @@ def register(subparsers) -> None:
     p.add_argument("--outputs", metavar="A,B",
                    help=f"comma-separated outputs (default: those of {','.join(PLANT_OUTPUTS)} "
                         "logged)")
-    p.add_argument("--estimator", choices=("sweep", "H1", "H2", "Hv"), default=None,
+    p.add_argument("--estimator", choices=("sweep", "lpm", "H1", "H2", "Hv"), default=None,
                    help="direct and reference methods (default sweep: the whole record's "
-                        "response, as sysid fit uses; H1 on a log grid and for joint_io)")
+                        "response, as sysid fit uses; lpm: the local polynomial method, the "
+                        "transient removed, with its noise covariance; H1 on a log grid and "
+                        "for joint_io)")
     p.add_argument("--nperseg", type=int, metavar="N",
                    help="Welch segment length (default: a third of the record)")
     p.add_argument("--noverlap", type=int, metavar="N", help="segment overlap (nperseg // 2)")

@@ -23,7 +23,7 @@ from sysid.frozen import read_only
 from sysid.identification.greybox import Sampling
 from sysid.system.model import INPUTS, OUTPUTS
 
-__all__ = ["ChannelData", "FitData", "SweepKernel", "steering_channel"]
+__all__ = ["ChannelData", "FitData", "FrfNoise", "SweepKernel", "steering_channel"]
 
 
 @dataclass(frozen=True)
@@ -121,6 +121,83 @@ class SweepKernel:
         return np.sum(self.coef * S, axis=-1)
 
 
+@dataclass(frozen=True, eq=False)
+class FrfNoise:
+    """The noise of a local-polynomial FRF estimate, as the fit needs it for its covariance.
+
+    Each point p of the channels is Ĝ_p = M_p Σ_r a_p(r) Y(k_p + r) to first order in
+    the noise: a_p the estimator's influence over the DFT lines k_p − n … k_p + n of
+    the output noise V (``frf.lpm``), M_p how the channels are formed from the
+    estimated outputs (the identity; the hold correction's κ_p; the Jacobian of the
+    indirect route's G = T/(C_r − C_y T)). V is independent across DFT lines with
+    covariance Σ_V (``source_cov``, taken constant across a window). Hence
+
+        Cov(Ĝ_p, Ĝ_p') = M_p Σ_V M_p'ᴴ · Σ_r a_p(r) conj(a_p'(r + k_p − k_p')),
+
+    non-zero for |k_p − k_p'| ≤ 2n: neighbouring estimates share lines.
+
+    Attributes
+    ----------
+    channels : tuple of str
+        The channels (rows of ``mixing``).
+    freq_hz : ndarray, shape (n_p,)
+    lines : ndarray of int, shape (n_p,)
+    influence : ndarray, shape (n_p, 2n + 1), complex
+    mixing : ndarray, shape (n_p, n_channels, n_sources), complex
+    source_cov : ndarray, shape (n_sources, n_sources, n_p), complex
+    dof : ndarray, shape (n_p,)
+        Degrees of freedom of ``source_cov``.
+    """
+
+    channels: tuple[str, ...]
+    freq_hz: np.ndarray
+    lines: np.ndarray
+    influence: np.ndarray
+    mixing: np.ndarray
+    source_cov: np.ndarray
+    dof: np.ndarray
+
+    def __post_init__(self) -> None:
+        n_p = np.asarray(self.freq_hz).size
+        shapes = {"lines": (n_p,), "influence": (n_p, None), "mixing": (n_p, len(self.channels),
+                  None), "dof": (n_p,)}
+        for name, want in shapes.items():
+            got = np.shape(getattr(self, name))
+            if len(got) != len(want) or any(w is not None and g != w
+                                            for g, w in zip(got, want, strict=True)):
+                raise FitError(f"FrfNoise: {name}: expected shape {want}, got {got}")
+        n_src = np.shape(self.mixing)[2]
+        if np.shape(self.source_cov) != (n_src, n_src, n_p):
+            raise FitError(f"FrfNoise: source_cov: expected {(n_src, n_src, n_p)}, got "
+                           f"{np.shape(self.source_cov)}")
+        object.__setattr__(self, "channels", tuple(self.channels))
+        for name in ("freq_hz", "lines", "influence", "mixing", "source_cov", "dof"):
+            object.__setattr__(self, name, read_only(np.asarray(getattr(self, name))))
+
+    @property
+    def half_width(self) -> int:
+        return (self.influence.shape[1] - 1) // 2
+
+    def covariance(self) -> np.ndarray:
+        """Cov(Ĝ_p) across the channels at each point, shape (n_channels, n_channels, n_p)."""
+        gain = np.sum(np.abs(self.influence) ** 2, axis=1)
+        S = np.moveaxis(self.source_cov, 2, 0)  # (n_p, s, s)
+        C = self.mixing @ S @ np.conj(self.mixing).transpose(0, 2, 1)
+        return np.moveaxis(C * gain[:, None, None], 0, 2)
+
+    def with_mixing(self, mixing: np.ndarray, channels: Sequence[str] | None = None
+                    ) -> FrfNoise:
+        """The same noise through other channels: ``mixing`` (n_p, n_new, n_channels) applied."""
+        M = np.asarray(mixing) @ self.mixing
+        return dataclasses.replace(self, mixing=M, channels=tuple(channels or self.channels))
+
+    def mask(self, keep: np.ndarray) -> FrfNoise:
+        """The points where ``keep`` holds."""
+        return dataclasses.replace(self, freq_hz=self.freq_hz[keep], lines=self.lines[keep],
+                                   influence=self.influence[keep], mixing=self.mixing[keep],
+                                   source_cov=self.source_cov[..., keep], dof=self.dof[keep])
+
+
 @dataclass(frozen=True)
 class ChannelData:
     """One measured channel: ``freq_hz`` (n,), complex ``response`` (n,), optional extras.
@@ -198,6 +275,9 @@ class FitData:
     controller : Controller or None
         The controller in the loop of closed-loop data (``info["controller"]`` is its
         spec, ``info["controller_discretization"]`` how it ran).
+    noise : FrfNoise or None
+        The estimator's noise model (local-polynomial estimates): the fit's error bars
+        and its lack-of-fit test come from it.
 
     Examples
     --------
@@ -214,6 +294,7 @@ class FitData:
     info: Mapping[str, Any] = field(default_factory=dict)
     closed: FitData | None = field(default=None, repr=False)
     controller: Any = field(default=None, repr=False)
+    noise: FrfNoise | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         names = [c.channel for c in self.channel_data]

@@ -67,11 +67,25 @@ def test_defaults_are_the_fits():
     assert usable_band(None, 1000.0, 20_000) is None
 
 
-def test_one_estimate_with_the_defaults_by_hand():
-    """M_tb = 2 M_mot: a flat FRF of 2, Hann thirds, half overlap, padded, band marked."""
+def test_the_default_estimate_is_the_local_polynomial_one():
+    """M_tb = 2 M_mot: a flat FRF of 2 at every resolved line, with the band and its dof."""
     u = _sweep(30.0)
     rec = _recording({"M_mot": u, "M_tb": 2.0 * u})
     h = estimate_frf(rec)
+    assert h.estimator == "lpm" and h.settings["n_fft"] == u.size
+    inside = h.excited_only()
+    np.testing.assert_allclose(inside.response, 2.0, rtol=1e-9)
+    lo, hi = h.settings["band_hz"]
+    assert inside.freq_hz[0] == lo and inside.freq_hz[-1] == hi
+    assert lo < 1.0 and hi > 12.0  # the sweep's 0.3-20 Hz, less what its ends hide
+    assert np.all(h.dof[h.excited] >= h.settings["dof_local"])
+
+
+def test_one_estimate_with_the_welch_defaults_by_hand():
+    """M_tb = 2 M_mot: a flat FRF of 2, Hann thirds, half overlap, padded, band marked."""
+    u = _sweep(30.0)
+    rec = _recording({"M_mot": u, "M_tb": 2.0 * u})
+    h = estimate_frf(rec, estimator="sweep")
     n = u.size
     assert h.settings["nperseg"] == n // 3 and h.settings["noverlap"] == n // 6
     assert h.settings["window"] == "hann" and h.settings["padding"] == n // 6
@@ -81,7 +95,7 @@ def test_one_estimate_with_the_defaults_by_hand():
     inside = h.excited_only()
     assert inside.freq_hz[0] >= lo and inside.freq_hz[-1] <= hi
     np.testing.assert_allclose(inside.response, 2.0, rtol=1e-9)
-    assert estimate_frf(rec, detect_band=False).excited is None
+    assert estimate_frf(rec, estimator="sweep", detect_band=False).excited is None
 
 
 def test_hold_correction_by_hand():
@@ -110,7 +124,7 @@ def test_a_log_with_gaps_is_estimated_on_its_longest_part():
     h = estimate_frf(rec)
     assert h.settings["segment"]["parts"] == 2
     assert h.settings["segment"]["start_s"] == pytest.approx(6.0)
-    assert h.settings["nperseg"] == int(np.count_nonzero(t >= 6.0) // 3)
+    assert h.settings["n_fft"] == int(np.count_nonzero(t >= 6.0))
 
 
 def test_typed_errors():
@@ -140,7 +154,7 @@ def test_typed_errors():
 @pytest.mark.parametrize("log", [p for p in DATASETS if "open_loop" in p.name],
                          ids=lambda p: p.stem)
 def test_frf_and_fit_see_the_same_open_loop_frf(log, tmp_path, capsys):
-    assert main(["frf", str(log), "-o", str(tmp_path), "--json"]) == 0
+    assert main(["frf", str(log), "-o", str(tmp_path), "--json", "--estimator", "sweep"]) == 0
     info = json.loads(capsys.readouterr().out)["logs"][0]
     h = frf.load(info["file"])
     data = sysid.estimate(sysid.load(log))
@@ -159,7 +173,8 @@ def test_frf_and_fit_see_the_same_open_loop_frf(log, tmp_path, capsys):
 @pytest.mark.parametrize("log", [p for p in DATASETS if "closed_loop" in p.name],
                          ids=lambda p: p.stem)
 def test_frf_and_fit_see_the_same_closed_loop_frf(log, tmp_path, capsys):
-    assert main(["frf", str(log), "--method", "reference", "-o", str(tmp_path), "--json"]) == 0
+    assert main(["frf", str(log), "--method", "reference", "-o", str(tmp_path), "--json",
+                 "--estimator", "sweep"]) == 0
     h = frf.load(json.loads(capsys.readouterr().out)["logs"][0]["file"])
     data = sysid.estimate(sysid.load(log))
     assert data.method == "indirect" and data.closed is not None

@@ -39,8 +39,22 @@ def open_loop_csv(tmp_path_factory):
     return path
 
 
+def test_default_is_the_local_polynomial_estimate(open_loop_csv, tmp_path, capsys):
+    """The sweep stops at full amplitude: the default estimate has no leakage error."""
+    assert main(["frf", str(open_loop_csv), "-o", str(tmp_path), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)["logs"][0]
+    h = frf.load(info["file"])
+    assert h.estimator == "lpm" and h.output_covariance is not None
+    inside = h.excited_only()
+    b, a = _plant()
+    g = scipy.signal.freqz(b, a, worN=inside.freq_hz, fs=FS)[1]
+    rel = np.abs(inside.response[0, 0] / g - 1)
+    assert np.median(rel) < 1e-4 and rel.max() < 1e-3  # H1 below: 0.6 % and 2.5 %
+    np.testing.assert_allclose(inside.response[1, 0], 2.0, rtol=1e-3)
+
+
 def test_open_loop_log_json_and_file(open_loop_csv, tmp_path, capsys):
-    rc = main(["frf", str(open_loop_csv), "-o", str(tmp_path), "--json"])
+    rc = main(["frf", str(open_loop_csv), "-o", str(tmp_path), "--json", "--estimator", "H1"])
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
     info = out["logs"][0]

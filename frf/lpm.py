@@ -1,0 +1,267 @@
+"""The Local Polynomial Method: an FRF of one record with its transient removed.
+
+One DFT of the whole record, no window and no segments:
+Y(k) = G(Ω_k) U(k) + T(Ω_k) + V(k), with T the transient (the response to the
+state at the record's start and its end: smooth in k) and V the output noise. At
+each line k the FRF and the transient are taken as polynomials of degree R in the
+line offset r over the 2n + 1 lines k − n … k + n,
+
+    Y(k + r) = Σ_s g_s r^s U(k + r) + Σ_s t_s r^s + V(k + r),   s = 0 … R,
+
+solved by linear least squares; Ĝ(k) = g_0 and T̂(k) = t_0 (Pintelon, Schoukens,
+Vandersteen, Barbé, "Estimation of nonparametric noise and FRF models for
+multivariable systems", MSSP 24 (2010), parts I–II, eq. (7)–(13) of part I). A
+record that ends while the plant still moves leaves an error of order N⁻¹ in the
+plain ratio Y/U and in Welch's segments; here it is a part of T, and the leakage
+left is of order N⁻³. The approximation error for a mode of 3-dB bandwidth B is
+of order (B_LPM/B)^(R+2), B_LPM = (2n + 1)·fs/N (Schoukens et al., IEEE TIM 62(5),
+2013).
+
+The noise. The least-squares residuals at line k have q = 2n + 1 − 2(R + 1)
+degrees of freedom; their outer products over the outputs, divided by q, estimate
+the noise covariance Σ_V (n_out × n_out: the cross terms of outputs measured
+through one input). The estimate is pooled over the ``noise_windows`` neighbouring
+windows that share no line with it (the lines k + j(2n + 1)): their residuals are
+independent, so the pooled estimate has exactly q times their number of degrees
+of freedom, and a noise spectrum that is smooth over that span is all it assumes.
+Ĝ(k) = Σ_r a_k(r) Y(k + r) is linear in the data, so Cov(Ĝ(k)) = ‖a_k‖² Σ_V and
+two estimates less than 2n + 1 lines apart are correlated by
+Σ_r a_k(r) conj(a_k'(r + k − k')) Σ_V: :class:`LocalPolynomial` keeps a_k (the
+*influence*) so that a fit can carry that correlation.
+
+Hand-written because neither scipy nor python-control has a local polynomial
+FRF estimator (sdynpy's, the one Python implementation, brings a whole framework).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.fft
+
+from frf.errors import LengthMismatchError, ShapeError
+from frf.frequency_response import FRF
+from frf.inputs import as_input, as_outputs, check_finite, check_fs
+
+__all__ = ["DEFAULT_HALF_WIDTH", "DEFAULT_NOISE_WINDOWS", "DEFAULT_ORDER", "LocalPolynomial",
+           "local_polynomial"]
+
+#: Polynomial degree R of the FRF and of the transient across a window.
+DEFAULT_ORDER = 2
+#: Lines each side of the centre: 2n + 1 = 25 lines, q = 19 residual degrees of freedom.
+DEFAULT_HALF_WIDTH = 12
+#: Disjoint windows pooled into each noise-covariance estimate (5 · q = 95 dof).
+DEFAULT_NOISE_WINDOWS = 5
+#: Lines whose local regression has a condition number above this carry no estimate.
+MAX_CONDITION = 1e8
+#: Lines where the transient terms inflate Ĝ's variance by more than this factor carry no
+#: estimate: there the input's DFT is itself nearly polynomial across the window (a sweep
+#: passes those frequencies within seconds of the record's start or end), G·U and T cannot
+#: be told apart, and the error of T's polynomial leaks into Ĝ amplified by the same factor
+#: (measured on a log sweep stopped at 93 %: relative error 2e-6 at a factor 2.8, 1e-4 at
+#: 490, 4e-3 at 2.5e6).
+MAX_VARIANCE_INFLATION = 2.0
+
+
+@dataclass(frozen=True, eq=False)
+class LocalPolynomial:
+    """A local-polynomial estimate: the FRF and what a fit needs to weigh it.
+
+    Attributes
+    ----------
+    frf : FRF
+        Outputs per input at the estimated lines, with ``response_variance``,
+        ``output_covariance``, ``dof`` and a local coherence (the share of the
+        transient-free output that G·U explains in each window); estimator "lpm".
+    lines : ndarray of int, shape (n_freq,)
+        DFT line of each frequency (f = line · fs / n_fft).
+    transient : ndarray, shape (n_out, n_freq)
+        T̂(k), the transient's DFT at each line (the output's units times samples).
+    influence : ndarray, shape (n_freq, 2n + 1)
+        a_k(r): Ĝ(k) = Σ_r a_k(r) Y(k + r), r = −n … n.
+    noise_covariance : ndarray, shape (n_out, n_out, n_freq)
+        Σ_V at each line: the covariance of the output noise's DFT (pooled).
+    """
+
+    frf: FRF
+    lines: np.ndarray
+    transient: np.ndarray
+    influence: np.ndarray
+    noise_covariance: np.ndarray
+
+    @property
+    def half_width(self) -> int:
+        """n: the window is 2n + 1 lines."""
+        return (self.influence.shape[1] - 1) // 2
+
+
+def _regressors(U: np.ndarray, centres: np.ndarray, n: int, order: int) -> np.ndarray:
+    """K per centre line: [U(k+r)·ρ^s, ρ^s], ρ = r/n, shape (n_c, 2n + 1, 2(R + 1))."""
+    r = np.arange(-n, n + 1)
+    rho = r / max(n, 1)
+    powers = rho[:, None] ** np.arange(order + 1)[None, :]  # (2n+1, R+1)
+    Uw = U[centres[:, None] + r[None, :]]  # (n_c, 2n+1)
+    return np.concatenate([Uw[..., None] * powers[None], np.broadcast_to(
+        powers, Uw.shape + (order + 1,)).astype(complex)], axis=-1)
+
+
+def _without_transient(K: np.ndarray, order: int) -> np.ndarray:
+    """[(K_Gᴴ K_G)⁻¹]₀₀: Ĝ's variance gain were the transient known to be zero."""
+    KG = K[..., : order + 1]
+    M = np.conj(KG).transpose(0, 2, 1) @ KG
+    e0 = np.zeros((K.shape[0], order + 1, 1), dtype=complex)
+    e0[:, 0] = 1.0
+    with np.errstate(all="ignore"):
+        try:
+            return np.real(np.linalg.solve(M, e0)[:, 0, 0])
+        except np.linalg.LinAlgError:
+            return np.real(np.linalg.pinv(M)[:, 0, 0])
+
+
+def _pooled(S: np.ndarray, q: int, windows: int, step: int) -> tuple[np.ndarray, np.ndarray]:
+    """Σ̂ pooled over disjoint windows (lines k + j·step), and its degrees of freedom per line."""
+    n_c = S.shape[-1]
+    half = windows // 2
+    total = np.zeros_like(S)
+    count = np.zeros(n_c)
+    for j in range(-half, half + 1):
+        lo, hi = max(0, -j * step), min(n_c, n_c - j * step)
+        if hi <= lo:
+            continue
+        total[..., lo:hi] += S[..., lo + j * step:hi + j * step]
+        count[lo:hi] += 1
+    return total / np.maximum(count, 1), q * np.maximum(count, 1)
+
+
+def local_polynomial(
+    u: Any,
+    y: Any,
+    fs: float,
+    *,
+    band: tuple[float, float] | None = None,
+    order: int = DEFAULT_ORDER,
+    half_width: int = DEFAULT_HALF_WIDTH,
+    noise_windows: int = DEFAULT_NOISE_WINDOWS,
+    input_name: str | None = None,
+    output_names: Any = None,
+    input_unit: str = "",
+    output_units: Any = None,
+) -> LocalPolynomial:
+    """The FRF of one record by the Local Polynomial Method (the module notes).
+
+    Parameters
+    ----------
+    u : array_like, shape (n,)
+        The input (the record as logged: no window, no padding).
+    y : array_like, shape (n,) or (n, k)
+        The outputs.
+    fs : float
+        Sampling rate, Hz.
+    band : (f_lo, f_hi), optional
+        The lines to estimate, Hz (default: every line with a full window, DC excluded).
+        Lines whose window would leave the spectrum are dropped.
+    order : int
+        Polynomial degree R of G and of T across a window.
+    half_width : int
+        n: 2n + 1 lines per window; needs 2n + 1 > 2(R + 1) (q ≥ 1; 8–10 or more
+        for a usable noise estimate).
+    noise_windows : int
+        Disjoint windows pooled into each noise-covariance estimate (odd; 1: none).
+    input_name, output_names, input_unit, output_units : optional
+        Names and units carried into the FRF.
+
+    Returns
+    -------
+    LocalPolynomial
+
+    Raises
+    ------
+    ShapeError
+        An invalid order/half-width, or no line of the band has a full window.
+
+    Examples
+    --------
+    A first-order system driven by a random input, the record cut while it moves:
+    the plain ratio Y/U has a leakage error, the local polynomial estimate does not.
+
+    >>> import numpy as np, scipy.signal
+    >>> fs, n = 100.0, 20_000
+    >>> u = np.random.default_rng(0).standard_normal(n)
+    >>> b, a = scipy.signal.butter(1, 5.0, fs=fs)
+    >>> y = scipy.signal.lfilter(b, a, u)
+    >>> est = local_polynomial(u, y, fs, band=(0.5, 20.0))
+    >>> G = scipy.signal.freqz(b, a, worN=est.frf.freq_hz, fs=fs)[1]
+    >>> bool(np.max(np.abs(est.frf.response[0, 0] - G)) < 1e-6)
+    True
+    >>> est.frf.estimator, int(est.frf.dof.max())
+    ('lpm', 95)
+    """
+    x = as_input(u, "u")
+    Y = as_outputs(y, "y")  # (n, k)
+    if Y.shape[0] != x.size:
+        raise LengthMismatchError(f"y: expected {x.size} samples like u, got {Y.shape[0]}")
+    fs_ = check_fs(fs)
+    check_finite(x, "u")
+    check_finite(Y, "y")
+    order, n = int(order), int(half_width)
+    n_par = 2 * (order + 1)
+    q = 2 * n + 1 - n_par
+    if order < 0 or n < 1 or q < 1:
+        raise ShapeError(f"local polynomial: 2n + 1 = {2 * n + 1} lines cannot carry "
+                         f"{n_par} coefficients (order {order}); widen half_width")
+    N = x.size
+    U = scipy.fft.rfft(x)
+    V = scipy.fft.rfft(Y, axis=0).T  # (k, n_lines)
+    k_lo, k_hi = n + 1, U.size - 1 - n
+    if band is not None:
+        k_lo = max(k_lo, math.ceil(float(band[0]) * N / fs_))
+        k_hi = min(k_hi, math.floor(float(band[1]) * N / fs_))
+    if k_hi < k_lo:
+        raise ShapeError(f"local polynomial: no line of the band {band} Hz has a full window "
+                         f"of {2 * n + 1} lines (record {N / fs_:.4g} s, {U.size} lines)")
+    centres = np.arange(k_lo, k_hi + 1)
+    K = _regressors(U, centres, n, order)
+    # columns equilibrated first: |U| and the transient's unit columns differ in scale by
+    # the input's DFT level, which says nothing about how well the window separates them
+    scale = np.maximum(np.sqrt(np.mean(np.abs(K) ** 2, axis=1)), 1e-300)  # (n_c, n_par)
+    Uk, s, Vh = np.linalg.svd(K / scale[:, None, :], full_matrices=False)
+    cond = s[:, 0] / np.maximum(s[:, -1], 1e-300)
+    good = cond < MAX_CONDITION
+    s_inv = np.where(good[:, None], 1.0 / np.maximum(s, 1e-300), 0.0)
+    pinv = np.conj(Vh).transpose(0, 2, 1) @ (s_inv[..., None] * np.conj(Uk).transpose(0, 2, 1))
+    pinv = pinv / scale[:, :, None]
+    r = np.arange(-n, n + 1)
+    Yw = V[:, centres[:, None] + r[None, :]]  # (k, n_c, 2n+1)
+    theta = np.einsum("cpr,kcr->kcp", pinv, Yw)  # (k, n_c, n_par)
+    resid = Yw - np.einsum("crp,kcp->kcr", K, theta)
+    S = np.einsum("icr,jcr->ijc", resid, np.conj(resid)) / q  # (k, k, n_c)
+    sigma, dof = _pooled(S, q, max(1, int(noise_windows)), 2 * n + 1)
+    influence = pinv[:, 0, :]
+    gain = np.sum(np.abs(influence) ** 2, axis=1)  # ‖a_k‖²
+    inflation = gain / _without_transient(K, order)
+    solved = good.copy()  # a finite estimate; `good`: also resolved from the transient
+    good &= inflation <= MAX_VARIANCE_INFLATION
+    G = np.where(solved[None], theta[..., 0], np.nan)
+    cov = sigma * np.where(good, gain, 0.0)[None, None, :]
+    var = np.where(good[None], np.real(np.einsum("iic->ic", cov)), np.inf)
+    powers = (r / max(n, 1))[:, None] ** np.arange(order + 1)[None, :]
+    explained = Yw - np.einsum("rs,kcs->kcr", powers, theta[..., order + 1:])  # T removed
+    with np.errstate(invalid="ignore", divide="ignore"):
+        coh = 1.0 - np.sum(np.abs(resid) ** 2, axis=-1) / np.sum(np.abs(explained) ** 2, axis=-1)
+    coh = np.where(solved[None], np.clip(np.nan_to_num(coh, nan=0.0), 0.0, 1.0), np.nan)
+    freq = centres * fs_ / N
+    settings = {"fs": fs_, "n_fft": N, "order": order, "half_width": n, "dof_local": q,
+                "noise_windows": int(noise_windows), "window_hz": (2 * n + 1) * fs_ / N,
+                "unresolved_lines": int(np.count_nonzero(~good)),
+                "max_variance_inflation": MAX_VARIANCE_INFLATION,
+                "method": "local polynomial (Pintelon et al. 2010): FRF and transient as "
+                          "degree-R polynomials over 2n+1 lines of one DFT of the record"}
+    h = FRF(freq, G[:, None, :], coherence=coh[:, None, :], n_averages=1,
+            input_names=None if input_name is None else [input_name],
+            output_names=output_names, input_units=[input_unit] if input_unit else None,
+            output_units=output_units, estimator="lpm", settings=settings,
+            response_variance=var[:, None, :], output_covariance=cov, dof=dof)
+    return LocalPolynomial(h, centres, theta[..., order + 1], influence, sigma)

@@ -1,0 +1,96 @@
+"""The local polynomial estimator against known discrete systems (scipy's exact response)."""
+
+import numpy as np
+import pytest
+import scipy.fft
+import scipy.signal
+
+from frf.errors import ShapeError
+from frf.lpm import MAX_VARIANCE_INFLATION, local_polynomial
+
+FS = 100.0
+
+
+def _resonance(f0=5.0, zeta=0.08):
+    """A ZOH-discretized second-order resonance: (b, a) and its exact response."""
+    w0 = 2 * np.pi * f0
+    b, a, _ = scipy.signal.cont2discrete(([w0**2], [1.0, 2 * zeta * w0, w0**2]), 1 / FS,
+                                         method="zoh")
+    b, a = np.ravel(b), np.ravel(a)
+    return b, a, (lambda f: scipy.signal.freqz(b, a, worN=f, fs=FS)[1])
+
+
+def test_record_cut_mid_motion_has_no_leakage_error():
+    b, a, G = _resonance()
+    u = np.random.default_rng(0).standard_normal(40_000)
+    y = scipy.signal.lfilter(b, a, u)  # the record ends while the plant rings
+    est = local_polynomial(u, y, FS, band=(0.5, 20.0))
+    f = est.frf.freq_hz
+    lpm_err = np.max(np.abs(est.frf.response[0, 0] - G(f)) / np.abs(G(f)))
+    k = est.lines
+    ratio = scipy.fft.rfft(y)[k] / scipy.fft.rfft(u)[k]  # the plain ratio: O(1/N) leakage
+    ratio_err = np.max(np.abs(ratio - G(f)) / np.abs(G(f)))
+    # the approximation bound (B_LPM/B_3dB)^(R+2): 25 lines of 0.0025 Hz against 0.8 Hz
+    bound = (25 * FS / u.size / (2 * 0.08 * 5.0)) ** 4
+    assert lpm_err < 2 * bound < 0.05 * ratio_err
+    # the transient is Y - G U, what the plain ratio left in (T̂ also takes the local
+    # approximation error of Ĝ·U, so compare its shape, not its last digits)
+    T = scipy.fft.rfft(y)[k] - G(f) * scipy.fft.rfft(u)[k]
+    similarity = abs(np.vdot(est.transient[0], T)) / (np.linalg.norm(est.transient[0])
+                                                      * np.linalg.norm(T))
+    assert similarity > 0.99
+
+
+def test_stopped_sweep_lines_the_transient_hides_are_flagged():
+    b, a, G = _resonance(f0=8.0)
+    t = np.arange(0.0, 0.93 * 200.0, 1 / FS)
+    k = np.log(20.0 / 0.1) / 200.0
+    u = np.sin(2 * np.pi * 0.1 * (np.exp(k * t) - 1) / k)  # stopped at 93 %: ends at ~14 Hz
+    y = scipy.signal.lfilter(b, a, u)
+    est = local_polynomial(u, y, FS, band=(0.2, 19.0))
+    h = est.frf
+    ok = np.isfinite(h.response_variance[0, 0])
+    f_end = 0.1 * np.exp(k * t[-1])
+    assert not ok[h.freq_hz > f_end].any()  # nothing excited there, nothing resolved
+    assert ok[(h.freq_hz > 0.5) & (h.freq_hz < 0.6 * f_end)].all()
+    rel = np.abs(h.response[0, 0, ok] / G(h.freq_hz[ok]) - 1)
+    assert rel.max() < 1e-4
+    assert h.settings["unresolved_lines"] == np.count_nonzero(~ok)
+    assert h.settings["max_variance_inflation"] == MAX_VARIANCE_INFLATION
+
+
+@pytest.mark.slow  # about 8 s
+def test_noise_covariance_is_calibrated_across_outputs():
+    """|Ĝ − G|²/var over seeds and lines; the cross term of two outputs sharing noise."""
+    b, a, G = _resonance()
+    rng = np.random.default_rng(1)
+    u = rng.standard_normal(20_000)
+    y0 = scipy.signal.lfilter(b, a, u)
+    z2, cross, pred = [], [], []
+    for _ in range(40):
+        common = 0.05 * rng.standard_normal(u.size)
+        Y = np.column_stack([y0 + common + 0.05 * rng.standard_normal(u.size),
+                             2 * y0 + common + 0.05 * rng.standard_normal(u.size)])
+        h = local_polynomial(u, Y, FS, band=(1.0, 30.0)).frf
+        sel = slice(0, None, 25)  # estimates 25 lines apart share no line: independent
+        g = G(h.freq_hz[sel])
+        e0, e1 = h.response[0, 0, sel] - g, h.response[1, 0, sel] - 2 * g
+        z2.append(np.abs(e0) ** 2 / h.response_variance[0, 0, sel])
+        cross.append(e0 * np.conj(e1))
+        pred.append(h.output_covariance[0, 1, sel])
+    z2 = np.concatenate(z2)
+    dof = float(np.median(h.dof))
+    # with a variance estimated on `dof` degrees of freedom, E z² = dof / (dof - 1); z² is
+    # about exponential, so its mean over n values has a standard error of 1/√n
+    assert abs(z2.mean() - dof / (dof - 1)) < 4.0 / np.sqrt(z2.size)
+    # the common noise correlates the two outputs by 1/2: predicted and seen agree
+    ratio = np.mean(np.real(np.concatenate(cross))) / np.mean(np.real(np.concatenate(pred)))
+    assert abs(ratio - 1.0) < 0.1
+
+
+def test_bad_windows_and_bands_are_refused():
+    u = np.random.default_rng(0).standard_normal(1000)
+    with pytest.raises(ShapeError, match="cannot carry"):
+        local_polynomial(u, u, FS, order=2, half_width=2)
+    with pytest.raises(ShapeError, match="no line of the band"):
+        local_polynomial(u, u, FS, band=(60.0, 70.0))
