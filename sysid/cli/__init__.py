@@ -5,7 +5,8 @@ sets ``func`` to a ``run(args) -> int``. Building the parser imports only the
 standard library and light modules of :mod:`sysid` (``sysid --help`` starts
 without numpy); a verb imports the library when it runs.
 
-Exit status: 0 success; 2 bad input (a usage error, or an error of the toolkit,
+Exit status: 0 success; 3 a result short of success (``sysid map``: the drafted map
+lacks what a fit needs); 2 bad input (a usage error, or an error of the toolkit,
 reported as a one-line reason on stderr); 130 interrupted (Ctrl-C, SIGINT);
 143 terminated (SIGTERM).
 """
@@ -27,7 +28,7 @@ from typing import Any
 from sysid.errors import SysidError
 
 # Verb modules (sysid/cli/<verb>.py), registered in this order.
-_VERBS = ("fit", "batch", "frf", "simulate", "compare", "synth", "report")
+_VERBS = ("fit", "batch", "frf", "simulate", "compare", "synth", "report", "map")
 
 #: Exit statuses of :func:`main` when the run is interrupted: 128 + the signal's number,
 #: as a shell reports a program that a signal ended.

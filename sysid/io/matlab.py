@@ -106,7 +106,8 @@ def read_mat(path: str | os.PathLike, smap: SignalMap, fmt: str) -> RawLog:
             found.append((s, arr, idx))
         if not found:
             raise MissingSignalError(f"{path}: none of the canonical signals is a variable; "
-                                     f"the file has {listing}; pass a signal map")
+                                     f"the file has {listing}; pass a signal map (draft "
+                                     f"one with: sysid map {path})")
         values = [(s, pick(arr, idx, f"{path}: {s.source!r}")) for s, arr, idx in found]
         n = values[0][1].size
         for s, v in values:

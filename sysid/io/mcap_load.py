@@ -297,7 +297,8 @@ def read_mcap(path: str | os.PathLike, smap: SignalMap, time_source: str) -> Raw
             f"{path}: none of the project's signals found (looked for topics /steering and "
             f"/steering/<signal> in {_ENCODINGS}{skipped}); the file contains "
             f"{_topics_listing(contents)}; pass a signal map (--signals MAP, or signals= in "
-            f"sysid.load) naming a '<topic>:<field>' for each signal")
+            f"sysid.load) naming a '<topic>:<field>' for each signal (draft one with: "
+            f"sysid map {path})")
     signals: dict[str, RawSignal] = {}
     stamps: dict[int, object] = {}
     for name, (cid, s) in found.items():

@@ -66,7 +66,8 @@ def read_mdf(path: str | os.PathLike, smap: SignalMap) -> RawLog:
             signals[s.name] = RawSignal(t, s.apply(v.astype(np.float64)), s.source)
         if not signals:
             raise MissingSignalError(f"{path}: none of the canonical signals is a channel; "
-                                     f"the file has {', '.join(names[:60])}")
+                                     f"the file has {', '.join(names[:60])}; pass a signal "
+                                     f"map (draft one with: sysid map {path})")
     finally:
         mdf.close()
     return RawLog("mdf", signals, "mdf", sort=True)

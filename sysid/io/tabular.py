@@ -112,7 +112,8 @@ def read_table(path: str | os.PathLike, smap: SignalMap, fmt: str) -> RawLog:
                 f"columns {listing}")
     if not specs:
         raise MissingSignalError(f"{path}: none of the canonical signals is a column; the "
-                                 f"table has {listing}; pass a signal map")
+                                 f"table has {listing}; pass a signal map (draft one with: "
+                                 f"sysid map {path})")
     n = df.shape[0]
     if isinstance(smap.fs, str):
         raise SignalMapError(f"{path}: fs must be a number for a table, got {plain(smap.fs)}")

@@ -220,7 +220,7 @@ def test_version_and_help_subprocess():
     assert proc.stdout == f"sysid {importlib.metadata.version('steering-sysid')}\n"
     proc = _subprocess("--help")
     assert proc.returncode == 0 and proc.stderr == ""
-    for verb in ("fit", "batch", "frf", "simulate", "compare", "synth", "report"):
+    for verb in ("fit", "batch", "frf", "simulate", "compare", "synth", "report", "map"):
         assert f"    {verb} " in proc.stdout, proc.stdout
 
 
