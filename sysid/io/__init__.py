@@ -8,6 +8,8 @@ Modules
 -------
 ``api``            load, load_many, format detection, assembling the Recording
 ``signal_map``     the signal-map format (dict / TOML) and the default map
+``map_sources``    the sources a file offers a map (columns, variables, channels, fields)
+``map_draft``      a map drafted from those names (``sysid map``)
 ``mcap_container`` MCAP container: summary via the mcap library, chunks, record scanning
 ``mcap_decode``    batch decoders (CDR Float64 / JointState, JSON) and library fallbacks
 ``mcap_load``      map resolution per channel, streaming decode, two-process split

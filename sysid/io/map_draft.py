@@ -109,6 +109,9 @@ RULES: Mapping[tuple[str, str | None, bool], tuple[str, int, str | None]] = {
 EXACT_SCORE = 20
 _QUANTITY_OF = {"theta_p": "angle", "theta_p_ref": "angle", "theta_s": "angle",
                 "omega_p": "speed", "omega_s": "speed"}
+_PLACE_SAID = {"pinion": "pinion", "motor": "motor", "tbar": "torsion-bar",
+               "wheel": "steering-wheel", "steer": "steering", "rack": "rack",
+               "arm": "driver's arm"}
 _SI_UNIT = {"angle": "rad", "speed": "rad/s", "torque": "N·m", "force": "N"}
 
 
@@ -120,12 +123,12 @@ def _unit_key(text: str) -> str:
     return u.replace("deg/sec", "deg/s").replace("rad/sec", "rad/s")
 
 
-def unit_of(text: str | None) -> tuple[str, float, str] | None:
+def read_unit(text: str | None) -> tuple[str, float, str] | None:
     """(dimension, factor to SI, SI unit) of a unit spelling, None if unknown.
 
-    >>> unit_of("deg/s")[0], round(unit_of("deg/s")[1] * 180 / math.pi, 12)
+    >>> read_unit("deg/s")[0], round(read_unit("deg/s")[1] * 180 / math.pi, 12)
     ('speed', 1.0)
-    >>> unit_of("mN·m")
+    >>> read_unit("mN·m")
     ('torque', 0.001, 'N·m')
     """
     if not text:
@@ -170,7 +173,7 @@ def read_name(name: str) -> NameReading:
         chunks = chunks[:-2]
     elif unit is None and len(chunks) >= 4 and chunks[-2].lower() == "per":
         unit, chunks = f"{chunks[-3]}/{chunks[-1]}", chunks[:-3]
-    last = unit_of(chunks[-1]) if len(chunks) >= 2 else None
+    last = read_unit(chunks[-1]) if len(chunks) >= 2 else None
     if unit is None and last is not None and last[0] != "other" and (
             last[0] != "time" or all(c.lower() in TIME_WORDS for c in chunks[:-1])):
         unit, chunks = chunks[-1], chunks[:-1]  # time_s is seconds, theta_s is not
@@ -255,7 +258,7 @@ def _candidate(src: LogSource) -> SignalGuess | None:
         return None
     reading = read_name(src.label)
     unit_text = src.unit or reading.unit
-    unit = unit_of(unit_text)
+    unit = read_unit(unit_text)
     exact = _exact_name(src, reading)
     if exact is not None:
         signal, score, note = exact, EXACT_SCORE, None
@@ -269,7 +272,8 @@ def _candidate(src: LogSource) -> SignalGuess | None:
         if rule is None:
             return None
         signal, score, note = rule
-        said = " ".join(w for w in (place, "reference" if ref else None, quantity) if w)
+        said = " ".join(w for w in (_PLACE_SAID.get(place), "reference" if ref else None,
+                                    quantity) if w)
     if unit_text and unit is None:
         return SignalGuess(signal, src.source, 1.0, score - 3,
                            f"{said}; unit {unit_text!r} unknown: scale 1 kept, check it",
@@ -328,7 +332,7 @@ def _time_guess(src: LogSource) -> tuple[int, TimeGuess] | None:
     reading = read_name(src.source)
     if not reading.words or not all(w in TIME_WORDS or w == "log" for w in reading.words):
         return None
-    unit = unit_of(reading.unit)
+    unit = read_unit(reading.unit)
     if reading.unit and (unit is None or unit[0] != "time"):
         return None
     scale = unit[1] if unit else default_time_scale(src.source)

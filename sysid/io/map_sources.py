@@ -238,8 +238,11 @@ def _mcap_sources(path: str) -> list[LogSource]:
 
     def sample(info, batch) -> None:
         if info.id not in samples:
-            samples[info.id] = (info, first_message(info, [batch], f"{path}: topic "
-                                                                   f"{info.topic!r}"))
+            try:
+                msg = first_message(info, [batch], f"{path}: topic {info.topic!r}")
+            except LogFormatError:  # an encoding the loader does not decode (ros1, cbor...)
+                msg = None
+            samples[info.id] = (info, msg)
             if expected is not None and expected <= set(samples):
                 raise _Sampled
 
@@ -251,6 +254,10 @@ def _mcap_sources(path: str) -> list[LogSource]:
     units = _project_units(metadata or {})
     out = []
     for info, msg in sorted(samples.values(), key=lambda im: im[0].topic):
+        if msg is None:
+            what = f"{info.topic} ({info.message_encoding}: not decoded)"
+            out.append(LogSource(what, what, numeric=False))
+            continue
         for field, label in _numeric_fields(msg):
             name = f"{info.topic}:{field}"
             leaf = field if field not in ("value", "data") else info.topic.rsplit("/", 1)[-1]

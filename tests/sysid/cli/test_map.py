@@ -140,3 +140,19 @@ def test_drafted_map_passed_unchanged_to_fit(tmp_path, capsys, known):
     for name in ("J_s", "c_tb", "b_p", "J_p"):
         assert s["parameters"][name]["value"] == pytest.approx(truth["parameters"][name],
                                                                rel=0.02)
+
+
+def test_the_guide_shows_what_sysid_map_prints(tmp_path, capsys):
+    """docs/signal-maps.md's drafted bench map is the verb's output for those columns."""
+    import re
+
+    doc = (ROOT / "docs" / "signal-maps.md").read_text(encoding="utf-8")
+    block = next(b for b in re.findall(r"```toml\n(.*?)```", doc, flags=re.S)
+                 if "MotTrq_mNm" in b)
+    cols = ["Time", "PinionAngle_deg", "pinion_speed[deg/s]", "MotTrq_mNm", "MotTrqCmd_mNm",
+            "tbar_torque", "SupplyVoltage"]
+    log = tmp_path / "bench.csv"
+    pd.DataFrame({c: np.arange(5) * 1e-3 for c in cols}).to_csv(log, index=False)
+    code, out, _ = _run(capsys, log)
+    assert code == 0
+    assert block.strip() in out

@@ -285,3 +285,26 @@ def test_ros2_joint_states_and_protobuf(tmp_path, mk):
 def test_a_torsion_bar_without_quantity_is_its_torque(tmp_path):
     p = _write_csv(tmp_path / "tb.csv", {"t": [0.0, 0.001], "torsion_bar": [1.0, 2.0]})
     assert draft_signal_map(p).mapping["M_tb"] == "torsion_bar"
+
+
+def test_an_undecodable_mcap_channel_is_listed_not_fatal(tmp_path):
+    import struct
+
+    from mcap.writer import Writer
+
+    p = tmp_path / "mixed.mcap"
+    with open(p, "wb") as f:
+        w = Writer(f)
+        w.start()
+        r1 = w.register_channel("/legacy", "ros1", w.register_schema(
+            "std_msgs/Float64", "ros1msg", b"float64 data"))
+        js = w.register_channel("/eps/pinion_angle", "json", w.register_schema(
+            "any", "jsonschema", b"{}"))
+        for i in range(20):
+            w.add_message(r1, 10**9 + i * 10**6, struct.pack("<d", 0.5 * i), 10**9)
+            w.add_message(js, 10**9 + i * 10**6, json.dumps({"data": 0.1 * i}).encode(), 10**9)
+        w.finish()
+    d = draft_signal_map(p)
+    assert d.mapping == {"theta_p": "/eps/pinion_angle:data"}
+    assert d.unmatched == ("/legacy (ros1: not decoded)",)
+    assert d.not_signals == d.unmatched
