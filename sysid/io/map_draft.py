@@ -62,7 +62,8 @@ PLACE_WORDS: Mapping[str, str] = {
     **dict.fromkeys(("pinion", "pin", "pn", "pinon"), "pinion"),
     **dict.fromkeys(("motor", "mot", "mtr", "assist", "emotor", "rotor"), "motor"),
     **dict.fromkeys(("tbar", "tb", "torsionbar", "torsion", "column", "col"), "tbar"),
-    **dict.fromkeys(("handwheel", "hw", "sw", "steeringwheel", "wheel", "hwheel"), "wheel"),
+    **dict.fromkeys(("handwheel", "hw", "sw", "steeringwheel", "wheel", "hwheel", "whl",
+                     "stw"), "wheel"),
     **dict.fromkeys(("steer", "steering", "str", "strg"), "steer"),
     **dict.fromkeys(("rack", "load", "disturbance", "dist"), "rack"),
     **dict.fromkeys(("arm", "driver", "hand", "drv"), "arm"),
@@ -292,6 +293,9 @@ def _candidate(src: LogSource) -> SignalGuess | None:
     if note == "motor":
         review = ("motor-side: the pinion is the motor over the gear, multiply scale by "
                   "1/i_mot")
+    elif signal == "M_mot" and "assist" in reading.words:
+        review = ("an assist torque may be stated at the pinion (i_mot * M_mot): if so, "
+                  "multiply scale by 1/i_mot")
     elif note == "force":
         review = ("a rack force: M_d is the rack torque at the pinion (N·m), multiply scale "
                   "by the pinion radius (m)")

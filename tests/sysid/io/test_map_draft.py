@@ -308,3 +308,69 @@ def test_an_undecodable_mcap_channel_is_listed_not_fatal(tmp_path):
     assert d.mapping == {"theta_p": "/eps/pinion_angle:data"}
     assert d.unmatched == ("/legacy (ros1: not decoded)",)
     assert d.not_signals == d.unmatched
+
+
+_PLACES = {"pinion": ("Pinion", "pin_", "PN"), "motor": ("Motor", "mot_", "MTR"),
+           "tbar": ("TorsionBar", "tbar_", "Column"), "wheel": ("SteeringWheel", "hw_", "SW")}
+_QUANTITIES = {"angle": ("Angle", "ang", "Pos", "position"),
+               "speed": ("Speed", "vel", "Velocity", "rate"),
+               "torque": ("Torque", "trq", "Tq", "moment")}
+_UNIT_FACTORS = {"angle": (("deg", math.pi / 180.0), ("rad", 1.0), ("mrad", 1e-3)),
+                 "speed": (("deg/s", math.pi / 180.0), ("dps", math.pi / 180.0),
+                           ("rad/s", 1.0), ("rpm", math.pi / 30.0)),
+                 "torque": (("Nm", 1.0), ("N·m", 1.0), ("mNm", 1e-3), ("cNm", 1e-2),
+                            ("kNm", 1e3))}
+#: (place, quantity) -> the signal a name of them means (model of section II-A)
+_MEANS = {("pinion", "angle"): "theta_p", ("pinion", "speed"): "omega_p",
+          ("motor", "angle"): "theta_p", ("motor", "speed"): "omega_p",
+          ("motor", "torque"): "M_mot", ("tbar", "torque"): "M_tb",
+          ("wheel", "angle"): "theta_s", ("wheel", "speed"): "omega_s"}
+
+
+def _spelled_names():
+    for (place, quantity), signal in _MEANS.items():
+        for i, p in enumerate(_PLACES[place]):
+            for j, q in enumerate(_QUANTITIES[quantity]):
+                unit, factor = _UNIT_FACTORS[quantity][(i + j) % len(_UNIT_FACTORS[quantity])]
+                style = (i + j) % 3
+                pq = f"{p}{q}" if q[0].isupper() or p.endswith("_") else f"{p}_{q}"
+                name = (f"{pq}_{unit}" if style == 0 and "/" not in unit
+                        else f"{pq} [{unit}]" if style == 1 else f"{pq}({unit})")
+                yield name, signal, factor, place == "motor" and signal != "M_mot"
+
+
+@pytest.mark.parametrize("name,signal,factor,motor", list(_spelled_names()))
+def test_every_synonym_and_unit_spelling(tmp_path, name, signal, factor, motor):
+    """Each place word x quantity word x unit, in suffix and bracket styles, drafts to the
+    signal it means with the unit's factor to SI (motor-side: marked, i_mot not guessed)."""
+    p = _write_csv(tmp_path / "s.csv", {"t": [0.0, 0.001], name: [1.0, 2.0]})
+    g = draft_signal_map(p)[signal]
+    assert g.source == name
+    assert g.scale == pytest.approx(factor, rel=1e-15)
+    assert (g.review is not None and "1/i_mot" in g.review) == motor
+
+
+def test_parquet_decimal_comma_csv_and_mat73(tmp_path, known):
+    import h5py
+
+    cols = _common_names(known.iloc[:300])
+    del cols["note"]
+    pd.DataFrame(cols).to_parquet(tmp_path / "x.parquet")
+    pd.DataFrame(cols).to_csv(tmp_path / "x.csv", sep=";", decimal=",", index=False,
+                              float_format="%.17g")
+    with h5py.File(tmp_path / "x.mat", "w") as f:
+        for k in ("Time", "PinionAngle_deg", "MotTrq_Nm", "tbar_torque"):
+            f[k] = np.asarray(cols[k])[None, :]  # MATLAB's 1 x N, stored reversed
+    want = known["theta_p"].iloc[:300].to_numpy()
+    for name in ("x.parquet", "x.csv", "x.mat"):
+        d = draft_signal_map(tmp_path / name)
+        assert d.mapping["theta_p"] == {"source": "PinionAngle_deg", "scale": math.pi / 180}
+        assert d.fit_ready, name
+        rec = sysid.load(tmp_path / name, signals=d.mapping)
+        np.testing.assert_allclose(rec.signals["theta_p"], want, rtol=1e-13, atol=1e-15)
+
+
+def test_an_assist_torque_is_marked(tmp_path):
+    p = _write_csv(tmp_path / "a.csv", {"t": [0.0, 0.001], "AssistTorque_Nm": [1.0, 2.0]})
+    g = draft_signal_map(p)["M_mot"]
+    assert g.source == "AssistTorque_Nm" and "1/i_mot" in g.review
