@@ -24,10 +24,10 @@ topics and fields): PinionAngle_deg, pinion_speed[deg/s], MotTrq_Nm, tbar_torque
 become theta_p, omega_p, M_mot, M_tb with the scale to SI; each entry's comment says why.
 Check every guess; a motor-side angle needs its scale divided by i_mot (marked CHECK).
 
-exit status: 0 the map holds what a fit needs (M_mot, one of theta_p / omega_p / M_tb,
-and a time base for tables and .mat files); 3 it does not (the map is still printed or
-written, the reason on stderr); 2 bad input (a file that is not a readable log, logs
-that need different maps).
+exit status: 0 the map holds what a fit needs (M_mot, or theta_p_ref of a closed loop;
+one of theta_p / omega_p / M_tb; a time base for tables and .mat files); 3 it does not
+(the map is still printed or written, the reason on stderr); 2 bad input (a file that
+is not a readable log, logs that need different maps).
 """
 
 

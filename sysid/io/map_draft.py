@@ -27,7 +27,8 @@ __all__ = ["MapDraft", "SignalGuess", "draft_signal_map", "read_name"]
 #: Canonical signals a draft looks for, in the order a map lists them.
 SIGNALS = ("M_mot", "theta_p", "omega_p", "M_tb", "theta_p_ref", "omega_s", "theta_s",
            "M_d", "M_arm", "M_tb_ref")
-#: Outputs of the fitted channels G23, G33, G43; a fit needs M_mot and one of them.
+#: Outputs of the fitted channels G23, G33, G43; a fit needs one of them and an input:
+#: M_mot, or the reference theta_p_ref of a closed loop (the reference method).
 FIT_OUTPUTS = ("theta_p", "omega_p", "M_tb")
 
 _PI = math.pi
@@ -426,8 +427,9 @@ class MapDraft:
         """Why a fit cannot run on the map as drafted (empty when it can)."""
         found = {g.signal for g in self.guesses}
         out = []
-        if "M_mot" not in found:
-            out.append("no motor torque M_mot (the plant input)")
+        if not found & {"M_mot", "theta_p_ref"}:
+            out.append("no input: neither the motor torque M_mot nor a closed loop's "
+                       "reference theta_p_ref")
         if not found & set(FIT_OUTPUTS):
             out.append("none of the fitted outputs theta_p, omega_p, M_tb")
         if self.format in ("csv", "parquet", "mat", "mat73") and self.time is None:
@@ -436,7 +438,8 @@ class MapDraft:
 
     @property
     def fit_ready(self) -> bool:
-        """Whether the map holds what a fit needs: M_mot, one output and a time base."""
+        """Whether the map holds what a fit needs: an input (M_mot, or theta_p_ref of a
+        closed loop), one of the outputs theta_p, omega_p, M_tb, and a time base."""
         return not self.problems
 
     @property

@@ -81,7 +81,7 @@ def test_json_summary(tmp_path, capsys, known):
 def test_not_a_steering_log_exits_3_with_its_variables_listed(capsys):
     code, out, err = _run(capsys, DATASETS / "real" / "MultisineTypeA.mat")
     assert code == 3
-    assert "no motor torque M_mot" in err and len(err.splitlines()) == 1
+    assert "neither the motor torque M_mot nor" in err and len(err.splitlines()) == 1
     for var in ("theta_mx", "iq_adx", "omega_max"):
         assert f'#   "{var}"' in out
     assert tomllib.loads(out) == {"time": "time"}

@@ -374,3 +374,18 @@ def test_an_assist_torque_is_marked(tmp_path):
     p = _write_csv(tmp_path / "a.csv", {"t": [0.0, 0.001], "AssistTorque_Nm": [1.0, 2.0]})
     g = draft_signal_map(p)["M_mot"]
     assert g.source == "AssistTorque_Nm" and "1/i_mot" in g.review
+
+
+@pytest.mark.parametrize("columns,ready", [
+    (("PinionAngle_deg",), False),                      # an output, no input
+    (("MotTrq_Nm",), False),                            # an input, no output
+    (("MotTrq_Nm", "tbar_torque"), True),
+    (("steer_ang_ref_deg", "PinionAngle_deg"), True),   # closed loop: the reference method
+])
+def test_what_a_fit_needs(tmp_path, columns, ready):
+    p = _write_csv(tmp_path / "n.csv", {"t": [0.0, 0.001], **{c: [1.0, 2.0] for c in columns}})
+    assert draft_signal_map(p).fit_ready is ready
+    q = _write_csv(tmp_path / "no_time.csv", {c: [1.0, 2.0] for c in columns})
+    d = draft_signal_map(q)
+    assert not d.fit_ready and any("no time base" in r for r in d.problems)
+    assert "# time: no time column found" in d.to_toml()
