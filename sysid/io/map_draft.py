@@ -221,7 +221,7 @@ class SignalGuess:
         return self.source if self.scale == 1.0 else {"source": self.source, "scale": self.scale}
 
 
-def _exact_name(src: LogSource, reading: NameReading) -> str | None:
+def _exact_name(src: LogSource) -> str | None:
     """The canonical name a source carries itself (a column ``theta_p``, a field ``M_mot``,
     a topic ``/steering/M_mot`` with a ``value``/``data`` field), or None."""
     canon = {s.replace("_", "").lower(): s for s in SIGNALS}
@@ -261,7 +261,7 @@ def _candidate(src: LogSource) -> SignalGuess | None:
     reading = read_name(src.label)
     unit_text = src.unit or reading.unit
     unit = read_unit(unit_text)
-    exact = _exact_name(src, reading)
+    exact = _exact_name(src)
     if exact is not None:
         signal, score, note = exact, EXACT_SCORE, None
         quantity = _QUANTITY_OF.get(exact, "torque")
