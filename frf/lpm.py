@@ -64,6 +64,11 @@ MAX_CONDITION = 1e8
 #: (measured on a log sweep stopped at 93 %: relative error 2e-6 at a factor 2.8, 1e-4 at
 #: 490, 4e-3 at 2.5e6).
 MAX_VARIANCE_INFLATION = 2.0
+#: Lines below this many half-widths from DC carry no estimate: a response that varies like
+#: 1/f or 1/f² (an integrating channel) is not a low-degree polynomial across a window that
+#: is not narrow against its frequency (measured on an EPAS plant, 120 s, n = 12: parameter
+#: errors 5e-4 with lines from 0.15 Hz, 2e-4 from k = 5.6 n, 5e-5 from k = 9.3 n).
+MIN_LINE_OVER_HALF_WIDTH = 8
 
 
 @dataclass(frozen=True, eq=False)
@@ -243,7 +248,7 @@ def local_polynomial(
     gain = np.sum(np.abs(influence) ** 2, axis=1)  # ‖a_k‖²
     inflation = gain / _without_transient(K, order)
     solved = good.copy()  # a finite estimate; `good`: also resolved from the transient
-    good &= inflation <= MAX_VARIANCE_INFLATION
+    good &= (inflation <= MAX_VARIANCE_INFLATION) & (centres >= MIN_LINE_OVER_HALF_WIDTH * n)
     G = np.where(solved[None], theta[..., 0], np.nan)
     cov = sigma * np.where(good, gain, 0.0)[None, None, :]
     var = np.where(good[None], np.real(np.einsum("iic->ic", cov)), np.inf)
@@ -257,6 +262,7 @@ def local_polynomial(
                 "noise_windows": int(noise_windows), "window_hz": (2 * n + 1) * fs_ / N,
                 "unresolved_lines": int(np.count_nonzero(~good)),
                 "max_variance_inflation": MAX_VARIANCE_INFLATION,
+                "min_line_over_half_width": MIN_LINE_OVER_HALF_WIDTH,
                 "method": "local polynomial (Pintelon et al. 2010): FRF and transient as "
                           "degree-R polynomials over 2n+1 lines of one DFT of the record"}
     h = FRF(freq, G[:, None, :], coherence=coh[:, None, :], n_averages=1,

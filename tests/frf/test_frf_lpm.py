@@ -52,7 +52,8 @@ def test_stopped_sweep_lines_the_transient_hides_are_flagged():
     ok = np.isfinite(h.response_variance[0, 0])
     f_end = 0.1 * np.exp(k * t[-1])
     assert not ok[h.freq_hz > f_end].any()  # nothing excited there, nothing resolved
-    assert ok[(h.freq_hz > 0.5) & (h.freq_hz < 0.6 * f_end)].all()
+    # resolved from 8 half-widths above DC (0.52 Hz here) to where the sweep's end hides it
+    assert ok[(h.freq_hz > 0.6) & (h.freq_hz < 0.6 * f_end)].all()
     rel = np.abs(h.response[0, 0, ok] / G(h.freq_hz[ok]) - 1)
     assert rel.max() < 1e-4
     assert h.settings["unresolved_lines"] == np.count_nonzero(~ok)

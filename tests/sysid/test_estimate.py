@@ -77,7 +77,8 @@ def test_the_default_estimate_is_the_local_polynomial_one():
     np.testing.assert_allclose(inside.response, 2.0, rtol=1e-9)
     lo, hi = h.settings["band_hz"]
     assert inside.freq_hz[0] == lo and inside.freq_hz[-1] == hi
-    assert lo < 1.0 and hi > 12.0  # the sweep's 0.3-20 Hz, less what its ends hide
+    # the sweep's 0.3-20 Hz, from 8 half-widths (96 lines: 3.2 Hz on 30 s) to what its end hides
+    assert lo == pytest.approx(96 / 30.0) and hi > 12.0
     assert np.all(h.dof[h.excited] >= h.settings["dof_local"])
 
 
