@@ -71,6 +71,7 @@ from sysid.identification.greybox import Sampling
 from sysid.identification.routes import (
     STEERING_LOOP_CHANNELS,
     NodeRatios,
+    controller_model,
     controller_pair,
     indirect_fit_data,
 )
@@ -698,8 +699,12 @@ def estimate(
     from sysid.controllers import from_spec
     from sysid.controllers.base import Controller
 
-    ctrl = spec if isinstance(spec, Controller) else from_spec(spec)
     disc = _file_meta(recording).get("controller_discretization")
+    where = "log metadata" if disc else "default"
+    if isinstance(spec, Mapping) and "discretization" in spec:  # stated with the gains
+        spec = dict(spec)
+        disc, where = spec.pop("discretization"), "gains file"
+    ctrl = spec if isinstance(spec, Controller) else from_spec(spec)
     dt_c, how = 1.0 / fs, "euler"
     if disc:
         d = json.loads(disc) if isinstance(disc, str) else dict(disc)
@@ -708,11 +713,23 @@ def estimate(
         raise FitError(f"{meta.source}: closed-loop fit needs a position controller "
                        f"(reference theta_p_ref), got {ctrl.name} tracking {ctrl.reference}")
     _require(recording, [REFERENCE, *PLANT_OUTPUTS], "the closed-loop (indirect) fit")
+    # the controller model checked against the logged M_mot (the Euler form that ran)
+    run, _ = _contiguous(recording)
+    logged = INPUT in run.names and abs(dt_c * fs - 1.0) < 1e-9
+    model = controller_model(
+        ctrl, np.column_stack([_signal(run, n) for n in (REFERENCE, *PLANT_OUTPUTS)])
+        if logged else None, _signal(run, INPUT) if logged else None, dt_c, how, where)
+    if model["method"] != how or model["matched"] is False:
+        log.warning("%s: the controller model %s (dt %g s) reproduces the logged M_mot to "
+                    "%s; the routes take %s", meta.source, how, dt_c, model["m_mot_residual"],
+                    model["method"])
+    how = model["method"]
     h = estimate_frf(recording, method="reference", outputs=PLANT_OUTPUTS, **kw)
     sampling = _with_kernel(sampling, h)
     band_hz = None if h.settings["band_hz"] is None else tuple(h.settings["band_hz"])
     info.update(input=REFERENCE, rack_torque=False, frf=dict(h.settings),
-                controller=ctrl.to_spec(), controller_discretization={"dt": dt_c, "method": how})
+                controller=ctrl.to_spec(), controller_discretization={"dt": dt_c, "method": how},
+                controller_model=model)
     names = {(o, REFERENCE): f"{o}/{REFERENCE}" for o in PLANT_OUTPUTS}
     closed = FitData.from_frf(
         _in_band(h, band_hz, meta.source), names, common_grid=True, source=meta.source,

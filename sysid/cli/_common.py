@@ -260,11 +260,22 @@ def resolve_system(system: str | None, params_file: str | None):
     return system, presets.parameters_for(system)
 
 
+#: Controller options a gains file may give beside beta0..beta3 (and alpha1p).
+GAINS_OPTIONS = ("omega_filter_hz", "reference_derivatives", "reference_filter_T")
+
+
 def load_gains(text: str) -> Any:
     """The controller of a closed-loop log from ``--gains``: ``epas``/``ffb`` (Table II), or a
     TOML/JSON file holding a controller spec (``type = ...``) or the gains beta0..beta3
-    (and alpha1p for static torque feedback); a spec dict or a controller object."""
-    from sysid.controllers import ClassicalPosition, StaticTorqueFeedback
+    (and alpha1p for static torque feedback) with the options of :data:`GAINS_OPTIONS`.
+
+    Returns a controller object (``epas``/``ffb``) or a spec dict for ``from_spec``, every
+    option of the file kept. A ``discretization`` table (``dt`` in s, ``method``
+    ``"euler"`` or ``"euler_updated"``), at the top or beside the gains, says how the ECU
+    ran the controller; it stays in the spec as ``"discretization"`` for
+    :func:`sysid.estimate`, which takes it over the log's metadata.
+    """
+    from sysid.controllers import ClassicalPosition
     from sysid.system.presets import FFB_OMEGA_FILTER_HZ, gains_for
 
     if text.lower() in ("epas", "ffb"):
@@ -279,22 +290,27 @@ def load_gains(text: str) -> Any:
         doc = json.loads(raw) if path.suffix.lower() == ".json" else tomllib.loads(raw)
     except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ParameterError(f"--gains {path}: cannot parse ({exc})") from None
+    disc = doc.get("discretization")
     if "controller" in doc and isinstance(doc["controller"], dict):
         doc = doc["controller"]
-    if "type" in doc:
-        return doc  # a spec, built by from_spec
+    doc = dict(doc)
+    disc = doc.pop("discretization", disc)
+    if disc is not None and not isinstance(disc, dict):
+        raise ParameterError(f"--gains {path}: discretization: expected a table with dt and "
+                             f"method, got {disc!r}")
     if "gains" in doc and isinstance(doc["gains"], dict):
-        doc = {**doc["gains"], **{k: v for k, v in doc.items() if k != "gains"}}
-    betas = ("beta0", "beta1", "beta2", "beta3")
-    if not all(b in doc for b in betas):
-        raise ParameterError(
-            f"--gains {path}: expected a controller spec with 'type' or the gains {betas}, "
-            f"found keys {sorted(doc)}"
-        )
-    opts = {k: doc[k] for k in ("omega_filter_hz", "reference_derivatives") if k in doc}
-    if "alpha1p" in doc:
-        return StaticTorqueFeedback(**{b: doc[b] for b in betas}, alpha1p=doc["alpha1p"], **opts)
-    return ClassicalPosition(**{b: doc[b] for b in betas}, **opts)
+        doc = {**doc.pop("gains"), **doc}
+    if "type" not in doc:
+        betas = ("beta0", "beta1", "beta2", "beta3")
+        if not all(b in doc for b in betas):
+            raise ParameterError(
+                f"--gains {path}: expected a controller spec with 'type' or the gains "
+                f"{betas}, found keys {sorted(doc)}"
+            )
+        keep = (*betas, *GAINS_OPTIONS) + (("alpha1p",) if "alpha1p" in doc else ())
+        doc = {"type": "static_torque_feedback" if "alpha1p" in doc else "classical",
+               **{k: doc[k] for k in keep if k in doc}}
+    return doc if disc is None else {**doc, "discretization": dict(disc)}
 
 
 def add_fit_options(p: Any) -> None:

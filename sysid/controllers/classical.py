@@ -27,6 +27,8 @@ from sysid.system.parameters import SteeringParameters
 
 #: W_f time constant of Table IV (a 15 Hz first-order derivative filter), s.
 DEFAULT_REFERENCE_FILTER_T = 0.0106
+#: How an ECU may run the Euler form (:meth:`ClassicalPosition.euler_matrices`).
+EULER_METHODS = ("euler", "euler_updated")
 
 
 def _finite(name: str, value: Any) -> float:
@@ -193,6 +195,66 @@ class ClassicalPosition(Controller):
             D2[0, 0] += b3
         D0[0, 3] += self.alpha1p_value
         return Realization(A, B, C, D0, D1, D2, reference="theta_p_ref", state_names=tuple(names))
+
+    def euler_matrices(self, dt: float = 1e-3, method: str = "euler", *,
+                       derivative_inputs: bool = False
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(A_d, B_d, C_d, D_d) of the controller as an ECU executes it at step ``dt``.
+
+        Inputs [θp,ref, θp, ωp, M_tb] (with ``derivative_inputs`` the exact θ̇p,ref and
+        θ̈p,ref after θp,ref), output M_mot; x[k+1] = A_d x[k] + B_d v[k],
+        u[k] = C_d x[k] + D_d v[k].
+
+        ``method``:
+
+        * ``"euler"`` — explicit Euler of :meth:`realization` (Remark 3.1): M_mot[k]
+          from the states before their update, x[k+1] = x[k] + dt·ẋ[k];
+        * ``"euler_updated"`` — the same Euler updates, but the error integral and
+          the low-passed ω_p are updated with the current sample before M_mot[k] is
+          formed (``I += dt·e; u = β0·I + ...``); the derivative terms (β2 θ̇p,ref,
+          β3 θ̈p,ref, β3 d/dt ω̂p) are the same increments. On the output this is
+          ``dt·C_l·ẋ[k]`` more, C_l = [β0, −β2] on the integral and the ω̂p state.
+
+        The two differ by one sample on the β0 and β2 paths (7° of phase at 20 Hz,
+        1 kHz): fitting a plant through the wrong one biases J_p and b_p by tens of %.
+
+        Raises
+        ------
+        ParameterError
+            An unknown method, a non-positive ``dt``, or a controller without a
+            state-space form (:meth:`improper_message`).
+
+        References
+        ----------
+        Eq. (3); Remark 3.1 (Euler at h = 1 ms).
+
+        Examples
+        --------
+        >>> from sysid.system.presets import FFB_GAINS
+        >>> c = ClassicalPosition.from_gains(FFB_GAINS, omega_filter_hz=15.0,
+        ...                                  reference_derivatives="filtered")
+        >>> A, B, C, D = c.euler_matrices(1e-3)
+        >>> A2, B2, C2, D2 = c.euler_matrices(1e-3, "euler_updated")
+        >>> round(float(D2[0, 0] - D[0, 0]), 12)    # β0·dt more on the reference (the integral)
+        0.015
+        """
+        from sysid.system.loops import euler
+
+        if method not in EULER_METHODS:
+            raise ParameterError(f"method: expected one of {EULER_METHODS}, got {method!r}")
+        if not dt > 0 or not math.isfinite(dt):
+            raise ParameterError(f"dt: expected a positive sample time in s, got {dt!r}")
+        A, B, C, D, _ = self._matrices(derivative_inputs)
+        Ad, Bd, Cd, Dd = euler(A, B, C, D, dt)
+        if method == "euler_updated" and A.size:
+            names = self.realization().state_names
+            Cl = np.zeros((1, len(names)))
+            Cl[0, names.index("int_e")] = self.beta0
+            if "omega_p_filt" in names:
+                Cl[0, names.index("omega_p_filt")] = -self.beta2
+            Cd = Cd + dt * Cl @ A
+            Dd = Dd + dt * Cl @ B
+        return Ad, Bd, Cd, Dd
 
     def improper_message(self, *, derivative_inputs: bool) -> str:
         """Why :meth:`state_space` fails, with every option that fixes it, in one message.

@@ -407,6 +407,10 @@ class FitResult:
             "cost_per_file": {k: _finite_or_none(v)
                               for k, v in diag.cost_per_file.items()},
         }
+        info = dict(getattr(self.data[0], "info", None) or {}) if self.data else {}
+        if "route" in info:  # closed loop: the route and the controller model it took
+            out["route"] = info["route"]
+            out["controller_model"] = json_safe(thawed(info.get("controller_model")))
         if self.direct is not None:
             out["direct_closed_loop"] = self.direct.summary()
         return out

@@ -30,7 +30,9 @@ __all__ = [
     "STEERING_LOOP_CHANNELS",
     "ClosedLoopGreyBox",
     "NodeRatios",
+    "controller_model",
     "controller_pair",
+    "controller_residual",
     "indirect_fit_data",
     "indirect_response",
 ]
@@ -42,6 +44,9 @@ STEERING_LOOP_CHANNELS = {
     "G43": "M_tb/theta_p_ref",
 }
 STEERING_INPUT_CHANNEL = "M_mot/theta_p_ref"
+#: The routes as recorded in ``FitData.info["route"]`` (with ``info["controller_model"]``).
+INDIRECT_ROUTE = "indirect: G = T / (C_r - C_y T)"
+DIRECT_ROUTE = "direct: y/r = G C_r / (1 + C_y G)"
 
 ControllerPair = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
@@ -51,17 +56,179 @@ def controller_pair(controller: Any, dt: float | None = 1e-3, method: str = "eul
     """(C_r, C_y) of a :mod:`sysid.controllers` controller as a function of ``freq_hz``.
 
     ``dt`` None: the continuous controller; else its discrete form (``method``,
-    the rig's explicit Euler by default).
+    the rig's explicit Euler by default; ``"euler_updated"``: the Euler form whose
+    integral and ω_p low-pass are updated before the output,
+    :meth:`~sysid.controllers.ClassicalPosition.euler_matrices`).
+
+    Examples
+    --------
+    >>> from sysid.controllers import ClassicalPosition
+    >>> c = ClassicalPosition(beta0=15, beta1=5, beta2=0.325, beta3=0.00035,
+    ...                       omega_filter_hz=15.0, reference_derivatives="filtered")
+    >>> f = np.array([1.0, 10.0])
+    >>> C_r, C_y = controller_pair(c)(f)
+    >>> C_r2, C_y2 = controller_pair(c, method="euler_updated")(f)
+    >>> bool(np.allclose(C_r2 - C_r, 15 * 1e-3))  # β0·dt·z/(z-1) - β0·dt/(z-1)
+    True
     """
     from sysid.controllers.base import Controller, two_dof_response
 
     if not isinstance(controller, Controller):
         raise ParameterError(f"controller: expected a sysid controller, got {controller!r}")
+    if dt is not None and method == "euler_updated":
+        if not hasattr(controller, "euler_matrices"):
+            raise ParameterError(
+                f"method 'euler_updated': defined for the classical controllers, got "
+                f"{controller.name}")
+
+        def updated(freq_hz: np.ndarray):
+            return _euler_updated_pair(controller, freq_hz, dt)
+
+        return updated
 
     def pair(freq_hz: np.ndarray):
         return two_dof_response(controller, freq_hz, dt=dt, method=method)
 
     return pair
+
+
+def _euler_updated_pair(controller: Any, freq_hz: np.ndarray, dt: float):
+    """(C_r, C_y) of ``controller.euler_matrices(dt, "euler_updated")`` at z = e^{jωdt}."""
+    from sysid.system.loops import transfer_matrix
+    from sysid.system.model import check_freq_hz
+
+    f = check_freq_hz(freq_hz)
+    derivative_inputs = not controller.realization().is_proper
+    A, B, C, D = controller.euler_matrices(dt, "euler_updated",
+                                           derivative_inputs=derivative_inputs)
+    z = np.exp(2j * np.pi * f * dt)
+    H = transfer_matrix(A, B, C, D, z)[:, 0].T if A.shape[0] else \
+        np.repeat(D.T, f.size, axis=1).astype(complex)
+    if derivative_inputs:
+        s = 2j * np.pi * f
+        return H[0] + s * H[1] + s**2 * H[2], -H[3:]
+    return H[0], -H[1:]
+
+
+def controller_residual(controller: Any, signals: np.ndarray, m_mot: np.ndarray, dt: float,
+                        method: str = "euler") -> float:
+    """How well a discrete controller reproduces a logged M_mot: ‖û − u‖ / ‖u‖.
+
+    û is the controller's Euler form (``method``, :func:`controller_pair`) run over the
+    logged [θp,ref, θp, ωp, M_tb] from rest; the relative RMS difference is 0 (to
+    rounding) when the model is the controller that ran, whatever the plant or the
+    noise, since the controller sees exactly what was logged.
+
+    Parameters
+    ----------
+    controller : ClassicalPosition or StaticTorqueFeedback
+        A proper controller (filtered ω_p and reference derivatives).
+    signals : ndarray (n, 4)
+        θp,ref, θp, ωp, M_tb on the controller's grid.
+    m_mot : ndarray (n,)
+        The logged motor torque.
+    dt : float
+        The controller's step, s (the log's sample time).
+    method : {"euler", "euler_updated"}
+
+    Returns
+    -------
+    float
+        NaN when the controller has no Euler form to run (improper, or not classical).
+
+    Examples
+    --------
+    >>> import scipy.signal
+    >>> from sysid.controllers import ClassicalPosition
+    >>> c = ClassicalPosition(beta0=15, beta1=5, beta2=0.325, beta3=0.00035,
+    ...                       omega_filter_hz=15.0, reference_derivatives="filtered")
+    >>> v = np.cumsum(np.random.default_rng(0).standard_normal((2000, 4)), axis=0) * 1e-3
+    >>> _, u, _ = scipy.signal.dlsim((*c.euler_matrices(1e-3), 1e-3), v)
+    >>> controller_residual(c, v, u[:, 0], 1e-3) < 1e-12
+    True
+    >>> controller_residual(c, v, u[:, 0], 1e-3, "euler_updated") > 1e-4
+    True
+    """
+    import scipy.signal
+
+    if not hasattr(controller, "euler_matrices") or not controller.realization().is_proper:
+        return float("nan")
+    u = np.asarray(m_mot, dtype=float)
+    A, B, C, D = controller.euler_matrices(dt, method)
+    if A.shape[0]:
+        _, uh, _ = scipy.signal.dlsim((A, B, C, D, dt), np.asarray(signals, dtype=float))
+        uh = uh[:, 0]
+    else:
+        uh = np.asarray(signals, dtype=float) @ D[0]
+    norm = float(np.linalg.norm(u))
+    return float(np.linalg.norm(uh - u) / norm) if norm > 0 else float("nan")
+
+
+#: Relative M_mot residual under which a controller model counts as the one that ran.
+CONTROLLER_MATCH_TOLERANCE = 1e-6
+
+
+def controller_model(controller: Any, signals: np.ndarray | None, m_mot: np.ndarray | None,
+                     dt: float, method: str, source: str) -> dict[str, Any]:
+    """The discrete controller model a closed-loop route takes, checked against M_mot.
+
+    The declared ``method`` is kept when it reproduces the logged M_mot
+    (:func:`controller_residual` at most :data:`CONTROLLER_MATCH_TOLERANCE`, or when
+    nothing can be checked); otherwise the Euler form that reproduces it best is
+    taken, if it does so at least ten times better than the declared one. The
+    routes then invert (indirect) or close (direct) the loop with the controller
+    that ran: a one-sample difference on the integral and the ω_p low-pass alone
+    biased J_p by +36 % and b_p by +22 % on a noise-free FFb sweep.
+
+    Parameters
+    ----------
+    controller : Controller
+    signals : ndarray (n, 4) or None
+        Logged θp,ref, θp, ωp, M_tb (None: no check).
+    m_mot : ndarray (n,) or None
+        Logged M_mot (None: no check).
+    dt : float
+        Controller step, s; checked only when it is the log's step (the caller's
+        ``signals`` are on the controller's grid).
+    method : str
+        The declared discretization.
+    source : str
+        Where ``dt`` and ``method`` came from (``"gains file"``, ``"log metadata"``,
+        ``"default"``).
+
+    Returns
+    -------
+    dict
+        JSON-safe: ``type``, ``label``, the spec, ``dt``, ``method``,
+        ``declared_method``, ``source``, ``m_mot_residual`` per method checked (None
+        when not checked), ``matched`` (True/False, None when not checked).
+
+    Examples
+    --------
+    >>> from sysid.controllers import ClassicalPosition
+    >>> c = ClassicalPosition(beta0=15, beta1=5, beta2=0.325, beta3=0.00035)
+    >>> m = controller_model(c, None, None, 1e-3, "euler", "default")
+    >>> m["method"], m["matched"], m["label"]
+    ('euler', None, 'classical')
+    """
+    from sysid.controllers.classical import EULER_METHODS
+
+    out: dict[str, Any] = {"type": controller.spec_type, "label": controller.label,
+                           "spec": controller.to_spec(), "dt": float(dt), "method": method,
+                           "declared_method": method, "source": source,
+                           "m_mot_residual": None, "matched": None}
+    if signals is None or m_mot is None or not hasattr(controller, "euler_matrices") \
+            or method not in EULER_METHODS:
+        return out
+    res = {m: controller_residual(controller, signals, m_mot, dt, m) for m in EULER_METHODS}
+    if not all(np.isfinite(v) for v in res.values()):
+        return out
+    out["m_mot_residual"] = res
+    best = min(res, key=res.get)
+    if res[method] > CONTROLLER_MATCH_TOLERANCE and res[best] < 0.1 * res[method]:
+        out["method"] = best
+    out["matched"] = bool(res[out["method"]] <= CONTROLLER_MATCH_TOLERANCE)
+    return out
 
 
 def indirect_response(T: np.ndarray, C_r: np.ndarray, C_y: np.ndarray) -> np.ndarray:
@@ -173,8 +340,9 @@ def indirect_fit_data(
             keep &= np.isfinite(v)
         chans.append((plant_ch, G[k], parts[k].coherence, v))
     chans = [ChannelData(ch, f, g, c, v).mask(keep) for ch, g, c, v in chans]
+    closed = dataclasses.replace(closed, info={**closed.info, "route": DIRECT_ROUTE})
     info = dict(closed.info)
-    info["route"] = "indirect: G = T / (C_r - C_y T)"
+    info["route"] = INDIRECT_ROUTE
     info["indirect_max_amplification"] = max_amplification
     info["indirect_points_dropped"] = int(np.count_nonzero(~keep))
     return FitData(tuple(chans), closed.source, "indirect", closed.sampling,
