@@ -23,7 +23,7 @@ import pandas as pd
 import pytest
 
 import sysid
-from sysid.cli._common import load_gains
+from sysid.cli.fit import load_gains  # the --gains reader of sysid fit
 from sysid.controllers import ClassicalPosition, from_spec
 from sysid.identification.pipeline import fit_logs
 from sysid.identification.routes import DIRECT_ROUTE, INDIRECT_ROUTE, controller_residual
