@@ -253,3 +253,31 @@ def test_cli_honours_the_gains_file(tmp_path, capsys):
     for params in (js["parameters"], js["direct_closed_loop"]["parameters"]):
         err = {n: params[n]["value"] / p[n] - 1.0 for n in NAMES}
         assert max(abs(v) for v in err.values()) < 0.01, err
+
+
+def test_estimate_takes_the_form_that_reproduces_m_mot(caplog):
+    # A gains file that states the other Euler order: the stated form misses the logged
+    # M_mot by about 2 %, the routes take the one that reproduces it, and say so.
+    t, r = _sweep(10.0)
+    rec = _recording(_frame(t, r, simulate(_draw(None), r, order="forward")))
+    spec = {**_spec(), "discretization": {"dt": 1e-3, "method": "euler_updated"}}
+    with caplog.at_level("WARNING", logger="sysid.estimation"):
+        data = sysid.estimate(rec, controller=spec)
+    model = data.info["controller_model"]
+    assert (model["declared_method"], model["method"], model["source"]) == \
+        ("euler_updated", "euler", "gains file")
+    res = model["m_mot_residual"]
+    assert res["euler"] < 1e-12 and res["euler_updated"] > 1e-3
+    assert data.info["controller_discretization"] == {"dt": 1e-3, "method": "euler"}
+    assert data.info["route"] == INDIRECT_ROUTE and data.closed.info["route"] == DIRECT_ROUTE
+    assert "the routes take euler" in caplog.text
+
+
+def test_a_controller_that_did_not_run_is_flagged():
+    # The model's W_f time constant differs from the ECU's: no Euler form reproduces M_mot
+    # (residual 0.37), the declared one is kept and matched is False.
+    t, r = _sweep(10.0)
+    rec = _recording(_frame(t, r, simulate(_draw(None), r, T=0.0106)))
+    model = sysid.estimate(rec, controller=_spec(T=0.005)).info["controller_model"]
+    assert model["method"] == "euler" and model["matched"] is False
+    assert min(model["m_mot_residual"].values()) > 0.1
