@@ -11,7 +11,8 @@ spectral            Welch spectra, :func:`estimate` (H1, H2, Hv, sweep; coherenc
 uncertainty         Bendat & Piersol random-error bounds, n_d with overlap
 grid                log-spaced output grid (bin merging), nperseg trade-off
 excitation          start/stop frequency of a recorded sine sweep
-periodic            period-synchronous averaging of multisine responses
+periodic            period-synchronous averaging of multisine responses, BLA
+stepped             stepped-sine harmonic estimation, step detection
 closed_loop         indirect and joint input-output plant FRFs
 errors              typed errors (all subclass ValueError)
 """
@@ -29,7 +30,13 @@ _LAZY = {
     "grid": "frf.grid",
     "periodic": "frf.periodic",
     "spectral": "frf.spectral",
+    "stepped": "frf.stepped",
     "uncertainty": "frf.uncertainty",
+    "Step": "frf.stepped",
+    "detect_steps": "frf.stepped",
+    "estimate_stepped": "frf.stepped",
+    "ExcitationKind": "frf.excitation",
+    "excitation_kind": "frf.excitation",
     "FRFError": "frf.errors",
     "ExcitationBand": "frf.excitation",
     "sweep_band": "frf.excitation",
@@ -39,7 +46,9 @@ _LAZY = {
     "log_grid": "frf.grid",
     "merge_log": "frf.grid",
     "segment_plan": "frf.grid",
+    "detect_period": "frf.periodic",
     "estimate_periodic": "frf.periodic",
+    "PeriodicSpectra": "frf.periodic",
     "periodic_spectra": "frf.periodic",
     "ESTIMATORS": "frf.spectral",
     "Spectra": "frf.spectral",

@@ -1,4 +1,4 @@
-"""Excitation band of a recorded sine sweep.
+"""Excitation band of a recorded sine sweep, and which kind of excitation a record holds.
 
 The phase of a sweep is read from its zero crossings: a Schmitt trigger with
 thresholds ``±hysteresis · A`` (A the 99th percentile of ``|u − mean(u)|``)
@@ -20,7 +20,7 @@ exceeds the threshold, slightly inside the nominal start and stop frequencies
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -29,7 +29,7 @@ import scipy.optimize
 from frf.errors import ConstantInputError, ShapeError
 from frf.inputs import as_input, check_finite, check_fs
 
-__all__ = ["ExcitationBand", "sweep_band"]
+__all__ = ["ExcitationBand", "ExcitationKind", "excitation_kind", "sweep_band"]
 
 
 @dataclass(frozen=True)
@@ -232,3 +232,107 @@ def _fit_law(t: np.ndarray, phase: np.ndarray, t0: float, t1: float) -> tuple[st
     if not best[0] < np.pi / 2 or not np.all(best[2] > 0):
         return "local", float("nan"), float("nan")
     return best[1], float(best[2][0]), float(best[2][1])
+
+
+@dataclass(frozen=True)
+class ExcitationKind:
+    """What kind of excitation a record holds (see :func:`excitation_kind`).
+
+    Attributes
+    ----------
+    kind : str
+        ``"periodic"``, ``"stepped"``, ``"sweep"`` or ``"random"``.
+    period : int or None
+        Samples per period (periodic).
+    steps : tuple
+        The :class:`frf.stepped.Step` s found (stepped; frequencies not refined).
+    evidence : dict
+        The figures the decision rests on (JSON-safe).
+    """
+
+    kind: str
+    period: int | None = None
+    steps: tuple = ()
+    evidence: dict = field(default_factory=dict)
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-safe summary."""
+        return {"kind": self.kind, "period": self.period, "n_steps": len(self.steps),
+                "evidence": dict(self.evidence)}
+
+
+def _rank_correlation(a: np.ndarray, b: np.ndarray) -> float:
+    ra, rb = np.argsort(np.argsort(a)), np.argsort(np.argsort(b))
+    ra, rb = ra - ra.mean(), rb - rb.mean()
+    den = float(np.sqrt((ra @ ra) * (rb @ rb)))
+    return float(ra @ rb) / den if den > 0 else 0.0
+
+
+def excitation_kind(u: Any, fs: float, *, hysteresis: float = 0.2) -> ExcitationKind:
+    """Classify a recorded excitation, to choose the FRF estimator.
+
+    In this order: **periodic** when :func:`frf.periodic.detect_period` finds a
+    period that the record repeats at least twice; **stepped** when
+    :func:`frf.stepped.detect_steps` finds at least two flat steps that cover at
+    least 60 % of the time between the first and the last zero crossing;
+    **sweep** when the per-cycle frequency from the zero crossings (running
+    median of 21) is monotonic in time (Spearman rank correlation above 0.9 in
+    magnitude) over a span of at least 1.5 : 1; **random** otherwise (also
+    for a constant input). A sweep's frequency drifts within every run of
+    cycles, so it is never cut into steps; it does not repeat, so it has no
+    period. About 50 ms for 120 s at 1 kHz.
+
+    Parameters
+    ----------
+    u : array_like, shape (n,)
+    fs : float
+        Sampling rate in Hz.
+    hysteresis : float
+        Schmitt-trigger threshold of the zero crossings, as a fraction of the
+        amplitude.
+
+    Returns
+    -------
+    ExcitationKind
+
+    Examples
+    --------
+    >>> import numpy as np, scipy.signal
+    >>> fs = 200.0
+    >>> t = np.arange(0, 60, 1 / fs)
+    >>> excitation_kind(scipy.signal.chirp(t, 0.5, 60, 20, method="logarithmic"), fs).kind
+    'sweep'
+    >>> excitation_kind(np.random.default_rng(0).standard_normal(t.size), fs).kind
+    'random'
+    """
+    from frf.periodic import detect_period
+    from frf.stepped import crossing_threshold, detect_steps, zero_crossings
+
+    x = as_input(u, "u")
+    fs_ = check_fs(fs)
+    check_finite(x, "u")
+    period = detect_period(x, fs_)
+    if period is not None:
+        return ExcitationKind("periodic", period=period, evidence={
+            "period_s": period / fs_, "n_periods": int(x.size // period)})
+    x = x - x.mean()
+    thr = crossing_threshold(x, hysteresis)
+    if thr == 0.0:
+        return ExcitationKind("random", evidence={"reason": "constant input"})
+    tc = zero_crossings(x, thr)
+    if tc.size < 12:
+        return ExcitationKind("random", evidence={"n_crossings": int(tc.size)})
+    steps = detect_steps(x, fs_, hysteresis=hysteresis, refine=False)
+    covered = sum(s.stop - s.start for s in steps) / max(tc[-1] - tc[0], 1.0)
+    evidence: dict[str, Any] = {"n_steps": len(steps), "step_coverage": float(covered)}
+    if len(steps) >= 2 and covered >= 0.6:
+        return ExcitationKind("stepped", steps=steps, evidence=evidence)
+    f = fs_ / (tc[2:] - tc[:-2])
+    pad = np.pad(f, 10, mode="edge")
+    med = np.median(np.lib.stride_tricks.sliding_window_view(pad, 21), axis=1)
+    rho = _rank_correlation(tc[1:-1], med)
+    lo, hi = np.percentile(med, [5.0, 95.0])
+    evidence |= {"rank_correlation": rho, "f_p5_hz": float(lo), "f_p95_hz": float(hi)}
+    if abs(rho) > 0.9 and hi >= 1.5 * lo:
+        return ExcitationKind("sweep", evidence=evidence)
+    return ExcitationKind("random", evidence=evidence)

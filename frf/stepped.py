@@ -1,0 +1,404 @@
+"""Stepped-sine excitation: finding the steps and one harmonic estimate per step.
+
+A stepped sine holds one frequency for a while, then jumps to the next. Per
+step (Pintelon & Schoukens, *System Identification*, 2nd ed., §2.6):
+
+1. **Finding the steps** (:func:`detect_steps`). Zero crossings between the
+   flips of a Schmitt trigger (thresholds ±``hysteresis`` · A, A the 99th
+   percentile of |u − mean u|, raised above the noise by
+   :func:`crossing_threshold`) give one frequency estimate per two full cycles,
+   f_i = 2 fs / (t_{i+4} − t_i), after dropping crossing pairs that noise
+   adds around a slow crossing. A running median over five of them is cut where a
+   value leaves the mean of its run by more than ``tol`` (relative); a run is a step
+   when it holds at least ``min_cycles`` cycles and is *flat*: the medians of
+   its first and last thirds differ by less than tol / 3. A sweep forms runs
+   that drift and is never cut into steps. The step's frequency is the number
+   of cycles over their duration, refined by a least-squares fit of
+   [cos, sin, 1] to the step (a bounded scalar search over the frequency).
+2. **Settling** (:func:`estimate_stepped`). The first ``settle_s`` seconds of
+   each step are skipped; by default max(20 % of the step, 3 periods). The
+   kept part is cut into its whole periods P (boundaries at rounded multiples
+   of fs/f, so a period holds ⌊fs/f⌋ or ⌈fs/f⌉ samples).
+3. **Harmonic estimation**. In each period p, a least-squares fit of
+   [cos ωt, sin ωt, 1] (t from the start of the kept part, ω = 2πf) to u and to
+   every y gives the phasors U_p, Y_ip (x ≈ Re(X e^{jωt}) + c). Then
+   Ĝ_i = Ȳ_i / Ū, and from the residuals R_ip = Y_ip − Ĝ_i U_p the noise
+   covariance across outputs Cov(Ĝ_i, Ĝ_j) = Σ_p R_ip conj(R_jp) / ((P − 1) P |Ū|²)
+   with P − 1 degrees of freedom (input noise included to first order, as in
+   :mod:`frf.periodic`); steps are independent.
+4. **Stationarity check**. The output amplitude |Y_p| of the first and second
+   half of the periods must agree within 5 standard errors of their difference
+   (or 1e-6 relative); a step that fails is reported in ``settings`` and logged.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.optimize
+
+from frf.errors import LengthMismatchError, SegmentLengthError, ShapeError
+from frf.frequency_response import FRF
+from frf.inputs import as_input, as_outputs, check_finite, check_fs
+
+__all__ = ["Step", "crossing_threshold", "detect_steps", "estimate_stepped", "zero_crossings"]
+
+_log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Step:
+    """One step of a stepped sine: samples ``start:stop`` at ``freq_hz``."""
+
+    start: int
+    stop: int
+    freq_hz: float
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-safe summary."""
+        return {"start": self.start, "stop": self.stop, "freq_hz": self.freq_hz}
+
+
+def crossing_threshold(x: np.ndarray, hysteresis: float) -> float:
+    """Schmitt-trigger threshold for a zero-mean signal: ``hysteresis`` · A (A the 99th
+    percentile of |x|), raised to 4 σ̂ of white noise (σ̂ from the median absolute second
+    difference, which a sine sampled at 10 or more samples per period hardly
+    shows), at most 0.8 A; 0 for a constant signal.
+
+    >>> x = np.sin(np.arange(4000) * 2 * np.pi / 200)
+    >>> round(crossing_threshold(x, 0.2), 3)
+    0.2
+    """
+    amp = float(np.percentile(np.abs(x), 99.0))
+    if x.size < 3 or amp == 0.0:
+        return 0.0
+    sigma = float(np.median(np.abs(np.diff(x, 2)))) / 0.6745 / math.sqrt(6.0)
+    return min(max(hysteresis * amp, 4.0 * sigma), 0.8 * amp)
+
+
+def zero_crossings(x: np.ndarray, threshold: float) -> np.ndarray:
+    """Sample positions of the zero crossings between Schmitt-trigger flips.
+
+    The trigger flips when ``x`` passes ±``threshold``; the crossing is where a
+    least-squares straight line through the samples from the last one beyond
+    the old threshold to the first one beyond the new threshold is zero (all
+    samples of the passage: noise averages out on slow crossings).
+
+    >>> zero_crossings(np.sin(np.arange(40) * np.pi / 10), 0.5).round(6)
+    array([10., 20., 30.])
+    """
+    state = np.zeros(x.size, dtype=np.int8)
+    state[x > threshold] = 1
+    state[x < -threshold] = -1
+    idx = np.flatnonzero(state)
+    if idx.size < 2:
+        return np.zeros(0)
+    flips = np.flatnonzero(state[idx[1:]] != state[idx[:-1]])
+    a, b = idx[flips], idx[flips + 1] + 1  # samples a..b-1
+    n = np.arange(x.size, dtype=float)
+    sums = [np.concatenate([[0.0], np.cumsum(v)]) for v in (n, n * n, x, n * x)]
+    s_n, s_nn, s_x, s_nx = (c[b] - c[a] for c in sums)
+    cnt = (b - a).astype(float)
+    mean_n = s_n / cnt
+    var_n = s_nn - s_n * mean_n
+    slope = (s_nx - s_n * s_x / cnt) / var_n
+    return np.clip(mean_n - (s_x / cnt) / slope, a, b - 1)
+
+
+def _clean(tc: np.ndarray) -> np.ndarray:
+    """Drop the pairs of crossings that noise adds near a slow crossing: a half cycle
+    shorter than 0.3 of the median of its neighbours' removes its two ends."""
+    for _ in range(3):
+        d = np.diff(tc)
+        if d.size < 5:
+            return tc
+        med = np.median(np.lib.stride_tricks.sliding_window_view(np.pad(d, 2, mode="edge"),
+                                                                  5), axis=1)
+        short = np.flatnonzero(d < 0.3 * med)
+        if short.size == 0:
+            return tc
+        short = short[np.r_[True, np.diff(short) > 1]]  # one pair at a time
+        tc = np.delete(tc, np.unique(np.r_[short, short + 1]))
+    return tc
+
+
+def _runs(logf: np.ndarray, tol: float) -> list[tuple[int, int]]:
+    """Index ranges [a, b) over which ``logf`` stays within log(1 + tol) of the run's mean."""
+    lim = math.log1p(tol)
+    runs, a, total = [], 0, 0.0
+    for i, v in enumerate(logf.tolist()):
+        if i > a and abs(v - total / (i - a)) > lim:
+            runs.append((a, i))
+            a, total = i, 0.0
+        total += v
+    runs.append((a, logf.size))
+    return runs
+
+
+def _refine(x: np.ndarray, fs: float, f0: float, span: float) -> float:
+    """Frequency of the least-squares sine fit [cos, sin, 1] of ``x`` within f0 ± span."""
+    t = np.arange(x.size) / fs
+
+    def residual(f: float) -> float:
+        w = 2.0 * np.pi * f * t
+        basis = np.column_stack([np.cos(w), np.sin(w), np.ones_like(w)])
+        coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
+        return float(np.sum((x - basis @ coef) ** 2))
+
+    opt = scipy.optimize.minimize_scalar(residual, bounds=(f0 - span, f0 + span),
+                                         method="bounded", options={"xatol": span * 1e-7})
+    return float(opt.x)
+
+
+def detect_steps(
+    u: Any,
+    fs: float,
+    *,
+    tol: float = 0.02,
+    min_cycles: int = 4,
+    hysteresis: float = 0.2,
+    refine: bool = True,
+) -> tuple[Step, ...]:
+    """The constant-frequency steps of a stepped sine (module notes, step 1).
+
+    Parameters
+    ----------
+    u : array_like, shape (n,)
+    fs : float
+        Sampling rate in Hz.
+    tol : float
+        Relative frequency change that separates two steps (and the flatness
+        bound, tol / 3, over a step).
+    min_cycles : int
+        Full cycles a step must hold.
+    hysteresis : float
+        Schmitt-trigger threshold as a fraction of the amplitude.
+    refine : bool
+        Refine each step's frequency by the least-squares sine fit.
+
+    Returns
+    -------
+    tuple of Step
+        In time order; empty when u holds no step (a constant, noise, a sweep).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> fs = 200.0
+    >>> t = np.arange(0, 3, 1 / fs)
+    >>> u = np.concatenate([np.sin(2 * np.pi * f * t) for f in (2.0, 5.0, 11.0)])
+    >>> [round(s.freq_hz, 4) for s in detect_steps(u, fs)]
+    [2.0, 5.0, 11.0]
+    """
+    x = as_input(u, "u")
+    fs_ = check_fs(fs)
+    check_finite(x, "u")
+    if not 0.0 < hysteresis < 1.0:
+        raise ShapeError(f"hysteresis: expected a fraction in (0, 1), got {hysteresis}")
+    x = x - x.mean()
+    thr = crossing_threshold(x, hysteresis)
+    if thr == 0.0:
+        return ()
+    tc = _clean(zero_crossings(x, thr))
+    if tc.size < 2 * min_cycles + 5:
+        return ()
+    # two full cycles per estimate, around crossing i + 2; median of five against jitter
+    logf = np.log(2.0 * fs_ / (tc[4:] - tc[:-4]))
+    logf = np.median(np.lib.stride_tricks.sliding_window_view(np.pad(logf, 2, mode="edge"), 5),
+                     axis=1)
+    found: list[list[float]] = []
+    for a0, b0 in _runs(logf, tol):
+        # estimate j spans crossings j..j+4: the run covers crossings a0..b0+3; its
+        # frequency and flatness come from the run less three estimates at either end
+        a, b = a0 + 3, b0 - 3
+        if b - a < 2 * min_cycles:
+            continue
+        third = max((b - a) // 3, 1)
+        if abs(np.median(logf[b - third : b]) - np.median(logf[a : a + third])) \
+                > math.log1p(tol / 3.0):
+            continue  # drifts: part of a sweep
+        f0 = fs_ * (b - a + 3) / 2.0 / (tc[b + 3] - tc[a])
+        c0, c1 = tc[a0], tc[b0 + 3]
+        if found and abs(f0 / found[-1][2] - 1.0) < tol / 2.0 \
+                and c0 - found[-1][1] < 4.0 * fs_ / f0:  # one step cut by a noise spike
+            prev = found.pop()
+            f0 = (f0 * (c1 - c0) + prev[2] * (prev[1] - prev[0])) / (c1 - prev[0])
+            c0 = prev[0]
+        found.append([c0, c1, f0])
+    steps = []
+    for c0, c1, f0 in found:
+        start, stop = int(math.ceil(c0)), int(math.floor(c1)) + 1
+        if refine:
+            f0 = _refine(x[start:stop], fs_, f0, 0.5 * fs_ / (stop - start))
+        steps.append(Step(start=start, stop=stop, freq_hz=float(f0)))
+    return tuple(steps)
+
+
+def _as_steps(steps: Any, n: int) -> list[Step]:
+    out = []
+    for s in steps:
+        st = s if isinstance(s, Step) else Step(int(s[0]), int(s[1]), float(s[2]))
+        if not (0 <= st.start < st.stop <= n) or not st.freq_hz > 0:
+            raise ShapeError(f"steps: expected 0 <= start < stop <= {n} and freq_hz > 0, "
+                             f"got {st}")
+        out.append(st)
+    return out
+
+
+def _period_phasors(x: np.ndarray, bounds: np.ndarray, w: float) -> np.ndarray:
+    """Least-squares [cos, sin, 1] phasors X = a − jb per window; x shape (c, n)."""
+    t = np.arange(bounds[-1]) / 1.0
+    c, s = np.cos(w * t), np.sin(w * t)
+    basis = np.stack([c, s, np.ones_like(c)])  # (3, n)
+    starts = bounds[:-1]
+    gram = np.add.reduceat(basis[:, None, :] * basis[None, :, :], starts, axis=-1)  # 3,3,P
+    rhs = np.add.reduceat(x[:, None, :] * basis[None], starts, axis=-1)  # (c, 3, P)
+    sol = np.linalg.solve(np.moveaxis(gram, -1, 0)[None],
+                          np.moveaxis(rhs, -1, 1)[..., None])[..., 0]  # (c, P, 3)
+    return sol[..., 0] - 1j * sol[..., 1]
+
+
+def _step_estimate(u: np.ndarray, y: np.ndarray, fs: float, st: Step, settle: int
+                   ) -> dict[str, Any] | None:
+    """Phasor statistics of one step, None when fewer than 2 whole periods remain."""
+    s0 = st.start + settle
+    spp = fs / st.freq_hz
+    n_per = int(math.floor((st.stop - s0) / spp))
+    if n_per < 2:
+        return None
+    bounds = np.round(np.arange(n_per + 1) * spp).astype(int)
+    seg = np.vstack([u[s0 : s0 + bounds[-1]], y[s0 : s0 + bounds[-1]].T])
+    ph = _period_phasors(seg, bounds, 2.0 * np.pi * st.freq_hz / fs)  # (1 + k, P)
+    U, Y = ph[0], ph[1:]
+    ubar = U.mean()
+    g = Y.mean(axis=1) / ubar
+    r = Y - g[:, None] * U[None]
+    cov = (r @ r.conj().T) / ((n_per - 1) * n_per * abs(ubar) ** 2)
+    amp = np.abs(Y)
+    h = n_per // 2
+    diff = amp[:, h:].mean(axis=1) - amp[:, :h].mean(axis=1)
+    se = np.sqrt(amp[:, :h].var(axis=1, ddof=1) / h
+                 + amp[:, h:].var(axis=1, ddof=1) / (n_per - h)) if n_per >= 4 else np.inf
+    stationary = bool(np.all(np.abs(diff) <= np.maximum(5.0 * se, 1e-6 * amp.mean(axis=1))))
+    return {"g": g, "cov": cov, "n_periods": n_per, "first": s0,
+            "used": int(bounds[-1]), "stationary": stationary,
+            "coherence": np.abs((np.conj(U)[None] * Y).sum(axis=1)) ** 2
+            / ((np.abs(U) ** 2).sum() * (np.abs(Y) ** 2).sum(axis=1))}
+
+
+def estimate_stepped(
+    u: Any,
+    y: Any,
+    fs: float,
+    *,
+    steps: Sequence[Step | tuple[int, int, float]] | None = None,
+    settle_s: float | None = None,
+    settle_fraction: float = 0.2,
+    settle_periods: int = 3,
+    input_name: str | None = None,
+    output_names: Sequence[str] | None = None,
+    input_unit: str | None = None,
+    output_units: Sequence[str] | str | None = None,
+) -> FRF:
+    """FRF of a stepped-sine record: one frequency per step, with its noise covariance.
+
+    Parameters
+    ----------
+    u : array_like, shape (n,)
+    y : array_like, shape (n,) or (n, k)
+    fs : float
+    steps : sequence of Step or (start, stop, freq_hz), optional
+        The steps; None: :func:`detect_steps` on u.
+    settle_s : float, optional
+        Seconds skipped at the start of every step; None: max(``settle_fraction``
+        of the step, ``settle_periods`` periods).
+    settle_fraction, settle_periods
+        The default settling rule.
+
+    Returns
+    -------
+    FRF
+        ``estimator="stepped"``, sorted by frequency; ``response_variance``,
+        ``output_covariance``, ``dof`` (periods − 1 per step), ``n_independent``
+        (periods per step); ``settings["steps"]`` lists per step what was used
+        and the stationarity check, ``settings["skipped"]`` the steps with fewer
+        than two whole periods after settling.
+
+    Raises
+    ------
+    LengthMismatchError, NonFiniteError
+        Lengths differ or non-finite samples.
+    SegmentLengthError
+        No step holds two whole periods after settling.
+    ShapeError
+        Steps out of the record or two steps at one frequency.
+
+    Examples
+    --------
+    >>> import numpy as np, scipy.signal
+    >>> fs = 200.0
+    >>> t = np.arange(0, 4, 1 / fs)
+    >>> u = np.concatenate([np.sin(2 * np.pi * f * t) for f in (2.0, 5.0, 10.0)])
+    >>> y = scipy.signal.lfilter([0.1], [1.0, -0.9], u)
+    >>> h = estimate_stepped(u, y, fs)
+    >>> g = 0.1 / (1 - 0.9 * np.exp(-2j * np.pi * h.freq_hz / fs))
+    >>> bool(np.allclose(h.response[0, 0], g, rtol=1e-6)), h.dof.tolist()
+    (True, [2.0, 14.0, 29.0])
+    """
+    ua = as_input(u, "u")
+    ya = as_outputs(y, "y")
+    if ya.shape[0] != ua.size:
+        raise LengthMismatchError(f"u has {ua.size} samples but y has {ya.shape[0]}")
+    fs_ = check_fs(fs)
+    check_finite(ua, "u")
+    check_finite(ya, "y")
+    detected = steps is None
+    st_list = list(detect_steps(ua, fs_)) if detected else _as_steps(steps, ua.size)
+    rows, skipped, results = [], [], []
+    for st in st_list:
+        n = st.stop - st.start
+        settle = int(round(settle_s * fs_)) if settle_s is not None else \
+            int(math.ceil(max(settle_fraction * n, settle_periods * fs_ / st.freq_hz)))
+        est = _step_estimate(ua, ya, fs_, st, settle)
+        if est is None:
+            skipped.append(st.summary())
+            continue
+        if not est["stationary"]:
+            _log.warning("estimate_stepped: step at %.4g Hz is not stationary after settling",
+                         st.freq_hz)
+        results.append((st, est))
+        rows.append(st.summary() | {"settle_samples": settle, "first_sample": est["first"],
+                                    "samples_used": est["used"], "n_periods": est["n_periods"],
+                                    "stationary": est["stationary"]})
+    if not results:
+        raise SegmentLengthError(f"estimate_stepped: none of {len(st_list)} step(s) holds two "
+                                 "whole periods after settling")
+    order = np.argsort([st.freq_hz for st, _ in results])
+    freq = np.array([results[i][0].freq_hz for i in order])
+    if np.any(np.diff(freq) <= 0):
+        raise ShapeError("steps: two steps share one frequency; estimate them apart")
+    g = np.stack([results[i][1]["g"] for i in order], axis=-1)  # (k, n_steps)
+    cov = np.stack([results[i][1]["cov"] for i in order], axis=-1)
+    coh = np.stack([results[i][1]["coherence"] for i in order], axis=-1)
+    n_per = np.array([results[i][1]["n_periods"] for i in order], dtype=float)
+    names = None
+    if output_names is not None:
+        names = (output_names,) if isinstance(output_names, str) else tuple(output_names)
+    return FRF(
+        freq, g[:, None, :], coherence=np.clip(coh, 0.0, 1.0)[:, None, :],
+        n_averages=int(n_per.min()),
+        input_names=None if input_name is None else (input_name,), output_names=names,
+        input_units=None if input_unit is None else (input_unit,), output_units=output_units,
+        estimator="stepped",
+        settings={"fs": fs_, "steps_detected": detected, "steps": [rows[i] for i in order],
+                  "skipped": skipped, "settle_rule": f"{settle_s} s" if settle_s is not None
+                  else f"max({settle_fraction} of the step, {settle_periods} periods)",
+                  "variance": "scatter of the per-period phasors, dof = periods - 1"},
+        n_independent=n_per, response_variance=np.einsum("iin->in", cov).real[:, None, :],
+        excited=np.ones(freq.size, dtype=bool), output_covariance=cov, dof=n_per - 1.0,
+    )
