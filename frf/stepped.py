@@ -26,9 +26,12 @@ step (Pintelon & Schoukens, *System Identification*, 2nd ed., §2.6):
    covariance across outputs Cov(Ĝ_i, Ĝ_j) = Σ_p R_ip conj(R_jp) / ((P − 1) P |Ū|²)
    with P − 1 degrees of freedom (input noise included to first order, as in
    :mod:`frf.periodic`); steps are independent.
-4. **Stationarity check**. The output amplitude |Y_p| of the first and second
-   half of the periods must agree within 5 standard errors of their difference
-   (or 1e-6 relative); a step that fails is reported in ``settings`` and logged.
+4. **Stationarity check**. The mean residual R_ip of the first and of the second
+   half of the periods must agree: |difference|² / its variance (from the pooled
+   scatter within the halves, ν = P − 2 complex dof) is F(2, 2ν) without a trend,
+   and a step fails above its 0.1 % quantile (and 1e-6 of |Y|): a transient
+   left after settling shifts the phasors from one half to the other. A step
+   that fails is reported in ``settings`` and logged.
 """
 
 from __future__ import annotations
@@ -99,15 +102,20 @@ def zero_crossings(x: np.ndarray, threshold: float) -> np.ndarray:
     if idx.size < 2:
         return np.zeros(0)
     flips = np.flatnonzero(state[idx[1:]] != state[idx[:-1]])
-    a, b = idx[flips], idx[flips + 1] + 1  # samples a..b-1
-    n = np.arange(x.size, dtype=float)
-    sums = [np.concatenate([[0.0], np.cumsum(v)]) for v in (n, n * n, x, n * x)]
-    s_n, s_nn, s_x, s_nx = (c[b] - c[a] for c in sums)
+    a, b = idx[flips], idx[flips + 1] + 1  # samples a..b-1, at least two
+    # sums over the local index m = n − a (closed forms for Σm, Σm²: no cancellation)
     cnt = (b - a).astype(float)
-    mean_n = s_n / cnt
-    var_n = s_nn - s_n * mean_n
-    slope = (s_nx - s_n * s_x / cnt) / var_n
-    return np.clip(mean_n - (s_x / cnt) / slope, a, b - 1)
+    c_x = np.concatenate([[0.0], np.cumsum(x)])
+    c_nx = np.concatenate([[0.0], np.cumsum(np.arange(x.size) * x)])
+    s_x = c_x[b] - c_x[a]
+    s_mx = (c_nx[b] - c_nx[a]) - a * s_x
+    mean_m = (cnt - 1.0) / 2.0
+    var_m = (cnt - 1.0) * cnt * (cnt + 1.0) / 12.0  # Σ (m − mean)²
+    slope = (s_mx - mean_m * s_x) / var_m
+    with np.errstate(divide="ignore", invalid="ignore"):
+        root = mean_m - (s_x / cnt) / slope
+    root = np.where(np.isfinite(root), root, mean_m)
+    return a + np.clip(root, 0.0, cnt - 1.0)
 
 
 def _clean(tc: np.ndarray) -> np.ndarray:
@@ -190,7 +198,7 @@ def detect_steps(
     --------
     >>> import numpy as np
     >>> fs = 200.0
-    >>> t = np.arange(0, 3, 1 / fs)
+    >>> t = np.arange(0, 5, 1 / fs)
     >>> u = np.concatenate([np.sin(2 * np.pi * f * t) for f in (2.0, 5.0, 11.0)])
     >>> [round(s.freq_hz, 4) for s in detect_steps(u, fs)]
     [2.0, 5.0, 11.0]
@@ -213,8 +221,8 @@ def detect_steps(
                      axis=1)
     found: list[list[float]] = []
     for a0, b0 in _runs(logf, tol):
-        # estimate j spans crossings j..j+4: the run covers crossings a0..b0+3; its
-        # frequency and flatness come from the run less three estimates at either end
+        # estimate j spans crossings j..j+4; the step's frequency and flatness come from
+        # the run less three estimates at either end
         a, b = a0 + 3, b0 - 3
         if b - a < 2 * min_cycles:
             continue
@@ -223,7 +231,7 @@ def detect_steps(
                 > math.log1p(tol / 3.0):
             continue  # drifts: part of a sweep
         f0 = fs_ * (b - a + 3) / 2.0 / (tc[b + 3] - tc[a])
-        c0, c1 = tc[a0], tc[b0 + 3]
+        c0, c1 = tc[a0 + 2], tc[b0 + 1]  # the running median hides two straddling ones
         if found and abs(f0 / found[-1][2] - 1.0) < tol / 2.0 \
                 and c0 - found[-1][1] < 4.0 * fs_ / f0:  # one step cut by a noise spike
             prev = found.pop()
@@ -279,12 +287,19 @@ def _step_estimate(u: np.ndarray, y: np.ndarray, fs: float, st: Step, settle: in
     g = Y.mean(axis=1) / ubar
     r = Y - g[:, None] * U[None]
     cov = (r @ r.conj().T) / ((n_per - 1) * n_per * abs(ubar) ** 2)
-    amp = np.abs(Y)
     h = n_per // 2
-    diff = amp[:, h:].mean(axis=1) - amp[:, :h].mean(axis=1)
-    se = np.sqrt(amp[:, :h].var(axis=1, ddof=1) / h
-                 + amp[:, h:].var(axis=1, ddof=1) / (n_per - h)) if n_per >= 4 else np.inf
-    stationary = bool(np.all(np.abs(diff) <= np.maximum(5.0 * se, 1e-6 * amp.mean(axis=1))))
+    diff = r[:, h:].mean(axis=1) - r[:, :h].mean(axis=1)
+    if n_per >= 4:
+        pooled = (np.sum(np.abs(r[:, :h] - r[:, :h].mean(axis=1, keepdims=True)) ** 2, axis=1)
+                  + np.sum(np.abs(r[:, h:] - r[:, h:].mean(axis=1, keepdims=True)) ** 2,
+                           axis=1)) / (n_per - 2)
+        nu = n_per - 2
+        # |diff|² / se² ~ F(2, 2ν) for Gaussian noise: its 0.1 % quantile ν (α^(−1/ν) − 1)
+        se = np.sqrt(pooled * (1.0 / h + 1.0 / (n_per - h)) * nu * (1e-3 ** (-1.0 / nu) - 1))
+    else:
+        se = np.full(r.shape[0], np.inf)
+    floor = 1e-6 * np.abs(Y).mean(axis=1)
+    stationary = bool(np.all(np.abs(diff) <= np.maximum(se, floor)))
     return {"g": g, "cov": cov, "n_periods": n_per, "first": s0,
             "used": int(bounds[-1]), "stationary": stationary,
             "coherence": np.abs((np.conj(U)[None] * Y).sum(axis=1)) ** 2
@@ -342,13 +357,13 @@ def estimate_stepped(
     --------
     >>> import numpy as np, scipy.signal
     >>> fs = 200.0
-    >>> t = np.arange(0, 4, 1 / fs)
+    >>> t = np.arange(0, 5, 1 / fs)
     >>> u = np.concatenate([np.sin(2 * np.pi * f * t) for f in (2.0, 5.0, 10.0)])
     >>> y = scipy.signal.lfilter([0.1], [1.0, -0.9], u)
     >>> h = estimate_stepped(u, y, fs)
     >>> g = 0.1 / (1 - 0.9 * np.exp(-2j * np.pi * h.freq_hz / fs))
     >>> bool(np.allclose(h.response[0, 0], g, rtol=1e-6)), h.dof.tolist()
-    (True, [2.0, 14.0, 29.0])
+    (True, [3.0, 17.0, 37.0])
     """
     ua = as_input(u, "u")
     ya = as_outputs(y, "y")
