@@ -33,7 +33,10 @@ as the stochastic part of the BLA. At a detection line
   of one period, divided by M), clipped at 0 after averaging;
 * without distortion F = M |Ȳ|² / σ̂²_Y follows an F(2, 2(M − 1)) law exactly
   (Gaussian noise), so each line has the p-value (1 + F/(M − 1))^−(M−1), and
-  the lines of one kind are combined by Fisher's method, −2 Σ ln p ~ χ²(2K).
+  the lines of one kind are combined by Fisher's method, −2 Σ ln p ~ χ²(2K)
+  (lines more than 200 dB below the output count as empty: round-off);
+  the flag ``distortion_significant`` tests each kind and output at
+  ``alpha`` / (number of tests) (Bonferroni).
 
 ``distortion_variance`` at an excited line is the mean P_S of the nearest
 ``n_neighbors`` detection lines (odd ones for an odd multisine, all otherwise)
@@ -403,8 +406,10 @@ def _distortion(fu: np.ndarray, fy: np.ndarray, sel: np.ndarray, n_neighbors: in
         row: dict[str, Any] = {"noise_db": _db(float(var_mean[i, sel].mean()), out_ref[i])}
         for name, lines in kinds.items():
             with np.errstate(divide="ignore", invalid="ignore"):
-                F = power[i, lines] / var_mean[i, lines]
-            p = _fisher_p(np.where(np.isfinite(F), F, 0.0), q)
+                F = power[i, lines] / var_mean[i, lines]  # inf: output without noise
+            # below -200 dB of the output: round-off and the dropped transient, not a signal
+            F[~(power[i, lines] > 1e-20 * out_ref[i])] = 0.0
+            p = _fisher_p(F, q)
             ps = float(np.mean(power[i, lines] - var_mean[i, lines])) if lines.size else 0.0
             sig = bool(lines.size and p < alpha_each)
             flag |= sig

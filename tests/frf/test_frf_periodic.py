@@ -243,6 +243,16 @@ def test_cubic_gives_odd_distortion_square_law_even():
     out = frf.estimate_periodic(u, y, FS, period=1000).settings["bla"]["outputs"][0]
     assert out["even_significant"] and not out["odd_significant"]
     assert out["even_db"] > out["noise_db"] + 10
+    # the detection lines: in the band 1..lines.max(), the odd lines left out, the even lines
+    u, y, lines = _bla_record(2, lambda x: x, sigma=0.0)
+    bla = frf.estimate_periodic(u, y, FS, period=1000, n_transient=2).settings["bla"]
+    band = np.arange(1, lines.max() + 1)
+    assert bla["n_odd_detection_lines"] == np.sum((band % 2 == 1) & ~np.isin(band, lines))
+    assert bla["n_even_detection_lines"] == np.sum(band % 2 == 0)
+    assert not bla["distortion_significant"]  # noise-free and linear: round-off only
+    u, y, _ = _bla_record(2, lambda x: x + 0.05 * x**3, sigma=0.0)
+    assert frf.estimate_periodic(u, y, FS, period=1000, n_transient=2).settings["bla"][
+        "outputs"][0]["odd_significant"]
 
 
 def test_linear_system_is_not_flagged_at_one_percent():
