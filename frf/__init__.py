@@ -12,7 +12,8 @@ uncertainty         Bendat & Piersol random-error bounds, n_d with overlap
 grid                log-spaced output grid (bin merging), nperseg trade-off
 excitation          start/stop frequency of a recorded sine sweep
 lpm                 the Local Polynomial Method: one record's FRF, transient and noise covariance
-periodic            period-synchronous averaging of multisine responses
+periodic            period-synchronous averaging of multisine responses, BLA
+stepped             stepped-sine harmonic estimation, step detection
 closed_loop         indirect and joint input-output plant FRFs
 errors              typed errors (all subclass ValueError)
 """
@@ -31,7 +32,13 @@ _LAZY = {
     "lpm": "frf.lpm",
     "periodic": "frf.periodic",
     "spectral": "frf.spectral",
+    "stepped": "frf.stepped",
     "uncertainty": "frf.uncertainty",
+    "Step": "frf.stepped",
+    "detect_steps": "frf.stepped",
+    "estimate_stepped": "frf.stepped",
+    "ExcitationKind": "frf.excitation",
+    "excitation_kind": "frf.excitation",
     "FRFError": "frf.errors",
     "ExcitationBand": "frf.excitation",
     "sweep_band": "frf.excitation",
@@ -43,7 +50,9 @@ _LAZY = {
     "segment_plan": "frf.grid",
     "LocalPolynomial": "frf.lpm",
     "local_polynomial": "frf.lpm",
+    "detect_period": "frf.periodic",
     "estimate_periodic": "frf.periodic",
+    "PeriodicSpectra": "frf.periodic",
     "periodic_spectra": "frf.periodic",
     "ESTIMATORS": "frf.spectral",
     "Spectra": "frf.spectral",
