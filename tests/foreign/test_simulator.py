@@ -222,3 +222,26 @@ def test_closed_loop_logs_are_bounded_and_redraws_counted():
         first = slice(2000, 8000)
         err = log.signals["theta_p"][first] - log.signals["theta_p_ref"][first]
         assert np.sqrt(np.mean(err**2)) < 0.1 * ref
+
+
+@pytest.mark.slow
+def test_study_runs_the_public_pipeline_on_rig_logs():
+    """Two seeds of the stopped sweep through the study: a row per parameter and seed, the
+    truth the rig's, finite standard errors; the noise-free fit is within 20 % (the
+    estimator's own error on these logs is what the study measures, not asserted here)."""
+    from benchmarks.foreign_study import PARAMETERS, run_study, summarize
+
+    df = run_study("sweep_stopped", [0, 1], noise_scale=1.0)
+    df = df[df["parameter"].isin(PARAMETERS)]
+    assert len(df) == 2 * len(PARAMETERS)
+    assert not df["raised"].any(), df["error"].iloc[0]
+    for seed in (0, 1):
+        truth = simulate("sweep_stopped", seed, 0.0, duration_s=1.0).truth.parameters()
+        rows = df[df["seed"] == seed].set_index("parameter")
+        for n in PARAMETERS:
+            assert rows.loc[n, "truth"] == truth[n]
+            assert np.isfinite(rows.loc[n, "stderr"]) and rows.loc[n, "stderr"] > 0
+            assert abs(rows.loc[n, "rel_error"]) < 0.2
+    table = summarize(df)
+    assert table.loc["all", "n"] == 2 * len(PARAMETERS)
+    assert 0.0 <= table.loc["all", "cover95"] <= 1.0
