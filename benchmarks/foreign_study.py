@@ -45,16 +45,18 @@ from tests.foreign.simulator import KINDS, simulate, write_log  # noqa: E402
 PARAMETERS = ("b_s", "J_s", "c_tb", "k_tb", "b_p", "J_p")
 
 
-def _flags(log, files) -> list[str]:
+def _flags(log, files, band=None) -> list[str]:
     """The ``sysid fit`` flags a user needs for this log (no metadata in a CSV)."""
     flags = ["--signals", str(files.signals), "--system", log.system,
              "--i-mot", repr(log.truth.i_mot)]
     if files.gains is not None:
         flags += ["--gains", str(files.gains)]
+    if band is not None:
+        flags += ["--band", f"{band[0]:g},{band[1]:g}"]
     return flags
 
 
-def _fit_api(log, files) -> dict[str, tuple[float, float]] | tuple:
+def _fit_api(log, files, band=None) -> tuple:
     import sysid
 
     rec = sysid.load(files.csv, signals=str(files.signals))
@@ -62,19 +64,19 @@ def _fit_api(log, files) -> dict[str, tuple[float, float]] | tuple:
     if files.gains is not None:
         controller = sysid.controllers.from_spec(tomllib.loads(files.gains.read_text()))
     data = sysid.estimate(rec, system=log.system, i_mot=log.truth.i_mot,
-                          controller=controller, closed_loop=controller is not None)
+                          controller=controller, closed_loop=controller is not None, band=band)
     r = sysid.fit(data)
     est = {n: (float(r.values[n]), float(r.stderr[n]) if r.stderr.get(n) is not None
                else math.nan) for n in (*PARAMETERS, "c_p") if n in r.values}
     return est, bool(r.ok), "; ".join(r.reasons)
 
 
-def _fit_cli(log, files, out_dir: Path) -> tuple:
+def _fit_cli(log, files, out_dir: Path, band=None) -> tuple:
     from sysid.cli import main
 
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(io.StringIO()):
-        rc = main(["fit", str(files.csv), *_flags(log, files), "-o", str(out_dir), "--json"])
+        rc = main(["fit", str(files.csv), *_flags(log, files, band), "-o", str(out_dir), "--json"])
     if rc:
         raise RuntimeError(f"sysid fit exited with {rc}")
     d = json.loads(buf.getvalue())
@@ -84,7 +86,8 @@ def _fit_cli(log, files, out_dir: Path) -> tuple:
     return est, bool(d["ok"]), "; ".join(d["reasons"])
 
 
-def trial(kind: str, seed: int, noise_scale: float, via: str = "api") -> list[dict]:
+def trial(kind: str, seed: int, noise_scale: float, via: str = "api", band=None
+          ) -> list[dict]:
     """One seed of one kind: a row per parameter (a failed fit: rows with its message).
 
     The rig has no rack (M_d = 0): where the model fits a rack stiffness c_p, it gets a
@@ -99,8 +102,8 @@ def trial(kind: str, seed: int, noise_scale: float, via: str = "api") -> list[di
     with tempfile.TemporaryDirectory() as d, threadpool_limits(1):
         files = write_log(log, d)
         try:
-            est, ok, reasons = (_fit_api(log, files) if via == "api"
-                                else _fit_cli(log, files, Path(d) / "out"))
+            est, ok, reasons = (_fit_api(log, files, band) if via == "api"
+                                else _fit_cli(log, files, Path(d) / "out", band))
             error = ""
         except Exception as exc:  # a fit that raises is a row of the table, not the end
             est, ok, reasons, error = {}, False, "", f"{type(exc).__name__}: {exc}"
@@ -122,8 +125,12 @@ def _trial_args(args: tuple) -> list[dict]:
 
 
 def run_study(kind: str, seeds, noise_scale: float = 1.0, *, first_seed: int = 0,
-              workers: int = 1, via: str = "api") -> pd.DataFrame:
+              workers: int = 1, via: str = "api", band: tuple[float, float] | None = None
+              ) -> pd.DataFrame:
     """Per seed and parameter: truth, estimate, stderr, z, relative error, ok, messages.
+
+    ``band``: the fit band in Hz (``sysid.estimate(band=)``, ``--band``); default the one the
+    pipeline detects.
 
     ``seeds``: a count (seeds ``first_seed`` ...) or an iterable of seeds. ``workers`` > 1
     runs the seeds in processes (concurrent.futures: a study script of this repository;
@@ -133,7 +140,7 @@ def run_study(kind: str, seeds, noise_scale: float = 1.0, *, first_seed: int = 0
         raise ValueError(f"kind: expected one of {tuple(KINDS)}, got {kind!r}")
     seed_list = list(range(first_seed, first_seed + seeds)) if isinstance(seeds, int) \
         else list(seeds)
-    jobs = [(kind, s, noise_scale, via) for s in seed_list]
+    jobs = [(kind, s, noise_scale, via, band) for s in seed_list]
     if workers > 1:
         with ProcessPoolExecutor(workers) as pool:
             rows = [r for rs in pool.map(_trial_args, jobs) for r in rs]
@@ -198,9 +205,11 @@ def main(argv=None) -> int:
                     help="seeds of the noise-free run per kind (default: --seeds; 0: none)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--via", choices=("api", "cli"), default="api")
+    ap.add_argument("--band", metavar="F0,F1", help="fit band, Hz (default: detected)")
     ap.add_argument("--csv", help="write the per-seed table here")
     args = ap.parse_args(argv)
     kinds = [k for k in args.kinds.split(",") if k]
+    band = tuple(float(v) for v in args.band.split(",")) if args.band else None
     free_seeds = args.seeds if args.noise_free_seeds is None else args.noise_free_seeds
     print(f"{sys.version.split()[0]}, numpy {np.__version__}, {args.workers} workers, "
           f"via {args.via}")
@@ -211,7 +220,7 @@ def main(argv=None) -> int:
                           and tables[-1]["kind"].iloc[0] == kind):
                 continue
             df = run_study(kind, n, scale, first_seed=args.first_seed, workers=args.workers,
-                           via=args.via)
+                           via=args.via, band=band)
             _report(kind, df, scale, sys.stdout)
             sys.stdout.flush()
             tables.append(df)

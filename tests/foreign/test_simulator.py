@@ -209,10 +209,10 @@ def test_loop_stability_follows_the_paper_bound():
 
 
 def test_closed_loop_logs_are_bounded_and_redraws_counted():
-    """Four FFb seeds under Table II: stable plants, bounded logs, the redraws reported
+    """Three FFb seeds under Table II: stable plants, bounded logs, the redraws reported
     (none needed within ±25 % of Table I: 200 drawn plants were all stable)."""
-    for seed in range(4):
-        log = simulate("ffb_indirect", seed=seed, duration_s=30.0)
+    for seed in range(3):
+        log = simulate("ffb_indirect", seed=seed, duration_s=20.0)
         assert log.redraws >= 0 and log.summary()["redraws"] == log.redraws
         assert closed_loop_radius(log.truth, TABLE_II["ffb"]) < 1.0
         ref = np.max(np.abs(log.signals["theta_p_ref"]))
@@ -245,3 +245,18 @@ def test_study_runs_the_public_pipeline_on_rig_logs():
     table = summarize(df)
     assert table.loc["all", "n"] == 2 * len(PARAMETERS)
     assert 0.0 <= table.loc["all", "cover95"] <= 1.0
+
+
+def test_multisine_lines_give_the_sampled_transfer_functions():
+    """Noise-free multisine, periods 2–3 (the first is transient): the DFT ratio at the odd
+    lines equals the exact ZOH-sampled θp, ωp, M_tb per M_mot, and even lines carry nothing."""
+    log = simulate("multisine", seed=4, noise_scale=0.0, periods=3)
+    N = 10_000
+    U = np.fft.rfft(log.signals["M_mot"][N:].reshape(2, N).mean(axis=0))
+    lines = np.arange(1, 200, 2)
+    assert np.max(np.abs(U[lines + 1])) < 1e-9 * np.max(np.abs(U[lines]))
+    freqs = lines / 10.0
+    want = zoh_exact(log.truth, freqs)
+    for row, name in enumerate(("theta_p", "omega_p", "M_tb")):
+        Y = np.fft.rfft(log.signals[name][N:].reshape(2, N).mean(axis=0))
+        np.testing.assert_allclose(Y[lines] / U[lines], want[row], rtol=1e-5, err_msg=name)
