@@ -796,17 +796,28 @@ def estimate(
         closed_loop = (meta.experiment == "closed_loop") if meta.experiment else \
             REFERENCE in recording.names
     info: dict[str, Any] = {"system": system, "i_mot": i_mot, "fs_hz": fs, "source": meta.source}
-    if estimator is None:  # the fit's default: the record's response, transient fitted
-        estimator = "H1" if points_per_decade else "sweep"
-    kw = {"nperseg": nperseg, "points_per_decade": points_per_decade, "band": band,
-          "estimator": estimator}
-
+    if estimator is not None and estimator not in (*ESTIMATORS, "periodic", "stepped"):
+        raise ParameterError(f"estimator: expected one of {(*ESTIMATORS, 'periodic', 'stepped')}"
+                             f", got {estimator!r}")
     if not closed_loop:
         _require(recording, [INPUT], "the open-loop fit")
         if not any(n in recording.names for n in PLANT_OUTPUTS):
             _require(recording, PLANT_OUTPUTS, "the open-loop fit")
         if estimator == "lpm":
             return _lpm_fit_data(recording, i_mot, band, sampling, info)
+        if estimator in (None, "periodic", "stepped") and not points_per_decade:
+            # a multisine and a stepped sine have their own estimators; anything else is a
+            # sweep (or noise): the record's response with its transient fitted
+            kind = estimator or frf.excitation_kind(_signal(recording, INPUT),
+                                                    float(recording.fs)).kind
+            if kind in ("periodic", "stepped"):
+                return _harmonic_fit_data(recording, kind, i_mot, band, sampling, info)
+            estimator = None
+    if estimator is None:  # the fit's default: the record's response, transient fitted
+        estimator = "H1" if points_per_decade else "sweep"
+    kw = {"nperseg": nperseg, "points_per_decade": points_per_decade, "band": band,
+          "estimator": estimator}
+    if not closed_loop:
         h = estimate_frf(recording, method="direct", i_mot=i_mot, **kw)
         kernel = None
         if h.estimator == "sweep":
@@ -888,6 +899,44 @@ def _lpm_fit_data(recording: Recording, i_mot: float, band: Any, sampling: Sampl
                             source=recording.metadata.source, method="open_loop",
                             sampling=sampling, excited_band_hz=band_hz, info=info)
     return data.replace(noise=_channel_noise(est.noise, data))
+
+
+def _harmonic_fit_data(recording: Recording, kind: str, i_mot: float, band: Any,
+                       sampling: Sampling, info: dict[str, Any]) -> FitData:
+    """Open-loop FitData of a periodic (multisine) or stepped-sine log.
+
+    Periodic: the average over whole periods after the transient ones, with the
+    sample noise covariance over periods and the best linear approximation's
+    distortion (``frf.estimate_periodic``); stepped: one harmonic estimate per step
+    after its settling time (``frf.estimate_stepped``). Their lines are independent
+    estimates; the band is that of the excited lines.
+    """
+    rec, segment = _contiguous(recording)
+    fs = float(rec.fs)
+    outs = _outputs(rec, None)
+    rack = RACK_TORQUE in rec.names
+    u, m_d = _net_input(rec, i_mot if rack else None)
+    Y = np.column_stack([_signal(rec, s) for s in outs] + ([m_d] if rack else []))
+    names = outs + ([_NET_RACK] if rack else [])
+    estimator = frf.estimate_periodic if kind == "periodic" else frf.estimate_stepped
+    h = estimator(u, Y, fs, input_name=INPUT, output_names=names)
+    if rack:
+        h = hold_correction(h[outs], h[_NET_RACK], fs)
+    ok = np.isfinite(h.response).all(axis=(0, 1))
+    if h.excited is not None:
+        ok &= h.excited
+    f = h.freq_hz[ok]
+    if f.size < 2:
+        raise FitError(f"{recording.metadata.source}: the {kind} excitation gives {f.size} "
+                       "usable line(s); nothing to fit")
+    band_hz = (float(f[0]), float(f[-1])) if band is None else tuple(sorted(map(float, band)))
+    info.update(input=INPUT if not rack else "M_mot - M_d/i_mot", rack_torque=rack,
+                frf={**dict(h.settings), "estimator": kind, "segment": segment,
+                     "band_hz": list(band_hz)})
+    h = dataclasses.replace(h, excited=ok)
+    return FitData.from_frf(_in_band(h, band_hz, recording.metadata.source), common_grid=True,
+                            source=recording.metadata.source, method="open_loop",
+                            sampling=sampling, excited_band_hz=band_hz, info=info)
 
 
 def _channel_noise(noise: FrfNoise, data: FitData) -> FrfNoise:
