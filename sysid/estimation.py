@@ -553,8 +553,10 @@ def estimate_frf(
     >>> meta = RecordingMetadata(source="doc", format="csv", time_source="column",
     ...                          start_time_ns=0, fs_hz=fs)
     >>> h = estimate_frf(Recording(df, meta))
-    >>> h.settings["nperseg"], h.output_names, bool(np.allclose(h.excited_only().response, 2.0))
-    (10000, ('M_tb',), True)
+    >>> h.estimator, h.output_names, bool(np.allclose(h.excited_only().response, 2.0))
+    ('lpm', ('M_tb',), True)
+    >>> estimate_frf(Recording(df, meta), estimator="H1").settings["nperseg"]
+    10000
     """
     if estimator is not None and estimator not in ESTIMATORS:
         raise ParameterError(f"estimator: expected one of {ESTIMATORS}, got {estimator!r}")
@@ -813,6 +815,7 @@ def estimate(
             if kind in ("periodic", "stepped"):
                 return _harmonic_fit_data(recording, kind, i_mot, band, sampling, info)
             estimator = None
+    requested = estimator
     if estimator is None:  # the fit's default: the record's response, transient fitted
         estimator = "H1" if points_per_decade else "sweep"
     kw = {"nperseg": nperseg, "points_per_decade": points_per_decade, "band": band,
@@ -867,7 +870,17 @@ def estimate(
                     "%s; the routes take %s", meta.source, how, dt_c, model["m_mot_residual"],
                     model["method"])
     how = model["method"]
+    if requested is None and not points_per_decade:
+        # the closed loop's responses carry no fitted transient: the local polynomial
+        # estimate takes it out model-free, so a reference sweep may end at full amplitude
+        kw["estimator"] = "lpm"
     h = estimate_frf(recording, method="reference", outputs=PLANT_OUTPUTS, **kw)
+    if h.estimator == "lpm" and h.settings["band_hz"] is None:
+        log.warning("%s: the local polynomial estimate resolves no line of this %.3g-s log "
+                    "from its transient; the record's response is used, without one",
+                    meta.source, recording.duration_s)
+        h = estimate_frf(recording, method="reference", outputs=PLANT_OUTPUTS,
+                         **{**kw, "estimator": "sweep"})
     sampling = _with_kernel(sampling, h)
     band_hz = None if h.settings["band_hz"] is None else tuple(h.settings["band_hz"])
     info.update(input=REFERENCE, rack_torque=False, frf=dict(h.settings),

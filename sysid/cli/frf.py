@@ -17,9 +17,10 @@ from typing import Any
 from sysid.cli._common import check_output_dir, check_output_file, print_json, stages
 from sysid.errors import ParameterError
 
-# sysid.estimation's METHODS and PLANT_OUTPUTS, spelled here so that the parser is built
-# without importing the library (tests/sysid/cli/test_lazy_imports.py checks they agree).
+# sysid.estimation's METHODS, ESTIMATORS and PLANT_OUTPUTS, spelled here so that the parser
+# is built without importing the library (tests/sysid/cli/test_lazy_imports.py checks them).
 METHODS = ("auto", "direct", "joint_io", "reference")
+ESTIMATORS = ("H1", "H2", "Hv", "sweep", "lpm")
 PLANT_OUTPUTS = ("theta_p", "omega_p", "M_tb")
 
 EPILOG = """\
@@ -69,7 +70,7 @@ def register(subparsers) -> None:
     p.add_argument("--outputs", metavar="A,B",
                    help=f"comma-separated outputs (default: those of {','.join(PLANT_OUTPUTS)} "
                         "logged)")
-    p.add_argument("--estimator", choices=("sweep", "lpm", "H1", "H2", "Hv"), default=None,
+    p.add_argument("--estimator", choices=ESTIMATORS, default=None,
                    help="direct and reference methods (default sweep: the whole record's "
                         "response, as sysid fit uses; lpm: the local polynomial method, the "
                         "transient removed, with its noise covariance; H1 on a log grid and "

@@ -52,7 +52,7 @@ from sysid.identification.diagnostics import (
     ParameterTest,
     TransientTerms,
 )
-from sysid.identification.greybox import GreyBoxModel, SteeringGreyBox
+from sysid.identification.greybox import MAY_VANISH, GreyBoxModel, SteeringGreyBox
 from sysid.identification.options import MIN_COHERENCE, FitSettings
 from sysid.identification.result import FitResult
 from sysid.options import with_overrides
@@ -1002,7 +1002,10 @@ def _bound_warnings(prep: _Prepared, x: np.ndarray) -> tuple[list[str], list[str
     problem, gb = prep.problem, prep.model
     at_bound, warnings = [], []
     for i, n in enumerate(problem.free):
-        if x[i] - problem.lb[i] < 1e-3:
+        if n in MAY_VANISH and x[i] - problem.lb[i] < 1e-3:
+            warnings.append(f"{n} is at its floor {gb.spec(n).lower:g}: the data show no "
+                            f"{gb.spec(n).meaning} (its lower bound stands for zero)")
+        elif x[i] - problem.lb[i] < 1e-3:
             at_bound.append(n)
             warnings.append(f"{n} ended on its lower bound {gb.spec(n).lower:g}: the fit is "
                             "constrained there, the value is not an interior optimum")

@@ -41,6 +41,7 @@ from sysid.system.model import (
 from sysid.system.parameters import SteeringParameters
 
 __all__ = [
+    "MAY_VANISH",
     "GreyBoxModel",
     "MassDamper",
     "ParameterSpec",
@@ -49,6 +50,11 @@ __all__ = [
     "TwoInertia",
 ]
 
+
+
+#: Parameters that a plant may lack: their lower bound stands for zero. At that floor they are
+#: a finding (a free rack has no stiffness c_p), not a fit constrained by its bounds.
+MAY_VANISH = frozenset({"c_p"})
 
 @dataclass(frozen=True)
 class ParameterSpec:

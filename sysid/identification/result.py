@@ -15,7 +15,7 @@ from sysid.errors import ParameterError
 from sysid.frozen import read_only, thawed
 from sysid.identification.diagnostics import FitDiagnostics
 from sysid.identification.gates import band_excess
-from sysid.identification.greybox import GreyBoxModel, SteeringGreyBox
+from sysid.identification.greybox import MAY_VANISH, GreyBoxModel, SteeringGreyBox
 from sysid.jsonsafe import json_safe
 from sysid.system.model import channel_units
 from sysid.system.parameters import SteeringParameters
@@ -166,6 +166,12 @@ class FitResult:
     def fixed(self) -> tuple[str, ...]:
         return tuple(n for n in self.values if n not in self.free)
 
+    def _vanished(self, name: str) -> bool:
+        """A parameter the plant may lack (``fitter.MAY_VANISH``) found at its floor."""
+        if name not in MAY_VANISH or name not in self.model.names:
+            return False
+        return self.values[name] <= self.model.spec(name).lower * 1.001
+
     def relative_stderr(self, name: str) -> float:
         se = self.stderr.get(name)
         return math.nan if se is None else float(se) / abs(self.values[name])
@@ -204,6 +210,8 @@ class FitResult:
         out += [f"{n} ended on a bound of its allowed range" for n in self.at_bound]
         for n in self.free:
             rel = self.relative_stderr(n)
+            if self._vanished(n):
+                continue  # at a floor that stands for zero: its relative error means nothing
             if not math.isfinite(rel):
                 if not singular:
                     out.append(f"{n} is not identifiable (standard error not finite)")

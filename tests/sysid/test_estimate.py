@@ -174,8 +174,7 @@ def test_frf_and_fit_see_the_same_open_loop_frf(log, tmp_path, capsys):
 @pytest.mark.parametrize("log", [p for p in DATASETS if "closed_loop" in p.name],
                          ids=lambda p: p.stem)
 def test_frf_and_fit_see_the_same_closed_loop_frf(log, tmp_path, capsys):
-    assert main(["frf", str(log), "--method", "reference", "-o", str(tmp_path), "--json",
-                 "--estimator", "sweep"]) == 0
+    assert main(["frf", str(log), "--method", "reference", "-o", str(tmp_path), "--json"]) == 0
     h = frf.load(json.loads(capsys.readouterr().out)["logs"][0]["file"])
     data = sysid.estimate(sysid.load(log))
     assert data.method == "indirect" and data.closed is not None

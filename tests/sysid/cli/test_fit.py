@@ -184,7 +184,8 @@ def test_forced_band_json_verdict(tmp_path, capsys):
 
 def test_band_inside_the_tolerance_passes_the_gate(tmp_path, capsys):
     ffb = [p for p in DATASETS if p.name.startswith("ffb")][:1]
-    code, out, _ = _run(capsys, *ffb, "--band", "0.2,14", "-o", tmp_path, "--json")
+    # the local polynomial estimate resolves 0.64-9.55 Hz of this log's closed loop
+    code, out, _ = _run(capsys, *ffb, "--band", "0.6,9.7", "-o", tmp_path, "--json")
     assert code == 0
     doc = json.loads(out)
-    assert doc["band_hz"][1] <= 14.0 and doc["ok"] is True, doc["reasons"]
+    assert doc["band_hz"][1] <= 9.7 and doc["ok"] is True, doc["reasons"]

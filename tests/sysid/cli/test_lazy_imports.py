@@ -96,7 +96,8 @@ def test_frf_choices_are_the_estimation_constants():
     assert cli_frf.METHODS == estimation.METHODS
     assert cli_frf.PLANT_OUTPUTS == estimation.PLANT_OUTPUTS
     assert tuple(_options("--method")["frf"].choices) == estimation.METHODS
-    assert sorted(_options("--estimator")["frf"].choices) == sorted(frf.ESTIMATORS)
+    assert cli_frf.ESTIMATORS == estimation.ESTIMATORS
+    assert tuple(_options("--estimator")["frf"].choices) == estimation.ESTIMATORS
 
 
 def test_simulate_choices_are_the_writer_and_sweep_constants():

@@ -146,7 +146,7 @@ def test_indirect_route_takes_the_plant_out_bin_by_bin():
     exact = SensorSpec(**{f: 0.0 for f in SensorSpec.__dataclass_fields__
                           if f != "delay_samples"})
     true, sim = simulate_for_fit("ffb", 1000, duration_s=120.0, sensors=exact)
-    data = sysid.estimate(recording_from_simulation(sim))
+    data = sysid.estimate(recording_from_simulation(sim), estimator="sweep")  # the bin-by-bin path
     by_bin = fit_logs([data], direct=False)
     how = data.info["controller_discretization"]
     pair = controller_pair(from_spec(data.info["controller"]), dt=how["dt"], method=how["method"])
