@@ -52,6 +52,9 @@ _LAZY = {
     "theory": "sysid.theory",
     "robustness": "sysid.robustness",
     "simulation": "sysid.simulation",
+    "validate": "sysid.validation",
+    "Validation": "sysid.validation",
+    "validation": "sysid.validation",
 }
 
 __all__ = [

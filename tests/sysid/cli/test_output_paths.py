@@ -220,7 +220,7 @@ def test_version_and_help_subprocess():
     assert proc.stdout == f"sysid {importlib.metadata.version('steering-sysid')}\n"
     proc = _subprocess("--help")
     assert proc.returncode == 0 and proc.stderr == ""
-    for verb in ("fit", "batch", "frf", "simulate", "compare", "synth", "report"):
+    for verb in ("fit", "batch", "frf", "simulate", "compare", "synth", "report", "validate"):
         assert f"    {verb} " in proc.stdout, proc.stdout
 
 
@@ -232,7 +232,8 @@ def test_version_and_help_subprocess():
     lambda d: ["synth", "--params", EPAS_LOG, "-o", d / "k.json"],
     lambda d: ["report", "--params", EPAS_LOG, "--no-hinf", "-o", d / "r.pdf"],
     lambda d: ["simulate", "--system", "epas", "--params", EPAS_LOG, "-o", d / "x.mcap"],
-], ids=["compare", "synth", "report", "simulate"])
+    lambda d: ["validate", EPAS_LOG, "--params", EPAS_LOG],
+], ids=["compare", "synth", "report", "simulate", "validate"])
 def test_params_given_a_log(tmp_path, capsys, verb_argv):
     _refused(capsys, tmp_path, verb_argv(tmp_path),
              f"--params {EPAS_LOG}: expected a parameter file (TOML text",
