@@ -6,6 +6,7 @@ import argparse
 import logging
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 from sysid.cli._common import check_output_file, print_json, read_params, stages
@@ -59,6 +60,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--robust-controller", metavar="FILE",
                    help="an H-infinity controller file of `sysid synth --robust-to-fit`, shown "
                         "beside the nominal design on the robustness page")
+    p.add_argument("--validate", action="append", default=[], metavar="LOG",
+                   help="add a page validating the model against LOG in the time domain "
+                        "(sysid validate; repeat for several logs)")
     p.add_argument("--date", help="date printed on the title page (default: from the inputs)")
     p.add_argument("-o", "--output", required=True, metavar="PDF", help="output PDF path")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
@@ -124,17 +128,35 @@ def run(args: argparse.Namespace) -> int:
             sources.append(args.robust_controller)
         options = report.ReportOptions(alpha1p_negative=args.alpha1p, date=args.date,
                                        samples=args.samples)
+        validations = _validations(args, pf, bar)
         bar.next("compute")
         content = report.compute_report(
             pf, hinf=hinf, fit=None if logged is None else logged.fit,
             measured=None if logged is None else logged.measured,
             measured_controllers=None if logged is None else logged.measured_controllers,
             sources=sources, notes=notes, options=options, progress=bar.note,
-            robust_hinf=robust)
+            robust_hinf=robust, validations=validations)
         bar.next("render PDF")
         with bar.ticking():
             titles = write_report_pdf(content, args.output)
     return _done(args, content, titles, t0)
+
+
+def _validations(args: argparse.Namespace, pf: Any, bar: Any) -> list:
+    """``--validate LOG``: the model of the report against each log (:func:`sysid.validate`)."""
+    import sysid
+
+    out = []
+    for path in args.validate:
+        if not Path(path).is_file():
+            raise FileNotFoundError(f"--validate: log not found: {path}")
+        bar.note(f"validate {Path(path).name}")
+        rec = sysid.load(path, signals=args.signals)
+        if rec.metadata.system is not None and rec.metadata.system != pf.system:
+            raise ParameterError(f"--validate {path}: a log of {rec.metadata.system!r}, the "
+                                 f"report is of {pf.system!r}")
+        out.append(sysid.validate(rec, pf))
+    return out
 
 
 def _done(args: argparse.Namespace, content: Any, titles: list[str], t0: float) -> int:
@@ -161,7 +183,8 @@ def _run_batch(args: argparse.Namespace, t0: float) -> int:
     clash = [name for name, given in (
         ("LOG files", args.logs), ("--params", args.params), ("--signals", args.signals),
         ("--controller", args.controller), ("--no-hinf", args.no_hinf),
-        ("--alpha1p", args.alpha1p is not None), ("--date", args.date)) if given]
+        ("--alpha1p", args.alpha1p is not None), ("--date", args.date),
+        ("--validate", args.validate)) if given]
     if clash:
         raise ParameterError(f"--batch writes the fleet report: {', '.join(clash)} cannot be "
                              "given with it")

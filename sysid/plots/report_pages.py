@@ -45,6 +45,7 @@ from sysid.plots.fit import plot_fit
 from sysid.plots.pages import page, pdf_bytes
 from sysid.plots.robustness import plot_loop_gains, plot_root_locus
 from sysid.plots.tables import plot_notes, plot_table, plot_text
+from sysid.plots.validation import plot_validation
 from sysid.report.content import MIN_COHERENCE, ReportContent, fit_verdict
 from sysid.system.model import channel_units
 from sysid.system.parameters import SteeringParameters
@@ -555,10 +556,28 @@ def fit_pages(data: ReportContent) -> list[Figure]:
     return [fig]
 
 
+def validation_pages(data: ReportContent) -> list[Figure]:
+    """The model against logs in the time domain, one page per log
+    (:func:`sysid.plots.validation.plot_validation`); none without validations."""
+    pages = []
+    for v in data.validations:
+        verdict = "adequate" if v.adequate else ("nonlinear" if v.nonlinear else "not adequate")
+        caption = (f"The fitted model simulated from the log ({v.mode.replace('_', ' ')}) "
+                   "against the measured outputs, the residual, and its prewhitened "
+                   f"cross-correlation with {v.excitation} with the 1 % bound. Verdict: "
+                   f"{verdict}.")
+        if v.findings:
+            caption += " " + _clip("; ".join(v.findings), 400)
+        fig = _page(f"Validation - {Path(v.file).name}", caption)
+        plot_validation(v, fig=fig, title="")
+        pages.append(fig)
+    return pages
+
+
 #: The page functions of the report, in order (each returns a figure or a list of them).
 PAGES: tuple[Callable[[ReportContent], Figure | list[Figure]], ...] = (
-    title_page, parameter_page, fit_pages, controller_page, fig3_page, fig5_page, fig6_page,
-    fig8_page, fig9_page, cutoff_table_page, robustness_pages)
+    title_page, parameter_page, fit_pages, validation_pages, controller_page, fig3_page,
+    fig5_page, fig6_page, fig8_page, fig9_page, cutoff_table_page, robustness_pages)
 
 
 def report_pdf_bytes(data: ReportContent) -> tuple[bytes, list[str]]:

@@ -156,6 +156,9 @@ class ReportContent:
         beside the nominal one on the robustness page.
     fit : FitResult or None
         The fit behind the parameter file (Fig. 2).
+    validations : tuple of Validation
+        The model checked against logs in the time domain (:func:`sysid.validate`),
+        one page each (``sysid report ... --validate LOG``).
     sources : tuple of str
     notes : tuple of str
     date : str
@@ -185,6 +188,7 @@ class ReportContent:
     sampled: Any = None
     robust_hinf: ControllerFile | None = None
     fit: FitResult | None = None
+    validations: tuple[Any, ...] = ()
     sources: tuple[str, ...] = ()
     notes: tuple[str, ...] = ()
     date: str = ""
@@ -193,7 +197,7 @@ class ReportContent:
     def __post_init__(self) -> None:
         freeze_fields(self, ("controllers", "labels", "freq_hz", "tracking", "closed_loop",
                              "targets", "loop_gains", "steps", "cutoff_table", "margins",
-                             "measured", "sources", "notes"))
+                             "measured", "validations", "sources", "notes"))
 
     @property
     def params(self) -> SteeringParameters:
@@ -213,6 +217,7 @@ class ReportContent:
             "sampled": None if self.sampled is None else json_safe(self.sampled.to_dict()),
             "cutoff_table": [dict(r) for r in self.cutoff_table],
             "sources": list(self.sources), "notes": list(self.notes), "date": self.date,
+            "validations": [v.summary() for v in self.validations],
         }
 
 
@@ -292,6 +297,7 @@ def compute_report(
     measured_controllers: Mapping[str, Controller] | None = None, sources: Sequence[str] = (),
     notes: Sequence[str] = (), options: ReportOptions | None = None,
     progress: Callable[[str], None] | None = None, robust_hinf: ControllerFile | None = None,
+    validations: Sequence[Any] = (),
 ) -> ReportContent:
     """Compute every response, sweep and table the report shows.
 
@@ -321,6 +327,9 @@ def compute_report(
     robust_hinf : ControllerFile, optional
         An H∞ design over the fitted uncertainty, beside the nominal one on the
         robustness page.
+    validations : sequence of Validation
+        Time-domain validations of the model against logs (:func:`sysid.validate`),
+        one page each.
 
     Returns
     -------
@@ -398,6 +407,6 @@ def compute_report(
         loop_gains=gains_L, locus=locus, locus_controller=locus_key, sweep_J_arm=sweep,
         fig3_c_p=fig3_c, fig3_J_arm=fig3_j, steps=steps, cutoff_table=table, margins=margins,
         measured=dict(measured or {}), hinf=hinf, sampled=sampled, robust_hinf=robust_hinf,
-        fit=fit, sources=sources,
+        fit=fit, validations=tuple(validations), sources=sources,
         notes=tuple(notes_out), date=opt.date or input_date(sources), options=opt,
     )

@@ -71,3 +71,20 @@ def test_bad_input_exits_2(capsys, tmp_path):
     with pytest.raises(SystemExit) as exc:
         main(["validate", str(LOG)])  # --params is required
     assert exc.value.code == 2
+
+
+@pytest.mark.slow
+def test_report_page_with_validate(tmp_path, capsys, coarse_report):
+    out = tmp_path / "report.pdf"
+    code = main(["report", "--params", str(TRUTH), "--no-hinf", "--samples", "0", "--validate",
+                 str(LOG), "-o", str(out), "--json", "--date", "-"])
+    assert code == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert f"Validation - {LOG.name}" in doc["pages"]
+    assert doc["pages"].index(f"Validation - {LOG.name}") == 2  # after the parameters
+    (v,) = doc["validations"]
+    assert v["adequate"] is True and set(v["channels"]) >= {"theta_p", "omega_p", "M_tb"}
+    assert out.read_bytes().startswith(b"%PDF")
+    code = main(["report", "--params", str(TRUTH), "--no-hinf", "--validate",
+                 str(tmp_path / "none.mcap"), "-o", str(tmp_path / "r2.pdf")])
+    assert code == 2 and "--validate: log not found" in capsys.readouterr().err
