@@ -139,8 +139,8 @@ def linear_plant(model: Any, values: Mapping[str, float]) -> LinearPlant:
     Steering (eq. 2): inputs M_mot and (when logged) the rack torque M_d, outputs
     θp, ωp, M_tb, ωs; the pinion is the driven body (force in N·m at the pinion), the
     torsion bar the coupling. Mass–damper: input ``u`` (force = gain·u), outputs ``x``
-    and ``v``. Two-inertia drive: input ``u``, outputs θm, θl, ωm, ωl. Any other
-    model must define ``linear_plant(values)``.
+    and ``v``. Two-inertia drive: input ``u``, outputs θm, θl, ωm, ωl. A model that
+    defines ``linear_plant(values)`` is asked first (a user-defined model must).
 
     Raises
     ------
@@ -155,19 +155,19 @@ def linear_plant(model: Any, values: Mapping[str, float]) -> LinearPlant:
     (('M_mot', 'M_d'), ('theta_p', 'omega_p', 'M_tb'), ('theta_p',))
     """
     vals = {k: float(v) for k, v in values.items()}
+    own = getattr(model, "linear_plant", None)
+    if callable(own):  # first: a subclass of a project model may change its dynamics
+        plant = own(vals)
+        if not isinstance(plant, LinearPlant):
+            raise ParameterError(f"{type(model).__name__}.linear_plant: expected a LinearPlant, "
+                                 f"got {type(plant).__name__}")
+        return plant
     if isinstance(model, SteeringGreyBox):
         return _steering(vals)
     if isinstance(model, MassDamper):
         return _mass_damper(vals)
     if isinstance(model, TwoInertia):
         return _two_inertia(vals)
-    own = getattr(model, "linear_plant", None)
-    if callable(own):
-        plant = own(vals)
-        if not isinstance(plant, LinearPlant):
-            raise ParameterError(f"{type(model).__name__}.linear_plant: expected a LinearPlant, "
-                                 f"got {type(plant).__name__}")
-        return plant
     raise ParameterError(
         f"{type(model).__name__}: a time-domain validation needs the model's state space; "
         "define linear_plant(values) -> sysid.validation.LinearPlant")

@@ -324,3 +324,38 @@ def test_bad_input_is_a_typed_error():
         validate(rec, (object(), {}))
     with pytest.raises(ParameterError, match="unknown option"):
         validate(rec, true, alpha_level=0.05)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Spring(MassDamper):
+    """A user-defined grey box: a mass on a spring, m ẍ = −b ẋ − k x + g u."""
+
+    def linear_plant(self, values):
+        from sysid.validation import LinearPlant
+
+        m, b, k, g = values["m"], values["b"], 40.0, values["gain"]
+        return LinearPlant(np.array([[0.0, 1.0], [-k / m, -b / m]]), np.array([[0.0], [g / m]]),
+                           np.eye(2), np.zeros((2, 1)), ("u",), ("x", "v"), "u",
+                           np.array([0.0, 1.0 / m]), "N", "v", "x")
+
+
+def test_a_user_defined_model_with_its_own_state_space():
+    model = _Spring(parameters=MassDamper.create(2.0, 3.0).parameters)
+    values = {"m": 2.0, "b": 3.0, "gain": 1.0}
+    plant = model.linear_plant(values)
+    fs, n = 500.0, 10_000
+    t = np.arange(n) / fs
+    u = scipy.signal.chirp(t, 0.2, t[-1], 10.0, method="logarithmic")
+    sys_d = simulate(plant, 1.0 / fs)
+    y = sys_d.response(u[:, None])
+    rng = np.random.default_rng(6)
+    frame = pd.DataFrame({"u": u, "x": y[:, 0] + 1e-4 * rng.standard_normal(n)}, index=t)
+    rec = Recording(frame, RecordingMetadata(source="spring", format="simulation",
+                                             time_source="fs", start_time_ns=1, fs_hz=fs))
+    v = validate(rec, (model, values))
+    assert v.adequate and list(v.channels) == ["x"]
+    assert v.channels["x"].highpassed_hz is None  # the spring holds x: not integrating
+    assert v.channels["x"].fit_percent == pytest.approx(v.channels["x"].noise_floor_percent,
+                                                        abs=0.05)
+    wrong = validate(rec, (model, {**values, "m": 2.6}))
+    assert not wrong.adequate

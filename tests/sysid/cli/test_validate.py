@@ -88,3 +88,14 @@ def test_report_page_with_validate(tmp_path, capsys, coarse_report):
     code = main(["report", "--params", str(TRUTH), "--no-hinf", "--validate",
                  str(tmp_path / "none.mcap"), "-o", str(tmp_path / "r2.pdf")])
     assert code == 2 and "--validate: log not found" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_closed_loop_log_with_gains(capsys):
+    ffb = ROOT / "datasets" / "ffb_closed_loop_p23_ros2_lz4.mcap"
+    code, out, _ = _run(capsys, ffb, "--params", ffb.with_suffix(".truth.toml"),
+                        "--closed-loop", "--gains", "ffb", "--json")
+    assert code == 0
+    (log,) = json.loads(out)["logs"]
+    assert log["mode"] == "closed_loop" and log["excitation"] == "theta_p_ref"
+    assert log["channels"]["theta_p"]["highpass_hz"] is None
