@@ -135,6 +135,11 @@ class ValidationSettings:
     highpass_hz : float or None
         Corner of the integrating channel's high-pass (None: a quarter of the lowest
         excited frequency).
+    delay_samples : int or None
+        Transport delay of the logged outputs behind the inputs, samples; the open-loop
+        simulation is driven that late. None: the fitted model's known delay
+        (``model.sampling.delay_s``), 0 without one. (A closed loop is simulated
+        without it.)
     """
 
     alpha: float = 0.01
@@ -148,6 +153,7 @@ class ValidationSettings:
     amplitude_gap_percent: float = 15.0
     backlash_ratio: float = 1.4
     highpass_hz: float | None = None
+    delay_samples: int | None = None
 
     def __post_init__(self) -> None:
         if not 0.0 < self.alpha < 0.5:
@@ -483,14 +489,22 @@ def _controller(recording: Any, controller: Any) -> Any:
     return from_spec(controller) if isinstance(controller, Mapping) else controller
 
 
+def _delayed(x: np.ndarray, k: int) -> np.ndarray:
+    """``x`` k samples late, its first row held before the record starts."""
+    if k <= 0:
+        return x
+    return np.concatenate([np.repeat(x[:1], k, axis=0), x[:-k]], axis=0)
+
+
 def _system(recording, plant: LinearPlant, extra: np.ndarray, closed: bool, controller: Any,
-            signals: Mapping[str, str]):
+            signals: Mapping[str, str], delay: int = 0):
     """(discrete system over [drive…, extra…], drive (N, m), excitation, output names)."""
     frame, fs = recording.signals, float(recording.metadata.fs_hz)
     source = recording.metadata.source
     open_d = simulate(plant, 1.0 / fs, extra)
     inputs = np.column_stack([_column(frame, s, signals, source) for s in plant.inputs])
     if not closed:
+        inputs = _delayed(inputs, delay)
         return open_d, inputs, inputs[:, plant.inputs.index(plant.excitation)], plant.outputs
     if plant.inputs[0] != plant.excitation or not plant.controller_outputs:
         raise ParameterError(f"closed loop: {type(plant).__name__} has no controller inputs")
@@ -508,11 +522,11 @@ def _system(recording, plant: LinearPlant, extra: np.ndarray, closed: bool, cont
 
 
 def _design(recording, plant: LinearPlant, closed: bool, controller: Any,
-            signals: Mapping[str, str], settings: ValidationSettings):
+            signals: Mapping[str, str], settings: ValidationSettings, delay: int = 0):
     frame, fs = recording.signals, float(recording.metadata.fs_hz)
     extra = np.asarray(plant.force, dtype=float).reshape(-1, 1)
     sys_d, drive, excitation, out_names = _system(recording, plant, extra, closed, controller,
-                                                  signals)
+                                                  signals, delay)
     n, m, k = drive.shape[0], drive.shape[1], extra.shape[1]
     band = _band(excitation, fs)
     v = _velocity(frame, plant, signals, fs, band[1])
@@ -673,9 +687,13 @@ def validate(recording: Any, fit_result: Any, *, closed_loop: bool | None = None
     plant = plant.select(inputs, plant.outputs)
     closed = (recording.metadata.experiment == "closed_loop") if closed_loop is None \
         else bool(closed_loop)
-    design, excitation, band, n_states, tors = _design(recording, plant, closed, controller,
-                                                 signals, s)
     fs = float(recording.metadata.fs_hz)
+    delay = s.delay_samples
+    if delay is None:
+        samp = getattr(model, "sampling", None)
+        delay = int(round(samp.delay_s * fs)) if samp is not None else 0
+    design, excitation, band, n_states, tors = _design(recording, plant, closed, controller,
+                                                       signals, s, delay)
     chans = list(design.y)
     biases = [n for n in next(iter(design.columns.values())) if n.startswith("bias_")]
     base = [*(f"x0_{i}" for i in range(n_states)), "offset", *biases]

@@ -359,3 +359,20 @@ def test_a_user_defined_model_with_its_own_state_space():
                                                         abs=0.05)
     wrong = validate(rec, (model, {**values, "m": 2.6}))
     assert not wrong.adequate
+
+
+def test_a_delayed_sensor_log_with_the_known_delay():
+    """Outputs logged one sample late: driven one sample late, the true model reaches its
+    noise floor; ignoring the delay costs M_tb five fit points and the verdict."""
+    from sysid.identification import Sampling
+    from sysid.simulation import SensorSpec
+
+    sim = simulate_epas_open_loop(sweep=Sweep(0.2, 15.0, 10.0, 0.4), seed=4,
+                                  sensors=SensorSpec(delay_samples=1))
+    rec = recording_from_simulation(sim)
+    assert not validate(rec, sim.parameters, delay_samples=0).adequate
+    model = SteeringGreyBox.create(sim.parameters, sampling=Sampling(1e-3, delay_s=1e-3))
+    v = validate(rec, (model, sim.parameters.as_dict()))  # the model's delay by default
+    assert v.adequate
+    for ch in v.channels.values():
+        assert ch.fit_percent == pytest.approx(ch.noise_floor_percent, abs=0.05)
