@@ -359,7 +359,7 @@ def _band(u: np.ndarray, fs: float) -> tuple[float, float]:
     try:
         b = frf.sweep_band(u, fs)
         return float(b.f_start_hz), float(b.f_stop_hz)
-    except Exception:  # noqa: BLE001 - not a sweep: fall back on the spectrum
+    except (frf.FRFError, ValueError, np.linalg.LinAlgError):  # not a sweep: the spectrum
         f, p = scipy.signal.welch(u - np.mean(u), fs=fs, nperseg=min(u.size, 4096))
         hot = f[(f > 0) & (p > 1e-3 * p.max())]
         return (float(hot.min()), float(hot.max())) if hot.size else (fs / u.size, fs / 2)
