@@ -348,6 +348,18 @@ def _column(frame: Any, name: str, signals: Mapping[str, str], source: str) -> n
     return x
 
 
+def _check_uniform(recording: Any) -> None:
+    """The simulation steps at 1/fs: the grid must be uniform, without gaps."""
+    t = np.asarray(recording.signals.index, dtype=float)
+    dt = 1.0 / float(recording.metadata.fs_hz)
+    if t.size > 1 and np.max(np.abs(np.diff(t) - dt)) > 1e-3 * dt:
+        gaps = [f"{g.start_s:.3f}-{g.end_s:.3f} s" for g in recording.metadata.gaps][:3]
+        raise ParameterError(
+            f"{recording.metadata.source}: validation needs one uniform record at "
+            f"{1 / dt:g} Hz; the log has gaps ({', '.join(gaps) or 'uneven time steps'}); "
+            "validate a stretch without them (Recording.slice)")
+
+
 def _has(frame: Any, name: str, signals: Mapping[str, str]) -> bool:
     return signals.get(name, name) in frame.columns
 
@@ -674,6 +686,7 @@ def validate(recording: Any, fit_result: Any, *, closed_loop: bool | None = None
     model, values = _model_and_values(fit_result)
     plant = linear_plant(model, values)
     frame = recording.signals
+    _check_uniform(recording)
     if len(frame) < 200:
         raise ParameterError(f"{recording.metadata.source}: {len(frame)} samples; a "
                              "validation needs at least 200")
@@ -724,7 +737,7 @@ def _coulomb(term: tuple, viscous: tuple, plant: LinearPlant, z: float,
     return {"level": lvl, "stderr": se, "t": t, "share": share, "unit": plant.force_unit,
             "significant": bool(t > z and share >= s.min_effect), "z": z,
             "viscous_correction": viscous[0],
-            "viscous_unit": f"{plant.force_unit}/({plant.velocity} unit)"}
+            "viscous_unit": f"{plant.force_unit}/({plant.velocity_unit})"}
 
 
 def _backlash(ch: ChannelValidation, torque: np.ndarray, s: ValidationSettings) -> dict:

@@ -62,6 +62,8 @@ class LinearPlant:
         The output that is the torque in the coupling of a two-mass model (M_tb).
     controller_outputs : tuple of str
         The outputs a closed-loop controller reads, in its input order.
+    velocity_unit : str
+        Unit of :attr:`velocity` (the viscous correction is per unit of it).
     """
 
     A: np.ndarray
@@ -78,6 +80,7 @@ class LinearPlant:
     integrating: tuple[str, ...] = ()
     coupling_torque: str | None = None
     controller_outputs: tuple[str, ...] = ()
+    velocity_unit: str = "rad/s"
 
     def __post_init__(self) -> None:
         n, m, p = self.A.shape[0], len(self.inputs), len(self.outputs)
@@ -101,7 +104,7 @@ class LinearPlant:
             self.excitation, self.force, self.force_unit, self.velocity, self.position,
             tuple(s for s in self.integrating if s in outputs),
             self.coupling_torque if self.coupling_torque in outputs else None,
-            self.controller_outputs)
+            self.controller_outputs, self.velocity_unit)
 
 
 def _steering(values: Mapping[str, float]) -> LinearPlant:
@@ -119,7 +122,8 @@ def _mass_damper(values: Mapping[str, float]) -> LinearPlant:
     m, b, g = values["m"], values["b"], values["gain"]
     A = np.array([[0.0, 1.0], [0.0, -b / m]])
     return LinearPlant(A, np.array([[0.0], [g / m]]), np.eye(2), np.zeros((2, 1)), ("u",),
-                       ("x", "v"), "u", np.array([0.0, 1.0 / m]), "N", "v", "x", ("x",))
+                       ("x", "v"), "u", np.array([0.0, 1.0 / m]), "N", "v", "x", ("x",),
+                       velocity_unit="m/s")
 
 
 def _two_inertia(values: Mapping[str, float]) -> LinearPlant:

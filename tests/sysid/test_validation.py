@@ -286,7 +286,7 @@ def test_emps_mass_damper_finds_coulomb_friction_at_its_published_level():
                  signals={"u": "vir", "x": "qm"})
     assert v.nonlinear and not v.adequate
     assert any(f.startswith("friction") for f in v.findings)
-    assert v.coulomb["unit"] == "N"
+    assert v.coulomb["unit"] == "N" and v.coulomb["viscous_unit"] == "N/(m/s)"
     assert v.coulomb["level"] == pytest.approx(20.4, rel=0.10)
     v = validate(rec, (model, {"m": 93.3, "b": 300.0, "gain": g}),
                  signals={"u": "vir", "x": "qm"})
@@ -324,6 +324,9 @@ def test_bad_input_is_a_typed_error():
         validate(rec, (object(), {}))
     with pytest.raises(ParameterError, match="unknown option"):
         validate(rec, true, alpha_level=0.05)
+    holed = Recording(rec.signals.drop(rec.signals.index[1000:1100]), rec.metadata)
+    with pytest.raises(ParameterError, match="uniform record"):
+        validate(holed, true)
 
 
 @dataclasses.dataclass(frozen=True)
