@@ -28,7 +28,12 @@ import scipy.linalg
 
 from sysid.errors import ParameterError
 from sysid.frozen import freeze_fields
-from sysid.identification.greybox import MassDamper, SteeringGreyBox, TwoInertia
+from sysid.identification.greybox import (
+    GreyBoxModel,
+    MassDamper,
+    SteeringGreyBox,
+    TwoInertia,
+)
 from sysid.simulation.discrete import lsim_modal
 from sysid.system.loops import controller_matrices, zoh
 from sysid.system.model import measurement_matrix, plant_matrices
@@ -144,7 +149,9 @@ def linear_plant(model: Any, values: Mapping[str, float]) -> LinearPlant:
     θp, ωp, M_tb, ωs; the pinion is the driven body (force in N·m at the pinion), the
     torsion bar the coupling. Mass–damper: input ``u`` (force = gain·u), outputs ``x``
     and ``v``. Two-inertia drive: input ``u``, outputs θm, θl, ωm, ωl. A model that
-    defines ``linear_plant(values)`` is asked first (a user-defined model must).
+    defines ``linear_plant(values)`` is asked first (a user-defined model must); a
+    plant closed with a known controller (the direct closed-loop fit's
+    :class:`~sysid.identification.routes.ClosedLoopGreyBox`) gives its plant's.
 
     Raises
     ------
@@ -159,6 +166,9 @@ def linear_plant(model: Any, values: Mapping[str, float]) -> LinearPlant:
     (('M_mot', 'M_d'), ('theta_p', 'omega_p', 'M_tb'), ('theta_p',))
     """
     vals = {k: float(v) for k, v in values.items()}
+    inner = getattr(model, "plant", None)  # a plant closed with a known controller
+    if isinstance(inner, GreyBoxModel) and not callable(getattr(model, "linear_plant", None)):
+        return linear_plant(inner, values)
     own = getattr(model, "linear_plant", None)
     if callable(own):  # first: a subclass of a project model may change its dynamics
         plant = own(vals)

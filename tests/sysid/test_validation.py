@@ -379,3 +379,15 @@ def test_a_delayed_sensor_log_with_the_known_delay():
     assert v.adequate
     for ch in v.channels.values():
         assert ch.fit_percent == pytest.approx(ch.noise_floor_percent, abs=0.05)
+
+
+def test_a_plant_closed_with_a_known_controller_gives_its_plants_state_space():
+    from sysid.identification.routes import ClosedLoopGreyBox
+
+    plant = SteeringGreyBox.create(EPAS)
+    loop = ClosedLoopGreyBox(plant=plant, pair=lambda f: (None, None), measured=("G23",),
+                             names_out=("theta_p/ref", "u/ref"))
+    a, b = linear_plant(loop, EPAS.as_dict()), linear_plant(plant, EPAS.as_dict())
+    np.testing.assert_array_equal(a.A, b.A)
+    np.testing.assert_array_equal(a.B, b.B)
+    assert a.outputs == b.outputs
