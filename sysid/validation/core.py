@@ -31,7 +31,9 @@ What is computed, in order (the choices are stated here once):
 5. **Independence** of residual and excitation (the primary test for an output-error
    model; open loop M_mot, closed loop θp,ref): prewhitened cross-correlation at
    τ = −L..L with the coloured-signal bound and Bonferroni over the lags
-   (:func:`~sysid.validation.stats.cross_correlation_test`); **whiteness** by
+   (:func:`~sysid.validation.stats.cross_correlation_test`), beside it the same
+   without prewhitening against Bartlett's bound (reported, not decisive: on a 30 s
+   sweep it saw a 2 % error in J_p that the prewhitened test did not); **whiteness** by
    Ljung–Box (reported, not decisive: coloured sensor noise makes an output-error
    residual coloured); the **frequency-domain check**: the χ² of the residual–input
    coherence over the excited band (:func:`~sysid.validation.stats.coherence_chi2`),
@@ -175,6 +177,8 @@ class ChannelValidation:
     within_noise_floor : bool
     xcorr : stats.CrossCorrelation
         Input–residual cross-correlation after prewhitening, with its bound.
+    xcorr_bartlett : stats.CrossCorrelation
+        The same without prewhitening, Bartlett's bound (reported, not decisive).
     whiteness_q, whiteness_p : float
         Ljung–Box statistic and p-value (reported, not decisive).
     freq_chi2, freq_dof, freq_p, freq_coherent_percent : float, int, float, float
@@ -196,6 +200,7 @@ class ChannelValidation:
     noise_std: float
     within_noise_floor: bool
     xcorr: stats.CrossCorrelation
+    xcorr_bartlett: stats.CrossCorrelation
     whiteness_q: float
     whiteness_p: float
     freq_chi2: float
@@ -240,6 +245,11 @@ class ChannelValidation:
                              "bound": float(x.bound), "worst_lag": int(x.worst_lag),
                              "max_lag": int(x.lags[-1]), "prewhitening_ar_order": x.ar_order,
                              "level": self.level},
+            "independence_bartlett": {
+                "passed": bool(self.xcorr_bartlett.passed),
+                "max_abs_r": float(np.max(np.abs(self.xcorr_bartlett.r))),
+                "bound": float(self.xcorr_bartlett.bound),
+                "worst_lag": int(self.xcorr_bartlett.worst_lag), "decisive": False},
             "whiteness": {"ljung_box_q": self.whiteness_q, "p_value": self.whiteness_p,
                           "decisive": False},
             "frequency_domain": {"chi2": self.freq_chi2, "dof": self.freq_dof,
@@ -600,6 +610,7 @@ def _channel(name: str, unit: str, y: np.ndarray, yhat: np.ndarray, excitation: 
     fit, floor = _fit_percent(y, yhat), _floor(y, sigma)
     xc = stats.cross_correlation_test(e, excitation, max_lag=s.max_lag, alpha=level,
                                       ar_max_order=s.ar_max_order)
+    xb = stats.cross_correlation_bartlett(e, excitation, max_lag=s.max_lag, alpha=level)
     q, qp = stats.ljung_box(e, s.whiteness_lags)
     chi2, dof, fp, power = stats.coherence_chi2(e, excitation, fs, band,
                                                 n_segments=s.n_segments)
@@ -607,7 +618,8 @@ def _channel(name: str, unit: str, y: np.ndarray, yhat: np.ndarray, excitation: 
     coherent = 100.0 * math.sqrt(power) / spread if spread > 0 else 0.0
     fl, nl, fh, nh = _halves(y, yhat, sigma, fs)
     return ChannelValidation(
-        name, unit, fit, floor, sigma, bool(fit >= floor - s.fit_tolerance_percent), xc, q, qp,
+        name, unit, fit, floor, sigma, bool(fit >= floor - s.fit_tolerance_percent), xc, xb,
+        q, qp,
         chi2, dof, fp, coherent, fl, fh, nl, nh, y, yhat, hp, level,
         s.coherent_tolerance_percent)
 

@@ -27,6 +27,7 @@ __all__ = [
     "CrossCorrelation",
     "autocorrelation",
     "coherence_chi2",
+    "cross_correlation_bartlett",
     "cross_correlation_test",
     "fit_ar",
     "ljung_box",
@@ -197,6 +198,41 @@ def cross_correlation_test(e: np.ndarray, u: np.ndarray, *, max_lag: int = 50,
     worst = int(np.argmax(np.abs(r)))
     return CrossCorrelation(lags, r, std, z * std, bool(np.abs(r[worst]) < z * std),
                             int(lags[worst]), af.order)
+
+
+def cross_correlation_bartlett(e: np.ndarray, u: np.ndarray, *, max_lag: int = 50,
+                               alpha: float = 0.01, n_lags: int = 2000) -> CrossCorrelation:
+    """The cross-correlation without prewhitening, with Bartlett's bound for coloured signals.
+
+    Var r̂(τ) = P/(N R_e(0) R_u(0)), P = Σ_k R_e(k) R_u(k) over |k| ≤ ``n_lags`` (Ljung
+    §16.6); the same Bonferroni test over the lags as :func:`cross_correlation_test`.
+    On a sweep it keeps the input's energy where the model error is (prewhitening a
+    near-sinusoid notches out the very frequency a model error shows at), so it sees
+    smaller errors; its level rests on the truncated sum, hence reported, not decisive.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(2)
+    >>> u = scipy.signal.lfilter([1.0], [1.0, -0.95], rng.standard_normal(50_000))
+    >>> e = scipy.signal.lfilter([1.0], [1.0, -0.8], rng.standard_normal(50_000))
+    >>> cross_correlation_bartlett(e, u).passed
+    True
+    """
+    e = np.asarray(e, dtype=float) - np.mean(e)
+    u = np.asarray(u, dtype=float) - np.mean(u)
+    n = e.size
+    k = int(min(n_lags, n // 4))
+    r = _cross(e, u, max_lag)
+    ru, re = autocorrelation(u, k), autocorrelation(e, k)
+    lags = np.arange(-max_lag, max_lag + 1)
+    if ru[0] <= 0.0 or re[0] <= 0.0:
+        return CrossCorrelation(lags, r, 0.0, 0.0, True, 0, 0)
+    rho = (ru / ru[0]) * (re / re[0])
+    std = math.sqrt(max((rho[0] + 2.0 * float(np.sum(rho[1:]))) / n, 1.0 / n))
+    z = float(scipy.stats.norm.isf(alpha / (2.0 * (2 * max_lag + 1))))
+    worst = int(np.argmax(np.abs(r)))
+    return CrossCorrelation(lags, r, std, z * std, bool(np.abs(r[worst]) < z * std),
+                            int(lags[worst]), 0)
 
 
 def coherence_chi2(e: np.ndarray, u: np.ndarray, fs: float, band_hz: tuple[float, float],

@@ -391,3 +391,14 @@ def test_a_plant_closed_with_a_known_controller_gives_its_plants_state_space():
     np.testing.assert_array_equal(a.A, b.A)
     np.testing.assert_array_equal(a.B, b.B)
     assert a.outputs == b.outputs
+
+
+def test_the_unwhitened_bartlett_bound_sees_a_small_model_error():
+    """Prewhitening a sweep notches out the frequency a model error shows at; Bartlett's
+    bound on the raw pair keeps it (measured: a 2 % J_p error seen on 10 of 10 logs,
+    0 of 10 after prewhitening; 1 of 40 true models flagged)."""
+    true, rec = _linear_log(101, 12.0)
+    assert all(ch.xcorr_bartlett.passed for ch in validate(rec, true).channels.values())
+    v = validate(rec, dataclasses.replace(true, J_p=1.02 * true.J_p))
+    assert any(not ch.xcorr_bartlett.passed for ch in v.channels.values())
+    assert v.summary()["channels"]["omega_p"]["independence_bartlett"]["decisive"] is False
