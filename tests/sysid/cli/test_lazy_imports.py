@@ -90,7 +90,6 @@ def test_every_system_option_offers_the_presets_systems():
 
 
 def test_frf_choices_are_the_estimation_constants():
-    import frf
     import sysid.cli.frf as cli_frf
     from sysid import estimation
 
