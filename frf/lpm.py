@@ -46,14 +46,19 @@ from frf.errors import LengthMismatchError, ShapeError
 from frf.frequency_response import FRF
 from frf.inputs import as_input, as_outputs, check_finite, check_fs
 
-__all__ = ["DEFAULT_HALF_WIDTH", "DEFAULT_NOISE_WINDOWS", "DEFAULT_ORDER", "LocalPolynomial",
-           "local_polynomial"]
+__all__ = ["DEFAULT_HALF_WIDTH", "DEFAULT_NOISE_ORDER", "DEFAULT_NOISE_WINDOWS", "DEFAULT_ORDER",
+           "LocalPolynomial", "local_polynomial"]
 
 #: Polynomial degree R of the FRF and of the transient across a window.
 DEFAULT_ORDER = 2
 #: Lines each side of the centre: 2n + 1 = 25 lines, q = 19 residual degrees of freedom.
 DEFAULT_HALF_WIDTH = 12
-#: Disjoint windows pooled into each noise-covariance estimate (5 · q = 95 dof).
+#: Polynomial degree of the regression whose residuals estimate the noise: two above the
+#: estimate's, so that a response much larger than the noise (a 1/f² angle at low lines)
+#: leaves its approximation error out of the noise estimate (measured on an EPAS sweep at
+#: 0.8-1 Hz: θp's noise estimate 1e2-1e6 times too large at degree 2, 3 at degree 4).
+DEFAULT_NOISE_ORDER = 4
+#: Disjoint windows pooled into each noise-covariance estimate (5 · q = 75 dof).
 DEFAULT_NOISE_WINDOWS = 5
 #: Lines whose local regression has a condition number above this carry no estimate.
 MAX_CONDITION = 1e8
@@ -150,6 +155,7 @@ def local_polynomial(
     order: int = DEFAULT_ORDER,
     half_width: int = DEFAULT_HALF_WIDTH,
     noise_windows: int = DEFAULT_NOISE_WINDOWS,
+    noise_order: int | None = DEFAULT_NOISE_ORDER,
     input_name: str | None = None,
     output_names: Any = None,
     input_unit: str = "",
@@ -175,6 +181,9 @@ def local_polynomial(
         for a usable noise estimate).
     noise_windows : int
         Disjoint windows pooled into each noise-covariance estimate (odd; 1: none).
+    noise_order : int, optional
+        Degree of the regression whose residuals estimate the noise (at least
+        ``order``; None: ``order``). Its q = 2n + 1 − 2(noise_order + 1) must be ≥ 1.
     input_name, output_names, input_unit, output_units : optional
         Names and units carried into the FRF.
 
@@ -202,7 +211,7 @@ def local_polynomial(
     >>> bool(np.max(np.abs(est.frf.response[0, 0] - G)) < 1e-6)
     True
     >>> est.frf.estimator, int(est.frf.dof.max())
-    ('lpm', 95)
+    ('lpm', 75)
     """
     x = as_input(u, "u")
     Y = as_outputs(y, "y")  # (n, k)
@@ -242,8 +251,17 @@ def local_polynomial(
     Yw = V[:, centres[:, None] + r[None, :]]  # (k, n_c, 2n+1)
     theta = np.einsum("cpr,kcr->kcp", pinv, Yw)  # (k, n_c, n_par)
     resid = Yw - np.einsum("crp,kcp->kcr", K, theta)
-    S = np.einsum("icr,jcr->ijc", resid, np.conj(resid)) / q  # (k, k, n_c)
-    sigma, dof = _pooled(S, q, max(1, int(noise_windows)), 2 * n + 1)
+    q_noise, noise_resid = q, resid
+    if noise_order is not None and int(noise_order) > order:
+        q_noise = 2 * n + 1 - 2 * (int(noise_order) + 1)
+        if q_noise < 1:
+            raise ShapeError(f"local polynomial: noise_order {noise_order} leaves no degree "
+                             f"of freedom in {2 * n + 1} lines; widen half_width")
+        Kn = _regressors(U, centres, n, int(noise_order))
+        noise_resid = Yw - np.einsum("crp,kcp->kcr", Kn, np.einsum(
+            "cpr,kcr->kcp", np.linalg.pinv(Kn), Yw))
+    S = np.einsum("icr,jcr->ijc", noise_resid, np.conj(noise_resid)) / q_noise
+    sigma, dof = _pooled(S, q_noise, max(1, int(noise_windows)), 2 * n + 1)
     influence = pinv[:, 0, :]
     gain = np.sum(np.abs(influence) ** 2, axis=1)  # ‖a_k‖²
     inflation = gain / _without_transient(K, order)
@@ -260,6 +278,7 @@ def local_polynomial(
     freq = centres * fs_ / N
     settings = {"fs": fs_, "n_fft": N, "order": order, "half_width": n, "dof_local": q,
                 "noise_windows": int(noise_windows), "window_hz": (2 * n + 1) * fs_ / N,
+                "noise_order": order if noise_order is None else max(order, int(noise_order)),
                 "unresolved_lines": int(np.count_nonzero(~good)),
                 "max_variance_inflation": MAX_VARIANCE_INFLATION,
                 "min_line_over_half_width": MIN_LINE_OVER_HALF_WIDTH,

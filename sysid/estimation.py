@@ -67,7 +67,7 @@ import numpy as np
 
 import frf
 from sysid.errors import FitError, MissingSignalError, ParameterError
-from sysid.identification.data import FitData, FrfNoise, SweepKernel
+from sysid.identification.data import FitData, FrfNoise, SweepKernel, steering_channel
 from sysid.identification.greybox import Sampling
 from sysid.identification.routes import (
     STEERING_LOOP_CHANNELS,
@@ -408,6 +408,33 @@ def excited_band(x: np.ndarray, fs: float, lines: int = 2 * 12 + 1) -> tuple[flo
     return lo, hi
 
 
+#: Outputs that integrate (a pole at the origin with a free steering wheel): the local
+#: polynomial estimate takes their first difference.
+INTEGRATING = ("theta_p", "theta_s")
+
+
+def _undifference(lp: Any, integrating: np.ndarray, fs: float) -> tuple[Any, np.ndarray]:
+    """The local polynomial estimate of differenced outputs back to the outputs themselves.
+
+    Ĝ = Ĝ'/(1 − z⁻¹) per differenced output, its variance and cross terms likewise;
+    the noise model keeps the differenced noise and takes 1/(1 − z⁻¹) as its mixing
+    (returned per line and output, (n_freq, k)).
+    """
+    if not integrating.any():
+        return lp, np.ones((lp.lines.size, integrating.size), dtype=complex)
+    h = lp.frf
+    D = 1.0 - np.exp(-2j * np.pi * h.freq_hz / fs)
+    d = np.where(integrating[:, None], 1.0 / D[None, :], 1.0)  # (k, n_freq)
+    cov = h.output_covariance * d[:, None, :] * np.conj(d)[None, :, :]
+    h = dataclasses.replace(h, response=h.response * d[:, None, :],
+                            response_variance=h.response_variance * np.abs(d[:, None, :]) ** 2,
+                            output_covariance=cov,
+                            settings={**h.settings, "differenced": [
+                                n for n, i in zip(h.output_names, integrating, strict=True)
+                                if i]})
+    return dataclasses.replace(lp, frf=h), d.T
+
+
 @dataclass(frozen=True, eq=False)
 class LpmEstimate:
     """A log's local-polynomial FRF (hold-corrected) and its noise model for the fit."""
@@ -447,11 +474,19 @@ def _lpm_frf(rec: Recording, method: str, outs: list[str], band: Any, system: st
     if np.ptp(u) == 0.0:
         raise frf.FRFError(f"{rec.metadata.source}: the input {name} is constant: it excites "
                            "nothing to estimate an FRF from")
-    lp = local_polynomial(u, Y if m_d is None else np.column_stack([Y, m_d]), fs, band=band,
+    # an angle integrates (θp's free response drifts: a transient like 1/f that no low-degree
+    # polynomial follows at low lines, which inflated its noise estimate 1e2-1e6 times below
+    # 2 Hz): the LPM takes its first difference, whose DFT is (1 - z⁻¹)·Y plus a constant
+    # (the ends), and the response is divided by 1 - z⁻¹ after
+    integrating = np.array([s in INTEGRATING for s in outs] + ([False] if gear else []))
+    Yd = Y if m_d is None else np.column_stack([Y, m_d])
+    Yd = np.where(integrating[None, :], np.diff(Yd, axis=0, prepend=Yd[:1]), Yd)
+    lp = local_polynomial(u, Yd, fs, band=band,
                           input_name=name, output_names=outs + ([_NET_RACK] if gear else []),
                           input_unit=units.get(name, ""),
                           output_units=[units.get(s, "") for s in outs]
                           + ([units.get(INPUT, "")] if gear else []))
+    lp, scale = _undifference(lp, integrating, fs)
     h = lp.frf
     k = len(outs)
     kappa = np.ones(h.n_freq, dtype=complex)
@@ -467,9 +502,9 @@ def _lpm_frf(rec: Recording, method: str, outs: list[str], band: Any, system: st
                 "excited_band_hz": list(band), "band_hz": band_hz, "segment": segment,
                 "sweep": None if sweep is None else sweep.summary()}
     h = dataclasses.replace(h, excited=excited, settings=settings)
-    noise = FrfNoise(tuple(outs), h.freq_hz, lp.lines, lp.influence,
-                     kappa[:, None, None] * np.eye(k)[None], lp.noise_covariance[:k, :k],
-                     np.asarray(h.dof))
+    mixing = (kappa[:, None] * scale[:, :k])[:, :, None] * np.eye(k)[None]
+    noise = FrfNoise(tuple(outs), h.freq_hz, lp.lines - lp.half_width, lp.influence, mixing,
+                     lp.noise_covariance[:k, :k], np.asarray(h.dof), "lpm")
     return LpmEstimate(h, noise)
 
 
@@ -634,7 +669,8 @@ def estimate_frf(
 
 
 # -- fit data -------------------------------------------------------------------------------
-def _record_response(recording: Recording, h: frf.FRF) -> tuple[frf.FRF, SweepKernel]:
+def _record_response(recording: Recording, h: frf.FRF
+                     ) -> tuple[frf.FRF, SweepKernel, FrfNoise]:
     """The open-loop sweep estimate the fit takes, and how it was formed from the record.
 
     ``h`` is :func:`estimate_frf`'s (the record padded with its end values); the fit
@@ -677,7 +713,42 @@ def _record_response(recording: Recording, h: frf.FRF) -> tuple[frf.FRF, SweepKe
     kernel = SweepKernel(f_nodes, nodes.weight, nodes.input_dft, kappa, u.size, fs, alias_gain)
     settings = {**h.settings, "kernel_hz": frf.spectral.sweep_kernel_hz(u.size, nps, fs),
                 "extend": "zero (the fit's record response)"}
-    return dataclasses.replace(h, response=resp[:, None, :], settings=settings), kernel
+    h = dataclasses.replace(h, response=resp[:, None, :], settings=settings)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        influence = nodes.weight * kappa / nodes.input_dft  # Ĝ_p = Σ_o a_p(o) Y(index_p + o)
+    influence = np.where(np.isfinite(influence), influence, 0.0)
+    noise = FrfNoise(tuple(outs), h.freq_hz, nodes.index[:, 0], influence,
+                     np.broadcast_to(np.eye(len(outs)), (h.n_freq, len(outs), len(outs))),
+                     *_record_noise(rec, u, outs, h.freq_hz), "sweep")
+    return h, kernel, noise
+
+
+def _record_noise(rec: Recording, u: np.ndarray, outs: list[str], freq_hz: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Σ_V of the record's DFT at ``freq_hz`` and its dof: the local polynomial estimate's.
+
+    The noise of the outputs themselves (an integrating output's differenced noise
+    divided by 1 − z⁻¹ again). Where the estimate has no window (the grid's ends) the
+    nearest one's. The extended record's fine bins are taken as independent (the
+    zero extension is shorter than a segment: their correlation is below ext/n_fft).
+    """
+    from frf.lpm import local_polynomial
+
+    fs = float(rec.fs)
+    Y = np.column_stack([_signal(rec, s) for s in outs])
+    integrating = np.array([s in INTEGRATING for s in outs])
+    Y = np.where(integrating[None, :], np.diff(Y, axis=0, prepend=Y[:1]), Y)
+    f = np.asarray(freq_hz, dtype=float)
+    ok = np.isfinite(f) & (f > 0)
+    band = (float(f[ok].min()), float(f[ok].max())) if ok.any() else None
+    lp = local_polynomial(u, Y, fs, band=band)
+    pos = np.clip(np.searchsorted(lp.frf.freq_hz, f), 0, lp.frf.n_freq - 1)
+    D = 1.0 - np.exp(-2j * np.pi * f / fs)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.where(integrating[:, None], 1.0 / D[None, :], 1.0)
+    d = np.where(np.isfinite(d), d, 0.0)
+    S = lp.noise_covariance[..., pos] * d[:, None, :] * np.conj(d)[None, :, :]
+    return S, np.asarray(lp.frf.dof)[pos]
 
 
 def _with_kernel(sampling: Sampling, h: frf.FRF) -> Sampling:
@@ -822,9 +893,9 @@ def estimate(
           "estimator": estimator}
     if not closed_loop:
         h = estimate_frf(recording, method="direct", i_mot=i_mot, **kw)
-        kernel = None
+        kernel = noise = None
         if h.estimator == "sweep":
-            h, kernel = _record_response(recording, h)
+            h, kernel, noise = _record_response(recording, h)
         sampling = _with_kernel(sampling, h)
         info.update(input=h.settings["input"], rack_torque=RACK_TORQUE in recording.names,
                     frf=dict(h.settings))
@@ -832,9 +903,10 @@ def estimate(
         h = _in_band(h, band_hz, meta.source)
         if kernel is not None:
             kernel = kernel.mask(np.rint(h.freq_hz * h.settings["nperseg"] / fs).astype(int))
-        return FitData.from_frf(h, common_grid=True, kernel=kernel, source=meta.source,
+        data = FitData.from_frf(h, common_grid=True, kernel=kernel, source=meta.source,
                                 method="open_loop", sampling=sampling, excited_band_hz=band_hz,
                                 info=info)
+        return data if noise is None else data.replace(noise=_channel_noise(noise, data))
 
     spec = controller if controller is not None else meta.controller_spec()
     if spec is None:
@@ -947,17 +1019,22 @@ def _harmonic_fit_data(recording: Recording, kind: str, i_mot: float, band: Any,
                 frf={**dict(h.settings), "estimator": kind, "segment": segment,
                      "band_hz": list(band_hz)})
     h = dataclasses.replace(h, excited=ok)
-    return FitData.from_frf(_in_band(h, band_hz, recording.metadata.source), common_grid=True,
+    data = FitData.from_frf(_in_band(h, band_hz, recording.metadata.source), common_grid=True,
                             source=recording.metadata.source, method="open_loop",
                             sampling=sampling, excited_band_hz=band_hz, info=info)
+    if h.output_covariance is None:
+        return data
+    dof = np.full(h.n_freq, np.inf) if h.dof is None else np.asarray(h.dof)
+    noise = FrfNoise.independent(outs, h.freq_hz, h.output_covariance, dof, kind)
+    return data.replace(noise=_channel_noise(noise, data))
 
 
-def _channel_noise(noise: FrfNoise, data: FitData) -> FrfNoise:
-    """``noise`` at the points of ``data`` (one common grid), its channels named as data's."""
-    f = data.channel_data[0].freq_hz
-    keep = np.isin(noise.freq_hz, f)
-    names = {o: data.channels[i] for i, o in enumerate(noise.channels)}
-    return dataclasses.replace(noise.mask(keep), channels=tuple(names[o] for o in noise.channels))
+def _channel_noise(noise: FrfNoise, data: FitData, names: Mapping[str, str] | None = None
+                   ) -> FrfNoise:
+    """``noise`` (channels named by outputs) at the points of ``data`` (one common grid),
+    its channels named as ``data``'s: G23, G33, G43 per M_mot, or ``names``."""
+    chans = [names[o] if names else steering_channel(o, INPUT) for o in noise.channels]
+    return noise.at(data.channel_data[0].freq_hz, chans)
 
 
 def _bin_ratios(recording: Recording, h: frf.FRF, names: Mapping[tuple[str, str], str]

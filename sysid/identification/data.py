@@ -123,44 +123,52 @@ class SweepKernel:
 
 @dataclass(frozen=True, eq=False)
 class FrfNoise:
-    """The noise of a local-polynomial FRF estimate, as the fit needs it for its covariance.
+    """The noise of an FRF estimate, as the fit needs it for its covariance and its χ² test.
 
-    Each point p of the channels is Ĝ_p = M_p Σ_r a_p(r) Y(k_p + r) to first order in
-    the noise: a_p the estimator's influence over the DFT lines k_p − n … k_p + n of
-    the output noise V (``frf.lpm``), M_p how the channels are formed from the
-    estimated outputs (the identity; the hold correction's κ_p; the Jacobian of the
-    indirect route's G = T/(C_r − C_y T)). V is independent across DFT lines with
-    covariance Σ_V (``source_cov``, taken constant across a window). Hence
+    Each point p of the channels is, to first order in the noise,
+    Ĝ_p = M_p Σ_j a_p(j) V(l_p + j), j = 0 … W − 1: a linear combination (the
+    estimator's *influence* a_p) of the output noise V on W consecutive lines from
+    ``first_line`` l_p, mixed into the channels by M_p (the identity; the hold
+    correction's κ_p; the Jacobian of the indirect route's G = T/(C_r − C_y T)).
+    V is independent across lines, with the covariance Σ_V of the point's lines
+    (``source_cov``, taken constant across its window). Hence
 
-        Cov(Ĝ_p, Ĝ_p') = M_p Σ_V M_p'ᴴ · Σ_r a_p(r) conj(a_p'(r + k_p − k_p')),
+        Cov(Ĝ_p, Ĝ_p') = M_p Σ_V M_p'ᴴ · Σ_j a_p(j) conj(a_p'(j + l_p − l_p')),
 
-    non-zero for |k_p − k_p'| ≤ 2n: neighbouring estimates share lines.
+    non-zero where the windows overlap. The local polynomial estimate
+    (``frf.lpm``): W = 2n + 1 DFT lines around each line; the record's response
+    of the sweep estimator: the kernel's fine bins, a = weight·κ/U; a periodic
+    or stepped-sine estimate: one independent "line" per point, a = 1 and Σ_V the
+    point's own covariance.
 
     Attributes
     ----------
     channels : tuple of str
         The channels (rows of ``mixing``).
     freq_hz : ndarray, shape (n_p,)
-    lines : ndarray of int, shape (n_p,)
-    influence : ndarray, shape (n_p, 2n + 1), complex
+    first_line : ndarray of int, shape (n_p,)
+    influence : ndarray, shape (n_p, W), complex
     mixing : ndarray, shape (n_p, n_channels, n_sources), complex
     source_cov : ndarray, shape (n_sources, n_sources, n_p), complex
     dof : ndarray, shape (n_p,)
-        Degrees of freedom of ``source_cov``.
+        Degrees of freedom of ``source_cov`` (inf: known).
+    estimator : str
+        What made the estimate ("lpm", "sweep", "periodic", "stepped", ...).
     """
 
     channels: tuple[str, ...]
     freq_hz: np.ndarray
-    lines: np.ndarray
+    first_line: np.ndarray
     influence: np.ndarray
     mixing: np.ndarray
     source_cov: np.ndarray
     dof: np.ndarray
+    estimator: str = "lpm"
 
     def __post_init__(self) -> None:
         n_p = np.asarray(self.freq_hz).size
-        shapes = {"lines": (n_p,), "influence": (n_p, None), "mixing": (n_p, len(self.channels),
-                  None), "dof": (n_p,)}
+        shapes = {"first_line": (n_p,), "influence": (n_p, None),
+                  "mixing": (n_p, len(self.channels), None), "dof": (n_p,)}
         for name, want in shapes.items():
             got = np.shape(getattr(self, name))
             if len(got) != len(want) or any(w is not None and g != w
@@ -171,12 +179,19 @@ class FrfNoise:
             raise FitError(f"FrfNoise: source_cov: expected {(n_src, n_src, n_p)}, got "
                            f"{np.shape(self.source_cov)}")
         object.__setattr__(self, "channels", tuple(self.channels))
-        for name in ("freq_hz", "lines", "influence", "mixing", "source_cov", "dof"):
+        for name in ("freq_hz", "first_line", "influence", "mixing", "source_cov", "dof"):
             object.__setattr__(self, name, read_only(np.asarray(getattr(self, name))))
 
-    @property
-    def half_width(self) -> int:
-        return (self.influence.shape[1] - 1) // 2
+    @classmethod
+    def independent(cls, channels: Sequence[str], freq_hz: Any, covariance: Any, dof: Any,
+                    estimator: str) -> FrfNoise:
+        """Independent points with their own covariance (n_ch, n_ch, n_p): periodic, stepped."""
+        f = np.asarray(freq_hz, dtype=float)
+        C = np.asarray(covariance, dtype=complex)
+        k = len(channels)
+        return cls(tuple(channels), f, np.arange(f.size), np.ones((f.size, 1), dtype=complex),
+                   np.broadcast_to(np.eye(k, dtype=complex), (f.size, k, k)).copy(), C,
+                   np.broadcast_to(np.asarray(dof, dtype=float), f.shape).copy(), estimator)
 
     def covariance(self) -> np.ndarray:
         """Cov(Ĝ_p) across the channels at each point, shape (n_channels, n_channels, n_p)."""
@@ -193,9 +208,26 @@ class FrfNoise:
 
     def mask(self, keep: np.ndarray) -> FrfNoise:
         """The points where ``keep`` holds."""
-        return dataclasses.replace(self, freq_hz=self.freq_hz[keep], lines=self.lines[keep],
-                                   influence=self.influence[keep], mixing=self.mixing[keep],
-                                   source_cov=self.source_cov[..., keep], dof=self.dof[keep])
+        return dataclasses.replace(
+            self, freq_hz=self.freq_hz[keep], first_line=self.first_line[keep],
+            influence=self.influence[keep], mixing=self.mixing[keep],
+            source_cov=self.source_cov[..., keep], dof=self.dof[keep])
+
+    def at(self, freq_hz: Any, channels: Sequence[str] | None = None) -> FrfNoise:
+        """The noise at these points (a subset of ``freq_hz``), channels renamed if given.
+
+        Raises
+        ------
+        FitError
+            A frequency is not one of the noise model's points.
+        """
+        f = np.asarray(freq_hz, dtype=float)
+        pos = np.clip(np.searchsorted(self.freq_hz, f), 0, max(self.freq_hz.size - 1, 0))
+        if f.size and (self.freq_hz.size == 0
+                       or not np.allclose(self.freq_hz[pos], f, rtol=1e-12, atol=0.0)):
+            raise FitError("FrfNoise: the data's frequencies are not the noise model's points")
+        out = self.mask(pos)
+        return out if channels is None else dataclasses.replace(out, channels=tuple(channels))
 
 
 @dataclass(frozen=True)

@@ -170,6 +170,7 @@ class _Problem:
         self.model = model
         self.blocks = blocks
         self.n_files = n_files
+        self.noises: list = [None] * n_files  # each log's FrfNoise (the "known" noise model)
         self.free = model.free_names
         self.free_idx = np.array([model.names.index(n) for n in self.free])
         self.base = np.array([s.initial for s in model.parameters])
@@ -630,6 +631,63 @@ def _shared_bins(kernel: SweepKernel | None) -> int:
     return int(np.any(nodes[1:, 0] <= nodes[:-1, -1] + 0.5 * step))
 
 
+def _noise_points(problem: _Problem, log: int):
+    """Per block of one log: (block index, the noise model's point of each block point, row)."""
+    noise = problem.noises[log]
+    out = []
+    for i, b in enumerate(problem.blocks):
+        if b.index != log:
+            continue
+        if b.channel not in noise.channels:
+            raise FitError(f"{b.channel}: not a channel of the data's noise model "
+                           f"{noise.channels}")
+        pos = np.searchsorted(noise.freq_hz, b.freq_hz)
+        pos = np.clip(pos, 0, noise.freq_hz.size - 1)
+        if not np.allclose(noise.freq_hz[pos], b.freq_hz, rtol=1e-12, atol=0.0):
+            raise FitError(f"{b.channel}: its frequencies are not the noise model's points")
+        out.append((i, pos, noise.channels.index(b.channel)))
+    return out
+
+
+def _known_score_cov(problem: _Problem, dE: list[np.ndarray], weights: list[float]
+                     ) -> np.ndarray:
+    """Cov of the score Σ_b W_b Re Σ_p conj(d_bp) e_bp under the estimator's noise model.
+
+    The noise enters e_bp = w_bp (H_model − Ĝ)_bp through Ĝ_bp = Σ_s M_p[c, s] Σ_j
+    a_p(j) V_s(l_p + j) (``FitData.noise``, :class:`~sysid.identification.data.FrfNoise`),
+    so the score is −Re Σ_l h(l) V(l) with h(l) = Σ_{b,p,j: l_p + j = l} W_b w_bp
+    conj(d_bp) M_p[c_b, :] a_p(j), and with V circular and independent across lines,
+    Cov = ½ Re Σ_l h(l) Σ_V(l) h(l)ᴴ (Pintelon & Schoukens 2012, §7.2, for the
+    weighted least-squares sandwich). Neighbouring estimates that share lines are
+    correlated through the shared a_p(j); that is what the sum over lines carries.
+    ``dE`` are the derivatives of the (projected) weighted errors, so fitted
+    transient terms are accounted for.
+    """
+    p = dE[0].shape[0]
+    B = np.zeros((p, p))
+    for log, noise in enumerate(problem.noises):
+        if noise is None:
+            continue
+        n_src = noise.mixing.shape[2]
+        G = np.zeros((p, n_src, noise.freq_hz.size), dtype=complex)
+        for i, pos, row in _noise_points(problem, log):
+            b = problem.blocks[i]
+            coef = weights[i] * b.w[None, :] * np.conj(dE[i])  # (p, n_b)
+            np.add.at(G, (slice(None), slice(None), pos),
+                      coef[:, None, :] * noise.mixing[pos, row, :].T[None])
+        W = noise.influence.shape[1]
+        lo = int(noise.first_line.min())
+        n_lines = int(noise.first_line.max()) + W - lo
+        h = np.zeros((p, n_src, n_lines), dtype=complex)
+        S = np.zeros((n_src, n_src, n_lines), dtype=complex)
+        for j in range(W):
+            at = noise.first_line - lo + j
+            np.add.at(h, (slice(None), slice(None), at), G * noise.influence[None, None, :, j])
+            S[..., at] = noise.source_cov  # a line's Σ_V: that of a window holding it
+        B += 0.5 * np.real(np.einsum("asl,stl,btl->ab", h, S, np.conj(h)))
+    return B
+
+
 def _statistics(problem: _Problem, x: np.ndarray, noise: str):
     """Sandwich covariance A⁻¹ B A⁻¹ of the log-parameters at the optimum.
 
@@ -661,6 +719,7 @@ def _statistics(problem: _Problem, x: np.ndarray, noise: str):
     B = np.zeros((p, p))
     lags: list[int] = []
     n_freq = sum(f.size for _, f, _ in problem.groups)
+    weights = [1.0 / problem._a(b, e) for b, e in zip(problem.blocks, e0, strict=True)]
     for _, f, idx in problem.groups:
         S = np.zeros((p, f.size))
         for i in idx:
@@ -671,6 +730,8 @@ def _statistics(problem: _Problem, x: np.ndarray, noise: str):
             g = Jr @ er
             ee = float(er @ er)
             A += W * (Jr @ Jr.T - (np.outer(g, g) / ee if ee > 0 else 0.0))
+            if noise == "known":
+                continue
             if noise in ("hac", "residual"):
                 S += W * np.real(d * np.conj(e)[None, :])
                 continue
@@ -687,6 +748,8 @@ def _statistics(problem: _Problem, x: np.ndarray, noise: str):
             known = _shared_bins(problem.blocks[idx[0]].kernel)
             lags.append(max(L, known))
             B += _hac(S, L, known) * (n_freq / max(n_freq - p, 1))
+    if noise == "known":
+        B = _known_score_cov(problem, dE, weights)
     scale = np.sqrt(np.maximum(np.diag(A), 1e-300))
     As = A / np.outer(scale, scale)
     singular = np.linalg.cond(As) > 1e12
@@ -935,12 +998,20 @@ def _prepare(data: Any, model: Any, channels: Sequence[str] | None,
         raise FitError(f"band: expected 0 <= f0 < f1 Hz, got {band}")
     n_free = len(gb.free_names)
     min_points = max(6, n_free) if settings.min_points is None else int(settings.min_points)
-    settings = dataclasses.replace(settings, min_points=min_points,
-                                   noise=settings.resolved_noise)
+    noise = settings.noise
+    carried = all(d.noise is not None for d in datasets)
+    if noise == "auto":
+        noise = "known" if carried else "hac"
+    elif noise == "known" and not carried:
+        raise FitError("noise='known': a log carries no noise model of its estimator "
+                       "(FitData.noise); use noise='hac'")
+    settings = dataclasses.replace(settings, min_points=min_points, noise=noise)
     blocks = _blocks(gb, datasets, chans, band, settings.weighting,
                      float(settings.min_coherence), min_points, settings.noise)
-    return _Prepared(tuple(datasets), gb, chans, tuple(notes), settings,
-                     _Problem(gb, blocks, len(datasets)))
+    problem = _Problem(gb, blocks, len(datasets))
+    if noise == "known":
+        problem.noises = [d.noise for d in datasets]
+    return _Prepared(tuple(datasets), gb, chans, tuple(notes), settings, problem)
 
 
 def _multistart(prep: _Prepared) -> _Multistart:

@@ -394,7 +394,10 @@ _STEERING_BOUNDS = {
     "k_tb": (1e-6, 50.0),
     "b_p": (1e-5, 100.0),
     "J_p": (1e-6, 50.0),
-    "c_p": (1e-3, 1e6),
+    # a free rack has none: the floor stands for zero (MAY_VANISH), and must be small
+    # enough to be one — 1e-3 N·m/rad at the floor moved a free EPAS's G23 by 2e-4 at
+    # 0.9 Hz and J_p by 1e-4 (c_p/(J ω²)), at several standard errors
+    "c_p": (1e-8, 1e6),
 }
 
 

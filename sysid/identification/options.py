@@ -23,7 +23,7 @@ MIN_COHERENCE = 0.2
 #: The weightings of the cost (None and "none": the plain NRMSE).
 WEIGHTINGS = (None, "none", "coherence", "error", "relative")
 #: The noise models behind the standard errors ("auto" is "hac").
-NOISE_MODELS = ("auto", "hac", "residual", "frf", "constant")
+NOISE_MODELS = ("auto", "known", "hac", "residual", "frf", "constant")
 
 
 @dataclass(frozen=True)
@@ -53,8 +53,12 @@ class FitSettings:
         ``"epas"``/``"ffb"``, carried into the result and parameter file.
     method : str, optional
         Label of how the data were obtained (default from the data).
-    noise : {"auto", "hac", "residual", "frf", "constant"}
-        Noise model behind the standard errors: "hac" (the default, "auto"): the
+    noise : {"auto", "known", "hac", "residual", "frf", "constant"}
+        Noise model behind the standard errors. "known" ("auto" when every log
+        carries one, ``FitData.noise``): the estimator's own noise covariance, lines
+        shared between neighbouring estimates included; the sandwich of the cost
+        with it, tested by a χ² lack-of-fit test and widened by the misfit when that
+        fails. "hac" ("auto" otherwise): the
         residuals with their correlation across frequency (Newey–West, Andrews'
         lags), which covers the FRF's random error and a misfit alike;
         "residual": the same with independent frequencies (White); "frf": the
@@ -114,7 +118,11 @@ class FitSettings:
 
     @property
     def resolved_noise(self) -> str:
-        """The noise model used: ``"auto"`` is ``"hac"``."""
+        """The noise model used without data: ``"auto"`` is ``"hac"``.
+
+        With data, :func:`sysid.fit` makes ``"auto"`` ``"known"`` when every log carries
+        its estimator's noise model (``FitData.noise``).
+        """
         return "hac" if self.noise == "auto" else self.noise
 
 

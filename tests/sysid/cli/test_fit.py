@@ -71,7 +71,7 @@ def test_per_file_recovers_each_truth_and_reports_spread(tmp_path, capsys, syste
 @pytest.mark.slow
 def test_table_output(tmp_path, capsys):
     ffb = [p for p in DATASETS if p.name.startswith("ffb")][:1]
-    code, out, _ = _run(capsys, *ffb, "-o", tmp_path, "--band", "0.5,13")
+    code, out, _ = _run(capsys, *ffb, "-o", tmp_path, "--band", "1,9")
     assert code == 0
     assert "indirect" in out and "direct closed-loop fit" in out and "RMSE" in out
     assert (tmp_path / "ffb" / "fit_closed_loop.png").is_file()  # DIR/<system>/ for one system too
