@@ -719,13 +719,14 @@ def _record_response(recording: Recording, h: frf.FRF
     influence = np.where(np.isfinite(influence), influence, 0.0)
     noise = FrfNoise(tuple(outs), h.freq_hz, nodes.index[:, 0], influence,
                      np.broadcast_to(np.eye(len(outs)), (h.n_freq, len(outs), len(outs))),
-                     *_record_noise(rec, u, outs, h.freq_hz), "sweep")
+                     *_record_noise(rec, u, outs, h.freq_hz, h.settings["band_hz"]), "sweep")
     return h, kernel, noise
 
 
-def _record_noise(rec: Recording, u: np.ndarray, outs: list[str], freq_hz: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray]:
-    """Σ_V of the record's DFT at ``freq_hz`` and its dof: the local polynomial estimate's.
+def _record_noise(rec: Recording, u: np.ndarray, outs: list[str], freq_hz: np.ndarray,
+                  band: tuple[float, float] | None) -> tuple[np.ndarray, np.ndarray]:
+    """Σ_V of the record's DFT at ``freq_hz`` and its dof: the local polynomial estimate's
+    over ``band`` (outside it, the nearest line's: the fit keeps the band only).
 
     The noise of the outputs themselves (an integrating output's differenced noise
     divided by 1 − z⁻¹ again). Where the estimate has no window (the grid's ends) the
@@ -739,9 +740,10 @@ def _record_noise(rec: Recording, u: np.ndarray, outs: list[str], freq_hz: np.nd
     integrating = np.array([s in INTEGRATING for s in outs])
     Y = np.where(integrating[None, :], np.diff(Y, axis=0, prepend=Y[:1]), Y)
     f = np.asarray(freq_hz, dtype=float)
-    ok = np.isfinite(f) & (f > 0)
-    band = (float(f[ok].min()), float(f[ok].max())) if ok.any() else None
-    lp = local_polynomial(u, Y, fs, band=band)
+    lo, hi = (0.0, np.inf) if band is None else band
+    ok = np.isfinite(f) & (f > 0) & (f >= lo) & (f <= hi)
+    lp = local_polynomial(u, Y, fs, band=(float(f[ok].min()), float(f[ok].max()))
+                          if ok.any() else None)
     pos = np.clip(np.searchsorted(lp.frf.freq_hz, f), 0, lp.frf.n_freq - 1)
     D = 1.0 - np.exp(-2j * np.pi * f / fs)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -946,13 +948,20 @@ def estimate(
         # the closed loop's responses carry no fitted transient: the local polynomial
         # estimate takes it out model-free, so a reference sweep may end at full amplitude
         kw["estimator"] = "lpm"
-    h = estimate_frf(recording, method="reference", outputs=PLANT_OUTPUTS, **kw)
+    noise = None
+    if kw["estimator"] == "lpm":
+        rec_c, segment = _contiguous(recording)
+        est = _lpm_frf(rec_c, "reference", list(PLANT_OUTPUTS), band, system, i_mot, segment)
+        h, noise = est.frf, est.noise
+    else:
+        h = estimate_frf(recording, method="reference", outputs=PLANT_OUTPUTS, **kw)
     if h.estimator == "lpm" and h.settings["band_hz"] is None:
         log.warning("%s: the local polynomial estimate resolves no line of this %.3g-s log "
                     "from its transient; the record's response is used, without one",
                     meta.source, recording.duration_s)
         h = estimate_frf(recording, method="reference", outputs=PLANT_OUTPUTS,
                          **{**kw, "estimator": "sweep"})
+        noise = None
     sampling = _with_kernel(sampling, h)
     band_hz = None if h.settings["band_hz"] is None else tuple(h.settings["band_hz"])
     info.update(input=REFERENCE, rack_torque=False, frf=dict(h.settings),
@@ -963,6 +972,9 @@ def estimate(
         _in_band(h, band_hz, meta.source), names, common_grid=True, source=meta.source,
         method="closed_loop", sampling=sampling, excited_band_hz=band_hz, info=info,
         controller=ctrl)
+    if noise is not None:
+        closed = closed.replace(noise=_channel_noise(noise, closed, {
+            o: names[(o, REFERENCE)] for o in PLANT_OUTPUTS}))
     nodes = _bin_ratios(recording, h, names) if h.estimator == "sweep" else None
     return indirect_fit_data(closed, controller_pair(ctrl, dt=dt_c, method=how),
                              loop_channels=STEERING_LOOP_CHANNELS, nodes=nodes)

@@ -21,7 +21,7 @@ import numpy as np
 from sysid.frozen import read_only, thawed
 
 __all__ = ["Candidate", "Combination", "Consistency", "Disagreement", "FitDiagnostics",
-           "Identifiability", "ParameterTest", "TransientTerms"]
+           "Identifiability", "LackOfFit", "ParameterTest", "TransientTerms"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -221,6 +221,60 @@ class Identifiability:
 
 
 @dataclass(frozen=True, eq=False)
+class LackOfFit:
+    """The χ² test of the residuals against the estimator's noise covariance (noise "known").
+
+    T = Σ_p e_pᴴ C_p⁻¹ e_p over the points p of every log (e_p the residual of the
+    log's channels at p, C_p the covariance of its FRF estimate there). For a model
+    that holds, T is a sum of χ²-like terms: mean Σ k_p ν/(ν − k_p) (k_p channels,
+    a covariance estimated on ν degrees of freedom) less half the free parameters,
+    variance Σ_{p,p'} k |ρ_pp'|² (ρ the correlation of neighbouring estimates that
+    share lines). ``z`` is T standardized, ``p_value`` its upper tail (normal: the
+    points number in the hundreds), ``dispersion`` T over its mean.
+
+    Examples
+    --------
+    >>> t = LackOfFit(statistic=110.0, expected=100.0, std=10.0, points=50)
+    >>> round(t.z, 3), t.passed, round(t.dispersion, 2)
+    (1.0, True, 1.1)
+    """
+
+    statistic: float
+    expected: float
+    std: float
+    points: int
+    alpha: float = 0.01
+
+    @property
+    def z(self) -> float:
+        return (self.statistic - self.expected) / self.std if self.std > 0 else math.inf
+
+    @property
+    def p_value(self) -> float:
+        return 0.5 * math.erfc(self.z / math.sqrt(2.0))
+
+    @property
+    def passed(self) -> bool:
+        return self.p_value >= self.alpha
+
+    @property
+    def dispersion(self) -> float:
+        return self.statistic / self.expected if self.expected > 0 else math.inf
+
+    @property
+    def text(self) -> str:
+        verdict = "passed" if self.passed else "FAILED"
+        return (f"lack-of-fit χ² test {verdict} at {self.alpha:g}: the residuals are "
+                f"{self.dispersion:.3g} times the noise the estimator measured "
+                f"(z = {self.z:.3g}, p = {self.p_value:.3g}, {self.points} points)")
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"statistic": self.statistic, "expected": self.expected, "std": self.std,
+                "points": self.points, "z": self.z, "p_value": self.p_value,
+                "passed": self.passed, "dispersion": self.dispersion, "alpha": self.alpha}
+
+
+@dataclass(frozen=True)
 class FitDiagnostics:
     """How the fit went, beyond the values and their uncertainty (``FitResult.diagnostics``).
 
@@ -249,6 +303,9 @@ class FitDiagnostics:
         The record transient fitted beside the parameters.
     identifiability : Identifiability or None
         The best and least identified combinations (None when singular).
+    lack_of_fit : LackOfFit or None
+        The χ² test of the residuals against the estimator's noise covariance (noise
+        model "known"); when it fails, the covariance was scaled by its dispersion.
 
     Examples
     --------
@@ -269,6 +326,7 @@ class FitDiagnostics:
     consistency: Consistency | None = None
     transient: TransientTerms | None = None
     identifiability: Identifiability | None = None
+    lack_of_fit: LackOfFit | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "singular", bool(self.singular))

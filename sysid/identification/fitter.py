@@ -49,6 +49,7 @@ from sysid.identification.diagnostics import (
     Disagreement,
     FitDiagnostics,
     Identifiability,
+    LackOfFit,
     ParameterTest,
     TransientTerms,
 )
@@ -688,6 +689,61 @@ def _known_score_cov(problem: _Problem, dE: list[np.ndarray], weights: list[floa
     return B
 
 
+def _shared_correlation(noise: Any, lag: int) -> np.ndarray:
+    """|ρ|² of the estimates ``lag`` points apart: the overlap of their influences."""
+    a = noise.influence
+    if lag >= a.shape[0]:
+        return np.zeros(0)
+    p, q = np.arange(a.shape[0] - lag), np.arange(lag, a.shape[0])
+    shift = noise.first_line[q] - noise.first_line[p]  # q's window starts this many later
+    overlap = np.zeros(p.size, dtype=complex)
+    for j in range(a.shape[1]):
+        jj = j - shift
+        ok = (jj >= 0) & (jj < a.shape[1])
+        overlap[ok] += a[p[ok], j] * np.conj(a[q[ok], jj[ok]])
+    norm = np.sqrt(np.sum(np.abs(a[p]) ** 2, axis=1) * np.sum(np.abs(a[q]) ** 2, axis=1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.nan_to_num(np.abs(overlap / norm) ** 2)
+
+
+def _lack_of_fit(problem: _Problem, x: np.ndarray) -> LackOfFit | None:
+    """The χ² test of the residuals against the noise model (:class:`LackOfFit`)."""
+    if not any(n is not None for n in problem.noises):
+        return None
+    preds = problem.predict(x[None, :])
+    stat = mean = var = 0.0
+    points = 0
+    for log, noise in enumerate(problem.noises):
+        if noise is None:
+            continue
+        E = np.full((len(noise.channels), noise.freq_hz.size), np.nan, dtype=complex)
+        for i, pos, row in _noise_points(problem, log):
+            E[row, pos] = preds[i][0] - problem.blocks[i].H
+        C = noise.covariance()
+        have = np.isfinite(E)
+        k = have.sum(axis=0)
+        for p_ in np.flatnonzero(k):
+            m = have[:, p_]
+            e = E[m, p_]
+            try:
+                stat += float(np.real(np.conj(e) @ np.linalg.solve(C[np.ix_(m, m, [p_])][..., 0],
+                                                                    e)))
+            except np.linalg.LinAlgError:
+                continue
+        nu = np.asarray(noise.dof, dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            infl = np.where(np.isfinite(nu) & (nu > k + 1), nu / (nu - k), 1.0)
+        mean += float(np.sum(k * infl))
+        var += float(np.sum(k))
+        for lag in range(1, noise.influence.shape[1] + 1):
+            rho2 = _shared_correlation(noise, lag)
+            if rho2.size:
+                var += 2.0 * float(np.sum(np.minimum(k[:-lag], k[lag:]) * rho2))
+        points += int(np.count_nonzero(k))
+    mean -= 0.5 * len(problem.free)
+    return LackOfFit(stat, max(mean, 1e-300), math.sqrt(max(var, 1e-300)), points)
+
+
 def _statistics(problem: _Problem, x: np.ndarray, noise: str):
     """Sandwich covariance A⁻¹ B A⁻¹ of the log-parameters at the optimum.
 
@@ -955,6 +1011,7 @@ class _Statistics:
     lags: tuple[int, ...]
     values: dict[str, float]
     stderr: dict[str, float | None]
+    lack_of_fit: LackOfFit | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -1036,12 +1093,17 @@ def _statistics_at(prep: _Prepared, x: np.ndarray) -> _Statistics:
     """The sandwich covariance at ``x`` (:func:`_statistics`), the values and their stderrs."""
     problem = prep.problem
     cov, corr, singular, lags = _statistics(problem, x, prep.settings.noise)
+    lof = _lack_of_fit(problem, x) if prep.settings.noise == "known" else None
+    if lof is not None and not lof.passed and lof.dispersion > 1.0:
+        # model error or nonlinearity: the residuals exceed the noise, and the error bars
+        # take the excess in (a quasi-likelihood dispersion: the misfit as extra noise)
+        cov = cov * lof.dispersion
     values = dict(zip(prep.model.names, problem.full(x)[0].tolist(), strict=True))
     stderr: dict[str, float | None] = {n: None for n in prep.model.names}
     for i, n in enumerate(problem.free):
         stderr[n] = float(values[n] * math.sqrt(cov[i, i])) if np.isfinite(cov[i, i]) \
             else math.inf
-    return _Statistics(cov, corr, bool(singular), tuple(lags), values, stderr)
+    return _Statistics(cov, corr, bool(singular), tuple(lags), values, stderr, lof)
 
 
 def _quality(prep: _Prepared, x: np.ndarray) -> _Quality:
@@ -1171,6 +1233,14 @@ def _diagnose(prep: _Prepared, x: np.ndarray, stats: _Statistics, quality: _Qual
     notes += ident_notes
     char, band_warnings = _band_warnings(prep, quality.band_hz, stats.values, weak)
     warnings += band_warnings
+    lof = stats.lack_of_fit
+    if lof is not None:
+        if lof.passed:
+            notes.append(lof.text)
+        else:
+            warnings.append(f"{lof.text}: model error or a nonlinearity; the standard "
+                            f"errors include it (scaled by {math.sqrt(max(lof.dispersion, 1)):.3g})"
+                            "; check the model in the time domain (sysid validate)")
     return _Diagnosis(tuple(warnings), tuple(notes), tuple(at_bound),
                       tuple(n for n in prep.problem.free if n in weak), tuple(correlated),
                       consistency, identifiability, char)
@@ -1192,7 +1262,7 @@ def _result(prep: _Prepared, search: _Multistart, stats: _Statistics, quality: _
         agreement=(f"{search.agreeing} of {search.starts_tried} local searches reached the "
                    "best cost (within 0.1 %, parameters within 2 %)"),
         consistency=diagnosis.consistency, transient=quality.transient,
-        identifiability=diagnosis.identifiability)
+        identifiability=diagnosis.identifiability, lack_of_fit=stats.lack_of_fit)
     return FitResult(
         values=stats.values, stderr=stats.stderr, free=problem.free, correlation=stats.corr,
         rmse=quality.rmse, nrmse=quality.nrmse, cost=float(search.best.cost),

@@ -340,13 +340,34 @@ def indirect_fit_data(
             keep &= np.isfinite(v)
         chans.append((plant_ch, G[k], parts[k].coherence, v))
     chans = [ChannelData(ch, f, g, c, v).mask(keep) for ch, g, c, v in chans]
+    noise = None if closed.noise is None else _indirect_noise(
+        closed.noise, f[keep], T[:, keep], S[keep], np.broadcast_to(C_y, T.shape)[:, keep],
+        loop)
     closed = dataclasses.replace(closed, info={**closed.info, "route": DIRECT_ROUTE})
     info = dict(closed.info)
     info["route"] = INDIRECT_ROUTE
     info["indirect_max_amplification"] = max_amplification
     info["indirect_points_dropped"] = int(np.count_nonzero(~keep))
     return FitData(tuple(chans), closed.source, "indirect", closed.sampling,
-                   closed.excited_band_hz, info, closed=closed, controller=closed.controller)
+                   closed.excited_band_hz, info, closed=closed, controller=closed.controller,
+                   noise=noise)
+
+
+def _indirect_noise(noise: Any, f: np.ndarray, T: np.ndarray, S: np.ndarray, C_y: np.ndarray,
+                    loop: dict[str, str]) -> Any:
+    """The closed loop's noise model through G = T/S, S = C_r − Σ_j C_y,j T_j, to first order.
+
+    ∂G_i/∂T_j = δ_ij/S + T_i C_y,j/S², applied as the noise model's mixing (the closed
+    loop's estimates, and so their shared lines, stay its sources).
+    """
+    n = len(loop)
+    J = np.eye(n)[None] / S[:, None, None] + (T.T[:, :, None] * C_y.T[:, None, :]) / (
+        S[:, None, None] ** 2)  # (n_f, i, j)
+    at = noise.at(f)
+    order = [at.channels.index(c) for c in loop.values()]
+    M = np.zeros((f.size, n, len(at.channels)), dtype=complex)
+    M[:, :, order] = J
+    return at.with_mixing(M, channels=tuple(loop))
 
 
 def _indirect_by_bin(f, nodes: NodeRatios, channels, pair, G):
