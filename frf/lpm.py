@@ -61,7 +61,7 @@ DEFAULT_NOISE_ORDER = 4
 #: Disjoint windows pooled into each noise-covariance estimate (5 · q = 75 dof).
 DEFAULT_NOISE_WINDOWS = 5
 #: Lines whose local regression has a condition number above this carry no estimate.
-MAX_CONDITION = 1e8
+MAX_CONDITION = 1e6
 #: Lines where the transient terms inflate Ĝ's variance by more than this factor carry no
 #: estimate: there the input's DFT is itself nearly polynomial across the window (a sweep
 #: passes those frequencies within seconds of the record's start or end), G·U and T cannot
@@ -108,19 +108,60 @@ class LocalPolynomial:
         return (self.influence.shape[1] - 1) // 2
 
 
-def _regressors(U: np.ndarray, centres: np.ndarray, n: int, order: int) -> np.ndarray:
-    """K per centre line: [U(k+r)·ρ^s, ρ^s], ρ = r/n, shape (n_c, 2n + 1, 2(R + 1))."""
+@dataclass(frozen=True, eq=False)
+class _LocalFit:
+    g0: np.ndarray  # (k, n_c): Ĝ
+    t0: np.ndarray  # (k, n_c): T̂
+    influence: np.ndarray  # (n_c, 2n+1): Ĝ = Σ_r a(r) Y(k + r)
+    resid: np.ndarray  # (k, n_c, 2n+1)
+    explained: np.ndarray  # (k, n_c, 2n+1): the window less its fitted transient
+    good: np.ndarray  # (n_c,) a trusted solve
+    inflation: np.ndarray  # (n_c,) Ĝ's variance gain over that with T known to be zero
+
+
+def _local_fit(U: np.ndarray, Yw: np.ndarray, centres: np.ndarray, n: int, order: int
+               ) -> _LocalFit:
+    """The local regressions of every window at once, the transient projected out first.
+
+    Frisch–Waugh–Lovell: the transient's columns ρ^s are the same in every window, so
+    one projector P = I − Φ Φ⁺ (2n+1 square, real) takes them out of the U·ρ^s columns
+    and of Y for all windows in two matrix products; what is left per window is an
+    (R+1)-column regression with a small Gram matrix. The same least squares as the
+    joint regression (its residuals and Ĝ are identical), at a fraction of a batched
+    factorization of every tall window (which cost 5x Welch H1 on a 120-s log).
+    """
     r = np.arange(-n, n + 1)
-    rho = r / max(n, 1)
-    powers = rho[:, None] ** np.arange(order + 1)[None, :]  # (2n+1, R+1)
-    Uw = U[centres[:, None] + r[None, :]]  # (n_c, 2n+1)
-    return np.concatenate([Uw[..., None] * powers[None], np.broadcast_to(
-        powers, Uw.shape + (order + 1,)).astype(complex)], axis=-1)
+    Phi = (r / max(n, 1))[:, None] ** np.arange(order + 1)[None, :]  # (w, R+1)
+    Phi_pinv = np.linalg.pinv(Phi)
+    P = np.eye(r.size) - Phi @ Phi_pinv
+    A = U[centres[:, None] + r[None, :]][..., None] * Phi[None]  # (n_c, w, R+1)
+    n_c, w, m = A.shape
+    Ap = (P @ A.transpose(1, 0, 2).reshape(w, -1)).reshape(w, n_c, m).transpose(1, 0, 2)
+    k = Yw.shape[0]
+    Yp = (P @ Yw.transpose(2, 0, 1).reshape(w, -1)).reshape(w, k, n_c).transpose(1, 2, 0)
+    scale = np.maximum(np.sqrt(np.mean(np.abs(Ap) ** 2, axis=1)), 1e-300)  # (n_c, m)
+    As = Ap / scale[:, None, :]
+    M = np.conj(As).transpose(0, 2, 1) @ As  # (n_c, m, m)
+    lam, Q = np.linalg.eigh(M)
+    good = lam[:, 0] > lam[:, -1] / MAX_CONDITION**2
+    inv = np.where(good[:, None], 1.0 / np.maximum(lam, 1e-300), 0.0)
+    Minv = (Q * inv[:, None, :]) @ np.conj(Q).transpose(0, 2, 1)
+    pinv = (Minv @ np.conj(As).transpose(0, 2, 1)) / scale[:, :, None]  # (n_c, m, w)
+    theta = np.einsum("cmr,kcr->kcm", pinv, Yp)  # (k, n_c, m)
+    resid = Yp - np.einsum("crm,kcm->kcr", Ap, theta)
+    rest = Yw - np.einsum("crm,kcm->kcr", A, theta)  # Y − G·U: the transient and the noise
+    tcoef = np.einsum("sr,kcr->kcs", Phi_pinv, rest)
+    explained = Yw - np.einsum("rs,kcs->kcr", Phi, tcoef)
+    influence = pinv[:, 0, :] @ P  # P is symmetric: a = e₀ᵀ (ApᴴAp)⁻¹ Apᴴ P
+    gain = np.sum(np.abs(influence) ** 2, axis=1)
+    inflation = gain / _without_transient(A, order, full=True)
+    return _LocalFit(theta[..., 0], tcoef[..., 0], influence, resid, explained, good,
+                     inflation)
 
 
-def _without_transient(K: np.ndarray, order: int) -> np.ndarray:
+def _without_transient(K: np.ndarray, order: int, full: bool = False) -> np.ndarray:
     """[(K_Gᴴ K_G)⁻¹]₀₀: Ĝ's variance gain were the transient known to be zero."""
-    KG = K[..., : order + 1]
+    KG = K if full else K[..., : order + 1]
     M = np.conj(KG).transpose(0, 2, 1) @ KG
     e0 = np.zeros((K.shape[0], order + 1, 1), dtype=complex)
     e0[:, 0] = 1.0
@@ -237,41 +278,26 @@ def local_polynomial(
         raise ShapeError(f"local polynomial: no line of the band {band} Hz has a full window "
                          f"of {2 * n + 1} lines (record {N / fs_:.4g} s, {U.size} lines)")
     centres = np.arange(k_lo, k_hi + 1)
-    K = _regressors(U, centres, n, order)
-    # columns equilibrated first: |U| and the transient's unit columns differ in scale by
-    # the input's DFT level, which says nothing about how well the window separates them
-    scale = np.maximum(np.sqrt(np.mean(np.abs(K) ** 2, axis=1)), 1e-300)  # (n_c, n_par)
-    Uk, s, Vh = np.linalg.svd(K / scale[:, None, :], full_matrices=False)
-    cond = s[:, 0] / np.maximum(s[:, -1], 1e-300)
-    good = cond < MAX_CONDITION
-    s_inv = np.where(good[:, None], 1.0 / np.maximum(s, 1e-300), 0.0)
-    pinv = np.conj(Vh).transpose(0, 2, 1) @ (s_inv[..., None] * np.conj(Uk).transpose(0, 2, 1))
-    pinv = pinv / scale[:, :, None]
     r = np.arange(-n, n + 1)
     Yw = V[:, centres[:, None] + r[None, :]]  # (k, n_c, 2n+1)
-    theta = np.einsum("cpr,kcr->kcp", pinv, Yw)  # (k, n_c, n_par)
-    resid = Yw - np.einsum("crp,kcp->kcr", K, theta)
+    fit = _local_fit(U, Yw, centres, n, order)
+    resid, good, influence = fit.resid, fit.good, fit.influence
     q_noise, noise_resid = q, resid
     if noise_order is not None and int(noise_order) > order:
         q_noise = 2 * n + 1 - 2 * (int(noise_order) + 1)
         if q_noise < 1:
             raise ShapeError(f"local polynomial: noise_order {noise_order} leaves no degree "
                              f"of freedom in {2 * n + 1} lines; widen half_width")
-        Kn = _regressors(U, centres, n, int(noise_order))
-        noise_resid = Yw - np.einsum("crp,kcp->kcr", Kn, np.einsum(
-            "cpr,kcr->kcp", np.linalg.pinv(Kn), Yw))
+        noise_resid = _local_fit(U, Yw, centres, n, int(noise_order)).resid
     S = np.einsum("icr,jcr->ijc", noise_resid, np.conj(noise_resid)) / q_noise
     sigma, dof = _pooled(S, q_noise, max(1, int(noise_windows)), 2 * n + 1)
-    influence = pinv[:, 0, :]
     gain = np.sum(np.abs(influence) ** 2, axis=1)  # ‖a_k‖²
-    inflation = gain / _without_transient(K, order)
     solved = good.copy()  # a finite estimate; `good`: also resolved from the transient
-    good &= (inflation <= MAX_VARIANCE_INFLATION) & (centres >= MIN_LINE_OVER_HALF_WIDTH * n)
-    G = np.where(solved[None], theta[..., 0], np.nan)
+    good &= (fit.inflation <= MAX_VARIANCE_INFLATION) & (centres >= MIN_LINE_OVER_HALF_WIDTH * n)
+    G = np.where(solved[None], fit.g0, np.nan)
     cov = sigma * np.where(good, gain, 0.0)[None, None, :]
     var = np.where(good[None], np.real(np.einsum("iic->ic", cov)), np.inf)
-    powers = (r / max(n, 1))[:, None] ** np.arange(order + 1)[None, :]
-    explained = Yw - np.einsum("rs,kcs->kcr", powers, theta[..., order + 1:])  # T removed
+    explained = fit.explained
     with np.errstate(invalid="ignore", divide="ignore"):
         coh = 1.0 - np.sum(np.abs(resid) ** 2, axis=-1) / np.sum(np.abs(explained) ** 2, axis=-1)
     coh = np.where(solved[None], np.clip(np.nan_to_num(coh, nan=0.0), 0.0, 1.0), np.nan)
@@ -289,4 +315,4 @@ def local_polynomial(
             output_names=output_names, input_units=[input_unit] if input_unit else None,
             output_units=output_units, estimator="lpm", settings=settings,
             response_variance=var[:, None, :], output_covariance=cov, dof=dof)
-    return LocalPolynomial(h, centres, theta[..., order + 1], influence, sigma)
+    return LocalPolynomial(h, centres, fit.t0, influence, sigma)

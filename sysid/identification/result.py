@@ -167,10 +167,13 @@ class FitResult:
         return tuple(n for n in self.values if n not in self.free)
 
     def _vanished(self, name: str) -> bool:
-        """A parameter the plant may lack (``fitter.MAY_VANISH``) found at its floor."""
+        """A parameter the plant may lack (``MAY_VANISH``) found at its floor or within
+        1.96 standard errors of zero: the data show none of it (a finding, not a failure)."""
         if name not in MAY_VANISH or name not in self.model.names:
             return False
-        return self.values[name] <= self.model.spec(name).lower * 1.001
+        value, se = self.values[name], self.stderr.get(name)
+        at_floor = value <= self.model.spec(name).lower * 1.001
+        return at_floor or (se is not None and math.isfinite(se) and value < 1.96 * se)
 
     def relative_stderr(self, name: str) -> float:
         se = self.stderr.get(name)
