@@ -750,6 +750,19 @@ def _record_noise(rec: Recording, u: np.ndarray, outs: list[str], freq_hz: np.nd
         d = np.where(integrating[:, None], 1.0 / D[None, :], 1.0)
     d = np.where(np.isfinite(d), d, 0.0)
     S = lp.noise_covariance[..., pos] * d[:, None, :] * np.conj(d)[None, :, :]
+    # below MIN_LINE_OVER_HALF_WIDTH half-widths the windows' residuals hold the response's
+    # approximation error, not the noise (θp's estimate there ran 10-1e4 times too high): the
+    # noise spectrum there is taken flat from the first line that is resolved
+    from frf.lpm import MIN_LINE_OVER_HALF_WIDTH
+
+    first = MIN_LINE_OVER_HALF_WIDTH * lp.half_width
+    if np.any(lp.lines >= first):
+        j = int(np.argmax(lp.lines >= first))
+        f0 = lp.frf.freq_hz[j]
+        d0 = np.where(integrating, 1.0 / (1.0 - np.exp(-2j * np.pi * f0 / fs)), 1.0)
+        S0 = lp.noise_covariance[..., j] * d0[:, None] * np.conj(d0)[None, :]
+        low = f < f0
+        S[..., low] = S0[..., None]
     return S, np.asarray(lp.frf.dof)[pos]
 
 

@@ -320,6 +320,11 @@ def add_fit_options(p: Any) -> None:
                    help="system (default: the log's metadata; another one is an error)")
     p.add_argument("--i-mot", type=float, metavar="X", help="known gear ratio i_mot")
     p.add_argument("--band", metavar="F0,F1", help="fit band in Hz (default: the sweep band)")
+    p.add_argument("--weighting", choices=("nrmse", "ml"), default="nrmse",
+                   help="the cost: nrmse (default), the paper's summed NRMSE over the "
+                        "channels; ml, maximum likelihood: each point weighted by the "
+                        "inverse noise variance the estimator measured (the efficient "
+                        "estimator)")
     p.add_argument("--force", action="store_true",
                    help="fit even when --band lies outside a log's excited band (the result "
                         "is then marked not ok)")

@@ -104,7 +104,8 @@ def _options(args: argparse.Namespace):
     return FitOptions(signals=signals, system=args.system, i_mot=args.i_mot, band=band,
                       force=args.force, channels=channels,
                       closed_loop=True if args.closed_loop or controller else None,
-                      controller=controller)
+                      controller=controller,
+                      weighting=None if args.weighting == "nrmse" else args.weighting)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -226,7 +226,8 @@ def _prepare(paths: list[Path], args: argparse.Namespace, controller, band, bar:
     return logs
 
 
-def _fit(logs: list, per_file: bool, channels, band, bar: Progress) -> list:
+def _fit(logs: list, per_file: bool, channels, band, bar: Progress,
+         weighting: str | None = None) -> list:
     """One fit per log (``per_file``), else one per system over its logs."""
     from sysid.identification.pipeline import fit_logs
 
@@ -234,7 +235,7 @@ def _fit(logs: list, per_file: bool, channels, band, bar: Progress) -> list:
     if per_file:
         for lg in logs:
             bar.advance(0, f"fit {Path(lg.source).name}")
-            results.append(fit_logs([lg], channels=channels, band=band))
+            results.append(fit_logs([lg], channels=channels, band=band, weighting=weighting))
             bar.advance(1)
         return results
     groups: dict[str, list] = {}
@@ -242,7 +243,7 @@ def _fit(logs: list, per_file: bool, channels, band, bar: Progress) -> list:
         groups.setdefault(lg.system, []).append(lg)
     for system, group in groups.items():
         bar.advance(0, f"fit {system} ({len(group)} logs)")
-        results.append(fit_logs(group, channels=channels, band=band))
+        results.append(fit_logs(group, channels=channels, band=band, weighting=weighting))
     bar.advance(1)
     return results
 
@@ -318,7 +319,8 @@ def run(args: argparse.Namespace) -> int:
     with Progress(total, "loading") as bar:
         logs = _prepare(paths, args, controller, band, bar)
         _check_outputs(out_dir, logs, args.per_file)
-        results = _fit(logs, args.per_file, channels, band, bar)
+        weighting = None if args.weighting == "nrmse" else args.weighting
+        results = _fit(logs, args.per_file, channels, band, bar, weighting)
     _warn_failed(results)
     written_by: list[list[str]] = [
         _write(r, _result_dir(out_dir, r.system, r.files[0], args.per_file)) for r in results]

@@ -67,6 +67,8 @@ class FitOptions:
         Closed-loop log (indirect identification); default: the log's metadata.
     controller : dict, optional
         Controller spec of a closed-loop log (default: the log's metadata).
+    weighting : {None, "ml"}
+        The cost: None the summed NRMSE, "ml" maximum likelihood (as :func:`sysid.fit`).
     blas_threads : int or None
         BLAS threads during the fit (default 1: the same numbers in every executor, and
         no oversubscription with one task per core); None leaves the BLAS alone.
@@ -80,6 +82,7 @@ class FitOptions:
     channels: tuple[str, ...] = CHANNELS
     closed_loop: bool | None = None
     controller: Mapping[str, Any] | None = None
+    weighting: str | None = None
     blas_threads: int | None = 1
 
     def __post_init__(self) -> None:
@@ -150,7 +153,8 @@ def _fit_row(path: Path, options: FitOptions, row: dict[str, Any]) -> None:
                        controller=options.controller, closed_loop=options.closed_loop,
                        band=options.band, force=options.force, system_label="system",
                        band_label="band", band_hint="force=True fits anyway").data
-    result = fit_logs([data], channels=options.channels, band=options.band)
+    result = fit_logs([data], channels=options.channels, band=options.band,
+                      weighting=options.weighting)
     row["system"] = result.system
     row["ok"] = bool(result.ok)
     row["band_lo_hz"], row["band_hi_hz"] = (float(b) for b in result.band_hz)

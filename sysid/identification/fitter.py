@@ -172,6 +172,7 @@ class _Problem:
         self.blocks = blocks
         self.n_files = n_files
         self.noises: list = [None] * n_files  # each log's FrfNoise (the "known" noise model)
+        self.ml = False  # weighting "ml": the cost is the sum of squared weighted errors
         self.free = model.free_names
         self.free_idx = np.array([model.names.index(n) for n in self.free])
         self.base = np.array([s.initial for s in model.parameters])
@@ -252,7 +253,8 @@ class _Problem:
                                    for i in range(0, x.shape[0], _COST_BATCH)])
         total = 0.0
         for b, e in zip(self.blocks, self.errors(x, transient), strict=True):
-            total = total + np.sqrt(np.sum(np.abs(e) ** 2, axis=-1)) / b.norm
+            sq = np.sum(np.abs(e) ** 2, axis=-1)
+            total = total + (sq if self.ml else np.sqrt(sq) / b.norm)
         return total / self.n_files
 
     def d_errors(self, x: np.ndarray, transient: bool = True
@@ -424,6 +426,15 @@ def _variance_shape(cd, H: np.ndarray, noise: str = "auto") -> np.ndarray | None
     return np.where(np.isfinite(v), np.maximum(v, floor), np.max(pos) * 1e6)
 
 
+def _noise_variance(d: FitData, channel: str, c: Any) -> np.ndarray | None:
+    """Var(Ĝ) of a channel's points from the data's noise model (None: it has none)."""
+    if d.noise is None or channel not in d.noise.channels:
+        return None
+    at = d.noise.at(c.freq_hz)
+    i = at.channels.index(channel)
+    return np.real(at.covariance()[i, i])
+
+
 def _blocks(model, datasets, channels, band, weighting, min_coherence, min_points,
             noise="auto"):
     blocks = []
@@ -465,18 +476,18 @@ def _blocks(model, datasets, channels, band, weighting, min_coherence, min_point
                 if c.coherence is None:
                     raise FitError(f"{d.source}: {ch}: weighting='coherence' needs a coherence")
                 w = np.clip(np.asarray(c.coherence), 0.0, 1.0)
-            else:
-                if c.variance is None:
-                    raise FitError(f"{d.source}: {ch}: weighting='error' needs the FRF's variance")
-                var = np.asarray(c.variance)
+            else:  # "ml": the inverse noise standard deviation of the estimator's model
+                var = _noise_variance(d, ch, c)
+                if var is None:
+                    raise FitError(f"{d.source}: {ch}: weighting='ml' needs the estimator's "
+                                   "noise model (FitData.noise, from sysid.estimate)")
                 pos = var[np.isfinite(var) & (var > 0)]
                 if pos.size == 0:
                     raise FitError(f"{d.source}: {ch}: no finite error bound in the band")
                 var = np.where(np.isfinite(var), np.maximum(var, 1e-6 * np.median(pos)), np.inf)
                 w = 1.0 / np.sqrt(var)
-                w = w / np.max(w)
             H = np.asarray(c.response)
-            norm = float(np.linalg.norm(w * H))
+            norm = 1.0 if weighting == "ml" else float(np.linalg.norm(w * H))
             if norm == 0:
                 raise FitError(f"{d.source}: {ch}: the measured response is zero in the band")
             blocks.append(_Block(k, ch, np.asarray(c.freq_hz), H, w,
@@ -548,7 +559,7 @@ def _search(problem: _Problem, starts: list[np.ndarray], max_nfev: int
     finals = []
     for k, (c, x) in enumerate(screened):
         if k < 2:
-            for summed in (False, True):
+            for summed in (False,) if problem.ml else (False, True):
                 try:
                     x2, c2, n = _stage(problem, x, max_nfev, summed=summed)
                 except (ValueError, FloatingPointError, np.linalg.LinAlgError):
@@ -744,6 +755,21 @@ def _lack_of_fit(problem: _Problem, x: np.ndarray) -> LackOfFit | None:
     return LackOfFit(stat, max(mean, 1e-300), math.sqrt(max(var, 1e-300)), points)
 
 
+def _sandwich(A: np.ndarray, B: np.ndarray, held: np.ndarray) -> np.ndarray | None:
+    """A⁻¹ B A⁻¹ over the parameters not ``held`` (those get inf); None when A is singular."""
+    p = A.shape[0]
+    keep = ~held
+    scale = np.sqrt(np.maximum(np.diag(A), 1e-300))
+    As = (A / np.outer(scale, scale))[np.ix_(keep, keep)]
+    if np.linalg.cond(As) > 1e12:
+        return None
+    Ainv = np.linalg.inv(As) / np.outer(scale[keep], scale[keep])
+    cov = np.zeros((p, p))
+    cov[np.ix_(keep, keep)] = Ainv @ B[np.ix_(keep, keep)] @ Ainv
+    cov[held, held] = np.inf  # held: no covariance with the others, no finite error
+    return cov
+
+
 def _statistics(problem: _Problem, x: np.ndarray, noise: str):
     """Sandwich covariance A⁻¹ B A⁻¹ of the log-parameters at the optimum.
 
@@ -775,17 +801,21 @@ def _statistics(problem: _Problem, x: np.ndarray, noise: str):
     B = np.zeros((p, p))
     lags: list[int] = []
     n_freq = sum(f.size for _, f, _ in problem.groups)
-    weights = [1.0 / problem._a(b, e) for b, e in zip(problem.blocks, e0, strict=True)]
+    # the cost's weight per block: 1/(n_logs ‖H‖ ‖e‖) for the summed NRMSE; 1 for "ml",
+    # whose cost Σ‖w e‖² has the Gauss-Newton Hessian Σ J Jᵀ
+    weights = [1.0 if problem.ml else 1.0 / problem._a(b, e)
+               for b, e in zip(problem.blocks, e0, strict=True)]
     for _, f, idx in problem.groups:
         S = np.zeros((p, f.size))
         for i in idx:
             b, e, d = problem.blocks[i], e0[i], dE[i]
-            W = 1.0 / problem._a(b, e)
+            W = weights[i]
             Jr = np.concatenate([d.real, d.imag], axis=1)  # (p, 2n)
             er = np.concatenate([e.real, e.imag])
             g = Jr @ er
             ee = float(er @ er)
-            A += W * (Jr @ Jr.T - (np.outer(g, g) / ee if ee > 0 else 0.0))
+            curvature = 0.0 if problem.ml or ee <= 0 else np.outer(g, g) / ee
+            A += W * (Jr @ Jr.T - curvature)
             if noise == "known":
                 continue
             if noise in ("hac", "residual"):
@@ -805,17 +835,34 @@ def _statistics(problem: _Problem, x: np.ndarray, noise: str):
             lags.append(max(L, known))
             B += _hac(S, L, known) * (n_freq / max(n_freq - p, 1))
     if noise == "known":
-        B = _known_score_cov(problem, dE, weights)
-    scale = np.sqrt(np.maximum(np.diag(A), 1e-300))
-    As = A / np.outer(scale, scale)
-    singular = np.linalg.cond(As) > 1e12
-    if singular:
+        # the summed NRMSE's score per block is W·Re(dᴴe) with W ∝ 1/‖e‖: to first order in
+        # the noise, δ(Re(dᴴe)/‖e‖) = Re(d̃ᴴδe)/‖e‖ with d̃ = d − e·Re(dᴴe)/‖e‖² (the same
+        # projection as A's −g gᵀ/‖e‖² term); "ml" has no such term
+        proj = dE if problem.ml else [
+            d - np.real(d @ np.conj(e))[:, None] * e[None, :] / max(float(np.vdot(e, e).real),
+                                                                  1e-300)
+            for d, e in zip(dE, e0, strict=True)]
+        B = _known_score_cov(problem, proj, weights)
+    # a parameter the plant lacks, found at its floor (MAY_VANISH), is held there: its
+    # log-parameter moves the model by nothing, and its finite-difference column would
+    # only add noise to the others' covariance (it inflated a free EPAS's by 2-3x)
+    held = np.array([n in MAY_VANISH and x[i] - problem.lb[i] < 1e-3
+                     for i, n in enumerate(problem.free)], dtype=bool)
+    cov = _sandwich(A, B, held)
+    if cov is None:
         cov = np.full((p, p), np.inf)
         corr = np.full((p, p), np.nan)
         np.fill_diagonal(corr, 1.0)
         return cov, corr, True, lags
-    Ainv = np.linalg.inv(As) / np.outer(scale, scale)
-    cov = Ainv @ B @ Ainv
+    # ... and so is one within 1.96 standard errors of zero: in log-parameters a value
+    # consistent with zero has no linear neighbourhood, and its direction distorted the
+    # others' covariance (a free EPAS's c_p ~1e-6 ± 2e-6 tripled their standard errors)
+    vague = np.array([n in MAY_VANISH and not held[i] and np.diag(cov)[i] > (1 / 1.96) ** 2
+                      for i, n in enumerate(problem.free)], dtype=bool)
+    if vague.any():
+        cov = _sandwich(A, B, held | vague)
+        if cov is None:
+            cov = np.full((p, p), np.inf)
     sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
     with np.errstate(divide="ignore", invalid="ignore"):
         corr = cov / np.outer(sd, sd)
@@ -1058,7 +1105,13 @@ def _prepare(data: Any, model: Any, channels: Sequence[str] | None,
     noise = settings.noise
     carried = all(d.noise is not None for d in datasets)
     if noise == "auto":
-        noise = "known" if carried else "hac"
+        # the record's response ("sweep") keeps the residual-based errors by default: its
+        # noise covariance comes from a local polynomial fit whose residuals, on a log with
+        # a high signal-to-noise ratio, still hold some of the response's approximation
+        # error (its error bars came out 2-3 times too wide on the project's EPAS logs,
+        # right on a foreign rig's at a 17 times lower drive); noise="known" asks for it
+        noise = "known" if carried and all(d.noise.estimator != "sweep" for d in datasets) \
+            else "hac"
     elif noise == "known" and not carried:
         raise FitError("noise='known': a log carries no noise model of its estimator "
                        "(FitData.noise); use noise='hac'")
@@ -1066,7 +1119,8 @@ def _prepare(data: Any, model: Any, channels: Sequence[str] | None,
     blocks = _blocks(gb, datasets, chans, band, settings.weighting,
                      float(settings.min_coherence), min_points, settings.noise)
     problem = _Problem(gb, blocks, len(datasets))
-    if noise == "known":
+    problem.ml = settings.weighting == "ml"
+    if carried:  # the χ² lack-of-fit test and the "known" covariance read them
         problem.noises = [d.noise for d in datasets]
     return _Prepared(tuple(datasets), gb, chans, tuple(notes), settings, problem)
 
@@ -1077,9 +1131,27 @@ def _multistart(prep: _Prepared) -> _Multistart:
     rng = np.random.default_rng(settings.seed)
     # one BLAS thread: the products here are small and many, and threads cost more than
     # they give (the transient terms' 11-column normal equations took 8x longer on two)
+    search = problem
+    if problem.ml:
+        # weighted by 1/σ, a misfit far from the optimum (a transient the screen leaves out)
+        # outweighs everything; the summed NRMSE finds the basin, the likelihood then
+        # refines it (a consistent start for the efficient estimator)
+        search = _Problem(problem.model, _blocks(
+            problem.model, list(prep.datasets), prep.channels, settings.band, None,
+            float(settings.min_coherence), int(settings.min_points), settings.noise),
+            problem.n_files)
     with threadpool_limits(limits=1, user_api="blas"):
-        starts = _starts(problem, list(prep.datasets), int(settings.n_random), rng)
-        finals, nfev = _search(problem, starts, settings.max_nfev)
+        starts = _starts(search, list(prep.datasets), int(settings.n_random), rng)
+        finals, nfev = _search(search, starts, settings.max_nfev)
+        if problem.ml and finals:
+            refined = []
+            for c in finals[:2]:
+                x, cost, n = _stage(problem, c.log_values, settings.max_nfev, summed=False)
+                nfev += n
+                refined.append(Candidate(cost, x))
+            finals = sorted(refined, key=lambda t: t.cost) + [
+                Candidate(float(problem.costs(c.log_values[None])[0]), c.log_values)
+                for c in finals[2:]]
     if not finals:
         raise FitError("fit: every local search failed (non-finite model response)")
     best = finals[0]
@@ -1093,8 +1165,9 @@ def _statistics_at(prep: _Prepared, x: np.ndarray) -> _Statistics:
     """The sandwich covariance at ``x`` (:func:`_statistics`), the values and their stderrs."""
     problem = prep.problem
     cov, corr, singular, lags = _statistics(problem, x, prep.settings.noise)
-    lof = _lack_of_fit(problem, x) if prep.settings.noise == "known" else None
-    if lof is not None and not lof.passed and lof.dispersion > 1.0:
+    lof = _lack_of_fit(problem, x)
+    if prep.settings.noise == "known" and lof is not None and not lof.passed \
+            and lof.dispersion > 1.0:
         # model error or nonlinearity: the residuals exceed the noise, and the error bars
         # take the excess in (a quasi-likelihood dispersion: the misfit as extra noise)
         cov = cov * lof.dispersion
@@ -1182,7 +1255,9 @@ def _identifiability(free: tuple[str, ...], stats: _Statistics, weak: set[str]
                     warnings.append(text + "; only that combination is usable")
                 else:
                     notes.append(text)
-    identifiability = _directions(free, cov)
+    finite = np.isfinite(np.diag(cov))  # held parameters (MAY_VANISH) have no direction
+    identifiability = _directions([n for n, f in zip(free, finite, strict=True) if f],
+                                  cov[np.ix_(finite, finite)])
     if correlated:
         notes.append(identifiability.text)
     return warnings, notes, correlated, identifiability

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,7 +22,7 @@ __all__ = ["MIN_COHERENCE", "NOISE_MODELS", "WEIGHTINGS", "FitSettings"]
 #: Points with a lower coherence are left out of the fit.
 MIN_COHERENCE = 0.2
 #: The weightings of the cost (None and "none": the plain NRMSE).
-WEIGHTINGS = (None, "none", "coherence", "error", "relative")
+WEIGHTINGS = (None, "none", "ml", "coherence", "relative", "error")
 #: The noise models behind the standard errors ("auto" is "hac").
 NOISE_MODELS = ("auto", "known", "hac", "residual", "frf", "constant")
 
@@ -34,11 +35,16 @@ class FitSettings:
     ----------
     band : (f0, f1) Hz, optional
         Fit band; default the data's excitation band, else all points.
-    weighting : {None, "none", "coherence", "error", "relative"}
-        None: the plain NRMSE (docs/architecture.md); "coherence": each point weighted
-        by γ²; "error": by the inverse random-error bound of the FRF; "relative": by
-        1/|H_meas| (relative complex error, every frequency counts alike — for
-        responses spanning decades, e.g. angle per torque).
+    weighting : {None, "none", "ml", "coherence", "relative"}
+        None: the paper's summed NRMSE (docs/architecture.md); "ml": maximum
+        likelihood, the sum of squared errors each weighted by the inverse noise
+        variance of its point from the estimator's noise model (``FitData.noise``;
+        the efficient estimator, its weights not taken from the responses they weigh);
+        "coherence": each point weighted by γ²; "relative": by 1/|H_meas| (relative
+        complex error, every frequency counts alike — for responses spanning decades,
+        e.g. angle per torque). "error" (weights from the FRF's own random-error
+        bound, which comes from the same noisy data and biases the estimate) is
+        deprecated: it now means "ml".
     min_coherence : float
         Points with a lower coherence are left out (default :data:`MIN_COHERENCE`).
     min_points : int, optional
@@ -81,8 +87,8 @@ class FitSettings:
     >>> FitSettings(weighting="bogus")
     Traceback (most recent call last):
     ...
-    sysid.errors.ParameterError: weighting: expected one of (None, 'none', 'coherence', \
-'error', 'relative'), got 'bogus'
+    sysid.errors.ParameterError: weighting: expected one of (None, 'none', 'ml', 'coherence', \
+'relative', 'error'), got 'bogus'
     """
 
     band: tuple[float, float] | None = None
@@ -97,6 +103,11 @@ class FitSettings:
     noise: str = "auto"
 
     def __post_init__(self) -> None:
+        if self.weighting == "error":
+            warnings.warn("weighting='error' is deprecated: its weights came from the noisy "
+                          "responses they weigh; it now means 'ml' (the estimator's noise "
+                          "model)", DeprecationWarning, stacklevel=3)
+            object.__setattr__(self, "weighting", "ml")
         if self.weighting not in WEIGHTINGS:
             raise ParameterError(f"weighting: expected one of {WEIGHTINGS}, "
                                  f"got {self.weighting!r}")

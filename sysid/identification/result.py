@@ -501,7 +501,9 @@ class FitResult:
         lines.append(f"{'channel':<16} {'RMSE':>10} {'NRMSE':>8}  unit")
         for ch in self.channels:
             lines.append(f"{ch:<16} {self.rmse[ch]:>10.4g} {self.nrmse[ch]:>8.4f}  {_unit(ch)}")
-        lines.append(f"cost (summed NRMSE) {self.cost:.4f}; band {self.band_hz[0]:g}–"
+        what = "ML: Σ squared errors / noise variance" if self.weighting == "ml" else \
+            "summed NRMSE"
+        lines.append(f"cost ({what}) {self.cost:.4f}; band {self.band_hz[0]:g}–"
                      f"{self.band_hz[1]:g} Hz")
         lines.append(f"multistart: {self.starts_sentence()}")
         lines.extend(f"warning: {w}" for w in self.warnings)

@@ -1,4 +1,4 @@
-"""The pipeline on the foreign rig's logs: what issue 27 accepts, with few seeds.
+"""The pipeline on the foreign rig's logs: the acceptance figures, with few seeds.
 
 Noise-free logs of every experiment kind recover every parameter within 1 % (a bias
 that survives without noise is an estimator or controller-model error, not

@@ -189,3 +189,18 @@ def test_band_inside_the_tolerance_passes_the_gate(tmp_path, capsys):
     assert code == 0
     doc = json.loads(out)
     assert doc["band_hz"][1] <= 9.7 and doc["ok"] is True, doc["reasons"]
+
+
+@pytest.mark.slow
+def test_weighting_ml_is_the_efficient_fit(tmp_path, capsys):
+    """--weighting ml: the values hold the truth within their (smaller) error bars."""
+    runs = {}
+    for w in ("nrmse", "ml"):
+        code, out, _ = _run(capsys, EPAS_LOG, "--weighting", w, "-o", tmp_path / w, "--json")
+        assert code == 0
+        runs[w] = json.loads(out)
+    truth = read_parameter_file(EPAS_LOG.with_suffix(".truth.toml")).parameters
+    for n in ("b_s", "J_s", "c_tb", "k_tb", "b_p", "J_p"):
+        ml = runs["ml"]["parameters"][n]
+        assert abs(ml["value"] - getattr(truth, n)) <= 4.0 * ml["stderr"], n
+        assert ml["stderr"] <= runs["nrmse"]["parameters"][n]["stderr"], n

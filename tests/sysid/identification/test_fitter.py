@@ -19,6 +19,8 @@ from sysid.identification import (
     fit,
     steering_model,
 )
+from sysid.identification.data import FrfNoise
+from sysid.identification.options import FitSettings
 from sysid.io.paramfile import ParameterFile
 from sysid.system.presets import EPAS, FFB
 
@@ -210,7 +212,20 @@ def test_weightings_recover_noise_free_truth():
     data = FitData.from_arrays(f, {c: H.response(c) for c in CH},
                                coherence={c: np.full(f.size, 0.9) for c in CH},
                                variance={c: 1e-4 * np.abs(H.response(c)) ** 2 for c in CH})
-    for w in ("coherence", "error", "relative"):
+    for w in ("coherence", "relative"):
         r = fit(data, model=SteeringGreyBox.create(EPAS.replace(J_s=0.05)), weighting=w)
         assert r.values["J_s"] == pytest.approx(EPAS.J_s, rel=1e-6), w
         assert math.isfinite(r.cost)
+    # maximum likelihood takes its weights from the estimator's noise model, never from the
+    # responses it weighs: data without one are refused, and with one the truth comes back
+    with pytest.raises(FitError, match="noise model"):
+        fit(data, model=SteeringGreyBox.create(EPAS), weighting="ml")
+    noise = FrfNoise.independent(CH, f, np.stack([np.stack([
+        np.where(i == j, 1e-4 * np.abs(data.response(c)) ** 2, 0.0) for j, c in enumerate(CH)])
+        for i, _ in enumerate(CH)]), np.inf, "given")
+    r = fit(data.replace(noise=noise), model=SteeringGreyBox.create(EPAS.replace(J_s=0.05)),
+            weighting="ml")
+    assert r.values["J_s"] == pytest.approx(EPAS.J_s, rel=1e-6)
+    assert r.diagnostics.noise_model == "known"
+    with pytest.warns(DeprecationWarning, match="'error' is deprecated"):
+        assert FitSettings(weighting="error").weighting == "ml"
