@@ -1165,9 +1165,10 @@ def _statistics_at(prep: _Prepared, x: np.ndarray) -> _Statistics:
     """The sandwich covariance at ``x`` (:func:`_statistics`), the values and their stderrs."""
     problem = prep.problem
     cov, corr, singular, lags = _statistics(problem, x, prep.settings.noise)
-    lof = _lack_of_fit(problem, x)
-    if prep.settings.noise == "known" and lof is not None and not lof.passed \
-            and lof.dispersion > 1.0:
+    # the test needs a noise model the covariance trusts: the record's response ("hac" by
+    # default) has one whose level is not exact at a high SNR, and would false-alarm
+    lof = _lack_of_fit(problem, x) if prep.settings.noise == "known" else None
+    if lof is not None and not lof.passed and lof.dispersion > 1.0:
         # model error or nonlinearity: the residuals exceed the noise, and the error bars
         # take the excess in (a quasi-likelihood dispersion: the misfit as extra noise)
         cov = cov * lof.dispersion
@@ -1241,6 +1242,10 @@ def _identifiability(free: tuple[str, ...], stats: _Statistics, weak: set[str]
     values, cov, corr = stats.values, stats.cov, stats.corr
     for n in free:
         se = stats.stderr[n]
+        if n in MAY_VANISH and se is not None and not math.isfinite(se):
+            notes.append(f"{n} is consistent with zero: the data show no {n} (held at "
+                         f"{values[n]:.3g} for the others' errors)")
+            continue
         if se is not None and (not math.isfinite(se) or se / values[n] > _REL_STDERR_LIMIT):
             weak.add(n)
             warnings.append(f"{n} is weakly identifiable: relative standard error "

@@ -173,7 +173,8 @@ class FitResult:
             return False
         value, se = self.values[name], self.stderr.get(name)
         at_floor = value <= self.model.spec(name).lower * 1.001
-        return at_floor or (se is not None and math.isfinite(se) and value < 1.96 * se)
+        # an infinite error is the fit holding it there (consistent with zero, fitter)
+        return at_floor or (se is not None and (not math.isfinite(se) or value < 1.96 * se))
 
     def relative_stderr(self, name: str) -> float:
         se = self.stderr.get(name)
