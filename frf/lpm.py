@@ -133,28 +133,29 @@ def _local_fit(U: np.ndarray, Yw: np.ndarray, centres: np.ndarray, n: int, order
     r = np.arange(-n, n + 1)
     Phi = (r / max(n, 1))[:, None] ** np.arange(order + 1)[None, :]  # (w, R+1)
     Phi_pinv = np.linalg.pinv(Phi)
-    P = np.eye(r.size) - Phi @ Phi_pinv
-    A = U[centres[:, None] + r[None, :]][..., None] * Phi[None]  # (n_c, w, R+1)
-    n_c, w, m = A.shape
-    Ap = (P @ A.transpose(1, 0, 2).reshape(w, -1)).reshape(w, n_c, m).transpose(1, 0, 2)
+    P = np.eye(r.size) - Phi @ Phi_pinv  # symmetric
+    # rows of (window, column) against the window's lines, so that P acts as one product
+    At = U[centres[:, None] + r[None, :]][:, None, :] * Phi.T[None]  # (n_c, m, w)
+    n_c, m, w = At.shape
     k = Yw.shape[0]
-    Yp = (P @ Yw.transpose(2, 0, 1).reshape(w, -1)).reshape(w, k, n_c).transpose(1, 2, 0)
-    scale = np.maximum(np.sqrt(np.mean(np.abs(Ap) ** 2, axis=1)), 1e-300)  # (n_c, m)
-    As = Ap / scale[:, None, :]
-    M = np.conj(As).transpose(0, 2, 1) @ As  # (n_c, m, m)
+    Apt = (At.reshape(-1, w) @ P).reshape(n_c, m, w)
+    Yp = (np.ascontiguousarray(Yw).reshape(-1, w) @ P).reshape(k, n_c, w)
+    scale = np.maximum(np.sqrt(np.mean(np.abs(Apt) ** 2, axis=2)), 1e-300)  # (n_c, m)
+    Ast = Apt / scale[:, :, None]
+    M = np.conj(Ast) @ Ast.transpose(0, 2, 1)  # (n_c, m, m) Hermitian
     lam, Q = np.linalg.eigh(M)
     good = lam[:, 0] > lam[:, -1] / MAX_CONDITION**2
     inv = np.where(good[:, None], 1.0 / np.maximum(lam, 1e-300), 0.0)
     Minv = (Q * inv[:, None, :]) @ np.conj(Q).transpose(0, 2, 1)
-    pinv = (Minv @ np.conj(As).transpose(0, 2, 1)) / scale[:, :, None]  # (n_c, m, w)
+    pinv = (Minv @ np.conj(Ast)) / scale[:, :, None]  # (n_c, m, w): θ = pinv · Yp
     theta = np.einsum("cmr,kcr->kcm", pinv, Yp)  # (k, n_c, m)
-    resid = Yp - np.einsum("crm,kcm->kcr", Ap, theta)
-    rest = Yw - np.einsum("crm,kcm->kcr", A, theta)  # Y − G·U: the transient and the noise
-    tcoef = np.einsum("sr,kcr->kcs", Phi_pinv, rest)
-    explained = Yw - np.einsum("rs,kcs->kcr", Phi, tcoef)
-    influence = pinv[:, 0, :] @ P  # P is symmetric: a = e₀ᵀ (ApᴴAp)⁻¹ Apᴴ P
+    resid = Yp - np.einsum("cmr,kcm->kcr", Apt, theta)
+    AT = np.einsum("cmr,kcm->kcr", At, theta)  # G·U over the window
+    tcoef = np.einsum("sr,kcr->kcs", Phi_pinv, Yw - AT)
+    explained = resid + AT  # the window less its fitted transient
+    influence = pinv[:, 0, :] @ P  # a = e₀ᵀ (ApᴴAp)⁻¹ Apᴴ P
     gain = np.sum(np.abs(influence) ** 2, axis=1)
-    inflation = gain / _without_transient(A, order, full=True)
+    inflation = gain / _without_transient(At.transpose(0, 2, 1), order, full=True)
     return _LocalFit(theta[..., 0], tcoef[..., 0], influence, resid, explained, good,
                      inflation)
 
@@ -288,9 +289,20 @@ def local_polynomial(
         if q_noise < 1:
             raise ShapeError(f"local polynomial: noise_order {noise_order} leaves no degree "
                              f"of freedom in {2 * n + 1} lines; widen half_width")
-        noise_resid = _local_fit(U, Yw, centres, n, int(noise_order)).resid
-    S = np.einsum("icr,jcr->ijc", noise_resid, np.conj(noise_resid)) / q_noise
-    sigma, dof = _pooled(S, q_noise, max(1, int(noise_windows)), 2 * n + 1)
+        # on every `stride`-th window only (a divisor of 2n + 1, so that the pooled windows
+        # k + j(2n + 1) are among them), then carried to the lines between: the noise
+        # spectrum is smooth over the pooled span of 5 windows, and the second regression
+        # cost as much as the estimate itself
+        stride = max(d for d in range(1, 6) if (2 * n + 1) % d == 0)
+        sub = slice(0, None, stride)
+        noise_resid = _local_fit(U, Yw[:, sub], centres[sub], n, int(noise_order)).resid
+        S = np.einsum("icr,jcr->ijc", noise_resid, np.conj(noise_resid)) / q_noise
+        sigma, dof = _pooled(S, q_noise, max(1, int(noise_windows)), (2 * n + 1) // stride)
+        at = np.minimum(np.arange(centres.size) // stride, sigma.shape[-1] - 1)
+        sigma, dof = sigma[..., at], dof[at]
+    else:
+        S = np.einsum("icr,jcr->ijc", noise_resid, np.conj(noise_resid)) / q_noise
+        sigma, dof = _pooled(S, q_noise, max(1, int(noise_windows)), 2 * n + 1)
     gain = np.sum(np.abs(influence) ** 2, axis=1)  # ‖a_k‖²
     solved = good.copy()  # a finite estimate; `good`: also resolved from the transient
     good &= (fit.inflation <= MAX_VARIANCE_INFLATION) & (centres >= MIN_LINE_OVER_HALF_WIDTH * n)
