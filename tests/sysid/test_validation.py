@@ -313,6 +313,18 @@ def test_linear_logs_are_rarely_flagged():
     assert len(flagged) <= 4, flagged
 
 
+@pytest.mark.slow
+def test_fitted_models_on_linear_logs_are_rarely_flagged():
+    """The same with the model fitted to each log (what a user validates): at most 2 of 10
+    flagged (at the nominal 1 % per test, 2 or more of 10 has a probability under 1 %)."""
+    flagged = []
+    for seed in range(10):
+        _, rec = _linear_log(200 + seed, 12.0)
+        if not validate(rec, sysid.fit(rec)).adequate:
+            flagged.append(seed)
+    assert len(flagged) <= 2, flagged
+
+
 # -- bad input ------------------------------------------------------------------------------------
 def test_bad_input_is_a_typed_error():
     true, rec = _linear_log(10, 4.0)
