@@ -7,9 +7,10 @@ from typing import Any
 
 import numpy as np
 
-from frf.errors import NonFiniteError, ShapeError
+from frf.errors import LengthMismatchError, NonFiniteError, ShapeError
 
-__all__ = ["as_input", "as_outputs", "check_finite", "check_fs", "detrender", "signal_names"]
+__all__ = ["as_input", "as_outputs", "as_record", "check_finite", "check_fs", "detrender",
+           "signal_names"]
 
 
 def signal_names(x: Any) -> tuple[str, ...] | None:
@@ -98,3 +99,26 @@ def detrender(detrend: Any, nperseg: int) -> Callable[[np.ndarray], np.ndarray]:
     raise ShapeError(
         f"detrend: expected 'constant', 'linear', False or a callable, got {detrend!r}"
     )
+
+
+def as_record(u: Any, y: Any, fs: Any, input_name: str | None = None
+              ) -> tuple[np.ndarray, np.ndarray, float]:
+    """One input (n,), its outputs (n, k) and the rate, checked: one grid, finite, fs > 0.
+
+    Raises
+    ------
+    LengthMismatchError
+        u and y differ in length.
+    NonFiniteError, ShapeError
+        As :func:`as_input`, :func:`as_outputs`, :func:`check_finite`, :func:`check_fs`.
+    """
+    ua = as_input(u, "u")
+    ya = as_outputs(y, "y")
+    if ya.shape[0] != ua.size:
+        raise LengthMismatchError(
+            f"u has {ua.size} samples but y has {ya.shape[0]}; they must share one time grid"
+        )
+    fs_ = check_fs(fs)
+    check_finite(ua, "u" if input_name is None else f"u ({input_name})")
+    check_finite(ya, "y")
+    return ua, ya, fs_

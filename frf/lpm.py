@@ -42,9 +42,9 @@ from typing import Any
 import numpy as np
 import scipy.fft
 
-from frf.errors import LengthMismatchError, ShapeError
+from frf.errors import ShapeError
 from frf.frequency_response import FRF
-from frf.inputs import as_input, as_outputs, check_finite, check_fs
+from frf.inputs import as_record
 
 __all__ = ["DEFAULT_HALF_WIDTH", "DEFAULT_NOISE_ORDER", "DEFAULT_NOISE_WINDOWS", "DEFAULT_ORDER",
            "LocalPolynomial", "local_polynomial"]
@@ -255,13 +255,7 @@ def local_polynomial(
     >>> est.frf.estimator, int(est.frf.dof.max())
     ('lpm', 75)
     """
-    x = as_input(u, "u")
-    Y = as_outputs(y, "y")  # (n, k)
-    if Y.shape[0] != x.size:
-        raise LengthMismatchError(f"y: expected {x.size} samples like u, got {Y.shape[0]}")
-    fs_ = check_fs(fs)
-    check_finite(x, "u")
-    check_finite(Y, "y")
+    x, Y, fs_ = as_record(u, y, fs)  # (n,), (n, k)
     order, n = int(order), int(half_width)
     n_par = 2 * (order + 1)
     q = 2 * n + 1 - n_par

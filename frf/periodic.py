@@ -59,7 +59,7 @@ import scipy.special
 
 from frf.errors import LengthMismatchError, SegmentLengthError, ShapeError
 from frf.frequency_response import FRF
-from frf.inputs import as_input, as_outputs, check_finite, check_fs, detrender
+from frf.inputs import as_input, as_record, check_finite, check_fs, detrender
 
 __all__ = ["PeriodicSpectra", "detect_period", "estimate_periodic", "periodic_spectra"]
 
@@ -215,13 +215,7 @@ def _period_spectra(
     u: Any, y: Any, fs: float, period: int | None, n_transient: int | None, detrend: Any
 ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """Per-period spectra ``fu`` (M, n_lines_all) and ``fy`` (k, M, n_lines_all)."""
-    ua = as_input(u, "u")
-    ya = as_outputs(y, "y")
-    if ya.shape[0] != ua.size:
-        raise LengthMismatchError(f"u has {ua.size} samples but y has {ya.shape[0]}")
-    fs_ = check_fs(fs)
-    check_finite(ua, "u")
-    check_finite(ya, "y")
+    ua, ya, fs_ = as_record(u, y, fs)
     detected = period is None
     if detected:
         period = detect_period(ua, fs_)

@@ -33,14 +33,13 @@ import scipy.signal
 from frf.errors import (
     ConstantInputError,
     ConstantSignalError,
-    LengthMismatchError,
     NonFiniteError,
     SegmentLengthError,
     ShapeError,
 )
 from frf.frequency_response import FRF
 from frf.grid import default_nperseg
-from frf.inputs import as_input, as_outputs, check_finite, check_fs, detrender, signal_names
+from frf.inputs import as_input, as_outputs, as_record, detrender, signal_names
 from frf.uncertainty import bin_correlation, effective_averages, response_variance
 
 __all__ = [
@@ -148,15 +147,7 @@ def _window(window: Any, nperseg: int) -> tuple[np.ndarray, Any]:
 def _prepare(
     u: Any, y: Any, fs: Any, nperseg: Any, noverlap: Any, input_name: str, output_names: Sequence
 ) -> tuple[np.ndarray, np.ndarray, float, int, int, int]:
-    ua = as_input(u, "u")
-    ya = as_outputs(y, "y")
-    if ya.shape[0] != ua.size:
-        raise LengthMismatchError(
-            f"u has {ua.size} samples but y has {ya.shape[0]}; they must share one time grid"
-        )
-    fs_ = check_fs(fs)
-    check_finite(ua, f"u ({input_name})")
-    check_finite(ya, "y")
+    ua, ya, fs_ = as_record(u, y, fs, input_name)
     nperseg_, noverlap_, n_seg = _segments(ua.size, nperseg, noverlap)
     if np.ptp(ua) == 0:
         raise ConstantInputError(

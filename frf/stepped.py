@@ -45,9 +45,9 @@ from typing import Any
 import numpy as np
 import scipy.optimize
 
-from frf.errors import LengthMismatchError, SegmentLengthError, ShapeError
+from frf.errors import SegmentLengthError, ShapeError
 from frf.frequency_response import FRF
-from frf.inputs import as_input, as_outputs, check_finite, check_fs
+from frf.inputs import as_input, as_record, check_finite, check_fs
 
 __all__ = ["Step", "crossing_threshold", "detect_steps", "estimate_stepped", "zero_crossings"]
 
@@ -365,13 +365,7 @@ def estimate_stepped(
     >>> bool(np.allclose(h.response[0, 0], g, rtol=1e-6)), h.dof.tolist()
     (True, [3.0, 17.0, 37.0])
     """
-    ua = as_input(u, "u")
-    ya = as_outputs(y, "y")
-    if ya.shape[0] != ua.size:
-        raise LengthMismatchError(f"u has {ua.size} samples but y has {ya.shape[0]}")
-    fs_ = check_fs(fs)
-    check_finite(ua, "u")
-    check_finite(ya, "y")
+    ua, ya, fs_ = as_record(u, y, fs)
     detected = steps is None
     st_list = list(detect_steps(ua, fs_)) if detected else _as_steps(steps, ua.size)
     rows, skipped, results = [], [], []
