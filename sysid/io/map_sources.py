@@ -88,18 +88,13 @@ def list_sources(path: str | os.PathLike, fmt: str) -> tuple[LogSource, ...]:
 def _csv_sources(path: str) -> list[LogSource]:
     import pandas as pd
 
-    from sysid.io.tabular import sniff_csv
+    from sysid.io.tabular import csv_head, sniff_csv
 
-    with open(path, "rb") as f:
-        head = f.read(65536)
-    try:
-        text = head.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        text = head.decode("latin-1")
+    text = csv_head(path)
     lines = text.splitlines()
     if len(lines) > CSV_SAMPLE_ROWS + 1:
         text = "\n".join(lines[:CSV_SAMPLE_ROWS + 1])
-    elif lines and not head.endswith((b"\n", b"\r")) and len(head) == 65536:
+    elif lines and not text.endswith(("\n", "\r")) and os.path.getsize(path) > 65536:
         text = "\n".join(lines[:-1])  # the last line is cut by the 64 KiB read
     sep, decimal = sniff_csv(text)
     try:
@@ -181,16 +176,9 @@ def _mat73_sources(path: str) -> list[LogSource]:
 
 
 def _mdf_sources(path: str) -> list[LogSource]:
-    try:
-        from asammdf import MDF
-    except ImportError:
-        raise LogFormatError(f"{path}: MDF4 needs asammdf (pip install "
-                             f"'steering-sysid[mdf]')") from None
-    try:
-        mdf = MDF(path)
-    except Exception as exc:  # asammdf raises MdfException, struct.error, ...
-        raise LogFormatError(f"{path}: not a readable MDF file ({type(exc).__name__}: "
-                             f"{exc})") from None
+    from sysid.io.mdf import open_mdf
+
+    mdf = open_mdf(path)
     try:
         masters = set(mdf.masters_db.items())  # (group, index) of each group's time channel
         out = []

@@ -7,6 +7,7 @@ Only the mapped channels are read, each with its own time base; the common raste
 from __future__ import annotations
 
 import os
+from typing import Any
 
 import numpy as np
 
@@ -14,7 +15,22 @@ from sysid.errors import LogFormatError, MissingSignalError, SignalMapError
 from sysid.io.raw import RawLog, RawSignal, time_to_ns
 from sysid.io.signal_map import SignalMap
 
-__all__ = ["read_mdf"]
+__all__ = ["open_mdf", "read_mdf"]
+
+
+def open_mdf(path: str) -> Any:
+    """The file as an ``asammdf.MDF``; a LogFormatError when asammdf is missing or the file
+    is not MDF (the one opening of the loader and of ``sysid map``)."""
+    try:
+        from asammdf import MDF
+    except ImportError:
+        raise LogFormatError(f"{path}: MDF4 needs asammdf (pip install "
+                             f"'steering-sysid[mdf]')") from None
+    try:
+        return MDF(path)
+    except Exception as exc:  # asammdf raises MdfException, struct.error, ...
+        raise LogFormatError(f"{path}: not a readable MDF file ({type(exc).__name__}: "
+                             f"{exc})") from None
 
 
 def read_mdf(path: str | os.PathLike, smap: SignalMap) -> RawLog:
@@ -28,19 +44,10 @@ def read_mdf(path: str | os.PathLike, smap: SignalMap) -> RawLog:
         Unreadable file; asammdf not installed.
     """
     path = os.fspath(path)
-    try:
-        from asammdf import MDF
-    except ImportError:
-        raise LogFormatError(f"{path}: MDF4 needs asammdf (pip install "
-                             f"'steering-sysid[mdf]')") from None
     if smap.fs is not None or smap.time is not None:
         raise SignalMapError(f"{path}: MDF channels carry their own time base; drop time/fs "
                              f"from the signal map")
-    try:
-        mdf = MDF(path)
-    except Exception as exc:  # asammdf raises MdfException, struct.error, ...
-        raise LogFormatError(f"{path}: not a readable MDF file ({type(exc).__name__}: "
-                             f"{exc})") from None
+    mdf = open_mdf(path)
     try:
         names = sorted(mdf.channels_db)
         start_ns = 0

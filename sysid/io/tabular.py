@@ -20,9 +20,19 @@ from sysid.io.raw import (
 )
 from sysid.io.signal_map import SignalMap
 
-__all__ = ["read_table", "sniff_csv"]
+__all__ = ["csv_head", "read_table", "sniff_csv"]
 
 _DECIMAL_COMMA = re.compile(r"(?:^|[;\t])\s*-?\d+,\d+\s*(?:[;\t]|$)")
+
+
+def csv_head(path: str, size: int = 65536) -> str:
+    """The first ``size`` bytes of a CSV as text (UTF-8 with or without BOM, else Latin-1)."""
+    with open(path, "rb") as f:
+        head = f.read(size)
+    try:
+        return head.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        return head.decode("latin-1")
 
 
 def sniff_csv(text: str) -> tuple[str, str]:
@@ -64,12 +74,7 @@ def _read_columns(path: str, fmt: str, wanted: list[str] | None):
         table = pf.read(columns=cols) if cols else None
         df = table.to_pandas() if table is not None else pd.DataFrame()
         return df, names
-    with open(path, "rb") as f:
-        head = f.read(65536)
-    try:
-        text = head.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        text = head.decode("latin-1")
+    text = csv_head(path)
     sep, decimal = sniff_csv(text)
     try:
         names = list(pd.read_csv(io.StringIO(text), sep=sep, nrows=0, engine="python"
