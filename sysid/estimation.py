@@ -6,10 +6,17 @@ One home for how the package estimates frequency responses from a log.
 :class:`~sysid.identification.data.FitData` that :func:`sysid.fit` and ``sysid fit``
 consume, from the same FRF. The defaults are stated here, once:
 
-* **The sweep estimator** (``frf.estimate(..., estimator="sweep")``, the default of
-  both :func:`estimate_frf` and :func:`estimate` when the excitation starts and
-  ends at rest, :func:`quiet_ends`; Welch H1 otherwise): the response of the whole record,
-  ``Y/U`` of one DFT, averaged over the fine bins around each bin of the Welch grid
+* **Which estimator.** :func:`estimate` (the fit's data) takes a multisine (the input
+  repeats, ``frf.excitation_kind``) through ``frf.estimate_periodic``, a stepped sine
+  through ``frf.estimate_stepped``, a closed loop through the local polynomial method,
+  and any other open-loop log through the record's response below, its transient
+  fitted: whether the record ends at rest or not. :func:`estimate_frf` (``sysid frf``)
+  gives the local polynomial estimate (``frf.lpm``: no leakage when the record ends
+  mid-motion, the noise covariance across outputs, :class:`LpmEstimate`) unless an
+  estimator is chosen. Welch H1/H2/Hv are chosen explicitly; none is a fallback.
+  :func:`quiet_ends` remains as a description of a record, not a gate.
+* **The sweep estimator** (``frf.estimate(..., estimator="sweep")``): the response of the
+  whole record, ``Y/U`` of one DFT, averaged over the fine bins around each bin of the Welch grid
   below. Welch H1 on a sweep is biased by its segments (a window does not commute
   with the system): 0.1–1 % on the parameters of the simulated sweeps, more than
   their random error; the whole-record response has no such error, and the
@@ -539,12 +546,11 @@ def estimate_frf(
         Default: those of θp, ωp, M_tb that are logged.
     nperseg, noverlap : int, optional
         Welch segment (default :func:`segment_length`) and overlap (nperseg // 2).
-    estimator : {"sweep", "H1", "H2", "Hv"}, optional
-        The direct and reference methods. Default "sweep" (the whole record's
-        response on the Welch grid, ``frf.estimate``; see the module notes) when
-        the excitation starts and ends at rest (:func:`quiet_ends`), else "H1";
-        "H1" on a log grid (``points_per_decade``) and for the joint input-output
-        method.
+    estimator : {"lpm", "sweep", "H1", "H2", "Hv"}, optional
+        The direct and reference methods. Default "lpm" (the local polynomial
+        method, ``frf.lpm``; see the module notes); "H1" when a Welch option
+        (``nperseg``, ``noverlap``) or a log grid (``points_per_decade``) is given,
+        and for the joint input-output method.
     points_per_decade : float, optional
         Merge onto a log grid of this density (None or 0: the linear grid).
     band : (f_lo, f_hi), optional
@@ -840,9 +846,10 @@ def estimate(
         Include the zero-order hold of the input in the model for this log.
     delay_s : float, optional
         Known transport delay (default the metadata's, else 0).
-    estimator : {"sweep", "H1", "H2", "Hv"}, optional
-        Default as :func:`estimate_frf` chooses (the sweep estimator for a
-        tapered sweep).
+    estimator : {"sweep", "lpm", "periodic", "stepped", "H1", "H2", "Hv"}, optional
+        Default by the excitation (the module notes): periodic, stepped, the local
+        polynomial method for a closed loop, else the sweep estimator with the
+        record's transient fitted.
 
     Returns
     -------
