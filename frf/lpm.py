@@ -47,7 +47,7 @@ from frf.frequency_response import FRF
 from frf.inputs import as_record
 
 __all__ = ["DEFAULT_HALF_WIDTH", "DEFAULT_NOISE_ORDER", "DEFAULT_NOISE_WINDOWS", "DEFAULT_ORDER",
-           "LocalPolynomial", "local_polynomial"]
+           "LocalPolynomial", "NoiseSpectrum", "local_polynomial", "noise_spectrum"]
 
 #: Polynomial degree R of the FRF and of the transient across a window.
 DEFAULT_ORDER = 2
@@ -155,16 +155,16 @@ def _local_fit(U: np.ndarray, Yw: np.ndarray, centres: np.ndarray, n: int, order
     explained = resid + AT  # the window less its fitted transient
     influence = pinv[:, 0, :] @ P  # a = e₀ᵀ (ApᴴAp)⁻¹ Apᴴ P
     gain = np.sum(np.abs(influence) ** 2, axis=1)
-    inflation = gain / _without_transient(At.transpose(0, 2, 1), order, full=True)
+    inflation = gain / _without_transient(At)
     return _LocalFit(theta[..., 0], tcoef[..., 0], influence, resid, explained, good,
                      inflation)
 
 
-def _without_transient(K: np.ndarray, order: int, full: bool = False) -> np.ndarray:
-    """[(K_Gᴴ K_G)⁻¹]₀₀: Ĝ's variance gain were the transient known to be zero."""
-    KG = K if full else K[..., : order + 1]
-    M = np.conj(KG).transpose(0, 2, 1) @ KG
-    e0 = np.zeros((K.shape[0], order + 1, 1), dtype=complex)
+def _without_transient(At: np.ndarray) -> np.ndarray:
+    """[(A Aᴴ)⁻¹]₀₀ of the response's columns At (n_c, R+1, w): Ĝ's variance gain were the
+    transient known to be zero."""
+    M = np.conj(At) @ At.transpose(0, 2, 1)
+    e0 = np.zeros((At.shape[0], At.shape[1], 1), dtype=complex)
     e0[:, 0] = 1.0
     with np.errstate(all="ignore"):
         try:
@@ -186,6 +186,106 @@ def _pooled(S: np.ndarray, q: int, windows: int, step: int) -> tuple[np.ndarray,
         total[..., lo:hi] += S[..., lo + j * step:hi + j * step]
         count[lo:hi] += 1
     return total / np.maximum(count, 1), q * np.maximum(count, 1)
+
+
+@dataclass(frozen=True, eq=False)
+class _Windows:
+    fs: float
+    n_fft: int
+    U: np.ndarray  # the input's DFT
+    centres: np.ndarray  # the lines with a full window in the band
+    Yw: np.ndarray  # (k, n_c, 2n+1): the outputs' DFT over each window
+
+
+def _windows(u: Any, y: Any, fs: float, band: Any, n: int) -> _Windows:
+    """The record's DFTs and the windows of 2n + 1 lines around every line of the band."""
+    x, Y, fs_ = as_record(u, y, fs)  # (n,), (n, k)
+    N = x.size
+    U = scipy.fft.rfft(x)
+    V = scipy.fft.rfft(Y, axis=0).T  # (k, n_lines)
+    k_lo, k_hi = n + 1, U.size - 1 - n
+    if band is not None:
+        k_lo = max(k_lo, math.ceil(float(band[0]) * N / fs_))
+        k_hi = min(k_hi, math.floor(float(band[1]) * N / fs_))
+    if k_hi < k_lo:
+        raise ShapeError(f"local polynomial: no line of the band {band} Hz has a full window "
+                         f"of {2 * n + 1} lines (record {N / fs_:.4g} s, {U.size} lines)")
+    centres = np.arange(k_lo, k_hi + 1)
+    r = np.arange(-n, n + 1)
+    return _Windows(fs_, N, U, centres, V[:, centres[:, None] + r[None, :]])
+
+
+def _window_noise(w: _Windows, n: int, noise_order: int, noise_windows: int
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Σ_V per line (k, k, n_c) and its dof from the degree-``noise_order`` regression.
+
+    On every ``stride``-th window only (a divisor of 2n + 1, so that the pooled windows
+    k + j(2n + 1) are among them), then carried to the lines between: the noise
+    spectrum is smooth over the pooled span, and the second regression on every window
+    cost as much as the estimate itself.
+    """
+    q_noise = 2 * n + 1 - 2 * (noise_order + 1)
+    if q_noise < 1:
+        raise ShapeError(f"local polynomial: noise_order {noise_order} leaves no degree "
+                         f"of freedom in {2 * n + 1} lines; widen half_width")
+    stride = max(d for d in range(1, 6) if (2 * n + 1) % d == 0)
+    sub = slice(0, None, stride)
+    resid = _local_fit(w.U, w.Yw[:, sub], w.centres[sub], n, noise_order).resid
+    S = np.einsum("icr,jcr->ijc", resid, np.conj(resid)) / q_noise
+    sigma, dof = _pooled(S, q_noise, max(1, noise_windows), (2 * n + 1) // stride)
+    at = np.minimum(np.arange(w.centres.size) // stride, sigma.shape[-1] - 1)
+    return sigma[..., at], dof[at]
+
+
+@dataclass(frozen=True, eq=False)
+class NoiseSpectrum:
+    """The output noise of a record's DFT, line by line (:func:`noise_spectrum`).
+
+    Attributes
+    ----------
+    freq_hz, lines : ndarray, shape (n_lines,)
+    covariance : ndarray, shape (k, k, n_lines)
+        Σ_V: E[V_i conj(V_j)] of the outputs' DFT noise.
+    dof : ndarray, shape (n_lines,)
+    half_width : int
+        The window's n (the line's neighbours the estimate used).
+    """
+
+    freq_hz: np.ndarray
+    lines: np.ndarray
+    covariance: np.ndarray
+    dof: np.ndarray
+    half_width: int
+
+
+def noise_spectrum(
+    u: Any,
+    y: Any,
+    fs: float,
+    *,
+    band: tuple[float, float] | None = None,
+    half_width: int = DEFAULT_HALF_WIDTH,
+    noise_order: int = DEFAULT_NOISE_ORDER,
+    noise_windows: int = DEFAULT_NOISE_WINDOWS,
+) -> NoiseSpectrum:
+    """The noise covariance of :func:`local_polynomial`, without its FRF estimate.
+
+    For an estimator that forms its FRF another way but reads its noise from the same
+    record (the fit's record response): only the noise regression runs.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(1)
+    >>> u, v = rng.standard_normal(20_000), 0.1 * rng.standard_normal(20_000)
+    >>> ns = noise_spectrum(u, 2.0 * u + v, 100.0, band=(1.0, 40.0))
+    >>> bool(abs(np.median(ns.covariance[0, 0].real) / (20_000 * 0.01) - 1.0) < 0.1)
+    True
+    """
+    n = int(half_width)
+    w = _windows(u, y, fs, band, n)
+    sigma, dof = _window_noise(w, n, int(noise_order), int(noise_windows))
+    return NoiseSpectrum(w.centres * w.fs / w.n_fft, w.centres, sigma, dof, n)
 
 
 def local_polynomial(
@@ -255,48 +355,21 @@ def local_polynomial(
     >>> est.frf.estimator, int(est.frf.dof.max())
     ('lpm', 75)
     """
-    x, Y, fs_ = as_record(u, y, fs)  # (n,), (n, k)
     order, n = int(order), int(half_width)
     n_par = 2 * (order + 1)
     q = 2 * n + 1 - n_par
     if order < 0 or n < 1 or q < 1:
         raise ShapeError(f"local polynomial: 2n + 1 = {2 * n + 1} lines cannot carry "
                          f"{n_par} coefficients (order {order}); widen half_width")
-    N = x.size
-    U = scipy.fft.rfft(x)
-    V = scipy.fft.rfft(Y, axis=0).T  # (k, n_lines)
-    k_lo, k_hi = n + 1, U.size - 1 - n
-    if band is not None:
-        k_lo = max(k_lo, math.ceil(float(band[0]) * N / fs_))
-        k_hi = min(k_hi, math.floor(float(band[1]) * N / fs_))
-    if k_hi < k_lo:
-        raise ShapeError(f"local polynomial: no line of the band {band} Hz has a full window "
-                         f"of {2 * n + 1} lines (record {N / fs_:.4g} s, {U.size} lines)")
-    centres = np.arange(k_lo, k_hi + 1)
-    r = np.arange(-n, n + 1)
-    Yw = V[:, centres[:, None] + r[None, :]]  # (k, n_c, 2n+1)
+    w = _windows(u, y, fs, band, n)
+    fs_, N, U, centres, Yw = w.fs, w.n_fft, w.U, w.centres, w.Yw
     fit = _local_fit(U, Yw, centres, n, order)
     resid, good, influence = fit.resid, fit.good, fit.influence
-    q_noise, noise_resid = q, resid
     if noise_order is not None and int(noise_order) > order:
-        q_noise = 2 * n + 1 - 2 * (int(noise_order) + 1)
-        if q_noise < 1:
-            raise ShapeError(f"local polynomial: noise_order {noise_order} leaves no degree "
-                             f"of freedom in {2 * n + 1} lines; widen half_width")
-        # on every `stride`-th window only (a divisor of 2n + 1, so that the pooled windows
-        # k + j(2n + 1) are among them), then carried to the lines between: the noise
-        # spectrum is smooth over the pooled span of 5 windows, and the second regression
-        # cost as much as the estimate itself
-        stride = max(d for d in range(1, 6) if (2 * n + 1) % d == 0)
-        sub = slice(0, None, stride)
-        noise_resid = _local_fit(U, Yw[:, sub], centres[sub], n, int(noise_order)).resid
-        S = np.einsum("icr,jcr->ijc", noise_resid, np.conj(noise_resid)) / q_noise
-        sigma, dof = _pooled(S, q_noise, max(1, int(noise_windows)), (2 * n + 1) // stride)
-        at = np.minimum(np.arange(centres.size) // stride, sigma.shape[-1] - 1)
-        sigma, dof = sigma[..., at], dof[at]
+        sigma, dof = _window_noise(w, n, int(noise_order), int(noise_windows))
     else:
-        S = np.einsum("icr,jcr->ijc", noise_resid, np.conj(noise_resid)) / q_noise
-        sigma, dof = _pooled(S, q_noise, max(1, int(noise_windows)), 2 * n + 1)
+        S = np.einsum("icr,jcr->ijc", resid, np.conj(resid)) / q
+        sigma, dof = _pooled(S, q, max(1, int(noise_windows)), 2 * n + 1)
     gain = np.sum(np.abs(influence) ** 2, axis=1)  # ‖a_k‖²
     solved = good.copy()  # a finite estimate; `good`: also resolved from the transient
     good &= (fit.inflation <= MAX_VARIANCE_INFLATION) & (centres >= MIN_LINE_OVER_HALF_WIDTH * n)
