@@ -361,6 +361,14 @@ def quiet_ends(x: np.ndarray, fs: float) -> bool:
     return total > 0 and ends < QUIET_END_FRACTION * total
 
 
+def _checked_band(band: Any) -> tuple[float, float]:
+    """A band given by the caller as (f_lo, f_hi) floats, 0 <= f_lo < f_hi Hz."""
+    lo, hi = float(band[0]), float(band[1])
+    if not 0 <= lo < hi:
+        raise ParameterError(f"band: expected 0 <= f_lo < f_hi Hz, got {band}")
+    return lo, hi
+
+
 def _padded(x: np.ndarray, pad: int) -> np.ndarray:
     """Half a segment of the end values before and after the record (axis 0)."""
     return np.concatenate([np.repeat(x[:1], pad, axis=0), x, np.repeat(x[-1:], pad, axis=0)])
@@ -420,6 +428,19 @@ def excited_band(x: np.ndarray, fs: float, lines: int = 2 * 12 + 1) -> tuple[flo
 INTEGRATING = ("theta_p", "theta_s")
 
 
+def _differenced(Y: np.ndarray, integrating: np.ndarray) -> np.ndarray:
+    """Y (n, k) with its integrating columns replaced by their first difference (first 0)."""
+    return np.where(integrating[None, :], np.diff(Y, axis=0, prepend=Y[:1]), Y)
+
+
+def _integrator_gain(freq_hz: np.ndarray, fs: float, integrating: np.ndarray) -> np.ndarray:
+    """1/(1 − z⁻¹) for the integrating outputs, 1 for the others, (k, n_freq); 0 at DC."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        D = 1.0 - np.exp(-2j * np.pi * np.asarray(freq_hz, dtype=float) / fs)
+        d = np.where(integrating[:, None], 1.0 / D[None, :], 1.0)
+    return np.where(np.isfinite(d), d, 0.0)
+
+
 def _undifference(lp: Any, integrating: np.ndarray, fs: float) -> tuple[Any, np.ndarray]:
     """The local polynomial estimate of differenced outputs back to the outputs themselves.
 
@@ -430,8 +451,7 @@ def _undifference(lp: Any, integrating: np.ndarray, fs: float) -> tuple[Any, np.
     if not integrating.any():
         return lp, np.ones((lp.lines.size, integrating.size), dtype=complex)
     h = lp.frf
-    D = 1.0 - np.exp(-2j * np.pi * h.freq_hz / fs)
-    d = np.where(integrating[:, None], 1.0 / D[None, :], 1.0)  # (k, n_freq)
+    d = _integrator_gain(h.freq_hz, fs, integrating)  # (k, n_freq)
     cov = h.output_covariance * d[:, None, :] * np.conj(d)[None, :, :]
     h = dataclasses.replace(h, response=h.response * d[:, None, :],
                             response_variance=h.response_variance * np.abs(d[:, None, :]) ** 2,
@@ -473,24 +493,19 @@ def _lpm_frf(rec: Recording, method: str, outs: list[str], band: Any, system: st
     if band is None:
         band = (sweep.f_lo_hz, sweep.f_hi_hz) if sweep is not None else excited_band(u, fs)
     else:
-        lo, hi = float(band[0]), float(band[1])
-        if not 0 <= lo < hi:
-            raise ParameterError(f"band: expected 0 <= f_lo < f_hi Hz, got {band}")
-        band = (lo, hi)
-    name = INPUT if method == "direct" else REFERENCE
+        band = _checked_band(band)
     if np.ptp(u) == 0.0:
-        raise frf.FRFError(f"{rec.metadata.source}: the input {name} is constant: it excites "
-                           "nothing to estimate an FRF from")
+        raise frf.FRFError(f"{rec.metadata.source}: the input {excitation} is constant: it "
+                           "excites nothing to estimate an FRF from")
     # an angle integrates (θp's free response drifts: a transient like 1/f that no low-degree
     # polynomial follows at low lines, which inflated its noise estimate 1e2-1e6 times below
     # 2 Hz): the LPM takes its first difference, whose DFT is (1 - z⁻¹)·Y plus a constant
     # (the ends), and the response is divided by 1 - z⁻¹ after
     integrating = np.array([s in INTEGRATING for s in outs] + ([False] if gear else []))
-    Yd = Y if m_d is None else np.column_stack([Y, m_d])
-    Yd = np.where(integrating[None, :], np.diff(Yd, axis=0, prepend=Yd[:1]), Yd)
-    lp = local_polynomial(u, Yd, fs, band=band,
-                          input_name=name, output_names=outs + ([_NET_RACK] if gear else []),
-                          input_unit=units.get(name, ""),
+    Yd = _differenced(Y if m_d is None else np.column_stack([Y, m_d]), integrating)
+    lp = local_polynomial(u, Yd, fs, band=band, input_name=excitation,
+                          output_names=outs + ([_NET_RACK] if gear else []),
+                          input_unit=units.get(excitation, ""),
                           output_units=[units.get(s, "") for s in outs]
                           + ([units.get(INPUT, "")] if gear else []))
     lp, scale = _undifference(lp, integrating, fs)
@@ -626,10 +641,7 @@ def estimate_frf(
     sweep = _detect(_signal(rec, excitation), fs, source, excitation) \
         if band is None and detect_band else None
     if band is not None:
-        lo, hi = float(band[0]), float(band[1])
-        if not 0 <= lo < hi:
-            raise ParameterError(f"band: expected 0 <= f_lo < f_hi Hz, got {band}")
-        band = (lo, hi)
+        band = _checked_band(band)
     else:
         band = usable_band(sweep, fs, nps)
     units = dict(rec.metadata.units)
@@ -739,37 +751,29 @@ def _record_noise(rec: Recording, u: np.ndarray, outs: list[str], freq_hz: np.nd
     nearest one's. The extended record's fine bins are taken as independent (the
     zero extension is shorter than a segment: their correlation is below ext/n_fft).
     """
-    from frf.lpm import local_polynomial
+    from frf.lpm import MIN_LINE_OVER_HALF_WIDTH, noise_spectrum
 
     fs = float(rec.fs)
-    Y = np.column_stack([_signal(rec, s) for s in outs])
     integrating = np.array([s in INTEGRATING for s in outs])
-    Y = np.where(integrating[None, :], np.diff(Y, axis=0, prepend=Y[:1]), Y)
+    Y = _differenced(np.column_stack([_signal(rec, s) for s in outs]), integrating)
     f = np.asarray(freq_hz, dtype=float)
     lo, hi = (0.0, np.inf) if band is None else band
     ok = np.isfinite(f) & (f > 0) & (f >= lo) & (f <= hi)
-    lp = local_polynomial(u, Y, fs, band=(float(f[ok].min()), float(f[ok].max()))
-                          if ok.any() else None)
-    pos = np.clip(np.searchsorted(lp.frf.freq_hz, f), 0, lp.frf.n_freq - 1)
-    D = 1.0 - np.exp(-2j * np.pi * f / fs)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        d = np.where(integrating[:, None], 1.0 / D[None, :], 1.0)
-    d = np.where(np.isfinite(d), d, 0.0)
-    S = lp.noise_covariance[..., pos] * d[:, None, :] * np.conj(d)[None, :, :]
+    ns = noise_spectrum(u, Y, fs, band=(float(f[ok].min()), float(f[ok].max()))
+                        if ok.any() else None)
+    pos = np.clip(np.searchsorted(ns.freq_hz, f), 0, ns.freq_hz.size - 1)
+    d = _integrator_gain(f, fs, integrating)
+    S = ns.covariance[..., pos] * d[:, None, :] * np.conj(d)[None, :, :]
     # below MIN_LINE_OVER_HALF_WIDTH half-widths the windows' residuals hold the response's
     # approximation error, not the noise (θp's estimate there ran 10-1e4 times too high): the
     # noise spectrum there is taken flat from the first line that is resolved
-    from frf.lpm import MIN_LINE_OVER_HALF_WIDTH
-
-    first = MIN_LINE_OVER_HALF_WIDTH * lp.half_width
-    if np.any(lp.lines >= first):
-        j = int(np.argmax(lp.lines >= first))
-        f0 = lp.frf.freq_hz[j]
-        d0 = np.where(integrating, 1.0 / (1.0 - np.exp(-2j * np.pi * f0 / fs)), 1.0)
-        S0 = lp.noise_covariance[..., j] * d0[:, None] * np.conj(d0)[None, :]
-        low = f < f0
-        S[..., low] = S0[..., None]
-    return S, np.asarray(lp.frf.dof)[pos]
+    first = MIN_LINE_OVER_HALF_WIDTH * ns.half_width
+    if np.any(ns.lines >= first):
+        j = int(np.argmax(ns.lines >= first))
+        d0 = _integrator_gain(ns.freq_hz[j:j + 1], fs, integrating)[:, 0]
+        S[..., f < ns.freq_hz[j]] = (ns.covariance[..., j] * d0[:, None]
+                                     * np.conj(d0)[None, :])[..., None]
+    return S, ns.dof[pos]
 
 
 def _with_kernel(sampling: Sampling, h: frf.FRF) -> Sampling:
@@ -925,10 +929,7 @@ def estimate(
         h = _in_band(h, band_hz, meta.source)
         if kernel is not None:
             kernel = kernel.mask(np.rint(h.freq_hz * h.settings["nperseg"] / fs).astype(int))
-        data = FitData.from_frf(h, common_grid=True, kernel=kernel, source=meta.source,
-                                method="open_loop", sampling=sampling, excited_band_hz=band_hz,
-                                info=info)
-        return data if noise is None else data.replace(noise=_channel_noise(noise, data))
+        return _open_loop_data(h, band_hz, meta.source, sampling, info, noise, kernel)
 
     spec = controller if controller is not None else meta.controller_spec()
     if spec is None:
@@ -954,7 +955,7 @@ def estimate(
                        f"(reference theta_p_ref), got {ctrl.name} tracking {ctrl.reference}")
     _require(recording, [REFERENCE, *PLANT_OUTPUTS], "the closed-loop (indirect) fit")
     # the controller model checked against the logged M_mot (the Euler form that ran)
-    run, _ = _contiguous(recording)
+    run, segment = _contiguous(recording)
     logged = INPUT in run.names and abs(dt_c * fs - 1.0) < 1e-9
     model = controller_model(
         ctrl, np.column_stack([_signal(run, n) for n in (REFERENCE, *PLANT_OUTPUTS)])
@@ -970,8 +971,7 @@ def estimate(
         kw["estimator"] = "lpm"
     noise = None
     if kw["estimator"] == "lpm":
-        rec_c, segment = _contiguous(recording)
-        est = _lpm_frf(rec_c, "reference", list(PLANT_OUTPUTS), band, system, i_mot, segment)
+        est = _lpm_frf(run, "reference", list(PLANT_OUTPUTS), band, system, i_mot, segment)
         h, noise = est.frf, est.noise
     else:
         h = estimate_frf(recording, method="reference", outputs=PLANT_OUTPUTS, **kw)
@@ -1012,10 +1012,7 @@ def _lpm_fit_data(recording: Recording, i_mot: float, band: Any, sampling: Sampl
     if band_hz is None:
         raise FitError(f"{recording.metadata.source}: no line of the excited band "
                        f"{h.settings['excited_band_hz']} Hz is resolved from the transient")
-    data = FitData.from_frf(_in_band(h, band_hz, recording.metadata.source), common_grid=True,
-                            source=recording.metadata.source, method="open_loop",
-                            sampling=sampling, excited_band_hz=band_hz, info=info)
-    return data.replace(noise=_channel_noise(est.noise, data))
+    return _open_loop_data(h, band_hz, recording.metadata.source, sampling, info, est.noise)
 
 
 def _harmonic_fit_data(recording: Recording, kind: str, i_mot: float, band: Any,
@@ -1051,14 +1048,22 @@ def _harmonic_fit_data(recording: Recording, kind: str, i_mot: float, band: Any,
                 frf={**dict(h.settings), "estimator": kind, "segment": segment,
                      "band_hz": list(band_hz)})
     h = dataclasses.replace(h, excited=ok)
-    data = FitData.from_frf(_in_band(h, band_hz, recording.metadata.source), common_grid=True,
-                            source=recording.metadata.source, method="open_loop",
-                            sampling=sampling, excited_band_hz=band_hz, info=info)
-    if h.output_covariance is None:
-        return data
-    dof = np.full(h.n_freq, np.inf) if h.dof is None else np.asarray(h.dof)
-    noise = FrfNoise.independent(outs, h.freq_hz, h.output_covariance, dof, kind)
-    return data.replace(noise=_channel_noise(noise, data))
+    noise = None
+    if h.output_covariance is not None:
+        dof = np.full(h.n_freq, np.inf) if h.dof is None else np.asarray(h.dof)
+        noise = FrfNoise.independent(outs, h.freq_hz, h.output_covariance, dof, kind)
+    return _open_loop_data(h, band_hz, recording.metadata.source, sampling, info, noise)
+
+
+def _open_loop_data(h: frf.FRF, band_hz: Any, source: str, sampling: Sampling,
+                    info: dict[str, Any], noise: FrfNoise | None,
+                    kernel: SweepKernel | None = None) -> FitData:
+    """Open-loop FitData of ``h`` in ``band_hz`` (a kernel on that band's points), one grid
+    for every channel, the estimator's noise model at its points."""
+    data = FitData.from_frf(_in_band(h, band_hz, source), common_grid=True, kernel=kernel,
+                            source=source, method="open_loop", sampling=sampling,
+                            excited_band_hz=band_hz, info=info)
+    return data if noise is None else data.replace(noise=_channel_noise(noise, data))
 
 
 def _channel_noise(noise: FrfNoise, data: FitData, names: Mapping[str, str] | None = None
