@@ -221,13 +221,23 @@ class FrfNoise:
         FitError
             A frequency is not one of the noise model's points.
         """
+        out = self.mask(self.positions(freq_hz))
+        return out if channels is None else dataclasses.replace(out, channels=tuple(channels))
+
+    def positions(self, freq_hz: Any) -> np.ndarray:
+        """The index of each of these frequencies among the noise model's points.
+
+        Raises
+        ------
+        FitError
+            A frequency is not one of the noise model's points.
+        """
         f = np.asarray(freq_hz, dtype=float)
         pos = np.clip(np.searchsorted(self.freq_hz, f), 0, max(self.freq_hz.size - 1, 0))
         if f.size and (self.freq_hz.size == 0
                        or not np.allclose(self.freq_hz[pos], f, rtol=1e-12, atol=0.0)):
             raise FitError("FrfNoise: the data's frequencies are not the noise model's points")
-        out = self.mask(pos)
-        return out if channels is None else dataclasses.replace(out, channels=tuple(channels))
+        return pos
 
 
 @dataclass(frozen=True)
