@@ -167,12 +167,14 @@ class _TransientFit:
 
 
 class _Problem:
-    def __init__(self, model: GreyBoxModel, blocks: list[_Block], n_files: int) -> None:
+    def __init__(self, model: GreyBoxModel, blocks: list[_Block], n_files: int, *,
+                 noises: Sequence[Any] | None = None, ml: bool = False) -> None:
         self.model = model
         self.blocks = blocks
         self.n_files = n_files
-        self.noises: list = [None] * n_files  # each log's FrfNoise (the "known" noise model)
-        self.ml = False  # weighting "ml": the cost is the sum of squared weighted errors
+        # each log's FrfNoise (the "known" noise model and the χ² test read them)
+        self.noises: list = list(noises) if noises is not None else [None] * n_files
+        self.ml = ml  # weighting "ml": the cost is the sum of squared weighted errors
         self.free = model.free_names
         self.free_idx = np.array([model.names.index(n) for n in self.free])
         self.base = np.array([s.initial for s in model.parameters])
@@ -653,11 +655,7 @@ def _noise_points(problem: _Problem, log: int):
         if b.channel not in noise.channels:
             raise FitError(f"{b.channel}: not a channel of the data's noise model "
                            f"{noise.channels}")
-        pos = np.searchsorted(noise.freq_hz, b.freq_hz)
-        pos = np.clip(pos, 0, noise.freq_hz.size - 1)
-        if not np.allclose(noise.freq_hz[pos], b.freq_hz, rtol=1e-12, atol=0.0):
-            raise FitError(f"{b.channel}: its frequencies are not the noise model's points")
-        out.append((i, pos, noise.channels.index(b.channel)))
+        out.append((i, noise.positions(b.freq_hz), noise.channels.index(b.channel)))
     return out
 
 
@@ -846,8 +844,7 @@ def _statistics(problem: _Problem, x: np.ndarray, noise: str):
     # a parameter the plant lacks, found at its floor (MAY_VANISH), is held there: its
     # log-parameter moves the model by nothing, and its finite-difference column would
     # only add noise to the others' covariance (it inflated a free EPAS's by 2-3x)
-    held = np.array([n in MAY_VANISH and x[i] - problem.lb[i] < 1e-3
-                     for i, n in enumerate(problem.free)], dtype=bool)
+    held = np.array([n in MAY_VANISH for n in problem.free], dtype=bool) & _at_floor(problem, x)
     cov = _sandwich(A, B, held)
     if cov is None:
         cov = np.full((p, p), np.inf)
@@ -1118,10 +1115,8 @@ def _prepare(data: Any, model: Any, channels: Sequence[str] | None,
     settings = dataclasses.replace(settings, min_points=min_points, noise=noise)
     blocks = _blocks(gb, datasets, chans, band, settings.weighting,
                      float(settings.min_coherence), min_points, settings.noise)
-    problem = _Problem(gb, blocks, len(datasets))
-    problem.ml = settings.weighting == "ml"
-    if carried:  # the χ² lack-of-fit test and the "known" covariance read them
-        problem.noises = [d.noise for d in datasets]
+    problem = _Problem(gb, blocks, len(datasets), ml=settings.weighting == "ml",
+                       noises=[d.noise for d in datasets] if carried else None)
     return _Prepared(tuple(datasets), gb, chans, tuple(notes), settings, problem)
 
 
@@ -1204,15 +1199,21 @@ def _quality(prep: _Prepared, x: np.ndarray) -> _Quality:
                     _transient_summary(problem, preds, bare, prep.datasets))
 
 
+def _at_floor(problem: _Problem, x: np.ndarray) -> np.ndarray:
+    """Which free parameters ended on their lower bound (in log-parameters, within 1e-3)."""
+    return x - problem.lb < 1e-3
+
+
 def _bound_warnings(prep: _Prepared, x: np.ndarray) -> tuple[list[str], list[str]]:
     """The free parameters that ended on a bound, and a warning for each."""
     problem, gb = prep.problem, prep.model
     at_bound, warnings = [], []
+    floor = _at_floor(problem, x)
     for i, n in enumerate(problem.free):
-        if n in MAY_VANISH and x[i] - problem.lb[i] < 1e-3:
+        if n in MAY_VANISH and floor[i]:
             warnings.append(f"{n} is at its floor {gb.spec(n).lower:g}: the data show no "
                             f"{gb.spec(n).meaning} (its lower bound stands for zero)")
-        elif x[i] - problem.lb[i] < 1e-3:
+        elif floor[i]:
             at_bound.append(n)
             warnings.append(f"{n} ended on its lower bound {gb.spec(n).lower:g}: the fit is "
                             "constrained there, the value is not an interior optimum")
