@@ -92,17 +92,10 @@ class ExcitationBand:
 
 def _crossings(x: np.ndarray, thr: float) -> np.ndarray:
     """Sample positions (interpolated) of the zero crossings between Schmitt flips."""
-    state = np.zeros(x.size, dtype=np.int8)
-    state[x > thr] = 1
-    state[x < -thr] = -1
-    idx = np.flatnonzero(state)
-    if idx.size < 2:
-        return np.zeros(0)
-    s = state[idx]
-    flips = np.flatnonzero(s[1:] != s[:-1])
-    # last sample beyond the old threshold and first beyond the new one bracket the crossing
-    a, b = idx[flips], idx[flips + 1]
-    out = np.empty(flips.size)
+    from frf.stepped import schmitt_passages  # the stepped sine's crossing tools
+
+    a, b = schmitt_passages(x, thr)
+    out = np.empty(a.size)
     for n, (i, j) in enumerate(zip(a, b, strict=True)):
         seg = x[i : j + 1]
         sign = np.sign(seg)

@@ -49,7 +49,8 @@ from frf.errors import SegmentLengthError, ShapeError
 from frf.frequency_response import FRF
 from frf.inputs import as_input, as_record, check_finite, check_fs
 
-__all__ = ["Step", "crossing_threshold", "detect_steps", "estimate_stepped", "zero_crossings"]
+__all__ = ["Step", "crossing_threshold", "detect_steps", "estimate_stepped", "schmitt_passages",
+           "zero_crossings"]
 
 _log = logging.getLogger(__name__)
 
@@ -84,6 +85,24 @@ def crossing_threshold(x: np.ndarray, hysteresis: float) -> float:
     return min(max(hysteresis * amp, 4.0 * sigma), 0.8 * amp)
 
 
+def schmitt_passages(x: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """Where a Schmitt trigger at ±``threshold`` flips: for each flip, the last sample
+    beyond the old threshold and the first beyond the new one (they bracket the
+    crossing), as two index arrays.
+
+    >>> schmitt_passages(np.array([1.0, 0.2, -0.1, -1.0, 0.0, 1.0]), 0.5)
+    (array([0, 3]), array([3, 5]))
+    """
+    state = np.zeros(x.size, dtype=np.int8)
+    state[x > threshold] = 1
+    state[x < -threshold] = -1
+    idx = np.flatnonzero(state)
+    if idx.size < 2:
+        return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
+    flips = np.flatnonzero(state[idx[1:]] != state[idx[:-1]])
+    return idx[flips], idx[flips + 1]
+
+
 def zero_crossings(x: np.ndarray, threshold: float) -> np.ndarray:
     """Sample positions of the zero crossings between Schmitt-trigger flips.
 
@@ -95,14 +114,10 @@ def zero_crossings(x: np.ndarray, threshold: float) -> np.ndarray:
     >>> zero_crossings(np.sin(np.arange(40) * np.pi / 10), 0.5).round(6)
     array([10., 20., 30.])
     """
-    state = np.zeros(x.size, dtype=np.int8)
-    state[x > threshold] = 1
-    state[x < -threshold] = -1
-    idx = np.flatnonzero(state)
-    if idx.size < 2:
+    a, b = schmitt_passages(x, threshold)
+    if a.size == 0:
         return np.zeros(0)
-    flips = np.flatnonzero(state[idx[1:]] != state[idx[:-1]])
-    a, b = idx[flips], idx[flips + 1] + 1  # samples a..b-1, at least two
+    b = b + 1  # samples a..b-1, at least two
     # sums over the local index m = n − a (closed forms for Σm, Σm²: no cancellation)
     cnt = (b - a).astype(float)
     c_x = np.concatenate([[0.0], np.cumsum(x)])
