@@ -29,7 +29,6 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-import scipy.signal
 
 from frf.errors import SegmentLengthError, ShapeError
 from frf.uncertainty import effective_averages, effective_bins, random_error
@@ -201,6 +200,31 @@ class SegmentPlan:
         return out
 
 
+def get_window(window: Any, n: int) -> np.ndarray:
+    """``scipy.signal.get_window(window, n)``: the DFT-even ("periodic") window of length n.
+
+    The Hann window, every estimator's default, is built here with scipy's own arithmetic
+    (``general_cosine`` with a = (0.5, 0.5) over ``linspace(-π, π, n + 1)``, the last
+    point dropped), so it equals scipy's to the bit; any other window comes from scipy.
+    Why not always scipy: importing ``scipy.signal`` loads the whole package and
+    ``scipy.stats`` with it, ≈ 0.4 s, the largest single import of ``sysid fit``, which
+    needs nothing else from it.
+
+    >>> import scipy.signal
+    >>> bool(np.array_equal(get_window("hann", 1000), scipy.signal.get_window("hann", 1000)))
+    True
+    """
+    if window == "hann" and int(n) == n and n > 1:
+        fac = np.linspace(-np.pi, np.pi, int(n) + 1)
+        w = np.zeros(int(n) + 1)
+        for k, a in enumerate((0.5, 0.5)):
+            w += a * np.cos(k * fac)
+        return w[:-1]
+    import scipy.signal
+
+    return scipy.signal.get_window(window, n)
+
+
 def segment_plan(
     n_samples: int,
     fs: float,
@@ -259,7 +283,7 @@ def segment_plan(
     noverlap = int(overlap * nperseg)
     step = nperseg - noverlap
     k = 1 + (n - nperseg) // step
-    w = scipy.signal.get_window(window, nperseg)
+    w = get_window(window, nperseg)
     return SegmentPlan(
         fs=float(fs),
         n_samples=n,

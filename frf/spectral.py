@@ -28,7 +28,6 @@ from typing import Any
 
 import numpy as np
 import scipy.fft
-import scipy.signal
 
 from frf.errors import (
     ConstantInputError,
@@ -38,7 +37,7 @@ from frf.errors import (
     ShapeError,
 )
 from frf.frequency_response import FRF
-from frf.grid import default_nperseg
+from frf.grid import default_nperseg, get_window
 from frf.inputs import as_input, as_outputs, as_record, detrender, signal_names
 from frf.uncertainty import bin_correlation, effective_averages, response_variance
 
@@ -133,7 +132,7 @@ def _segments(n: int, nperseg: Any, noverlap: Any) -> tuple[int, int, int]:
 
 def _window(window: Any, nperseg: int) -> tuple[np.ndarray, Any]:
     if isinstance(window, str | tuple):
-        return scipy.signal.get_window(window, nperseg), window
+        return get_window(window, nperseg), window
     w = np.asarray(window, dtype=float)
     if w.ndim != 1 or w.size != nperseg:
         raise SegmentLengthError(

@@ -969,7 +969,9 @@ def _consistency(datasets: Sequence[FitData], gb: GreyBoxModel, x_joint: dict[st
     The per-parameter form rests only on each parameter's own standard error,
     whose coverage the coverage study measures (0.93-0.95 on every route).
     """
-    from scipy.stats import chi2
+    # chi2.sf of scipy.stats is scipy.special's chdtrc; the special function spares the
+    # fit scipy.stats' import (≈ 0.3 s of every ``sysid fit``)
+    from scipy.special import chdtrc
 
     start = gb.with_specs(**{n: {"initial": math.exp(v)} for n, v in x_joint.items()})
     xs, ses, names = [], [], list(x_joint)
@@ -991,7 +993,7 @@ def _consistency(datasets: Sequence[FitData], gb: GreyBoxModel, x_joint: dict[st
     xbar = np.sum(P * X, axis=0) / np.sum(P, axis=0)
     Q = np.sum(P * (X - xbar) ** 2, axis=0)
     dof = len(xs) - 1
-    p_each = chi2.sf(Q, dof)
+    p_each = chdtrc(dof, Q)
     pval = float(min(1.0, len(names) * float(p_each.min())))
     i = int(np.argmax(Q))
     n = names[i]

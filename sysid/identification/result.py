@@ -314,7 +314,7 @@ class FitResult:
         >>> bool(band.mag_lower[0] < abs(band.response[0]) < band.mag_upper[0])
         True
         """
-        from scipy.stats import norm
+        from scipy.special import ndtri  # scipy.stats' norm.ppf, without its import
 
         if not 0.0 < float(level) < 1.0:
             raise ParameterError(f"level: expected a confidence level in (0, 1), got {level}")
@@ -339,7 +339,7 @@ class FitResult:
         else:
             var_mag = np.einsum("if,ij,jf->f", g.real, C, g.real)
             var_ph = np.einsum("if,ij,jf->f", g.imag, C, g.imag)
-        z = float(norm.ppf(0.5 + float(level) / 2.0))
+        z = float(ndtri(0.5 + float(level) / 2.0))
         return ResponseBand(channel=channel, freq_hz=f, response=H, level=float(level), z=z,
                             mag_std_log=np.sqrt(np.maximum(var_mag, 0.0)),
                             phase_std_rad=np.sqrt(np.maximum(var_ph, 0.0)))

@@ -110,6 +110,24 @@ def _euler_updated_pair(controller: Any, freq_hz: np.ndarray, dt: float):
     return H[0], -H[1:]
 
 
+def _difference_output(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
+                       v: np.ndarray) -> np.ndarray:
+    """The first output of x[k+1] = A x[k] + B v[k], y[k] = C x[k] + D v[k] from x[0] = 0.
+
+    ``scipy.signal.dlsim``'s loop, written out with its arithmetic (the same products in
+    the same order: equal to the bit): dlsim is itself a Python loop, and importing
+    ``scipy.signal`` for it cost ≈ 0.4 s of every ``sysid fit`` of a closed-loop log.
+    """
+    n = v.shape[0]
+    x = np.zeros((n, A.shape[0]))
+    y = np.zeros((n, C.shape[0]))
+    for i in range(n - 1):
+        x[i + 1, :] = np.dot(A, x[i, :]) + np.dot(B, v[i, :])
+        y[i, :] = np.dot(C, x[i, :]) + np.dot(D, v[i, :])
+    y[n - 1, :] = np.dot(C, x[n - 1, :]) + np.dot(D, v[n - 1, :])
+    return y[:, 0]
+
+
 def controller_residual(controller: Any, signals: np.ndarray, m_mot: np.ndarray, dt: float,
                         method: str = "euler") -> float:
     """How well a discrete controller reproduces a logged M_mot: ‖û − u‖ / ‖u‖.
@@ -149,15 +167,12 @@ def controller_residual(controller: Any, signals: np.ndarray, m_mot: np.ndarray,
     >>> controller_residual(c, v, u[:, 0], 1e-3, "euler_updated") > 1e-4
     True
     """
-    import scipy.signal
-
     if not hasattr(controller, "euler_matrices") or not controller.realization().is_proper:
         return float("nan")
     u = np.asarray(m_mot, dtype=float)
     A, B, C, D = controller.euler_matrices(dt, method)
     if A.shape[0]:
-        _, uh, _ = scipy.signal.dlsim((A, B, C, D, dt), np.asarray(signals, dtype=float))
-        uh = uh[:, 0]
+        uh = _difference_output(A, B, C, D, np.asarray(signals, dtype=float))
     else:
         uh = np.asarray(signals, dtype=float) @ D[0]
     norm = float(np.linalg.norm(u))

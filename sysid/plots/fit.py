@@ -88,9 +88,9 @@ def plot_fit(result: Any, *, channels: Sequence[str] | None = None, n_model: int
     f_model = np.logspace(np.log10(f0), np.log10(f1), int(n_model))
     z = None
     if level is not None:
-        from scipy.stats import norm
+        from scipy.special import ndtri  # scipy.stats' norm.ppf, without its import
 
-        z = float(norm.ppf(0.5 + float(level) / 2.0))
+        z = float(ndtri(0.5 + float(level) / 2.0))
     lines: dict[str, list] = {}
     entries: list[tuple[tuple, str]] = []  # legend: each curve with its band, one entry
     for c, ch in enumerate(chans):

@@ -8,6 +8,7 @@ import scipy.signal
 
 import frf
 from frf.errors import SegmentLengthError, ShapeError
+from frf.grid import get_window
 from frf.uncertainty import bin_correlation, effective_averages, effective_bins, random_error
 
 FS = 1000.0
@@ -154,3 +155,13 @@ def test_plain_welch_cannot_reach_the_bottom_of_the_sweep(sweep):
     assert plan.lowest_usable_hz > 0.9  # a hundred times above the sweep start
     low = h.select(0.0, 0.1)
     assert low.n_freq == 1  # only DC below 0.1 Hz
+
+
+@pytest.mark.parametrize("n", [2, 3, 7, 256, 1001, 4096, 60000])
+def test_hann_window_equals_scipys_to_the_bit(n):
+    assert np.array_equal(get_window("hann", n), scipy.signal.get_window("hann", n))
+
+
+def test_other_windows_come_from_scipy():
+    for w in ("hamming", "boxcar", ("tukey", 0.25)):
+        assert np.array_equal(get_window(w, 500), scipy.signal.get_window(w, 500))

@@ -1,4 +1,5 @@
-"""``import frf`` is light: its public names load their modules (and scipy.signal) on first use.
+"""``import frf`` is light: its public names load their modules on first use, and the
+estimators need ``scipy.signal`` only for a window other than Hann.
 
 So that ``sysid.io.atomic``, which is built on frf's atomic writer, costs no estimator
 imports, and every public name still resolves as before.
@@ -16,8 +17,16 @@ def _loaded(code: str) -> str:
     return out.stdout.strip()
 
 
-def test_import_frf_loads_no_scipy_signal_until_a_name_is_used():
-    code = ("import sys, frf; a = 'scipy.signal' in sys.modules; frf.estimate; "
+def test_import_frf_loads_no_estimator_until_a_name_is_used():
+    code = ("import sys, frf; a = 'frf.spectral' in sys.modules; frf.estimate; "
+            "print(a, 'frf.spectral' in sys.modules)")
+    assert _loaded(code) == "False True"
+
+
+def test_a_hann_estimate_needs_no_scipy_signal_and_another_window_loads_it():
+    code = ("import sys, numpy as np, frf; u = np.random.default_rng(0).standard_normal(4096); "
+            "frf.estimate(u, u, fs=1000.0, nperseg=512); a = 'scipy.signal' in sys.modules; "
+            "frf.estimate(u, u, fs=1000.0, nperseg=512, window='hamming'); "
             "print(a, 'scipy.signal' in sys.modules)")
     assert _loaded(code) == "False True"
 

@@ -170,3 +170,16 @@ def test_sigterm_exits_143_with_one_line_and_restores_the_handler():
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["143", "True"]
     assert done.stderr == "sysid simulate: terminated (SIGTERM)\n"
+
+
+def test_the_fit_path_imports_neither_scipy_signal_nor_scipy_stats():
+    """Together ≈ 0.7 s of every ``sysid fit`` (measured): the estimators, the fit and its
+    figure get by without them (a Hann window, chi2.sf and norm.ppf from scipy.special)."""
+    done = _python("""
+        import sys
+        import sysid.cli.fit, sysid.identification.prepare, sysid.identification.pipeline
+        import sysid.plots.fit, sysid.io.paramfile
+        print(sorted(m for m in ("scipy.signal", "scipy.stats") if m in sys.modules))
+    """)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"
