@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -76,6 +77,10 @@ def register(subparsers: Any) -> None:
     p.add_argument("-o", "--output", default="fit-out", metavar="DIR",
                    help="output directory, one subdirectory per system (default: fit-out)")
     p.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+    p.add_argument("--jobs", type=int, metavar="N",
+                   help="processes for the logs and the systems (default: the usable CPUs, "
+                        "at most one per log; 1: all in this process); the results are the "
+                        "same for any N")
     p.set_defaults(func=run)
 
 
@@ -118,6 +123,31 @@ def _spread(results) -> dict[str, Any]:
 
     sp = spread(results)
     return {n: sp[n] for n in SteeringParameters.names() if n in sp}
+
+
+@dataclass(frozen=True)
+class _Fitted:
+    """What the command prints of one fit, made where the fit ran (a worker's FitResult
+    holds its model's closures, which cannot travel back): enough for the warnings, the
+    table, the JSON and the spread of per-file fits."""
+
+    system: str
+    files: tuple[str, ...]
+    ok: bool
+    reasons: tuple[str, ...]
+    values: dict[str, float]
+    json: dict[str, Any]
+    table: str
+    written: list[str]
+
+
+def _fitted(result, written: list[str]) -> _Fitted:
+    heading = f"{result.system}: {result.method} fit of {len(result.files)} log(s): " + \
+        ", ".join(Path(f).name for f in result.files)
+    return _Fitted(system=result.system, files=tuple(result.files), ok=bool(result.ok),
+                   reasons=tuple(result.reasons), values=dict(result.values),
+                   json=_json_object(result, written), table=_table(result, heading),
+                   written=list(written))
 
 
 def _save(drawn, target: Path) -> None:
@@ -209,43 +239,75 @@ def _log_stages(bar: Progress):
     return lambda label: bar.advance(next(steps), label)
 
 
-def _prepare(paths: list[Path], args: argparse.Namespace, controller, band, bar: Progress
-             ) -> list:
-    """Every log loaded, checked (--system, --band) and estimated: its FitData."""
+def _prepare_one(path: Path, args: argparse.Namespace, controller, band, progress=None):
+    """One log loaded, checked (--system, --band) and estimated: its FitData."""
     from sysid.identification.prepare import prepare_log
 
-    logs = []
-    for p in paths:
-        prepared = prepare_log(
-            p, signals=args.signals, system=args.system, i_mot=args.i_mot,
-            controller=controller, closed_loop=True if args.closed_loop else None, band=band,
-            force=args.force, system_label="--system", band_label="--band",
-            band_hint="pass --force to fit anyway", progress=_log_stages(bar))
-        logs.append(prepared.data)
-        bar.advance(1)
-    return logs
+    return prepare_log(
+        path, signals=args.signals, system=args.system, i_mot=args.i_mot,
+        controller=controller, closed_loop=True if args.closed_loop else None, band=band,
+        force=args.force, system_label="--system", band_label="--band",
+        band_hint="pass --force to fit anyway", progress=progress).data
 
 
-def _fit(logs: list, per_file: bool, channels, band, bar: Progress,
-         weighting: str | None = None) -> list:
-    """One fit per log (``per_file``), else one per system over its logs."""
-    from sysid.identification.pipeline import fit_logs
+def _prepare(paths: list[Path], args: argparse.Namespace, controller, band, bar: Progress,
+             pool) -> list:
+    """Every log's FitData, in the order of ``paths`` (on ``pool``'s workers, if any)."""
+    from sysid.cli._workers import run_steps
 
-    results = []
-    if per_file:
-        for lg in logs:
-            bar.advance(0, f"fit {Path(lg.source).name}")
-            results.append(fit_logs([lg], channels=channels, band=band, weighting=weighting))
+    if pool is None:
+        logs = []
+        for p in paths:
+            logs.append(_prepare_one(p, args, controller, band, _log_stages(bar)))
             bar.advance(1)
-        return results
+        return logs
+    bar.advance(0, f"loading {len(paths)} logs")
+    return run_steps(pool, _prepare_one, [((p, args, controller, band), {}) for p in paths],
+                     done=lambda i: bar.advance(2, f"loaded {paths[i].name}"))
+
+
+def _groups(logs: list, per_file: bool) -> list[list]:
+    """The logs of each fit: one per log (``per_file``), else one per system, in order."""
+    if per_file:
+        return [[lg] for lg in logs]
     groups: dict[str, list] = {}
     for lg in logs:
         groups.setdefault(lg.system, []).append(lg)
-    for system, group in groups.items():
-        bar.advance(0, f"fit {system} ({len(group)} logs)")
-        results.append(fit_logs(group, channels=channels, band=band, weighting=weighting))
-    bar.advance(1)
-    return results
+    return list(groups.values())
+
+
+def _fit_and_write(group: list, per_file: bool, channels, band, weighting: str | None,
+                   out_dir: Path):
+    """One fit of ``group`` (:func:`~sysid.identification.pipeline.fit_logs`), its files
+    written: what the command prints of it."""
+    from sysid.identification.pipeline import fit_logs
+
+    result = fit_logs(group, channels=channels, band=band, weighting=weighting)
+    return _fitted(result, _write(result, _result_dir(out_dir, result.system,
+                                                       result.files[0], per_file)))
+
+
+def _fit(groups: list[list], per_file: bool, channels, band, bar: Progress,
+         weighting: str | None, out_dir: Path, pool) -> list[_Fitted]:
+    """Every group fitted and written, in order."""
+    from sysid.cli._workers import run_steps
+
+    def label(g: list) -> str:
+        return (f"fit {Path(g[0].source).name}" if per_file
+                else f"fit {g[0].system} ({len(g)} logs)")
+
+    steps = [((g, per_file, channels, band, weighting, out_dir), {}) for g in groups]
+    if pool is None:
+        done = []
+        for (a, k), g in zip(steps, groups, strict=True):
+            bar.advance(0, label(g))
+            done.append(_fit_and_write(*a, **k))
+            bar.advance(1)
+    else:
+        bar.advance(0, f"fitting {len(groups)} " + ("logs" if per_file else "systems"))
+        done = run_steps(pool, _fit_and_write, steps,
+                         done=lambda i: bar.advance(1, label(groups[i]) + ": done"))
+    return done
 
 
 def _warn_failed(results) -> None:
@@ -265,16 +327,16 @@ def _by_system(results) -> dict[str, list]:
     return by_system
 
 
-def _print_json(results, written_by: list[list[str]], per_file: bool) -> None:
-    written = [w for ws in written_by for w in ws]
-    fits = [_json_object(r, w) for r, w in zip(results, written_by, strict=True)]
+def _print_json(results: list[_Fitted], per_file: bool) -> None:
+    written = [w for r in results for w in r.written]
+    fits = [r.json for r in results]
     if per_file:
         spread = {s: _spread(rs) for s, rs in _by_system(results).items()}
         if len(spread) == 1:
             spread = next(iter(spread.values()))
         print_json({"fits": fits, "spread": spread, "written": written})
     elif len(results) == 1:
-        print_json(_json_object(results[0], written))
+        print_json(results[0].json)
     else:
         print_json({"fits": fits, "written": written})
 
@@ -295,39 +357,45 @@ def _print_spread(out, results) -> None:
         out.write("\n")
 
 
-def _print_text(results, written: list[str], per_file: bool) -> None:
+def _print_text(results: list[_Fitted], per_file: bool) -> None:
     out = sys.stdout
     for r in results:
-        heading = f"{r.system}: {r.method} fit of {len(r.files)} log(s): " + ", ".join(
-            Path(f).name for f in r.files)
-        out.write(_table(r, heading) + "\n\n")
+        out.write(r.table + "\n\n")
     if per_file:
         _print_spread(out, results)
-    out.write("wrote " + ", ".join(written) + "\n")
+    out.write("wrote " + ", ".join(w for r in results for w in r.written) + "\n")
 
 
 def run(args: argparse.Namespace) -> int:
     from sysid.cli._common import check_output_dir
+    from sysid.cli._workers import default_jobs, worker_pool
 
     band, channels = fit_arguments(args)
+    if args.jobs is not None and args.jobs < 1:
+        raise ParameterError(f"--jobs: expected a number of processes >= 1, got {args.jobs}")
     controller = load_gains(args.gains) if args.gains else None
     if controller is not None and not args.closed_loop:
         args.closed_loop = True
     paths = _check_paths(args.logs)
     out_dir = check_output_dir(args.output, "-o")
-    total = 2 * len(paths) + (len(paths) if args.per_file else 1)
-    with Progress(total, "loading") as bar:
-        logs = _prepare(paths, args, controller, band, bar)
+    jobs = default_jobs(len(paths)) if args.jobs is None else min(args.jobs, len(paths))
+    if jobs > 1:  # imported before the workers fork, so that each inherits them
+        import sysid.identification.pipeline
+        import sysid.identification.prepare
+        import sysid.plots.fit  # noqa: F401
+    weighting = None if args.weighting == "nrmse" else args.weighting
+    total = 2 * len(paths) + len(paths)
+    with Progress(total, "loading") as bar, worker_pool(jobs) as pool:
+        logs = _prepare(paths, args, controller, band, bar, pool)
         _check_outputs(out_dir, logs, args.per_file)
-        weighting = None if args.weighting == "nrmse" else args.weighting
-        results = _fit(logs, args.per_file, channels, band, bar, weighting)
+        groups = _groups(logs, args.per_file)
+        bar.advance(len(paths) - len(groups))
+        results = _fit(groups, args.per_file, channels, band, bar, weighting, out_dir, pool)
     _warn_failed(results)
-    written_by: list[list[str]] = [
-        _write(r, _result_dir(out_dir, r.system, r.files[0], args.per_file)) for r in results]
     if args.json:
-        _print_json(results, written_by, args.per_file)
+        _print_json(results, args.per_file)
     else:
-        _print_text(results, [w for ws in written_by for w in ws], args.per_file)
+        _print_text(results, args.per_file)
     return 0
 
 

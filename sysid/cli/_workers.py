@@ -1,0 +1,140 @@
+"""Independent steps of one verb on the machine's cores: forked workers, stderr kept in order.
+
+``sysid fit`` loads and estimates its logs, then fits its systems, each independently of
+the others; :func:`worker_pool` runs such steps in a :mod:`multiprocessing` pool of
+forked workers (the parent's imports are inherited, so a worker starts in milliseconds)
+and :func:`run_steps` hands back their results in the order the steps were given, as a
+serial run returns them. What a step writes on stderr (warnings, log records) is
+collected in its worker and written by the parent, step by step in that order, so the
+output reads as a serial run's; a step's error is raised in the parent as it was raised.
+
+Why a pool here and not Dask (which ``sysid batch`` uses): these are a handful of steps
+of one command, each a fraction of a second to a few seconds, that share nothing but
+their inputs; forked workers cost nothing to start and no scheduler, and the pool ends
+with the command. Each step runs exactly the code of the serial run, on the same inputs,
+so the results are equal to the bit (tested).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import logging
+import multiprocessing
+import os
+import pickle
+import signal
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from multiprocessing.reduction import ForkingPickler
+from types import MappingProxyType
+from typing import Any
+
+__all__ = ["default_jobs", "run_steps", "worker_pool"]
+
+
+def _mapping_proxy(data: dict) -> MappingProxyType:
+    return MappingProxyType(data)
+
+
+# The read-only mappings of frozen results (sysid.frozen.read_only) are mappingproxy
+# objects, which pickle cannot send; between the pool's processes they travel as the
+# dict they show and arrive as the same read-only view. Registered with the pool's own
+# pickler only: plain pickle is left as it is.
+ForkingPickler.register(MappingProxyType, lambda m: (_mapping_proxy, (dict(m),)))
+
+
+def default_jobs(n_steps: int) -> int:
+    """Workers for ``n_steps`` independent steps: the CPUs this process may use, at most
+    one per step (1: run in the process itself)."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        cpus = os.cpu_count() or 1
+    return max(1, min(cpus, int(n_steps)))
+
+
+def _init_worker() -> None:
+    # Ctrl-C reaches every process of the terminal's group: the parent alone answers it
+    # (and ends the pool); SIGTERM ends a worker as it ends any process
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+@contextlib.contextmanager
+def worker_pool(jobs: int) -> Iterator[Any]:
+    """A pool of ``jobs`` forked workers (None for ``jobs <= 1``: steps run in-process).
+
+    The pool is terminated when the block ends, also on an error, Ctrl-C or SIGTERM of
+    the parent, so that no worker outlives the command.
+    """
+    if jobs <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+        yield None
+        return
+    pool = multiprocessing.get_context("fork").Pool(int(jobs), initializer=_init_worker)
+    try:
+        yield pool
+    finally:
+        pool.terminate()
+        pool.join()
+
+
+@contextlib.contextmanager
+def _stderr_into(buffer: io.StringIO) -> Iterator[None]:
+    """sys.stderr, Python's warnings and the root logger's stream handlers into ``buffer``."""
+    handlers = [h for h in logging.getLogger().handlers
+                if isinstance(h, logging.StreamHandler) and h.stream is sys.stderr]
+    for h in handlers:
+        h.setStream(buffer)
+    try:
+        with contextlib.redirect_stderr(buffer):
+            yield
+    finally:
+        for h in handlers:
+            h.setStream(sys.stderr)
+
+
+def _captured(call: tuple[Callable[..., Any], tuple, dict]) -> tuple[bool, Any, str]:
+    """In a worker: run one step; (ok, value or error, what it wrote on stderr)."""
+    fn, args, kwargs = call
+    buffer = io.StringIO()
+    try:
+        with _stderr_into(buffer):
+            value = fn(*args, **kwargs)
+    except Exception as exc:  # raised again in the parent, as the serial run raises it
+        try:  # both ways: an error that pickles but does not unpickle hangs the pool
+            pickle.loads(ForkingPickler.dumps(exc))
+        except Exception:  # an error that cannot travel travels as its text
+            exc = RuntimeError(f"{type(exc).__name__}: {exc}")
+        return False, exc, buffer.getvalue()
+    return True, value, buffer.getvalue()
+
+
+def run_steps(pool: Any, fn: Callable[..., Any], steps: Sequence[tuple[tuple, dict]],
+              done: Callable[[int], None] | None = None) -> list[Any]:
+    """``[fn(*args, **kwargs) for args, kwargs in steps]``, on ``pool``'s workers.
+
+    Results come back in the order of ``steps``; ``done(i)`` is called as step i's
+    result arrives (in that order). Each step's stderr is written to this process's
+    stderr when its result arrives; the first step that raised raises here, after the
+    stderr of the steps before it (the steps after it are not waited for). ``pool``
+    None: the steps run here, one after the other.
+    """
+    if pool is None:
+        out = []
+        for i, (args, kwargs) in enumerate(steps):
+            out.append(fn(*args, **kwargs))
+            if done is not None:
+                done(i)
+        return out
+    out = []
+    calls = [(fn, tuple(args), dict(kwargs)) for args, kwargs in steps]
+    for i, (ok, value, text) in enumerate(pool.imap(_captured, calls)):
+        if text:
+            sys.stderr.write(text)
+        if not ok:
+            raise value
+        out.append(value)
+        if done is not None:
+            done(i)
+    return out

@@ -1,0 +1,145 @@
+"""The forked workers of ``sysid fit``: results in order and equal to a serial run's, each
+step's stderr relayed in order, errors raised as raised, no worker outliving the command."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from types import MappingProxyType
+
+import pytest
+
+from sysid.cli import main
+from sysid.cli._workers import default_jobs, run_steps, worker_pool
+from sysid.errors import FitError
+
+ROOT = Path(__file__).resolve().parents[3]
+DATASETS = sorted((ROOT / "datasets").glob("*.mcap"))
+
+
+def _square_and_say(k: int) -> dict:
+    """A step that writes on stderr three ways and returns a read-only mapping."""
+    sys.stderr.write(f"step {k} on stderr\n")
+    logging.getLogger("sysid.test").warning("step %d logged", k)
+    time.sleep(0.05 * (3 - k))  # later steps finish first: the order must still hold
+    return MappingProxyType({"k": k, "square": k * k})
+
+
+def _fail_at_two(k: int) -> int:
+    if k == 2:
+        raise FitError(f"step {k} failed")
+    return k
+
+
+class _Unpicklable(Exception):
+    def __init__(self, a, b):  # pickle rebuilds it with one argument: it cannot travel
+        super().__init__(f"{a} and {b}")
+
+
+def _raise_unpicklable(k: int) -> int:
+    raise _Unpicklable(k, "lambda")
+
+
+@contextlib.contextmanager
+def _stderr_logging():
+    """A root handler on the current sys.stderr, as ``sysid.cli.main`` installs one."""
+    handler = logging.StreamHandler(sys.stderr)
+    root = logging.getLogger()
+    root.addHandler(handler)
+    try:
+        yield
+    finally:
+        root.removeHandler(handler)
+
+
+def test_results_come_in_order_with_each_steps_stderr(capsys):
+    with _stderr_logging(), worker_pool(2) as pool:
+        assert pool is not None
+        done = []
+        out = run_steps(pool, _square_and_say, [((k,), {}) for k in range(4)], done.append)
+    assert done == [0, 1, 2, 3]
+    assert [dict(o) for o in out] == [{"k": k, "square": k * k} for k in range(4)]
+    assert all(isinstance(o, MappingProxyType) for o in out)  # read-only on arrival too
+    err = capsys.readouterr().err.splitlines()
+    assert err == [line for k in range(4) for line in (f"step {k} on stderr",
+                                                        f"step {k} logged")]
+
+
+def test_a_failing_step_raises_its_own_error_after_the_earlier_steps_output(capsys):
+    with worker_pool(2) as pool, pytest.raises(FitError, match="step 2 failed"):
+        run_steps(pool, _fail_at_two, [((k,), {}) for k in range(4)])
+    with worker_pool(2) as pool, pytest.raises(RuntimeError, match="_Unpicklable: 0 and"):
+        run_steps(pool, _raise_unpicklable, [((0,), {})])
+
+
+def test_one_job_runs_in_process_and_jobs_never_exceed_the_steps():
+    with worker_pool(1) as pool:
+        assert pool is None
+        assert run_steps(pool, _fail_at_two, [((1,), {}), ((0,), {})]) == [1, 0]
+    assert default_jobs(1) == 1
+    assert 1 <= default_jobs(64) <= len(os.sched_getaffinity(0))
+
+
+def test_jobs_below_one_is_a_usage_error(tmp_path, capsys):
+    code = main(["fit", str(DATASETS[0]), "-o", str(tmp_path), "--jobs", "0"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--jobs: expected a number of processes >= 1, got 0" in err
+
+
+@pytest.mark.slow
+def test_parallel_main_job_equals_the_serial_one_to_the_bit(tmp_path, capsys):
+    """The shipped logs with two workers and in one process: the same JSON (paths aside),
+    the same parameter files, byte for byte."""
+    docs = {}
+    for jobs in (1, 2):
+        out = tmp_path / f"j{jobs}"
+        assert main(["fit", *map(str, DATASETS), "-o", str(out), "--json",
+                     "--jobs", str(jobs)]) == 0
+        docs[jobs] = json.loads(capsys.readouterr().out.replace(str(out), "OUT"))
+    assert docs[1] == docs[2]
+    for system in ("epas", "ffb"):
+        a = (tmp_path / "j1" / system / "parameters.toml").read_bytes()
+        assert a == (tmp_path / "j2" / system / "parameters.toml").read_bytes()
+
+
+def _children(pid: int) -> list[int]:
+    """Live processes whose parent is ``pid`` (from /proc)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            out.append(int(d.name))
+    return out
+
+
+@pytest.mark.slow
+def test_sigterm_ends_the_command_and_its_workers(tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", "sysid.cli", "fit", *map(str, DATASETS),
+                             "-o", str(tmp_path), "--jobs", "2"], cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    workers: list[int] = []
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and len(workers) < 2 and proc.poll() is None:
+        workers = _children(proc.pid)
+        time.sleep(0.05)
+    assert len(workers) == 2, "the command never started its two workers"
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 143, err
+    assert err.strip().splitlines()[-1] == "sysid fit: terminated (SIGTERM)"
+    time.sleep(0.5)
+    alive = [w for w in workers if Path(f"/proc/{w}").exists()
+             and "Z" not in (Path(f"/proc/{w}/stat").read_text().rsplit(")", 1)[1].split()[:1])]
+    assert alive == []
