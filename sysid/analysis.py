@@ -24,7 +24,16 @@ import pandas as pd
 from sysid.controllers.base import Controller
 from sysid.errors import ParameterError
 from sysid.frozen import read_only
-from sysid.system.loops import ClosedLoop, close_loop, loop_gain_from_responses
+from sysid.jsonsafe import json_safe
+from sysid.system.loops import (
+    ClosedLoop,
+    close_loop,
+    euler,
+    loop_gain_from_responses,
+    sampled_loop,
+    transfer_matrix,
+    zoh_plant,
+)
 from sysid.system.loops import plant_input_loop_gain as plant_input_loop_gain  # its home
 from sysid.system.model import SteeringModel
 from sysid.system.parameters import SteeringParameters
@@ -225,15 +234,32 @@ class Margins:
     the angle wrapped to (−180°, 180°] (None without a gain crossing);
     ``gain_margin_db`` the phase-crossing margin smallest in magnitude, signed
     (positive: the gain may rise by that much), None without a phase crossing.
+
+    The disk margin (Seiler, Packard and Gahinet 2020; MATLAB's ``diskmargin``,
+    python-control's ``disk_margins``): ``disk_margin`` is
+    α = 1 / sup_ω |S + (σ − 1)/2|, S = 1/(1 + L), σ = ``disk_skew`` (0: balanced,
+    |S − T|/2), and 0 when the closed loop is unstable. Every gain factor in
+    [``disk_gain_margin_low_db``, ``disk_gain_margin_high_db``] and every phase
+    change within ±``disk_phase_margin_deg`` (and any combination inside the disk
+    of :func:`disk_gain_phase`) keeps the loop stable. ``disk_margin_hz`` is where
+    the supremum is attained (inf: as f → ∞). An unbounded end of the gain
+    interval is ∓inf (None in :meth:`summary`, as every non-finite value). The
+    disk fields are None where a Margins was built without them.
     """
 
     phase_margin_deg: float | None
     gain_margin_db: float | None
     gain_crossover_hz: float | None
     phase_crossover_hz: float | None
+    disk_margin: float | None = None
+    disk_gain_margin_low_db: float | None = None
+    disk_gain_margin_high_db: float | None = None
+    disk_phase_margin_deg: float | None = None
+    disk_margin_hz: float | None = None
+    disk_skew: float | None = None
 
     def summary(self) -> dict[str, float | None]:
-        return asdict(self)
+        return json_safe(asdict(self))
 
 
 def bisect_log_frequency(func: Callable[[np.ndarray, np.ndarray], np.ndarray], idx: np.ndarray,
@@ -338,26 +364,276 @@ def margins_batch(loop_gain: Callable[[np.ndarray, np.ndarray], np.ndarray],
             "phase_crossover_hz": wp}
 
 
-def margins(model: SteeringModel, controller: Controller) -> Margins:
-    """Phase and gain margins of the loop broken at the plant input M_mot.
+#: The disk-margin fields of :class:`Margins` (the keys of :func:`disk_margins_batch`).
+DISK_KEYS = ("disk_margin", "disk_gain_margin_low_db", "disk_gain_margin_high_db",
+             "disk_phase_margin_deg", "disk_margin_hz")
+
+
+def disk_gain_phase(alpha: Any, skew: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The gain interval and the phase margin that a disk margin α at skew σ guarantees.
+
+    The disk of multiplicative factors f = (1 + (1 − σ)/2 · δ) / (1 − (1 + σ)/2 · δ),
+    |δ| ≤ α (Seiler, Packard and Gahinet 2020, eq. 7) meets the real axis at
+
+        γ_min = (2 − α(1 − σ)) / (2 + α(1 + σ)),   γ_max = (2 + α(1 − σ)) / (2 − α(1 + σ))
+
+    and the unit circle at ±φ, cos φ = (1 + γ_min γ_max) / (γ_min + γ_max).
+
+    Parameters
+    ----------
+    alpha : float or array_like
+        Disk margins (≥ 0).
+    skew : float, default 0
+        σ: 0 balanced, 1 the sensitivity S, −1 the complementary sensitivity T.
+
+    Returns
+    -------
+    low_db, high_db : numpy.ndarray
+        20 log10 γ_min and 20 log10 γ_max; −inf (+inf) where the disk reaches gain
+        0 (∞), i.e. γ_min ≤ 0 (α(1 + σ) ≥ 2).
+    phase_deg : numpy.ndarray
+        φ in degrees (180 where the whole unit circle lies in the disk).
+
+    Examples
+    --------
+    α = 1, balanced: gains [1/3, 3] (±9.54 dB), phase 2·atan(1/2) = 53.13°:
+
+    >>> lo, hi, ph = disk_gain_phase(1.0)
+    >>> round(float(lo), 2), round(float(hi), 2), round(float(ph), 2)
+    (-9.54, 9.54, 53.13)
+    """
+    a = np.asarray(alpha, dtype=float)
+    s = float(skew)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gmin = (2.0 - a * (1.0 - s)) / (2.0 + a * (1.0 + s))
+        den = 2.0 - a * (1.0 + s)
+        gmax = (2.0 + a * (1.0 - s)) / den
+        cos = np.where(den == 0.0, gmin, (1.0 + gmin * gmax) / (gmin + gmax))
+        low_db = np.where(gmin > 0.0, 20.0 * np.log10(np.where(gmin > 0.0, gmin, 1.0)), -np.inf)
+        high_db = np.where(den > 0.0, 20.0 * np.log10(np.where(den > 0.0, gmax, 1.0)), np.inf)
+    phase = np.where(np.abs(cos) <= 1.0, np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))), 180.0)
+    return low_db, high_db, phase
+
+
+def _golden_max(func: Callable[[np.ndarray, np.ndarray], np.ndarray], idx: np.ndarray,
+                lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Maxima in log10 f of many functions at once, golden-section search in [lo, hi].
+
+    ``func(idx, f_hz)`` as in :func:`bisect_log_frequency`; solved to
+    :data:`_ROOT_XTOL` decades (or :data:`_ROOT_MAX_STEPS` steps). Returns (x, func at x).
+    """
+    r = (math.sqrt(5.0) - 1.0) / 2.0
+    a, b = np.array(lo, dtype=float), np.array(hi, dtype=float)
+    c, d = b - r * (b - a), a + r * (b - a)
+    fc, fd = func(idx, 10.0**c), func(idx, 10.0**d)
+    for _ in range(_ROOT_MAX_STEPS):
+        if a.size == 0 or np.all(b - a <= _ROOT_XTOL):
+            break
+        left = fc >= fd                     # the maximum lies in [a, d]: d becomes c
+        a, b = np.where(left, a, c), np.where(left, d, b)
+        c_old, fc_old, fd_old = c, fc, fd
+        c = np.where(left, b - r * (b - a), d)
+        d = np.where(left, c_old, a + r * (b - a))
+        fc, fd = fd_old.copy(), fc_old.copy()
+        for q, x, fx in ((np.nonzero(left)[0], c, fc), (np.nonzero(~left)[0], d, fd)):
+            if q.size:
+                fx[q] = func(idx[q], 10.0**x[q])
+    x = np.where(fc >= fd, c, d)
+    return x, np.maximum(fc, fd)
+
+
+def disk_margins_batch(loop_gain: Callable[[np.ndarray, np.ndarray], np.ndarray],
+                       L_grid: np.ndarray, f_grid: np.ndarray = MARGIN_GRID_HZ, *,
+                       skew: float = 0.0, L_limit: np.ndarray | None = None,
+                       L_zero: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Disk margins of many loops at once (definitions of :class:`Margins`).
+
+    The peak of |S + (σ − 1)/2| is located on ``f_grid`` and refined between the grid
+    points beside it by a golden-section search in log f (solved to rounding).
+
+    Parameters
+    ----------
+    loop_gain : callable
+        ``loop_gain(idx, f_hz)`` → L of loop ``idx[q]`` at ``f_hz[q]`` (complex).
+    L_grid : numpy.ndarray
+        (m, n_f) loop gains on ``f_grid`` (ascending, Hz). For a sampled loop the grid
+        ends at the Nyquist frequency.
+    skew : float, default 0
+        σ (:func:`disk_gain_phase`).
+    L_limit, L_zero : numpy.ndarray, optional
+        (m,) loop gains as f → ∞ (continuous loops) and as f → 0 (inf for an
+        integrating loop): the supremum may lie at either end, beyond the grid.
+
+    Returns
+    -------
+    dict of (m,) arrays
+        ``disk_margin`` (α), ``disk_gain_margin_low_db``, ``disk_gain_margin_high_db``,
+        ``disk_phase_margin_deg``, ``disk_margin_hz`` (inf or 0 where the supremum is
+        the limit f → ∞ or f → 0). The nominal closed loops are taken as stable: α is 0 for an
+        unstable one only through :func:`margins`.
+    """
+    if not math.isfinite(skew):
+        raise ParameterError(f"skew: expected a finite real sigma, got {skew!r}")
+    shift = (skew - 1.0) / 2.0
+    L_grid = np.atleast_2d(L_grid)
+    m, n = L_grid.shape
+    x = np.log10(np.asarray(f_grid, dtype=float))
+
+    def value(q: np.ndarray, f: np.ndarray) -> np.ndarray:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.abs(1.0 / (1.0 + loop_gain(q, f)) + shift)
+
+    with np.errstate(divide="ignore", invalid="ignore"):
+        V = np.abs(1.0 / (1.0 + L_grid) + shift)
+    V = np.where(np.isnan(V), np.inf, V)
+    i = np.argmax(V, axis=1)
+    rows = np.arange(m)
+    peak, xpk = V[rows, i], x[i]
+    xs, vs = _golden_max(value, rows, x[np.maximum(i - 1, 0)], x[np.minimum(i + 1, n - 1)])
+    better = np.isfinite(vs) & (vs > peak)
+    peak, xpk = np.where(better, vs, peak), np.where(better, xs, xpk)
+    f_peak = 10.0**xpk
+    for end, f_end in ((L_limit, np.inf), (L_zero, 0.0)):
+        if end is not None:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                lim = np.abs(1.0 / (1.0 + np.asarray(end, dtype=complex)) + shift)
+            there = lim > peak
+            peak, f_peak = np.where(there, lim, peak), np.where(there, f_end, f_peak)
+    with np.errstate(divide="ignore"):
+        alpha = 1.0 / peak
+    low, high, phase = disk_gain_phase(alpha, skew)
+    return {"disk_margin": alpha, "disk_gain_margin_low_db": low,
+            "disk_gain_margin_high_db": high, "disk_phase_margin_deg": phase,
+            "disk_margin_hz": f_peak}
+
+
+#: Sample time of the rig's controller (1 kHz, Remark 3.1), s: the sampled loop's default.
+SAMPLE_TIME_S = 1e-3
+#: Stand-ins for f → ∞ (continuous loops) and f → 0 in the disk margin, Hz: the loop gain
+#: there is its limit to rounding (the plant is strictly proper, every controller's feedback
+#: at most biproper or, the ideal PID's β3 d/dt ωp, of relative degree 0 with G33; at f → 0
+#: an integrating loop's gain grows without bound, S → 0).
+LIMIT_HZ = 1e9
+ZERO_HZ = 1e-9
+
+
+def sampled_loop_gain(model: SteeringModel, controller: Controller, freq_hz,
+                      *, dt: float = SAMPLE_TIME_S) -> np.ndarray:
+    """Loop gain at the plant input of the sampled loop: ZOH plant, Euler controller.
+
+    L(z) = −(H_θ G23 + H_ω G33 + H_M G43)(z), z = e^{j2πf·dt}, with G the plant of
+    eq. (2) under a zero-order hold (:func:`sysid.system.loops.zoh_plant`) and H the
+    controller's feedback part as the rig executes it, explicit Euler at ``dt``
+    (Remark 3.1: A_d = I + dt·A, B_d = dt·B). The loop of
+    :func:`sysid.system.loops.sampled_loop` cut at M_mot: 1 + L(z) vanishes at its poles.
+
+    Raises
+    ------
+    ParameterError
+        For a controller whose feedback differentiates a measurement (the ideal PID's
+        β3 term on ωp has no discrete form; give it ``omega_filter_hz``).
+
+    Examples
+    --------
+    >>> from sysid.system.presets import EPAS, EPAS_GAINS
+    >>> from sysid.controllers import ClassicalPosition
+    >>> k = ClassicalPosition.from_gains(EPAS_GAINS, omega_filter_hz=15.0)
+    >>> Ld = sampled_loop_gain(SteeringModel(EPAS), k, [1.0])
+    >>> L = plant_input_loop_gain(SteeringModel(EPAS), k, [1.0])
+    >>> bool(abs(Ld[0] - L[0]) < 0.02 * abs(L[0]))       # close to the continuous loop at 1 Hz
+    True
+    """
+    r = controller.realization()
+    if np.any(r.D1[0, 1:]) or np.any(r.D2[0, 1:]):
+        raise ParameterError(controller.improper_message(derivative_inputs=True)
+                             + " (needed for the sampled loop)")
+    f = np.asarray(freq_hz, dtype=float).reshape(-1)
+    z = np.exp(2j * np.pi * f * dt)
+    plant = zoh_plant(model.params, dt, J_arm=model.J_arm, c_p=model.c_p)
+    G = transfer_matrix(plant.Ad, plant.Bd, plant.C[1:], np.zeros((3, 1)), z)[:, :, 0].T
+    if r.order:
+        Ad, Bd, Cd, Dd = euler(r.A, r.B[:, 1:], r.C, r.D0[:, 1:], dt)
+        H = transfer_matrix(Ad, Bd, Cd, Dd, z)[:, 0].T
+    else:
+        H = np.repeat(r.D0[0, 1:, None], f.size, axis=1).astype(complex)
+    return loop_gain_from_responses(H, G)
+
+
+def _sampled_stable(model: SteeringModel, controller: Controller, dt: float) -> bool:
+    r = controller.realization()
+    k = euler(r.A, r.B[:, 1:], r.C, r.D0[:, 1:], dt)
+    zero = np.zeros((r.order, 1))
+    plant = zoh_plant(model.params, dt, J_arm=model.J_arm, c_p=model.c_p)
+    return sampled_loop(plant, (k[0], np.hstack([zero, k[1]]), k[2],
+                                np.hstack([[[0.0]], k[3]]))).is_stable()
+
+
+def margins(model: SteeringModel, controller: Controller, *, dt: float | None = None,
+            skew: float = 0.0) -> Margins:
+    """Phase, gain and disk margins of the loop broken at the plant input M_mot.
 
     Crossings are bracketed on :data:`MARGIN_GRID_HZ` and solved to rounding
-    (:func:`margins_batch`, shared with the sampled plants of :mod:`sysid.robustness`).
+    (:func:`margins_batch`, shared with the sampled plants of :mod:`sysid.robustness`);
+    the disk margin's peak is found there and refined (:func:`disk_margins_batch`).
+
+    Parameters
+    ----------
+    model : SteeringModel
+    controller : Controller
+    dt : float, optional
+        None: the continuous loop (the disk margin's supremum includes f → ∞; f → 0
+        in both). A sample
+        time (e.g. :data:`SAMPLE_TIME_S`, the rig's 1 kHz): the sampled loop of
+        :func:`sampled_loop_gain`, on the grid up to the Nyquist frequency 1/(2 dt).
+    skew : float, default 0
+        σ of the disk margin: 0 balanced, 1 the sensitivity S, −1 T.
+
+    Returns
+    -------
+    Margins
+        With the disk fields; α = 0 (and its gain interval and phase 0) when the
+        closed loop is unstable.
 
     Examples
     --------
     >>> from sysid.system.presets import EPAS, EPAS_GAINS
     >>> from sysid.controllers import ClassicalPosition
     >>> m = margins(SteeringModel(EPAS), ClassicalPosition.from_gains(EPAS_GAINS))
-    >>> m.phase_margin_deg > 0
+    >>> m.phase_margin_deg > m.disk_phase_margin_deg > 0
     True
     """
-    f = MARGIN_GRID_HZ
-    out = margins_batch(lambda q, fq: plant_input_loop_gain(model, controller, fq),
-                        plant_input_loop_gain(model, controller, f)[None, :], f)
+    if dt is None:
+        f = MARGIN_GRID_HZ
+
+        def at(q: np.ndarray, fq: np.ndarray) -> np.ndarray:
+            return plant_input_loop_gain(model, controller, fq)
+
+        L_limit = at(np.zeros(1, int), np.array([LIMIT_HZ]))
+        stable = close_loop(model, controller).is_stable()
+    else:
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ParameterError(f"dt: expected a positive sample time in s, got {dt!r}")
+        nyquist = 0.5 / dt
+        f = np.append(MARGIN_GRID_HZ[MARGIN_GRID_HZ < nyquist], nyquist)
+
+        def at(q: np.ndarray, fq: np.ndarray) -> np.ndarray:
+            return sampled_loop_gain(model, controller, fq, dt=dt)
+
+        L_limit = None
+        stable = _sampled_stable(model, controller, dt)
+    L = at(np.zeros(f.size, int), f)[None, :]
+    out = margins_batch(at, L, f)
+    disk = disk_margins_batch(at, L, f, skew=skew, L_limit=L_limit,
+                              L_zero=at(np.zeros(1, int), np.array([ZERO_HZ])))
+    if not stable:
+        disk = {**disk, "disk_margin": np.zeros(1), "disk_gain_margin_low_db": np.zeros(1),
+                "disk_gain_margin_high_db": np.zeros(1), "disk_phase_margin_deg": np.zeros(1),
+                "disk_margin_hz": np.full(1, np.nan)}
     vals = [float(out[k][0]) for k in ("phase_margin_deg", "gain_margin_db",
                                         "gain_crossover_hz", "phase_crossover_hz")]
-    return Margins(*(None if math.isnan(v) else v for v in vals))
+    vals = [None if math.isnan(v) else v for v in vals]
+    dvals = [float(disk[k][0]) for k in DISK_KEYS]
+    return Margins(*vals, *(None if math.isnan(v) else v for v in dvals), disk_skew=float(skew))
 
 
 # -- other closed-loop responses -----------------------------------------------------------
