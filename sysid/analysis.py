@@ -32,6 +32,7 @@ from sysid.system.loops import (
     loop_gain_from_responses,
     sampled_loop,
     transfer_matrix,
+    uses_theta_p,
     zoh_plant,
 )
 from sysid.system.loops import plant_input_loop_gain as plant_input_loop_gain  # its home
@@ -543,29 +544,49 @@ def sampled_loop_gain(model: SteeringModel, controller: Controller, freq_hz,
     >>> bool(abs(Ld[0] - L[0]) < 0.02 * abs(L[0]))       # close to the continuous loop at 1 Hz
     True
     """
+    return _sampled_loop(model, controller, dt)(np.asarray(freq_hz, dtype=float).reshape(-1))
+
+
+def _sampled_loop(model: SteeringModel, controller: Controller, dt: float
+                  ) -> Callable[[np.ndarray], np.ndarray]:
+    """f_hz -> L(e^{j2πf·dt}) of :func:`sampled_loop_gain`, the ZOH plant computed once."""
     r = controller.realization()
     if np.any(r.D1[0, 1:]) or np.any(r.D2[0, 1:]):
         raise ParameterError(controller.improper_message(derivative_inputs=True)
                              + " (needed for the sampled loop)")
-    f = np.asarray(freq_hz, dtype=float).reshape(-1)
-    z = np.exp(2j * np.pi * f * dt)
+    if not (dt > 0 and math.isfinite(dt)):
+        raise ParameterError(f"dt: expected a positive sample time in s, got {dt!r}")
     plant = zoh_plant(model.params, dt, J_arm=model.J_arm, c_p=model.c_p)
-    G = transfer_matrix(plant.Ad, plant.Bd, plant.C[1:], np.zeros((3, 1)), z)[:, :, 0].T
-    if r.order:
-        Ad, Bd, Cd, Dd = euler(r.A, r.B[:, 1:], r.C, r.D0[:, 1:], dt)
-        H = transfer_matrix(Ad, Bd, Cd, Dd, z)[:, 0].T
-    else:
-        H = np.repeat(r.D0[0, 1:, None], f.size, axis=1).astype(complex)
-    return loop_gain_from_responses(H, G)
+    Ad, Bd, Cd, Dd = euler(r.A, r.B[:, 1:], r.C, r.D0[:, 1:], dt)
+
+    def loop(f: np.ndarray) -> np.ndarray:
+        z = np.exp(2j * np.pi * f * dt)
+        G = transfer_matrix(plant.Ad, plant.Bd, plant.C[1:], np.zeros((3, 1)), z)[:, :, 0].T
+        if r.order:
+            H = transfer_matrix(Ad, Bd, Cd, Dd, z)[:, 0].T
+        else:
+            H = np.repeat(Dd[0, :, None], f.size, axis=1).astype(complex)
+        return loop_gain_from_responses(H, G)
+
+    return loop
 
 
 def _sampled_stable(model: SteeringModel, controller: Controller, dt: float) -> bool:
+    """Whether the sampled loop is stable; a controller that does not read θp leaves the
+    free rotation (z = 1, c_p = 0) out of the loop, as the continuous loop does."""
     r = controller.realization()
     k = euler(r.A, r.B[:, 1:], r.C, r.D0[:, 1:], dt)
     zero = np.zeros((r.order, 1))
     plant = zoh_plant(model.params, dt, J_arm=model.J_arm, c_p=model.c_p)
-    return sampled_loop(plant, (k[0], np.hstack([zero, k[1]]), k[2],
-                                np.hstack([[[0.0]], k[3]]))).is_stable()
+    A = sampled_loop(plant, (k[0], np.hstack([zero, k[1]]), k[2],
+                             np.hstack([[[0.0]], k[3]]))).A
+    if model.c_p == 0.0 and not uses_theta_p(r):
+        # x = T z, z = [θs − θp, ωs, θp, ωp, xk]: θp's column is then the unit pole alone
+        T = np.eye(A.shape[0])
+        T[0, 2] = 1.0
+        keep = [i for i in range(A.shape[0]) if i != 2]
+        A = (np.linalg.solve(T, A) @ T)[np.ix_(keep, keep)]
+    return bool(np.max(np.abs(np.linalg.eigvals(A))) < 1.0)
 
 
 def margins(model: SteeringModel, controller: Controller, *, dt: float | None = None,
@@ -611,13 +632,12 @@ def margins(model: SteeringModel, controller: Controller, *, dt: float | None = 
         L_limit = at(np.zeros(1, int), np.array([LIMIT_HZ]))
         stable = close_loop(model, controller).is_stable()
     else:
-        if not (dt > 0 and math.isfinite(dt)):
-            raise ParameterError(f"dt: expected a positive sample time in s, got {dt!r}")
+        loop = _sampled_loop(model, controller, dt)
         nyquist = 0.5 / dt
         f = np.append(MARGIN_GRID_HZ[MARGIN_GRID_HZ < nyquist], nyquist)
 
         def at(q: np.ndarray, fq: np.ndarray) -> np.ndarray:
-            return sampled_loop_gain(model, controller, fq, dt=dt)
+            return loop(fq)
 
         L_limit = None
         stable = _sampled_stable(model, controller, dt)
@@ -741,10 +761,22 @@ def sweep_rack_stiffness(
     return _sweep(params, controllers, c_p, "c_p")
 
 
+#: The keys of the sampled loop's margins in the rows of :func:`compare`: "sampled_" and
+#: the :class:`Margins` field (None where the controller has no discrete feedback form).
+SAMPLED_KEYS = tuple(f"sampled_{k}" for k in ("phase_margin_deg", "gain_margin_db", *DISK_KEYS))
+
+
 def compare(
     params: SteeringParameters, controllers: Mapping[str, Controller], J_arm: Sequence[float],
+    *, dt: float | None = SAMPLE_TIME_S, skew: float = 0.0,
 ) -> list[dict[str, Any]]:
-    """Cut-off, peak and margins per controller and J_arm (the rows of ``sysid compare``)."""
+    """Cut-off, peak and margins per controller and J_arm (the rows of ``sysid compare``).
+
+    Each row holds the continuous loop's margins (:func:`margins`, the disk fields by
+    their :class:`Margins` names, at ``skew``) and, with ``dt``, the sampled loop's under
+    :data:`SAMPLED_KEYS` (None for a controller whose feedback has no discrete form, the
+    ideal PID; all None with ``dt=None``).
+    """
     rows = []
     for name, ctrl in controllers.items():
         for j in J_arm:
@@ -752,12 +784,23 @@ def compare(
             cl = close_loop(model, ctrl)
             stable = cl.is_stable()
             met = _closed_loop_metrics(cl, ctrl)
-            mar = margins(model, ctrl)
+            mar = margins(model, ctrl, skew=skew)
             rows.append({
                 "controller": name, "label": ctrl.label, "J_arm": float(j),
                 "cutoff_hz": met.cutoff_hz if stable else math.nan,
                 "peak_db": met.peak_db if stable else math.nan,
                 "phase_margin_deg": mar.phase_margin_deg, "gain_margin_db": mar.gain_margin_db,
                 "stable": stable,
+                **{k: getattr(mar, k) for k in (*DISK_KEYS, "disk_skew")},
+                **_sampled_row(model, ctrl, dt, skew),
             })
     return rows
+
+
+def _sampled_row(model: SteeringModel, ctrl: Controller, dt: float | None, skew: float
+                 ) -> dict[str, float | None]:
+    r = ctrl.realization()
+    if dt is None or np.any(r.D1[0, 1:]) or np.any(r.D2[0, 1:]):
+        return dict.fromkeys(SAMPLED_KEYS)
+    m = margins(model, ctrl, dt=dt, skew=skew)
+    return {k: getattr(m, k.removeprefix("sampled_")) for k in SAMPLED_KEYS}

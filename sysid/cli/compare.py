@@ -48,7 +48,18 @@ median and the 5-95 % range over the stable samples, and the probability of inst
 (default: the CPU count from 20000 loops = samples x J_arm x controllers on; fewer run in
 this process, faster than starting workers) or on a Dask cluster (--scheduler ADDR or
 SYSID_SCHEDULER).
-JSON: "system", "units" (of J_arm) and one row per controller, variant and J_arm;
+Margins: the loop broken at the motor torque M_mot. PM/GM the classical phase and gain
+margins; DM the disk margin alpha = 1/max|S + (sigma - 1)/2| (balanced, sigma = 0, unless
+--skew), DGM the gain interval in dB and DPM the phase in deg that it guarantees
+together (a gain and a phase change inside the disk at once); "1 kHz": the same for the
+sampled loop of the rig (ZOH plant, Euler controller at 1 ms), "-" for the ideal PID,
+whose d/dt omega_p has no discrete form.
+
+JSON: "system", "units" (of J_arm) and one row per controller, variant and J_arm (its
+disk margins under "disk_margin", "disk_gain_margin_low_db", "disk_gain_margin_high_db",
+"disk_phase_margin_deg", "disk_margin_hz", "disk_skew", the sampled loop's under the
+same names with "sampled_" before them, and "sampled_phase_margin_deg",
+"sampled_gain_margin_db"; null: none, or an unbounded end of the gain interval);
 with --samples also "sampled": the distribution, the seed and one summary row per
 controller and J_arm.
 """
@@ -74,6 +85,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="H-infinity controller file (JSON) written by `sysid synth`, used "
                         "instead of synthesizing one")
     p.add_argument("--no-hinf", action="store_true", help="skip the H-infinity controller")
+    p.add_argument("--skew", type=float, default=0.0, metavar="SIGMA",
+                   help="skew of the disk margins: 0 balanced (default), 1 the sensitivity S, "
+                        "-1 the complementary sensitivity T")
     p.add_argument("--json", action="store_true", help="machine-readable output on stdout")
     g = p.add_argument_group("over the fitted uncertainty")
     g.add_argument("--samples", type=int, default=0, metavar="N",
@@ -226,6 +240,8 @@ def run(args: argparse.Namespace) -> int:
     from sysid import analysis
 
     J_arm = parse_float_list(args.arm_inertia, name="--arm-inertia")
+    if not math.isfinite(args.skew):
+        raise ParameterError(f"--skew: expected a finite real sigma, got {args.skew}")
     if any(j < 0 for j in J_arm):
         raise ParameterError(f"--arm-inertia: expected values >= 0 kg*m^2, got {J_arm}")
     if args.controller and args.no_hinf:
@@ -247,7 +263,7 @@ def run(args: argparse.Namespace) -> int:
         st.next("closed loops")
         rows = []
         for (name, variant), ctrl in ctrls.items():
-            for row in analysis.compare(params, {name: ctrl}, J_arm):
+            for row in analysis.compare(params, {name: ctrl}, J_arm, skew=args.skew):
                 row["variant"] = variant
                 rows.append(row)
         sampled = summary = None
@@ -257,7 +273,8 @@ def run(args: argparse.Namespace) -> int:
                 sampled, summary = _sampled(args, system, ctrls, J_arm, st)
     if args.json:
         keys = ("controller", "variant", "label", "J_arm", "cutoff_hz", "peak_db",
-                "phase_margin_deg", "gain_margin_db", "stable")
+                "phase_margin_deg", "gain_margin_db", "stable", *analysis.DISK_KEYS,
+                "disk_skew", *analysis.SAMPLED_KEYS)
         out = {"system": system, "units": {"J_arm": "kg*m^2"},
                "hinf_source": args.controller if args.controller else (
                    None if args.no_hinf else "synthesized (default weights)"),
@@ -280,19 +297,36 @@ def _fmt(value: Any, spec: str) -> str:
     return format(value, spec)
 
 
+def _interval(lo: Any, hi: Any) -> str:
+    """The disk's gain interval in dB, '-inf'/'+inf' for an unbounded end."""
+    if lo is None and hi is None:
+        return "-"
+    return f"{_fmt(lo, '.1f') if lo is not None else '-inf'}/" \
+           f"{_fmt(hi, '+.1f') if hi is not None else '+inf'}"
+
+
 def _print_table(system: str, rows: list[dict[str, Any]]) -> None:
     out = sys.stdout
+    skew = rows[0].get("disk_skew", 0.0) if rows else 0.0
     out.write(f"system: {system}   (cut-off: first fall through -3 dB of the tracking response;\n"
-              "margins: loop broken at the motor torque)\n")
-    head = f"{'controller':<48} {'J_arm':>6} {'cut-off':>8} {'peak':>6} {'PM':>7} {'GM':>7}  stable"
+              "margins: loop broken at the motor torque; DM the disk margin "
+              f"{'balanced' if not skew else f'at skew {skew:g}'}, 1 kHz the sampled loop)\n")
+    head = (f"{'controller':<48} {'J_arm':>6} {'cut-off':>8} {'peak':>6} {'PM':>7} {'GM':>7} "
+            f"{'DM':>5} {'DGM':>11} {'DPM':>5} {'DM 1kHz':>7} {'DPM 1kHz':>8}  stable")
     out.write(head + "\n" + "-" * len(head) + "\n")
     for r in rows:
+        stable_text = "yes" if r["stable"] else "NO"
         out.write(
             f"{r['label'][:48]:<48} {r['J_arm']:>6.3f} {_fmt(r['cutoff_hz'], '8.2f'):>8} "
             f"{_fmt(r['peak_db'], '6.2f'):>6} {_fmt(r['phase_margin_deg'], '7.1f'):>7} "
-            f"{_fmt(r['gain_margin_db'], '7.1f'):>7}  {'yes' if r['stable'] else 'NO'}\n"
+            f"{_fmt(r['gain_margin_db'], '7.1f'):>7} {_fmt(r.get('disk_margin'), '5.2f'):>5} "
+            f"{_interval(r.get('disk_gain_margin_low_db'), r.get('disk_gain_margin_high_db')):>11} "
+            f"{_fmt(r.get('disk_phase_margin_deg'), '5.1f'):>5} "
+            f"{_fmt(r.get('sampled_disk_margin'), '7.2f'):>7} "
+            f"{_fmt(r.get('sampled_disk_phase_margin_deg'), '8.1f'):>8}  {stable_text}\n"
         )
-    out.write("units: J_arm kg*m^2, cut-off Hz, peak dB, PM deg, GM dB\n")
+    out.write("units: J_arm kg*m^2, cut-off Hz, peak dB, PM deg, GM dB, DM alpha (-), DGM dB, "
+              "DPM deg\n")
 
 
 def _range(r: Any, k: str, spec: str) -> str:

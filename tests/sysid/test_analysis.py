@@ -317,3 +317,13 @@ def test_margins_summary_keeps_its_keys_and_is_json_safe():
             "disk_phase_margin_deg", "disk_margin_hz", "disk_skew"} <= set(s)
     json.dumps(s, allow_nan=False)
     assert an.Margins(40.0, 6.0, 1.0, 2.0).disk_margin is None      # built without them
+
+
+def test_sampled_torque_pi_leaves_the_free_rotation_out():
+    """The torque PI does not read θp: the free rotation (z = 1 to rounding) is no loop
+    pole, as in the continuous loop, so its disk margin at 1 kHz is python-control's."""
+    model, ctrl = SteeringModel(FFB, J_arm=0.5), TorquePI.from_gains(FFB_GAINS)
+    ours = an.margins(model, ctrl, dt=1e-3)
+    DM, _, DPM = _pc_disk(_pc_loop_gain(model, ctrl, 1e-3), ours.disk_margin_hz, f_max_hz=500.0)
+    assert ours.disk_margin == pytest.approx(DM, rel=1e-6)
+    assert ours.disk_phase_margin_deg == pytest.approx(DPM, rel=1e-6)

@@ -26,6 +26,39 @@ def test_json_output(capsys):
     assert all(isinstance(r["cutoff_hz"], float) for r in epas_like)
 
 
+DISK_KEYS = {"disk_margin", "disk_gain_margin_low_db", "disk_gain_margin_high_db",
+             "disk_phase_margin_deg", "disk_margin_hz", "disk_skew", "sampled_phase_margin_deg",
+             "sampled_gain_margin_db", "sampled_disk_margin", "sampled_disk_phase_margin_deg",
+             "sampled_disk_gain_margin_low_db", "sampled_disk_gain_margin_high_db",
+             "sampled_disk_margin_hz"}
+
+
+def test_json_disk_margins(capsys):
+    """The disk margins of each row are those of analysis.margins on the row's loop
+    (continuous, and the 1 kHz sampled one where the controller has a discrete form); the
+    ideal PID's d/dt ωp has none, so its sampled fields are null; --skew reaches them."""
+    from sysid import analysis
+    from sysid.controllers import TorquePI
+    from sysid.system.model import SteeringModel
+    from sysid.system.presets import FFB, FFB_GAINS
+
+    assert main(["compare", "--system", "ffb", "--arm-inertia", "0.03", "--json", "--no-hinf",
+                 "--skew", "0.25"]) == 0
+    rows = {r["controller"]: r for r in json.loads(capsys.readouterr().out)["results"]
+            if r["variant"] == "ideal"}
+    for r in rows.values():
+        assert DISK_KEYS <= set(r) and r["disk_skew"] == 0.25
+    assert rows["classical"]["sampled_disk_margin"] is None
+    model = SteeringModel(FFB, J_arm=0.03)
+    pi = TorquePI.from_gains(FFB_GAINS)
+    cont, rig = (analysis.margins(model, pi, dt=dt, skew=0.25) for dt in (None, 1e-3))
+    assert rows["torque_pi"]["disk_margin"] == pytest.approx(cont.disk_margin, rel=1e-12)
+    assert rows["torque_pi"]["sampled_disk_margin"] == pytest.approx(rig.disk_margin, rel=1e-12)
+    assert rows["torque_pi"]["sampled_disk_phase_margin_deg"] == pytest.approx(
+        rig.disk_phase_margin_deg, rel=1e-12)
+    assert 0 < rig.disk_margin < cont.disk_margin      # sampling at 1 kHz costs margin
+
+
 def test_table_output(capsys, tmp_path):
     from sysid.io.paramfile import ParameterFile, write_parameter_file
     from sysid.system.presets import EPAS
@@ -35,6 +68,10 @@ def test_table_output(capsys, tmp_path):
     assert main(["compare", "--params", str(path), "--arm-inertia", "0", "--no-hinf"]) == 0
     out = capsys.readouterr().out
     assert "system: epas" in out and "static torque feedback" in out
+    head = next(line for line in out.splitlines() if line.startswith("controller"))
+    assert "DM" in head and "DGM" in head and "DM 1kHz" in head
+    pi = next(line for line in out.splitlines() if line.startswith("torque PI"))
+    assert "/+" in pi    # the disk's gain interval, low/+high dB
 
 
 @pytest.mark.parametrize("argv,reason", [
