@@ -26,7 +26,12 @@ or a JSON/TOML file with every HinfWeights field.
 
 --json: the synthesis summary with "system" and "output"; "stable_up_to" holds the
 largest J_arm (kg*m^2) with stable loops, "full" and "reduced", null meaning stable
-over the whole J_arm range checked, including J_arm -> infinity.
+over the whole J_arm range checked, including J_arm -> infinity. "margins" holds the
+reduced controller's margins on the nominal plant (J_arm = 0), the loop broken at the
+motor torque: "continuous" and "sampled" (ZOH plant, the Euler controller at --h), each
+with the phase and gain margins and the balanced disk margin ("disk_margin" alpha, the
+gain interval "disk_gain_margin_low_db"/"_high_db", "disk_phase_margin_deg",
+"disk_margin_hz"), and "h".
 
 --robust-to-fit (needs --params with [stderr]): the structured 5-state design on the
 nominal plant and the plants at +-K sigma (--sigma K, default 2) along the --directions
@@ -106,6 +111,28 @@ def _stable_text(value: float) -> str:
     return "infinity (the whole range checked)" if value == float("inf") else f"{value:.4g} kg*m^2"
 
 
+def margins_summary(params, controller, h: float) -> dict[str, Any]:
+    """The controller's margins on the nominal plant, continuous and sampled at ``h``."""
+    from sysid import analysis
+    from sysid.system.model import SteeringModel
+
+    model = SteeringModel(params)
+    return {"continuous": analysis.margins(model, controller).summary(),
+            "sampled": analysis.margins(model, controller, dt=h).summary(), "h": h}
+
+
+def _margins_text(m: dict[str, Any]) -> str:
+    def one(d: dict[str, Any]) -> str:
+        if d["disk_margin"] is None:
+            return "-"
+        hi = d["disk_gain_margin_high_db"]
+        gain = "unbounded" if hi is None else f"+-{hi:.1f} dB"
+        return f"{d['disk_margin']:.3f} ({gain}, {d['disk_phase_margin_deg']:.1f} deg)"
+
+    return (f"disk margin {one(m['continuous'])}, sampled at {1e3 * m['h']:g} ms "
+            f"{one(m['sampled'])}")
+
+
 def run(args: argparse.Namespace) -> int:
     from sysid.cli._common import (
         STABLE_UP_TO_NULL,
@@ -149,7 +176,8 @@ def run(args: argparse.Namespace) -> int:
         if args.mat:
             write_controller_mat(args.mat, written)
     summary = {"system": args.system, **res.summary(), "output": str(args.output),
-               "stable_up_to_null": STABLE_UP_TO_NULL}
+               "stable_up_to_null": STABLE_UP_TO_NULL,
+               "margins": margins_summary(params, res.controller, args.h)}
     if args.json:
         print_json(summary)
     else:
@@ -158,7 +186,8 @@ def run(args: argparse.Namespace) -> int:
               f"{res.order_full} -> {res.order} states ({res.info.get('design')}); "
               f"reduction error "
               f"{res.reduction_error:.4f} at {res.reduction_error_hz:.2f} Hz; stable up to "
-              f"J_arm = {_stable_text(res.stable_up_to['reduced'])}; wrote {args.output}")
+              f"J_arm = {_stable_text(res.stable_up_to['reduced'])}; "
+              f"{_margins_text(summary['margins'])}; wrote {args.output}")
     return 0
 
 
@@ -212,7 +241,8 @@ def _run_robust(args: argparse.Namespace) -> int:
             write_controller_mat(args.mat, written)
         bar.next("done")
     summary = {"system": args.system, **rd.synthesis.summary(), "robust": rd.summary(),
-               "nominal_gamma_achieved": nominal.gamma_achieved, "output": str(args.output)}
+               "nominal_gamma_achieved": nominal.gamma_achieved, "output": str(args.output),
+               "margins": margins_summary(pf.parameters, rd.synthesis.controller, args.h)}
     if args.json:
         print_json(summary)
         return 0
@@ -225,5 +255,5 @@ def _run_robust(args: argparse.Namespace) -> int:
           f"stable {r['verified_stable']}/{n} (nominal design "
           f"{r.get('nominal_design_stable', '?')}/{n}), gamma median "
           f"{r['gamma_verified_median']:.4f}, 95 % {r['gamma_verified_q95']:.4f}; "
-          f"wrote {args.output}")
+          f"{_margins_text(summary['margins'])}; wrote {args.output}")
     return 0

@@ -37,6 +37,36 @@ def test_synth_writes_the_file_format(default_controller):
     assert float(m["dt"].ravel()[0]) == 1e-3
 
 
+def test_synth_summary_has_the_disk_margins_of_the_file(default_controller):
+    """The summary's margins are those of the written controller: continuous from the
+    file's controller, sampled from its ``discrete`` (Euler) matrices, checked with
+    python-control alone (c2d ZOH plant, disk_margins)."""
+    import control
+
+    from sysid import analysis
+    from sysid.controllers.controller_file import load_controller
+    from sysid.system.model import SteeringModel
+    from sysid.system.presets import EPAS
+
+    out, summary = default_controller("epas")
+    m = summary["margins"]
+    assert m["h"] == 1e-3 and set(m["continuous"]) == set(m["sampled"])
+    model = SteeringModel(EPAS)
+    cont = analysis.margins(model, load_controller(out).controller)
+    assert m["continuous"]["disk_margin"] == pytest.approx(cont.disk_margin, rel=1e-9)
+    d = json.loads(out.read_text())["discrete"]
+    K = control.ss(*(np.array(d[k], dtype=float)[:, 1:] if k in "BD" else np.array(d[k])
+                     for k in "ABCD"), 1e-3)
+    P = control.c2d(control.ss(*model.matrices())[1:4, 2], 1e-3, "zoh")
+    f_pk = m["sampled"]["disk_margin_hz"]
+    f = np.sort(np.concatenate([np.logspace(-3, np.log10(500.0), 3001),
+                                np.linspace(0.98, 1.02, 1001) * f_pk]))
+    DM, _, DPM = control.disk_margins(-(K * P), 2 * np.pi * f[f <= 500.0])
+    assert m["sampled"]["disk_margin"] == pytest.approx(DM, rel=1e-6)
+    assert m["sampled"]["disk_phase_margin_deg"] == pytest.approx(DPM, rel=1e-6)
+    assert m["sampled"]["disk_margin"] < m["continuous"]["disk_margin"]
+
+
 def test_synth_bad_weights_is_a_one_line_error(tmp_path, capsys):
     from sysid.cli import main
 
