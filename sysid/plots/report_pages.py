@@ -182,7 +182,10 @@ def controller_page(data: ReportContent) -> Figure:
     caption = ("Gains: Table II (beta0..beta3 of K_theta(s) = beta3 s^2 + beta2 s + beta1 + "
                "beta0/s, eq. 3; alpha1' static torque feedback, eq. 5; alpha0, alpha1 torque "
                "PI). " + data.alpha1p.sentence(data.system) + " Margins with the loop broken "
-               "at the plant input M_mot, J_arm = 0.")
+               "at the plant input M_mot, J_arm = 0: classical phase and gain margins, and "
+               "the balanced disk margin alpha = 1/max(|S - T|/2) with the gain interval and "
+               "phase it guarantees together; 1 kHz: the sampled loop (ZOH plant, Euler "
+               "controller), – where the ideal PID's d/dt omega_p has no discrete form.")
     fig = _page("Controllers and H-infinity design", caption)
     gs = fig.add_gridspec(1, 2, width_ratios=[1.0, 1.25])
     rows = gain_rows(data)
@@ -191,13 +194,10 @@ def controller_page(data: ReportContent) -> Figure:
     plot_table(rows, ["gain", "value", "unit", "meaning (source)"],
                col_widths=[0.2, 0.14, 0.2, 0.46], ax=left.add_subplot(lg[0]),
                title="Gains (Table II and the α1′ compared)", font_size=8.0)
-    mrows = []
-    for k, m in data.margins.items():
-        mrows.append([_pretty(_plain(data.labels[k])), _fmt(m.phase_margin_deg, 3),
-                      _fmt(m.gain_margin_db, 3)])
-    plot_table(mrows, ["controller", "PM [deg]", "GM [dB]"],
-               col_widths=[0.6, 0.2, 0.2], ax=left.add_subplot(lg[1]),
-               title="Stability margins", font_size=8.0)
+    plot_table(margin_rows(data), ["controller", "PM\n[deg]", "GM\n[dB]", "disk\nα",
+                                   "disk GM\n[dB]", "disk PM\n[deg]", "1 kHz:\nα, disk PM"],
+               col_widths=[0.3, 0.085, 0.085, 0.085, 0.13, 0.12, 0.195],
+               ax=left.add_subplot(lg[1]), title="Stability margins", font_size=7.5)
     right = fig.add_subplot(gs[1])
     h = data.hinf
     if h is None:
@@ -221,6 +221,30 @@ def controller_page(data: ReportContent) -> Figure:
     plot_table(hrows, ["H∞ design", "value"], col_widths=[0.55, 0.45], ax=right,
                title="H∞ design (section III-B)")
     return fig
+
+
+def _disk_gain(m: Any) -> str:
+    lo, hi = m.disk_gain_margin_low_db, m.disk_gain_margin_high_db
+    if m.disk_margin is None:
+        return "–"
+    if lo is not None and hi is not None and abs(lo + hi) <= 1e-9 * abs(hi):
+        return f"±{hi:.3g}"      # a balanced disk: [1/γ, γ]
+    return ("−∞" if lo is None or not math.isfinite(lo) else f"{lo:.3g}") + " / " + (
+        "+∞" if hi is None or not math.isfinite(hi) else f"+{hi:.3g}")
+
+
+def margin_rows(data: ReportContent) -> list[list[str]]:
+    """Rows of the margins table: per controller the classical and the disk margins of
+    the continuous loop, and the sampled loop's disk margin α and disk phase margin."""
+    rows = []
+    for k, m in data.margins.items():
+        ms = data.sampled_margins.get(k)
+        at_1k = "–" if ms is None else \
+            f"{_fmt(ms.disk_margin, 3)}, {_fmt(ms.disk_phase_margin_deg, 3)}°"
+        rows.append([_pretty(_plain(data.labels[k])), _fmt(m.phase_margin_deg, 3),
+                     _fmt(m.gain_margin_db, 3), _fmt(m.disk_margin, 3), _disk_gain(m),
+                     _fmt(m.disk_phase_margin_deg, 3), at_1k])
+    return rows
 
 
 #: Units of the gains of Table II.

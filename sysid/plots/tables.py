@@ -82,6 +82,9 @@ def plot_table(
         if r == 0:
             cell.set_facecolor("#e8eef6")
             cell.get_text().set_fontweight("bold")
+            n_lines = max(str(t).count("\n") + 1 for t in col_labels)
+            if n_lines > 1:   # headers of several lines ("PM\n[deg]") grow as cells do
+                cell.set_height(cell.get_height() * (0.35 + 0.65 * n_lines))
         elif body:
             n_lines = max(t.count("\n") + 1 for t in body[r - 1])
             if n_lines > 1:

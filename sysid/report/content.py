@@ -142,7 +142,13 @@ class ReportContent:
     cutoff_table : tuple of mapping
         :func:`sysid.analysis.compare` rows over ``options.table_J_arm``.
     margins : mapping key -> Margins
-        At J_arm = 0, loop broken at M_mot.
+        At J_arm = 0, loop broken at M_mot: phase, gain and balanced disk margins of
+        the continuous loop (:func:`sysid.analysis.margins`; crossover frequencies not
+        kept).
+    sampled_margins : mapping key -> Margins
+        The same for the 1 kHz sampled loop (ZOH plant, Euler controller), for the
+        controllers with a discrete feedback form (not the ideal PID and its static
+        torque feedback variants, whose d/dt ωp has none).
     measured : mapping key -> (freq_hz, response, coherence)
         Measured θp/θp,ref of closed-loop logs (Fig. 8).
     hinf : ControllerFile or None
@@ -184,6 +190,7 @@ class ReportContent:
     cutoff_table: tuple[Mapping[str, Any], ...]
     margins: Mapping[str, analysis.Margins]
     measured: Mapping[str, tuple] = field(default_factory=dict)
+    sampled_margins: Mapping[str, analysis.Margins] = field(default_factory=dict)
     hinf: ControllerFile | None = None
     sampled: Any = None
     robust_hinf: ControllerFile | None = None
@@ -197,7 +204,7 @@ class ReportContent:
     def __post_init__(self) -> None:
         freeze_fields(self, ("controllers", "labels", "freq_hz", "tracking", "closed_loop",
                              "targets", "loop_gains", "steps", "cutoff_table", "margins",
-                             "measured", "validations", "sources", "notes"))
+                             "sampled_margins", "measured", "validations", "sources", "notes"))
 
     @property
     def params(self) -> SteeringParameters:
@@ -205,7 +212,8 @@ class ReportContent:
         return self.parameter_file.parameters
 
     def summary(self) -> dict[str, Any]:
-        """JSON-safe summary: system, parameters, α1' choice, H∞, cut-off table, notes."""
+        """JSON-safe summary: system, parameters, α1' choice, H∞, cut-off table, margins
+        (continuous and 1 kHz sampled, J_arm = 0), notes."""
         return {
             "system": self.system, "parameters": self.params.as_dict(),
             "stderr": dict(self.parameter_file.stderr),
@@ -216,6 +224,8 @@ class ReportContent:
             "hinf": None if self.hinf is None else self.hinf.summary(),
             "sampled": None if self.sampled is None else json_safe(self.sampled.to_dict()),
             "cutoff_table": [dict(r) for r in self.cutoff_table],
+            "margins": {k: m.summary() for k, m in self.margins.items()},
+            "sampled_margins": {k: m.summary() for k, m in self.sampled_margins.items()},
             "sources": list(self.sources), "notes": list(self.notes), "date": self.date,
             "validations": [v.summary() for v in self.validations],
         }
@@ -289,6 +299,25 @@ def fit_verdict(parameter_file: ParameterFile) -> str | None:
         return None
     why = "; ".join(parameter_file.reasons) or "no reason recorded"
     return f"NOT A RESULT: the fit behind these parameters failed its checks ({why})."
+
+
+def row_margins(row: Mapping[str, Any], prefix: str = "") -> analysis.Margins:
+    """The :class:`~sysid.analysis.Margins` of a :func:`sysid.analysis.compare` row
+    (``prefix="sampled_"``: its sampled loop's); the crossover frequencies are not in
+    the rows (None).
+
+    Examples
+    --------
+    >>> from sysid.controllers import TorquePI
+    >>> from sysid.system.presets import EPAS, EPAS_GAINS
+    >>> row = analysis.compare(EPAS, {"pi": TorquePI.from_gains(EPAS_GAINS)}, [0.0])[0]
+    >>> m, ms = row_margins(row), row_margins(row, "sampled_")
+    >>> m.disk_margin == row["disk_margin"], ms.disk_margin == row["sampled_disk_margin"]
+    (True, True)
+    """
+    return analysis.Margins(
+        row[f"{prefix}phase_margin_deg"], row[f"{prefix}gain_margin_db"], None, None,
+        *(row[f"{prefix}{k}"] for k in analysis.DISK_KEYS), disk_skew=row.get("disk_skew"))
 
 
 def compute_report(
@@ -386,9 +415,9 @@ def compute_report(
     step("cut-off table")
     table_J = tuple(sorted({0.0, *(float(j) for j in opt.table_J_arm)}))
     table = tuple(analysis.compare(params, controllers, table_J))
-    margins = {r["controller"]: analysis.Margins(r["phase_margin_deg"], r["gain_margin_db"],
-                                                 None, None)
-               for r in table if r["J_arm"] == 0.0}
+    margins = {r["controller"]: row_margins(r) for r in table if r["J_arm"] == 0.0}
+    sampled_margins = {r["controller"]: row_margins(r, "sampled_") for r in table
+                       if r["J_arm"] == 0.0 and r.get("sampled_disk_margin") is not None}
     sampled = None
     if opt.samples and parameter_file.stderr:
         step(f"controllers on {opt.samples} plants sampled from the fit")
@@ -406,7 +435,8 @@ def compute_report(
         alpha1p=choice, freq_hz=f, tracking=tracking, closed_loop=closed, targets=targets,
         loop_gains=gains_L, locus=locus, locus_controller=locus_key, sweep_J_arm=sweep,
         fig3_c_p=fig3_c, fig3_J_arm=fig3_j, steps=steps, cutoff_table=table, margins=margins,
-        measured=dict(measured or {}), hinf=hinf, sampled=sampled, robust_hinf=robust_hinf,
+        sampled_margins=sampled_margins, measured=dict(measured or {}), hinf=hinf,
+        sampled=sampled, robust_hinf=robust_hinf,
         fit=fit, validations=tuple(validations), sources=sources,
         notes=tuple(notes_out), date=opt.date or input_date(sources), options=opt,
     )

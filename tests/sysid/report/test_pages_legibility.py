@@ -55,6 +55,12 @@ def test_controller_page_shows_infinity_not_a_dash(controller_file, fast_options
     assert up == report_pages.stable_up_to_text(data.locus.stable_up_to)
     assert up != "–" and ("∞" in up or "kg·m²" in up or "unstable" in up)
     assert cells["α1′ > 0"] == "+0.175"
+    # the margins table: a balanced disk's gain interval as ±dB, the sampled loop's α and
+    # disk phase margin where the controller has a discrete form ("hinf" here), – else
+    rows = dict(zip(data.margins, report_pages.margin_rows(data), strict=True))
+    assert rows["hinf"][4] == f"±{data.margins['hinf'].disk_gain_margin_high_db:.3g}"
+    assert rows["hinf"][6].startswith(f"{data.sampled_margins['hinf'].disk_margin:.3g}, ")
+    assert rows["classical"][6] == "–"
 
 
 def test_notes_are_wrapped_in_full_and_fit_the_axes():

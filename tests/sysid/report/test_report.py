@@ -114,6 +114,29 @@ def test_hinf_from_a_controller_file(controller_file, fast_options):
         0.04, 9.8, "controller.json")
 
 
+def test_margins_are_the_analysis_margins_continuous_and_sampled(controller_file, fast_options):
+    """The margins table's content: analysis.margins of each loop at J_arm = 0, the disk
+    margin included; the 1 kHz sampled loop only for a controller with a discrete form
+    (the file's filtered PID as "hinf"), never for the ideal PID."""
+    path, c = controller_file
+    d = report.compute_report(ParameterFile("epas", EPAS), hinf=load_controller(path),
+                              options=fast_options)
+    m = SteeringModel(EPAS)
+    for k, ctrl in d.controllers.items():
+        want = analysis.margins(m, ctrl)
+        got = d.margins[k]
+        assert got.phase_margin_deg == pytest.approx(want.phase_margin_deg, rel=1e-12)
+        assert got.disk_margin == pytest.approx(want.disk_margin, rel=1e-12)
+        assert got.disk_phase_margin_deg == pytest.approx(want.disk_phase_margin_deg, rel=1e-12)
+    assert set(d.sampled_margins) == {"hinf"}
+    rig = analysis.margins(m, c, dt=1e-3)
+    assert d.sampled_margins["hinf"].disk_margin == pytest.approx(rig.disk_margin, rel=1e-9)
+    s = d.summary()
+    assert s["sampled_margins"]["hinf"]["disk_margin"] == d.sampled_margins["hinf"].disk_margin
+    assert set(s["margins"]) == set(d.controllers)
+    json.dumps(s["margins"], allow_nan=False)
+
+
 def test_input_date_is_from_the_inputs(tmp_path, monkeypatch):
     f = tmp_path / "a.toml"
     f.write_text("x")
