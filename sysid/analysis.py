@@ -51,6 +51,8 @@ CUTOFF_GRID_HZ = MARGIN_GRID_HZ[(MARGIN_GRID_HZ >= 0.1) & (MARGIN_GRID_HZ <= 500
 #: a relative 5e-14 in f) within at most this many steps.
 _ROOT_XTOL = 2e-14
 _ROOT_MAX_STEPS = 120
+#: Bracket width (decades) to which a peak of the disk margin is located.
+_PEAK_XTOL = 1e-10
 
 
 def _tracked_output(controller: Controller) -> str:
@@ -421,14 +423,15 @@ def _golden_max(func: Callable[[np.ndarray, np.ndarray], np.ndarray], idx: np.nd
     """Maxima in log10 f of many functions at once, golden-section search in [lo, hi].
 
     ``func(idx, f_hz)`` as in :func:`bisect_log_frequency`; solved to
-    :data:`_ROOT_XTOL` decades (or :data:`_ROOT_MAX_STEPS` steps). Returns (x, func at x).
+    :data:`_PEAK_XTOL` decades (a smooth maximum's value is then exact to rounding, its
+    place to ≈ 2e-10 relative: no search places it better than √eps). Returns (x, func at x).
     """
     r = (math.sqrt(5.0) - 1.0) / 2.0
     a, b = np.array(lo, dtype=float), np.array(hi, dtype=float)
     c, d = b - r * (b - a), a + r * (b - a)
     fc, fd = func(idx, 10.0**c), func(idx, 10.0**d)
     for _ in range(_ROOT_MAX_STEPS):
-        if a.size == 0 or np.all(b - a <= _ROOT_XTOL):
+        if a.size == 0 or np.all(b - a <= _PEAK_XTOL):
             break
         left = fc >= fd                     # the maximum lies in [a, d]: d becomes c
         a, b = np.where(left, a, c), np.where(left, d, b)

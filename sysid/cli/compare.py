@@ -43,7 +43,8 @@ synthesized with the default weights (the slow part of the comparison).
 values with the covariance of the parameter file ([stderr] and [correlation]), or with
 --fits the spread of per-log fits (`sysid fit --per-file`) — each with every controller
 (designed on the nominal plant) and every J_arm. The table gives the nominal value, the
-median and the 5-95 % range over the stable samples, and the probability of instability;
+median and the 5-95 % range over the stable samples (the disk margin DM balanced,
+whatever --skew), and the probability of instability;
 --sigma K widens every standard deviation K times. Runs in --workers local processes
 (default: the CPU count from 20000 loops = samples x J_arm x controllers on; fewer run in
 this process, faster than starting workers) or on a Dask cluster (--scheduler ADDR or
@@ -342,14 +343,14 @@ def _print_sampled(res: Any, summary: Any, labels: dict[str, str]) -> None:
               f"{res.samples.seed}; relative std: {rel}):\n"
               "median [5 %, 95 %] over the stable samples; P(unst.) the unstable fraction\n")
     head = (f"{'controller':<36} {'J_arm':>6} {'cut-off nom.':>12} {'cut-off':>24} "
-            f"{'peak':>20} {'PM':>20} {'P(unst.)':>8}")
+            f"{'peak':>20} {'PM':>20} {'DM':>18} {'P(unst.)':>8}")
     out.write(head + "\n" + "-" * len(head) + "\n")
     for _, r in summary.iterrows():
         out.write(
             f"{labels.get(r['controller'], r['controller'])[:36]:<36} {r['J_arm']:>6.3f} "
             f"{_fmt(r['cutoff_hz_nominal'], '12.2f'):>12} {_range(r, 'cutoff_hz', '.2f'):>24} "
             f"{_range(r, 'peak_db', '.2f'):>20} {_range(r, 'phase_margin_deg', '.1f'):>20} "
-            f"{100 * r['p_unstable']:>7.1f}%\n")
+            f"{_range(r, 'disk_margin', '.2f'):>18} {100 * r['p_unstable']:>7.1f}%\n")
     worst = summary.loc[summary["p_unstable"].idxmax()] if len(summary) else None
     if worst is not None and worst["p_unstable"] > 0:
         out.write(f"worst: {labels.get(worst['controller'], worst['controller'])} at J_arm "

@@ -13,7 +13,9 @@ For m plants (samples × J_arm) and one controller, everything the comparison ta
   the torque PI, M_tb/M_tb,ref = G43 H_r/(1 + L) (eq. 17);
 * the cut-off and peak on :data:`sysid.analysis.CUTOFF_GRID_HZ` with the definitions of
   :func:`sysid.analysis.tracking_metrics` (first fall through −3 dB solved to rounding;
-  peak the grid maximum), the margins by :func:`sysid.analysis.margins_batch`.
+  peak the grid maximum), the margins by :func:`sysid.analysis.margins_batch` and the
+  balanced disk margins by :func:`sysid.analysis.disk_margins_batch` (0 where unstable,
+  as :func:`sysid.analysis.margins`).
 
 Nothing here is a second definition: the nominal row equals ``sysid compare``'s
 (:func:`sysid.analysis.compare`) to rounding. Why not python-control: a ``feedback`` and
@@ -33,9 +35,13 @@ import pandas as pd
 
 from sysid.analysis import (
     CUTOFF_GRID_HZ,
+    DISK_KEYS,
     HALF_POWER,
+    LIMIT_HZ,
     MARGIN_GRID_HZ,
+    ZERO_HZ,
     bisect_log_frequency,
+    disk_margins_batch,
     margins_batch,
 )
 from sysid.errors import ParameterError
@@ -54,9 +60,9 @@ __all__ = ["COLUMNS", "SampledComparison", "compare_samples", "evaluate_loops", 
 #: Columns of the per-sample table of :func:`evaluate_samples`.
 COLUMNS = ("sample", "controller", "J_arm", "stable", "max_real_pole", "cutoff_hz", "peak_db",
            "peak_hz", "phase_margin_deg", "gain_margin_db", "gain_crossover_hz",
-           "phase_crossover_hz")
+           "phase_crossover_hz", *DISK_KEYS)
 #: The metrics :func:`summarize` gives quantiles of.
-METRICS = ("cutoff_hz", "peak_db", "phase_margin_deg", "gain_margin_db")
+METRICS = ("cutoff_hz", "peak_db", "phase_margin_deg", "gain_margin_db", "disk_margin")
 #: The plant channels from M_mot that the loop needs; G33 = s·G23 (ωp = s θp, eq. 2).
 _CHANNELS = ("G23", "G43")
 #: Loops per vectorized pass (bounds the memory: ≈ 1 MB per loop).
@@ -93,8 +99,9 @@ def evaluate_loops(values: np.ndarray, J_arm: np.ndarray, controllers: Mapping[s
     -------
     dict name -> dict of (m,) arrays
         ``stable``, ``max_real_pole``, ``cutoff_hz``, ``peak_db``, ``peak_hz`` (NaN when
-        unstable, as in :func:`sysid.analysis.compare`) and the margins of
-        :func:`sysid.analysis.margins_batch`.
+        unstable, as in :func:`sysid.analysis.compare`), the margins of
+        :func:`sysid.analysis.margins_batch` and the balanced disk margins of
+        :func:`sysid.analysis.disk_margins_batch` (α = 0 where unstable).
     """
     values = np.asarray(values, dtype=float)
     J_arm = np.asarray(J_arm, dtype=float)
@@ -141,8 +148,20 @@ def evaluate_loops(values: np.ndarray, J_arm: np.ndarray, controllers: Mapping[s
         for a in (cutoff, peak_db, peak_hz):
             a[~stable] = np.nan
         out[name] = {"stable": stable, "max_real_pole": max_real, "cutoff_hz": cutoff,
-                     "peak_db": peak_db, "peak_hz": peak_hz, **mar}
+                     "peak_db": peak_db, "peak_hz": peak_hz, **mar,
+                     **_disk(at, L, fm, stable)}
     return out
+
+
+def _disk(at: Any, L: np.ndarray, f: np.ndarray, stable: np.ndarray) -> dict[str, np.ndarray]:
+    """Balanced disk margins of the m loops (the ends f → 0 and f → ∞ included)."""
+    q = np.arange(L.shape[0])
+    disk = disk_margins_batch(lambda qq, fq: at(qq, fq)[0], L, f,
+                              L_limit=at(q, np.full(q.size, LIMIT_HZ))[0],
+                              L_zero=at(q, np.full(q.size, ZERO_HZ))[0])
+    for k in DISK_KEYS:
+        disk[k][~stable] = np.nan if k == "disk_margin_hz" else 0.0
+    return disk
 
 
 def _evaluate_chunk(values: np.ndarray, J_arm: np.ndarray, controllers: Mapping[str, Any]

@@ -154,6 +154,9 @@ def test_samples_json_and_plot(tmp_path, capsys):
             # 1 % parameter spread: the cut-off moves by about that much, not more than 10 %
             assert r["cutoff_hz_q05"] <= r["cutoff_hz_median"] <= r["cutoff_hz_q95"]
             assert r["cutoff_hz_q95"] < 1.1 * nom["cutoff_hz"]
+        if nom is not None:   # the batched disk margin of the nominal plant is compare's
+            assert r["disk_margin_nominal"] == pytest.approx(nom["disk_margin"], rel=1e-9)
+            assert r["disk_margin_q05"] <= r["disk_margin_median"] <= r["disk_margin_q95"]
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

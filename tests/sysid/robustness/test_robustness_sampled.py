@@ -49,7 +49,7 @@ def test_zero_covariance_gives_the_nominal_and_the_nominal_is_sysid_compare(para
     dist = PlantDistribution(params, FREE, np.zeros((6, 6)))
     res = compare_samples(dist, ctrls, J_ARM, n=40, seed=3)
     for _, row in res.summary.iterrows():
-        for k in analysis_keys():
+        for k in analysis_keys()[:5]:     # those summarize gives quantiles of
             nom = row[f"{k}_nominal"]
             for q in ("median", "q05", "q95"):
                 v = row[f"{k}_{q}"]
@@ -65,10 +65,13 @@ def test_zero_covariance_gives_the_nominal_and_the_nominal_is_sysid_compare(para
                 a = math.nan if ref[k] is None else ref[k]
                 b = got[k]
                 assert (math.isnan(a) and math.isnan(b)) or _rel(b, a) <= 1e-9, (name, k, a, b)
+            a, b = ref["disk_margin_hz"], got["disk_margin_hz"]   # a flat maximum's place
+            assert (a is None and math.isnan(b)) or _rel(b, a) <= 1e-6, (name, a, b)
 
 
 def analysis_keys():
-    return ("cutoff_hz", "peak_db", "phase_margin_deg", "gain_margin_db")
+    return ("cutoff_hz", "peak_db", "phase_margin_deg", "gain_margin_db", "disk_margin",
+            "disk_gain_margin_high_db", "disk_phase_margin_deg")
 
 
 def test_proper_loops_agree_with_python_control():
@@ -98,6 +101,11 @@ def test_proper_loops_agree_with_python_control():
         L = -K * plant
         pm = control.stability_margins(L)[1]
         assert abs(row["phase_margin_deg"] - pm) <= 1e-6 * max(1.0, pm)
+        f = np.sort(np.concatenate([np.logspace(-3, np.log10(2000.0), 2001),
+                                    np.linspace(0.98, 1.02, 1001) * row["disk_margin_hz"]]))
+        DM, _, DPM = control.disk_margins(L, 2 * np.pi * f)
+        assert _rel(row["disk_margin"], DM) <= 1e-6
+        assert _rel(row["disk_phase_margin_deg"], DPM) <= 1e-6
 
 
 def _hand_loop(v: dict, J_arm: float, k: ClassicalPosition) -> np.ndarray:
