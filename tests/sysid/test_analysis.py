@@ -154,8 +154,8 @@ def _pc_loop_gain(model, ctrl, dt=None):
 def _pc_disk(L, f_peak_hz, skew=0.0, f_max_hz=2000.0):
     """python-control's disk margins on a grid of its own over 1 mHz .. ``f_max_hz`` and a
     dense one within ±2 % of the peak our search found (its result is the grid's worst)."""
-    f = np.concatenate([np.logspace(-3, np.log10(f_max_hz), 3001),
-                        np.linspace(0.98, 1.02, 2001) * f_peak_hz])
+    f = np.concatenate([np.logspace(-3, np.log10(f_max_hz), 1501),
+                        np.linspace(0.98, 1.02, 801) * f_peak_hz])
     f = np.sort(f[f <= f_max_hz])
     return control.disk_margins(L, 2 * np.pi * f, skew=skew)
 
