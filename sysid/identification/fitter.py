@@ -497,10 +497,13 @@ def _blocks(model, datasets, channels, band, weighting, min_coherence, min_point
     return blocks
 
 
-def _starts(problem: _Problem, datasets, n_random: int, rng) -> list[np.ndarray]:
+def _starts(problem: _Problem, datasets, n_random: int, rng, from_data: bool = True
+            ) -> list[np.ndarray]:
     guesses: list[np.ndarray] = []
     for d in datasets[:3]:
-        for g in problem.model.initial_guesses(d):
+        found = problem.model.initial_guesses(d) if from_data \
+            else [problem.model.initial_values()]
+        for g in found:
             x = np.log([g[n] for n in problem.free])
             x = np.clip(x, problem.lb + 1e-6, problem.ub - 1e-6)
             if not any(np.allclose(x, y, atol=1e-3) for y in guesses):
@@ -975,7 +978,11 @@ def _consistency(datasets: Sequence[FitData], gb: GreyBoxModel, x_joint: dict[st
 
     start = gb.with_specs(**{n: {"initial": math.exp(v)} for n, v in x_joint.items()})
     xs, ses, names = [], [], list(x_joint)
-    alone = dataclasses.replace(settings, n_random=0)
+    # one local search from the joint optimum: on logs of one plant each log's optimum
+    # lies beside it (the data's own guesses, screened as well before, ended there too:
+    # a third of a joint fit's time); on logs of two plants a search from there finds
+    # the log's own optimum or stays where the logs disagree, and the test fires either way
+    alone = dataclasses.replace(settings, n_random=0, guesses="initial")
     for d in datasets:
         try:
             r = fit(d, model=start, channels=channels, options=alone)
@@ -1138,7 +1145,8 @@ def _multistart(prep: _Prepared) -> _Multistart:
             float(settings.min_coherence), int(settings.min_points), settings.noise),
             problem.n_files)
     with threadpool_limits(limits=1, user_api="blas"):
-        starts = _starts(search, list(prep.datasets), int(settings.n_random), rng)
+        starts = _starts(search, list(prep.datasets), int(settings.n_random), rng,
+                         from_data=settings.guesses == "data")
         finals, nfev = _search(search, starts, settings.max_nfev)
         if problem.ml and finals:
             refined = []

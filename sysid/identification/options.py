@@ -51,6 +51,11 @@ class FitSettings:
         Fewest points per channel (default max(6, number of free parameters)).
     n_random : int
         Random-search samples around each physical guess (0: guesses only).
+    guesses : {"data", "initial"}
+        The starts of the local searches: "data", the model's initial values and the
+        guesses it derives from the data (``GreyBoxModel.initial_guesses``); "initial",
+        its initial values alone (a fit started at a known optimum: each log of a joint
+        fit, started at the joint fit's).
     seed : int
         Seed of the random search (the fit is deterministic).
     max_nfev : int
@@ -96,6 +101,7 @@ class FitSettings:
     min_coherence: float = MIN_COHERENCE
     min_points: int | None = None
     n_random: int = 256
+    guesses: str = "data"
     seed: int = 0
     max_nfev: int = 80
     system: str | None = None
@@ -111,6 +117,8 @@ class FitSettings:
         if self.weighting not in WEIGHTINGS:
             raise ParameterError(f"weighting: expected one of {WEIGHTINGS}, "
                                  f"got {self.weighting!r}")
+        if self.guesses not in ("data", "initial"):
+            raise ParameterError(f"guesses: expected 'data' or 'initial', got {self.guesses!r}")
         if self.noise not in NOISE_MODELS:
             raise ParameterError(f"noise: expected one of {NOISE_MODELS}, got {self.noise!r}")
         if self.band is not None:
