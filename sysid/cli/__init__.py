@@ -29,7 +29,7 @@ from sysid.errors import SysidError
 
 # Verb modules (sysid/cli/<verb>.py), registered in this order.
 _VERBS = ("fit", "batch", "frf", "simulate", "compare", "synth", "report", "map",
-          "validate")
+          "validate", "export")
 
 #: Exit statuses of :func:`main` when the run is interrupted: 128 + the signal's number,
 #: as a shell reports a program that a signal ended.

@@ -44,6 +44,8 @@ _LAZY = {
     "EPAS_WEIGHTS": "sysid.controllers.weights",
     "FFB_WEIGHTS": "sysid.controllers.weights",
     "generalized_plant": "sysid.controllers.augmentation",
+    "export_c": "sysid.controllers.codegen",
+    "ExportResult": "sysid.controllers.codegen",
 }
 
 __all__ = sorted(_LAZY)

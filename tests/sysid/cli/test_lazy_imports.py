@@ -43,7 +43,7 @@ def test_parser_help_and_usage_errors_import_no_heavy_module():
     """One fresh interpreter runs each step in turn and reports the heavy modules loaded
     after it (a step that imports one shows at that step)."""
     verbs = list(_subparsers())
-    assert len(verbs) == 9
+    assert len(verbs) == 10
     steps = [["--help"], *([v, "--help"] for v in verbs), ["fit"],
              ["simulate", "--system", "nope", "-o", "x.mcap"], ["frf", "--method", "nope", "x"]]
     done = _python(f"""
@@ -84,7 +84,7 @@ def test_every_system_option_offers_the_presets_systems():
 
     actions = _options("--system")
     assert set(actions) == {"fit", "batch", "frf", "simulate", "compare", "synth", "report",
-                            "validate"}
+                            "validate", "export"}
     assert {verb: tuple(a.choices) for verb, a in actions.items()} == {
         verb: SYSTEMS for verb in actions}
 
