@@ -184,6 +184,10 @@ def _print(out: dict) -> None:
         for key in ("double_vs_continuous", "float32_vs_double", "fixed_vs_double"):
             w(f"  {key:22s} {chk['step'][key]['theta_p']:.3g} / "
               f"{chk['sweep'][key]['theta_p']:.3g}\n")
+        tr = chk["sweep"]["tracking_response"]
+        w(f"  theta_p/theta_p_ref, sampled (linear) vs continuous: largest difference "
+          f"{tr['max_abs_diff']:.3g} at {tr['at_hz']:.3g} Hz (|T| {tr['sampled_magnitude']:.3g} "
+          f"vs {tr['continuous_magnitude']:.3g})\n")
         w("  limit cycle (peak-to-peak theta_p rad, M_mot N*m): " + "; ".join(
             f"{a} {v['theta_p_pp_rad']:.3g}, {v['M_mot_pp_Nm']:.3g}"
             for a, v in chk["limit_cycle"].items()) + "\n")

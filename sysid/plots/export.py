@@ -50,7 +50,12 @@ def plot_export_check(check: Any, path: Any = None, *, ax=None, fig=None) -> Dra
             lines.setdefault(key, []).extend(axes[1, col].plot(
                 t, diff, color=COLOURS[key], lw=0.8,
                 label=f"{key} - double (RMS {m[f'{key}_vs_double']['theta_p']:.2%})"))
-        axes[0, col].set_title(f"{what}: theta_p (deg)")
+        title = f"{what}: theta_p (deg)"
+        if "tracking_response" in m:
+            tr = m["tracking_response"]
+            title += (f"; |T_sampled - T_cont| <= {tr['max_abs_diff']:.2g} "
+                      f"(at {tr['at_hz']:.3g} Hz)")
+        axes[0, col].set_title(title, fontsize=9)
         axes[1, col].set_ylabel("difference (deg)")
         axes[1, col].set_xlabel("t (s)")
         for a in axes[:, col]:

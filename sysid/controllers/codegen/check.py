@@ -190,6 +190,29 @@ def continuous_response(params: Any, controller: Any, reference: np.ndarray, dt:
     return out[:, 0], out[:, 1]
 
 
+def tracking_difference(r: ExportRealization, continuous: Any, params: Any, *,
+                        band_hz: tuple[float, float] = (0.2, 15.0)) -> dict[str, float]:
+    """The largest |θp/θp,ref| difference, sampled loop (the exported matrices, linear: no
+    quantization, no saturation) against the continuous design, over the sweep's band.
+
+    Returns
+    -------
+    dict
+        ``max_abs_diff`` (of the complex responses), ``at_hz``, and the magnitudes there.
+    """
+    from sysid.system.loops import close_loop, sampled_loop, zoh_plant
+    from sysid.system.model import SteeringModel
+
+    f = np.geomspace(*band_hz, 400)
+    cl = close_loop(SteeringModel(params), continuous)
+    T_c = cl.frequency_response(f, "theta_p", cl.inputs[0])[0, 0]
+    loop = sampled_loop(zoh_plant(params, r.h), (r.A, r.B, r.C, r.D))
+    T_d = loop.frequency_response(f)[loop.outputs.index("theta_p"), 0]
+    k = int(np.argmax(np.abs(T_d - T_c)))
+    return {"max_abs_diff": float(abs(T_d[k] - T_c[k])), "at_hz": float(f[k]),
+            "continuous_magnitude": float(abs(T_c[k])), "sampled_magnitude": float(abs(T_d[k]))}
+
+
 @dataclass(frozen=True, eq=False)
 class ExportCheck:
     """The closed-loop check's numbers and traces (:func:`check_export`).
@@ -291,6 +314,7 @@ def check_export(r: ExportRealization, continuous: Any, params: Any, *,
     for what, ref in (("step", ref_step), ("sweep", ref_sweep)):
         runs[what]["continuous"] = continuous_response(params, continuous, ref, dt)
     metrics = _metrics(runs, t_cycle, lim, quanta, design)
+    metrics["sweep"]["tracking_response"] = tracking_difference(r, continuous, params)
     return ExportCheck(system=r.system or "", implementation="C (ctypes)" if cc else "numpy",
                        t_step=t_step, t_sweep=t_sweep, t_cycle=t_cycle, step=runs["step"],
                        sweep=runs["sweep"], cycle=runs["cycle"], metrics=metrics,

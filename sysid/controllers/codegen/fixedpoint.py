@@ -518,7 +518,8 @@ def _step_text(d: FixedPointDesign, name: str, n: int) -> str:
             "    int32_t u[4];"]
     if n:
         body.append(f"    int32_t next[{n}];")
-    body.append("    int64_t acc = 0;\n    int32_t y;\n    int i, j;")
+    body.append("    int64_t acc = 0;\n    int32_t y;\n    int " +
+                ("i, j;" if n else "j;\n    (void)s;"))
     body.append("    for (j = 0; j < 4; ++j) {\n"
                 f"        u[j] = in[j] > {up}_IN_MAX[j] ? {up}_IN_MAX[j] : "
                 f"(in[j] < -{up}_IN_MAX[j] ? -{up}_IN_MAX[j] : in[j]);\n    }}")

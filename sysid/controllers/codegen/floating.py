@@ -122,7 +122,7 @@ def c_source(r: ExportRealization, name: str, *, precision: str = "double",
     body = [f"{t} {name}_step({name}_state *s, const {t} in[4])\n{{"]
     if n:
         body.append(f"    {t} next[{up}_NX];")
-    body.append(f"    {t} y = {zero};\n    int i, j;")
+    body.append(f"    {t} y = {zero};\n    int " + ("i, j;" if n else "j;\n    (void)s;"))
     if n:
         body.append(f"    for (i = 0; i < {up}_NX; ++i) {{\n"
                     f"        y += {up}_C[i] * s->x[i];\n    }}")

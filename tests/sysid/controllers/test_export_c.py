@@ -408,3 +408,24 @@ def test_the_checks_numpy_fallback_runs_the_loop_as_the_c_code_does(tmp_path):
         np.testing.assert_array_equal(m_c, m_n, err_msg=arith)
         np.testing.assert_array_equal(th_c, th_n, err_msg=arith)
         assert np.ptp(th_c) > np.deg2rad(5.0)  # it tracked the sine
+
+
+@needs_cc
+@pytest.mark.parametrize("order", [0, 1])
+@pytest.mark.parametrize("saturation", [None, 0.5])
+def test_small_orders_compile_and_step_as_numpy(tmp_path, order, saturation):
+    """A static gain (no state: the struct keeps one unused slot) and one state."""
+    rng = np.random.default_rng(order)
+    r = build_realization(np.full((order, order), 0.5), rng.standard_normal((order, 4)),
+                          rng.standard_normal((1, order)), rng.standard_normal((1, 4)), 1e-3)
+    res = export_c(r, tmp_path, "k", fixed_point=True, saturation=saturation)
+    for p in res.files:
+        if p.suffix == ".c":
+            _compile(CC, p, p.with_suffix(".o"))
+    lib = _shared(CC, [res.files[1], res.files[3]], tmp_path / "lib.so")
+    step, model = Step(lib, "k", order, ctypes.c_double), Stepper(r, saturation=saturation)
+    u = _inputs(500) * 10
+    np.testing.assert_array_equal([step(uk) for uk in u], [model.step(uk) for uk in u])
+    fstep, fmodel = Step(lib, "k_q", order, ctypes.c_int32), FixedStepper(res.fixed_point)
+    counts = np.round(u / res.fixed_point.in_lsb).astype(np.int64)
+    assert [fstep(c) for c in counts] == [fmodel.step(c) for c in counts]
