@@ -429,3 +429,25 @@ def test_small_orders_compile_and_step_as_numpy(tmp_path, order, saturation):
     fstep, fmodel = Step(lib, "k_q", order, ctypes.c_int32), FixedStepper(res.fixed_point)
     counts = np.round(u / res.fixed_point.in_lsb).astype(np.int64)
     assert [fstep(c) for c in counts] == [fmodel.step(c) for c in counts]
+
+
+@needs_cc
+@pytest.mark.slow
+@pytest.mark.parametrize("case,params", [("epas", EPAS), ("ffb", FFB)])
+def test_reported_output_noise_is_what_the_loop_shows(exported, case, params):
+    """The export's quantization noise at M_mot (roundings of LSB²/12 through the loop with
+    the nominal plant, a Lyapunov equation) against the simulated loops: the fixed-point
+    and the double controller on a 2 Hz sine without sensor quantization, the RMS of
+    their M_mot difference within a factor 2 of the prediction."""
+    from sysid.controllers.codegen.check import FixedInSI
+
+    _, res, *_ = exported[case]
+    d = res.fixed_point
+    plant = zoh_plant(params, 1e-3)
+    t = np.arange(8000) * 1e-3
+    ref = 0.02 * np.sin(2 * np.pi * 2.0 * t)
+    _, m_d = run_loop(plant, Stepper(res.realization), ref, quanta=(0.0, 0.0, 0.0))
+    _, m_q = run_loop(plant, FixedInSI(FixedStepper(d), d), ref, quanta=(0.0, 0.0, 0.0))
+    measured = np.std((m_q - m_d)[2000:])
+    assert 0.5 < measured / d.noise_rms < 2.0, (measured, d.noise_rms)
+    assert d.noise_where == "closed loop with the nominal plant"
