@@ -157,7 +157,7 @@ def _check(res: Any, continuous: Any, system: str | None, args: argparse.Namespa
     if system is None:
         raise ParameterError("--check: the controller file names no system; give --system")
     chk = check_export(res.realization, continuous, parameters_for(system),
-                       saturation=args.saturation, ranges=ranges)
+                       saturation=args.saturation, ranges=ranges, horizon_s=args.horizon)
     figure = Path(args.c_dir) / f"{args.name}_check.png"
     plot_export_check(chk, figure)
     return {**chk.summary(), "figure": str(figure)}

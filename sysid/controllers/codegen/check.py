@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from sysid.controllers.codegen.fixedpoint import (
+    DEFAULT_HORIZON_S,
     INT32_MAX,
     FixedPointDesign,
     FixedStepper,
@@ -261,7 +262,8 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
 def check_export(r: ExportRealization, continuous: Any, params: Any, *,
                  saturation: float | None = None, limit: float | None = None,
                  ranges: dict | None = None, compiler: str | None = "auto",
-                 quanta: tuple[float, float, float] = SENSOR_QUANTA) -> ExportCheck:
+                 quanta: tuple[float, float, float] = SENSOR_QUANTA,
+                 horizon_s: float = DEFAULT_HORIZON_S) -> ExportCheck:
     """Run the closed-loop check of an exported controller.
 
     Parameters
@@ -280,6 +282,10 @@ def check_export(r: ExportRealization, continuous: Any, params: Any, *,
         The fixed-point ranges.
     compiler : str or None
         "auto" (:func:`find_compiler`), a compiler's path, or None for numpy.
+    quanta : tuple of float
+        Sensor resolutions of θp (rad), ωp (rad/s), M_tb (N·m); 0 for none.
+    horizon_s : float
+        The fixed-point bounds' horizon (as exported), s.
 
     Returns
     -------
@@ -287,7 +293,8 @@ def check_export(r: ExportRealization, continuous: Any, params: Any, *,
     """
     from sysid.system.loops import zoh_plant
 
-    design = design_fixed_point(r, ranges=ranges, saturation=saturation, plant=params)
+    design = design_fixed_point(r, ranges=ranges, saturation=saturation, plant=params,
+                                horizon_s=horizon_s)
     lim = saturation if limit is None and saturation is not None else (
         limit if limit is not None else design.ranges["M_mot"])
     cc = find_compiler() if compiler == "auto" else compiler

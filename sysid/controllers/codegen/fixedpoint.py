@@ -29,6 +29,7 @@ rounded (half up: ⌊(acc + 2^(s−1)) / 2^s⌋) and saturated to int32.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -213,7 +214,19 @@ def _row(coef: np.ndarray, f_src: np.ndarray, f_target: int) -> tuple[np.ndarray
 def l1_bounds(r: ExportRealization, U: np.ndarray, Z: float, n_steps: int
               ) -> tuple[np.ndarray, float, float]:
     """l1 bounds of each state (the integrator's own: Z) and of the output over
-    ``n_steps``, the inputs bounded by U and the integrator by Z; and ‖A_rr^N‖₂."""
+    ``n_steps``, the inputs bounded by U and the integrator by Z; and ‖A_rr^N‖₂.
+
+    Examples
+    --------
+    A first-order state x' = 0.5 x + u_0: Σ_k 0.5^k · |u_0| → 2 |u_0|; the output y = x
+    the same one step later.
+
+    >>> from sysid.controllers.codegen.realization import build_realization
+    >>> r = build_realization([[0.5]], [[1.0, 0, 0, 0]], [[1.0]], np.zeros((1, 4)), 1e-3)
+    >>> x, y, tail = l1_bounds(r, np.array([3.0, 1, 1, 1]), 0.0, 60)
+    >>> round(float(x[0]), 9), round(y, 9), tail < 1e-17
+    (6.0, 6.0, True)
+    """
     n, i = r.order, r.integrator
     rest = [k for k in range(n) if k != i]
     Arr = r.A[np.ix_(rest, rest)]
@@ -306,13 +319,17 @@ def design_fixed_point(r: ExportRealization, *, ranges: dict | None = None,
         integrator_sign=1 if r.integrator_gain >= 0 else -1, ranges=rng, horizon_s=horizon_s,
         bounds_x=bounds, bound_y=bound_y, integrator_range=Z, tail=tail)
     rms, where = output_noise(r, design, n_steps, plant)
-    import dataclasses
-
     return dataclasses.replace(design, noise_rms=rms, noise_where=where)
 
 
 def resolve_ranges(system: str | None, ranges: dict | None) -> dict:
-    """The ranges of :func:`design_fixed_point`, defaults filled in and checked."""
+    """The ranges of :func:`design_fixed_point`, defaults filled in and checked.
+
+    Examples
+    --------
+    >>> resolve_ranges("ffb", {"omega_p": 20})["omega_p"], resolve_ranges("ffb", {})["M_mot"]
+    (20.0, 15.0)
+    """
     base = dict(DEFAULT_RANGES.get(system or "epas", DEFAULT_RANGES["epas"]))
     for key, value in (ranges or {}).items():
         if key not in base:

@@ -79,7 +79,17 @@ def header_comment(r: ExportRealization, name: str, what: str, extra: str = "") 
 
 def c_header(r: ExportRealization, name: str, *, precision: str = "double",
              saturation: float | None = None) -> str:
-    """``NAME.h``: the state type, ``NAME_init`` and ``NAME_step``."""
+    """``NAME.h``: the state type, ``NAME_init`` and ``NAME_step``.
+
+    Examples
+    --------
+    >>> from sysid.controllers.codegen.realization import build_realization
+    >>> r = build_realization([[1.0]], [[1e-3, -1e-3, 0, 0]], [[8.0]], [[5.0, -5.0, 0, 0]],
+    ...                       1e-3)
+    >>> text = c_header(r, "steer_ctrl", saturation=5.0)
+    >>> "#define STEER_CTRL_NX 1" in text, "double steer_ctrl_step(steer_ctrl_state *s" in text
+    (True, True)
+    """
     ctype = PRECISIONS[precision][0]
     up = name.upper()
     guard = f"{up}_H"
