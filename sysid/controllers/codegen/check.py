@@ -47,8 +47,9 @@ from sysid.frozen import freeze_fields
 
 #: Sensor quanta of the check: θp (rad), ωp (rad/s), M_tb (N·m).
 SENSOR_QUANTA = (1e-4, 1e-3, 1e-3)
-#: The compile flags of the check's shared library (no -march: no FMA contraction).
-SHARED_FLAGS = ("-std=c99", "-O2", "-shared", "-fPIC")
+#: The compile flags of the check's shared library: no FMA contraction (clang contracts by
+#: default), so that the C arithmetic is numpy's bit for bit.
+SHARED_FLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-shared", "-fPIC")
 #: The three arithmetics of the check, in order.
 ARITHMETICS = ("double", "float32", "fixed")
 STEP_RAD = np.deg2rad(1.0)

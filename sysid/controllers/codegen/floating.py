@@ -176,7 +176,8 @@ def _clamp_text(r: ExportRealization, up: str, t: str, zero: str) -> str:
 def step_sequence(r: ExportRealization, inputs: np.ndarray, *, precision: str = "double",
                   saturation: float | None = None, x0: np.ndarray | None = None) -> np.ndarray:
     """The outputs of ``NAME_step`` over a sequence of inputs, in numpy, same sums in the
-    same order as the C code (bit for bit where the compiler does not contract to FMA).
+    same order as the C code (bit for bit where the compiler does not contract a·b + c to
+    an FMA: the check builds with ``-ffp-contract=off``).
 
     Parameters
     ----------

@@ -55,7 +55,8 @@ def _compile(cc: str, source, out, *extra: str) -> None:
 
 
 def _shared(cc: str, sources, out) -> ctypes.CDLL:
-    done = subprocess.run([cc, *STRICT, "-O2", "-shared", "-fPIC", *map(str, sources), "-o",
+    done = subprocess.run([cc, *STRICT, "-O2", "-ffp-contract=off", "-shared", "-fPIC",
+                           *map(str, sources), "-o",
                            str(out)], capture_output=True, text=True, check=False)
     assert done.returncode == 0, done.stderr
     return ctypes.CDLL(str(out))
