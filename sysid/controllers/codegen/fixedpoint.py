@@ -157,21 +157,24 @@ class FixedPointDesign:
     def summary(self) -> dict[str, Any]:
         """JSON-safe: formats (Q notation: integer bits incl. sign . fraction bits),
         margins, noise."""
-        def q(f: int) -> str:
+        def q(f: int) -> str:  # int32 with f fraction bits: Q(32 - f).f, the sign counted
             return f"Q{32 - int(f)}.{int(f)}"
 
         margins = self.state_margins()
         finite = margins[np.isfinite(margins)]
         out_margin = INT32_MAX * self.out_lsb / self.bound_y if self.bound_y > 0 else None
         return {
-            "inputs": {s: {"format": q(f), "lsb": float(lsb), "range": float(self.ranges[s])}
+            "inputs": {s: {"format": q(f), "frac_bits": int(f), "lsb": float(lsb),
+                           "range": float(self.ranges[s])}
                        for (s, _), f, lsb in zip(SIGNALS, self.f_in, self.in_lsb, strict=True)},
-            "states": [{"format": q(f), "lsb": float(lsb), "bound": float(b),
+            "states": [{"format": q(f), "frac_bits": int(f), "lsb": float(lsb),
+                        "bound": float(b),
                         "margin": (None if not np.isfinite(m) else float(m)),
                         "integrator": i == self.integrator}
                        for i, (f, lsb, b, m) in enumerate(zip(self.f_x, self.x_lsb, self.bounds_x,
                                                               margins, strict=True))],
-            "output": {"format": q(self.f_y), "lsb": self.out_lsb, "bound": self.bound_y,
+            "output": {"format": q(self.f_y), "frac_bits": int(self.f_y), "lsb": self.out_lsb,
+                       "bound": self.bound_y,
                        "margin": out_margin, "saturation_counts": self.sat_q},
             "accumulator_shifts": [int(s) for s in self.shift_x],
             "output_shift": int(self.shift_y),
