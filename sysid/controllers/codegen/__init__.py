@@ -171,8 +171,9 @@ def export_c(source: Any, directory: str | Path, name: str, *, float32: bool = F
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     files = [out / f"{name}.h", out / f"{name}.c"]
-    write_text(files[0], c_header(r, name, precision=precision, saturation=sat))
-    write_text(files[1], c_source(r, name, precision=precision, saturation=sat))
+    plain = r if sat is not None else r.as_given()  # without a clamp: the file's matrices
+    write_text(files[0], c_header(plain, name, precision=precision, saturation=sat))
+    write_text(files[1], c_source(plain, name, precision=precision, saturation=sat))
     design = None
     if fixed_point:
         from sysid.controllers.codegen.fixedpoint import c_header_q, c_source_q

@@ -108,10 +108,11 @@ def build_library(r: ExportRealization, design: FixedPointDesign, name: str,
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     sources = []
+    r_float = r if saturation is not None else r.as_given()  # what export_c writes
     for suffix, prec in (("_d", "double"), ("_f", "float")):
-        (d / f"{name}{suffix}.h").write_text(c_header(r, name + suffix, precision=prec,
+        (d / f"{name}{suffix}.h").write_text(c_header(r_float, name + suffix, precision=prec,
                                                        saturation=saturation))
-        (d / f"{name}{suffix}.c").write_text(c_source(r, name + suffix, precision=prec,
+        (d / f"{name}{suffix}.c").write_text(c_source(r_float, name + suffix, precision=prec,
                                                        saturation=saturation))
         sources.append(d / f"{name}{suffix}.c")
     (d / f"{name}_q.h").write_text(c_header_q(r, design, name))
@@ -146,8 +147,9 @@ def steppers(r: ExportRealization, design: FixedPointDesign, *, saturation: floa
         return {"double": CompiledStep(lib, f"{name}_d", n, ctypes.c_double),
                 "float32": CompiledStep(lib, f"{name}_f", n, ctypes.c_float),
                 "fixed": FixedInSI(fixed, design)}
-    return {"double": Stepper(r, saturation=saturation),
-            "float32": Stepper(r, precision="float", saturation=saturation),
+    r_float = r if saturation is not None else r.as_given()
+    return {"double": Stepper(r_float, saturation=saturation),
+            "float32": Stepper(r_float, precision="float", saturation=saturation),
             "fixed": FixedInSI(FixedStepper(design), design)}
 
 

@@ -12,13 +12,15 @@ wᵀA_d = wᵀ) is made a coordinate of the state, so that anti-windup can act o
 state i where w is largest is replaced by z = wᵀx / w_i, the other states kept (the
 transformation T is the identity with row i replaced by w / w_i; when the design holds
 the integrator as a state already, w = e_i and T = I, so the exported matrices are the
-file's, bit for bit). Then z[k+1] = z[k] + b_zᵀu[k] exactly, and its DC gain to the
+file's, bit for bit; the unclamped double and float code keeps the given matrices in any
+case, :meth:`ExportRealization.as_given`). Then z[k+1] = z[k] + b_zᵀu[k] exactly, and its DC gain to the
 output through the other (stable) states, g = c_z + C_r (I − A_rr)⁻¹ a_rz, says in which
 direction it winds up.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 from dataclasses import dataclass
@@ -54,6 +56,8 @@ class ExportRealization:
         DC gain g from the integrator state to the output (0 without integrator).
     transformed : bool
         Whether the file's state was transformed to make the integrator a state.
+    original : tuple of ndarray or None
+        The matrices as given, when ``transformed`` (:meth:`as_given`).
     system, source, sha256, gamma, label : str, str, str, float or None, str
         What the header comment says of the source.
     """
@@ -66,6 +70,7 @@ class ExportRealization:
     integrator: int | None = None
     integrator_gain: float = 0.0
     transformed: bool = False
+    original: tuple | None = None
     system: str | None = None
     source: str = ""
     sha256: str = ""
@@ -78,6 +83,19 @@ class ExportRealization:
     @property
     def order(self) -> int:
         return self.A.shape[0]
+
+    def as_given(self) -> ExportRealization:
+        """The realization in the state of its source: itself unless ``transformed``, else
+        the given matrices (the integrator then not a state of its own: no anti-windup).
+
+        The plain double and float exports use it, so that their matrices are the file's
+        exactly; the saturated and fixed-point ones need the integrator as a state.
+        """
+        if not self.transformed:
+            return self
+        return dataclasses.replace(self, A=self.original[0], B=self.original[1],
+                                   C=self.original[2], D=self.original[3], integrator=None,
+                                   integrator_gain=0.0, transformed=False, original=None)
 
     def summary(self) -> dict[str, Any]:
         """JSON-safe summary (no matrices)."""
@@ -174,7 +192,7 @@ def build_realization(A: Any, B: Any, C: Any, D: Any, h: float, **meta: Any
         raise ParameterError(f"h: expected a positive sample time in s, got {h!r}")
     mats, i, g, t = separate_integrator(A, B, C, D)
     return ExportRealization(*mats, h=float(h), integrator=i, integrator_gain=g,
-                             transformed=t, **meta)
+                             transformed=t, original=(A, B, C, D) if t else None, **meta)
 
 
 def from_controller_file(path: str | Path, *, h: float | None = None) -> ExportRealization:

@@ -452,3 +452,24 @@ def test_reported_output_noise_is_what_the_loop_shows(exported, case, params):
     measured = np.std((m_q - m_d)[2000:])
     assert 0.5 < measured / d.noise_rms < 2.0, (measured, d.noise_rms)
     assert d.noise_where == "closed loop with the nominal plant"
+
+
+def test_a_mixed_integrator_is_moved_only_where_anti_windup_or_fixed_point_needs_it(tmp_path):
+    """Without a clamp NAME.c holds the given matrices exactly (they read back as the
+    same doubles); with one it holds the realization whose integrator row is a unit row."""
+    rng = np.random.default_rng(4)
+    T = rng.standard_normal((3, 3))
+    A = T @ np.diag([1.0, 0.9, 0.7]) @ np.linalg.inv(T)
+    B, C, D = rng.standard_normal((3, 4)), rng.standard_normal((1, 3)), rng.standard_normal((1, 4))
+    r = build_realization(A, B, C, D, 1e-3)
+    assert r.transformed
+
+    def matrix_a(text: str) -> list[float]:
+        body = text[text.index("K_A["):text.index("K_B[")].split("=", 1)[1]
+        return [float(v) for v in re.findall(r"[-+]?[0-9][0-9.e+-]*", body)]
+
+    plain = export_c(r, tmp_path / "plain", "k").files[1].read_text()
+    assert matrix_a(plain) == A.ravel().tolist()
+    clamped = export_c(r, tmp_path / "sat", "k", saturation=1.0).files[1].read_text()
+    assert matrix_a(clamped) == r.A.ravel().tolist()
+    assert "conditional integration" in clamped
