@@ -278,8 +278,8 @@ def design_fixed_point(r: ExportRealization, *, ranges: dict | None = None,
     Raises
     ------
     ParameterError
-        A range that is not a positive number, an unknown key, or a row whose
-        coefficients do not fit.
+        A range that is not a positive number, an unknown key, a controller unstable
+        besides its integrator, or a row whose coefficients do not fit.
 
     Examples
     --------
@@ -291,6 +291,13 @@ def design_fixed_point(r: ExportRealization, *, ranges: dict | None = None,
     ('Q8.24', 0.625)
     """
     rng = resolve_ranges(r.system, ranges)
+    rest = [k for k in range(r.order) if k != r.integrator]
+    rho = float(np.max(np.abs(np.linalg.eigvals(r.A[np.ix_(rest, rest)])))) if rest else 0.0
+    if not rho < 1.0:
+        raise ParameterError(
+            f"fixed point: expected the controller's states, its integrator aside, to be "
+            f"stable at h (|eigenvalue| < 1, the l1 bounds of the formats need it), found "
+            f"spectral radius {rho:.6g}")
     U = np.array([rng[s] for s, _ in SIGNALS])
     f_in = np.array([_frac(u, 2.0**30) for u in U])
     in_max = np.array([min(INT32_MAX, int(u * 2.0**f)) for u, f in zip(U, f_in, strict=True)])

@@ -13,9 +13,9 @@ state i where w is largest is replaced by z = wᵀx / w_i, the other states kept
 transformation T is the identity with row i replaced by w / w_i; when the design holds
 the integrator as a state already, w = e_i and T = I, so the exported matrices are the
 file's, bit for bit; the unclamped double and float code keeps the given matrices in any
-case, :meth:`ExportRealization.as_given`). Then z[k+1] = z[k] + b_zᵀu[k] exactly, and its DC gain to the
-output through the other (stable) states, g = c_z + C_r (I − A_rr)⁻¹ a_rz, says in which
-direction it winds up.
+case, :meth:`ExportRealization.as_given`). Then z[k+1] = z[k] + b_zᵀu[k] exactly, and
+its DC gain to the output through the other (stable) states,
+g = c_z + C_r (I − A_rr)⁻¹ a_rz, says in which direction it winds up.
 """
 
 from __future__ import annotations

@@ -473,3 +473,11 @@ def test_a_mixed_integrator_is_moved_only_where_anti_windup_or_fixed_point_needs
     clamped = export_c(r, tmp_path / "sat", "k", saturation=1.0).files[1].read_text()
     assert matrix_a(clamped) == r.A.ravel().tolist()
     assert "conditional integration" in clamped
+
+
+def test_fixed_point_refuses_an_unstable_controller(tmp_path):
+    r = build_realization([[1.01, 0.0], [0.0, 0.5]], np.ones((2, 4)), [[1.0, 1.0]],
+                          np.zeros((1, 4)), 1e-3)
+    export_c(r, tmp_path, "k")  # the double code is fine
+    with pytest.raises(ParameterError, match="spectral radius 1.01"):
+        export_c(r, tmp_path, "k", fixed_point=True)
