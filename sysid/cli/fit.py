@@ -253,7 +253,7 @@ def _prepare_one(path: Path, args: argparse.Namespace, controller, band, progres
 def _prepare(paths: list[Path], args: argparse.Namespace, controller, band, bar: Progress,
              pool) -> list:
     """Every log's FitData, in the order of ``paths`` (on ``pool``'s workers, if any)."""
-    from sysid.cli._workers import run_steps
+    from sysid.cli.workers import run_steps
 
     if pool is None:
         logs = []
@@ -290,7 +290,7 @@ def _fit_and_write(group: list, per_file: bool, channels, band, weighting: str |
 def _fit(groups: list[list], per_file: bool, channels, band, bar: Progress,
          weighting: str | None, out_dir: Path, pool) -> list[_Fitted]:
     """Every group fitted and written, in order."""
-    from sysid.cli._workers import run_steps
+    from sysid.cli.workers import run_steps
 
     def label(g: list) -> str:
         return (f"fit {Path(g[0].source).name}" if per_file
@@ -368,7 +368,7 @@ def _print_text(results: list[_Fitted], per_file: bool) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from sysid.cli._common import check_output_dir
-    from sysid.cli._workers import default_jobs, worker_pool
+    from sysid.cli.workers import default_jobs, worker_pool
 
     band, channels = fit_arguments(args)
     if args.jobs is not None and args.jobs < 1:

@@ -17,7 +17,7 @@ from types import MappingProxyType
 import pytest
 
 from sysid.cli import main
-from sysid.cli._workers import default_jobs, run_steps, worker_pool
+from sysid.cli.workers import default_jobs, run_steps, worker_pool
 from sysid.errors import FitError
 
 ROOT = Path(__file__).resolve().parents[3]
