@@ -54,11 +54,33 @@ def default_jobs(n_steps: int) -> int:
     return max(1, min(cpus, int(n_steps)))
 
 
-def _init_worker() -> None:
+def _die_with(parent: int) -> None:
+    """End this process when ``parent`` dies, also by SIGKILL (Linux: PR_SET_PDEATHSIG).
+
+    A pool worker waits for its next step on a pipe whose writing end every worker holds
+    too (fork copies it), so a killed parent leaves it waiting for ever; the kernel's
+    parent-death signal ends it instead. Elsewhere nothing is set (the pool's workers are
+    daemonic: they end with a parent that exits).
+    """
+    if not sys.platform.startswith("linux"):  # pragma: no cover
+        return
+    import ctypes
+
+    pr_set_pdeathsig = 1
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):  # pragma: no cover - no prctl in this libc
+        return
+    if os.getppid() != parent:  # the parent died before the signal was set
+        os._exit(1)
+
+
+def _init_worker(parent: int) -> None:
     # Ctrl-C reaches every process of the terminal's group: the parent alone answers it
     # (and ends the pool); SIGTERM ends a worker as it ends any process
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _die_with(parent)
 
 
 @contextlib.contextmanager
@@ -66,12 +88,14 @@ def worker_pool(jobs: int) -> Iterator[Any]:
     """A pool of ``jobs`` forked workers (None for ``jobs <= 1``: steps run in-process).
 
     The pool is terminated when the block ends, also on an error, Ctrl-C or SIGTERM of
-    the parent, so that no worker outlives the command.
+    the parent, and a worker ends with its parent when that one is killed (SIGKILL), so
+    that no worker outlives the command.
     """
     if jobs <= 1 or "fork" not in multiprocessing.get_all_start_methods():
         yield None
         return
-    pool = multiprocessing.get_context("fork").Pool(int(jobs), initializer=_init_worker)
+    pool = multiprocessing.get_context("fork").Pool(int(jobs), initializer=_init_worker,
+                                                    initargs=(os.getpid(),))
     try:
         yield pool
     finally:

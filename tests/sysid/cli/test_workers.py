@@ -124,8 +124,16 @@ def _children(pid: int) -> list[int]:
     return out
 
 
-@pytest.mark.slow
-def test_sigterm_ends_the_command_and_its_workers(tmp_path):
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state != "Z"
+
+
+def _fit_with_two_workers(tmp_path) -> tuple[subprocess.Popen, list[int]]:
+    """``sysid fit`` of the shipped logs with --jobs 2, once both workers have started."""
     proc = subprocess.Popen([sys.executable, "-m", "sysid.cli", "fit", *map(str, DATASETS),
                              "-o", str(tmp_path), "--jobs", "2"], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -135,11 +143,29 @@ def test_sigterm_ends_the_command_and_its_workers(tmp_path):
         workers = _children(proc.pid)
         time.sleep(0.05)
     assert len(workers) == 2, "the command never started its two workers"
+    return proc, workers
+
+
+def _none_alive_within(pids: list[int], seconds: float) -> list[int]:
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline and any(_alive(p) for p in pids):
+        time.sleep(0.05)
+    return [p for p in pids if _alive(p)]
+
+
+@pytest.mark.slow
+def test_sigterm_ends_the_command_and_its_workers(tmp_path):
+    proc, workers = _fit_with_two_workers(tmp_path)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 143, err
     assert err.strip().splitlines()[-1] == "sysid fit: terminated (SIGTERM)"
-    time.sleep(0.5)
-    alive = [w for w in workers if Path(f"/proc/{w}").exists()
-             and "Z" not in (Path(f"/proc/{w}/stat").read_text().rsplit(")", 1)[1].split()[:1])]
-    assert alive == []
+    assert _none_alive_within(workers, 3.0) == []
+
+
+@pytest.mark.slow
+def test_workers_end_with_a_killed_parent(tmp_path):
+    proc, workers = _fit_with_two_workers(tmp_path)
+    proc.kill()
+    proc.communicate(timeout=30)
+    assert _none_alive_within(workers, 3.0) == []
