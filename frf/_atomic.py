@@ -21,7 +21,9 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success rename it onto ``path``.
 
     Nothing is left behind on failure, and an existing ``path`` is only replaced once the
-    new content is complete. The file gets the mode an ordinary ``open()`` would give it
+    new content is complete and on disk: the temporary file is fsynced, renamed, then its
+    directory fsynced (so a power cut keeps the old file or the whole new one).
+    The file gets the mode an ordinary ``open()`` would give it
     (``0o666 & ~umask``; ``mkstemp`` alone creates ``0o600``). The parent directory is
     created when missing.
 
@@ -54,10 +56,36 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     os.chmod(tmp_path, 0o666 & ~umask)
     try:
         yield tmp_path
+        _fsync_file(tmp_path)
         os.replace(tmp_path, target)
+        _fsync_dir(target.parent)
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
+
+
+def _fsync_file(path: Path) -> None:
+    """The content of ``path`` on disk (before the rename makes it the target's)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _fsync_dir(path: Path) -> None:
+    """The directory entry of a rename on disk (POSIX; a no-op where directories cannot
+    be opened, e.g. Windows)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # some file systems refuse fsync on a directory
+        pass
+    finally:
+        os.close(fd)
 
 
 def write_bytes(path: str | os.PathLike, data: bytes) -> None:

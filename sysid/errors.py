@@ -44,3 +44,19 @@ class UnstableLoopError(SysidError):
 
 class VerificationError(SysidError):
     """A computed result failed its independent check (e.g. a controller's achieved norm)."""
+
+
+class NotARegularFileError(LogFormatError):
+    """An input that is not a regular file (a FIFO, device, socket, directory): never read."""
+
+
+class OutputBusyError(SysidError):
+    """An output is locked by another run (a second ``sysid batch`` on the same table)."""
+
+
+class SchedulerLostError(SysidError):
+    """The Dask scheduler of a batch went away mid-run (the rows so far are kept)."""
+
+
+class WorkerDiedError(SysidError):
+    """A worker process of a batch died while it fitted a log (out of memory, a signal)."""

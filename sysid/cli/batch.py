@@ -35,8 +35,26 @@ LOG: paths or globs (quote them; ** is recursive); --from FILE adds one path or 
 line. Each log is fitted on its own; a log that cannot be read or fitted becomes an error
 row (ok empty, error_type and error filled) and never stops the batch. Rows are written
 as they arrive: a journal OUTPUT.partial.jsonl (removed at the end) and the table,
-rewritten every --checkpoint seconds; --resume skips the logs whose content hash is in
-the table or the journal (--retry-errors fits the error rows again).
+rewritten every --checkpoint seconds; --resume skips the logs already in the table or
+the journal, by path and content hash (--retry-errors fits the error rows again). Only
+regular files are read: a FIFO, device or socket in the list is an error row "not a
+regular file". The table, its journal and its lock are never inputs (a glob's matches
+leave them out); an -o that is an input (also through a symlink or a hard link) exits 2.
+
+Lock: one batch at a time writes a table. The batch holds an exclusive lock (flock) on
+OUTPUT.lock, beside the table, for the whole run (the file names its pid, host and
+start; the kernel releases it when the batch ends, however it ends). A second batch on
+the same -o exits 2 with one line naming the running one; --wait queues it behind.
+
+Stopping: Ctrl-C (exit 130) and SIGTERM (exit 143) write the table of the rows so far,
+keep the journal and say so in one line; --resume continues. Local workers end with
+the batch, also when it is killed (SIGKILL); the workers of a --scheduler cluster stay.
+A lost Dask scheduler ends the batch (exit 2) with the count of rows done.
+
+CSV tables: a text cell that a spreadsheet would run as a formula (starting with =, +,
+- not followed by a number, @, a tab or CR) is written with a leading ' (one more ' when
+it already starts with ' and such a character); sysid.fleet.read_table removes it, so
+every file name reads back as it was.
 
 Executors: --scheduler ADDR (or SYSID_SCHEDULER) runs one task per log on a Dask cluster
 (pip install 'steering-sysid[dask]'); the workers must see the log files under the same
@@ -57,6 +75,11 @@ listed in docs/batch.md.
 
 --json: a summary (output, counts of logs, fitted, skipped, ok, errors, pass, fail,
 outliers, wall time, logs per minute) on stdout.
+
+exit status: 0 the table is written (also with failing units and error rows); 2 bad
+input, -o taken by another batch (without --wait), -o an input, a lost scheduler, a
+table or journal that cannot be written (the message names the file); 130 Ctrl-C;
+143 SIGTERM.
 """
 
 
@@ -84,6 +107,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--limits", metavar="TOML", help="acceptance limits (pass/failing columns)")
     p.add_argument("--outlier-threshold", type=float, default=3.5, metavar="Z",
                    help="robust z-score of an outlier (default 3.5)")
+    p.add_argument("--wait", action="store_true",
+                   help="when another batch writes the same -o: wait for it to end "
+                        "(default: exit 2 naming it)")
     p.add_argument("--checkpoint", type=float, default=30.0, metavar="S",
                    help="seconds between rewrites of the table (default 30)")
     add_fit_options(p.add_argument_group("fit (as sysid fit)"))
@@ -111,7 +137,7 @@ def _options(args: argparse.Namespace):
 def run(args: argparse.Namespace) -> int:
     import sysid.fleet
 
-    paths = sysid.fleet.collect_paths(args.logs, from_file=args.from_file)
+    paths = sysid.fleet.collect_paths(args.logs, from_file=args.from_file, output=args.output)
     if not paths:
         raise ParameterError("no logs given (LOG... or --from LIST)")
     options = _options(args)
@@ -132,7 +158,8 @@ def run(args: argparse.Namespace) -> int:
     table = sysid.fleet.batch(
         paths, args.output, options=options, scheduler=scheduler, workers=args.workers,
         resume=args.resume, retry_errors=args.retry_errors, limits=limits,
-        outlier_threshold=args.outlier_threshold, checkpoint_s=args.checkpoint, on_row=count)
+        outlier_threshold=args.outlier_threshold, checkpoint_s=args.checkpoint, on_row=count,
+        wait=args.wait)
     wall = time.perf_counter() - t0
     errors = int(table["ok"].isna().sum())
     summary = {

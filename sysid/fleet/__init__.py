@@ -6,8 +6,10 @@ the pipeline of ``sysid fit --per-file``, :func:`~sysid.fleet.row.fit_one` — l
 streams the rows into ``output`` as they arrive (Parquet; CSV for a ``.csv`` name) and
 returns the table.
 A log that cannot be read or fitted is an error row; it never stops the batch.
-``resume=True`` skips the logs whose content hash is already in ``output`` (or in the
-journal a killed run left beside it, ``<output>.partial.jsonl``).
+``resume=True`` skips the logs (path and content hash) already in ``output`` (or in the
+journal a killed run left beside it, ``<output>.partial.jsonl``). The run holds an
+exclusive lock on ``output`` (:class:`~sysid.fleet.safety.OutputLock`), refuses an
+output that is an input and reads regular files only (:mod:`sysid.fleet.safety`).
 
 The table
 ---------
@@ -43,18 +45,19 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
 import glob
 import logging
 import os
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
-from sysid.errors import ParameterError
+from sysid.errors import LogFormatError, ParameterError, SchedulerLostError
 from sysid.fleet.executors import Task, run_dask, run_processes, run_serial
 from sysid.fleet.limits import (
     OUTLIER_THRESHOLD,
@@ -74,6 +77,7 @@ from sysid.fleet.row import (
     file_hash,
     fit_one,
 )
+from sysid.fleet.safety import OutputLock, check_not_an_input, is_own_output, lock_path
 from sysid.fleet.store import (
     ResultStore,
     journal_path,
@@ -87,20 +91,45 @@ from sysid.progress import Progress
 __all__ = [
     "CHANNELS", "COLUMNS", "FIT_COLUMNS", "OUTLIER_THRESHOLD", "PARAMETERS", "FitOptions",
     "Limits", "Tolerance", "apply_limits", "batch", "collect_paths", "error_row", "file_hash",
-    "fit_one", "flag_outliers", "journal_path", "read_limits", "read_table", "write_table",
+    "OutputLock", "fit_one", "flag_outliers", "journal_path", "lock_path", "read_limits",
+    "read_table", "write_table",
 ]
 
 log = logging.getLogger(__name__)
 
 
+def _own_match(match: str, output: str | os.PathLike | None) -> bool:
+    """A glob's match that is the batch's own output: its journal or lock, or the table
+    when it reads as a batch table (a log named as the output stays, and is refused)."""
+    if output is None or not is_own_output(match, output):
+        return False
+    if _identity_is(match, output):
+        try:
+            read_table(output)
+        except (OSError, ValueError, LogFormatError, ParameterError):
+            return False
+    log.info("%s: the batch's own output, not an input", match)
+    return True
+
+
+def _identity_is(a: str | os.PathLike, b: str | os.PathLike) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return os.path.realpath(a) == os.path.realpath(b)
+
+
 def collect_paths(patterns: Iterable[str | os.PathLike] = (), *,
-                  from_file: str | os.PathLike | None = None) -> list[str]:
+                  from_file: str | os.PathLike | None = None,
+                  output: str | os.PathLike | None = None) -> list[str]:
     """The logs of a batch: ``patterns`` (paths or globs, ``**`` recursive) and the lines of
     ``from_file`` (one path or glob a line; blank lines and ``#`` comments skipped).
 
     A glob expands to its matches in sorted order; a plain path is kept as given (a
     missing file becomes an error row of the batch). Raises FileNotFoundError for a glob
-    that matches nothing or a missing ``from_file``.
+    that matches nothing or a missing ``from_file``. With ``output``, a glob's matches
+    leave out the batch's own files: the output table (when it is one), its journal and
+    its lock (:func:`batch` refuses an output that is an input).
     """
     items = [str(p) for p in patterns]
     if from_file is not None:
@@ -115,7 +144,7 @@ def collect_paths(patterns: Iterable[str | os.PathLike] = (), *,
             matches = sorted(glob.glob(item, recursive=True))
             if not matches:
                 raise FileNotFoundError(f"no log matches {item!r}")
-            out.extend(m for m in matches if not Path(m).is_dir())
+            out.extend(m for m in matches if not Path(m).is_dir() and not _own_match(m, output))
         else:
             out.append(item)
     return out
@@ -150,9 +179,65 @@ def _hashes(paths: Sequence[str], threads: int = 8) -> list[str | None]:
             return file_hash(p)
         except OSError:
             return None
+        except LogFormatError:  # not a regular file: fitted again (an error row)
+            return None
 
     with ThreadPoolExecutor(max_workers=threads) as pool:
         return list(pool.map(one, paths))
+
+
+def _resume_plan(tasks: list[Task], output: str | os.PathLike, retry_errors: bool
+                 ) -> tuple[list[Task], list[dict[str, Any]]]:
+    """The tasks still to fit and the rows kept, keyed on (file as given, content hash):
+    two files of the same content are two logs, each with its own row."""
+    done = read_rows(output)
+    finished = {(r.get("file"), r["hash"]) for r in done
+                if r.get("hash") and (r.get("ok") is not None or not retry_errors)}
+    hashes = _hashes([t.path for t in tasks])
+    todo = [t for t, h in zip(tasks, hashes, strict=True)
+            if h is None or (t.file, h) not in finished]
+    redo = {t.file for t in todo}
+    kept = [r for r in done if r.get("file") not in redo]
+    log.info("resume: %d of %d logs already done, %d to fit", len(tasks) - len(todo),
+             len(tasks), len(todo))
+    return todo, kept
+
+
+@contextlib.contextmanager
+def _quiet_distributed() -> Iterator[None]:
+    """Silence distributed's loggers while a client that lost its scheduler closes (its
+    reconnection attempts log tracebacks; the batch reports the loss in one line)."""
+    loggers = [logging.getLogger(n) for n in list(logging.root.manager.loggerDict)
+               if n == "distributed" or n.startswith("distributed.")]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        for lg, lv in zip(loggers, levels, strict=True):
+            lg.setLevel(lv)
+
+
+def _stream(tasks: list[Task], options: FitOptions, client: Any, workers: int | None,
+            window: int | None) -> Iterator[dict[str, Any]]:
+    if client is not None:
+        return run_dask(tasks, options, client, window=window)
+    n = (os.cpu_count() or 1) if workers is None else int(workers)
+    if n < 1:
+        raise ParameterError(f"batch: workers must be >= 1, got {n}")
+    return (run_serial(tasks, options) if n == 1 or len(tasks) <= 1
+            else run_processes(tasks, options, min(n, len(tasks)), window=window))
+
+
+def _lost(exc: SchedulerLostError, where: str, done: int, total: int,
+          output: str | os.PathLike | None) -> SchedulerLostError:
+    kept = (f"the rows so far are in {output} and its journal; the same command with "
+            "--resume (resume=True) continues" if output is not None else
+            "no output table was given")
+    reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    return SchedulerLostError(f"the batch lost its Dask scheduler {where} after {done} of "
+                              f"{total} rows ({reason}); {kept}")
 
 
 def _finisher(limits: Limits | None, threshold: float) -> Callable[[pd.DataFrame], pd.DataFrame]:
@@ -180,6 +265,7 @@ def batch(
     on_row: Callable[[dict[str, Any]], None] | None = None,
     checkpoint_s: float = 30.0,
     window: int | None = None,
+    wait: bool = False,
     **fit_options: Any,
 ) -> pd.DataFrame:
     """Fit every log on its own; one row per log (schema in ``docs/batch.md``).
@@ -216,6 +302,11 @@ def batch(
         Seconds between rewrites of ``output`` while the batch runs.
     window : int, optional
         Most tasks in flight (default: 4 per local worker, 1000 on a cluster).
+    wait : bool
+        When another batch holds ``output``'s lock: wait for it to end (default: raise
+        :class:`~sysid.errors.OutputBusyError`). The lock (``fcntl.flock`` on
+        ``<output>.lock``) is held for the whole run and released by the kernel when
+        the process ends, however it ends.
 
     Returns
     -------
@@ -226,7 +317,14 @@ def batch(
     ------
     ParameterError
         Conflicting options (``client`` and ``scheduler``, ``resume`` without output,
-        a limits file that does not parse).
+        a limits file that does not parse); an output that is one of the inputs (by name
+        or by file: a symlink, a hard link), before any work.
+    OutputBusyError
+        Another batch writes ``output`` (its lock, ``<output>.lock``, is held) and
+        ``wait`` is False; the message names it (pid, host, since when).
+    SchedulerLostError
+        The Dask scheduler cannot be reached, or went away mid-run (the message says
+        after how many rows; the rows so far are kept, ``resume`` continues).
     """
     if client is not None and scheduler is not None:
         raise ParameterError("batch: give client or scheduler, not both")
@@ -240,21 +338,24 @@ def batch(
         limits = read_limits(limits)
     files = [str(p) for p in paths]
     tasks = [Task(i, os.path.abspath(f), f) for i, f in enumerate(files)]
-    kept: list[dict[str, Any]] = []
-    if resume:
-        done = read_rows(output)
-        skip = {r["hash"] for r in done
-                if r.get("hash") and (r.get("ok") is not None or not retry_errors)}
-        hashes = _hashes(files)
-        todo = [t for t, h in zip(tasks, hashes, strict=True) if h is None or h not in skip]
-        redo_hashes = {h for t, h in zip(tasks, hashes, strict=True) if h and h not in skip}
-        redo_files = {t.file for t in todo}
-        kept = [r for r in done
-                if not (r.get("hash") in redo_hashes
-                        or (not r.get("hash") and r.get("file") in redo_files))]
-        log.info("resume: %d of %d logs already done, %d to fit", len(tasks) - len(todo),
-                 len(tasks), len(todo))
-        tasks = todo
+    if output is None:
+        return _run(tasks, None, [], options, client, scheduler, workers, limits,
+                    outlier_threshold, progress, on_row, checkpoint_s, window)
+    check_not_an_input(files, output)
+    with OutputLock(output, wait=wait):
+        kept: list[dict[str, Any]] = []
+        if resume:
+            tasks, kept = _resume_plan(tasks, output, retry_errors)
+        return _run(tasks, output, kept, options, client, scheduler, workers, limits,
+                    outlier_threshold, progress, on_row, checkpoint_s, window, resume=resume)
+
+
+def _run(tasks: list[Task], output: str | os.PathLike | None, kept: list[dict[str, Any]],
+         options: FitOptions, client: Any, scheduler: str | None, workers: int | None,
+         limits: Limits | None, outlier_threshold: float, progress: bool | None,
+         on_row: Callable[[dict[str, Any]], None] | None, checkpoint_s: float,
+         window: int | None, *, resume: bool = False) -> pd.DataFrame:
+    """The batch proper (:func:`batch`, once the output is locked and the plan made)."""
     finish = _finisher(limits, outlier_threshold)
     store = (ResultStore(output, rows=kept, finish=finish, checkpoint_s=checkpoint_s,
                          fresh=not resume) if output is not None else None)
@@ -265,15 +366,12 @@ def batch(
         if scheduler is not None:
             from distributed import Client
 
-            client = own_client = Client(scheduler)
-        if client is not None:
-            stream = run_dask(tasks, options, client, window=window)
-        else:
-            n = (os.cpu_count() or 1) if workers is None else int(workers)
-            if n < 1:
-                raise ParameterError(f"batch: workers must be >= 1, got {n}")
-            stream = (run_serial(tasks, options) if n == 1 or len(tasks) <= 1
-                      else run_processes(tasks, options, min(n, len(tasks)), window=window))
+            try:
+                client = own_client = Client(scheduler)
+            except OSError as exc:
+                raise SchedulerLostError(f"batch: cannot reach the Dask scheduler "
+                                         f"{scheduler} ({exc})") from None
+        stream = _stream(tasks, options, client, workers, window)
         with _Bar(len(tasks), progress) as bar:
             try:
                 for row in stream:
@@ -283,6 +381,9 @@ def batch(
                     bar.row(row)
                     if on_row is not None:
                         on_row(row)
+            except SchedulerLostError as exc:
+                where = scheduler or getattr(getattr(client, "scheduler", None), "address", "")
+                raise _lost(exc, where, len(rows) - len(kept), len(tasks), output) from None
             finally:
                 close = getattr(stream, "close", None)
                 if close is not None:
@@ -290,7 +391,8 @@ def batch(
         complete = True
     finally:
         if own_client is not None:
-            own_client.close()
+            with _quiet_distributed():
+                own_client.close()
         if store is not None:
             table = store.close(complete=complete)
     if store is None:

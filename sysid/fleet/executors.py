@@ -17,6 +17,15 @@ mmap threshold at 128 KiB and returns memory to the system after nearly every nu
 temporary of a fit: measured on 2 cores, a fit took 0.81 s in such a worker against 0.43 s
 in this process, and 0.54 s once the worker's thresholds were raised (``mallopt``, see
 :func:`heap_friendly_malloc`). The Dask tasks raise them once per worker process.
+
+Local workers end with the batch, however it ends: each watches a pipe whose other end
+only the batch process holds (:func:`watch_parent`) and exits when it reads end-of-file,
+which the kernel delivers when the batch dies (SIGKILL included); the forkserver ends
+once its workers have. They ignore SIGINT (a Ctrl-C reaches the whole process group: the
+batch stops them, without a traceback from each). When the batch stops early (an
+exception, Ctrl-C, SIGTERM) the running fits are abandoned and the workers terminated.
+Dask workers belong to their cluster and stay; a lost scheduler raises
+:class:`~sysid.errors.SchedulerLostError` instead of making error rows of the rest.
 """
 
 from __future__ import annotations
@@ -26,16 +35,19 @@ import itertools
 import logging
 import multiprocessing
 import os
+import signal
 import sys
-from collections.abc import Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+import threading
+from collections.abc import Iterable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, CancelledError, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
+from sysid.errors import SchedulerLostError, WorkerDiedError
 from sysid.fleet.row import FitOptions, error_row, fit_one
 
 __all__ = ["Task", "fit_on_worker", "heap_friendly_malloc", "map_parts", "run_dask",
-           "run_processes",
-           "run_serial"]
+           "run_processes", "run_serial", "watch_parent"]
 
 log = logging.getLogger(__name__)
 
@@ -96,30 +108,125 @@ def _context() -> multiprocessing.context.BaseContext:
     return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
 
 
-def run_processes(tasks: Sequence[Task], options: FitOptions, workers: int, *,
-                  window: int | None = None) -> Iterator[dict[str, Any]]:
-    """Fit the logs in ``workers`` local processes (a ProcessPoolExecutor)."""
-    workers = max(1, int(workers))
-    window = max(workers, int(window) if window else 4 * workers)
-    it = iter(tasks)
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=_context())
+def _exit_at_eof(conn: Any) -> None:
+    try:
+        while True:
+            conn.recv_bytes()
+    except (EOFError, OSError):
+        os._exit(0)
+
+
+def watch_parent(conn: Any) -> None:
+    """The initializer of a local worker: exit (``os._exit``) once ``conn``, the read end
+    of a pipe whose write end only the batch holds, reads end-of-file (the batch ended,
+    however: a watchdog thread); ignore SIGINT (the batch handles Ctrl-C)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_exit_at_eof, args=(conn,), name="sysid-parent-watch",
+                     daemon=True).start()
+
+
+def _worker_pool(workers: int, ctx: Any) -> tuple[ProcessPoolExecutor, Any]:
+    """A process pool whose workers end with this process (:func:`watch_parent`)."""
+    reader, writer = ctx.Pipe(duplex=False)
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=watch_parent,
+                               initargs=(reader,))
+    return pool, writer
+
+
+def _stop_pool(pool: ProcessPoolExecutor, pending: Iterable[Any], finished: bool) -> None:
+    """Shut ``pool`` down: wait for its workers after a complete run; otherwise cancel
+    what is queued and terminate the workers (their fits are abandoned)."""
+    for fut in pending:
+        fut.cancel()
+    if finished:
+        pool.shutdown(wait=True, cancel_futures=True)
+        return
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        p.terminate()
+    for p in procs:
+        p.join(timeout=5)
+
+
+class _PoolBroken(Exception):
+    """A worker of the pool died (BrokenProcessPool): ``tasks`` were in flight."""
+
+    def __init__(self, tasks: list[Task]) -> None:
+        super().__init__(f"{len(tasks)} tasks in flight")
+        self.tasks = tasks
+
+
+def _pool_rows(it: Iterator[Task], options: FitOptions, workers: int, window: int
+               ) -> Iterator[dict[str, Any]]:
+    """The rows of one process pool over ``it``; raises :class:`_PoolBroken` with the
+    tasks in flight when a worker dies (the rest of ``it`` is left for the caller)."""
+    pool, lifeline = _worker_pool(workers, _context())
     pending: dict[Any, Task] = {}
+    finished = False
+
+    def submit(t: Task) -> None:
+        pending[pool.submit(fit_one, t.path, options, order=t.order, file=t.file)] = t
+
     try:
         for t in itertools.islice(it, window):
-            pending[pool.submit(fit_one, t.path, options, order=t.order, file=t.file)] = t
+            submit(t)
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            if any(isinstance(f.exception(), BrokenProcessPool) for f in done):
+                for f in [f for f in done if f.exception() is None]:
+                    yield f.result()
+                    pending.pop(f)
+                raise _PoolBroken(list(pending.values()))
             for fut in done:
                 t = pending.pop(fut)
                 exc = fut.exception()
                 yield (error_row(t.order, t.file, exc) if exc is not None else fut.result())
                 for nxt in itertools.islice(it, 1):
-                    pending[pool.submit(fit_one, nxt.path, options, order=nxt.order,
-                                        file=nxt.file)] = nxt
+                    try:
+                        submit(nxt)
+                    except BrokenProcessPool:
+                        raise _PoolBroken([*pending.values(), nxt]) from None
+        finished = True
     finally:
-        for fut in pending:
-            fut.cancel()
-        pool.shutdown(wait=True, cancel_futures=True)
+        _stop_pool(pool, pending, finished)
+        lifeline.close()
+
+
+def run_processes(tasks: Sequence[Task], options: FitOptions, workers: int, *,
+                  window: int | None = None) -> Iterator[dict[str, Any]]:
+    """Fit the logs in ``workers`` local processes (a ProcessPoolExecutor).
+
+    The workers end with this process however it ends (:func:`watch_parent`); when the
+    iteration stops early they are terminated. A worker that dies (killed, out of
+    memory, a crash) breaks the pool: the logs that were in flight are fitted again in a
+    new pool; those in flight at two deaths are then fitted each alone, and one that
+    kills its worker alone too is an error row (:class:`~sysid.errors.WorkerDiedError`).
+    """
+    workers = max(1, int(workers))
+    window = max(workers, int(window) if window else 4 * workers)
+    it: Iterator[Task] = iter(tasks)
+    strikes: dict[int, int] = {}
+    while True:
+        try:
+            yield from _pool_rows(it, options, workers, window)
+            return
+        except _PoolBroken as broken:
+            for t in broken.tasks:
+                strikes[t.order] = strikes.get(t.order, 0) + 1
+            again = [t for t in broken.tasks if strikes[t.order] == 1]
+            alone = [t for t in broken.tasks if strikes[t.order] > 1]
+            log.warning("a worker process died with %d logs in flight: %d fitted again, "
+                        "%d of them (in flight at an earlier death too) each alone",
+                        len(broken.tasks), len(again), len(alone))
+            for t in alone:  # the log that kills its worker is found, the others fitted
+                try:
+                    yield from _pool_rows(iter([t]), options, 1, 1)
+                except _PoolBroken:
+                    yield error_row(t.order, t.file, WorkerDiedError(
+                        f"{t.file}: the worker process fitting this log died (killed: out "
+                        "of memory, a signal, or a crash), also when it ran alone"))
+            it = itertools.chain(again, it)
 
 
 def run_dask(tasks: Sequence[Task], options: FitOptions, client: Any, *,
@@ -153,6 +260,9 @@ def run_dask(tasks: Sequence[Task], options: FitOptions, client: Any, *,
             t = by_key.pop(fut.key)
             try:
                 row = fut.result()
+            except CancelledError as exc:  # we cancel nothing while iterating: the client did
+                reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                raise SchedulerLostError(reason.rstrip(".")) from None
             except Exception as exc:  # noqa: BLE001 - KilledWorker, a lost task: an error row
                 row = error_row(t.order, t.file, exc)
             finally:
@@ -200,9 +310,10 @@ def map_parts(func: Any, args: Sequence[tuple], *, workers: int = 1, client: Any
             if progress is not None:
                 progress(k + 1, total)
         return results
-    with ProcessPoolExecutor(max_workers=min(int(workers), total),
-                             mp_context=_context()) as pool:
-        futs = {pool.submit(func, *a): k for k, a in enumerate(args)}
+    pool, lifeline = _worker_pool(min(int(workers), total), _context())
+    futs = {pool.submit(func, *a): k for k, a in enumerate(args)}
+    complete = False
+    try:
         pending = set(futs)
         while pending:
             finished, pending = wait(pending, return_when=FIRST_COMPLETED)
@@ -211,4 +322,8 @@ def map_parts(func: Any, args: Sequence[tuple], *, workers: int = 1, client: Any
                 done += 1
                 if progress is not None:
                     progress(done, total)
+        complete = True
+    finally:
+        _stop_pool(pool, {f: None for f in futs if not f.done()}, complete)
+        lifeline.close()
     return results

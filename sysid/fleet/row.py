@@ -92,15 +92,23 @@ class FitOptions:
 
 
 def file_hash(path: str | os.PathLike) -> str:
-    """SHA-256 (hex) of a file's content.
+    """SHA-256 (hex) of a file's content, read in chunks of 1 MiB (bounded memory, any
+    size); only a regular file is read (:func:`sysid.fleet.safety.open_regular`).
+
+    Raises
+    ------
+    NotARegularFileError
+        A FIFO, device, socket or directory (or a link to one): nothing is read from it.
 
     >>> import tempfile, pathlib
     >>> p = pathlib.Path(tempfile.mkdtemp()) / "x.bin"; _ = p.write_bytes(b"abc")
     >>> file_hash(p)[:16]
     'ba7816bf8f01cfea'
     """
+    from sysid.fleet.safety import open_regular
+
     h = hashlib.sha256()
-    with open(path, "rb") as f:
+    with open(open_regular(path), "rb", buffering=0) as f:
         while chunk := f.read(_CHUNK):
             h.update(chunk)
     return h.hexdigest()

@@ -18,6 +18,7 @@ import json
 import logging
 import math
 import os
+import re
 import time
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -28,9 +29,11 @@ import pandas as pd
 
 from sysid.errors import LogFormatError, ParameterError
 from sysid.fleet.row import COLUMNS, FIT_COLUMNS
+from sysid.fleet.safety import journal_path
 
-__all__ = ["ResultStore", "journal_path", "normalize", "read_raw_table", "read_rows",
-           "read_table", "table_format", "write_table"]
+__all__ = ["FORMULA_STARTS", "ResultStore", "journal_path", "normalize", "protect_cell",
+           "read_raw_table", "read_rows", "read_table", "table_format", "unprotect_cell",
+           "write_table"]
 
 log = logging.getLogger(__name__)
 
@@ -44,12 +47,6 @@ _TEXTS = ("warnings", "reasons", "failing", "outlier_params")
 def table_format(path: str | os.PathLike) -> str:
     """``"csv"`` for a ``.csv`` name, else ``"parquet"``."""
     return "csv" if Path(path).suffix.lower() == ".csv" else "parquet"
-
-
-def journal_path(output: str | os.PathLike) -> Path:
-    """The journal beside ``output``: ``<output>.partial.jsonl``."""
-    out = Path(output)
-    return out.with_name(out.name + ".partial.jsonl")
 
 
 def _tristate(v: Any) -> bool | None:
@@ -166,30 +163,92 @@ def normalize(table: pd.DataFrame, *, strict: bool = False) -> pd.DataFrame:
     return out
 
 
+#: A CSV text cell starting with one of these (after any ``'``) is a formula to a
+#: spreadsheet, unless it is a number (``-1``, ``+2.5e3``).
+FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
+_NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
+
+
+def _formula_like(text: str) -> bool:
+    """``text`` (its leading ``'`` taken away) starts as a spreadsheet formula."""
+    rest = text.lstrip("'")
+    return rest.startswith(FORMULA_STARTS) and _NUMBER.fullmatch(rest) is None
+
+
+def protect_cell(value: Any) -> Any:
+    """A CSV text cell a spreadsheet will not run: ``'`` before a cell that starts with
+    ``=``, ``+``, ``-`` (not a number), ``@``, a tab or a CR, and one more before such a
+    cell that already starts with ``'`` (so :func:`unprotect_cell` restores every text).
+
+    >>> [protect_cell(v) for v in ("=1+2.mcap", "@SUM(A1)", "'=x", "-1", "-x", "a", 1.5)]
+    ["'=1+2.mcap", "'@SUM(A1)", "''=x", '-1', "'-x", 'a', 1.5]
+    """
+    if isinstance(value, str) and _formula_like(value):
+        return "'" + value
+    return value
+
+
+def unprotect_cell(value: Any) -> Any:
+    """The text :func:`protect_cell` protected: exactly one ``'`` removed before a cell
+    that would start a formula.
+
+    >>> [unprotect_cell(v) for v in ("'=1+2.mcap", "''=x", "'-1", "'a")]
+    ['=1+2.mcap', "'=x", "'-1", "'a"]
+    """
+    if isinstance(value, str) and value.startswith("'") and _formula_like(value):
+        return value[1:]
+    return value
+
+
+def _protected(table: pd.DataFrame) -> pd.DataFrame:
+    out = table.copy()
+    for c in out.columns:
+        if out[c].dtype == object:
+            out[c] = out[c].map(protect_cell)
+    return out
+
+
+def _write_error(exc: OSError, what: Path, role: str) -> OSError:
+    """``exc`` naming the file the batch could not write (not a temporary's name)."""
+    return OSError(exc.errno, f"{exc.strerror or exc} (writing the batch {role})", str(what))
+
+
 def write_table(table: pd.DataFrame, path: str | os.PathLike) -> Path:
     """Write ``table`` atomically as Parquet (or CSV for a ``.csv`` name).
+
+    In a CSV, a text cell a spreadsheet would run as a formula gets a leading ``'``
+    (:func:`protect_cell`); :func:`read_table` removes it.
 
     Raises
     ------
     ParameterError
         Parquet requested but pyarrow is not installed (install ``steering-sysid[parquet]``
         or give a ``.csv`` name).
+    OSError
+        The table cannot be written (a full disk ...): the error names ``path``, which is
+        left as it was.
     """
     from sysid.io.atomic import atomic_path
 
     target = Path(path)
     fmt = table_format(target)
-    with atomic_path(target) as tmp:
-        if fmt == "csv":
-            table.to_csv(tmp, index=False)
-        else:
-            try:
-                import pyarrow  # noqa: F401
-            except ImportError:
-                raise ParameterError(
-                    f"{target}: writing Parquet needs pyarrow (pip install "
-                    "'steering-sysid[parquet]'), or give a .csv name") from None
-            table.to_parquet(tmp, index=False)
+    if fmt == "parquet":
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError:
+            raise ParameterError(
+                f"{target}: writing Parquet needs pyarrow (pip install "
+                "'steering-sysid[parquet]'), or give a .csv name") from None
+    try:
+        with atomic_path(target) as tmp:
+            if fmt == "csv":
+                # CRLF rows: a cell holding a CR or LF is then quoted (with "\n" rows the
+                # csv writer leaves a bare CR unquoted, and every reader splits the row there)
+                _protected(table).to_csv(tmp, index=False, lineterminator="\r\n")
+            else:
+                table.to_parquet(tmp, index=False)
+    except OSError as exc:
+        raise _write_error(exc, target, "table") from exc
     return target
 
 
@@ -197,7 +256,8 @@ def read_raw_table(path: str | os.PathLike) -> pd.DataFrame:
     """The columns of a table file as stored (Parquet, or CSV for a ``.csv`` name), before
     :func:`normalize`: the one reader of batch tables.
 
-    A CSV's text columns are read as text (an empty cell ""), its other columns of the
+    A CSV's text columns are read as text (an empty cell ""; the ``'`` that
+    :func:`write_table` put before a formula-like cell removed), its other columns of the
     schema with an empty cell as NaN.
 
     Raises
@@ -213,9 +273,13 @@ def read_raw_table(path: str | os.PathLike) -> pd.DataFrame:
     kind = table_format(p)
     try:
         if kind == "csv":
-            return pd.read_csv(p, dtype={c: object for c in (*_STRINGS, *_BOOL_OR_NONE)},
-                               keep_default_na=False, na_values={
-                                   c: [""] for c in FIT_COLUMNS if c not in _STRINGS})
+            raw = pd.read_csv(p, dtype={c: object for c in (*_STRINGS, *_BOOL_OR_NONE)},
+                              keep_default_na=False, na_values={
+                                  c: [""] for c in FIT_COLUMNS if c not in _STRINGS})
+            for c in raw.columns:
+                if raw[c].dtype == object:
+                    raw[c] = raw[c].map(unprotect_cell)
+            return raw
         return pd.read_parquet(p)
     except ImportError as exc:
         raise ParameterError(f"{p}: reading parquet needs pyarrow ({exc})") from None
@@ -251,14 +315,18 @@ def _json_value(v: Any) -> Any:
 
 def _read_journal(path: Path) -> list[dict[str, Any]]:
     rows = []
-    with open(path, encoding="utf-8") as f:
+    with open(path, encoding="utf-8", errors="replace") as f:  # a cut line may end mid-character
         for n, line in enumerate(f, 1):
             line = line.strip()
             if not line:
                 continue
             try:
-                rows.append(json.loads(line))
+                row = json.loads(line)
             except json.JSONDecodeError:  # the last line of a killed run may be cut short
+                row = None
+            if isinstance(row, dict):
+                rows.append(row)
+            else:
                 log.warning("%s: line %d is incomplete, skipped", path, n)
     return rows
 
@@ -301,16 +369,36 @@ class ResultStore:
         self.output.parent.mkdir(parents=True, exist_ok=True)
         if fresh and self.journal.exists():
             self.journal.unlink()
-        self._file = open(self.journal, "a", encoding="utf-8")  # noqa: SIM115 - closed by close()
+        self._file = open(self.journal, "a+b")  # noqa: SIM115 - closed by close()
         self._dirty = False
+        self._end_line()
+
+    def _end_line(self) -> None:
+        """A journal cut inside its last line (a crash) gets a newline before the first
+        append, so the cut line stays one line of its own (skipped on reading)."""
+        size = self._file.seek(0, os.SEEK_END)
+        if size:
+            self._file.seek(size - 1)
+            last = self._file.read(1)
+            self._file.seek(0, os.SEEK_END)
+            if last != b"\n":
+                self._write(b"\n")
+
+    def _write(self, data: bytes) -> None:
+        try:
+            self._file.write(data)
+            self._file.flush()
+            os.fsync(self._file.fileno())
+        except OSError as exc:
+            raise _write_error(exc, self.journal, "journal") from exc
 
     def add(self, row: Mapping[str, Any]) -> None:
         """Append ``row`` to the journal (durably) and to the rows in memory."""
         row = {c: _json_value(row.get(c)) for c in FIT_COLUMNS}
-        self._file.write(json.dumps(row, allow_nan=True) + "\n")
-        self._file.flush()
-        os.fsync(self._file.fileno())
+        # in memory first: a signal handled as the fsync returns (SIGTERM, Ctrl-C) must not
+        # leave a journal row that the table written on the way out lacks
         self.rows.append(row)
+        self._write((json.dumps(row, allow_nan=True) + "\n").encode("utf-8"))
         self._dirty = True
         if time.monotonic() - self._last >= self.checkpoint_s:
             self.checkpoint()
