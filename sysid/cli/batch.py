@@ -47,7 +47,7 @@ start; the kernel releases it when the batch ends, however it ends). A second ba
 the same -o exits 2 with one line naming the running one; --wait queues it behind.
 
 Stopping: Ctrl-C (exit 130) and SIGTERM (exit 143) write the table of the rows so far,
-keep the journal and say so in one line; --resume continues. Local workers end with
+keep the journal and print one line; --resume continues. Local workers end with
 the batch, also when it is killed (SIGKILL); the workers of a --scheduler cluster stay.
 A lost Dask scheduler ends the batch (exit 2) with the count of rows done.
 

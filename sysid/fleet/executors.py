@@ -125,12 +125,24 @@ def watch_parent(conn: Any) -> None:
                      daemon=True).start()
 
 
-def _worker_pool(workers: int, ctx: Any) -> tuple[ProcessPoolExecutor, Any]:
+class _Lifeline:
+    """The pipe of :func:`watch_parent`: its read end goes to each worker, its write end
+    stays here (closed with :meth:`close`, or by the kernel when this process dies)."""
+
+    def __init__(self, ctx: Any) -> None:
+        self.reader, self.writer = ctx.Pipe(duplex=False)
+
+    def close(self) -> None:
+        self.writer.close()
+        self.reader.close()
+
+
+def _worker_pool(workers: int, ctx: Any) -> tuple[ProcessPoolExecutor, _Lifeline]:
     """A process pool whose workers end with this process (:func:`watch_parent`)."""
-    reader, writer = ctx.Pipe(duplex=False)
+    lifeline = _Lifeline(ctx)
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=watch_parent,
-                               initargs=(reader,))
-    return pool, writer
+                               initargs=(lifeline.reader,))
+    return pool, lifeline
 
 
 def _stop_pool(pool: ProcessPoolExecutor, pending: Iterable[Any], finished: bool) -> None:
@@ -140,6 +152,10 @@ def _stop_pool(pool: ProcessPoolExecutor, pending: Iterable[Any], finished: bool
         fut.cancel()
     if finished:
         pool.shutdown(wait=True, cancel_futures=True)
+        return
+    terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
+    if terminate is not None:
+        terminate()
         return
     procs = list((getattr(pool, "_processes", None) or {}).values())
     pool.shutdown(wait=False, cancel_futures=True)

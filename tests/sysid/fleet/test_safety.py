@@ -134,6 +134,7 @@ def test_a_glob_matching_a_log_named_as_the_output_is_refused(tmp_path, capsys):
 
 
 # -- 5. regular files only; hashing in bounded memory -----------------------------------------
+@pytest.mark.slow
 def test_fifo_device_and_socket_are_error_rows_and_the_rest_is_fitted(tmp_path):
     d = tmp_path / "in"
     d.mkdir()
