@@ -224,3 +224,41 @@ def test_a_local_worker_killed_mid_batch_costs_no_row(fleet, tmp_path):
     assert table["order"].tolist() == list(range(N))
     assert table["error_type"].isna().all(), table["error"].dropna().tolist()
     assert table["ok"].notna().all()
+
+
+@pytest.mark.slow
+def test_a_log_that_kills_its_worker_every_time_is_one_error_row(fleet, tmp_path):
+    """A watchdog here SIGKILLs any worker that opens one given log (as a log that makes
+    its worker run out of memory would): that log becomes a WorkerDiedError row once it
+    has killed a worker fitting it alone; every other log gets its fitted row."""
+    import threading
+
+    paths = sorted(str(p) for p in fleet.glob("*.mcap"))[:5]
+    culprit = paths[2]
+    me = psutil.Process()
+    stop = threading.Event()
+    kills = []
+
+    def watchdog():
+        while not stop.is_set():
+            for p in me.children(recursive=True):
+                with contextlib.suppress(psutil.Error):
+                    if any(f.path == culprit for f in p.open_files()):
+                        p.kill()
+                        kills.append(p.pid)
+            time.sleep(0.002)
+
+    thread = threading.Thread(target=watchdog, daemon=True)
+    thread.start()
+    try:
+        table = sysid.batch(paths, tmp_path / "c.parquet", workers=2, progress=False)
+    finally:
+        stop.set()
+        thread.join()
+    assert len(kills) >= 3  # in the pool, in the pool again, alone
+    rows = table.set_index("file")
+    assert rows.loc[culprit, "error_type"] == "WorkerDiedError"
+    assert "died" in rows.loc[culprit, "error"]
+    others = rows.drop(index=culprit)
+    assert others["error_type"].isna().all() and others["ok"].notna().all()
+    assert len(table) == len(paths)
