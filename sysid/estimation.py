@@ -83,6 +83,7 @@ from sysid.identification.routes import (
     controller_pair,
     indirect_fit_data,
 )
+from sysid.io.messages import names_truncation_first
 from sysid.recording import Recording
 from sysid.system.presets import parameters_for
 
@@ -807,6 +808,7 @@ def _in_band(h: frf.FRF, band: tuple[float, float] | None, source: str) -> frf.F
         raise FitError(f"{source}: no frequency of the FRF lies in the band {band} Hz") from None
 
 
+@names_truncation_first
 def estimate(
     recording: Recording,
     *,

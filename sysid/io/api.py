@@ -11,8 +11,9 @@ from typing import Any
 import pandas as pd
 
 from sysid.errors import LogFormatError, ParameterError, SignalMapError, SysidError
+from sysid.io.limits import InflateLimit, inflate_limit
 from sysid.io.mcap_load import mark_pool_worker
-from sysid.io.messages import plain
+from sysid.io.messages import after_truncation, plain, truncation_note
 from sysid.io.raw import UNIT_TO_SI, RawLog, parse_project_metadata
 from sysid.io.signal_map import SignalMap, parse_signal_map, unit_of
 from sysid.io.timebase import build_grid, clean_channel
@@ -74,23 +75,24 @@ def detect_format(path: str | os.PathLike) -> str:
     return "csv"
 
 
-def _read_raw(path: str, fmt: str, smap: SignalMap, time_source: str) -> RawLog:
+def _read_raw(path: str, fmt: str, smap: SignalMap, time_source: str,
+              limit: InflateLimit) -> RawLog:
     if fmt == "mcap":
         from sysid.io.mcap_load import read_mcap
 
-        return read_mcap(path, smap, time_source)
+        return read_mcap(path, smap, time_source, limit)
     if fmt in ("csv", "parquet"):
         from sysid.io.tabular import read_table
 
-        return read_table(path, smap, fmt)
+        return read_table(path, smap, fmt, limit)
     if fmt in ("mat", "mat73"):
         from sysid.io.matlab import read_mat
 
-        return read_mat(path, smap, fmt)
+        return read_mat(path, smap, fmt, limit)
     if fmt == "mdf":
         from sysid.io.mdf import read_mdf
 
-        return read_mdf(path, smap)
+        return read_mdf(path, smap, limit)
     raise LogFormatError(f"{path}: unsupported format {fmt!r}")
 
 
@@ -124,7 +126,8 @@ def _to_si(raw: RawLog, smap: SignalMap, units_md: dict, where: str, warnings: l
 
 
 def load(path: str | os.PathLike, signals: Any = None, *, rate_hz: float | None = None,
-         time_source: str = "log_time") -> Recording:
+         time_source: str = "log_time", max_inflate_bytes: int | str | None = None
+         ) -> Recording:
     """Load a log file into a :class:`~sysid.recording.Recording`.
 
     Parameters
@@ -141,6 +144,11 @@ def load(path: str | os.PathLike, signals: Any = None, *, rate_hz: float | None 
         share one uniform clock; values and stamps then pass through exactly).
     time_source : {"log_time", "publish_time", "header"}
         MCAP stamp to use; ``time``/``fs`` in the signal map take precedence for other formats.
+    max_inflate_bytes : int or str, optional
+        Most bytes any part of the file (MCAP chunk, MAT variable, HDF5 dataset, Parquet
+        column chunk, MDF4 data block) and the whole file may inflate to, e.g. ``"2G"``.
+        Default: the environment variable ``SYSID_MAX_INFLATE``, else
+        ``max(64 x file size, 256 MiB)`` (:mod:`sysid.io.limits`).
 
     Returns
     -------
@@ -153,7 +161,10 @@ def load(path: str | os.PathLike, signals: Any = None, *, rate_hz: float | None 
     ------
     LogFormatError
         Empty, truncated beyond recovery, corrupt or unknown file; NaN values; constant or
-        non-monotonic time; signals that never overlap.
+        non-monotonic time; signals that never overlap; a part that declares or inflates to
+        more than the inflate limit; an HDF5 dataset stored outside the file (external
+        storage, external link, virtual dataset).  After the recovery of a truncated file,
+        every error names the truncation first.
     MissingSignalError
         A mapped topic, field, column or variable is absent (the message lists what exists).
     SignalMapError
@@ -185,8 +196,9 @@ def load(path: str | os.PathLike, signals: Any = None, *, rate_hz: float | None 
     if fmt != "mcap" and time_source != "log_time":
         raise SignalMapError(f"{path}: time_source={time_source!r} applies to MCAP files; "
                              f"for {fmt} name the time column with time = ... in the map")
+    limit = inflate_limit(path, max_inflate_bytes)
     try:
-        raw = _read_raw(path, fmt, smap, time_source)
+        raw = _read_raw(path, fmt, smap, time_source, limit)
     except SysidError:
         raise
     except (MemoryError, RecursionError) as exc:
@@ -196,8 +208,20 @@ def load(path: str | os.PathLike, signals: Any = None, *, rate_hz: float | None 
             UnicodeDecodeError, AttributeError, RuntimeError) as exc:
         # parsers of the container formats raise these on corrupt bytes
         raise LogFormatError(f"{path}: corrupt or unreadable {fmt} file "
-                             f"({type(exc).__name__}: {exc})") from None
-    return assemble(path, raw, smap, rate_hz)
+                             f"({_one_line(exc)})") from None
+    try:
+        return assemble(path, raw, smap, rate_hz)
+    except SysidError as exc:
+        new = after_truncation(exc, path, truncation_note(raw.warnings, path))
+        if new is exc:
+            raise
+        raise new from None
+
+
+def _one_line(exc: BaseException, limit: int = 300) -> str:
+    """``Type: message`` of a library's exception on one line, at most ``limit`` long."""
+    text = " ".join(f"{type(exc).__name__}: {exc}".split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 def assemble(path: str, raw: RawLog, smap: SignalMap, rate_hz: float | None) -> Recording:
@@ -248,13 +272,15 @@ def _total_bytes(paths) -> int:
 
 
 def _load_one(args):
-    path, signals, rate_hz, time_source = args
-    return load(path, signals, rate_hz=rate_hz, time_source=time_source)
+    path, signals, rate_hz, time_source, max_inflate_bytes = args
+    return load(path, signals, rate_hz=rate_hz, time_source=time_source,
+                max_inflate_bytes=max_inflate_bytes)
 
 
 def load_many(paths: Sequence[str | os.PathLike], signals: Any = None, *,
               rate_hz: float | None = None, time_source: str = "log_time",
-              max_workers: int | None = None, progress: bool | None = None) -> list[Recording]:
+              max_workers: int | None = None, progress: bool | None = None,
+              max_inflate_bytes: int | str | None = None) -> list[Recording]:
     """Load several files with one progress bar (stderr, terminals only).
 
     Files are read in worker processes when there are several files, more than one CPU and at
@@ -264,7 +290,7 @@ def load_many(paths: Sequence[str | os.PathLike], signals: Any = None, *,
     Parameters
     ----------
     paths : sequence of paths
-    signals, rate_hz, time_source
+    signals, rate_hz, time_source, max_inflate_bytes
         As for :func:`load`, applied to every file.
     max_workers : int, optional
         Worker processes (default: CPUs, at most the number of files, 1 for small inputs;
@@ -282,7 +308,7 @@ def load_many(paths: Sequence[str | os.PathLike], signals: Any = None, *,
     """
     paths = [os.fspath(p) for p in paths]
     smap = parse_signal_map(signals)  # fail early, once
-    jobs = [(p, smap, rate_hz, time_source) for p in paths]
+    jobs = [(p, smap, rate_hz, time_source, max_inflate_bytes) for p in paths]
     workers = max_workers or min(len(paths), os.cpu_count() or 1)
     if max_workers is None and _total_bytes(paths) < PARALLEL_MIN_TOTAL_BYTES:
         workers = 1  # worker start-up and pickling back would cost more than they save

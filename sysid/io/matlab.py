@@ -8,6 +8,8 @@ import re
 import numpy as np
 
 from sysid.errors import LogFormatError, MissingSignalError, SignalMapError
+from sysid.io.limits import Budget, InflateLimit, inflate_limit
+from sysid.io.mat_bounds import check_hdf5, check_mat5, dataset_bytes, dataset_part
 from sysid.io.raw import (
     DEFAULT_TIME_NAMES,
     RawLog,
@@ -33,9 +35,10 @@ def _split(source: str, where: str) -> tuple[list[str], int | None]:
 
 
 class _V5:
-    def __init__(self, path: str) -> None:
+    def __init__(self, path: str, budget: Budget) -> None:
         import scipy.io
 
+        check_mat5(path, budget)
         try:
             self.vars = scipy.io.loadmat(path, simplify_cells=True)
         except (ValueError, TypeError, OSError, NotImplementedError, KeyError) as exc:
@@ -52,13 +55,20 @@ class _V5:
 
 
 class _V73:
-    def __init__(self, path: str) -> None:
+    def __init__(self, path: str, budget: Budget) -> None:
         import h5py
 
         try:
             self.f = h5py.File(path, "r")
         except OSError as exc:
             raise LogFormatError(f"{path}: not a readable MAT v7.3 / HDF5 file ({exc})") from None
+        self.budget = budget
+        self.counted: set[str] = set()
+        try:
+            check_hdf5(self.f, budget)
+        except BaseException:
+            self.f.close()
+            raise
         self.names = sorted(k for k in self.f.keys() if not k.startswith("#"))
 
     def get(self, parts: list[str]):
@@ -71,11 +81,15 @@ class _V73:
             obj = obj[p]
         if not isinstance(obj, h5py.Dataset):
             return None
+        if obj.name not in self.counted:  # the file's total: what is read, once each
+            self.counted.add(obj.name)
+            self.budget.add_bytes(dataset_part(obj.name, obj), dataset_bytes(obj))
         # HDF5 stores MATLAB's column-major arrays with reversed dimensions
         return np.asarray(obj[()]).T
 
 
-def read_mat(path: str | os.PathLike, smap: SignalMap, fmt: str) -> RawLog:
+def read_mat(path: str | os.PathLike, smap: SignalMap, fmt: str,
+             limit: InflateLimit | None = None) -> RawLog:
     """Read the mapped variables of a .mat file.
 
     Sources are variable names, ``var[i]`` for a row (or column) of a matrix, or
@@ -87,10 +101,14 @@ def read_mat(path: str | os.PathLike, smap: SignalMap, fmt: str) -> RawLog:
     MissingSignalError
         Variable absent (lists the variables present).
     LogFormatError
-        Unreadable file, non-numeric or mismatched variables, no time base.
+        Unreadable file, non-numeric or mismatched variables, no time base; a variable or
+        dataset over the inflate limit (``limit``, default
+        :func:`sysid.io.limits.inflate_limit`), checked before it is inflated; an HDF5
+        external link, external storage or virtual dataset (see :mod:`sysid.io.mat_bounds`).
     """
     path = os.fspath(path)
-    mat = _V73(path) if fmt == "mat73" else _V5(path)
+    budget = Budget(limit if limit is not None else inflate_limit(path))
+    mat = _V73(path, budget) if fmt == "mat73" else _V5(path, budget)
     listing = ", ".join(mat.names[:60])
     try:
         found = []

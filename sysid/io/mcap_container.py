@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sysid.errors import LogFormatError
+from sysid.io.limits import Budget, InflateLimit, inflate_limit
 
 __all__ = ["Batch", "ChannelInfo", "McapContents", "read_mcap_contents", "summary_is_complete"]
 
@@ -45,8 +46,10 @@ OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 
 OP_MESSAGE_INDEX, OP_METADATA, OP_DATA_END = 7, 0x0C, 0x0F
 #: Message record: opcode(1) length(8) channel(2) sequence(4) log_time(8) publish_time(8) data
 MSG_HEADER = 1 + 8 + 2 + 4 + 8 + 8
-#: Refuse chunks claiming more than this when decompressed (corrupt length fields).
+#: Refuse chunks claiming more than this when decompressed, whatever the inflate limit.
 MAX_CHUNK_BYTES = 1 << 32
+#: Chunks declaring more than this are inflated one at a time (no prefetch thread).
+PREFETCH_MAX_CHUNK_BYTES = 64 << 20
 
 
 @dataclass(frozen=True)
@@ -78,6 +81,8 @@ class McapContents:
     metadata: dict[str, dict[str, str]]
     warnings: list[str] = field(default_factory=list)
     counts: dict[int, int] = field(default_factory=dict)
+    #: the data section ends early: where, and what was recovered (None: complete file)
+    truncation: str | None = None
 
 
 def unaligned(buf: np.ndarray, dtype: str) -> np.ndarray:
@@ -242,8 +247,13 @@ def _prefetch(func, items, depth: int = 2):
 
 class _Reader:
     def __init__(self, path: str, wanted_topics: set[str] | None, on_batch,
-                 part: tuple[float, float] | None = None) -> None:
+                 part: tuple[float, float] | None = None,
+                 limit: InflateLimit | None = None) -> None:
         self.path = path
+        self.budget = Budget(limit if limit is not None else inflate_limit(path))
+        #: set when the data section ends in an incomplete record (see :attr:`truncation`)
+        self.truncation: str | None = None
+        self.no_footer = False
         self.part = part
         self.wanted_topics = wanted_topics
         self.on_batch = on_batch
@@ -256,7 +266,9 @@ class _Reader:
 
     # -- helpers -------------------------------------------------------------
     def err(self, msg: str) -> LogFormatError:
-        return LogFormatError(f"{self.path}: {msg}")
+        """The error ``msg``; after a truncation, the truncation is named first."""
+        first = f"{self.truncation}; after that: " if self.truncation else ""
+        return LogFormatError(f"{self.path}: {first}{msg}")
 
     def warn(self, msg: str) -> None:
         msg = f"{self.path}: {msg}"
@@ -310,32 +322,15 @@ class _Reader:
         if rpos + rlen > end:
             raise self.err(f"chunk at byte {pos}: records run past the record "
                            f"({rlen} bytes declared)")
+        if compression not in ("", "lz4", "zstd"):
+            raise self.err(f"chunk at byte {pos}: unknown compression {compression!r}; "
+                           f"expected '', 'lz4' or 'zstd'")
+        self.budget.add_bytes(f"chunk at byte {pos} ({compression or 'uncompressed'})", usize)
         if usize > MAX_CHUNK_BYTES:
             raise self.err(f"chunk at byte {pos} claims {usize} uncompressed bytes")
         raw = fa[rpos:rpos + rlen]
         try:
-            if compression == "":
-                out = raw.copy()
-            elif compression == "lz4":
-                import lz4.frame
-
-                out = np.frombuffer(lz4.frame.decompress(raw.tobytes()), dtype=np.uint8)
-            elif compression == "zstd":
-                import zstandard
-
-                frame = raw.tobytes()
-                # one-shot (2-3x faster than streaming), after checking the frame's own size
-                # field against the chunk header so a corrupt one cannot make us allocate
-                declared = zstandard.frame_content_size(frame)
-                if declared not in (-1, usize):
-                    raise self.err(f"chunk at byte {pos}: zstd frame holds {declared} bytes, "
-                                   f"chunk header says {usize}")
-                data = zstandard.ZstdDecompressor().decompress(
-                    frame, max_output_size=max(int(usize), 1))
-                out = np.frombuffer(data, dtype=np.uint8)
-            else:
-                raise self.err(f"chunk at byte {pos}: unknown compression {compression!r}; "
-                               f"expected '', 'lz4' or 'zstd'")
+            out = self.inflate(raw, compression, int(usize), pos)
         except LogFormatError:
             raise
         except Exception as exc:  # lz4/zstd raise their own (RuntimeError, ZstdError)
@@ -347,6 +342,47 @@ class _Reader:
         if crc and zlib.crc32(out) != crc:
             raise self.err(f"chunk at byte {pos}: CRC mismatch (corrupt data)")
         return out, start_t
+
+    def inflate(self, raw: np.ndarray, compression: str, usize: int, pos: int) -> np.ndarray:
+        """The chunk's records, inflated to at most ``usize`` bytes (its header's size).
+
+        Nothing larger than ``usize`` is ever allocated: lz4 inflates through
+        ``LZ4FrameDecompressor.decompress(max_length=usize)`` and a frame with more to give
+        is refused; a zstd frame's own size field must equal ``usize`` (or be absent, then
+        ``usize`` bounds the output buffer).
+        """
+        if compression == "":
+            return raw.copy()
+        if compression == "lz4":
+            import lz4.frame
+
+            d = lz4.frame.LZ4FrameDecompressor()
+            data = d.decompress(raw.tobytes(), max_length=max(usize, 1))
+            if not d.eof and len(data) >= usize and d.decompress(b"", max_length=1):
+                raise self.err(f"chunk at byte {pos} (lz4) inflates past the {usize} bytes "
+                               f"its header declares; refused")
+            return np.frombuffer(data, dtype=np.uint8)
+        if compression == "zstd":
+            import zstandard
+
+            frame = raw.tobytes()
+            # one-shot (2-3x faster than streaming), after checking the frame's own size
+            # field against the chunk header so a corrupt one cannot make us allocate
+            declared = zstandard.frame_content_size(frame)
+            if declared not in (-1, usize):
+                raise self.err(f"chunk at byte {pos}: zstd frame holds {declared} bytes, "
+                               f"chunk header says {usize}")
+            try:
+                data = zstandard.ZstdDecompressor().decompress(
+                    frame, max_output_size=max(usize, 1))
+            except zstandard.ZstdError as exc:
+                if declared != -1:
+                    raise
+                raise self.err(f"chunk at byte {pos} (zstd) does not inflate within the "
+                               f"{usize} bytes its header declares ({exc}); refused") from None
+            return np.frombuffer(data, dtype=np.uint8)
+        raise self.err(f"chunk at byte {pos}: unknown compression {compression!r}; "
+                       f"expected '', 'lz4' or 'zstd'")
 
     def scan_chunk_records(self, recs: np.ndarray, where: int) -> None:
         """Record-by-record pass over a decompressed chunk (no usable message index)."""
@@ -423,6 +459,7 @@ class _Reader:
                           f"scanning the data section")
                 summary = None
         else:
+            self.no_footer = True
             self.warn("no footer (file truncated or still being written); scanning the data "
                       "section and recovering every complete chunk")
         if summary is not None and summary.chunk_indexes and summary_is_complete(summary):
@@ -452,8 +489,10 @@ class _Reader:
             (length,) = struct.unpack_from("<Q", fa, pos + 1)
             return self.decompress_chunk(fa, pos, min(pos + 9 + length, fa.size))
 
-        # two processes already keep both cores busy: no prefetch thread then
-        depth = 0 if self.part is not None else 2
+        # two processes already keep both cores busy: no prefetch thread then; nor for big
+        # chunks, so that at most one inflated chunk is alive at a time
+        big = any(ci.uncompressed_size > PREFETCH_MAX_CHUNK_BYTES for ci in todo)
+        depth = 0 if self.part is not None or big else 2
         for ci, (recs, _) in zip(todo, _prefetch(fetch, todo, depth), strict=True):
             has_index = bool(ci.message_index_offsets)
             pos = ci.chunk_start_offset
@@ -510,6 +549,9 @@ class _Reader:
                         raise self.err("data section CRC mismatch (corrupt data)")
             ops, offs = ops[:k], offs[:k]
             trunc = None
+        elif self.no_footer or trunc is not None:
+            kept = size if trunc is None else trunc
+            self.truncation = f"truncated at byte {size} (complete records end at byte {kept})"
         if ops.size == 0 or ops[0] != OP_HEADER:
             raise self.err("first record is not an MCAP Header")
         n_chunks = 0
@@ -520,7 +562,9 @@ class _Reader:
             (length,) = struct.unpack_from("<Q", fa, o + 1)
             return self.decompress_chunk(fa, o, o + 9 + length)
 
-        chunks = _prefetch(fetch, chunk_at)
+        big = any(o + 33 <= fa.size and struct.unpack_from("<Q", fa, o + 25)[0]
+                  > PREFETCH_MAX_CHUNK_BYTES for o in chunk_at)
+        chunks = _prefetch(fetch, chunk_at, 0 if big else 2)
         for op, o in zip(ops.tolist(), offs.tolist(), strict=True):
             if op in (OP_SCHEMA, OP_CHANNEL, OP_METADATA):
                 (length,) = struct.unpack_from("<Q", fa, o + 1)
@@ -532,31 +576,38 @@ class _Reader:
         top = offs[ops == OP_MESSAGE]
         if top.size:
             self.add_messages(fa, top)
-        if trunc is not None:
-            self.warn(f"truncated at byte {size}: recovered {n_chunks} complete chunks and "
-                      f"{top.size} top-level messages from the first {trunc} bytes "
-                      f"({100.0 * trunc / size:.1f} %); {size - trunc} trailing bytes of an "
-                      f"incomplete record dropped")
+        if self.truncation is not None:
+            kept = size if trunc is None else trunc
+            self.truncation = (f"truncated at byte {size} (recovered {n_chunks} complete chunks "
+                               f"and {top.size} top-level messages from the first {kept} "
+                               f"bytes, {100.0 * kept / size:.1f} %)")
+            self.warn(f"{self.truncation}; " + (
+                f"{size - trunc} trailing bytes of an incomplete record dropped"
+                if trunc is not None else "the file ends at a record boundary, without the "
+                                          "rest of its data section"))
 
     def contents(self) -> McapContents:
         channels = {cid: self.info(cid) for cid in self.raw_channels}
         return McapContents(channels, self.has_messages, self.metadata, self.warnings,
-                            self.counts)
+                            self.counts, self.truncation)
 
 
 def read_mcap_contents(path: str | os.PathLike, topics: set[str] | None,
-                       on_batch, part: tuple[float, float] | None = None) -> McapContents:
+                       on_batch, part: tuple[float, float] | None = None,
+                       limit: InflateLimit | None = None) -> McapContents:
     """Read channels and metadata; hand the messages on ``topics`` (None: all) to ``on_batch``.
 
     ``on_batch(channel_info, batch)`` is called once per chunk and wanted channel, in file
     order, while the chunk's buffer is alive; nothing is kept after the call, so memory stays
     at one decompressed chunk plus what the callback keeps.  ``part=(lo, hi)`` hands over only
     the chunks in that fraction of the data (by uncompressed size; files with a chunk index;
-    otherwise the part starting at 0 gets everything and the others nothing).
+    otherwise the part starting at 0 gets everything and the others nothing).  ``limit``
+    (default: :func:`sysid.io.limits.inflate_limit` of the file) bounds every chunk's
+    uncompressed size and their total, checked before a chunk is inflated.
 
     Raises
     ------
     LogFormatError
         Empty, not MCAP, corrupt beyond the last complete chunk.
     """
-    return _Reader(os.fspath(path), topics, on_batch, part).read()
+    return _Reader(os.fspath(path), topics, on_batch, part, limit).read()

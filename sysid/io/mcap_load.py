@@ -14,9 +14,11 @@ import os
 
 import numpy as np
 
-from sysid.errors import LogFormatError, MissingSignalError, SignalMapError
+from sysid.errors import LogFormatError, MissingSignalError, SignalMapError, SysidError
+from sysid.io.limits import Budget, InflateLimit, inflate_limit
 from sysid.io.mcap_container import read_mcap_contents
 from sysid.io.mcap_decode import SUPPORTED_ENCODINGS, decode_channel, first_message, has_field
+from sysid.io.messages import after_truncation
 from sysid.io.raw import METADATA_NAME, RawLog, RawSignal
 from sysid.io.signal_map import SignalMap, SignalSpec
 
@@ -45,8 +47,10 @@ def _wanted_topics(smap: SignalMap) -> set[str]:
 class _Collector:
     """Resolves each channel against the map at its first batch and decodes batch by batch."""
 
-    def __init__(self, path: str, smap: SignalMap, time_source: str) -> None:
+    def __init__(self, path: str, smap: SignalMap, time_source: str,
+                 limit: InflateLimit | None = None) -> None:
         self.path = path
+        self.budget = Budget(limit if limit is not None else inflate_limit(path))
         self.smap = smap
         self.time_source = time_source
         self.plans: dict[int, list[SignalSpec]] = {}
@@ -93,6 +97,7 @@ class _Collector:
         fields = list(dict.fromkeys(s.field for s in specs))
         t, cols, fast = decode_channel(info, [batch], fields, time_source=self.time_source,
                                        where=f"{self.path}: topic {info.topic!r}")
+        self.budget.add_samples(f"topic {info.topic!r}", t.size * (1 + len(fields)))
         self.t.setdefault(cid, []).append(t)
         store = self.cols.setdefault(cid, {f: [] for f in fields})
         for f in fields:
@@ -132,7 +137,7 @@ def can_split(path: str) -> bool:
             and not _IN_WORKER_POOL)
 
 
-def _read_collect(path: str, smap: SignalMap, time_source: str):
+def _read_collect(path: str, smap: SignalMap, time_source: str, limit: InflateLimit):
     """Run the collector over the file, on two cores for large indexed files.
 
     The child process (``os.fork``: no start-up cost, the file is shared through the page
@@ -142,9 +147,9 @@ def _read_collect(path: str, smap: SignalMap, time_source: str):
     second half itself, so the result never depends on the split.
     """
     wanted = _wanted_topics(smap)
-    col = _Collector(path, smap, time_source)
+    col = _Collector(path, smap, time_source, limit)
     if not can_split(path):
-        return col, read_mcap_contents(path, wanted, col)
+        return col, read_mcap_contents(path, wanted, col, limit=limit)
     import pickle
 
     r, w = os.pipe()
@@ -153,8 +158,9 @@ def _read_collect(path: str, smap: SignalMap, time_source: str):
         code = 0
         try:
             os.close(r)
-            child = _Collector(path, smap, time_source)
-            contents = read_mcap_contents(path, wanted, child, part=(PARENT_SHARE, 1.0))
+            child = _Collector(path, smap, time_source, limit)
+            contents = read_mcap_contents(path, wanted, child, part=(PARENT_SHARE, 1.0),
+                                          limit=limit)
             arrays = []
             layout = {}
             for cid, ts in child.t.items():
@@ -175,13 +181,14 @@ def _read_collect(path: str, smap: SignalMap, time_source: str):
     os.close(w)
     got = None
     try:
-        contents = read_mcap_contents(path, wanted, col, part=(0.0, PARENT_SHARE))
+        contents = read_mcap_contents(path, wanted, col, part=(0.0, PARENT_SHARE),
+                                      limit=limit)
         with os.fdopen(r, "rb") as inp:
             got = _receive(inp)
     finally:
         _, status = os.waitpid(pid, 0)
     if got is None or status != 0 or not _merge(col, *got):
-        contents = _second_half(path, wanted, col, contents)
+        contents = _second_half(path, wanted, col, contents, limit)
     return col, contents
 
 
@@ -233,15 +240,16 @@ def _merge(col: _Collector, plans, infos, fast, data, warnings, unsupported) -> 
     return True
 
 
-def _second_half(path, wanted, col, contents):
+def _second_half(path, wanted, col, contents, limit):
     """Fallback: read the child's share in this process."""
-    part2 = read_mcap_contents(path, wanted, col, part=(PARENT_SHARE, 1.0))
+    part2 = read_mcap_contents(path, wanted, col, part=(PARENT_SHARE, 1.0), limit=limit)
     contents.warnings.extend(w for w in part2.warnings if w not in contents.warnings)
     contents.with_messages |= part2.with_messages
     return contents
 
 
-def read_mcap(path: str | os.PathLike, smap: SignalMap, time_source: str) -> RawLog:
+def read_mcap(path: str | os.PathLike, smap: SignalMap, time_source: str,
+              limit: InflateLimit | None = None) -> RawLog:
     """Read the mapped signals of an MCAP file.
 
     With the default map each signal is looked up in the project's three layouts (bundled
@@ -254,8 +262,11 @@ def read_mcap(path: str | os.PathLike, smap: SignalMap, time_source: str) -> Raw
     ------
     MissingSignalError
         Topic or field not in the file, or (default map) none of the project's signals in
-        it; the message lists the file's topics with their encodings.
+        it; the message lists the file's topics with their encodings.  After a truncated
+        file's recovery every error names the truncation first.
     LogFormatError, SignalMapError
+        Also a chunk or a file that inflates past ``limit`` (default:
+        :func:`sysid.io.limits.inflate_limit`).
     """
     path = os.fspath(path)
     if smap.time is not None:
@@ -266,7 +277,21 @@ def read_mcap(path: str | os.PathLike, smap: SignalMap, time_source: str) -> Raw
     if smap.fs is not None:
         raise SignalMapError(f"{path}: fs in the signal map is for files without time "
                              f"stamps; MCAP messages carry their own")
-    col, contents = _read_collect(path, smap, time_source)
+    limit = limit if limit is not None else inflate_limit(path)
+    col, contents = _read_collect(path, smap, time_source, limit)
+    try:
+        raw = _resolve(path, smap, time_source, col, contents)
+    except SysidError as exc:
+        new = after_truncation(exc, path, contents.truncation)
+        if new is exc:
+            raise
+        raise new from None
+    return raw
+
+
+def _resolve(path: str, smap: SignalMap, time_source: str, col: _Collector,
+             contents) -> RawLog:
+    """The RawLog of the channels the collector resolved against the map."""
 
     # which channel each signal came from (default map: first candidate layout found)
     found: dict[str, tuple[int, SignalSpec]] = {}

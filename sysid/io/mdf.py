@@ -7,15 +7,67 @@ Only the mapped channels are read, each with its own time base; the common raste
 from __future__ import annotations
 
 import os
+import zlib
 from typing import Any
 
 import numpy as np
 
 from sysid.errors import LogFormatError, MissingSignalError, SignalMapError
+from sysid.io.limits import Budget, InflateLimit, inflate_limit
 from sysid.io.raw import RawLog, RawSignal, time_to_ns
 from sysid.io.signal_map import SignalMap
 
-__all__ = ["open_mdf", "read_mdf"]
+__all__ = ["check_group", "open_mdf", "read_mdf"]
+
+#: asammdf's block types of deflate-compressed DZ blocks (plain and transposed).
+_DEFLATE = (1, 2)
+#: Inflate DZ blocks in pieces of this many bytes.
+_PIECE = 1 << 20
+
+
+def _inflates_to(data: bytes, bound: int) -> int:
+    """Bytes a zlib stream inflates to, counted in pieces; stops past ``bound``."""
+    dec = zlib.decompressobj()
+    got = 0
+    piece = dec.decompress(data, _PIECE)
+    while piece:
+        got += len(piece)
+        if got > bound or dec.eof:
+            break
+        piece = dec.decompress(dec.unconsumed_tail, _PIECE)
+    return got
+
+
+def check_group(mdf: Any, index: int, budget: Budget, path: str) -> None:
+    """Check the data blocks of channel group ``index`` before asammdf reads any.
+
+    Each block's declared original size (a DZ block's ``dz_org_data_length``) must be within
+    the per-part limit and all of them within the file's; a deflate DZ block is inflated in
+    pieces (nothing kept) to prove that it gives no more than it declares; the group's records
+    (cycles x record size) count against the limit too.
+
+    Raises
+    ------
+    LogFormatError
+        A block or the group over the limit, or a DZ block inflating past its header.
+    """
+    grp = mdf.groups[index]
+    cg = grp.channel_group
+    records = int(getattr(cg, "cycles_nr", 0)) * int(getattr(cg, "samples_byte_nr", 0) +
+                                                      getattr(cg, "invalidation_bytes_nr", 0))
+    budget.limit.check_part(f"channel group {index} ({cg.cycles_nr} records)", records)
+    for info in list(grp.data_blocks):
+        size = int(info.original_size or 0)
+        what = f"data block at byte {info.address} of channel group {index}"
+        budget.add_bytes(what, size)
+        if info.block_type in _DEFLATE and info.compressed_size:
+            with open(path, "rb") as f:
+                f.seek(info.address)
+                data = f.read(int(info.compressed_size))
+            got = _inflates_to(data, size)
+            if got > size:
+                raise LogFormatError(f"{path}: {what} (DZ, deflate) inflates past the {size} "
+                                     f"bytes its header declares; refused")
 
 
 def open_mdf(path: str) -> Any:
@@ -33,7 +85,8 @@ def open_mdf(path: str) -> Any:
                              f"{exc})") from None
 
 
-def read_mdf(path: str | os.PathLike, smap: SignalMap) -> RawLog:
+def read_mdf(path: str | os.PathLike, smap: SignalMap,
+             limit: InflateLimit | None = None) -> RawLog:
     """Read the mapped channels of an MF4 file.
 
     Raises
@@ -41,9 +94,12 @@ def read_mdf(path: str | os.PathLike, smap: SignalMap) -> RawLog:
     MissingSignalError
         Channel absent (lists the channels present).
     LogFormatError
-        Unreadable file; asammdf not installed.
+        Unreadable file; asammdf not installed; a data block over the inflate limit
+        (``limit``, default :func:`sysid.io.limits.inflate_limit`; :func:`check_group`).
     """
     path = os.fspath(path)
+    budget = Budget(limit if limit is not None else inflate_limit(path))
+    checked: set[int] = set()
     if smap.fs is not None or smap.time is not None:
         raise SignalMapError(f"{path}: MDF channels carry their own time base; drop time/fs "
                              f"from the signal map")
@@ -63,6 +119,10 @@ def read_mdf(path: str | os.PathLike, smap: SignalMap) -> RawLog:
                 raise MissingSignalError(
                     f"{path}: signal {s.name!r}: channel {s.source!r} not in the file; it "
                     f"has {', '.join(names[:60])}")
+            for group, _ in mdf.channels_db[s.source][:1]:
+                if group not in checked:
+                    checked.add(group)
+                    check_group(mdf, group, budget, path)
             sig = mdf.get(s.source, raw=False)
             v = np.asarray(sig.samples)
             if v.dtype.kind not in "fiub" or v.ndim != 1:

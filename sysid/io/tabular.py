@@ -9,6 +9,7 @@ import re
 import numpy as np
 
 from sysid.errors import LogFormatError, MissingSignalError, SignalMapError
+from sysid.io.limits import Budget, InflateLimit, inflate_limit
 from sysid.io.messages import plain
 from sysid.io.raw import (
     DEFAULT_TIME_NAMES,
@@ -20,7 +21,7 @@ from sysid.io.raw import (
 )
 from sysid.io.signal_map import SignalMap
 
-__all__ = ["csv_head", "read_table", "sniff_csv"]
+__all__ = ["check_parquet", "csv_head", "read_table", "sniff_csv"]
 
 _DECIMAL_COMMA = re.compile(r"(?:^|[;\t])\s*-?\d+,\d+\s*(?:[;\t]|$)")
 
@@ -62,7 +63,39 @@ def sniff_csv(text: str) -> tuple[str, str]:
     return sep, decimal
 
 
-def _read_columns(path: str, fmt: str, wanted: list[str] | None):
+#: Bytes per value of Parquet's physical types once read (byte arrays: their own size).
+_WIDTH = {"BOOLEAN": 1, "INT32": 4, "FLOAT": 4, "INT64": 8, "DOUBLE": 8, "INT96": 12}
+
+
+def check_parquet(pf, cols: list[str], budget: Budget) -> None:
+    """Check every column chunk of ``cols`` against ``budget`` from the file's metadata.
+
+    A column chunk's declared uncompressed size and what its values take once read (values
+    x width) must each stay within the per-part limit, and their sum within the file's; the
+    values count as samples.  Nothing is read before.
+
+    Raises
+    ------
+    LogFormatError
+        A column chunk, or the columns together, over the inflate limit.
+    """
+    md = pf.metadata
+    wanted = set(cols)
+    for rg in range(md.num_row_groups):
+        group = md.row_group(rg)
+        for j in range(group.num_columns):
+            cc = group.column(j)
+            name = cc.path_in_schema.split(".")[0]
+            if name not in wanted:
+                continue
+            what = f"column {plain(name)} in row group {rg}"
+            need = max(int(cc.total_uncompressed_size),
+                       int(cc.num_values) * _WIDTH.get(cc.physical_type, 0))
+            budget.add_bytes(what, need)
+            budget.add_samples(what, int(cc.num_values))
+
+
+def _read_columns(path: str, fmt: str, wanted: list[str] | None, budget: Budget):
     import pandas as pd
 
     if fmt == "parquet":
@@ -71,6 +104,7 @@ def _read_columns(path: str, fmt: str, wanted: list[str] | None):
         pf = pq.ParquetFile(path)
         names = list(pf.schema_arrow.names)
         cols = [c for c in (wanted or names) if c in names]
+        check_parquet(pf, cols, budget)
         table = pf.read(columns=cols) if cols else None
         df = table.to_pandas() if table is not None else pd.DataFrame()
         return df, names
@@ -89,7 +123,8 @@ def _read_columns(path: str, fmt: str, wanted: list[str] | None):
     return df, names
 
 
-def read_table(path: str | os.PathLike, smap: SignalMap, fmt: str) -> RawLog:
+def read_table(path: str | os.PathLike, smap: SignalMap, fmt: str,
+               limit: InflateLimit | None = None) -> RawLog:
     """Read the mapped columns of a CSV or Parquet file.
 
     Raises
@@ -97,13 +132,16 @@ def read_table(path: str | os.PathLike, smap: SignalMap, fmt: str) -> RawLog:
     MissingSignalError
         A mapped column is absent (lists the columns present).
     LogFormatError
-        Unreadable table, non-numeric column, no time base.
+        Unreadable table, non-numeric column, no time base; a Parquet column chunk over
+        the inflate limit (``limit``, default :func:`sysid.io.limits.inflate_limit`),
+        checked from the file's metadata before anything is read.
     """
     path = os.fspath(path)
+    budget = Budget(limit if limit is not None else inflate_limit(path))
     wanted = None
     if not smap.is_default and fmt == "parquet":
         wanted = [s.source for s in smap.specs] + ([smap.time] if smap.time else [])
-    df, names = _read_columns(path, fmt, wanted)
+    df, names = _read_columns(path, fmt, wanted, budget)
     if df.shape[0] == 0:
         raise LogFormatError(f"{path}: table has no rows")
     listing = ", ".join(names[:60])
