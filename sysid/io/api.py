@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import logging
 import os
+import struct
+import zlib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -13,7 +15,13 @@ import pandas as pd
 from sysid.errors import LogFormatError, ParameterError, SignalMapError, SysidError
 from sysid.io.limits import InflateLimit, inflate_limit
 from sysid.io.mcap_load import mark_pool_worker
-from sysid.io.messages import after_truncation, plain, truncation_note
+from sysid.io.messages import (
+    after_truncation,
+    one_line,
+    one_line_error,
+    plain,
+    truncation_note,
+)
 from sysid.io.raw import UNIT_TO_SI, RawLog, parse_project_metadata
 from sysid.io.signal_map import SignalMap, parse_signal_map, unit_of
 from sysid.io.timebase import build_grid, clean_channel
@@ -199,29 +207,22 @@ def load(path: str | os.PathLike, signals: Any = None, *, rate_hz: float | None 
     limit = inflate_limit(path, max_inflate_bytes)
     try:
         raw = _read_raw(path, fmt, smap, time_source, limit)
-    except SysidError:
-        raise
+    except SysidError as exc:
+        raise one_line_error(exc) from None
     except (MemoryError, RecursionError) as exc:
         raise LogFormatError(f"{path}: cannot be read ({type(exc).__name__}); corrupt "
                              f"length fields?") from None
     except (ValueError, KeyError, IndexError, TypeError, OSError, EOFError, OverflowError,
-            UnicodeDecodeError, AttributeError, RuntimeError) as exc:
+            UnicodeDecodeError, AttributeError, RuntimeError, ArithmeticError, LookupError,
+            zlib.error, struct.error) as exc:
         # parsers of the container formats raise these on corrupt bytes
         raise LogFormatError(f"{path}: corrupt or unreadable {fmt} file "
-                             f"({_one_line(exc)})") from None
+                             f"({one_line(f'{type(exc).__name__}: {exc}')})") from None
     try:
         return assemble(path, raw, smap, rate_hz)
     except SysidError as exc:
         new = after_truncation(exc, path, truncation_note(raw.warnings, path))
-        if new is exc:
-            raise
-        raise new from None
-
-
-def _one_line(exc: BaseException, limit: int = 300) -> str:
-    """``Type: message`` of a library's exception on one line, at most ``limit`` long."""
-    text = " ".join(f"{type(exc).__name__}: {exc}".split())
-    return text if len(text) <= limit else text[:limit - 3] + "..."
+        raise one_line_error(new) from None
 
 
 def assemble(path: str, raw: RawLog, smap: SignalMap, rate_hz: float | None) -> Recording:

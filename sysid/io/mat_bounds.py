@@ -54,21 +54,6 @@ class _Tags:
         return first, second, pos + 8, pos + 8 + second + (-second % 8)
 
 
-def _matrix_header(tags: _Tags, buf: bytes, pos: int) -> tuple[int, list[int], str, int]:
-    """Class, dimensions, name and nzmax of the miMATRIX element whose data is at ``pos``."""
-    t, n, d, nxt = tags.tag(buf, pos)
-    if t != MI_UINT32 or n < 8 or d + 8 > len(buf):
-        raise ValueError("array flags missing")
-    flags, nzmax = tags.u32x2.unpack_from(buf, d)
-    t, n, d, nxt = tags.tag(buf, nxt)
-    if t != MI_INT32 or n % 4 or d + n > len(buf):
-        raise ValueError("dimensions missing")
-    dims = list(struct.unpack_from(f"{tags.order}{n // 4}i", buf, d))
-    t, n, d, _ = tags.tag(buf, nxt)
-    name = buf[d:d + n].decode("latin-1") if t == MI_INT8 and d + n <= len(buf) else "?"
-    return flags & 0xFF, dims, name, nzmax
-
-
 def _check_dims(budget: Budget, what: str, cls: int, dims: list[int], nzmax: int) -> None:
     if any(x < 0 for x in dims):
         raise LogFormatError(f"{budget.limit.path}: {what} has negative dimensions {dims}")
@@ -77,40 +62,134 @@ def _check_dims(budget: Budget, what: str, cls: int, dims: list[int], nzmax: int
     else:
         need = math.prod(dims) * _ITEMSIZE.get(cls, 8)
     budget.limit.check_part(f"{what} ({'x'.join(map(str, dims))})", need)
-    budget.add_samples(what, math.prod(dims) if cls in (4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15)
-                       else 0)
+    budget.add_samples(what, math.prod(dims) if cls in _NUMERIC else 0)
+
+
+_NUMERIC = (4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15)
+_CONTAINERS = (1, 2, 3)  # cell, struct, object: elements are nested matrices
+_OPAQUE = (16, 17)  # function handles, MCOS objects: no dimensions, nested matrices
+#: Deepest nesting of cells and structs walked.
+MAX_DEPTH = 32
+
+
+def _walk(tags: _Tags, buf: bytes, start: int, end: int, depth: int = 0
+          ) -> tuple[int, list[int], str, int]:
+    """Check the miMATRIX whose data is ``buf[start:end]``, nested matrices included.
+
+    Every element's byte count must fit inside its matrix (a name or data element claiming
+    more would make scipy allocate it); a cell's or struct's elements, at least 8 bytes
+    each in the file, must fit too.  Returns class, dimensions, name and nzmax.
+    """
+    if depth > MAX_DEPTH:
+        raise ValueError(f"cells nested deeper than {MAX_DEPTH}")
+    pos, k = start, 0
+    cls, dims, name, nzmax, nfields = 0, [0], "?", 0, 1
+    while pos + 8 <= end:
+        t, n, d, nxt = tags.tag(buf, pos)
+        if d + n > end:
+            raise ValueError(f"element at byte {pos} declares {n} bytes, {end - d} "
+                             f"left in its variable")
+        if k == 0:
+            if t != MI_UINT32 or n < 8:
+                raise ValueError("array flags missing")
+            flags, nzmax = tags.u32x2.unpack_from(buf, d)
+            cls = flags & 0xFF
+        elif k == 1 and cls not in _OPAQUE:
+            if t != MI_INT32 or n % 4 or n == 0:
+                raise ValueError("dimensions missing")
+            dims = list(struct.unpack_from(f"{tags.order}{n // 4}i", buf, d))
+            count = math.prod(max(x, 0) for x in dims)
+            if cls in _CONTAINERS and 8 * count > end - start:
+                raise ValueError(f"{'x'.join(map(str, dims))} elements declared in "
+                                 f"{end - start} bytes")
+        elif k == 2 and t == MI_INT8:
+            name = buf[d:d + n].decode("latin-1")
+        elif cls == 2 and k == 3 and t == MI_INT32 and n == 4:
+            (flen,) = struct.unpack_from(f"{tags.order}i", buf, d)
+            nfields = max(flen, 1)
+        elif t == MI_MATRIX and n:
+            _walk(tags, buf, d, d + n, depth + 1)
+        pos, k = nxt, k + 1
+    if cls == 2 and 8 * math.prod(max(x, 0) for x in dims) > (end - start) * nfields:
+        raise ValueError(f"struct of {'x'.join(map(str, dims))} elements declared in "
+                         f"{end - start} bytes")
+    return cls, dims, name, nzmax
+
+
+def _peek(tags: _Tags, head: bytes) -> tuple[int, list[int], str, int]:
+    """Class, dimensions, name, nzmax of the matrix at the start of ``head`` (its first
+    bytes, the rest unchecked); (0, [0], '?', 0) where unreadable."""
+    cls, dims, name, nzmax = 0, [0], "?", 0
+    try:
+        t, n, d, pos = tags.tag(head, 8)
+        if t == MI_UINT32 and n >= 8:
+            flags, nzmax = tags.u32x2.unpack_from(head, d)
+            cls = flags & 0xFF
+        t, n, d, pos = tags.tag(head, pos)
+        if t == MI_INT32 and n and not n % 4 and d + n <= len(head):
+            dims = list(struct.unpack_from(f"{tags.order}{n // 4}i", head, d))
+        t, n, d, _ = tags.tag(head, pos)
+        if t == MI_INT8 and d + n <= len(head):
+            name = head[d:d + n].decode("latin-1")
+    except (ValueError, struct.error):
+        pass
+    return cls, dims, name, nzmax
+
+
+def _refuse(budget: Budget, where: str, exc: ValueError) -> LogFormatError:
+    return LogFormatError(f"{budget.limit.path}: variable at {where}: malformed header "
+                          f"({exc})")
+
+
+#: Compressed variables up to this size are kept while inflating and walked whole.
+WALK_MAX_BYTES = 64 << 20
 
 
 def _inflate_compressed(budget: Budget, data: bytes, tags: _Tags, where: str) -> None:
     """Check one miCOMPRESSED element: its inner header, then that it inflates no further."""
     lim = budget.limit
     dec = zlib.decompressobj()
-    head = dec.decompress(data, 4096)
     try:
+        head = dec.decompress(data, 4096)
         t, n, _d, _ = tags.tag(head, 0)
-    except ValueError:
-        raise LogFormatError(f"{lim.path}: {where} (zlib) does not inflate to a variable "
-                             f"header") from None
+    except (ValueError, zlib.error):
+        raise LogFormatError(f"{lim.path}: variable at {where} (zlib) does not inflate to a "
+                             f"variable header") from None
     if t != MI_MATRIX:
-        raise LogFormatError(f"{lim.path}: {where} (zlib) holds element type {t}; expected "
-                             f"a matrix ({MI_MATRIX})")
+        raise LogFormatError(f"{lim.path}: variable at {where} (zlib) holds element type {t}; "
+                             f"expected a matrix ({MI_MATRIX})")
     declared = n + 8
-    try:
-        cls, dims, name, nzmax = _matrix_header(tags, head, 8)
-    except (ValueError, struct.error):
-        cls, dims, name, nzmax = 0, [0], "?", 0
-    what = f"variable {plain(name)} at {where}"
-    budget.add_bytes(f"{what} (zlib)", declared)
-    _check_dims(budget, what, cls, dims, nzmax)
+    budget.add_bytes(f"variable {plain(_peek(tags, head)[2])} at {where} (zlib)", declared)
+    keep = declared <= WALK_MAX_BYTES
+    pieces = [head]
     got = len(head)
-    while got <= declared and not dec.eof:
-        piece = dec.decompress(dec.unconsumed_tail, PIECE)
-        if not piece:
-            break
-        got += len(piece)
+    try:
+        while got <= declared and not dec.eof:
+            piece = dec.decompress(dec.unconsumed_tail, PIECE)
+            if not piece:
+                break
+            got += len(piece)
+            if keep or len(pieces) < 2:
+                pieces.append(piece)
+    except zlib.error as exc:
+        raise LogFormatError(f"{lim.path}: variable at {where} (zlib) does not inflate "
+                             f"({exc})") from None
     if got > declared:
-        raise LogFormatError(f"{lim.path}: {what} (zlib) inflates past the {declared} bytes "
-                             f"its header declares; refused")
+        raise LogFormatError(f"{lim.path}: variable {plain(_peek(tags, head)[2])} at "
+                             f"{where} (zlib) inflates past the {declared} bytes its header "
+                             f"declares; refused")
+    if not dec.eof:
+        raise LogFormatError(f"{lim.path}: variable at {where} (zlib) ends after {got} of the "
+                             f"{declared} bytes its header declares")
+    body = b"".join(pieces)
+    try:
+        cls, dims, name, nzmax = _walk(tags, body, 8, min(declared, len(body)))
+    except (ValueError, struct.error) as exc:
+        if keep:
+            raise _refuse(budget, where, exc) from None
+        # only its first piece kept: its header, the rest bounded by the declared size
+        cls, dims, name, nzmax = _peek(tags, head)
+    _check_dims(budget, f"variable {plain(name)} at {where}", cls, dims, nzmax)
 
 
 def check_mat5(path: str, budget: Budget) -> None:
@@ -119,8 +198,9 @@ def check_mat5(path: str, budget: Budget) -> None:
     Raises
     ------
     LogFormatError
-        A variable that declares, needs or inflates to more than the limit, or one whose
-        compressed data inflates past its own header.
+        A variable that declares, needs or inflates to more than the limit, one whose
+        compressed data inflates past its own header, or one whose elements declare more
+        bytes than their variable holds.
     """
     with open(path, "rb") as f:
         buf = f.read()
@@ -134,23 +214,19 @@ def check_mat5(path: str, budget: Budget) -> None:
         except (ValueError, struct.error):
             return
         where = f"byte {pos}"
+        if d + n > len(buf):
+            raise LogFormatError(f"{path}: variable at {where}: {n} bytes declared, "
+                                 f"{len(buf) - d} left in the file")
         if t == MI_COMPRESSED:
-            if d + n > len(buf):
-                raise LogFormatError(f"{path}: variable at {where}: {n} compressed bytes "
-                                     f"declared, {len(buf) - d} left in the file")
             _inflate_compressed(budget, buf[d:d + n], tags, where)
             nxt = d + n  # compressed elements are not padded
         elif t == MI_MATRIX:
-            if d + n > len(buf):
-                raise LogFormatError(f"{path}: variable at {where}: {n} bytes declared, "
-                                     f"{len(buf) - d} left in the file")
             budget.add_bytes(f"variable at {where}", n)
             try:
-                cls, dims, name, nzmax = _matrix_header(tags, buf[d:d + min(n, 4096)], 0)
-            except (ValueError, struct.error):
-                pass  # scipy reports the malformed header
-            else:
-                _check_dims(budget, f"variable {plain(name)} at {where}", cls, dims, nzmax)
+                cls, dims, name, nzmax = _walk(tags, buf, d, d + n)
+            except (ValueError, struct.error) as exc:
+                raise _refuse(budget, where, exc) from None
+            _check_dims(budget, f"variable {plain(name)} at {where}", cls, dims, nzmax)
         pos = nxt
 
 
@@ -161,10 +237,10 @@ def _where_to(ds) -> str:
     except Exception:  # noqa: BLE001 - h5py raises several; then ask the low level
         external = None
     if external:
-        return "external storage in " + ", ".join(plain(str(e[0]), 80) for e in external)
+        return "external storage in " + ", ".join(plain(str(e[0]), 400) for e in external)
     if getattr(ds, "is_virtual", False):
         try:
-            srcs = {plain(v.file_name, 80) for v in ds.virtual_sources()}
+            srcs = {plain(v.file_name, 400) for v in ds.virtual_sources()}
         except Exception:  # noqa: BLE001
             srcs = {"(unreadable mapping)"}
         return "a virtual dataset mapping " + ", ".join(sorted(srcs))
@@ -194,7 +270,7 @@ def check_hdf5(f, budget: Budget) -> None:
             link = group.get(name, getlink=True)
             if isinstance(link, h5py.ExternalLink):
                 raise LogFormatError(f"{path}: {plain(full, 80)} is an external link to "
-                                     f"{plain(link.filename, 80)}:{plain(link.path, 80)}; "
+                                     f"{plain(link.filename, 400)}:{plain(link.path, 200)}; "
                                      f"refused (nothing outside the file is read)")
             if isinstance(link, h5py.SoftLink):
                 continue  # points inside the file: its target is walked as a hard link

@@ -10,6 +10,7 @@ import numpy as np
 from sysid.errors import LogFormatError, MissingSignalError, SignalMapError
 from sysid.io.limits import Budget, InflateLimit, inflate_limit
 from sysid.io.mat_bounds import check_hdf5, check_mat5, dataset_bytes, dataset_part
+from sysid.io.messages import one_line
 from sysid.io.raw import (
     DEFAULT_TIME_NAMES,
     RawLog,
@@ -41,8 +42,9 @@ class _V5:
         check_mat5(path, budget)
         try:
             self.vars = scipy.io.loadmat(path, simplify_cells=True)
-        except (ValueError, TypeError, OSError, NotImplementedError, KeyError) as exc:
-            raise LogFormatError(f"{path}: not a readable MAT file ({exc})") from None
+        except (ValueError, TypeError, OSError, NotImplementedError, KeyError,
+                scipy.io.matlab.MatReadError) as exc:
+            raise LogFormatError(f"{path}: not a readable MAT file ({one_line(exc)})") from None
         self.names = sorted(k for k in self.vars if not k.startswith("__"))
 
     def get(self, parts: list[str]):
@@ -61,7 +63,8 @@ class _V73:
         try:
             self.f = h5py.File(path, "r")
         except OSError as exc:
-            raise LogFormatError(f"{path}: not a readable MAT v7.3 / HDF5 file ({exc})") from None
+            raise LogFormatError(f"{path}: not a readable MAT v7.3 / HDF5 file "
+                                 f"({one_line(exc)})") from None
         self.budget = budget
         self.counted: set[str] = set()
         try:

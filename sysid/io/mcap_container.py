@@ -48,6 +48,10 @@ OP_MESSAGE_INDEX, OP_METADATA, OP_DATA_END = 7, 0x0C, 0x0F
 MSG_HEADER = 1 + 8 + 2 + 4 + 8 + 8
 #: Refuse chunks claiming more than this when decompressed, whatever the inflate limit.
 MAX_CHUNK_BYTES = 1 << 32
+#: Records of a chunk walked and handed over at a time when it has no usable index.
+SCAN_PIECE_RECORDS = 1 << 20
+#: lz4 chunks are inflated in pieces of this many bytes.
+LZ4_PIECE = 16 << 20
 #: Chunks declaring more than this are inflated one at a time (no prefetch thread).
 PREFETCH_MAX_CHUNK_BYTES = 64 << 20
 
@@ -106,12 +110,32 @@ def _u16(buf: np.ndarray, pos: np.ndarray) -> np.ndarray:
     return unaligned(buf, "<u2")[pos].astype(np.int64)
 
 
+#: Opcodes whose records a scan hands back (every other record is skipped unrecorded, so
+#: a chunk of millions of tiny unknown records costs no index arrays).
+_KEPT = np.zeros(256, dtype=bool)
+_KEPT[[OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_METADATA,
+       OP_DATA_END]] = True
+#: Largest window of candidate positions checked at once in a run of equal records.
+_MAX_WINDOW = 1 << 20
+
+
 def _scan(buf, start: int, end: int, where: str):
     """Walk the records of ``buf[start:end]``.
 
     Returns ``(opcodes, offsets, truncated_at)``: arrays of every complete record's opcode and
-    position, and the position of an incomplete trailing record (or None).  Runs of records
-    with the same opcode and length (fixed-size messages) are validated and skipped in bulk.
+    position (the first record's always, later ones only for the opcodes the readers use),
+    and the position of an incomplete trailing record (or None).  Runs of records with the
+    same opcode and length (fixed-size messages) are validated and skipped in bulk.
+    """
+    found, trunc, _ = scan_records(buf, start, end)
+    return found, trunc
+
+
+def scan_records(buf, start: int, end: int, max_records: int | None = None):
+    """:func:`_scan` that stops after about ``max_records`` records (None: no limit).
+
+    Returns ``((opcodes, offsets), truncated_at, resume)``: ``resume`` is the position of
+    the first record not walked (None when the walk reached ``end`` or a truncation).
     """
     ops: list[np.ndarray] = []
     offs: list[np.ndarray] = []
@@ -123,15 +147,21 @@ def _scan(buf, start: int, end: int, where: str):
     pos = start
     prev_len = -1
     streak = 0
+    walked = 0
+    budget = max_records if max_records is not None else 1 << 62
     while pos < end:
+        if walked >= budget:
+            return _finish(ops, offs, one_op, one_off), None, pos
         if end - pos < 9:
-            return _finish(ops, offs, one_op, one_off), pos
+            return _finish(ops, offs, one_op, one_off), pos, None
         op, length = unpack(mv, pos)
         nxt = pos + 9 + length
         if nxt > end:
-            return _finish(ops, offs, one_op, one_off), pos
-        one_op.append(op)
-        one_off.append(pos)
+            return _finish(ops, offs, one_op, one_off), pos, None
+        if _KEPT[op] or pos == start:
+            one_op.append(op)
+            one_off.append(pos)
+        walked += 1
         streak = streak + 1 if length == prev_len else 0
         prev_len = length
         pos = nxt
@@ -141,7 +171,7 @@ def _scan(buf, start: int, end: int, where: str):
             stride = 9 + length
             window = 4096
             while True:
-                n = min((end - pos) // stride, window)
+                n = min((end - pos) // stride, window, max(budget - walked, 0))
                 if n < 1:
                     break
                 cand = pos + stride * np.arange(n, dtype=np.int64)
@@ -151,14 +181,16 @@ def _scan(buf, start: int, end: int, where: str):
                     ops.append(np.asarray(one_op, dtype=np.int64))
                     offs.append(np.asarray(one_off, dtype=np.int64))
                     one_op, one_off = [], []
-                    ops.append(np.full(good, op, dtype=np.int64))
-                    offs.append(cand[:good])
+                    if _KEPT[op]:
+                        ops.append(np.full(good, op, dtype=np.int64))
+                        offs.append(cand[:good])
                     pos += good * stride
+                    walked += good
                 if good < n:
                     break
-                window *= 4
+                window = min(window * 4, _MAX_WINDOW)
             streak = 0
-    return _finish(ops, offs, one_op, one_off), None
+    return _finish(ops, offs, one_op, one_off), None, None
 
 
 def _finish(ops, offs, one_op, one_off):
@@ -356,12 +388,22 @@ class _Reader:
         if compression == "lz4":
             import lz4.frame
 
+            # in pieces into one buffer of the declared size: lz4's own output buffer would
+            # grow by copies, twice the chunk at its peak
             d = lz4.frame.LZ4FrameDecompressor()
-            data = d.decompress(raw.tobytes(), max_length=max(usize, 1))
-            if not d.eof and len(data) >= usize and d.decompress(b"", max_length=1):
+            out = np.empty(usize, dtype=np.uint8)
+            got, data = 0, raw.tobytes()
+            while got < usize and not d.eof:
+                piece = d.decompress(data, max_length=min(usize - got, LZ4_PIECE))
+                data = b""
+                if not piece:
+                    break
+                out[got:got + len(piece)] = np.frombuffer(piece, dtype=np.uint8)
+                got += len(piece)
+            if not d.eof and got >= usize and d.decompress(b"", max_length=1):
                 raise self.err(f"chunk at byte {pos} (lz4) inflates past the {usize} bytes "
                                f"its header declares; refused")
-            return np.frombuffer(data, dtype=np.uint8)
+            return out[:got]
         if compression == "zstd":
             import zstandard
 
@@ -385,17 +427,24 @@ class _Reader:
                        f"expected '', 'lz4' or 'zstd'")
 
     def scan_chunk_records(self, recs: np.ndarray, where: int) -> None:
-        """Record-by-record pass over a decompressed chunk (no usable message index)."""
-        (ops, offs), trunc = _scan(recs, 0, recs.size, self.path)
-        if trunc is not None:
-            raise self.err(f"chunk at byte {where}: record at {trunc} runs past the chunk")
-        small = np.flatnonzero((ops == OP_SCHEMA) | (ops == OP_CHANNEL))
-        for i in small:
-            o = int(offs[i])
-            (length,) = struct.unpack_from("<Q", recs, o + 1)
-            self.add_small(int(ops[i]), recs[o + 9:o + 9 + length].tobytes())
-        msg = offs[ops == OP_MESSAGE]
-        self.add_messages(recs, msg)
+        """Record-by-record pass over a decompressed chunk (no usable message index).
+
+        A chunk of many records is walked and handed over in pieces of
+        :data:`SCAN_PIECE_RECORDS`, so its index arrays are those of a piece.
+        """
+        pos: int | None = 0
+        while pos is not None:
+            (ops, offs), trunc, pos = scan_records(recs, pos, recs.size, SCAN_PIECE_RECORDS)
+            if trunc is not None:
+                raise self.err(f"chunk at byte {where}: record at {trunc} runs past the chunk")
+            small = np.flatnonzero((ops == OP_SCHEMA) | (ops == OP_CHANNEL))
+            for i in small:
+                o = int(offs[i])
+                (length,) = struct.unpack_from("<Q", recs, o + 1)
+                self.add_small(int(ops[i]), recs[o + 9:o + 9 + length].tobytes())
+            msg = offs[ops == OP_MESSAGE]
+            del ops, offs
+            self.add_messages(recs, msg)
 
     def add_messages(self, buf: np.ndarray, msg_offsets: np.ndarray) -> None:
         if msg_offsets.size == 0:

@@ -16,7 +16,7 @@ import numpy as np
 
 from sysid.errors import LogFormatError, MissingSignalError, SignalMapError, SysidError
 from sysid.io.limits import Budget, InflateLimit, inflate_limit
-from sysid.io.mcap_container import read_mcap_contents
+from sysid.io.mcap_container import Batch, read_mcap_contents
 from sysid.io.mcap_decode import SUPPORTED_ENCODINGS, decode_channel, first_message, has_field
 from sysid.io.messages import after_truncation
 from sysid.io.raw import METADATA_NAME, RawLog, RawSignal
@@ -95,16 +95,26 @@ class _Collector:
         if not specs:
             return
         fields = list(dict.fromkeys(s.field for s in specs))
-        t, cols, fast = decode_channel(info, [batch], fields, time_source=self.time_source,
-                                       where=f"{self.path}: topic {info.topic!r}")
-        self.budget.add_samples(f"topic {info.topic!r}", t.size * (1 + len(fields)))
-        self.t.setdefault(cid, []).append(t)
-        store = self.cols.setdefault(cid, {f: [] for f in fields})
-        for f in fields:
-            store[f].append(cols[f])
-        self.fast[cid] = self.fast.get(cid, True) and fast
+        offsets = batch.offsets
+        if offsets.size > DECODE_SLICE:
+            # a huge chunk in slices, so the decoder's temporaries stay those of a slice
+            offsets = np.sort(offsets)
+        for k in range(0, max(offsets.size, 1), DECODE_SLICE):
+            part = batch if offsets is batch.offsets else Batch(batch.buf,
+                                                                offsets[k:k + DECODE_SLICE])
+            self.budget.add_samples(f"topic {info.topic!r}",
+                                    part.offsets.size * (1 + len(fields)))
+            t, cols, fast = decode_channel(info, [part], fields, time_source=self.time_source,
+                                           where=f"{self.path}: topic {info.topic!r}")
+            self.t.setdefault(cid, []).append(t)
+            store = self.cols.setdefault(cid, {f: [] for f in fields})
+            for f in fields:
+                store[f].append(cols[f])
+            self.fast[cid] = self.fast.get(cid, True) and fast
 
 
+#: Messages of one channel decoded at a time (a chunk's batch beyond it is sliced).
+DECODE_SLICE = 1 << 17
 #: Files at least this large are decoded by two processes (each half of the chunks).
 PARALLEL_MIN_BYTES = 16 << 20
 #: Share of the chunks the parent decodes (it also builds the Recording afterwards; the

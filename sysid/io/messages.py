@@ -16,7 +16,8 @@ import numpy as np
 
 from sysid.errors import SysidError
 
-__all__ = ["after_truncation", "names_truncation_first", "plain", "truncation_note"]
+__all__ = ["after_truncation", "names_truncation_first", "one_line", "one_line_error", "plain",
+           "truncation_note"]
 
 #: How every truncation warning of the loaders begins, after ``"<path>: "``.
 TRUNCATED = "truncated at byte "
@@ -104,3 +105,25 @@ def names_truncation_first(func: F) -> F:
             raise new from None
 
     return wrapper  # type: ignore[return-value]
+
+
+def one_line(text: str, limit: int = 2000) -> str:
+    """``text`` with every run of whitespace (newlines included) as one space, cut to
+    ``limit`` characters.
+
+    >>> one_line("Error tokenizing data.\\n  line 5\\n")
+    'Error tokenizing data. line 5'
+    """
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def one_line_error(exc: SysidError) -> SysidError:
+    """``exc`` itself when its message is one line, else the same type on one line."""
+    text = str(exc)
+    if "\n" not in text and "\r" not in text and text.strip():
+        return exc
+    try:
+        return type(exc)(one_line(text) or f"{type(exc).__name__} without a message")
+    except TypeError:
+        return exc

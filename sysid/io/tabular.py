@@ -10,7 +10,7 @@ import numpy as np
 
 from sysid.errors import LogFormatError, MissingSignalError, SignalMapError
 from sysid.io.limits import Budget, InflateLimit, inflate_limit
-from sysid.io.messages import plain
+from sysid.io.messages import one_line, plain
 from sysid.io.raw import (
     DEFAULT_TIME_NAMES,
     RawLog,
@@ -63,6 +63,9 @@ def sniff_csv(text: str) -> tuple[str, str]:
     return sep, decimal
 
 
+#: Most columns a CSV header may name (each costs pandas about 30 us and 1 kB per row read).
+MAX_CSV_COLUMNS = 10_000
+
 #: Bytes per value of Parquet's physical types once read (byte arrays: their own size).
 _WIDTH = {"BOOLEAN": 1, "INT32": 4, "FLOAT": 4, "INT64": 8, "DOUBLE": 8, "INT96": 12}
 
@@ -110,15 +113,22 @@ def _read_columns(path: str, fmt: str, wanted: list[str] | None, budget: Budget)
         return df, names
     text = csv_head(path)
     sep, decimal = sniff_csv(text)
+    header = text.lstrip("\r\n").split("\n", 1)[0]
+    n_cols = len(header.split()) if sep == r"\s+" else header.count(sep) + 1
+    if n_cols > MAX_CSV_COLUMNS:
+        raise LogFormatError(f"{path}: the CSV header has {n_cols} or more columns; at most "
+                             f"{MAX_CSV_COLUMNS} are read (corrupt, or not a log table)")
     try:
         names = list(pd.read_csv(io.StringIO(text), sep=sep, nrows=0, engine="python"
                                  if sep == r"\s+" else "c").columns)
         names = [str(n).strip() for n in names]
+        keep = None if wanted is None else set(wanted)
         df = pd.read_csv(path, sep=sep, decimal=decimal, encoding="utf-8-sig",
                          engine="python" if sep == r"\s+" else "c",
-                         skipinitialspace=True)
+                         skipinitialspace=True,
+                         usecols=None if keep is None else lambda c: str(c).strip() in keep)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise LogFormatError(f"{path}: not a readable CSV table ({exc})") from None
+        raise LogFormatError(f"{path}: not a readable CSV table ({one_line(exc)})") from None
     df.columns = [str(c).strip() for c in df.columns]
     return df, names
 
@@ -138,12 +148,11 @@ def read_table(path: str | os.PathLike, smap: SignalMap, fmt: str,
     """
     path = os.fspath(path)
     budget = Budget(limit if limit is not None else inflate_limit(path))
-    wanted = None
-    if not smap.is_default and fmt == "parquet":
-        wanted = [s.source for s in smap.specs] + ([smap.time] if smap.time else [])
+    # only the columns the map can use are read (a table of a million columns costs its
+    # header, not a million pandas columns)
+    wanted = [s.source for s in smap.specs] + ([smap.time] if smap.time else
+                                               list(DEFAULT_TIME_NAMES))
     df, names = _read_columns(path, fmt, wanted, budget)
-    if df.shape[0] == 0:
-        raise LogFormatError(f"{path}: table has no rows")
     listing = ", ".join(names[:60])
     specs = []
     for s in smap.specs:
@@ -158,6 +167,8 @@ def read_table(path: str | os.PathLike, smap: SignalMap, fmt: str,
                                  f"table has {listing}; pass a signal map (draft one with: "
                                  f"sysid map {path})")
     n = df.shape[0]
+    if n == 0:
+        raise LogFormatError(f"{path}: table has no rows")
     if isinstance(smap.fs, str):
         raise SignalMapError(f"{path}: fs must be a number for a table, got {plain(smap.fs)}")
     if smap.fs is not None:
