@@ -68,6 +68,8 @@ def _check_dims(budget: Budget, what: str, cls: int, dims: list[int], nzmax: int
 _NUMERIC = (4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15)
 _CONTAINERS = (1, 2, 3)  # cell, struct, object: elements are nested matrices
 _OPAQUE = (16, 17)  # function handles, MCOS objects: no dimensions, nested matrices
+#: The MAT v5 data types (miINT8 ... miUTF32); 8, 10 and 11 are reserved.
+_MI_TYPES = frozenset({1, 2, 3, 4, 5, 6, 7, 9, 12, 13, 14, 15, 16, 17, 18})
 #: Deepest nesting of cells and structs walked.
 MAX_DEPTH = 32
 
@@ -89,6 +91,9 @@ def _walk(tags: _Tags, buf: bytes, start: int, end: int, depth: int = 0
         if d + n > end:
             raise ValueError(f"element at byte {pos} declares {n} bytes, {end - d} "
                              f"left in its variable")
+        if t not in _MI_TYPES:
+            # scipy reads a reserved type (8, 10, 11) out of bounds: a segmentation fault
+            raise ValueError(f"element at byte {pos} has type {t}, not a MAT data type")
         if k == 0:
             if t != MI_UINT32 or n < 8:
                 raise ValueError("array flags missing")

@@ -351,3 +351,94 @@ def test_sysid_fit_process_tree_stays_bounded_on_every_bomb(tmp_path):
         assert len(lines) == 1 and ("refused" in lines[0] or "limit" in lines[0]), err
         assert seconds < 10.0, (f.name, seconds)
         assert peak < TREE_BOUND, (f.name, peak / MIB)
+
+
+# -- what the fuzz campaign found ------------------------------------------------------------
+
+@pytest.mark.slow
+def test_consistent_chunk_of_millions_of_tiny_messages_stays_bounded(tmp_path):
+    """A 28 kB MCAP whose one zstd chunk honestly declares 250 MiB of 6.9 M messages: within
+    the limit, so it is read, but in pieces (it took 1.5 GB and 13-22 s when indexed whole)."""
+    import struct
+
+    import zstandard
+
+    rec = struct.pack("<BQHIQQ", 5, 22 + 14, 1, 0, 10**9, 10**9) + b'{"M_mot": 1.0}'
+    n = (250 * MIB) // len(rec)
+    frame = zstandard.ZstdCompressor(level=1).compress(rec * n)
+    path = bombs.mcap_chunk_bomb(tmp_path / "tiny.mcap", "zstd", frame, len(rec) * n)
+    assert path.stat().st_size < 100_000
+    out = load_in_child(path)
+    # the messages are read (all stamps equal: the time base refuses them, one line)
+    assert_refused(out, r"M_mot \(/steering:M_mot\): time stamps are constant")
+
+
+def test_mat5_element_declaring_more_than_its_variable(tmp_path):
+    import struct
+
+    import numpy as np
+    import scipy.io
+
+    p = tmp_path / "n.mat"
+    scipy.io.savemat(p, {"theta_p": np.arange(10.0), "t": np.arange(10.0)})
+    data = bytearray(p.read_bytes())
+    # the first variable's name element: after its tag (8), flags (16) and dims (16)
+    name_tag = 128 + 8 + 16 + 16
+    first, _ = struct.unpack_from("<II", data, name_tag)
+    assert first == 1  # a full miINT8 element (scipy writes names that way)
+    struct.pack_into("<I", data, name_tag + 4, 0xFFFFFFFF)
+    p.write_bytes(bytes(data))
+    out = load_in_child(p)
+    assert_refused(out, r"variable at byte 128: malformed header \(element at byte 168 "
+                        r"declares 4294967295 bytes, \d+ left in its variable\)")
+
+
+def test_truncated_compressed_mat_is_a_typed_one_line_error(tmp_path):
+    import numpy as np
+    import scipy.io
+
+    p = tmp_path / "z.mat"
+    scipy.io.savemat(p, {"theta_p": np.sin(np.arange(2000.0)), "t": np.arange(2000.0)},
+                     do_compression=True)
+    data = p.read_bytes()
+    for cut in (len(data) // 2, len(data) - 3):
+        p.write_bytes(data[:cut])
+        with pytest.raises(LogFormatError) as info:
+            bombs_free_load(p)
+        assert "\n" not in str(info.value)
+
+
+def test_library_messages_over_several_lines_become_one():
+    from sysid.io.messages import one_line_error
+
+    err = one_line_error(MissingSignalError("f.csv: Error tokenizing data.\nC error: line 5\n"))
+    assert isinstance(err, MissingSignalError)
+    assert str(err) == "f.csv: Error tokenizing data. C error: line 5"
+
+
+def test_wide_csv_headers_refused(tmp_path):
+    wide = tmp_path / "wide.csv"
+    n = 10_001
+    wide.write_text(",".join(f"c{i}" for i in range(n)) + "\n" + ",".join("1" * n) + "\n")
+    with pytest.raises(LogFormatError, match=r"the CSV header has 10001 or more columns; at "
+                                             r"most 10000 are read"):
+        bombs_free_load(wide)
+
+
+def test_mat5_reserved_data_type_is_refused_not_a_crash(tmp_path):
+    """scipy reads an element of the reserved type 8 out of bounds (a segmentation fault,
+    found by the fuzz campaign); the check refuses it first."""
+    import struct
+
+    import numpy as np
+    import scipy.io
+
+    p = tmp_path / "r.mat"
+    scipy.io.savemat(p, {"theta_p": np.arange(10.0), "t": np.arange(10.0)})
+    data = bytearray(p.read_bytes())
+    data_tag = 128 + 8 + 16 + 16 + 16  # tag, flags, dims, the name 'theta_p' (8 + 8)
+    assert struct.unpack_from("<II", data, data_tag) == (9, 80)  # miDOUBLE, 10 values
+    struct.pack_into("<I", data, data_tag, 8)
+    p.write_bytes(bytes(data))
+    out = load_in_child(p)
+    assert_refused(out, r"element at byte 184 has type 8, not a MAT data type")
