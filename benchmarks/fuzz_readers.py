@@ -22,7 +22,7 @@ progress and kills a child stuck for more than ``--hang-s`` seconds (a *hang*). 
 is ``ok`` (loaded), ``typed`` (a SysidError whose message is one line) or a failure:
 ``untyped`` (any other exception: a traceback for a user), ``multiline`` (a typed error over
 several lines), ``memory`` (a MemoryError turned into an error), ``hang`` or ``crash`` (the
-child died).  Targets (issue 28): no failure at all, peak RSS < 768 MB.
+child died).  Targets: no failure at all, peak RSS < 768 MB.
 
 Run: ``python benchmarks/fuzz_readers.py [--mutants 10000] [--batch 250] [--seed 0]``
 (about 10 minutes on one core for 10,000).

@@ -101,7 +101,7 @@ def mcap_chunk_bomb(path: Path, compression: str, frame: bytes, usize: int) -> P
 
 
 def zstd_declares_4gib(path: Path) -> Path:
-    """The issue's 131 kB MCAP: a zstd chunk that declares (and holds) 4 GiB of zeros."""
+    """A 131 kB MCAP: a zstd chunk that declares (and holds) 4 GiB of zeros."""
     return mcap_chunk_bomb(path, "zstd", zstd_rle_frame(4 << 30), 4 << 30)
 
 

@@ -28,7 +28,7 @@ DATASETS = ROOT / "datasets"
 MIB = 1 << 20
 #: Most a refused bomb may add to the loading process's resident set.
 GROWTH_BOUND = 512 * MIB
-#: The process tree of one ``sysid fit`` on a bomb (the issue's bound).
+#: The process tree of one ``sysid fit`` on a bomb, at most.
 TREE_BOUND = 768 * MIB
 #: Address space a child may add over its parent's before allocations fail.
 HEADROOM = 1536 * MIB
