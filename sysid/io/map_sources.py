@@ -12,9 +12,14 @@ from __future__ import annotations
 import io
 import json
 import os
+import struct
+import zlib
 from dataclasses import dataclass
 
 from sysid.errors import LogFormatError
+from sysid.io.limits import Budget, inflate_limit
+from sysid.io.mat_bounds import check_hdf5, check_mat5
+from sysid.io.messages import one_line
 from sysid.io.raw import METADATA_NAME
 
 __all__ = ["LogSource", "list_sources"]
@@ -80,9 +85,10 @@ def list_sources(path: str | os.PathLike, fmt: str) -> tuple[LogSource, ...]:
     except LogFormatError:
         raise
     except (ValueError, KeyError, IndexError, TypeError, OSError, EOFError,
-            UnicodeDecodeError, AttributeError, RuntimeError, NotImplementedError) as exc:
+            UnicodeDecodeError, AttributeError, RuntimeError, NotImplementedError,
+            ArithmeticError, zlib.error, struct.error) as exc:
         raise LogFormatError(f"{path}: corrupt or unreadable {fmt} file "
-                             f"({type(exc).__name__}: {exc})") from None
+                             f"({one_line(f'{type(exc).__name__}: {exc}')})") from None
 
 
 def _csv_sources(path: str) -> list[LogSource]:
@@ -135,6 +141,7 @@ def _mat_sources(path: str) -> list[LogSource]:
     import numpy as np
     import scipy.io
 
+    check_mat5(path, Budget(inflate_limit(path)))  # before scipy inflates anything
     try:
         listing = scipy.io.whosmat(path)
     except (TypeError, ValueError, NotImplementedError):
@@ -166,6 +173,7 @@ def _mat73_sources(path: str) -> list[LogSource]:
 
     out = []
     with h5py.File(path, "r") as f:
+        check_hdf5(f, Budget(inflate_limit(path)))  # nothing outside the file is opened
         for name in sorted(k for k in f.keys() if not k.startswith("#")):
             obj = f[name]
             if isinstance(obj, h5py.Dataset):

@@ -21,6 +21,8 @@ __all__ = ["check_group", "open_mdf", "read_mdf"]
 
 #: asammdf's block types of deflate-compressed DZ blocks (plain and transposed).
 _DEFLATE = (1, 2)
+#: ... and of zstd-compressed ones (MDF 4.2).
+_ZSTD = (5, 6)
 #: Inflate DZ blocks in pieces of this many bytes.
 _PIECE = 1 << 20
 
@@ -38,12 +40,30 @@ def _inflates_to(data: bytes, bound: int) -> int:
     return got
 
 
+def _zstd_inflates_to(data: bytes, bound: int) -> int:
+    """Bytes a zstd frame inflates to, counted in pieces; stops past ``bound``."""
+    import zstandard
+
+    got = 0
+    try:
+        with zstandard.ZstdDecompressor().stream_reader(data) as reader:
+            while got <= bound:
+                piece = reader.read(_PIECE)
+                if not piece:
+                    break
+                got += len(piece)
+    except zstandard.ZstdError:
+        return got  # corrupt: asammdf reports it
+    return got
+
+
 def check_group(mdf: Any, index: int, budget: Budget, path: str) -> None:
     """Check the data blocks of channel group ``index`` before asammdf reads any.
 
     Each block's declared original size (a DZ block's ``dz_org_data_length``) must be within
-    the per-part limit and all of them within the file's; a deflate DZ block is inflated in
-    pieces (nothing kept) to prove that it gives no more than it declares; the group's records
+    the per-part limit and all of them within the file's; a deflate or zstd DZ block is
+    inflated in pieces (nothing kept) to prove that it gives no more than it declares (lz4
+    DZ blocks are bounded by their declared size only); the group's records
     (cycles x record size) count against the limit too.
 
     Raises
@@ -60,14 +80,16 @@ def check_group(mdf: Any, index: int, budget: Budget, path: str) -> None:
         size = int(info.original_size or 0)
         what = f"data block at byte {info.address} of channel group {index}"
         budget.add_bytes(what, size)
-        if info.block_type in _DEFLATE and info.compressed_size:
+        if info.block_type in (*_DEFLATE, *_ZSTD) and info.compressed_size:
             with open(path, "rb") as f:
                 f.seek(info.address)
                 data = f.read(int(info.compressed_size))
-            got = _inflates_to(data, size)
+            deflate = info.block_type in _DEFLATE
+            got = _inflates_to(data, size) if deflate else _zstd_inflates_to(data, size)
             if got > size:
-                raise LogFormatError(f"{path}: {what} (DZ, deflate) inflates past the {size} "
-                                     f"bytes its header declares; refused")
+                raise LogFormatError(f"{path}: {what} (DZ, {'deflate' if deflate else 'zstd'})"
+                                     f" inflates past the {size} bytes its header declares; "
+                                     f"refused")
 
 
 def open_mdf(path: str) -> Any:

@@ -442,3 +442,19 @@ def test_mat5_reserved_data_type_is_refused_not_a_crash(tmp_path):
     p.write_bytes(bytes(data))
     out = load_in_child(p)
     assert_refused(out, r"element at byte 184 has type 8, not a MAT data type")
+
+
+def test_drafting_a_map_checks_the_file_first(tmp_path):
+    """``sysid map`` lists a file's names: it too refuses what points outside the file and
+    a MAT variable over the limit, before scipy or h5py read anything."""
+    from sysid.io.map_sources import list_sources
+
+    link = bombs.hdf5_external_link(tmp_path / "l.mat", tmp_path / "o.h5")
+    with pytest.raises(LogFormatError, match=r"'/theta_p' is an external link to .*o\.h5"):
+        list_sources(link, "mat73")
+    ext = bombs.hdf5_external_storage(tmp_path / "e.mat", Path("/etc/passwd"))
+    with pytest.raises(LogFormatError, match="external storage in '/etc/passwd'"):
+        list_sources(ext, "mat73")
+    big = bombs.mat5_declared_more(tmp_path / "m.mat")
+    with pytest.raises(LogFormatError, match=r"inflates past the 4056 bytes"):
+        list_sources(big, "mat")
