@@ -34,8 +34,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sysid.errors import LogFormatError
+from sysid.errors import LogFormatError, SysidError
 from sysid.io.limits import Budget, InflateLimit, inflate_limit
+from sysid.io.messages import after_truncation
 
 __all__ = ["Batch", "ChannelInfo", "McapContents", "read_mcap_contents", "summary_is_complete"]
 
@@ -517,7 +518,13 @@ class _Reader:
             # no summary, no chunk index, or a summary that does not repeat every Channel /
             # Schema record (writer options repeat_channels / repeat_schemas=False): those
             # records are only in the data section, so it is read from the start
-            self.read_linear(fa, size)
+            try:
+                self.read_linear(fa, size)
+            except SysidError as exc:  # a decoder's error after a truncation: name it first
+                new = after_truncation(exc, self.path, self.truncation)
+                if new is exc:
+                    raise
+                raise new from None
         return self.contents()
 
     def read_indexed(self, fa: np.ndarray, summary) -> None:

@@ -464,3 +464,28 @@ def test_drafting_a_map_checks_the_file_first(tmp_path):
     big = bombs.mat5_declared_more(tmp_path / "m.mat")
     with pytest.raises(LogFormatError, match=r"inflates past the 4056 bytes"):
         list_sources(big, "mat")
+
+
+def test_decoder_error_in_a_truncated_file_names_the_truncation_first(tmp_path):
+    import json
+
+    from mcap.writer import CompressionType, Writer
+
+    p = tmp_path / "bad.mcap"
+    with open(p, "wb") as f:
+        w = Writer(f, compression=CompressionType.NONE, chunk_size=2000, enable_crcs=False)
+        w.start()
+        cid = w.register_channel("/steering", "json", w.register_schema("steering",
+                                                                        "jsonschema", b"{}"))
+        for i in range(300):
+            value = "x" if i == 5 else i * 0.1  # one text value in the first chunk
+            w.add_message(cid, 10**9 + i * 10**6, json.dumps({"theta_p": value}).encode(),
+                          10**9 + i * 10**6)
+        w.finish()
+    data = p.read_bytes()
+    p.write_bytes(data[:len(data) // 2])
+    with pytest.raises(LogFormatError) as info:
+        bombs_free_load(p)
+    msg = str(info.value)
+    assert msg.startswith(f"{p}: truncated at byte {len(data) // 2} (complete records end")
+    assert "; after that: topic '/steering': field 'theta_p' holds str 'x'" in msg
