@@ -250,6 +250,13 @@ def summary_is_complete(summary) -> bool:
     return all(ch.schema_id == 0 or ch.schema_id in schemas for ch in channels.values())
 
 
+def _any_big(fa: np.ndarray, chunk_at: list[int]) -> bool:
+    """Whether a chunk header at one of ``chunk_at`` declares more than
+    :data:`PREFETCH_MAX_CHUNK_BYTES` (its own header: a chunk index may say otherwise)."""
+    return any(0 <= o and o + 33 <= fa.size and struct.unpack_from("<Q", fa, o + 25)[0]
+               > PREFETCH_MAX_CHUNK_BYTES for o in chunk_at)
+
+
 def _prefetch(func, items, depth: int = 2):
     """Yield ``func(item)`` in order, computing up to ``depth`` items ahead in a thread.
 
@@ -547,7 +554,8 @@ class _Reader:
 
         # two processes already keep both cores busy: no prefetch thread then; nor for big
         # chunks, so that at most one inflated chunk is alive at a time
-        big = any(ci.uncompressed_size > PREFETCH_MAX_CHUNK_BYTES for ci in todo)
+        big = _any_big(fa, [ci.chunk_start_offset for ci in todo]) or any(
+            ci.uncompressed_size > PREFETCH_MAX_CHUNK_BYTES for ci in todo)
         depth = 0 if self.part is not None or big else 2
         for ci, (recs, _) in zip(todo, _prefetch(fetch, todo, depth), strict=True):
             has_index = bool(ci.message_index_offsets)
@@ -618,9 +626,7 @@ class _Reader:
             (length,) = struct.unpack_from("<Q", fa, o + 1)
             return self.decompress_chunk(fa, o, o + 9 + length)
 
-        big = any(o + 33 <= fa.size and struct.unpack_from("<Q", fa, o + 25)[0]
-                  > PREFETCH_MAX_CHUNK_BYTES for o in chunk_at)
-        chunks = _prefetch(fetch, chunk_at, 0 if big else 2)
+        chunks = _prefetch(fetch, chunk_at, 0 if _any_big(fa, chunk_at) else 2)
         for op, o in zip(ops.tolist(), offs.tolist(), strict=True):
             if op in (OP_SCHEMA, OP_CHANNEL, OP_METADATA):
                 (length,) = struct.unpack_from("<Q", fa, o + 1)
