@@ -99,6 +99,8 @@ def _walk(tags: _Tags, buf: bytes, start: int, end: int, depth: int = 0
                 raise ValueError("array flags missing")
             flags, nzmax = tags.u32x2.unpack_from(buf, d)
             cls = flags & 0xFF
+            if not 1 <= cls <= 17:
+                raise ValueError(f"array class {cls}, not a MATLAB class (1 to 17)")
         elif k == 1 and cls not in _OPAQUE:
             if t != MI_INT32 or n % 4 or n == 0:
                 raise ValueError("dimensions missing")

@@ -42,8 +42,8 @@ class _V5:
         check_mat5(path, budget)
         try:
             self.vars = scipy.io.loadmat(path, simplify_cells=True)
-        except (ValueError, TypeError, OSError, NotImplementedError, KeyError,
-                scipy.io.matlab.MatReadError) as exc:
+        except (ValueError, TypeError, OSError, NotImplementedError, KeyError, NameError,
+                scipy.io.matlab.MatReadError) as exc:  # NameError: scipy on unknown classes
             raise LogFormatError(f"{path}: not a readable MAT file ({one_line(exc)})") from None
         self.names = sorted(k for k in self.vars if not k.startswith("__"))
 

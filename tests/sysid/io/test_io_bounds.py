@@ -489,3 +489,22 @@ def test_decoder_error_in_a_truncated_file_names_the_truncation_first(tmp_path):
     msg = str(info.value)
     assert msg.startswith(f"{p}: truncated at byte {len(data) // 2} (complete records end")
     assert "; after that: topic '/steering': field 'theta_p' holds str 'x'" in msg
+
+
+def test_mat5_unknown_array_class_is_a_typed_error(tmp_path):
+    """scipy raises UnboundLocalError on an array class it does not know (found by the fuzz
+    campaign); the check names the class instead."""
+
+    import numpy as np
+    import scipy.io
+
+    p = tmp_path / "c.mat"
+    scipy.io.savemat(p, {"theta_p": np.arange(10.0), "t": np.arange(10.0)})
+    data = bytearray(p.read_bytes())
+    flags = 128 + 8 + 8  # the first variable's array flags (after its tag and the flags tag)
+    assert data[flags] == 6  # mxDOUBLE_CLASS
+    data[flags] = 24
+    p.write_bytes(bytes(data))
+    with pytest.raises(LogFormatError, match=r"variable at byte 128: malformed header \(array "
+                                             r"class 24, not a MATLAB class \(1 to 17\)\)"):
+        bombs_free_load(p)
