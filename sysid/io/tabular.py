@@ -9,7 +9,8 @@ import re
 import numpy as np
 
 from sysid.errors import LogFormatError, MissingSignalError, SignalMapError
-from sysid.io.messages import plain
+from sysid.io.limits import Budget, InflateLimit, inflate_limit
+from sysid.io.messages import one_line, plain
 from sysid.io.raw import (
     DEFAULT_TIME_NAMES,
     RawLog,
@@ -20,7 +21,7 @@ from sysid.io.raw import (
 )
 from sysid.io.signal_map import SignalMap
 
-__all__ = ["csv_head", "read_table", "sniff_csv"]
+__all__ = ["check_parquet", "csv_head", "read_table", "sniff_csv"]
 
 _DECIMAL_COMMA = re.compile(r"(?:^|[;\t])\s*-?\d+,\d+\s*(?:[;\t]|$)")
 
@@ -62,7 +63,42 @@ def sniff_csv(text: str) -> tuple[str, str]:
     return sep, decimal
 
 
-def _read_columns(path: str, fmt: str, wanted: list[str] | None):
+#: Most columns a CSV header may name (each costs pandas about 30 us and 1 kB per row read).
+MAX_CSV_COLUMNS = 10_000
+
+#: Bytes per value of Parquet's physical types once read (byte arrays: their own size).
+_WIDTH = {"BOOLEAN": 1, "INT32": 4, "FLOAT": 4, "INT64": 8, "DOUBLE": 8, "INT96": 12}
+
+
+def check_parquet(pf, cols: list[str], budget: Budget) -> None:
+    """Check every column chunk of ``cols`` against ``budget`` from the file's metadata.
+
+    A column chunk's declared uncompressed size and what its values take once read (values
+    x width) must each stay within the per-part limit, and their sum within the file's; the
+    values count as samples.  Nothing is read before.
+
+    Raises
+    ------
+    LogFormatError
+        A column chunk, or the columns together, over the inflate limit.
+    """
+    md = pf.metadata
+    wanted = set(cols)
+    for rg in range(md.num_row_groups):
+        group = md.row_group(rg)
+        for j in range(group.num_columns):
+            cc = group.column(j)
+            name = cc.path_in_schema.split(".")[0]
+            if name not in wanted:
+                continue
+            what = f"column {plain(name)} in row group {rg}"
+            need = max(int(cc.total_uncompressed_size),
+                       int(cc.num_values) * _WIDTH.get(cc.physical_type, 0))
+            budget.add_bytes(what, need)
+            budget.add_samples(what, int(cc.num_values))
+
+
+def _read_columns(path: str, fmt: str, wanted: list[str] | None, budget: Budget):
     import pandas as pd
 
     if fmt == "parquet":
@@ -71,25 +107,34 @@ def _read_columns(path: str, fmt: str, wanted: list[str] | None):
         pf = pq.ParquetFile(path)
         names = list(pf.schema_arrow.names)
         cols = [c for c in (wanted or names) if c in names]
+        check_parquet(pf, cols, budget)
         table = pf.read(columns=cols) if cols else None
         df = table.to_pandas() if table is not None else pd.DataFrame()
         return df, names
     text = csv_head(path)
     sep, decimal = sniff_csv(text)
+    header = text.lstrip("\r\n").split("\n", 1)[0]
+    n_cols = len(header.split()) if sep == r"\s+" else header.count(sep) + 1
+    if n_cols > MAX_CSV_COLUMNS:
+        raise LogFormatError(f"{path}: the CSV header has {n_cols} or more columns; at most "
+                             f"{MAX_CSV_COLUMNS} are read (corrupt, or not a log table)")
     try:
         names = list(pd.read_csv(io.StringIO(text), sep=sep, nrows=0, engine="python"
                                  if sep == r"\s+" else "c").columns)
         names = [str(n).strip() for n in names]
+        keep = None if wanted is None else set(wanted)
         df = pd.read_csv(path, sep=sep, decimal=decimal, encoding="utf-8-sig",
                          engine="python" if sep == r"\s+" else "c",
-                         skipinitialspace=True)
+                         skipinitialspace=True,
+                         usecols=None if keep is None else lambda c: str(c).strip() in keep)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise LogFormatError(f"{path}: not a readable CSV table ({exc})") from None
+        raise LogFormatError(f"{path}: not a readable CSV table ({one_line(exc)})") from None
     df.columns = [str(c).strip() for c in df.columns]
     return df, names
 
 
-def read_table(path: str | os.PathLike, smap: SignalMap, fmt: str) -> RawLog:
+def read_table(path: str | os.PathLike, smap: SignalMap, fmt: str,
+               limit: InflateLimit | None = None) -> RawLog:
     """Read the mapped columns of a CSV or Parquet file.
 
     Raises
@@ -97,15 +142,17 @@ def read_table(path: str | os.PathLike, smap: SignalMap, fmt: str) -> RawLog:
     MissingSignalError
         A mapped column is absent (lists the columns present).
     LogFormatError
-        Unreadable table, non-numeric column, no time base.
+        Unreadable table, non-numeric column, no time base; a Parquet column chunk over
+        the inflate limit (``limit``, default :func:`sysid.io.limits.inflate_limit`),
+        checked from the file's metadata before anything is read.
     """
     path = os.fspath(path)
-    wanted = None
-    if not smap.is_default and fmt == "parquet":
-        wanted = [s.source for s in smap.specs] + ([smap.time] if smap.time else [])
-    df, names = _read_columns(path, fmt, wanted)
-    if df.shape[0] == 0:
-        raise LogFormatError(f"{path}: table has no rows")
+    budget = Budget(limit if limit is not None else inflate_limit(path))
+    # only the columns the map can use are read (a table of a million columns costs its
+    # header, not a million pandas columns)
+    wanted = [s.source for s in smap.specs] + ([smap.time] if smap.time else
+                                               list(DEFAULT_TIME_NAMES))
+    df, names = _read_columns(path, fmt, wanted, budget)
     listing = ", ".join(names[:60])
     specs = []
     for s in smap.specs:
@@ -120,6 +167,8 @@ def read_table(path: str | os.PathLike, smap: SignalMap, fmt: str) -> RawLog:
                                  f"table has {listing}; pass a signal map (draft one with: "
                                  f"sysid map {path})")
     n = df.shape[0]
+    if n == 0:
+        raise LogFormatError(f"{path}: table has no rows")
     if isinstance(smap.fs, str):
         raise SignalMapError(f"{path}: fs must be a number for a table, got {plain(smap.fs)}")
     if smap.fs is not None:
