@@ -22,11 +22,11 @@ import json
 import logging
 import os
 import socket
-import stat
 from pathlib import Path
 from typing import Any
 
-from sysid.errors import NotARegularFileError, OutputBusyError, ParameterError
+from sysid.errors import OutputBusyError, ParameterError
+from sysid.io.regular import open_regular
 
 try:  # POSIX; elsewhere the batch runs without a lock (a warning says so)
     import fcntl
@@ -37,11 +37,6 @@ __all__ = ["OutputLock", "check_not_an_input", "is_own_output", "journal_path", 
            "open_regular", "own_paths"]
 
 log = logging.getLogger(__name__)
-
-_KINDS = ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
-          (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"),
-          (stat.S_ISDIR, "a directory"))
-
 
 def lock_path(output: str | os.PathLike) -> Path:
     """The lock file beside ``output``: ``<output>.lock``.
@@ -68,52 +63,6 @@ def own_paths(output: str | os.PathLike) -> tuple[Path, Path, Path]:
     """The files a batch writes for ``output``: the table, its journal, its lock."""
     out = Path(output)
     return out, journal_path(out), lock_path(out)
-
-
-def _kind(mode: int) -> str:
-    for test, name in _KINDS:
-        if test(mode):
-            return name
-    return "not a regular file"
-
-
-def open_regular(path: str | os.PathLike) -> int:
-    """Open ``path`` read-only and return the descriptor, if it is a regular file.
-
-    ``os.stat`` first (a socket cannot be opened), then the file is opened non-blocking
-    (a FIFO would block without a writer) and ``fstat`` checks what was opened: a file
-    swapped for a FIFO between the two is refused too. The caller closes the descriptor.
-
-    Raises
-    ------
-    NotARegularFileError
-        A FIFO, device, socket or directory, or a link to one ("not a regular file").
-    OSError
-        The file cannot be opened (FileNotFoundError, PermissionError, ...).
-
-    Examples
-    --------
-    >>> import tempfile
-    >>> d = Path(tempfile.mkdtemp()); os.mkfifo(d / "pipe")
-    >>> open_regular(d / "pipe")
-    Traceback (most recent call last):
-    ...
-    sysid.errors.NotARegularFileError: ...pipe: not a regular file (a FIFO)
-    """
-    st = os.stat(path)
-    if not stat.S_ISREG(st.st_mode):
-        raise NotARegularFileError(f"{path}: not a regular file ({_kind(st.st_mode)})")
-    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOCTTY", 0)
-                 | getattr(os, "O_CLOEXEC", 0))
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            raise NotARegularFileError(f"{path}: not a regular file ({_kind(st.st_mode)})")
-        os.set_blocking(fd, True)
-    except BaseException:
-        os.close(fd)
-        raise
-    return fd
 
 
 def _identity(path: str | os.PathLike) -> tuple[Any, ...]:

@@ -23,6 +23,7 @@ from sysid.io.messages import (
     truncation_note,
 )
 from sysid.io.raw import UNIT_TO_SI, RawLog, parse_project_metadata
+from sysid.io.regular import check_regular
 from sysid.io.signal_map import SignalMap, parse_signal_map, unit_of
 from sysid.io.timebase import build_grid, clean_channel
 from sysid.progress import Progress
@@ -194,6 +195,7 @@ def load(path: str | os.PathLike, signals: Any = None, *, rate_hz: float | None 
     (1000.0, [0.5, 0.25, 0.0])
     """
     path = os.path.abspath(os.fspath(path))
+    check_regular(path)  # before anything opens it: a FIFO would block, /dev/zero not end
     smap = parse_signal_map(signals)
     if rate_hz is not None:
         try:
