@@ -18,7 +18,11 @@ of order (B_LPM/B)^(R+2), B_LPM = (2n + 1)·fs/N (Schoukens et al., IEEE TIM 62(
 2013).
 
 The noise. The least-squares residuals at line k have q = 2n + 1 − 2(R + 1)
-degrees of freedom; their outer products over the outputs, divided by q, estimate
+degrees of freedom (q = 2n + 1 − (n_u + 1)(R + 1) with n_u measured inputs, each with
+its own polynomial response: ``noise_inputs`` takes the further ones, e.g. a logged
+load torque whose random part the outputs answer to, out of the noise; the rank of a
+window's columns where inputs are collinear); their outer products over the outputs,
+summed over windows and divided by the summed q, estimate
 the noise covariance Σ_V (n_out × n_out: the cross terms of outputs measured
 through one input). The estimate is pooled over the ``noise_windows`` neighbouring
 windows that share no line with it (the lines k + j(2n + 1)): their residuals are
@@ -117,11 +121,16 @@ class _LocalFit:
     explained: np.ndarray  # (k, n_c, 2n+1): the window less its fitted transient
     good: np.ndarray  # (n_c,) a trusted solve
     inflation: np.ndarray  # (n_c,) Ĝ's variance gain over that with T known to be zero
+    dof: np.ndarray  # (n_c,) the residuals' degrees of freedom: lines less the rank solved
 
 
 def _local_fit(U: np.ndarray, Yw: np.ndarray, centres: np.ndarray, n: int, order: int
                ) -> _LocalFit:
     """The local regressions of every window at once, the transient projected out first.
+
+    ``U`` is the input's DFT (n_lines,), or the DFTs of several inputs (n_u, n_lines):
+    each input then has its own polynomial response, and Ĝ, T̂ and the influence are
+    those of the first.
 
     Frisch–Waugh–Lovell: the transient's columns ρ^s are the same in every window, so
     one projector P = I − Φ Φ⁺ (2n+1 square, real) takes them out of the U·ρ^s columns
@@ -135,7 +144,9 @@ def _local_fit(U: np.ndarray, Yw: np.ndarray, centres: np.ndarray, n: int, order
     Phi_pinv = np.linalg.pinv(Phi)
     P = np.eye(r.size) - Phi @ Phi_pinv  # symmetric
     # rows of (window, column) against the window's lines, so that P acts as one product
-    At = U[centres[:, None] + r[None, :]][:, None, :] * Phi.T[None]  # (n_c, m, w)
+    lines = centres[:, None] + r[None, :]
+    At = np.concatenate([Ui[lines][:, None, :] * Phi.T[None]
+                         for Ui in np.atleast_2d(U)], axis=1)  # (n_c, m, w)
     n_c, m, w = At.shape
     k = Yw.shape[0]
     Apt = (At.reshape(-1, w) @ P).reshape(n_c, m, w)
@@ -144,8 +155,13 @@ def _local_fit(U: np.ndarray, Yw: np.ndarray, centres: np.ndarray, n: int, order
     Ast = Apt / scale[:, :, None]
     M = np.conj(Ast) @ Ast.transpose(0, 2, 1)  # (n_c, m, m) Hermitian
     lam, Q = np.linalg.eigh(M)
-    good = lam[:, 0] > lam[:, -1] / MAX_CONDITION**2
-    inv = np.where(good[:, None], 1.0 / np.maximum(lam, 1e-300), 0.0)
+    # the minimum-norm solution on the well-conditioned part of the columns' span: its
+    # residual is the projection of the window on what the columns cannot explain (a noise
+    # regression on collinear inputs — a load that is a smooth multiple of u — keeps its
+    # rank's residual degrees of freedom); Ĝ is trusted only where nothing was dropped
+    kept = lam > lam[:, -1:] / MAX_CONDITION**2
+    good = kept.all(axis=1)
+    inv = np.where(kept, 1.0 / np.maximum(lam, 1e-300), 0.0)
     Minv = (Q * inv[:, None, :]) @ np.conj(Q).transpose(0, 2, 1)
     pinv = (Minv @ np.conj(Ast)) / scale[:, :, None]  # (n_c, m, w): θ = pinv · Yp
     theta = np.einsum("cmr,kcr->kcm", pinv, Yp)  # (k, n_c, m)
@@ -157,7 +173,7 @@ def _local_fit(U: np.ndarray, Yw: np.ndarray, centres: np.ndarray, n: int, order
     gain = np.sum(np.abs(influence) ** 2, axis=1)
     inflation = gain / _without_transient(At)
     return _LocalFit(theta[..., 0], tcoef[..., 0], influence, resid, explained, good,
-                     inflation)
+                     inflation, w - (order + 1) - kept.sum(axis=1))
 
 
 def _without_transient(At: np.ndarray) -> np.ndarray:
@@ -173,19 +189,25 @@ def _without_transient(At: np.ndarray) -> np.ndarray:
             return np.real(np.linalg.pinv(M)[:, 0, 0])
 
 
-def _pooled(S: np.ndarray, q: int, windows: int, step: int) -> tuple[np.ndarray, np.ndarray]:
-    """Σ̂ pooled over disjoint windows (lines k + j·step), and its degrees of freedom per line."""
-    n_c = S.shape[-1]
+def _pooled(R: np.ndarray, q: np.ndarray, windows: int, step: int
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Σ̂ pooled over disjoint windows (lines k + j·step), and its degrees of freedom per line.
+
+    ``R`` (k, k, n_c): each window's residual sums of squares and cross products; ``q``
+    (n_c,): their degrees of freedom. Σ̂ = Σ_j R_j / Σ_j q_j over the pooled windows.
+    """
+    n_c = R.shape[-1]
+    q = np.broadcast_to(np.asarray(q, dtype=float), (n_c,))
     half = windows // 2
-    total = np.zeros_like(S)
+    total = np.zeros_like(R)
     count = np.zeros(n_c)
     for j in range(-half, half + 1):
         lo, hi = max(0, -j * step), min(n_c, n_c - j * step)
         if hi <= lo:
             continue
-        total[..., lo:hi] += S[..., lo + j * step:hi + j * step]
-        count[lo:hi] += 1
-    return total / np.maximum(count, 1), q * np.maximum(count, 1)
+        total[..., lo:hi] += R[..., lo + j * step:hi + j * step]
+        count[lo:hi] += q[lo + j * step:hi + j * step]
+    return total / np.maximum(count, 1), np.maximum(count, 1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -195,13 +217,28 @@ class _Windows:
     U: np.ndarray  # the input's DFT
     centres: np.ndarray  # the lines with a full window in the band
     Yw: np.ndarray  # (k, n_c, 2n+1): the outputs' DFT over each window
+    others: np.ndarray  # (n_o, n_lines): the DFTs of the further inputs the noise regresses on
+
+    @property
+    def noise_inputs(self) -> np.ndarray:
+        """The input's DFT and the further inputs' (1 + n_o, n_lines)."""
+        return np.vstack([self.U[None], self.others])
 
 
-def _windows(u: Any, y: Any, fs: float, band: Any, n: int) -> _Windows:
+def _windows(u: Any, y: Any, fs: float, band: Any, n: int, others: Any = None) -> _Windows:
     """The record's DFTs and the windows of 2n + 1 lines around every line of the band."""
     x, Y, fs_ = as_record(u, y, fs)  # (n,), (n, k)
     N = x.size
     U = scipy.fft.rfft(x)
+    if others is None:
+        Uo = np.zeros((0, U.size), dtype=complex)
+    else:
+        o = np.asarray(others, dtype=float)
+        o = o[:, None] if o.ndim == 1 else o
+        if o.ndim != 2 or o.shape[0] != N or not np.all(np.isfinite(o)):
+            raise ShapeError(f"local polynomial: noise_inputs: expected finite (n,) or (n, m) "
+                             f"with n = {N} samples, got shape {np.shape(others)}")
+        Uo = scipy.fft.rfft(o, axis=0).T
     V = scipy.fft.rfft(Y, axis=0).T  # (k, n_lines)
     k_lo, k_hi = n + 1, U.size - 1 - n
     if band is not None:
@@ -212,7 +249,7 @@ def _windows(u: Any, y: Any, fs: float, band: Any, n: int) -> _Windows:
                          f"of {2 * n + 1} lines (record {N / fs_:.4g} s, {U.size} lines)")
     centres = np.arange(k_lo, k_hi + 1)
     r = np.arange(-n, n + 1)
-    return _Windows(fs_, N, U, centres, V[:, centres[:, None] + r[None, :]])
+    return _Windows(fs_, N, U, centres, V[:, centres[:, None] + r[None, :]], Uo)
 
 
 def _window_noise(w: _Windows, n: int, noise_order: int, noise_windows: int
@@ -224,15 +261,17 @@ def _window_noise(w: _Windows, n: int, noise_order: int, noise_windows: int
     spectrum is smooth over the pooled span, and the second regression on every window
     cost as much as the estimate itself.
     """
-    q_noise = 2 * n + 1 - 2 * (noise_order + 1)
+    inputs = w.noise_inputs
+    q_noise = 2 * n + 1 - (inputs.shape[0] + 1) * (noise_order + 1)
     if q_noise < 1:
-        raise ShapeError(f"local polynomial: noise_order {noise_order} leaves no degree "
-                         f"of freedom in {2 * n + 1} lines; widen half_width")
+        raise ShapeError(f"local polynomial: noise_order {noise_order} with "
+                         f"{inputs.shape[0]} input(s) leaves no degree of freedom in "
+                         f"{2 * n + 1} lines; widen half_width")
     stride = max(d for d in range(1, 6) if (2 * n + 1) % d == 0)
     sub = slice(0, None, stride)
-    resid = _local_fit(w.U, w.Yw[:, sub], w.centres[sub], n, noise_order).resid
-    S = np.einsum("icr,jcr->ijc", resid, np.conj(resid)) / q_noise
-    sigma, dof = _pooled(S, q_noise, max(1, noise_windows), (2 * n + 1) // stride)
+    fit = _local_fit(inputs, w.Yw[:, sub], w.centres[sub], n, noise_order)
+    R = np.einsum("icr,jcr->ijc", fit.resid, np.conj(fit.resid))
+    sigma, dof = _pooled(R, fit.dof, max(1, noise_windows), (2 * n + 1) // stride)
     at = np.minimum(np.arange(w.centres.size) // stride, sigma.shape[-1] - 1)
     return sigma[..., at], dof[at]
 
@@ -267,11 +306,20 @@ def noise_spectrum(
     half_width: int = DEFAULT_HALF_WIDTH,
     noise_order: int = DEFAULT_NOISE_ORDER,
     noise_windows: int = DEFAULT_NOISE_WINDOWS,
+    noise_inputs: Any = None,
 ) -> NoiseSpectrum:
     """The noise covariance of :func:`local_polynomial`, without its FRF estimate.
 
     For an estimator that forms its FRF another way but reads its noise from the same
     record (the fit's record response): only the noise regression runs.
+
+    ``noise_inputs`` (shape (n,) or (n, m)): further measured signals that drive the
+    outputs through responses of their own, regressed out with ``u`` (each with its
+    degree-``noise_order`` polynomial response: the multivariable local polynomial
+    model of Pintelon et al. 2010, part I, eq. (8), n_u = 1 + m inputs, so
+    q = 2n + 1 − (n_u + 1)(noise_order + 1)). A signal of the record that is not a
+    smooth multiple of ``u`` and that the outputs respond to — a measured load whose
+    random part is independent of ``u`` — would otherwise be counted as noise.
 
     Examples
     --------
@@ -283,7 +331,7 @@ def noise_spectrum(
     True
     """
     n = int(half_width)
-    w = _windows(u, y, fs, band, n)
+    w = _windows(u, y, fs, band, n, noise_inputs)
     sigma, dof = _window_noise(w, n, int(noise_order), int(noise_windows))
     return NoiseSpectrum(w.centres * w.fs / w.n_fft, w.centres, sigma, dof, n)
 
@@ -298,6 +346,7 @@ def local_polynomial(
     half_width: int = DEFAULT_HALF_WIDTH,
     noise_windows: int = DEFAULT_NOISE_WINDOWS,
     noise_order: int | None = DEFAULT_NOISE_ORDER,
+    noise_inputs: Any = None,
     input_name: str | None = None,
     output_names: Any = None,
     input_unit: str = "",
@@ -325,7 +374,11 @@ def local_polynomial(
         Disjoint windows pooled into each noise-covariance estimate (odd; 1: none).
     noise_order : int, optional
         Degree of the regression whose residuals estimate the noise (at least
-        ``order``; None: ``order``). Its q = 2n + 1 − 2(noise_order + 1) must be ≥ 1.
+        ``order``; None: ``order``). Its q = 2n + 1 − (n_u + 1)(noise_order + 1) must
+        be ≥ 1 (n_u = 1 + the columns of ``noise_inputs``).
+    noise_inputs : array_like, shape (n,) or (n, m), optional
+        Further measured inputs regressed out of the noise only (:func:`noise_spectrum`);
+        Ĝ stays the response to ``u``.
     input_name, output_names, input_unit, output_units : optional
         Names and units carried into the FRF.
 
@@ -361,15 +414,16 @@ def local_polynomial(
     if order < 0 or n < 1 or q < 1:
         raise ShapeError(f"local polynomial: 2n + 1 = {2 * n + 1} lines cannot carry "
                          f"{n_par} coefficients (order {order}); widen half_width")
-    w = _windows(u, y, fs, band, n)
+    w = _windows(u, y, fs, band, n, noise_inputs)
     fs_, N, U, centres, Yw = w.fs, w.n_fft, w.U, w.centres, w.Yw
     fit = _local_fit(U, Yw, centres, n, order)
     resid, good, influence = fit.resid, fit.good, fit.influence
-    if noise_order is not None and int(noise_order) > order:
-        sigma, dof = _window_noise(w, n, int(noise_order), int(noise_windows))
+    if (noise_order is not None and int(noise_order) > order) or noise_inputs is not None:
+        sigma, dof = _window_noise(w, n, max(order, int(noise_order or order)),
+                                   int(noise_windows))
     else:
-        S = np.einsum("icr,jcr->ijc", resid, np.conj(resid)) / q
-        sigma, dof = _pooled(S, q, max(1, int(noise_windows)), 2 * n + 1)
+        R = np.einsum("icr,jcr->ijc", resid, np.conj(resid))
+        sigma, dof = _pooled(R, fit.dof, max(1, int(noise_windows)), 2 * n + 1)
     gain = np.sum(np.abs(influence) ** 2, axis=1)  # ‖a_k‖²
     solved = good.copy()  # a finite estimate; `good`: also resolved from the transient
     good &= (fit.inflation <= MAX_VARIANCE_INFLATION) & (centres >= MIN_LINE_OVER_HALF_WIDTH * n)

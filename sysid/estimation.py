@@ -503,7 +503,9 @@ def _lpm_frf(rec: Recording, method: str, outs: list[str], band: Any, system: st
     # (the ends), and the response is divided by 1 - z⁻¹ after
     integrating = np.array([s in INTEGRATING for s in outs] + ([False] if gear else []))
     Yd = _differenced(Y if m_d is None else np.column_stack([Y, m_d]), integrating)
-    lp = local_polynomial(u, Yd, fs, band=band, input_name=excitation,
+    # the rack torque is regressed out of the noise (_record_noise: its random part drives
+    # the outputs through G·(Z − 1), no smooth multiple of u)
+    lp = local_polynomial(u, Yd, fs, band=band, input_name=excitation, noise_inputs=m_d,
                           output_names=outs + ([_NET_RACK] if gear else []),
                           input_unit=units.get(excitation, ""),
                           output_units=[units.get(s, "") for s in outs]
@@ -735,21 +737,74 @@ def _record_response(recording: Recording, h: frf.FRF
     with np.errstate(divide="ignore", invalid="ignore"):
         influence = nodes.weight * kappa / nodes.input_dft  # Ĝ_p = Σ_o a_p(o) Y(index_p + o)
     influence = np.where(np.isfinite(influence), influence, 0.0)
-    noise = FrfNoise(tuple(outs), h.freq_hz, nodes.index[:, 0], influence,
+    band = h.settings["band_hz"]
+    rows = np.ones(h.n_freq, dtype=bool) if band is None else \
+        (h.freq_hz >= band[0] * (1 - 1e-9)) & (h.freq_hz <= band[1] * (1 + 1e-9))
+    first, influence = _on_record_lines(influence, nodes.index, nodes.n_fft, u.size, rows)
+    noise = FrfNoise(tuple(outs), h.freq_hz, first, influence,
                      np.broadcast_to(np.eye(len(outs)), (h.n_freq, len(outs), len(outs))),
-                     *_record_noise(rec, u, outs, h.freq_hz, h.settings["band_hz"]), "sweep")
+                     *_record_noise(rec, u, outs, h.freq_hz, h.settings["band_hz"], m_d),
+                     "sweep")
     return h, kernel, noise
 
 
+#: Record lines each side of a point that carry its sweep estimate's noise influence: the
+#: extended record's bins spread over the record's lines as a Dirichlet kernel (energy
+#: decaying as 1/δ²), and ±40 lines hold all of it but at most 2/(π²·40) = 0.5 %.
+RECORD_INFLUENCE_HALF_WIDTH = 40
+
+
+def _on_record_lines(influence: np.ndarray, index: np.ndarray, n_fft: int, n: int,
+                     rows: np.ndarray, half: int = RECORD_INFLUENCE_HALF_WIDTH
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """The influence of the extended record's bins, carried onto the record's own lines.
+
+    The record of n samples extended with zeros to n_fft: its DFT at bin j is
+    V_ext(j) = Σ_m V(m) K(m/n − j/n_fft), K(x) = (1/n) Σ_{t<n} e^{2πi t x}, over the lines
+    m of the record's n-point DFT, which are the independent ones (white noise: E V(m)
+    conj V(m') = 0 for m ≠ m', and Σ_m |K|² = 1). Neighbouring bins of the extended DFT
+    are not independent (|K| = 0.3 one bin apart when n/n_fft = 3/4); taken as
+    independent, the variance of a kernel's average lost its cross terms — 20-25 %
+    where a log sweep passes mid-record, where the terms' phases line up. Returns
+    (first line, influence (n_p, 2·half + 1)): Ĝ_p = Σ_m b_p(m) V(first_p + m), at the
+    points ``rows`` (the band the fit keeps: the others' influence is left zero).
+    """
+    mid = index[:, index.shape[1] // 2]
+    first = np.rint(mid * n / n_fft).astype(int) - half
+    out = np.zeros((index.shape[0], 2 * half + 1), dtype=complex)
+    index, influence = index[rows], influence[rows]
+    m = first[rows][:, None] + np.arange(2 * half + 1)[None, :]  # (n_rows, L)
+    # K = (1 − e^{2πi n x}) / (n (1 − e^{2πi x})), x = m/n − j/n_fft; e^{2πi n x} does not
+    # depend on the (integer) m, and e^{2πi x} is a product of a factor per m and per j
+    e_j = np.exp(-2j * np.pi * index / n_fft)  # (n_p, n_taps)
+    num = (1.0 - np.exp(-2j * np.pi * (index * n % n_fft) / n_fft)) / n
+    den = 1.0 - np.exp(2j * np.pi * m / n)[:, :, None] * e_j[:, None, :]
+    at = np.abs(den) < 1e-12  # the bin is one of the record's lines
+    K = np.where(at, 1.0 + 0j, num[:, None, :] / np.where(at, 1.0, den))
+    out[rows] = np.einsum("plo,po->pl", K, influence)
+    return first, out
+
+
 def _record_noise(rec: Recording, u: np.ndarray, outs: list[str], freq_hz: np.ndarray,
-                  band: tuple[float, float] | None) -> tuple[np.ndarray, np.ndarray]:
+                  band: tuple[float, float] | None, m_d: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
     """Σ_V of the record's DFT at ``freq_hz`` and its dof: the local polynomial estimate's
     over ``band`` (outside it, the nearest line's: the fit keeps the band only).
 
+    A logged rack torque (``m_d`` = M_d/i_mot) is a second input of the noise regression:
+    the outputs are G·(Z·M_mot − M_d/i_mot) (:func:`hold_correction`), i.e. G·Z·u plus
+    G·(Z − 1)·M_d/i_mot, and the random part of M_d (the road load) is no smooth multiple
+    of u. Regressed on u alone, that term was counted as noise: on the simulated EPAS
+    sweeps it made the noise model of θp below 2 Hz and of ωp at every frequency 5-90
+    times the true noise variance (a noise-free log's noise model 50-90 times it), the
+    fit's error bars 2-3 times too wide. With M_d regressed out as well (its own local
+    polynomial response) the noise-free log's model is 1e-2 of the noise or less.
+
     The noise of the outputs themselves (an integrating output's differenced noise
     divided by 1 − z⁻¹ again). Where the estimate has no window (the grid's ends) the
-    nearest one's. The extended record's fine bins are taken as independent (the
-    zero extension is shorter than a segment: their correlation is below ext/n_fft).
+    nearest one's. Σ_V is that of the record's own n-point DFT lines, on which the
+    estimate's influence is carried (:func:`_on_record_lines`): those lines are
+    independent, the zero-extended record's finer bins are not.
     """
     from frf.lpm import MIN_LINE_OVER_HALF_WIDTH, noise_spectrum
 
@@ -760,7 +815,7 @@ def _record_noise(rec: Recording, u: np.ndarray, outs: list[str], freq_hz: np.nd
     lo, hi = (0.0, np.inf) if band is None else band
     ok = np.isfinite(f) & (f > 0) & (f >= lo) & (f <= hi)
     ns = noise_spectrum(u, Y, fs, band=(float(f[ok].min()), float(f[ok].max()))
-                        if ok.any() else None)
+                        if ok.any() else None, noise_inputs=m_d)
     pos = np.clip(np.searchsorted(ns.freq_hz, f), 0, ns.freq_hz.size - 1)
     d = _integrator_gain(f, fs, integrating)
     S = ns.covariance[..., pos] * d[:, None, :] * np.conj(d)[None, :, :]

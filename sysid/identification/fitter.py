@@ -1104,13 +1104,13 @@ def _prepare(data: Any, model: Any, channels: Sequence[str] | None,
     noise = settings.noise
     carried = all(d.noise is not None for d in datasets)
     if noise == "auto":
-        # the record's response ("sweep") keeps the residual-based errors by default: its
-        # noise covariance comes from a local polynomial fit whose residuals, on a log with
-        # a high signal-to-noise ratio, still hold some of the response's approximation
-        # error (its error bars came out 2-3 times too wide on the project's EPAS logs,
-        # right on a foreign rig's at a 17 times lower drive); noise="known" asks for it
-        noise = "known" if carried and all(d.noise.estimator != "sweep" for d in datasets) \
-            else "hac"
+        # every estimator's noise model, the record's response ("sweep") included: its
+        # noise covariance is the local polynomial residuals' with a logged rack torque
+        # regressed out as a second input (its road-load part is no smooth multiple of the
+        # net input: taken for noise, it made the EPAS error bars 2-3 times too wide), and
+        # its kernel's influence on the record's own, independent DFT lines (the
+        # zero-extended record's bins are correlated); "hac" without a noise model
+        noise = "known" if carried else "hac"
     elif noise == "known" and not carried:
         raise FitError("noise='known': a log carries no noise model of its estimator "
                        "(FitData.noise); use noise='hac'")
@@ -1162,8 +1162,8 @@ def _statistics_at(prep: _Prepared, x: np.ndarray) -> _Statistics:
     """The sandwich covariance at ``x`` (:func:`_statistics`), the values and their stderrs."""
     problem = prep.problem
     cov, corr, singular, lags = _statistics(problem, x, prep.settings.noise)
-    # the test needs a noise model the covariance trusts: the record's response ("hac" by
-    # default) has one whose level is not exact at a high SNR, and would false-alarm
+    # the test needs a noise model the covariance trusts: with "hac" (no noise model, or
+    # asked for) there is none to test against
     lof = _lack_of_fit(problem, x) if prep.settings.noise == "known" else None
     if lof is not None and not lof.passed and lof.dispersion > 1.0:
         # model error or nonlinearity: the residuals exceed the noise, and the error bars

@@ -6,7 +6,7 @@ import scipy.fft
 import scipy.signal
 
 from frf.errors import ShapeError
-from frf.lpm import MAX_VARIANCE_INFLATION, local_polynomial
+from frf.lpm import MAX_VARIANCE_INFLATION, local_polynomial, noise_spectrum
 
 FS = 100.0
 
@@ -87,6 +87,40 @@ def test_noise_covariance_is_calibrated_across_outputs():
     # the common noise correlates the two outputs by 1/2: predicted and seen agree
     ratio = np.mean(np.real(np.concatenate(cross))) / np.mean(np.real(np.concatenate(pred)))
     assert abs(ratio - 1.0) < 0.1
+
+
+def test_a_second_measured_input_is_regressed_out_of_the_noise():
+    """Y = G₁ u + G₂ d + v with d a measured load independent of u (no smooth multiple of
+    it): regressed on u alone, G₂ d is counted as noise; with d as a second input the
+    estimate is the noise's variance N σ² within its accuracy, and on a noise-free record
+    far below it. A load that is a smooth multiple of u (collinear columns) keeps the
+    regression's rank and is still right."""
+    b, a, _ = _resonance()
+    b2, a2, _ = _resonance(f0=12.0, zeta=0.2)
+    rng = np.random.default_rng(3)
+    n, sigma = 20_000, 0.01
+    u, d = rng.standard_normal(n), scipy.signal.lfilter([1.0], [1.0, -0.9], rng.standard_normal(n))
+    y0 = scipy.signal.lfilter(b, a, u) + 0.3 * scipy.signal.lfilter(b2, a2, d)
+    v = sigma * rng.standard_normal(n)
+    band = (1.0, 30.0)
+    alone = noise_spectrum(u, y0 + v, FS, band=band).covariance[0, 0].real
+    both = noise_spectrum(u, y0 + v, FS, band=band, noise_inputs=d)
+    free = noise_spectrum(u, y0, FS, band=band, noise_inputs=d).covariance[0, 0].real
+    level = n * sigma**2
+    # the mean over the band: (lines / (2n + 1)) disjoint windows of q dof each
+    q = float(np.median(both.dof)) / 5
+    windows = both.lines.size / (2 * both.half_width + 1)
+    accuracy = 1.0 / np.sqrt(q * windows)
+    assert abs(np.mean(both.covariance[0, 0].real) / level - 1.0) < 4.0 * accuracy
+    assert np.median(alone) / level > 10.0
+    assert np.max(free) / level < 1e-3
+    # q = 2n + 1 - (inputs + 1)(noise order + 1) = 25 - 3·5 per window, pooled over 5
+    assert int(np.median(both.dof)) == 5 * 10
+    # collinear: the load a filtered copy of u (its own smooth response)
+    dc = scipy.signal.lfilter([0.2], [1.0, -0.5], u)
+    col = noise_spectrum(u, y0 - 0.3 * scipy.signal.lfilter(b2, a2, d)
+                         + scipy.signal.lfilter(b2, a2, dc) + v, FS, band=band, noise_inputs=dc)
+    assert abs(np.mean(col.covariance[0, 0].real) / level - 1.0) < 4.0 * accuracy
 
 
 def test_bad_windows_and_bands_are_refused():
