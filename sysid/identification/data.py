@@ -137,7 +137,9 @@ class FrfNoise:
 
     non-zero where the windows overlap. The local polynomial estimate
     (``frf.lpm``): W = 2n + 1 DFT lines around each line; the record's response
-    of the sweep estimator: the kernel's fine bins, a = weight·κ/U; a periodic
+    of the sweep estimator: the kernel's fine bins, a = weight·κ/U, carried onto
+    the record's own (independent) DFT lines through the zero extension's Dirichlet
+    kernel (W = 81 lines); a periodic
     or stepped-sine estimate: one independent "line" per point, a = 1 and Σ_V the
     point's own covariance.
 
