@@ -12,7 +12,13 @@ from typing import Any
 
 import pandas as pd
 
-from sysid.errors import LogFormatError, ParameterError, SignalMapError, SysidError
+from sysid.errors import (
+    LogFormatError,
+    NotARegularFileError,
+    ParameterError,
+    SignalMapError,
+    SysidError,
+)
 from sysid.io.limits import InflateLimit, inflate_limit
 from sysid.io.mcap_load import mark_pool_worker
 from sysid.io.messages import (
@@ -195,7 +201,12 @@ def load(path: str | os.PathLike, signals: Any = None, *, rate_hz: float | None 
     (1000.0, [0.5, 0.25, 0.0])
     """
     path = os.path.abspath(os.fspath(path))
-    check_regular(path)  # before anything opens it: a FIFO would block, /dev/zero not end
+    try:  # before anything opens it: a FIFO would block, /dev/zero never end
+        check_regular(path)
+    except NotARegularFileError:
+        raise
+    except OSError:  # missing or unreadable: the format's detection says so, as before
+        pass
     smap = parse_signal_map(signals)
     if rate_hz is not None:
         try:
