@@ -79,8 +79,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
     p.add_argument("--jobs", type=int, metavar="N",
                    help="processes for the logs and the systems (default: the usable CPUs, "
-                        "at most one per log; 1: all in this process); the results are the "
-                        "same for any N")
+                        "at most one per log, each on one BLAS thread; 1: all in this "
+                        "process); the results are the same for any N")
     p.set_defaults(func=run)
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 from types import MappingProxyType
 
 import pytest
+from threadpoolctl import threadpool_limits
 
 from sysid.cli import main
 from sysid.cli.workers import default_jobs, run_steps, worker_pool
@@ -96,12 +97,15 @@ def test_jobs_below_one_is_a_usage_error(tmp_path, capsys):
 @pytest.mark.slow
 def test_parallel_main_job_equals_the_serial_one_to_the_bit(tmp_path, capsys):
     """The shipped logs with two workers and in one process: the same JSON (paths aside),
-    the same parameter files, byte for byte."""
+    the same parameter files, byte for byte. The workers run BLAS on one thread each, so
+    the process runs on one thread too: OpenBLAS's thread split moves the last digits of
+    the covariance (1e-10 relative, measured), which is the thread count, not the pool."""
     docs = {}
     for jobs in (1, 2):
         out = tmp_path / f"j{jobs}"
-        assert main(["fit", *map(str, DATASETS), "-o", str(out), "--json",
-                     "--jobs", str(jobs)]) == 0
+        with threadpool_limits(limits=1, user_api="blas"):
+            assert main(["fit", *map(str, DATASETS), "-o", str(out), "--json",
+                         "--jobs", str(jobs)]) == 0
         docs[jobs] = json.loads(capsys.readouterr().out.replace(str(out), "OUT"))
     assert docs[1] == docs[2]
     for system in ("epas", "ffb"):
