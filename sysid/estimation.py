@@ -23,8 +23,9 @@ consume, from the same FRF. The defaults are stated here, once:
   average over fine bins is a known kernel the model is seen through
   (``Sampling.kernel_hz``). Noise-free simulated sweeps are then recovered to
   1e-5. The coherence and the random-error variance are those of Welch H1 on
-  the same grid; the fit's noise model (``FitData.noise``, its default "known"
-  covariance) is the local polynomial noise spectrum of the record with a logged
+  the same grid; the fit's noise model (``FitData.noise``, its "known" covariance
+  when asked for; by default the fit takes the residuals' HAC covariance, see
+  :func:`sysid.fit`) is the local polynomial noise spectrum of the record with a logged
   rack torque as a second input (:func:`_record_noise`) and the kernel's influence
   on the record's own DFT lines (:func:`_on_record_lines`). H1, H2, Hv remain
   (``estimator=``; H1 on a log grid and for the joint input-output method).

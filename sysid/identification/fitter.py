@@ -1111,13 +1111,15 @@ def _prepare(data: Any, model: Any, channels: Sequence[str] | None,
     noise = settings.noise
     carried = all(d.noise is not None for d in datasets)
     if noise == "auto":
-        # every estimator's noise model, the record's response ("sweep") included: its
-        # noise covariance is the local polynomial residuals' with a logged rack torque
-        # regressed out as a second input (its road-load part is no smooth multiple of the
-        # net input: taken for noise, it made the EPAS error bars 2-3 times too wide), and
-        # its kernel's influence on the record's own, independent DFT lines (the
-        # zero-extended record's bins are correlated); "hac" without a noise model
-        noise = "known" if carried else "hac"
+        # the estimator's noise model, except for the record's response ("sweep"), which
+        # keeps the residual-based HAC covariance. Its noise model (the local polynomial
+        # residuals with a logged rack torque regressed out as a second input, carried onto
+        # the record's independent DFT lines) matches the true noise within 0.9-1.2 and
+        # covers on 120-s sweeps, but on 60-s sweeps its b_s, b_p errors came out up to 2.2
+        # times the HAC's and the z-scores' spread 0.67 over 20 seeds (bars too wide); on a
+        # stepped sine read as a record it fails the χ² test by far. noise="known" asks
+        noise = "known" if carried and all(d.noise.estimator != "sweep" for d in datasets) \
+            else "hac"
     elif noise == "known" and not carried:
         raise FitError("noise='known': a log carries no noise model of its estimator "
                        "(FitData.noise); use noise='hac'")
@@ -1170,8 +1172,8 @@ def _statistics_at(prep: _Prepared, x: np.ndarray) -> _Statistics:
     """The sandwich covariance at ``x`` (:func:`_statistics`), the values and their stderrs."""
     problem = prep.problem
     cov, corr, singular, lags = _statistics(problem, x, prep.settings.noise)
-    # the test needs a noise model the covariance trusts: with "hac" (no noise model, or
-    # asked for) there is none to test against
+    # the test needs a noise model the covariance trusts: with "hac" (no noise model, the
+    # record's response by default, or asked for) there is none to test against
     lof = _lack_of_fit(problem, x) if prep.settings.noise == "known" else None
     if lof is not None and not lof.passed and lof.dispersion > 1.0:
         # model error or nonlinearity: the residuals exceed the noise, and the error bars

@@ -66,7 +66,8 @@ class FitSettings:
         Label of how the data were obtained (default from the data).
     noise : {"auto", "known", "hac", "residual", "frf", "constant"}
         Noise model behind the standard errors. "known" ("auto" when every log
-        carries one, ``FitData.noise``): the estimator's own noise covariance, lines
+        carries one, ``FitData.noise``, and none is the record's response, estimator
+        "sweep"): the estimator's own noise covariance, lines
         shared between neighbouring estimates included; the sandwich of the cost
         with it, tested by a χ² lack-of-fit test and widened by the misfit when that
         fails. "hac" ("auto" otherwise): the

@@ -40,8 +40,9 @@ def _fail_at_two(k: int) -> int:
 
 
 class _Unpicklable(Exception):
-    def __init__(self, a, b):  # pickle rebuilds it with one argument: it cannot travel
+    def __init__(self, a, b):  # pickle rebuilds it with one argument: it cannot come back
         super().__init__(f"{a} and {b}")
+        self.callback = lambda: None  # and nothing pickles a lambda (tblib's reducer either)
 
 
 def _raise_unpicklable(k: int) -> int:

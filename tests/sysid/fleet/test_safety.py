@@ -191,9 +191,13 @@ def test_a_1_gib_log_hashes_in_bounded_memory(tmp_path):
         f.truncate(2**30)
         f.seek(2**30 - 3)
         f.write(b"end")
-    code = ("import resource, sys; from sysid.fleet import file_hash; "
+    # VmHWM, the peak RSS of this process's own memory: ru_maxrss keeps, across exec, the
+    # peak of the forked copy of the test process that became the interpreter (900 MB in
+    # a CI worker that had run the fuzz campaign)
+    code = ("import re, sys; from pathlib import Path; from sysid.fleet import file_hash; "
             "h = file_hash(sys.argv[1]); "
-            "print(h, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)")
+            "print(h, re.search(r'VmHWM:\\s+(\\d+)', "
+            "Path('/proc/self/status').read_text()).group(1))")
     out = subprocess.run([sys.executable, "-c", code, str(big)], cwd=ROOT, check=True,
                          capture_output=True, text=True, timeout=120).stdout.split()
     reference = subprocess.run(["sha256sum", str(big)], check=True, capture_output=True,
