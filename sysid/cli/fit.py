@@ -384,7 +384,8 @@ def run(args: argparse.Namespace) -> int:
         import sysid.identification.prepare
         import sysid.plots.fit  # noqa: F401
     weighting = None if args.weighting == "nrmse" else args.weighting
-    total = 2 * len(paths) + len(paths)
+    total = 3 * len(paths)  # per log: its load and its estimate; then a unit per fit,
+    # the units of the logs that share a fit given back when the groups are known
     with Progress(total, "loading") as bar, worker_pool(jobs) as pool:
         logs = _prepare(paths, args, controller, band, bar, pool)
         _check_outputs(out_dir, logs, args.per_file)

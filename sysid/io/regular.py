@@ -27,6 +27,11 @@ def _kind(mode: int) -> str:
     return "not a regular file"
 
 
+def _refuse_unless_regular(path: str | os.PathLike, st: os.stat_result) -> None:
+    if not stat.S_ISREG(st.st_mode):
+        raise NotARegularFileError(f"{path}: not a regular file ({_kind(st.st_mode)})")
+
+
 def check_regular(path: str | os.PathLike) -> None:
     """Refuse ``path`` unless it is (or links to) a regular file; nothing is opened.
 
@@ -44,9 +49,7 @@ def check_regular(path: str | os.PathLike) -> None:
     ...
     sysid.errors.NotARegularFileError: /dev/zero: not a regular file (a character device)
     """
-    st = os.stat(path)
-    if not stat.S_ISREG(st.st_mode):
-        raise NotARegularFileError(f"{path}: not a regular file ({_kind(st.st_mode)})")
+    _refuse_unless_regular(path, os.stat(path))
 
 
 def open_regular(path: str | os.PathLike) -> int:
@@ -73,15 +76,11 @@ def open_regular(path: str | os.PathLike) -> int:
     ...
     sysid.errors.NotARegularFileError: ...pipe: not a regular file (a FIFO)
     """
-    st = os.stat(path)
-    if not stat.S_ISREG(st.st_mode):
-        raise NotARegularFileError(f"{path}: not a regular file ({_kind(st.st_mode)})")
+    check_regular(path)
     fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOCTTY", 0)
                  | getattr(os, "O_CLOEXEC", 0))
     try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            raise NotARegularFileError(f"{path}: not a regular file ({_kind(st.st_mode)})")
+        _refuse_unless_regular(path, os.fstat(fd))
         os.set_blocking(fd, True)
     except BaseException:
         os.close(fd)
