@@ -250,9 +250,21 @@ def _prepare_one(path: Path, args: argparse.Namespace, controller, band, progres
         band_hint="pass --force to fit anyway", progress=progress).data
 
 
+def _import_fit_stage() -> None:
+    """What the fits and their figures import, once, here: the fit stage's workers are
+    forked after it and inherit it (each imported it on its own before: 0.3 s for
+    matplotlib alone, on both cores)."""
+    import sysid.identification.pipeline
+    import sysid.plots.fit  # noqa: F401
+    from sysid.plots.style import import_backend
+
+    import_backend()
+
+
 def _prepare(paths: list[Path], args: argparse.Namespace, controller, band, bar: Progress,
              pool) -> list:
-    """Every log's FitData, in the order of ``paths`` (on ``pool``'s workers, if any)."""
+    """Every log's FitData, in the order of ``paths`` (on ``pool``'s workers, if any; the
+    fit stage imported here meanwhile)."""
     from sysid.cli.workers import run_steps
 
     if pool is None:
@@ -263,7 +275,8 @@ def _prepare(paths: list[Path], args: argparse.Namespace, controller, band, bar:
         return logs
     bar.advance(0, f"loading {len(paths)} logs")
     return run_steps(pool, _prepare_one, [((p, args, controller, band), {}) for p in paths],
-                     done=lambda i: bar.advance(2, f"loaded {paths[i].name}"))
+                     done=lambda i: bar.advance(2, f"loaded {paths[i].name}"),
+                     meanwhile=_import_fit_stage)
 
 
 def _groups(logs: list, per_file: bool) -> list[list]:
@@ -379,19 +392,21 @@ def run(args: argparse.Namespace) -> int:
     paths = _check_paths(args.logs)
     out_dir = check_output_dir(args.output, "-o")
     jobs = default_jobs(len(paths)) if args.jobs is None else min(args.jobs, len(paths))
-    if jobs > 1:  # imported before the workers fork, so that each inherits them
-        import sysid.identification.pipeline
-        import sysid.identification.prepare
-        import sysid.plots.fit  # noqa: F401
+    if jobs > 1:  # imported before the workers fork, so that each inherits it
+        import sysid.identification.prepare  # noqa: F401
     weighting = None if args.weighting == "nrmse" else args.weighting
     total = 3 * len(paths)  # per log: its load and its estimate; then a unit per fit,
     # the units of the logs that share a fit given back when the groups are known
-    with Progress(total, "loading") as bar, worker_pool(jobs) as pool:
-        logs = _prepare(paths, args, controller, band, bar, pool)
+    with Progress(total, "loading") as bar:
+        # two pools: the fits' workers are forked once the fit stage is imported
+        with worker_pool(jobs) as pool:
+            logs = _prepare(paths, args, controller, band, bar, pool)
         _check_outputs(out_dir, logs, args.per_file)
         groups = _groups(logs, args.per_file)
         bar.advance(len(paths) - len(groups))
-        results = _fit(groups, args.per_file, channels, band, bar, weighting, out_dir, pool)
+        with worker_pool(min(jobs, len(groups))) as pool:
+            results = _fit(groups, args.per_file, channels, band, bar, weighting, out_dir,
+                           pool)
     _warn_failed(results)
     if args.json:
         _print_json(results, args.per_file)

@@ -143,14 +143,17 @@ def _captured(call: tuple[Callable[..., Any], tuple, dict]) -> tuple[bool, Any, 
 
 
 def run_steps(pool: Any, fn: Callable[..., Any], steps: Sequence[tuple[tuple, dict]],
-              done: Callable[[int], None] | None = None) -> list[Any]:
+              done: Callable[[int], None] | None = None,
+              meanwhile: Callable[[], None] | None = None) -> list[Any]:
     """``[fn(*args, **kwargs) for args, kwargs in steps]``, on ``pool``'s workers.
 
     Results come back in the order of ``steps``; ``done(i)`` is called as step i's
     result arrives (in that order). Each step's stderr is written to this process's
     stderr when its result arrives; the first step that raised raises here, after the
     stderr of the steps before it (the steps after it are not waited for). ``pool``
-    None: the steps run here, one after the other.
+    None: the steps run here, one after the other. ``meanwhile()`` runs in this process
+    once the steps are handed out, while the workers run them (e.g. imports that a
+    later pool's workers then inherit); with no pool, not at all.
     """
     if pool is None:
         out = []
@@ -161,7 +164,10 @@ def run_steps(pool: Any, fn: Callable[..., Any], steps: Sequence[tuple[tuple, di
         return out
     out = []
     calls = [(fn, tuple(args), dict(kwargs)) for args, kwargs in steps]
-    for i, (ok, value, text) in enumerate(pool.imap(_captured, calls)):
+    results = pool.imap(_captured, calls)
+    if meanwhile is not None:
+        meanwhile()
+    for i, (ok, value, text) in enumerate(results):
         if text:
             sys.stderr.write(text)
         if not ok:

@@ -17,19 +17,24 @@ several logs of one system, as ``sysid fit`` fits them, in
 :mod:`sysid.identification.pipeline`.
 """
 
-from sysid.identification.data import ChannelData, FitData, SweepKernel
-from sysid.identification.diagnostics import FitDiagnostics
-from sysid.identification.fitter import DEFAULT_CHANNELS, MIN_COHERENCE, fit, steering_model
-from sysid.identification.greybox import (
-    GreyBoxModel,
-    MassDamper,
-    ParameterSpec,
-    Sampling,
-    SteeringGreyBox,
-    TwoInertia,
-)
-from sysid.identification.options import FitSettings
-from sysid.identification.result import FitResult
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+# Imported on first use (name -> the submodule that defines it): preparing a log needs
+# the data and model classes, not the fitter and scipy.optimize behind it, so that
+# ``sysid fit``'s workers start on the logs while the fit stage is still importing.
+_LAZY = {
+    "ChannelData": "data", "FitData": "data", "SweepKernel": "data",
+    "FitDiagnostics": "diagnostics",
+    "DEFAULT_CHANNELS": "fitter", "MIN_COHERENCE": "fitter", "fit": "fitter",
+    "steering_model": "fitter",
+    "GreyBoxModel": "greybox", "MassDamper": "greybox", "ParameterSpec": "greybox",
+    "Sampling": "greybox", "SteeringGreyBox": "greybox", "TwoInertia": "greybox",
+    "FitSettings": "options",
+    "FitResult": "result",
+}
 
 __all__ = [
     "DEFAULT_CHANNELS",
@@ -49,3 +54,15 @@ __all__ = [
     "fit",
     "steering_model",
 ]
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY})
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        value = getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+        globals()[name] = value  # later look-ups skip this function
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -22,6 +22,7 @@ known transport delay — are part of the model evaluation (:class:`Sampling`).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -212,6 +213,26 @@ class Sampling:
                 "kernel_hz": self.kernel_hz}
 
 
+def _sampling_terms(samp: Sampling, freq_hz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``samp.factor(freq_hz)`` and ``samp.alias_tail(freq_hz)``, kept for repeated grids.
+
+    They depend on the grid alone, and a fit evaluates its model on the same few grids
+    a few hundred times (the two were 12 % of an EPAS fit's time); the values are the
+    methods' own, to the bit.
+    """
+    f = np.ascontiguousarray(freq_hz, dtype=float)
+    return _sampling_terms_of(samp, f.shape, f.tobytes())
+
+
+@functools.lru_cache(maxsize=32)
+def _sampling_terms_of(samp: Sampling, shape: tuple[int, ...], data: bytes
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    f = np.frombuffer(data, dtype=float).reshape(shape)
+    factor, tail = samp.factor(f), samp.alias_tail(f)
+    factor.flags.writeable = tail.flags.writeable = False
+    return factor, tail
+
+
 class GreyBoxModel:
     """Base class of grey-box models (subclasses are frozen dataclasses).
 
@@ -346,8 +367,9 @@ class GreyBoxModel:
             h1 = self._markov(p, chans) if samp.zoh else None
 
             def sampled(ff):
-                out = self._response(p, 2j * np.pi * ff, chans) * samp.factor(ff)
-                return out if h1 is None else out + h1 * samp.alias_tail(ff)
+                factor, tail = _sampling_terms(samp, ff)
+                out = self._response(p, 2j * np.pi * ff, chans) * factor
+                return out if h1 is None else out + h1 * tail
 
             H = samp.through_kernel(sampled, f)
         return H if batch else H[0]

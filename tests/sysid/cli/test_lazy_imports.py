@@ -183,3 +183,19 @@ def test_the_fit_path_imports_neither_scipy_signal_nor_scipy_stats():
     """)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "[]"
+
+
+def test_preparing_a_log_does_not_import_the_fitter():
+    """``sysid fit``'s workers prepare the logs while the fit stage (the fitter, with
+    scipy.optimize) is imported beside them; the package's names still resolve."""
+    done = _python("""
+        import sys
+        import sysid.identification.prepare
+        print(sorted(m for m in ("scipy.optimize", "sysid.identification.fitter")
+                     if m in sys.modules))
+        from sysid.identification import FitResult, fit
+        print(fit.__module__, FitResult.__module__)
+    """)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split("\n")[:2] == [
+        "[]", "sysid.identification.fitter sysid.identification.result"]

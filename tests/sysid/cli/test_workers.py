@@ -81,6 +81,26 @@ def test_a_failing_step_raises_its_own_error_after_the_earlier_steps_output(caps
         run_steps(pool, _raise_unpicklable, [((0,), {})])
 
 
+def _wait_for(path: str) -> bool:
+    """A step that waits (at most 30 s) for ``path`` to appear: whether it did."""
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline:
+        if os.path.exists(path):
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def test_meanwhile_runs_here_while_the_workers_run_the_steps(tmp_path):
+    """The steps wait for a file that only ``meanwhile`` (in this process) writes: they
+    see it only if it ran while they were running, not after their results came back."""
+    flag = tmp_path / "flag"
+    with worker_pool(2) as pool:
+        out = run_steps(pool, _wait_for, [((str(flag),), {})] * 2,
+                        meanwhile=lambda: flag.write_text("here"))
+    assert out == [True, True]
+
+
 def test_one_job_runs_in_process_and_jobs_never_exceed_the_steps():
     with worker_pool(1) as pool:
         assert pool is None
