@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,6 +42,7 @@ from scipy.optimize import least_squares
 from threadpoolctl import threadpool_limits
 
 from sysid.errors import FitError
+from sysid.frozen import read_only
 from sysid.identification.data import FitData, SweepKernel, as_fit_data
 from sysid.identification.diagnostics import (
     Candidate,
@@ -701,13 +703,33 @@ def _known_score_cov(problem: _Problem, dE: list[np.ndarray], weights: list[floa
     return B
 
 
+#: What the χ² test takes from a noise model alone (its covariance, the overlaps of its
+#: influences), kept per model: the joint fit and each log's consistency fit test against
+#: the same logs' noise, and the overlaps were a tenth of an FFb fit's time.
+_NOISE_PARTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _noise_parts(noise: Any) -> dict:
+    parts = _NOISE_PARTS.get(noise)
+    if parts is None:
+        parts = _NOISE_PARTS[noise] = {}
+    return parts
+
+
 def _shared_correlation(noise: Any, lag: int) -> np.ndarray:
     """|ρ|² of the estimates ``lag`` points apart: the overlap of their influences."""
-    a = noise.influence
+    parts = _noise_parts(noise)
+    if ("rho2", lag) not in parts:
+        parts["rho2", lag] = read_only(_influence_overlap(noise.influence, noise.first_line,
+                                                          lag))
+    return parts["rho2", lag]
+
+
+def _influence_overlap(a: np.ndarray, first_line: np.ndarray, lag: int) -> np.ndarray:
     if lag >= a.shape[0]:
         return np.zeros(0)
     p, q = np.arange(a.shape[0] - lag), np.arange(lag, a.shape[0])
-    shift = noise.first_line[q] - noise.first_line[p]  # q's window starts this many later
+    shift = first_line[q] - first_line[p]  # q's window starts this many later
     overlap = np.zeros(p.size, dtype=complex)
     for j in range(a.shape[1]):
         jj = j - shift
@@ -716,6 +738,47 @@ def _shared_correlation(noise: Any, lag: int) -> np.ndarray:
     norm = np.sqrt(np.sum(np.abs(a[p]) ** 2, axis=1) * np.sum(np.abs(a[q]) ** 2, axis=1))
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.nan_to_num(np.abs(overlap / norm) ** 2)
+
+
+def _noise_covariance(noise: Any) -> np.ndarray:
+    """``noise.covariance()``, computed once per noise model."""
+    parts = _noise_parts(noise)
+    if "cov" not in parts:
+        parts["cov"] = read_only(noise.covariance())
+    return parts["cov"]
+
+
+def _whitened_sum(E: np.ndarray, C: np.ndarray, have: np.ndarray, stat: float) -> float:
+    """``stat`` + Σ_p e_pᴴ C_p⁻¹ e_p over the points, each over the channels it has (``have``).
+
+    The points of one set of channels are solved as one stack (the same LAPACK solve per
+    point as one at a time, and summed in the points' order: the same number to the bit);
+    a singular point is left out.
+    """
+    k = have.sum(axis=0)
+    terms = np.zeros(E.shape[1])
+    ok = np.zeros(E.shape[1], dtype=bool)
+    for m in {tuple(have[:, p]) for p in np.flatnonzero(k)}:
+        rows = np.flatnonzero(m)
+        pts = np.flatnonzero(np.all(have == np.array(m)[:, None], axis=0))
+        A = np.moveaxis(C[np.ix_(rows, rows, pts)], 2, 0)
+        e = E[np.ix_(rows, pts)].T
+        try:
+            x = np.linalg.solve(A, e[..., None])[..., 0]
+        except np.linalg.LinAlgError:  # one singular point: each on its own
+            for j, p in enumerate(pts):
+                try:
+                    terms[p] = float(np.real(np.conj(e[j]) @ np.linalg.solve(A[j], e[j])))
+                    ok[p] = True
+                except np.linalg.LinAlgError:
+                    continue
+            continue
+        for j, p in enumerate(pts):
+            terms[p] = float(np.real(np.conj(e[j]) @ x[j]))
+            ok[p] = True
+    for p in np.flatnonzero(ok):
+        stat += float(terms[p])
+    return stat
 
 
 def _lack_of_fit(problem: _Problem, x: np.ndarray) -> LackOfFit | None:
@@ -731,17 +794,9 @@ def _lack_of_fit(problem: _Problem, x: np.ndarray) -> LackOfFit | None:
         E = np.full((len(noise.channels), noise.freq_hz.size), np.nan, dtype=complex)
         for i, pos, row in _noise_points(problem, log):
             E[row, pos] = preds[i][0] - problem.blocks[i].H
-        C = noise.covariance()
         have = np.isfinite(E)
         k = have.sum(axis=0)
-        for p_ in np.flatnonzero(k):
-            m = have[:, p_]
-            e = E[m, p_]
-            try:
-                stat += float(np.real(np.conj(e) @ np.linalg.solve(C[np.ix_(m, m, [p_])][..., 0],
-                                                                    e)))
-            except np.linalg.LinAlgError:
-                continue
+        stat = _whitened_sum(E, _noise_covariance(noise), have, stat)
         nu = np.asarray(noise.dof, dtype=float)
         with np.errstate(divide="ignore", invalid="ignore"):
             infl = np.where(np.isfinite(nu) & (nu > k + 1), nu / (nu - k), 1.0)
