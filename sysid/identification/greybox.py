@@ -392,7 +392,7 @@ class GreyBoxModel:
         if self.sampling is None or not self.sampling.zoh:
             return np.zeros((arr.shape[0], len(chans), f.size), dtype=complex)
         p = {n: arr[:, i : i + 1] for i, n in enumerate(self.names)}
-        return self._markov(p, chans) * self.sampling.alias_tail(f)
+        return self._markov(p, chans) * _sampling_terms(self.sampling, f)[1]
 
     def sampled_response(self, values: Any, freq_hz: Any,
                          channels: Sequence[str] | str | None = None) -> np.ndarray:
