@@ -12,6 +12,8 @@ uncertainty         Bendat & Piersol random-error bounds, n_d with overlap
 grid                log-spaced output grid (bin merging), nperseg trade-off
 excitation          start/stop frequency of a recorded sine sweep
 lpm                 the Local Polynomial Method: one record's FRF, transient and noise covariance
+lrm                 the Local Rational Method: the same with a local rational model (resonances)
+local               what the local methods share: the record's windows, pooled noise
 periodic            period-synchronous averaging of multisine responses, BLA
 stepped             stepped-sine harmonic estimation, step detection
 closed_loop         indirect and joint input-output plant FRFs
@@ -29,7 +31,9 @@ _LAZY = {
     "errors": "frf.errors",
     "excitation": "frf.excitation",
     "grid": "frf.grid",
+    "local": "frf.local",
     "lpm": "frf.lpm",
+    "lrm": "frf.lrm",
     "periodic": "frf.periodic",
     "spectral": "frf.spectral",
     "stepped": "frf.stepped",
@@ -50,6 +54,8 @@ _LAZY = {
     "segment_plan": "frf.grid",
     "LocalPolynomial": "frf.lpm",
     "local_polynomial": "frf.lpm",
+    "LocalRational": "frf.lrm",
+    "local_rational": "frf.lrm",
     "detect_period": "frf.periodic",
     "estimate_periodic": "frf.periodic",
     "PeriodicSpectra": "frf.periodic",

@@ -39,16 +39,14 @@ FRF estimator (sdynpy's, the one Python implementation, brings a whole framework
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.fft
 
 from frf.errors import ShapeError
 from frf.frequency_response import FRF
-from frf.inputs import as_record
+from frf.local import RecordWindows, pooled, record_windows
 
 __all__ = ["DEFAULT_HALF_WIDTH", "DEFAULT_NOISE_ORDER", "DEFAULT_NOISE_WINDOWS", "DEFAULT_ORDER",
            "LocalPolynomial", "NoiseSpectrum", "local_polynomial", "noise_spectrum"]
@@ -189,70 +187,7 @@ def _without_transient(At: np.ndarray) -> np.ndarray:
             return np.real(np.linalg.pinv(M)[:, 0, 0])
 
 
-def _pooled(R: np.ndarray, q: np.ndarray, windows: int, step: int
-            ) -> tuple[np.ndarray, np.ndarray]:
-    """Σ̂ pooled over disjoint windows (lines k + j·step), and its degrees of freedom per line.
-
-    ``R`` (k, k, n_c): each window's residual sums of squares and cross products; ``q``
-    (n_c,): their degrees of freedom. Σ̂ = Σ_j R_j / Σ_j q_j over the pooled windows.
-    """
-    n_c = R.shape[-1]
-    q = np.broadcast_to(np.asarray(q, dtype=float), (n_c,))
-    half = windows // 2
-    total = np.zeros_like(R)
-    count = np.zeros(n_c)
-    for j in range(-half, half + 1):
-        lo, hi = max(0, -j * step), min(n_c, n_c - j * step)
-        if hi <= lo:
-            continue
-        total[..., lo:hi] += R[..., lo + j * step:hi + j * step]
-        count[lo:hi] += q[lo + j * step:hi + j * step]
-    return total / np.maximum(count, 1), np.maximum(count, 1)
-
-
-@dataclass(frozen=True, eq=False)
-class _Windows:
-    fs: float
-    n_fft: int
-    U: np.ndarray  # the input's DFT
-    centres: np.ndarray  # the lines with a full window in the band
-    Yw: np.ndarray  # (k, n_c, 2n+1): the outputs' DFT over each window
-    others: np.ndarray  # (n_o, n_lines): the DFTs of the further inputs the noise regresses on
-
-    @property
-    def noise_inputs(self) -> np.ndarray:
-        """The input's DFT and the further inputs' (1 + n_o, n_lines)."""
-        return np.vstack([self.U[None], self.others])
-
-
-def _windows(u: Any, y: Any, fs: float, band: Any, n: int, others: Any = None) -> _Windows:
-    """The record's DFTs and the windows of 2n + 1 lines around every line of the band."""
-    x, Y, fs_ = as_record(u, y, fs)  # (n,), (n, k)
-    N = x.size
-    U = scipy.fft.rfft(x)
-    if others is None:
-        Uo = np.zeros((0, U.size), dtype=complex)
-    else:
-        o = np.asarray(others, dtype=float)
-        o = o[:, None] if o.ndim == 1 else o
-        if o.ndim != 2 or o.shape[0] != N or not np.all(np.isfinite(o)):
-            raise ShapeError(f"local polynomial: noise_inputs: expected finite (n,) or (n, m) "
-                             f"with n = {N} samples, got shape {np.shape(others)}")
-        Uo = scipy.fft.rfft(o, axis=0).T
-    V = scipy.fft.rfft(Y, axis=0).T  # (k, n_lines)
-    k_lo, k_hi = n + 1, U.size - 1 - n
-    if band is not None:
-        k_lo = max(k_lo, math.ceil(float(band[0]) * N / fs_))
-        k_hi = min(k_hi, math.floor(float(band[1]) * N / fs_))
-    if k_hi < k_lo:
-        raise ShapeError(f"local polynomial: no line of the band {band} Hz has a full window "
-                         f"of {2 * n + 1} lines (record {N / fs_:.4g} s, {U.size} lines)")
-    centres = np.arange(k_lo, k_hi + 1)
-    r = np.arange(-n, n + 1)
-    return _Windows(fs_, N, U, centres, V[:, centres[:, None] + r[None, :]], Uo)
-
-
-def _window_noise(w: _Windows, n: int, noise_order: int, noise_windows: int
+def _window_noise(w: RecordWindows, n: int, noise_order: int, noise_windows: int
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Σ_V per line (k, k, n_c) and its dof from the degree-``noise_order`` regression.
 
@@ -271,7 +206,7 @@ def _window_noise(w: _Windows, n: int, noise_order: int, noise_windows: int
     sub = slice(0, None, stride)
     fit = _local_fit(inputs, w.Yw[:, sub], w.centres[sub], n, noise_order)
     R = np.einsum("icr,jcr->ijc", fit.resid, np.conj(fit.resid))
-    sigma, dof = _pooled(R, fit.dof, max(1, noise_windows), (2 * n + 1) // stride)
+    sigma, dof = pooled(R, fit.dof, max(1, noise_windows), (2 * n + 1) // stride)
     at = np.minimum(np.arange(w.centres.size) // stride, sigma.shape[-1] - 1)
     return sigma[..., at], dof[at]
 
@@ -331,7 +266,7 @@ def noise_spectrum(
     True
     """
     n = int(half_width)
-    w = _windows(u, y, fs, band, n, noise_inputs)
+    w = record_windows(u, y, fs, band, n, noise_inputs)
     sigma, dof = _window_noise(w, n, int(noise_order), int(noise_windows))
     return NoiseSpectrum(w.centres * w.fs / w.n_fft, w.centres, sigma, dof, n)
 
@@ -414,7 +349,7 @@ def local_polynomial(
     if order < 0 or n < 1 or q < 1:
         raise ShapeError(f"local polynomial: 2n + 1 = {2 * n + 1} lines cannot carry "
                          f"{n_par} coefficients (order {order}); widen half_width")
-    w = _windows(u, y, fs, band, n, noise_inputs)
+    w = record_windows(u, y, fs, band, n, noise_inputs)
     fs_, N, U, centres, Yw = w.fs, w.n_fft, w.U, w.centres, w.Yw
     fit = _local_fit(U, Yw, centres, n, order)
     resid, good, influence = fit.resid, fit.good, fit.influence
@@ -423,7 +358,7 @@ def local_polynomial(
                                    int(noise_windows))
     else:
         R = np.einsum("icr,jcr->ijc", resid, np.conj(resid))
-        sigma, dof = _pooled(R, fit.dof, max(1, int(noise_windows)), 2 * n + 1)
+        sigma, dof = pooled(R, fit.dof, max(1, int(noise_windows)), 2 * n + 1)
     gain = np.sum(np.abs(influence) ** 2, axis=1)  # ‖a_k‖²
     solved = good.copy()  # a finite estimate; `good`: also resolved from the transient
     good &= (fit.inflation <= MAX_VARIANCE_INFLATION) & (centres >= MIN_LINE_OVER_HALF_WIDTH * n)

@@ -13,7 +13,10 @@ consume, from the same FRF. The defaults are stated here, once:
   fitted: whether the record ends at rest or not. :func:`estimate_frf` (``sysid frf``)
   gives the local polynomial estimate (``frf.lpm``: no leakage when the record ends
   mid-motion, the noise covariance across outputs, :class:`LpmEstimate`) unless an
-  estimator is chosen. Welch H1/H2/Hv are chosen explicitly; none is a fallback.
+  estimator is chosen; the local rational method (``frf.lrm``, ``estimator="lrm"``: a
+  rational model across each window, exact for a lightly damped mode that a polynomial
+  follows only in narrow windows) is a choice, never a default. Welch H1/H2/Hv are
+  chosen explicitly; none is a fallback.
   :func:`quiet_ends` remains as a description of a record, not a gate.
 * **The sweep estimator** (``frf.estimate(..., estimator="sweep")``): the response of the
   whole record, ``Y/U`` of one DFT, averaged over the fine bins around each bin of the Welch grid
@@ -380,8 +383,11 @@ def _padded(x: np.ndarray, pad: int) -> np.ndarray:
 
 
 # -- the local polynomial estimate ----------------------------------------------------------
-#: Estimators of :func:`estimate_frf`: frf's and the local polynomial method ("lpm").
-ESTIMATORS = (*frf.ESTIMATORS, "lpm")
+#: Estimators of :func:`estimate_frf`: frf's, the local polynomial method ("lpm") and the
+#: local rational method ("lrm", chosen explicitly).
+ESTIMATORS = (*frf.ESTIMATORS, "lpm", "lrm")
+#: The estimators of one DFT of the whole record with a local model per line.
+LOCAL_ESTIMATORS = ("lpm", "lrm")
 #: The excited band: where the input's spectrum, averaged over an LPM window, is within this
 #: factor of its largest value (-30 dB: a log sweep's density falls by 23 dB over 0.1-20 Hz).
 EXCITED_POWER_FRACTION = 1e-3
@@ -469,16 +475,43 @@ def _undifference(lp: Any, integrating: np.ndarray, fs: float) -> tuple[Any, np.
 
 @dataclass(frozen=True, eq=False)
 class LpmEstimate:
-    """A log's local-polynomial FRF (hold-corrected) and its noise model for the fit."""
+    """A log's local-model FRF (hold-corrected) and its noise model for the fit.
+
+    ``noise``: channels named by the outputs, mixing κ (the hold correction) or 1; None
+    for the local rational estimate, whose influence differs per output (and reaches
+    across outputs through the common denominator), which :class:`FrfNoise` (one
+    influence per point) does not hold: its per-line variances and cross-output
+    covariances stay in the FRF.
+    """
 
     frf: frf.FRF
-    noise: FrfNoise  # channels named by the outputs; mixing κ (the hold correction) or 1
+    noise: FrfNoise | None
+
+
+def _local_model(u: np.ndarray, Y: np.ndarray, fs: float, band: Any, estimator: str,
+                 m_d: np.ndarray | None, **names: Any) -> Any:
+    """``frf.local_polynomial`` or ``frf.local_rational`` of the (differenced) outputs.
+
+    The local rational estimate takes one denominator for the plant's outputs (they share
+    its poles) unless a logged rack torque is among them (its response to u is not the
+    plant's): one per output then. It has no further noise inputs, so the random part of
+    a logged rack torque stays in its noise estimate.
+    """
+    if estimator == "lrm":
+        from frf.lrm import local_rational
+
+        return local_rational(u, Y, fs, band=band,
+                              denominator="common" if m_d is None else "output", **names)
+    from frf.lpm import local_polynomial
+
+    return local_polynomial(u, Y, fs, band=band, noise_inputs=m_d, **names)
 
 
 def _lpm_frf(rec: Recording, method: str, outs: list[str], band: Any, system: str | None,
-             i_mot: float | None, segment: dict | None) -> LpmEstimate:
-    """The local polynomial estimate of :func:`estimate_frf` (direct or reference method)."""
-    from frf.lpm import local_polynomial
+             i_mot: float | None, segment: dict | None, estimator: str = "lpm"
+             ) -> LpmEstimate:
+    """The local polynomial (or rational) estimate of :func:`estimate_frf` (direct or
+    reference method)."""
 
     fs = float(rec.fs)
     units = dict(rec.metadata.units)
@@ -510,11 +543,11 @@ def _lpm_frf(rec: Recording, method: str, outs: list[str], band: Any, system: st
     Yd = _differenced(Y if m_d is None else np.column_stack([Y, m_d]), integrating)
     # the rack torque is regressed out of the noise (_record_noise: its random part drives
     # the outputs through G·(Z − 1), no smooth multiple of u)
-    lp = local_polynomial(u, Yd, fs, band=band, input_name=excitation, noise_inputs=m_d,
-                          output_names=outs + ([_NET_RACK] if gear else []),
-                          input_unit=units.get(excitation, ""),
-                          output_units=[units.get(s, "") for s in outs]
-                          + ([units.get(INPUT, "")] if gear else []))
+    lp = _local_model(u, Yd, fs, band, estimator, m_d, input_name=excitation,
+                      output_names=outs + ([_NET_RACK] if gear else []),
+                      input_unit=units.get(excitation, ""),
+                      output_units=[units.get(s, "") for s in outs]
+                      + ([units.get(INPUT, "")] if gear else []))
     lp, scale = _undifference(lp, integrating, fs)
     h = lp.frf
     k = len(outs)
@@ -531,6 +564,8 @@ def _lpm_frf(rec: Recording, method: str, outs: list[str], band: Any, system: st
                 "excited_band_hz": list(band), "band_hz": band_hz, "segment": segment,
                 "sweep": None if sweep is None else sweep.summary()}
     h = dataclasses.replace(h, excited=excited, settings=settings)
+    if estimator == "lrm":
+        return LpmEstimate(h, None)
     mixing = (kappa[:, None] * scale[:, :k])[:, :, None] * np.eye(k)[None]
     noise = FrfNoise(tuple(outs), h.freq_hz, lp.lines - lp.half_width, lp.influence, mixing,
                      lp.noise_covariance[:k, :k], np.asarray(h.dof), "lpm")
@@ -568,9 +603,11 @@ def estimate_frf(
         Default: those of θp, ωp, M_tb that are logged.
     nperseg, noverlap : int, optional
         Welch segment (default :func:`segment_length`) and overlap (nperseg // 2).
-    estimator : {"lpm", "sweep", "H1", "H2", "Hv"}, optional
+    estimator : {"lpm", "lrm", "sweep", "H1", "H2", "Hv"}, optional
         The direct and reference methods. Default "lpm" (the local polynomial
-        method, ``frf.lpm``; see the module notes); "H1" when a Welch option
+        method, ``frf.lpm``; see the module notes); "lrm" the local rational method
+        (``frf.lrm``: exact across its window for a lightly damped mode, one
+        denominator for the plant's outputs), only when chosen; "H1" when a Welch option
         (``nperseg``, ``noverlap``) or a log grid (``points_per_decade``) is given,
         and for the joint input-output method.
     points_per_decade : float, optional
@@ -631,16 +668,16 @@ def estimate_frf(
     if estimator is None:  # segment options ask for Welch; so do a log grid and joint_io
         welch = points_per_decade or nperseg is not None or noverlap is not None
         estimator = "H1" if welch or method == "joint_io" else "lpm"
-    if estimator == "lpm" and points_per_decade:
-        raise ParameterError("estimator 'lpm' is on the DFT's linear grid; drop "
+    if estimator in LOCAL_ESTIMATORS and points_per_decade:
+        raise ParameterError(f"estimator {estimator!r} is on the DFT's linear grid; drop "
                              "points_per_decade, or choose 'H1' for a log grid")
     if method == "joint_io" and estimator != "H1":
         raise ParameterError(f"estimator {estimator!r}: the joint input-output method is H1 "
                              "(the ratio of two H1 estimates); choose method='reference' or "
                              "'direct' for another estimator")
     outs = _outputs(rec, outputs)
-    if estimator == "lpm":
-        return _lpm_frf(rec, method, outs, band, system, i_mot, segment).frf
+    if estimator in LOCAL_ESTIMATORS:
+        return _lpm_frf(rec, method, outs, band, system, i_mot, segment, estimator).frf
     fs = float(rec.fs)
     n = len(rec)
     nps = segment_length(n, nperseg)
@@ -911,10 +948,12 @@ def estimate(
         Include the zero-order hold of the input in the model for this log.
     delay_s : float, optional
         Known transport delay (default the metadata's, else 0).
-    estimator : {"sweep", "lpm", "periodic", "stepped", "H1", "H2", "Hv"}, optional
+    estimator : {"sweep", "lpm", "lrm", "periodic", "stepped", "H1", "H2", "Hv"}, optional
         Default by the excitation (the module notes): periodic, stepped, the local
         polynomial method for a closed loop, else the sweep estimator with the
-        record's transient fitted.
+        record's transient fitted. "lrm", the local rational method, only when chosen:
+        its data carry no :class:`FrfNoise` (``FitData.noise`` None; the fit's default
+        HAC covariance needs none).
 
     Returns
     -------
@@ -963,8 +1002,8 @@ def estimate(
         _require(recording, [INPUT], "the open-loop fit")
         if not any(n in recording.names for n in PLANT_OUTPUTS):
             _require(recording, PLANT_OUTPUTS, "the open-loop fit")
-        if estimator == "lpm":
-            return _lpm_fit_data(recording, i_mot, band, sampling, info)
+        if estimator in LOCAL_ESTIMATORS:
+            return _lpm_fit_data(recording, i_mot, band, sampling, info, estimator)
         if estimator in (None, "periodic", "stepped") and not points_per_decade:
             # a multisine and a stepped sine have their own estimators; anything else is a
             # sweep (or noise): the record's response with its transient fitted
@@ -1031,15 +1070,17 @@ def estimate(
         # estimate takes it out model-free, so a reference sweep may end at full amplitude
         kw["estimator"] = "lpm"
     noise = None
-    if kw["estimator"] == "lpm":
-        est = _lpm_frf(run, "reference", list(PLANT_OUTPUTS), band, system, i_mot, segment)
+    if kw["estimator"] in LOCAL_ESTIMATORS:
+        est = _lpm_frf(run, "reference", list(PLANT_OUTPUTS), band, system, i_mot, segment,
+                       kw["estimator"])
         h, noise = est.frf, est.noise
     else:
         h = estimate_frf(recording, method="reference", outputs=PLANT_OUTPUTS, **kw)
-    if h.estimator == "lpm" and h.settings["band_hz"] is None:
-        log.warning("%s: the local polynomial estimate resolves no line of this %.3g-s log "
+    if h.estimator in LOCAL_ESTIMATORS and h.settings["band_hz"] is None:
+        log.warning("%s: the local %s estimate resolves no line of this %.3g-s log "
                     "from its transient; the record's response is used, without one",
-                    meta.source, recording.duration_s)
+                    meta.source, "rational" if h.estimator == "lrm" else "polynomial",
+                    recording.duration_s)
         h = estimate_frf(recording, method="reference", outputs=PLANT_OUTPUTS,
                          **{**kw, "estimator": "sweep"})
         noise = None
@@ -1062,10 +1103,11 @@ def estimate(
 
 
 def _lpm_fit_data(recording: Recording, i_mot: float, band: Any, sampling: Sampling,
-                  info: dict[str, Any]) -> FitData:
-    """Open-loop FitData from the local polynomial estimate, with its noise model."""
+                  info: dict[str, Any], estimator: str = "lpm") -> FitData:
+    """Open-loop FitData from the local polynomial (or rational) estimate, with its noise
+    model (the polynomial's)."""
     rec, segment = _contiguous(recording)
-    est = _lpm_frf(rec, "direct", _outputs(rec, None), band, None, i_mot, segment)
+    est = _lpm_frf(rec, "direct", _outputs(rec, None), band, None, i_mot, segment, estimator)
     h = est.frf
     info.update(input=h.settings["input"], rack_torque=RACK_TORQUE in rec.names,
                 frf=dict(h.settings))

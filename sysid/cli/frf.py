@@ -20,7 +20,7 @@ from sysid.errors import ParameterError
 # sysid.estimation's METHODS, ESTIMATORS and PLANT_OUTPUTS, spelled here so that the parser
 # is built without importing the library (tests/sysid/cli/test_lazy_imports.py checks them).
 METHODS = ("auto", "direct", "joint_io", "reference")
-ESTIMATORS = ("H1", "H2", "Hv", "sweep", "lpm")
+ESTIMATORS = ("H1", "H2", "Hv", "sweep", "lpm", "lrm")
 PLANT_OUTPUTS = ("theta_p", "omega_p", "M_tb")
 
 EPILOG = """\
@@ -36,6 +36,9 @@ examples:
       8192-sample segments, merged onto a log grid of 20 points per decade
   sysid frf logs/*.mcap --method reference -o cl
       the closed-loop responses from theta_p_ref to every output
+  sysid frf logs/epas.mcap --estimator lrm -o frf-out
+      the local rational method: one DFT of the record, a rational model over each window
+      of lines (exact for a lightly damped mode), its noise covariance across outputs
 
 Each LOG gives DIR/<stem>.frf.npz (frf.FRF.save: arrays + JSON metadata; frf.load reads
 it back) and, with --plot, DIR/<stem>.frf.png: magnitude with the +-2 sigma random-error
@@ -73,7 +76,8 @@ def register(subparsers) -> None:
     p.add_argument("--estimator", choices=ESTIMATORS, default=None,
                    help="direct and reference methods (default sweep: the whole record's "
                         "response, as sysid fit uses; lpm: the local polynomial method, the "
-                        "transient removed, with its noise covariance; H1 on a log grid and "
+                        "transient removed, with its noise covariance; lrm: the local rational "
+                        "method, exact for a lightly damped mode; H1 on a log grid and "
                         "for joint_io)")
     p.add_argument("--nperseg", type=int, metavar="N",
                    help="Welch segment length (default: a third of the record)")

@@ -1,0 +1,409 @@
+"""The Local Rational Method: an FRF of one record, exact for a lightly damped mode.
+
+One DFT of the whole record, as in :mod:`frf.lpm`: Y(k) = G(Ω_k) U(k) + T(Ω_k) + V(k),
+T the transient (smooth in k: the response to the record's start and end states) and
+V the output noise. At each line k the FRF and the transient are taken as *rational*
+functions of the line offset r over the 2n + 1 lines k − n … k + n, with one
+denominator,
+
+    Y(k + r) = N_k(r)/D_k(r) · U(k + r) + M_k(r)/D_k(r) + V(k + r),   D_k(0) = 1,
+
+N_k, D_k, M_k polynomials in ρ = r/n of degrees (nb, na, nm) (McKelvey & Guérin,
+"Non-parametric frequency response estimation using a local rational model", 16th
+IFAC SYSID, 2012, eq. (5)–(9); Geerardyn, Lumori, Lataire, "FRF smoothing to improve
+initial estimates for transfer function identification", IEEE TIM 64(10), 2015,
+§III). Ĝ(k) = N_k(0), T̂(k) = M_k(0). A polynomial needs a window narrow against a
+mode's 3-dB bandwidth B (the LPM's error is of order (B_LPM/B)^(R+2)); a rational
+model of one mode is exact in the window for na ≥ 2: where a sweep is short at a
+resonance, it keeps the resolution the LPM loses.
+
+**Linearized least squares.** Multiplying out, D·Y = N·U + M + D·V, linear in the
+coefficients: Y(k + r) = N(r) U(k + r) + M(r) − Σ_{s=1..na} d_s ρ^s Y(k + r) + e(r)
+(the Levy form; McKelvey & Guérin, eq. (10)). No Sanathanan–Koerner iteration: the
+regressors −ρ^s Y hold the noise, so the estimate has a bias of order σ_V²/|Y|²
+(Pintelon & Schoukens, *System Identification*, 2nd ed., 2012, §7.2.6 and §7.3 on
+the LRM's bias). Measured over 100 seeds on a ζ = 0.05 resonance at 11 Hz, a 40-s
+random-input record, default orders: the bias stays below the random error of one
+estimate, at most 0.34 σ_G at an SNR (output RMS over noise RMS) of 36 dB, 0.78 σ_G at
+25 dB, 0.91 σ_G at 16 dB, where the variance estimate is 10 % above the Monte Carlo
+variance (2 % at 36 dB and above).
+
+**The denominator.** ``denominator="common"`` (the default): one D_k for all outputs
+of the input. With one input, every output of an LTI system shares the system's
+poles (its characteristic polynomial), and so does the transient (Pintelon &
+Schoukens, §6.3: Y = (B U + I)/A, one A); a common D pools the information on the
+poles across outputs and costs na coefficients per window instead of na per output.
+``denominator="output"``: one D per output, for outputs that are not of one system
+(a filtered copy, a logged signal of another loop).
+
+**The solution.** Frisch–Waugh–Lovell per window: the columns [U ρ^s, ρ^s] are the
+same for every output; their projector P (an SVD of the column-scaled 2n+1 × p_A
+matrix) takes them out of the denominator's columns Z_i = −ρ^s Y_i, the na
+coefficients solve (Σ_i Z̃_iᴴ Z̃_i) d = Σ_i Z̃_iᴴ Y_i over the outputs sharing D, and
+N, M follow from D·Y_i. To first order in the noise the equation error at the true
+coefficients is D·V, so θ̂ − θ = X⁺ (D·V): Ĝ_i(k) = Σ_j Σ_r a_ij(r) V_j(k + r) with
+the *influence* a_ij(r) = [X⁺]_{n0,i; j,r} D̂(r) (kept in :class:`LocalRational`); a
+common denominator makes Ĝ_i depend on every output's noise through d̂.
+
+**The noise.** The residual e_i(r) ≈ [P_⊥ (D·V)]_i (P_⊥ the residual projector of the
+whole regression); for noise of covariance Σ_V white across the window,
+E Σ_r |e_i(r)|² = σ_i² t_i with t_i = Σ_{r,(j,r')} |P_⊥[(i,r),(j,r')]|² |D̂(r')|² when
+the outputs' variances are equal or the denominator is per output (exact for fixed
+regressors; otherwise the shared na coefficients couple the outputs by a relative
+amount of order na/(k·q)). Σ̂_V[i, j] = S_ij / √(t_i t_j), S_ij = Σ_r e_i conj(e_j),
+each pooled over the ``noise_windows`` disjoint windows k + j(2n + 1) (as in
+:mod:`frf.lpm`): the D-weighting of the linearization is undone by t, with D̂ for D.
+The cross terms i ≠ j use the same normalization, an approximation of the same
+order. Degrees of freedom per output q_i = 2n + 1 − (nb + 1) − (nm + 1) − tr(G⁻¹ K_i):
+exactly q = 2n + 1 − (nb + 1) − na − (nm + 1) with a denominator per output (more
+where a window does not determine a direction of D — an output that is a smooth multiple
+of U, a noise-free record in a window narrow against its modes — which the
+minimum-norm solution leaves at zero: N(0) = G·D(0) does not depend on it), about
+na/k less than 2n + 1 − (nb + 1) − (nm + 1) each with a common one (``dof`` of the
+FRF: their mean, pooled; with |D̂| varying across the window the variance estimate
+has slightly fewer effective degrees of freedom than that count). Cov(Ĝ_i, Ĝ_j) =
+Σ_{a,b} Σ_r a_ia(r) Σ̂_V[a, b] conj(a_jb(r)): across outputs.
+
+Hand-written because neither scipy nor python-control has a local rational (or any
+local-model) FRF estimator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from frf.errors import FRFError, ShapeError
+from frf.frequency_response import FRF
+from frf.local import pooled_sum, record_windows
+from frf.lpm import (
+    DEFAULT_HALF_WIDTH,
+    DEFAULT_NOISE_WINDOWS,
+    MAX_CONDITION,
+    MAX_VARIANCE_INFLATION,
+    MIN_LINE_OVER_HALF_WIDTH,
+)
+
+__all__ = ["DEFAULT_ORDERS", "DENOMINATORS", "LocalRational", "local_rational"]
+
+#: Degrees (nb, na, nm) of the numerator, the denominator and the transient's numerator.
+DEFAULT_ORDERS = (2, 2, 2)
+#: One denominator for all outputs of the input, or one per output (the module notes).
+DENOMINATORS = ("common", "output")
+
+
+@dataclass(frozen=True, eq=False)
+class LocalRational:
+    """A local-rational estimate: the FRF and the terms of its first-order noise model.
+
+    Attributes
+    ----------
+    frf : FRF
+        Outputs per input at the estimated lines, with ``response_variance``,
+        ``output_covariance`` (Cov(Ĝ_i, Ĝ_j) per line), ``dof`` and a local coherence
+        (the share of the D-weighted, transient-free window that N·U explains);
+        estimator "lrm".
+    lines : ndarray of int, shape (n_freq,)
+        DFT line of each frequency (f = line · fs / n_fft).
+    transient : ndarray, shape (n_out, n_freq)
+        T̂(k) = M_k(0), the transient's DFT at each line.
+    influence : ndarray, shape (n_out, n_freq, n_out, 2n + 1)
+        a_ij(r): Ĝ_i(k) − G_i(k) ≈ Σ_j Σ_r a_ij(r) V_j(k + r), r = −n … n (zero for
+        j ≠ i with a denominator per output).
+    noise_covariance : ndarray, shape (n_out, n_out, n_freq)
+        Σ̂_V at each line: the covariance of the output noise's DFT (pooled).
+    denominator : ndarray, shape (n_out, n_freq, 2n + 1)
+        D̂_k(r) over each window (the same row for every output with a common one).
+    """
+
+    frf: FRF
+    lines: np.ndarray
+    transient: np.ndarray
+    influence: np.ndarray
+    noise_covariance: np.ndarray
+    denominator: np.ndarray
+
+    @property
+    def half_width(self) -> int:
+        """n: the window is 2n + 1 lines."""
+        return (self.influence.shape[-1] - 1) // 2
+
+
+@dataclass(frozen=True, eq=False)
+class _Basis:
+    """Per window, the columns shared by every output: A = [U ρ^s (s ≤ nb), ρ^s (s ≤ nm)]."""
+
+    Q: np.ndarray  # (n_c, w, p_A): an orthonormal basis of A's columns
+    pinv: np.ndarray  # (n_c, p_A, w): A⁺
+    good: np.ndarray  # (n_c,) A well conditioned
+    inflation: np.ndarray  # (n_c,) ‖A⁺ row 0‖² over [(A_Uᴴ A_U)⁻¹]₀₀: the transient's cost
+
+
+def _basis(Uw: np.ndarray, rho: np.ndarray, nb: int, nm: int) -> _Basis:
+    """The column-scaled A of every window at once: its span and pseudo-inverse."""
+    Pb = rho[:, None] ** np.arange(nb + 1)
+    Pm = rho[:, None] ** np.arange(nm + 1)
+    n_c, w = Uw.shape
+    A = np.concatenate([Uw[:, :, None] * Pb[None],
+                        np.broadcast_to(Pm.astype(complex), (n_c, w, nm + 1))], axis=2)
+    scale = np.maximum(np.sqrt(np.mean(np.abs(A) ** 2, axis=1)), 1e-300)  # (n_c, p_A)
+    As = A / scale[:, None, :]
+    AsH = np.conj(As).transpose(0, 2, 1)
+    # the Gram's eigenvectors (as frf.lpm): an SVD of every window cost 3x as much
+    lam, V = np.linalg.eigh(AsH @ As)
+    kept = lam > lam[:, -1:] / MAX_CONDITION**2
+    good = kept.all(axis=1)
+    root = np.where(kept, 1.0 / np.sqrt(np.maximum(lam, 1e-300)), 0.0)
+    Qs = As @ (V * root[:, None, :])  # orthonormal columns spanning A's
+    pinv = ((V * (root**2)[:, None, :]) @ np.conj(V).transpose(0, 2, 1) @ AsH) \
+        / scale[:, :, None]
+    # Ĝ's variance gain were the transient known to be zero: [(A_Uᴴ A_U)⁻¹]₀₀ (as frf.lpm)
+    Au = A[:, :, :nb + 1] / scale[:, None, :nb + 1]
+    e0 = np.zeros((n_c, nb + 1, 1), dtype=complex)
+    e0[:, 0] = 1.0
+    with np.errstate(all="ignore"):
+        try:
+            alone = np.real(np.linalg.solve(np.conj(Au).transpose(0, 2, 1) @ Au, e0)[:, 0, 0])
+        except np.linalg.LinAlgError:  # a singular window: no estimate there anyway
+            alone = np.full(n_c, np.nan)
+        inflation = np.sum(np.abs(pinv[:, 0, :]) ** 2, axis=1) / (alone / scale[:, 0] ** 2)
+    return _Basis(Qs, pinv, good, np.where(good, inflation, np.inf))
+
+
+def _project(Q: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """(I − Q Qᴴ) X per window: Q (n_c, w, p), X (..., n_c, w, m)."""
+    return X - Q @ (np.conj(Q).transpose(0, 2, 1) @ X)
+
+
+@dataclass(frozen=True, eq=False)
+class _RationalFit:
+    g0: np.ndarray  # (g, n_c): Ĝ = N(0)
+    t0: np.ndarray  # (g, n_c): T̂ = M(0)
+    D: np.ndarray  # (n_c, w): D̂(r)
+    resid: np.ndarray  # (g, n_c, w): e = P_⊥ (D̂·Y)
+    explained: np.ndarray  # (g, n_c, w): D̂·Y − M̂, the window less its transient
+    influence: np.ndarray  # (g, n_c, g, w): a_ij(r)
+    t: np.ndarray  # (g, n_c): E‖e_i‖² / σ²
+    q: np.ndarray  # (g, n_c): residual degrees of freedom of each output
+    good: np.ndarray  # (n_c,)
+    inflation: np.ndarray  # (n_c,)
+
+
+def _rational_fit(B: _Basis, Yw: np.ndarray, n: int, orders: tuple[int, int, int]
+                  ) -> _RationalFit:
+    """The linearized local rational regressions of every window, D shared by the g outputs.
+
+    ``B`` the windows' shared columns (:func:`_basis`), ``Yw`` (g, n_c, w) the outputs'
+    DFT over each window.
+    """
+    nb, na, nm = orders
+    g, n_c, w = Yw.shape
+    rho = np.arange(-n, n + 1) / n
+    p_A = nb + nm + 2
+    alpha = B.pinv[:, 0, :]  # (n_c, w): Ĝ = α·(D̂ Y)
+    lev = 1.0 - np.sum(np.abs(B.Q) ** 2, axis=2)  # (n_c, w): diag(P)
+    good = B.good.copy()
+    if na:
+        Z = -Yw[..., None] * (rho[:, None] ** np.arange(1, na + 1))[None, None]  # (g,n_c,w,na)
+        zs = np.maximum(np.sqrt(np.mean(np.abs(Z) ** 2, axis=(0, 2))), 1e-300)  # (n_c, na)
+        Z = Z / zs[None, :, None, :]
+        Zt = _project(B.Q, Z)
+        ZtH = np.conj(Zt).swapaxes(-1, -2)  # (g, n_c, na, w)
+        K = ZtH @ Zt  # (g, n_c, na, na)
+        lam, V = np.linalg.eigh(K.sum(axis=0))
+        # a direction of D that the columns of A already explain (an output that is a
+        # smooth multiple of U) is not identified, and N(0) = G·D(0) does not depend on it:
+        # the minimum-norm d leaves it at zero (Z's columns are scaled to g·w in the Gram)
+        kept = lam > g * w / MAX_CONDITION**2
+        Ginv = (V * np.where(kept, 1.0 / np.maximum(lam, 1e-300), 0.0)[:, None, :]) \
+            @ np.conj(V).transpose(0, 2, 1)
+        dsc = (Ginv @ (ZtH @ Yw[..., None]).sum(axis=0))[..., 0]  # (n_c, na)
+        DY = Yw - (Z @ dsc[None, :, :, None])[..., 0]
+        D = 1.0 + (dsc / zs) @ (rho[:, None] ** np.arange(1, na + 1)).T  # (n_c, w)
+        c = (alpha[None, :, None, :] @ Z) @ Ginv  # (g, n_c, 1, na): (α Z_i) G⁻¹
+        L = -np.einsum("gcs,hcsr->gchr", c[:, :, 0], ZtH)  # (g, n_c, g, w)
+        W = np.abs(D) ** 2
+        C_diag = np.real(np.einsum("gcrs,cst,gcrt->gcr", Zt, Ginv, np.conj(Zt),
+                                   optimize=True))  # (g, n_c, w)
+        H = ((ZtH * W[None, :, None, :]) @ Zt).sum(axis=0)
+        GHG = Ginv @ H @ Ginv
+        t = np.sum(W * (lev - 2.0 * C_diag), axis=2) \
+            + np.real(np.einsum("cst,gcts->gc", GHG, K))
+        q = w - p_A - np.real(np.einsum("cst,gcts->gc", Ginv, K))
+    else:
+        DY, D = Yw, np.ones((n_c, w))
+        L = np.zeros((g, n_c, g, w), dtype=complex)
+        t = np.broadcast_to(lev.sum(axis=1), (g, n_c)).copy()
+        q = np.full((g, n_c), float(w - p_A))
+    idx = np.arange(g)
+    L[idx, :, idx, :] += alpha[None]
+    theta = (B.pinv[None] @ DY[..., None])[..., 0]  # (g, n_c, p_A)
+    resid = _project(B.Q, DY[..., None])[..., 0]
+    explained = DY - np.einsum("gcs,rs->gcr", theta[..., nb + 1:],
+                               rho[:, None] ** np.arange(nm + 1))
+    return _RationalFit(theta[..., 0], theta[..., nb + 1], D, resid, explained,
+                        L * D[None, :, None, :], t, q, good, B.inflation)
+
+
+def _checked(orders: Any, half_width: Any, denominator: Any, noise_windows: Any
+             ) -> tuple[tuple[int, int, int], int, int]:
+    """The orders, n and the pooled windows, or the typed error naming what is wrong."""
+    try:
+        nb, na, nm = (int(o) for o in orders)
+    except (TypeError, ValueError):
+        raise ShapeError(f"local rational: orders: expected three integers (nb, na, nm), "
+                         f"got {orders!r}") from None
+    n = int(half_width)
+    if min(nb, na, nm) < 0 or n < 1:
+        raise ShapeError(f"local rational: expected orders >= 0 and half_width >= 1, got "
+                         f"orders {(nb, na, nm)}, half_width {n}")
+    q = 2 * n + 1 - (nb + 1) - na - (nm + 1)
+    if q < 1:
+        raise ShapeError(f"local rational: 2n + 1 = {2 * n + 1} lines cannot carry the "
+                         f"{(nb + 1) + na + (nm + 1)} coefficients of orders {(nb, na, nm)} "
+                         f"(q = {q}); widen half_width to at least "
+                         f"{((nb + 1) + na + (nm + 1)) // 2}")
+    if denominator not in DENOMINATORS:
+        raise FRFError(f"local rational: denominator: expected one of {DENOMINATORS}, got "
+                       f"{denominator!r}")
+    windows = int(noise_windows)
+    if windows < 1:
+        raise ShapeError(f"local rational: noise_windows: expected >= 1, got {noise_windows!r}")
+    return (nb, na, nm), n, windows
+
+
+def _fit_outputs(Uw: np.ndarray, Yw: np.ndarray, n: int, orders: tuple[int, int, int],
+                 denominator: str) -> _RationalFit:
+    """The regressions of every output: one denominator shared, or one per output."""
+    B = _basis(Uw, np.arange(-n, n + 1) / n, orders[0], orders[2])
+    if denominator == "common" or Yw.shape[0] == 1:
+        fit = _rational_fit(B, Yw, n, orders)
+        return _RationalFit(fit.g0, fit.t0, np.broadcast_to(fit.D, Yw.shape), fit.resid,
+                            fit.explained, fit.influence, fit.t, fit.q, fit.good,
+                            fit.inflation)
+    k, n_c, w = Yw.shape
+    # each output its own regression: the outputs as further windows of one output
+    tiled = _Basis(*(np.concatenate([x] * k) for x in (B.Q, B.pinv, B.good, B.inflation)))
+    fit = _rational_fit(tiled, Yw.reshape(1, k * n_c, w), n, orders)
+    influence = np.zeros((k, n_c, k, w), dtype=complex)
+    idx = np.arange(k)
+    influence[idx, :, idx, :] = fit.influence[0, :, 0, :].reshape(k, n_c, w)
+    return _RationalFit(fit.g0.reshape(k, n_c), fit.t0.reshape(k, n_c),
+                        fit.D.reshape(k, n_c, w), fit.resid.reshape(k, n_c, w),
+                        fit.explained.reshape(k, n_c, w), influence, fit.t.reshape(k, n_c),
+                        fit.q.reshape(k, n_c), fit.good.reshape(k, n_c).all(axis=0),
+                        fit.inflation[:n_c])
+
+
+def local_rational(
+    u: Any,
+    y: Any,
+    fs: float,
+    *,
+    band: tuple[float, float] | None = None,
+    half_width: int = DEFAULT_HALF_WIDTH,
+    orders: tuple[int, int, int] = DEFAULT_ORDERS,
+    denominator: str = "common",
+    noise_windows: int = DEFAULT_NOISE_WINDOWS,
+    input_name: str | None = None,
+    output_names: Any = None,
+    input_unit: str = "",
+    output_units: Any = None,
+) -> LocalRational:
+    """The FRF of one record by the Local Rational Method (the module notes).
+
+    Parameters
+    ----------
+    u : array_like, shape (n,)
+        The input (the record as logged: no window, no padding).
+    y : array_like, shape (n,) or (n, k)
+        The outputs.
+    fs : float
+        Sampling rate, Hz.
+    band : (f_lo, f_hi), optional
+        The lines to estimate, Hz (default: every line with a full window, DC excluded).
+    half_width : int
+        n: 2n + 1 lines per window; needs q = 2n + 1 − (nb + 1) − na − (nm + 1) ≥ 1
+        (8–10 or more for a usable noise estimate).
+    orders : (nb, na, nm)
+        Degrees in ρ = r/n of N (the FRF's numerator), D (the denominator, D(0) = 1)
+        and M (the transient's numerator). na = 0 is the Local Polynomial Method of
+        degrees nb and nm.
+    denominator : {"common", "output"}
+        One D for all outputs (they share the system's poles), or one per output.
+    noise_windows : int
+        Disjoint windows pooled into each noise-covariance estimate (odd; 1: none).
+    input_name, output_names, input_unit, output_units : optional
+        Names and units carried into the FRF.
+
+    Returns
+    -------
+    LocalRational
+
+    Raises
+    ------
+    ShapeError
+        Invalid orders, half-width or ``noise_windows``, or no line of the band has a
+        full window (and as :func:`frf.inputs.as_record` for the signals).
+    FRFError
+        An unknown ``denominator``.
+
+    Examples
+    --------
+    A lightly damped resonance (ζ = 0.02 at 11 Hz) under a random input, the record
+    cut while it rings: the rational model is exact for one mode.
+
+    >>> import numpy as np, scipy.signal
+    >>> fs, n = 100.0, 20_000
+    >>> w0 = 2 * np.pi * 11.0
+    >>> b, a, _ = scipy.signal.cont2discrete(([w0**2], [1, 2 * 0.02 * w0, w0**2]), 1 / fs)
+    >>> b, a = np.ravel(b), np.ravel(a)
+    >>> u = np.random.default_rng(0).standard_normal(n)
+    >>> y = scipy.signal.lfilter(b, a, u)
+    >>> est = local_rational(u, y, fs, band=(8.0, 14.0))
+    >>> G = scipy.signal.freqz(b, a, worN=est.frf.freq_hz, fs=fs)[1]
+    >>> bool(np.max(np.abs(est.frf.response[0, 0] / G - 1)) < 1e-4)
+    True
+    >>> est.frf.estimator, est.frf.settings["orders"], est.frf.settings["dof_local"]
+    ('lrm', (2, 2, 2), 17)
+    """
+    orders, n, windows = _checked(orders, half_width, denominator, noise_windows)
+    w = record_windows(u, y, fs, band, n, who="local rational")
+    r = np.arange(-n, n + 1)
+    fit = _fit_outputs(w.U[w.centres[:, None] + r[None, :]], w.Yw, n, orders, denominator)
+    step = 2 * n + 1
+    S = pooled_sum(np.einsum("icr,jcr->ijc", fit.resid, np.conj(fit.resid)), windows, step)
+    t = np.maximum(pooled_sum(fit.t, windows, step), 1e-300)
+    sigma = S / np.sqrt(t[:, None, :] * t[None, :, :])
+    dof = np.maximum(pooled_sum(fit.q, windows, step).mean(axis=0), 1.0)
+    good = fit.good & (fit.inflation <= MAX_VARIANCE_INFLATION) \
+        & (w.centres >= MIN_LINE_OVER_HALF_WIDTH * n)
+    a = fit.influence
+    cov = np.einsum("icar,abc,jcbr->ijc", a, sigma, np.conj(a), optimize=True) \
+        * good[None, None, :]
+    var = np.where(good[None], np.real(np.einsum("iic->ic", cov)), np.inf)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        coh = 1.0 - np.sum(np.abs(fit.resid) ** 2, axis=-1) \
+            / np.sum(np.abs(fit.explained) ** 2, axis=-1)
+    coh = np.where(fit.good[None], np.clip(np.nan_to_num(coh, nan=0.0), 0.0, 1.0), np.nan)
+    G = np.where(fit.good[None], fit.g0, np.nan)
+    nb, na, nm = orders
+    settings = {"fs": w.fs, "n_fft": w.n_fft, "orders": [nb, na, nm], "half_width": n,
+                "denominator": denominator, "noise_windows": windows,
+                "dof_local": 2 * n + 1 - (nb + 1) - na - (nm + 1),
+                "window_hz": step * w.fs / w.n_fft,
+                "unresolved_lines": int(np.count_nonzero(~good)),
+                "max_variance_inflation": MAX_VARIANCE_INFLATION,
+                "min_line_over_half_width": MIN_LINE_OVER_HALF_WIDTH,
+                "method": "local rational (McKelvey & Guerin 2012): FRF and transient as "
+                          "N/D and M/D over 2n+1 lines of one DFT of the record, "
+                          "linearized least squares"}
+    h = FRF(w.centres * w.fs / w.n_fft, G[:, None, :], coherence=coh[:, None, :],
+            n_averages=1, input_names=None if input_name is None else [input_name],
+            output_names=output_names, input_units=[input_unit] if input_unit else None,
+            output_units=output_units, estimator="lrm", settings=settings,
+            response_variance=var[:, None, :], output_covariance=cov, dof=dof)
+    return LocalRational(h, w.centres, fit.t0, a, sigma,
+                         np.ascontiguousarray(fit.D))
