@@ -562,7 +562,7 @@ def _lpm_frf(rec: Recording, method: str, outs: list[str], band: Any, system: st
     band_hz = [float(resolved[0]), float(resolved[-1])] if resolved.size else None
     settings = {**h.settings, **notes, "method": method, "excitation": excitation,
                 "excited_band_hz": list(band), "band_hz": band_hz, "segment": segment,
-                "sweep": None if sweep is None else sweep.summary()}
+                "sweep": None if sweep is None else sweep.summary(), "estimator": estimator}
     h = dataclasses.replace(h, excited=excited, settings=settings)
     if estimator == "lrm":
         return LpmEstimate(h, None)

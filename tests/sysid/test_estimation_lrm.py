@@ -69,6 +69,7 @@ def test_sysid_estimate_lrm_recovers_the_shipped_logs_parameters():
     truth = manifest["files"][log.name]["parameters"]
     data = sysid.estimate(sysid.load(log), estimator="lrm")
     assert data.info["frf"]["denominator"] == "output" and data.noise is None
+    assert data.info["frf"]["estimator"] == "lrm" and data.info["frf"]["dof_local"] == 17
     assert tuple(data.info["frf"]["orders"]) == (2, 2, 2)
     result = sysid.fit(data)
     values = result.summary()["parameters"]
@@ -85,3 +86,19 @@ def test_sysid_frf_cli_takes_lrm(tmp_path, capsys):
     info = json.loads(capsys.readouterr().out)["logs"][0]
     h = frf.load(info["file"])
     assert h.estimator == "lrm" and h.dof is not None and h.output_covariance is not None
+
+
+def test_sysid_estimate_lrm_on_a_closed_loop_log_takes_the_indirect_route():
+    """The shipped FFB closed-loop log: the responses from θp,ref by the local rational
+    method, the controller taken out; each parameter within 3 % of the true value (the
+    local polynomial estimate's errors on this log reach 0.5 %, the rational one's 1.8 %
+    on k_tb, 2 of its standard errors)."""
+    log = ROOT / "datasets" / "ffb_closed_loop_p23_bundled_zstd.mcap"
+    truth = tomllib.loads((ROOT / "datasets" / "manifest.toml").read_text()
+                          )["files"][log.name]["parameters"]
+    data = sysid.estimate(sysid.load(log), estimator="lrm")
+    assert data.method == "indirect" and data.info["frf"]["estimator"] == "lrm"
+    assert data.info["frf"]["denominator"] == "common"  # no rack torque among the outputs
+    values = sysid.fit(data).summary()["parameters"]
+    for name in ("b_s", "J_s", "c_tb", "k_tb", "b_p", "J_p"):
+        assert values[name]["value"] == pytest.approx(truth[name], rel=3e-2), name
