@@ -150,11 +150,16 @@ class _Basis:
 
 
 def _basis(Uw: np.ndarray, rho: np.ndarray, nb: int, nm: int) -> _Basis:
-    """The column-scaled A of every window at once: its span and pseudo-inverse."""
+    """The column-scaled A of every window at once: its span and pseudo-inverse.
+
+    ``Uw`` (n_c, w), or (n_in, n_c, w) with further inputs (each its own numerator, after
+    the first's columns); the transient's columns come last.
+    """
     Pb = rho[:, None] ** np.arange(nb + 1)
     Pm = rho[:, None] ** np.arange(nm + 1)
-    n_c, w = Uw.shape
-    A = np.concatenate([Uw[:, :, None] * Pb[None],
+    Uw = np.atleast_3d(Uw.T).T  # (n_in, n_c, w)
+    _, n_c, w = Uw.shape
+    A = np.concatenate([*(Ui[:, :, None] * Pb[None] for Ui in Uw),
                         np.broadcast_to(Pm.astype(complex), (n_c, w, nm + 1))], axis=2)
     scale = np.maximum(np.sqrt(np.mean(np.abs(A) ** 2, axis=1)), 1e-300)  # (n_c, p_A)
     As = A / scale[:, None, :]
@@ -209,7 +214,8 @@ def _rational_fit(B: _Basis, Yw: np.ndarray, n: int, orders: tuple[int, int, int
     nb, na, nm = orders
     g, n_c, w = Yw.shape
     rho = np.arange(-n, n + 1) / n
-    p_A = nb + nm + 2
+    p_A = B.Q.shape[2]
+    m0 = p_A - (nm + 1)  # the transient's first column
     alpha = B.pinv[:, 0, :]  # (n_c, w): Ĝ = α·(D̂ Y)
     lev = 1.0 - np.sum(np.abs(B.Q) ** 2, axis=2)  # (n_c, w): diag(P)
     good = B.good.copy()
@@ -249,9 +255,9 @@ def _rational_fit(B: _Basis, Yw: np.ndarray, n: int, orders: tuple[int, int, int
     L[idx, :, idx, :] += alpha[None]
     theta = (B.pinv[None] @ DY[..., None])[..., 0]  # (g, n_c, p_A)
     resid = _project(B.Q, DY[..., None])[..., 0]
-    explained = DY - np.einsum("gcs,rs->gcr", theta[..., nb + 1:],
+    explained = DY - np.einsum("gcs,rs->gcr", theta[..., m0:],
                                rho[:, None] ** np.arange(nm + 1))
-    return _RationalFit(theta[..., 0], theta[..., nb + 1], D, resid, explained,
+    return _RationalFit(theta[..., 0], theta[..., m0], D, resid, explained,
                         L * D[None, :, None, :], t, q, good, B.inflation)
 
 
@@ -284,7 +290,11 @@ def _checked(orders: Any, half_width: Any, denominator: Any, noise_windows: Any
 
 def _fit_outputs(Uw: np.ndarray, Yw: np.ndarray, n: int, orders: tuple[int, int, int],
                  denominator: str) -> _RationalFit:
-    """The regressions of every output: one denominator shared, or one per output."""
+    """The regressions of every output: one denominator shared, or one per output.
+
+    ``Uw`` (n_c, w) the input's DFT over each window, or (n_in, n_c, w) with further
+    inputs (each its own numerator N_o(r)/D(r)).
+    """
     B = _basis(Uw, np.arange(-n, n + 1) / n, orders[0], orders[2])
     if denominator == "common" or Yw.shape[0] == 1:
         fit = _rational_fit(B, Yw, n, orders)
@@ -305,6 +315,14 @@ def _fit_outputs(Uw: np.ndarray, Yw: np.ndarray, n: int, orders: tuple[int, int,
                         fit.inflation[:n_c])
 
 
+def _noise(fit: _RationalFit, windows: int, step: int) -> tuple[np.ndarray, np.ndarray]:
+    """Σ̂_V (k, k, n_c) from a regression's residuals, pooled, and its degrees of freedom."""
+    S = pooled_sum(np.einsum("icr,jcr->ijc", fit.resid, np.conj(fit.resid)), windows, step)
+    t = np.maximum(pooled_sum(fit.t, windows, step), 1e-300)
+    sigma = S / np.sqrt(t[:, None, :] * t[None, :, :])
+    return sigma, np.maximum(pooled_sum(fit.q, windows, step).mean(axis=0), 1.0)
+
+
 def local_rational(
     u: Any,
     y: Any,
@@ -315,6 +333,7 @@ def local_rational(
     orders: tuple[int, int, int] = DEFAULT_ORDERS,
     denominator: str = "common",
     noise_windows: int = DEFAULT_NOISE_WINDOWS,
+    noise_inputs: Any = None,
     input_name: str | None = None,
     output_names: Any = None,
     input_unit: str = "",
@@ -343,6 +362,12 @@ def local_rational(
         One D for all outputs (they share the system's poles), or one per output.
     noise_windows : int
         Disjoint windows pooled into each noise-covariance estimate (odd; 1: none).
+    noise_inputs : array_like, shape (n,) or (n, m), optional
+        Further measured inputs regressed out of the noise only (as
+        :func:`frf.lpm.noise_spectrum`): a second regression gives Σ̂_V, each of them
+        with its own numerator N_o(r)/D(r) beside u's, so that a logged load whose random
+        part the outputs answer to is not counted as noise (its q less m(nb + 1)); Ĝ,
+        T̂ and the influence stay those of ``u`` alone.
     input_name, output_names, input_unit, output_units : optional
         Names and units carried into the FRF.
 
@@ -378,14 +403,16 @@ def local_rational(
     ('lrm', (2, 2, 2), 17)
     """
     orders, n, windows = _checked(orders, half_width, denominator, noise_windows)
-    w = record_windows(u, y, fs, band, n, who="local rational")
-    r = np.arange(-n, n + 1)
-    fit = _fit_outputs(w.U[w.centres[:, None] + r[None, :]], w.Yw, n, orders, denominator)
-    step = 2 * n + 1
-    S = pooled_sum(np.einsum("icr,jcr->ijc", fit.resid, np.conj(fit.resid)), windows, step)
-    t = np.maximum(pooled_sum(fit.t, windows, step), 1e-300)
-    sigma = S / np.sqrt(t[:, None, :] * t[None, :, :])
-    dof = np.maximum(pooled_sum(fit.q, windows, step).mean(axis=0), 1.0)
+    w = record_windows(u, y, fs, band, n, noise_inputs, who="local rational")
+    lines = w.centres[:, None] + np.arange(-n, n + 1)[None, :]
+    nb, na, nm = orders
+    n_o = w.others.shape[0]
+    if 2 * n + 1 - (nb + 1) * (1 + n_o) - na - (nm + 1) < 1:
+        raise ShapeError(f"local rational: {n_o} noise input(s) with orders {orders} leave "
+                         f"no degree of freedom in {2 * n + 1} lines; widen half_width")
+    fit = _fit_outputs(w.U[lines], w.Yw, n, orders, denominator)
+    sigma, dof = _noise(fit if noise_inputs is None else _fit_outputs(
+        w.noise_inputs[:, lines], w.Yw, n, orders, denominator), windows, 2 * n + 1)
     good = fit.good & (fit.inflation <= MAX_VARIANCE_INFLATION) \
         & (w.centres >= MIN_LINE_OVER_HALF_WIDTH * n)
     a = fit.influence
@@ -397,11 +424,10 @@ def local_rational(
             / np.sum(np.abs(fit.explained) ** 2, axis=-1)
     coh = np.where(fit.good[None], np.clip(np.nan_to_num(coh, nan=0.0), 0.0, 1.0), np.nan)
     G = np.where(fit.good[None], fit.g0, np.nan)
-    nb, na, nm = orders
     settings = {"fs": w.fs, "n_fft": w.n_fft, "orders": [nb, na, nm], "half_width": n,
-                "denominator": denominator, "noise_windows": windows,
+                "denominator": denominator, "noise_windows": windows, "noise_inputs": n_o,
                 "dof_local": 2 * n + 1 - (nb + 1) - na - (nm + 1),
-                "window_hz": step * w.fs / w.n_fft,
+                "window_hz": (2 * n + 1) * w.fs / w.n_fft,
                 "unresolved_lines": int(np.count_nonzero(~good)),
                 "max_variance_inflation": MAX_VARIANCE_INFLATION,
                 "min_line_over_half_width": MIN_LINE_OVER_HALF_WIDTH,

@@ -494,13 +494,12 @@ def _local_model(u: np.ndarray, Y: np.ndarray, fs: float, band: Any, estimator: 
 
     The local rational estimate takes one denominator for the plant's outputs (they share
     its poles) unless a logged rack torque is among them (its response to u is not the
-    plant's): one per output then. It has no further noise inputs, so the random part of
-    a logged rack torque stays in its noise estimate.
+    plant's): one per output then. Either regresses the rack torque out of the noise.
     """
     if estimator == "lrm":
         from frf.lrm import local_rational
 
-        return local_rational(u, Y, fs, band=band,
+        return local_rational(u, Y, fs, band=band, noise_inputs=m_d,
                               denominator="common" if m_d is None else "output", **names)
     from frf.lpm import local_polynomial
 

@@ -173,3 +173,33 @@ def test_signals_are_checked():
         local_rational(u, u[:999], FS)
     with pytest.raises(FRFError):
         local_rational(np.where(np.arange(1000) == 3, np.nan, u), u, FS)
+
+
+def test_a_second_measured_input_is_regressed_out_of_the_noise():
+    """Y = G₁ u + G₂ d + v, d a measured load independent of u: regressed on u alone,
+    G₂ d is counted as noise; with d as a noise input (its own numerator over the common
+    denominator) the estimate is N σ² within its accuracy, and far below it on a
+    noise-free record; Ĝ is the response to u either way."""
+    b, a, _ = _resonance(f0=11.0, zeta=0.05)
+    b2, a2, _ = _resonance(f0=12.0, zeta=0.2)
+    rng = np.random.default_rng(3)
+    n, sigma = 8000, 0.01
+    u = rng.standard_normal(n)
+    d = scipy.signal.lfilter([1.0], [1.0, -0.9], rng.standard_normal(n))
+    y0 = scipy.signal.lfilter(b, a, u) + 0.3 * scipy.signal.lfilter(b2, a2, d)
+    v = sigma * rng.standard_normal(n)
+    band, level = (2.0, 30.0), n * sigma**2
+    alone = local_rational(u, y0 + v, FS, band=band)
+    both = local_rational(u, y0 + v, FS, band=band, noise_inputs=d)
+    free = local_rational(u, y0, FS, band=band, noise_inputs=d)
+    # q = 25 − 3·2 − 2 − 3 = 14 per window, pooled over 5
+    assert float(np.median(both.frf.dof)) == pytest.approx(70.0)
+    windows = both.lines.size / 25
+    accuracy = 1.0 / np.sqrt(14 * windows)
+    # the band mean, within its accuracy and the linearization's few per cent (module notes)
+    assert abs(np.mean(both.noise_covariance[0, 0].real) / level - 1.0) < 4 * accuracy + 0.05
+    assert np.median(alone.noise_covariance[0, 0].real) / level > 10.0
+    assert np.max(free.noise_covariance[0, 0].real) / level < 1e-3
+    np.testing.assert_array_equal(both.frf.response, alone.frf.response)
+    with pytest.raises(ShapeError, match="noise input"):
+        local_rational(u, y0, FS, band=band, noise_inputs=np.column_stack([d] * 6))
