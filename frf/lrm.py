@@ -60,8 +60,12 @@ where a window does not determine a direction of D — an output that is a smoot
 of U, a noise-free record in a window narrow against its modes — which the
 minimum-norm solution leaves at zero: N(0) = G·D(0) does not depend on it), about
 na/k less than 2n + 1 − (nb + 1) − (nm + 1) each with a common one (``dof`` of the
-FRF: their mean, pooled; with |D̂| varying across the window the variance estimate
-has slightly fewer effective degrees of freedom than that count). Cov(Ĝ_i, Ĝ_j) =
+FRF: their mean, pooled). That count overstates how well Σ̂_V is known: with |D̂|
+varying across the window its Satterthwaite degrees of freedom (tr M)²/tr(M²), M the
+weighted residual projector above, are 0.8–1.0 q (computed per window), and the spread
+of Σ̂_V over 100 seeds is 1.2–1.6 times that of a χ² with q degrees of freedom
+(the denominator fits some of the noise, below; the LPM's on the same smooth plant:
+1.0), an effective 0.6–0.8 q. Cov(Ĝ_i, Ĝ_j) =
 Σ_{a,b} Σ_r a_ia(r) Σ̂_V[a, b] conj(a_jb(r)): across outputs. The first-order theory
 takes the regressors as fixed; the denominator's columns −ρ^s Y hold the noise, and
 where G is nearly polynomial across the window they are mostly noise and fit some of
@@ -163,15 +167,14 @@ def _basis(Uw: np.ndarray, rho: np.ndarray, nb: int, nm: int) -> _Basis:
                         np.broadcast_to(Pm.astype(complex), (n_c, w, nm + 1))], axis=2)
     scale = np.maximum(np.sqrt(np.mean(np.abs(A) ** 2, axis=1)), 1e-300)  # (n_c, p_A)
     As = A / scale[:, None, :]
-    AsH = np.conj(As).transpose(0, 2, 1)
     # the Gram's eigenvectors (as frf.lpm): an SVD of every window cost 3x as much
-    lam, V = np.linalg.eigh(AsH @ As)
+    lam, V = np.linalg.eigh(np.conj(As).transpose(0, 2, 1) @ As)
     kept = lam > lam[:, -1:] / MAX_CONDITION**2
     good = kept.all(axis=1)
     root = np.where(kept, 1.0 / np.sqrt(np.maximum(lam, 1e-300)), 0.0)
-    Qs = As @ (V * root[:, None, :])  # orthonormal columns spanning A's
-    pinv = ((V * (root**2)[:, None, :]) @ np.conj(V).transpose(0, 2, 1) @ AsH) \
-        / scale[:, :, None]
+    Vr = V * root[:, None, :]
+    Qs = As @ Vr  # orthonormal columns spanning A's
+    pinv = (Vr @ np.conj(Qs).transpose(0, 2, 1)) / scale[:, :, None]  # V Λ^-½ Qᴴ, unscaled
     # Ĝ's variance gain were the transient known to be zero: [(A_Uᴴ A_U)⁻¹]₀₀ (as frf.lpm)
     Au = A[:, :, :nb + 1] / scale[:, None, :nb + 1]
     e0 = np.zeros((n_c, nb + 1, 1), dtype=complex)

@@ -203,3 +203,37 @@ def test_a_second_measured_input_is_regressed_out_of_the_noise():
     np.testing.assert_array_equal(both.frf.response, alone.frf.response)
     with pytest.raises(ShapeError, match="noise input"):
         local_rational(u, y0, FS, band=band, noise_inputs=np.column_stack([d] * 6))
+
+
+@pytest.mark.slow  # about 6 s each
+@pytest.mark.parametrize("denominator", ["common", "output"])
+def test_covariance_across_outputs_is_calibrated(denominator):
+    """Two outputs of one mode sharing part of their noise (correlation 1/√10): |Ĝ − G|²
+    over its estimated variance averages q/(q − 1), and the predicted Cov(Ĝ₀, Ĝ₁) is the
+    Monte Carlo one, within its standard error (about 8 % over 100 seeds and 8 lines)."""
+    b, a, G = _resonance(f0=11.0, zeta=0.05)
+    rng = np.random.default_rng(1)
+    n = 4000
+    u = rng.standard_normal(n)
+    y0 = scipy.signal.lfilter(b, a, u)
+    z2, cross, pred = [], [], []
+    sel = slice(12, None, 25)  # estimates 25 lines apart share no line: independent
+    for _ in range(100):
+        common = 0.01 * rng.standard_normal(n)
+        Y = np.column_stack([y0 + common + 0.01 * rng.standard_normal(n),
+                             2 * y0 + common + 0.02 * rng.standard_normal(n)])
+        h = local_rational(u, Y, FS, band=(8.5, 13.5), denominator=denominator).frf
+        g = G(h.freq_hz[sel])
+        e0, e1 = h.response[0, 0, sel] - g, h.response[1, 0, sel] - 2 * g
+        z2 += [np.abs(e0) ** 2 / h.response_variance[0, 0, sel],
+               np.abs(e1) ** 2 / h.response_variance[1, 0, sel]]
+        cross.append(e0 * np.conj(e1))
+        pred.append(h.output_covariance[0, 1, sel])
+    z2 = np.concatenate(z2)
+    dof = float(np.median(h.dof))
+    assert abs(z2.mean() - dof / (dof - 1)) < 4.0 / np.sqrt(z2.size)
+    cross, pred = np.concatenate(cross), np.concatenate(pred)
+    # complex: the two estimates have their own influence (their own D per output, and
+    # Ĝ₁'s depends on output 0's noise through a common one), so the cross term has a phase
+    ratio = np.mean(cross) / np.mean(pred)
+    assert abs(ratio - 1.0) < 4 * 0.083
