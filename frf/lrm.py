@@ -8,20 +8,22 @@ denominator,
 
     Y(k + r) = N_k(r)/D_k(r) · U(k + r) + M_k(r)/D_k(r) + V(k + r),   D_k(0) = 1,
 
-N_k, D_k, M_k polynomials in ρ = r/n of degrees (nb, na, nm) (McKelvey & Guérin,
-"Non-parametric frequency response estimation using a local rational model", 16th
-IFAC SYSID, 2012, eq. (5)–(9); Geerardyn, Lumori, Lataire, "FRF smoothing to improve
-initial estimates for transfer function identification", IEEE TIM 64(10), 2015,
-§III). Ĝ(k) = N_k(0), T̂(k) = M_k(0). A polynomial needs a window narrow against a
+N_k, D_k, M_k polynomials in ρ = r/n of degrees (nb, na, nm): the FRF and the
+transient over one common denominator (McKelvey & Guérin, "Non-parametric frequency
+response estimation using a local rational model", 16th IFAC Symposium on System
+Identification, Brussels, 2012; Geerardyn, Lumori, Lataire, "FRF smoothing to improve
+initial estimates for transfer function identification", IEEE Trans. Instrum. Meas.,
+2015). Ĝ(k) = N_k(0), T̂(k) = M_k(0). A polynomial needs a window narrow against a
 mode's 3-dB bandwidth B (the LPM's error is of order (B_LPM/B)^(R+2)); a rational
 model of one mode is exact in the window for na ≥ 2: where a sweep is short at a
 resonance, it keeps the resolution the LPM loses.
 
 **Linearized least squares.** Multiplying out, D·Y = N·U + M + D·V, linear in the
 coefficients: Y(k + r) = N(r) U(k + r) + M(r) − Σ_{s=1..na} d_s ρ^s Y(k + r) + e(r)
-(the Levy form; McKelvey & Guérin, eq. (10)). No Sanathanan–Koerner iteration: the
-regressors −ρ^s Y hold the noise, so the estimate has a bias of order σ_V²/|Y|²
-(Pintelon & Schoukens, *System Identification*, 2nd ed., 2012, §7.2.6 and §7.3 on
+(Levy's linearization, as McKelvey & Guérin solve it). No Sanathanan–Koerner
+iteration: the regressors −ρ^s Y hold the noise, so the estimate has a bias of order
+σ_V²/|Y|² (the bias of the linearized least squares: Pintelon & Schoukens, *System
+Identification: A Frequency Domain Approach*, 2nd ed., 2012, and their analysis of
 the LRM's bias). Measured over 100 seeds on a ζ = 0.05 resonance at 11 Hz, a 40-s
 random-input record, default orders: the bias stays below the random error of one
 estimate, at most 0.34 σ_G at an SNR (output RMS over noise RMS) of 36 dB, 0.78 σ_G at
@@ -30,20 +32,22 @@ variance (2 % at 36 dB and above).
 
 **The denominator.** ``denominator="common"`` (the default): one D_k for all outputs
 of the input. With one input, every output of an LTI system shares the system's
-poles (its characteristic polynomial), and so does the transient (Pintelon &
-Schoukens, §6.3: Y = (B U + I)/A, one A); a common D pools the information on the
-poles across outputs and costs na coefficients per window instead of na per output.
+poles (its characteristic polynomial), and so does the transient (the DFT of a
+finite record of a discrete system is Y = (B U + I)/A, one A); a common D pools the
+information on the poles across outputs and costs na coefficients per window
+instead of na per output.
 ``denominator="output"``: one D per output, for outputs that are not of one system
 (a filtered copy, a logged signal of another loop).
 
 **The solution.** Frisch–Waugh–Lovell per window: the columns [U ρ^s, ρ^s] are the
-same for every output; their projector P (an SVD of the column-scaled 2n+1 × p_A
-matrix) takes them out of the denominator's columns Z_i = −ρ^s Y_i, the na
-coefficients solve (Σ_i Z̃_iᴴ Z̃_i) d = Σ_i Z̃_iᴴ Y_i over the outputs sharing D, and
-N, M follow from D·Y_i. To first order in the noise the equation error at the true
-coefficients is D·V, so θ̂ − θ = X⁺ (D·V): Ĝ_i(k) = Σ_j Σ_r a_ij(r) V_j(k + r) with
-the *influence* a_ij(r) = [X⁺]_{n0,i; j,r} D̂(r) (kept in :class:`LocalRational`); a
-common denominator makes Ĝ_i depend on every output's noise through d̂.
+same for every output; their projector P (from the eigenvectors of the column-scaled
+2n+1 × p_A matrix's Gram, as in :mod:`frf.lpm`) takes them out of the denominator's
+columns Z_i = −ρ^s Y_i, the na coefficients solve (Σ_i Z̃_iᴴ Z̃_i) d = Σ_i Z̃_iᴴ Y_i
+over the outputs sharing D, and N, M follow from D·Y_i. To first order in the noise
+the equation error at the true coefficients is D·V, so θ̂ − θ = X⁺ (D·V):
+Ĝ_i(k) = Σ_j Σ_r a_ij(r) V_j(k + r) with the *influence*
+a_ij(r) = [X⁺]_{n0,i; j,r} D̂(r) (kept in :class:`LocalRational`); a common
+denominator makes Ĝ_i depend on every output's noise through d̂.
 
 **The noise.** The residual e_i(r) ≈ [P_⊥ (D·V)]_i (P_⊥ the residual projector of the
 whole regression); for noise of covariance Σ_V white across the window,
@@ -141,6 +145,22 @@ class LocalRational:
     def half_width(self) -> int:
         """n: the window is 2n + 1 lines."""
         return (self.influence.shape[-1] - 1) // 2
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-safe: the FRF's summary, the window, and how far D̂ strays from 1.
+
+        Examples
+        --------
+        >>> import json, numpy as np
+        >>> u = np.random.default_rng(0).standard_normal(2000)
+        >>> s = local_rational(u, 2.0 * u, 100.0, band=(5.0, 20.0)).summary()
+        >>> s["half_width"], s["estimator"], len(json.dumps(s)) > 0
+        (12, 'lrm', True)
+        """
+        D = np.abs(self.denominator)
+        return {**self.frf.summary(), "estimator": "lrm", "half_width": self.half_width,
+                "lines": int(self.lines.size),
+                "denominator_abs_range": [float(D.min()), float(D.max())]}
 
 
 @dataclass(frozen=True, eq=False)
