@@ -28,7 +28,12 @@ the LRM's bias). Measured over 100 seeds on a ζ = 0.05 resonance at 11 Hz, a 40
 random-input record, default orders: the bias stays below the random error of one
 estimate, at most 0.34 σ_G at an SNR (output RMS over noise RMS) of 36 dB, 0.78 σ_G at
 25 dB, 0.91 σ_G at 16 dB, where the variance estimate is 10 % above the Monte Carlo
-variance (2 % at 36 dB and above).
+variance (2 % at 36 dB and above). A bias-compensated least squares (the noise's part
+of the reduced normal equations, σ_i² Σ_r ρ^(s+t) P_rr and σ_i² Σ_r ρ^s P_rr, taken out
+with the first pass's Σ̂_V) was measured and not kept: on that record the compensated
+Gram kept a margin of positive definiteness in only 6–10 % of the windows (the
+denominator's projected columns are mostly noise there) and the largest bias moved
+from 0.78 to 0.72 σ_G at 25 dB.
 
 **The denominator.** ``denominator="common"`` (the default): one D_k for all outputs
 of the input. With one input, every output of an LTI system shares the system's
