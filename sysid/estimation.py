@@ -997,39 +997,76 @@ def estimate(
     if estimator is not None and estimator not in (*ESTIMATORS, "periodic", "stepped"):
         raise ParameterError(f"estimator: expected one of {(*ESTIMATORS, 'periodic', 'stepped')}"
                              f", got {estimator!r}")
+    opts = _EstimateOptions(band, nperseg, points_per_decade, estimator)
     if not closed_loop:
-        _require(recording, [INPUT], "the open-loop fit")
-        if not any(n in recording.names for n in PLANT_OUTPUTS):
-            _require(recording, PLANT_OUTPUTS, "the open-loop fit")
-        if estimator in LOCAL_ESTIMATORS:
-            return _lpm_fit_data(recording, i_mot, band, sampling, info, estimator)
-        if estimator in (None, "periodic", "stepped") and not points_per_decade:
-            # a multisine and a stepped sine have their own estimators; anything else is a
-            # sweep (or noise): the record's response with its transient fitted
-            kind = estimator or frf.excitation_kind(_signal(recording, INPUT),
-                                                    float(recording.fs)).kind
-            if kind in ("periodic", "stepped"):
-                return _harmonic_fit_data(recording, kind, i_mot, band, sampling, info)
-            estimator = None
-    requested = estimator
-    if estimator is None:  # the fit's default: the record's response, transient fitted
-        estimator = "H1" if points_per_decade else "sweep"
-    kw = {"nperseg": nperseg, "points_per_decade": points_per_decade, "band": band,
-          "estimator": estimator}
-    if not closed_loop:
-        h = estimate_frf(recording, method="direct", i_mot=i_mot, **kw)
-        kernel = noise = None
-        if h.estimator == "sweep":
-            h, kernel, noise = _record_response(recording, h)
-        sampling = _with_kernel(sampling, h)
-        info.update(input=h.settings["input"], rack_torque=RACK_TORQUE in recording.names,
-                    frf=dict(h.settings))
-        band_hz = None if h.settings["band_hz"] is None else tuple(h.settings["band_hz"])
-        h = _in_band(h, band_hz, meta.source)
-        if kernel is not None:
-            kernel = kernel.mask(np.rint(h.freq_hz * h.settings["nperseg"] / fs).astype(int))
-        return _open_loop_data(h, band_hz, meta.source, sampling, info, noise, kernel)
+        return _open_loop_estimate(recording, i_mot, sampling, info, opts)
+    return _closed_loop_estimate(recording, system, i_mot, controller, sampling, info, opts)
 
+
+@dataclass(frozen=True)
+class _EstimateOptions:
+    """The estimation options of :func:`estimate` that both routes read."""
+
+    band: tuple[float, float] | None
+    nperseg: int | None
+    points_per_decade: float | None
+    estimator: str | None
+
+    def frf_options(self, estimator: str) -> dict[str, Any]:
+        """The keyword arguments of :func:`estimate_frf` with ``estimator``."""
+        return {"nperseg": self.nperseg, "points_per_decade": self.points_per_decade,
+                "band": self.band, "estimator": estimator}
+
+
+def _open_loop_estimate(recording: Recording, i_mot: float, sampling: Sampling,
+                        info: dict[str, Any], opts: _EstimateOptions) -> FitData:
+    """:func:`estimate` of an open-loop log: G23, G33, G43 by the direct method."""
+    _require(recording, [INPUT], "the open-loop fit")
+    if not any(n in recording.names for n in PLANT_OUTPUTS):
+        _require(recording, PLANT_OUTPUTS, "the open-loop fit")
+    estimator, band = opts.estimator, opts.band
+    if estimator in LOCAL_ESTIMATORS:
+        return _lpm_fit_data(recording, i_mot, band, sampling, info, estimator)
+    if estimator in (None, "periodic", "stepped") and not opts.points_per_decade:
+        # a multisine and a stepped sine have their own estimators; anything else is a
+        # sweep (or noise): the record's response with its transient fitted
+        kind = estimator or frf.excitation_kind(_signal(recording, INPUT),
+                                                float(recording.fs)).kind
+        if kind in ("periodic", "stepped"):
+            return _harmonic_fit_data(recording, kind, i_mot, band, sampling, info)
+        estimator = None
+    if estimator is None:  # the fit's default: the record's response, transient fitted
+        estimator = "H1" if opts.points_per_decade else "sweep"
+    source, fs = recording.metadata.source, float(recording.fs)
+    h = estimate_frf(recording, method="direct", i_mot=i_mot, **opts.frf_options(estimator))
+    kernel = noise = None
+    if h.estimator == "sweep":
+        h, kernel, noise = _record_response(recording, h)
+    sampling = _with_kernel(sampling, h)
+    info.update(input=h.settings["input"], rack_torque=RACK_TORQUE in recording.names,
+                frf=dict(h.settings))
+    band_hz = None if h.settings["band_hz"] is None else tuple(h.settings["band_hz"])
+    h = _in_band(h, band_hz, source)
+    if kernel is not None:
+        kernel = kernel.mask(np.rint(h.freq_hz * h.settings["nperseg"] / fs).astype(int))
+    return _open_loop_data(h, band_hz, source, sampling, info, noise, kernel)
+
+
+@dataclass(frozen=True)
+class _LoopController:
+    """The controller of a closed-loop log as it ran: its law, sample time and form."""
+
+    controller: Any
+    dt: float
+    method: str
+    model: dict[str, Any]  # :func:`controller_model`'s check against the logged M_mot
+
+
+def _loop_controller(recording: Recording, run: Recording, controller: Any) -> _LoopController:
+    """The known controller of a closed-loop log (``controller``, else the log's spec),
+    its discretization (the gains file's, else the log's, else Euler at the log's rate),
+    checked against the M_mot logged in ``run`` (the log's contiguous part)."""
+    meta, fs = recording.metadata, float(recording.fs)
     spec = controller if controller is not None else meta.controller_spec()
     if spec is None:
         raise FitError(
@@ -1054,7 +1091,6 @@ def estimate(
                        f"(reference theta_p_ref), got {ctrl.name} tracking {ctrl.reference}")
     _require(recording, [REFERENCE, *PLANT_OUTPUTS], "the closed-loop (indirect) fit")
     # the controller model checked against the logged M_mot (the Euler form that ran)
-    run, segment = _contiguous(recording)
     logged = INPUT in run.names and abs(dt_c * fs - 1.0) < 1e-9
     model = controller_model(
         ctrl, np.column_stack([_signal(run, n) for n in (REFERENCE, *PLANT_OUTPUTS)])
@@ -1063,22 +1099,34 @@ def estimate(
         log.warning("%s: the controller model %s (dt %g s) reproduces the logged M_mot to "
                     "%s; the routes take %s", meta.source, how, dt_c, model["m_mot_residual"],
                     model["method"])
-    how = model["method"]
-    if requested is None and not points_per_decade:
+    return _LoopController(ctrl, dt_c, model["method"], model)
+
+
+def _closed_loop_estimate(recording: Recording, system: str, i_mot: float, controller: Any,
+                          sampling: Sampling, info: dict[str, Any], opts: _EstimateOptions
+                          ) -> FitData:
+    """:func:`estimate` of a closed-loop log: the responses from θp,ref, the known
+    controller taken out (indirect route)."""
+    source = recording.metadata.source
+    run, segment = _contiguous(recording)
+    loop = _loop_controller(recording, run, controller)
+    estimator = opts.estimator
+    if estimator is None:
         # the closed loop's responses carry no fitted transient: the local polynomial
         # estimate takes it out model-free, so a reference sweep may end at full amplitude
-        kw["estimator"] = "lpm"
+        estimator = "H1" if opts.points_per_decade else "lpm"
+    kw = opts.frf_options(estimator)
     noise = None
-    if kw["estimator"] in LOCAL_ESTIMATORS:
-        est = _lpm_frf(run, "reference", list(PLANT_OUTPUTS), band, system, i_mot, segment,
-                       kw["estimator"])
+    if estimator in LOCAL_ESTIMATORS:
+        est = _lpm_frf(run, "reference", list(PLANT_OUTPUTS), opts.band, system, i_mot,
+                       segment, estimator)
         h, noise = est.frf, est.noise
     else:
         h = estimate_frf(recording, method="reference", outputs=PLANT_OUTPUTS, **kw)
     if h.estimator in LOCAL_ESTIMATORS and h.settings["band_hz"] is None:
         log.warning("%s: the local %s estimate resolves no line of this %.3g-s log "
                     "from its transient; the record's response is used, without one",
-                    meta.source, "rational" if h.estimator == "lrm" else "polynomial",
+                    source, "rational" if h.estimator == "lrm" else "polynomial",
                     recording.duration_s)
         h = estimate_frf(recording, method="reference", outputs=PLANT_OUTPUTS,
                          **{**kw, "estimator": "sweep"})
@@ -1086,18 +1134,20 @@ def estimate(
     sampling = _with_kernel(sampling, h)
     band_hz = None if h.settings["band_hz"] is None else tuple(h.settings["band_hz"])
     info.update(input=REFERENCE, rack_torque=False, frf=dict(h.settings),
-                controller=ctrl.to_spec(), controller_discretization={"dt": dt_c, "method": how},
-                controller_model=model)
+                controller=loop.controller.to_spec(),
+                controller_discretization={"dt": loop.dt, "method": loop.method},
+                controller_model=loop.model)
     names = {(o, REFERENCE): f"{o}/{REFERENCE}" for o in PLANT_OUTPUTS}
     closed = FitData.from_frf(
-        _in_band(h, band_hz, meta.source), names, common_grid=True, source=meta.source,
+        _in_band(h, band_hz, source), names, common_grid=True, source=source,
         method="closed_loop", sampling=sampling, excited_band_hz=band_hz, info=info,
-        controller=ctrl)
+        controller=loop.controller)
     if noise is not None:
         closed = closed.replace(noise=_channel_noise(noise, closed, {
             o: names[(o, REFERENCE)] for o in PLANT_OUTPUTS}))
     nodes = _bin_ratios(recording, h, names) if h.estimator == "sweep" else None
-    return indirect_fit_data(closed, controller_pair(ctrl, dt=dt_c, method=how),
+    return indirect_fit_data(closed, controller_pair(loop.controller, dt=loop.dt,
+                                                     method=loop.method),
                              loop_channels=STEERING_LOOP_CHANNELS, nodes=nodes)
 
 

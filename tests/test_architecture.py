@@ -287,3 +287,34 @@ def test_every_module_imports(package):
     for info in pkgutil.walk_packages(pkg.__path__, f"{package}."):
         if not info.name.endswith("__main__"):
             importlib.import_module(info.name)
+
+
+#: The longest function body of the packages, in lines, docstring excluded.
+MAX_BODY_LINES = 80
+
+
+def _body_lines(fn: ast.FunctionDef | ast.AsyncFunctionDef) -> int:
+    """Lines from a function's first statement after its docstring to its last."""
+    body = fn.body
+    if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant) \
+            and isinstance(body[0].value.value, str):
+        body = body[1:]
+    return body[-1].end_lineno - body[0].lineno + 1 if body else 0
+
+
+def test_the_body_counter_counts_lines_without_the_docstring():
+    tree = ast.parse('def f():\n    """Doc\n    string."""\n    a = 1\n\n    return (a +\n'
+                     '            1)\n\ndef g():\n    """Only a docstring."""\n')
+    f, g = tree.body
+    assert (_body_lines(f), _body_lines(g)) == (4, 0)
+
+
+def test_no_function_body_is_longer_than_80_lines():
+    long = []
+    for module, path in MODULES.items():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = _body_lines(node)
+                if n > MAX_BODY_LINES:
+                    long.append(f"{module}:{node.lineno} {node.name}: {n} lines")
+    assert long == []
