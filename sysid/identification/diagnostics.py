@@ -305,7 +305,9 @@ class FitDiagnostics:
         The best and least identified combinations (None when singular).
     lack_of_fit : LackOfFit or None
         The χ² test of the residuals against the estimator's noise covariance (noise
-        model "known"); when it fails, the covariance was scaled by its dispersion.
+        model "known"); when it fails, the covariance is the least one above both the
+        noise model's and the residuals' own (HAC) sandwich, and ``hac_lags`` are the
+        HAC's lags.
 
     Examples
     --------

@@ -771,6 +771,43 @@ def _sandwich(A: np.ndarray, B: np.ndarray, held: np.ndarray) -> np.ndarray | No
     return cov
 
 
+def _envelope(known: np.ndarray, seen: np.ndarray) -> tuple[np.ndarray, float]:
+    """The least covariance above both: ``known`` in every direction, ``seen`` where larger.
+
+    With V from the generalized eigenproblem ``seen V = known V diag(μ)``
+    (Vᵀ known V = I), ``known = K Kᵀ`` and ``seen = K diag(μ) Kᵀ`` with K = known V;
+    the envelope is ``K diag(max(μ, 1)) Kᵀ``: per direction of the parameters the
+    larger variance (a dispersion measured in the parameters' own metric, floored at 1).
+    Returns it and the largest factor on a standard error, √max(μ, 1). Entries that are
+    not finite in either (held parameters) stay ``known``'s.
+
+    Examples
+    --------
+    >>> e, k = _envelope(np.diag([1.0, 4.0]), np.diag([9.0, 1.0]))
+    >>> np.round(e, 12).tolist(), round(k, 12)
+    ([[9.0, 0.0], [0.0, 4.0]], 3.0)
+    >>> C = np.array([[1.0, 0.5], [0.5, 1.0]])   # seen 4·known: seen; seen ≤ known: known
+    >>> bool(np.allclose(_envelope(C, 4 * C)[0], 4 * C)), np.allclose(_envelope(C, C / 2)[0], C)
+    (True, True)
+    """
+    ok = np.isfinite(np.diag(known)) & np.isfinite(np.diag(seen))
+    out = np.array(known, dtype=float)
+    if not ok.any():
+        return out, 1.0
+    Ck, Cs = known[np.ix_(ok, ok)], seen[np.ix_(ok, ok)]
+    scale = np.sqrt(np.maximum(np.diag(Ck) + np.diag(Cs), 1e-300))
+    Ck, Cs = Ck / np.outer(scale, scale), Cs / np.outer(scale, scale)
+    try:
+        mu, V = scipy.linalg.eigh(Cs, Ck)
+    except (np.linalg.LinAlgError, ValueError):  # known singular there: the sum bounds both
+        out[np.ix_(ok, ok)] = (Ck + Cs) * np.outer(scale, scale)
+        return out, math.inf
+    K = Ck @ V
+    env = (K * np.maximum(mu, 1.0)) @ K.T
+    out[np.ix_(ok, ok)] = 0.5 * (env + env.T) * np.outer(scale, scale)
+    return out, math.sqrt(max(float(mu.max()), 1.0))
+
+
 def _statistics(problem: _Problem, x: np.ndarray, noise: str):
     """Sandwich covariance A⁻¹ B A⁻¹ of the log-parameters at the optimum.
 
@@ -1065,6 +1102,9 @@ class _Statistics:
     values: dict[str, float]
     stderr: dict[str, float | None]
     lack_of_fit: LackOfFit | None = None
+    #: the largest factor the residuals' own covariance put on a standard error when the
+    #: χ² test failed (None: the noise model's errors stand)
+    inflation: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -1175,16 +1215,30 @@ def _statistics_at(prep: _Prepared, x: np.ndarray) -> _Statistics:
     # the test needs a noise model the covariance trusts: with "hac" (no noise model, the
     # record's response by default, or asked for) there is none to test against
     lof = _lack_of_fit(problem, x) if prep.settings.noise == "known" else None
-    if lof is not None and not lof.passed and lof.dispersion > 1.0:
-        # model error or nonlinearity: the residuals exceed the noise, and the error bars
-        # take the excess in (a quasi-likelihood dispersion: the misfit as extra noise)
-        cov = cov * lof.dispersion
+    inflation = None
+    if lof is not None and not lof.passed and lof.dispersion > 1.0 and not singular:
+        # model or estimator error: the residuals exceed the noise. The error bars take the
+        # misfit in as the residuals show it, the HAC sandwich of the residuals themselves,
+        # wherever that exceeds the noise model's (_envelope). Not the χ² dispersion: a
+        # ratio in the noise's metric, it is set by the points the noise model trusts most;
+        # on a noise-free closed-loop log (LPM noise ~1e-12 of the response, a misfit of
+        # 1e-5 at the band's ends) it scaled the bars by 1e7, to 150-940 % for parameters
+        # within 3e-4 of the truth
+        seen, _, seen_singular, seen_lags = _statistics(problem, x, "hac")
+        if seen_singular:  # no residual covariance to take: the misfit as extra noise
+            cov = cov * lof.dispersion
+        else:
+            cov, inflation = _envelope(cov, seen)
+            lags = seen_lags
+            sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                corr = cov / np.outer(sd, sd)
     values = dict(zip(prep.model.names, problem.full(x)[0].tolist(), strict=True))
     stderr: dict[str, float | None] = {n: None for n in prep.model.names}
     for i, n in enumerate(problem.free):
         stderr[n] = float(values[n] * math.sqrt(cov[i, i])) if np.isfinite(cov[i, i]) \
             else math.inf
-    return _Statistics(cov, corr, bool(singular), tuple(lags), values, stderr, lof)
+    return _Statistics(cov, corr, bool(singular), tuple(lags), values, stderr, lof, inflation)
 
 
 def _quality(prep: _Prepared, x: np.ndarray) -> _Quality:
@@ -1331,12 +1385,41 @@ def _diagnose(prep: _Prepared, x: np.ndarray, stats: _Statistics, quality: _Qual
         if lof.passed:
             notes.append(lof.text)
         else:
-            warnings.append(f"{lof.text}: model error or a nonlinearity; the standard "
-                            f"errors include it (scaled by {math.sqrt(max(lof.dispersion, 1)):.3g})"
-                            "; check the model in the time domain (sysid validate)")
+            warnings.append(_lack_of_fit_warning(lof, stats.inflation, quality.nrmse))
     return _Diagnosis(tuple(warnings), tuple(notes), tuple(at_bound),
                       tuple(n for n in prep.problem.free if n in weak), tuple(correlated),
                       consistency, identifiability, char)
+
+
+#: Residuals this many times the noise floor (in amplitude) read as a nearly noise-free log.
+_NOISE_FREE_RATIO = 100.0
+
+
+def _lack_of_fit_warning(lof: LackOfFit, inflation: float | None,
+                         nrmse: dict[str, float]) -> str:
+    """What a failed χ² test means for the user: how far above the noise, and the bars.
+
+    Examples
+    --------
+    >>> t = LackOfFit(statistic=4e12, expected=1000.0, std=50.0, points=500)
+    >>> w = _lack_of_fit_warning(t, 12.0, {"G33": 8e-6})
+    >>> "the misfit (NRMSE up to 8e-06) is 6.32e+04 times the noise" in w
+    True
+    >>> "a nearly noise-free log" in w, "(HAC) where larger than the noise model's, up to 12x" in w
+    (True, True)
+    """
+    ratio = math.sqrt(max(lof.dispersion, 1.0))
+    worst = max((v for v in nrmse.values() if math.isfinite(v)), default=math.nan)
+    what = ("a nearly noise-free log: what the test sees is the model's or the estimator's "
+            "own approximation error, no sign against the model at that size"
+            if ratio > _NOISE_FREE_RATIO else
+            "model error, a nonlinearity or the estimator's approximation error")
+    bars = (f"the standard errors are the residuals' own (HAC) where larger than the noise "
+            f"model's, up to {inflation:.3g}x: the size of that error" if inflation is not None
+            else f"the standard errors are scaled by {ratio:.3g}")
+    return (f"{lof.text}: lack of fit beyond the noise floor: the misfit (NRMSE up to "
+            f"{worst:.2g}) is {ratio:.3g} times the noise the estimator measured (in "
+            f"amplitude), {what}; {bars}; check the model in the time domain (sysid validate)")
 
 
 def _result(prep: _Prepared, search: _Multistart, stats: _Statistics, quality: _Quality,

@@ -35,3 +35,26 @@ def test_noisy_logs_are_ok_and_their_intervals_hold_the_truth(kind):
     assert df.groupby("seed")["ok"].first().all(), set(df["reasons"])
     z = df["z"].to_numpy(dtype=float)
     assert np.count_nonzero(np.abs(z) <= 1.96) >= 10, z
+
+
+#: The least relative standard error any parameter of the FFb closed loop gets at noise x1
+#: (J_s, 0.29 % over 24 seeds): a noise-free log's floor lies well below it (a third).
+_NOISE_FREE_FLOOR = 1e-3
+
+
+@pytest.mark.slow
+def test_noise_free_closed_loop_log_has_bars_of_its_error_and_is_ok():
+    """Without noise the χ² test fails on the estimator's own approximation error (the local
+    polynomial's at the band's low end, amplified by the indirect route, ~1e-5 of the FRF):
+    the fit stays ok, and every relative standard error is within a decade of the
+    parameter's actual error (plus the floor), never the hundreds of per cent that the
+    χ² dispersion gave."""
+    df = run_study("ffb_indirect", [1], noise_scale=0.0)
+    df = df[df["parameter"].isin(PARAMETERS)].set_index("parameter")
+    assert not df["raised"].any(), df["error"].iloc[0]
+    assert df["ok"].all(), df["reasons"].iloc[0]
+    err = df["rel_error"].abs()
+    rel_se = df["stderr"] / df["estimate"]
+    assert err.max() < 0.01, err.to_dict()
+    assert (rel_se <= 10.0 * err + _NOISE_FREE_FLOOR).all(), (rel_se / err).to_dict()
+    assert np.sqrt(np.mean(df["z"] ** 2)) < 10.0, df["z"].to_dict()
