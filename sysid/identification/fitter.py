@@ -1391,8 +1391,11 @@ def _diagnose(prep: _Prepared, x: np.ndarray, stats: _Statistics, quality: _Qual
                       consistency, identifiability, char)
 
 
-#: Residuals this many times the noise floor (in amplitude) read as a nearly noise-free log.
+#: A failed χ² test reads as a nearly noise-free log's when the residuals are this many
+#: times the noise floor in amplitude and the misfit is below :data:`_SMALL_NRMSE`.
 _NOISE_FREE_RATIO = 100.0
+#: A misfit this small (NRMSE, a tenth of a per cent) is an approximation error's size.
+_SMALL_NRMSE = 1e-3
 
 
 def _lack_of_fit_warning(lof: LackOfFit, inflation: float | None,
@@ -1403,23 +1406,26 @@ def _lack_of_fit_warning(lof: LackOfFit, inflation: float | None,
     --------
     >>> t = LackOfFit(statistic=4e12, expected=1000.0, std=50.0, points=500)
     >>> w = _lack_of_fit_warning(t, 12.0, {"G33": 8e-6})
-    >>> "the misfit (NRMSE up to 8e-06) is 6.32e+04 times the noise" in w
+    >>> "misfit NRMSE up to 8e-06, 6.32e+04 times the noise floor in amplitude" in w
     True
-    >>> "a nearly noise-free log" in w, "(HAC) where larger than the noise model's, up to 12x" in w
+    >>> "nearly noise-free" in w, "(HAC) where larger than the noise model's, up to 12x" in w
     (True, True)
+    >>> "nearly noise-free" in _lack_of_fit_warning(t, 12.0, {"G33": 0.05})
+    False
     """
     ratio = math.sqrt(max(lof.dispersion, 1.0))
     worst = max((v for v in nrmse.values() if math.isfinite(v)), default=math.nan)
-    what = ("a nearly noise-free log: what the test sees is the model's or the estimator's "
-            "own approximation error, no sign against the model at that size"
-            if ratio > _NOISE_FREE_RATIO else
-            "model error, a nonlinearity or the estimator's approximation error")
+    if ratio > _NOISE_FREE_RATIO and worst < _SMALL_NRMSE:
+        what = ("the log is nearly noise-free and the misfit small: the test sees an "
+                "approximation error of that size in the model or the estimator")
+    else:
+        what = "model error, a nonlinearity or the estimator's approximation error"
     bars = (f"the standard errors are the residuals' own (HAC) where larger than the noise "
-            f"model's, up to {inflation:.3g}x: the size of that error" if inflation is not None
+            f"model's, up to {inflation:.3g}x" if inflation is not None
             else f"the standard errors are scaled by {ratio:.3g}")
-    return (f"{lof.text}: lack of fit beyond the noise floor: the misfit (NRMSE up to "
-            f"{worst:.2g}) is {ratio:.3g} times the noise the estimator measured (in "
-            f"amplitude), {what}; {bars}; check the model in the time domain (sysid validate)")
+    return (f"{lof.text}: lack of fit beyond the noise floor (misfit NRMSE up to {worst:.2g}, "
+            f"{ratio:.3g} times the noise floor in amplitude): {what}; {bars}; check the "
+            "model in the time domain (sysid validate)")
 
 
 def _result(prep: _Prepared, search: _Multistart, stats: _Statistics, quality: _Quality,
