@@ -194,7 +194,9 @@ class Sampling:
         ``−h1 (1 − e^{−jωT})/T · ((T/2)²/sin²(ωT/2) − 1/ω²)``; this returns it per
         unit h1 (times the delay's ``e^{−jωτ}``, exact for whole-sample delays).
         A channel of relative degree one (ωp, M_tb per M_mot) is otherwise 6e-4
-        off at 10 Hz at 1 kHz; with this term, 1e-8 (the h2/s² terms fall as 1/k³).
+        off at 10 Hz at 1 kHz; with this term, 1e-8 for the EPAS, while the FFb's light
+        pinion leaves 3e-5 in G33 at 10 Hz (the h2/s² terms, which fall as 1/k³, are
+        left out; on a noise-free FFb closed loop that is 2e-5 of the parameters).
         Zero without the hold.
         """
         w = 2.0 * np.pi * np.asarray(freq_hz, dtype=float)
