@@ -392,7 +392,8 @@ def run(args: argparse.Namespace) -> int:
     paths = _check_paths(args.logs)
     out_dir = check_output_dir(args.output, "-o")
     jobs = default_jobs(len(paths)) if args.jobs is None else min(args.jobs, len(paths))
-    if jobs > 1:  # imported before the workers fork, so that each inherits it
+    if jobs > 1:  # imported before the workers fork, so that each inherits them
+        import frf.excitation  # noqa: F401 - a sweep's band and law (scipy.optimize: 0.3 s)
         import sysid.identification.prepare  # noqa: F401
     weighting = None if args.weighting == "nrmse" else args.weighting
     total = 3 * len(paths)  # per log: its load and its estimate; then a unit per fit,

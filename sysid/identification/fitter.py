@@ -29,6 +29,7 @@ bounds, identifiability, band) and :func:`_result`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import weakref
 from collections.abc import Sequence
@@ -39,7 +40,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 from scipy.optimize import least_squares
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from sysid.errors import FitError
 from sysid.frozen import read_only
@@ -1230,8 +1231,6 @@ def _multistart(prep: _Prepared) -> _Multistart:
     """The starts (physical guesses, the best of a random search) and the local searches."""
     problem, settings = prep.problem, prep.settings
     rng = np.random.default_rng(settings.seed)
-    # one BLAS thread: the products here are small and many, and threads cost more than
-    # they give (the transient terms' 11-column normal equations took 8x longer on two)
     search = problem
     if problem.ml:
         # weighted by 1/σ, a misfit far from the optimum (a transient the screen leaves out)
@@ -1241,19 +1240,18 @@ def _multistart(prep: _Prepared) -> _Multistart:
             problem.model, list(prep.datasets), prep.channels, settings.band, None,
             float(settings.min_coherence), int(settings.min_points), settings.noise),
             problem.n_files)
-    with threadpool_limits(limits=1, user_api="blas"):
-        starts = _starts(search, list(prep.datasets), int(settings.n_random), rng,
-                         from_data=settings.guesses == "data")
-        finals, nfev = _search(search, starts, settings.max_nfev)
-        if problem.ml and finals:
-            refined = []
-            for c in finals[:2]:
-                x, cost, n = _stage(problem, c.log_values, settings.max_nfev, summed=False)
-                nfev += n
-                refined.append(Candidate(cost, x))
-            finals = sorted(refined, key=lambda t: t.cost) + [
-                Candidate(float(problem.costs(c.log_values[None])[0]), c.log_values)
-                for c in finals[2:]]
+    starts = _starts(search, list(prep.datasets), int(settings.n_random), rng,
+                     from_data=settings.guesses == "data")
+    finals, nfev = _search(search, starts, settings.max_nfev)
+    if problem.ml and finals:
+        refined = []
+        for c in finals[:2]:
+            x, cost, n = _stage(problem, c.log_values, settings.max_nfev, summed=False)
+            nfev += n
+            refined.append(Candidate(cost, x))
+        finals = sorted(refined, key=lambda t: t.cost) + [
+            Candidate(float(problem.costs(c.log_values[None])[0]), c.log_values)
+            for c in finals[2:]]
     if not finals:
         raise FitError("fit: every local search failed (non-finite model response)")
     best = finals[0]
@@ -1597,9 +1595,20 @@ def fit(
     (2, False)
     """
     settings = with_overrides(options, FitSettings, kwargs, "fit")
-    prep = _prepare(data, model, channels, settings)
-    search = _multistart(prep)
-    x = search.best.log_values
-    stats = _statistics_at(prep, x)
-    quality = _quality(prep, x)
-    return _result(prep, search, stats, quality, _diagnose(prep, x, stats, quality))
+    # one BLAS thread: the products here are small and many, and threads cost more than
+    # they give (the transient terms' 11-column normal equations took 8x longer on two);
+    # and the result is the same however many threads the machine would give BLAS
+    with _blas().limit(limits=1, user_api="blas"):
+        prep = _prepare(data, model, channels, settings)
+        search = _multistart(prep)
+        x = search.best.log_values
+        stats = _statistics_at(prep, x)
+        quality = _quality(prep, x)
+        return _result(prep, search, stats, quality, _diagnose(prep, x, stats, quality))
+
+
+@functools.cache
+def _blas() -> ThreadpoolController:
+    """The BLAS libraries loaded (numpy's and scipy's), scanned once: ``threadpool_limits``
+    reads the process's memory map on every call (6 ms), and a fit calls itself per log."""
+    return ThreadpoolController()

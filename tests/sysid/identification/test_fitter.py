@@ -229,3 +229,24 @@ def test_weightings_recover_noise_free_truth():
     assert r.diagnostics.noise_model == "known"
     with pytest.warns(DeprecationWarning, match="'error' is deprecated"):
         assert FitSettings(weighting="error").weighting == "ml"
+
+
+@pytest.mark.slow
+def test_the_fit_is_the_same_whatever_threads_blas_is_given():
+    """The shipped EPAS logs fitted together with BLAS allowed one thread and two: the same
+    values, standard errors, correlations and consistency test to the bit (the fit runs its
+    products on one; on two, the correlations moved by 4e-9)."""
+    from pathlib import Path
+
+    from threadpoolctl import threadpool_limits
+
+    import sysid
+
+    logs = sorted((Path(sysid.__file__).parents[1] / "datasets").glob("epas_*.mcap"))
+    data = [sysid.estimate(sysid.load(log)) for log in logs]
+    out = []
+    for threads in (1, 2):
+        with threadpool_limits(limits=threads, user_api="blas"):
+            r = sysid.fit(data)
+        out.append(json.dumps(r.summary(), sort_keys=True, default=repr))
+    assert out[0] == out[1]
