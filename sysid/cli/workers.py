@@ -19,6 +19,7 @@ to the bit (tested; OpenBLAS's split over threads moves only last digits, 1e-10)
 from __future__ import annotations
 
 import contextlib
+import gc
 import io
 import logging
 import multiprocessing
@@ -102,8 +103,15 @@ def worker_pool(jobs: int) -> Iterator[Any]:
     if jobs <= 1 or "fork" not in multiprocessing.get_all_start_methods():
         yield None
         return
-    pool = multiprocessing.get_context("fork").Pool(int(jobs), initializer=_init_worker,
-                                                    initargs=(os.getpid(),))
+    # the objects alive now move out of the collector's sight for the fork: the workers'
+    # collections then leave the inherited heap alone (they scanned it, 0.1-0.15 s of an
+    # EPAS fit's 2 s, and touching it copied its pages); the parent takes them back
+    gc.freeze()
+    try:
+        pool = multiprocessing.get_context("fork").Pool(int(jobs), initializer=_init_worker,
+                                                        initargs=(os.getpid(),))
+    finally:
+        gc.unfreeze()
     try:
         yield pool
     finally:
