@@ -261,13 +261,38 @@ def _rank_correlation(a: np.ndarray, b: np.ndarray) -> float:
     return float(ra @ rb) / den if den > 0 else 0.0
 
 
+def _coverage(steps: tuple, tc: np.ndarray, fs: float) -> float:
+    """The fraction of the record's cycles that lie in ``steps``: their cycles over
+    theirs and the cycles (half the crossings ``tc``) outside them."""
+    inside = np.zeros(tc.size, dtype=bool)
+    cycles = 0.0
+    for s in steps:
+        inside |= (tc >= s.start) & (tc < s.stop)
+        cycles += (s.stop - s.start) * s.freq_hz / fs
+    total = cycles + 0.5 * np.count_nonzero(~inside)
+    return float(cycles / total) if total > 0 else 0.0
+
+
+def _distinct(steps: tuple, tol: float = 0.02) -> int:
+    """Steps at distinct frequencies: a step within ``tol`` (relative) of an earlier
+    step's frequency does not count."""
+    seen: list[float] = []
+    for s in steps:
+        if all(abs(s.freq_hz / f - 1.0) >= tol for f in seen):
+            seen.append(s.freq_hz)
+    return len(seen)
+
+
 def excitation_kind(u: Any, fs: float, *, hysteresis: float = 0.2) -> ExcitationKind:
     """Classify a recorded excitation, to choose the FRF estimator.
 
-    In this order: **periodic** when :func:`frf.periodic.detect_period` finds a
-    period that the record repeats at least twice; **stepped** when
-    :func:`frf.stepped.detect_steps` finds at least two flat steps that cover at
-    least 60 % of the time between the first and the last zero crossing;
+    **Periodic** when :func:`frf.periodic.detect_period` finds a period that the
+    record repeats at least twice — unless the record is a stepped sine that visits
+    no frequency twice (a long first step correlates with its own shifted copy);
+    **stepped** when :func:`frf.stepped.detect_steps` finds at least two steps at
+    distinct frequencies (2 % apart) that hold at least 60 % of the record's cycles
+    (their cycles over theirs and half the crossings outside them: a pause between
+    steps counts for nothing, a small-amplitude step for its own cycles);
     **sweep** when the per-cycle frequency from the zero crossings (running
     median of 21) is monotonic in time (Spearman rank correlation above 0.9 in
     magnitude) over a span of at least 1.5 : 1; **random** otherwise (also
@@ -305,20 +330,23 @@ def excitation_kind(u: Any, fs: float, *, hysteresis: float = 0.2) -> Excitation
     fs_ = check_fs(fs)
     check_finite(x, "u")
     period = detect_period(x, fs_)
-    if period is not None:
-        return ExcitationKind("periodic", period=period, evidence={
-            "period_s": period / fs_, "n_periods": int(x.size // period)})
     x = x - x.mean()
     thr = crossing_threshold(x, hysteresis)
     if thr == 0.0:
         return ExcitationKind("random", evidence={"reason": "constant input"})
     tc = zero_crossings(x, thr)
-    if tc.size < 12:
+    if tc.size < 12 and period is None:
         return ExcitationKind("random", evidence={"n_crossings": int(tc.size)})
-    steps = detect_steps(x, fs_, hysteresis=hysteresis, refine=False)
-    covered = sum(s.stop - s.start for s in steps) / max(tc[-1] - tc[0], 1.0)
-    evidence: dict[str, Any] = {"n_steps": len(steps), "step_coverage": float(covered)}
-    if len(steps) >= 2 and covered >= 0.6:
+    steps = detect_steps(x, fs_, hysteresis=hysteresis, refine=False) if tc.size >= 12 else ()
+    evidence: dict[str, Any] = {"n_steps": len(steps), "step_coverage": _coverage(steps, tc, fs_)}
+    distinct = _distinct(steps)
+    stepped = distinct >= 2 and evidence["step_coverage"] >= 0.6
+    if period is not None and not (stepped and distinct == len(steps)):
+        # a stepped sine that visits no frequency twice does not repeat: a long first
+        # step correlates with its own shifted copy, not the record with its period
+        return ExcitationKind("periodic", period=period, evidence={
+            "period_s": period / fs_, "n_periods": int(x.size // period)} | evidence)
+    if stepped:
         return ExcitationKind("stepped", steps=steps, evidence=evidence)
     f = fs_ / (tc[2:] - tc[:-2])
     pad = np.pad(f, 10, mode="edge")

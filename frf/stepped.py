@@ -9,23 +9,42 @@ step (Pintelon & Schoukens, *System Identification*, 2nd ed., §2.6):
    :func:`crossing_threshold`) give one frequency estimate per two full cycles,
    f_i = 2 fs / (t_{i+4} − t_i), after dropping crossing pairs that noise
    adds around a slow crossing. A running median over five of them is cut where a
-   value leaves the mean of its run by more than ``tol`` (relative); a run is a step
-   when it holds at least ``min_cycles`` cycles and is *flat*: the medians of
-   its first and last thirds differ by less than tol / 3. A sweep forms runs
-   that drift and is never cut into steps. The step's frequency is the number
-   of cycles over their duration, refined by a least-squares fit of
-   [cos, sin, 1] to the step (a bounded scalar search over the frequency).
+   value leaves the mean of its run by more than ``tol`` (relative). A run, less one
+   estimate at either end (they may mix in the neighbouring step), is a step's core
+   when it is *flat* — its drift over half its length (the median of the differences
+   across half of it) below tol / 4; a sweep's runs drift and are never cut into
+   steps — and when its whole cycles scatter by less than ``tol`` (1.48 MAD of the log
+   periods: noise has no steady period). The step's extent is then read from the
+   crossings themselves: its core loses the end cycles that are off its period and
+   grows by up to :data:`GROW_CROSSINGS` crossings at either end while whole cycles
+   keep its period (within tol, or three times the core's jitter), its last crossing
+   dropped, and it must hold ``min_cycles`` cycles. So a step is found however it
+   meets its neighbours — a whole number of periods or not, phase-continuous or
+   restarted, a pause or a ramp between — and from about 5.5 cycles on. Where the
+   part between two steps has less than half the record's amplitude it is searched
+   again at its own threshold (:data:`AMPLITUDE_DEPTH` times): an amplitude per step.
+   The step's frequency is a straight line through its crossings, refined by a
+   least-squares fit of [cos, sin, 1] to the step without its first half period (a
+   bounded scalar search over the frequency).
 2. **Settling** (:func:`estimate_stepped`). The first ``settle_s`` seconds of
    each step are skipped; by default max(20 % of the step, 3 periods). The
    kept part is cut into its whole periods P (boundaries at rounded multiples
    of fs/f, so a period holds ⌊fs/f⌋ or ⌈fs/f⌉ samples).
 3. **Harmonic estimation**. In each period p, a least-squares fit of
-   [cos ωt, sin ωt, 1] (t from the start of the kept part, ω = 2πf) to u and to
-   every y gives the phasors U_p, Y_ip (x ≈ Re(X e^{jωt}) + c). Then
+   [cos ωt, sin ωt, 1, r, r²] (t from the start of the kept part, ω = 2πf, r the time
+   from the period's centre: the quadratic takes up what a decaying transient leaves)
+   to u and to every y gives the phasors U_p, Y_ip (x ≈ Re(X e^{jωt}) + …). Then
    Ĝ_i = Ȳ_i / Ū, and from the residuals R_ip = Y_ip − Ĝ_i U_p the noise
    covariance across outputs Cov(Ĝ_i, Ĝ_j) = Σ_p R_ip conj(R_jp) / ((P − 1) P |Ū|²)
    with P − 1 degrees of freedom (input noise included to first order, as in
-   :mod:`frf.periodic`); steps are independent.
+   :mod:`frf.periodic`) when P − 1 ≥ :data:`MIN_SCATTER_DOF`. A step of fewer
+   periods (the low frequencies of a rig's stepped sine: 2–8 periods) would give a
+   covariance of rank P − 1 < the outputs and a variance of 1–7 dof; its covariance
+   comes from the residual e(t) of the per-period fits instead, as white noise
+   within the step: Σ = e eᵀ / (n − 5P) across [u, y], the mean phasor's
+   covariance Σ · Σ_p (Var a_p + Var b_p) / P² per unit variance (from the fits'
+   Gram matrices), and Cov(Ĝ) = M Σ Mᴴ / |Ū|² with M = [−Ĝ, I] (δĜ_i = (δY_i −
+   Ĝ_i δU)/Ū), dof n − 5P. Steps are independent.
 4. **Stationarity check**. The mean residual R_ip of the first and of the second
    half of the periods must agree: |difference|² / its variance (from the pooled
    scatter within the halves, ν = P − 2 complex dof) is F(2, 2ν) without a trend,
@@ -53,6 +72,15 @@ __all__ = ["Step", "crossing_threshold", "detect_steps", "estimate_stepped", "sc
            "zero_crossings"]
 
 _log = logging.getLogger(__name__)
+
+#: How many times the parts between steps are searched again at their own, smaller amplitude.
+AMPLITUDE_DEPTH = 3
+#: Crossings a step's extent may grow beyond its core at either end (the core lies about
+#: one crossing inside the step at its start, two at its end).
+GROW_CROSSINGS = 3
+#: Degrees of freedom (periods − 1) from which a step's noise covariance is the scatter of
+#: its per-period phasors; below, the residual of the fits (white noise within the step).
+MIN_SCATTER_DOF = 8
 
 
 @dataclass(frozen=True)
@@ -178,6 +206,109 @@ def _refine(x: np.ndarray, fs: float, f0: float, span: float) -> float:
     return float(opt.x)
 
 
+def _grow(tc: np.ndarray, i0: int, i1: int, fs: float, f0: float, lim: float) -> tuple[int, int]:
+    """Crossing indices of a step grown from its core ``tc[i0..i1]``: a whole cycle (three
+    crossings) belongs to the step when it keeps the step's period within ``lim`` (log).
+    The core first loses its end cycles that do not, then grows outwards, by at most
+    :data:`GROW_CROSSINGS` at either end, while they do; then the last crossing is dropped
+    (a cycle that mixes in the next step can pass when the steps are close)."""
+    per = math.log(fs / f0)
+
+    def fits(i: int) -> bool:
+        return 0 <= i and i + 2 < tc.size and abs(math.log(tc[i + 2] - tc[i]) - per) <= lim
+
+    lo, hi = i0 - GROW_CROSSINGS, i1 + GROW_CROSSINGS
+    while i1 - i0 > 2 and not fits(i0):  # the core's own end cycles first
+        i0 += 1
+    while i1 - i0 > 2 and not fits(i1 - 2):
+        i1 -= 1
+    while i0 > lo and fits(i0 - 1):
+        i0 -= 1
+    while i1 < hi and fits(i1 - 1):
+        i1 += 1
+    return i0, i1 - 1
+
+
+def _step_runs(tc: np.ndarray, fs: float, tol: float, min_cycles: int) -> list[list[float]]:
+    """Flat runs of the per-two-cycle frequency along the crossings ``tc``: [c0, c1, f0] each
+    (the first and last crossing kept, the frequency from the crossings between)."""
+    if tc.size < 2 * min_cycles + 3:
+        return []
+    # two full cycles per estimate (crossings j..j+4); median of five against jitter
+    logf = np.log(2.0 * fs / (tc[4:] - tc[:-4]))
+    logf = np.median(np.lib.stride_tricks.sliding_window_view(np.pad(logf, 2, mode="edge"), 5),
+                     axis=1)
+    found: list[list[float]] = []
+    for a0, b0 in _runs(logf, tol):
+        # the median's run [a0, b0) holds the crossings a0 .. b0 + 3 of a step; its first and
+        # last estimates may mix in the neighbouring step: one is dropped at either end
+        a, b = a0 + 1, b0 - 1
+        if b - a < 3:
+            continue
+        # drift over half the run: the median of the differences across half of it (an
+        # estimate that mixes in the next step, within tol, moves it little)
+        h = (b - a) // 2
+        if abs(float(np.median(logf[a + h : b] - logf[a : b - h]))) > math.log1p(tol / 4.0):
+            continue  # drifts: part of a sweep
+        f0 = fs * (b + 3 - a) / 2.0 / (tc[b + 3] - tc[a])
+        # the step's extent: its core's crossings, grown while whole cycles keep its period
+        # (within tol, or three times the jitter of the core's cycles)
+        core = np.log(tc[a + 2 : b + 4] - tc[a : b + 2])
+        jitter = 1.4826 * float(np.median(np.abs(core - np.median(core))))
+        if jitter > tol:
+            continue  # its cycles scatter more than tol: not a sine at one frequency
+        i0, i1 = _grow(tc, a, b + 3, fs, f0, max(math.log1p(tol), 3.0 * jitter))
+        c0, c1 = tc[i0], tc[i1]
+        if (c1 - c0) * f0 / fs < min_cycles - 0.25:
+            continue
+        # a straight line through its crossings but the first (it may mix in the step
+        # before): half a period per crossing
+        f0 = fs / (2.0 * np.polyfit(np.arange(i1 - i0), tc[i0 + 1 : i1 + 1], 1)[0])
+        if found and abs(f0 / found[-1][2] - 1.0) < tol / 2.0 \
+                and c0 - found[-1][1] < 4.0 * fs / f0:  # one step cut by a noise spike
+            prev = found.pop()
+            f0 = (f0 * (c1 - c0) + prev[2] * (prev[1] - prev[0])) / (c1 - prev[0])
+            c0 = prev[0]
+        found.append([c0, c1, f0])
+    return found
+
+
+def _gaps(found: list[list[float]], n: int, fs: float) -> list[tuple[int, int]]:
+    """The sample ranges between the steps ``found`` (and before the first, after the last),
+    less 1.5 periods of the neighbouring steps."""
+    edges, prev = [], (0.0, None)
+    for c0, c1, f0 in [*found, [float(n), float(n), None]]:
+        lo = prev[0] + (1.5 * fs / prev[1] if prev[1] else 0.0)
+        hi = c0 - (1.5 * fs / f0 if f0 else 0.0)
+        edges.append((int(math.ceil(lo)), int(math.floor(hi))))
+        prev = (c1, f0)
+    return [(a, b) for a, b in edges if b > a]
+
+
+def _find_steps(x: np.ndarray, fs: float, tol: float, min_cycles: int, hysteresis: float,
+                depth: int) -> list[list[float]]:
+    """Steps [c0, c1, f0] of zero-mean ``x`` (c0, c1 its first and last crossing).
+
+    Between the steps, a part whose amplitude is below half of the record's is searched
+    again at its own threshold (up to ``depth`` times): a step of a smaller amplitude
+    than the others has no crossing at the record's threshold.
+    """
+    thr = crossing_threshold(x, hysteresis)
+    if thr == 0.0:
+        return []
+    found = _step_runs(_clean(zero_crossings(x, thr)), fs, tol, min_cycles)
+    if depth == 0:
+        return found
+    amp = float(np.percentile(np.abs(x), 99.0))
+    for a, b in _gaps(found, x.size, fs):
+        part = x[a:b] - x[a:b].mean()
+        if b - a < 8 or float(np.percentile(np.abs(part), 99.0)) >= 0.5 * amp:
+            continue
+        sub = _find_steps(part, fs, tol, min_cycles, hysteresis, depth - 1)
+        found.extend([c0 + a, c1 + a, f0] for c0, c1, f0 in sub)
+    return sorted(found)
+
+
 def detect_steps(
     u: Any,
     fs: float,
@@ -198,7 +329,8 @@ def detect_steps(
         Relative frequency change that separates two steps (and the flatness
         bound, tol / 3, over a step).
     min_cycles : int
-        Full cycles a step must hold.
+        Full cycles a step must hold between its first and last kept crossing
+        (a step loses about one cycle at either end to the detection).
     hysteresis : float
         Schmitt-trigger threshold as a fraction of the amplitude.
     refine : bool
@@ -223,41 +355,14 @@ def detect_steps(
     check_finite(x, "u")
     if not 0.0 < hysteresis < 1.0:
         raise ShapeError(f"hysteresis: expected a fraction in (0, 1), got {hysteresis}")
-    x = x - x.mean()
-    thr = crossing_threshold(x, hysteresis)
-    if thr == 0.0:
-        return ()
-    tc = _clean(zero_crossings(x, thr))
-    if tc.size < 2 * min_cycles + 5:
-        return ()
-    # two full cycles per estimate, around crossing i + 2; median of five against jitter
-    logf = np.log(2.0 * fs_ / (tc[4:] - tc[:-4]))
-    logf = np.median(np.lib.stride_tricks.sliding_window_view(np.pad(logf, 2, mode="edge"), 5),
-                     axis=1)
-    found: list[list[float]] = []
-    for a0, b0 in _runs(logf, tol):
-        # estimate j spans crossings j..j+4; the step's frequency and flatness come from
-        # the run less three estimates at either end
-        a, b = a0 + 3, b0 - 3
-        if b - a < 2 * min_cycles:
-            continue
-        third = max((b - a) // 3, 1)
-        if abs(np.median(logf[b - third : b]) - np.median(logf[a : a + third])) \
-                > math.log1p(tol / 3.0):
-            continue  # drifts: part of a sweep
-        f0 = fs_ * (b - a + 3) / 2.0 / (tc[b + 3] - tc[a])
-        c0, c1 = tc[a0 + 2], tc[b0 + 1]  # the running median hides two straddling ones
-        if found and abs(f0 / found[-1][2] - 1.0) < tol / 2.0 \
-                and c0 - found[-1][1] < 4.0 * fs_ / f0:  # one step cut by a noise spike
-            prev = found.pop()
-            f0 = (f0 * (c1 - c0) + prev[2] * (prev[1] - prev[0])) / (c1 - prev[0])
-            c0 = prev[0]
-        found.append([c0, c1, f0])
+    found = _find_steps(x - x.mean(), fs_, tol, min_cycles, hysteresis, AMPLITUDE_DEPTH)
     steps = []
     for c0, c1, f0 in found:
-        start, stop = int(math.ceil(c0)), int(math.floor(c1)) + 1
-        if refine:
-            f0 = _refine(x[start:stop], fs_, f0, 0.5 * fs_ / (stop - start))
+        # a quarter period inside its first crossing, which may lie a little early
+        start, stop = int(math.ceil(c0 + 0.25 * fs_ / f0)), int(math.floor(c1)) + 1
+        if refine:  # without its first half period, which may mix in the step before
+            first = start + min(int(math.ceil(0.5 * fs_ / f0)), (stop - start) // 4)
+            f0 = _refine(x[first:stop], fs_, f0, 0.5 * fs_ / (stop - first))
         steps.append(Step(start=start, stop=stop, freq_hz=float(f0)))
     return tuple(steps)
 
@@ -273,17 +378,46 @@ def _as_steps(steps: Any, n: int) -> list[Step]:
     return out
 
 
-def _period_phasors(x: np.ndarray, bounds: np.ndarray, w: float) -> np.ndarray:
-    """Least-squares [cos, sin, 1] phasors X = a − jb per window; x shape (c, n)."""
+def _period_phasors(x: np.ndarray, bounds: np.ndarray, w: float
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Least-squares fits of [cos, sin, 1, r, r²] per window (r: time from the window's
+    centre), x shape (c, n).
+
+    The quadratic takes up what a decaying transient leaves in a window, which would
+    otherwise leak into its sine and cosine terms (on the foreign rig's θp it cut the
+    noise-free error from 1e-2 to 6e-5). Returns the phasors X = a − jb (c, P), the
+    residuals (c, n) and, per window, Var(a) + Var(b) per unit white-noise variance (P,).
+    """
     t = np.arange(bounds[-1]) / 1.0
-    c, s = np.cos(w * t), np.sin(w * t)
-    basis = np.stack([c, s, np.ones_like(c)])  # (3, n)
+    mid = np.repeat(0.5 * (bounds[:-1] + bounds[1:] - 1), np.diff(bounds))
+    r = (t - mid) / max(float(np.diff(bounds).max()), 1.0)
+    basis = np.stack([np.cos(w * t), np.sin(w * t), np.ones_like(t), r, r * r - 1.0 / 12.0])
     starts = bounds[:-1]
-    gram = np.add.reduceat(basis[:, None, :] * basis[None, :, :], starts, axis=-1)  # 3,3,P
-    rhs = np.add.reduceat(x[:, None, :] * basis[None], starts, axis=-1)  # (c, 3, P)
-    sol = np.linalg.solve(np.moveaxis(gram, -1, 0)[None],
-                          np.moveaxis(rhs, -1, 1)[..., None])[..., 0]  # (c, P, 3)
-    return sol[..., 0] - 1j * sol[..., 1]
+    gram = np.moveaxis(np.add.reduceat(basis[:, None, :] * basis[None, :, :], starts,
+                                       axis=-1), -1, 0)  # (P, 5, 5)
+    rhs = np.add.reduceat(x[:, None, :] * basis[None], starts, axis=-1)  # (c, 5, P)
+    sol = np.linalg.solve(gram[None], np.moveaxis(rhs, -1, 1)[..., None])[..., 0]  # (c, P, 5)
+    period = np.repeat(np.arange(bounds.size - 1), np.diff(bounds))
+    fitted = np.einsum("cnk,kn->cn", sol[:, period, :], basis)
+    inv = np.linalg.inv(gram)
+    return sol[..., 0] - 1j * sol[..., 1], x - fitted, inv[:, 0, 0] + inv[:, 1, 1]
+
+
+def _stationary(r: np.ndarray, Y: np.ndarray) -> bool:
+    """The check of the module notes (step 4) on the per-period residuals ``r`` (k, P)."""
+    n_per = r.shape[1]
+    h = n_per // 2
+    diff = r[:, h:].mean(axis=1) - r[:, :h].mean(axis=1)
+    if n_per < 4:
+        return True
+    pooled = (np.sum(np.abs(r[:, :h] - r[:, :h].mean(axis=1, keepdims=True)) ** 2, axis=1)
+              + np.sum(np.abs(r[:, h:] - r[:, h:].mean(axis=1, keepdims=True)) ** 2,
+                       axis=1)) / (n_per - 2)
+    nu = n_per - 2
+    # |diff|² / se² ~ F(2, 2ν) for Gaussian noise: its 0.1 % quantile ν (α^(−1/ν) − 1)
+    se = np.sqrt(pooled * (1.0 / h + 1.0 / (n_per - h)) * nu * (1e-3 ** (-1.0 / nu) - 1))
+    floor = 1e-6 * np.abs(Y).mean(axis=1)
+    return bool(np.all(np.abs(diff) <= np.maximum(se, floor)))
 
 
 def _step_estimate(u: np.ndarray, y: np.ndarray, fs: float, st: Step, settle: int
@@ -296,27 +430,25 @@ def _step_estimate(u: np.ndarray, y: np.ndarray, fs: float, st: Step, settle: in
         return None
     bounds = np.round(np.arange(n_per + 1) * spp).astype(int)
     seg = np.vstack([u[s0 : s0 + bounds[-1]], y[s0 : s0 + bounds[-1]].T])
-    ph = _period_phasors(seg, bounds, 2.0 * np.pi * st.freq_hz / fs)  # (1 + k, P)
+    ph, res, v = _period_phasors(seg, bounds, 2.0 * np.pi * st.freq_hz / fs)  # (1 + k, P)
     U, Y = ph[0], ph[1:]
     ubar = U.mean()
     g = Y.mean(axis=1) / ubar
     r = Y - g[:, None] * U[None]
-    cov = (r @ r.conj().T) / ((n_per - 1) * n_per * abs(ubar) ** 2)
-    h = n_per // 2
-    diff = r[:, h:].mean(axis=1) - r[:, :h].mean(axis=1)
-    if n_per >= 4:
-        pooled = (np.sum(np.abs(r[:, :h] - r[:, :h].mean(axis=1, keepdims=True)) ** 2, axis=1)
-                  + np.sum(np.abs(r[:, h:] - r[:, h:].mean(axis=1, keepdims=True)) ** 2,
-                           axis=1)) / (n_per - 2)
-        nu = n_per - 2
-        # |diff|² / se² ~ F(2, 2ν) for Gaussian noise: its 0.1 % quantile ν (α^(−1/ν) − 1)
-        se = np.sqrt(pooled * (1.0 / h + 1.0 / (n_per - h)) * nu * (1e-3 ** (-1.0 / nu) - 1))
+    if n_per - 1 >= MIN_SCATTER_DOF:
+        cov = (r @ r.conj().T) / ((n_per - 1) * n_per * abs(ubar) ** 2)
+        dof, how = float(n_per - 1), "scatter"
     else:
-        se = np.full(r.shape[0], np.inf)
-    floor = 1e-6 * np.abs(Y).mean(axis=1)
-    stationary = bool(np.all(np.abs(diff) <= np.maximum(se, floor)))
-    return {"g": g, "cov": cov, "n_periods": n_per, "first": s0,
-            "used": int(bounds[-1]), "stationary": stationary,
+        # too few periods for their scatter: the residual's (white) noise covariance
+        # across the signals, through the least-squares phasor's variance, to first
+        # order: δĜ_i = (δY_i − G_i δU) / Ū
+        dof = float(res.shape[1] - 5 * n_per)
+        S = (res @ res.T) / dof * (v.sum() / n_per**2)  # Cov of the mean phasors [U, Y]
+        m = np.concatenate([-g[:, None], np.eye(g.size)], axis=1)  # (k, 1 + k)
+        cov = (m @ S @ m.conj().T) / abs(ubar) ** 2
+        how = "residual"
+    return {"g": g, "cov": cov, "n_periods": n_per, "first": s0, "dof": dof,
+            "variance": how, "used": int(bounds[-1]), "stationary": _stationary(r, Y),
             "coherence": np.abs((np.conj(U)[None] * Y).sum(axis=1)) ** 2
             / ((np.abs(U) ** 2).sum() * (np.abs(Y) ** 2).sum(axis=1))}
 
@@ -354,7 +486,8 @@ def estimate_stepped(
     -------
     FRF
         ``estimator="stepped"``, sorted by frequency; ``response_variance``,
-        ``output_covariance``, ``dof`` (periods − 1 per step), ``n_independent``
+        ``output_covariance``, ``dof`` (periods − 1 per step, or the residual's
+        n − 5P for a step of fewer than ``MIN_SCATTER_DOF + 1`` periods), ``n_independent``
         (periods per step); ``settings["steps"]`` lists per step what was used
         and the stationarity check, ``settings["skipped"]`` the steps with fewer
         than two whole periods after settling.
@@ -378,7 +511,9 @@ def estimate_stepped(
     >>> h = estimate_stepped(u, y, fs)
     >>> g = 0.1 / (1 - 0.9 * np.exp(-2j * np.pi * h.freq_hz / fs))
     >>> bool(np.allclose(h.response[0, 0], g, rtol=1e-6)), h.dof.tolist()
-    (True, [3.0, 17.0, 37.0])
+    (True, [475.0, 18.0, 38.0])
+    >>> [(r["n_periods"], r["variance"]) for r in h.settings["steps"]]
+    [(5, 'residual'), (19, 'scatter'), (39, 'scatter')]
     """
     ua, ya, fs_ = as_record(u, y, fs)
     detected = steps is None
@@ -398,7 +533,8 @@ def estimate_stepped(
         results.append((st, est))
         rows.append(st.summary() | {"settle_samples": settle, "first_sample": est["first"],
                                     "samples_used": est["used"], "n_periods": est["n_periods"],
-                                    "stationary": est["stationary"]})
+                                    "stationary": est["stationary"],
+                                    "variance": est["variance"]})
     if not results:
         raise SegmentLengthError(f"estimate_stepped: none of {len(st_list)} step(s) holds two "
                                  "whole periods after settling")
@@ -410,6 +546,7 @@ def estimate_stepped(
     cov = np.stack([results[i][1]["cov"] for i in order], axis=-1)
     coh = np.stack([results[i][1]["coherence"] for i in order], axis=-1)
     n_per = np.array([results[i][1]["n_periods"] for i in order], dtype=float)
+    dof = np.array([results[i][1]["dof"] for i in order], dtype=float)
     names = None
     if output_names is not None:
         names = (output_names,) if isinstance(output_names, str) else tuple(output_names)
@@ -422,7 +559,8 @@ def estimate_stepped(
         settings={"fs": fs_, "steps_detected": detected, "steps": [rows[i] for i in order],
                   "skipped": skipped, "settle_rule": f"{settle_s} s" if settle_s is not None
                   else f"max({settle_fraction} of the step, {settle_periods} periods)",
-                  "variance": "scatter of the per-period phasors, dof = periods - 1"},
+                  "variance": f"scatter of the per-period phasors (dof = periods - 1) from "
+                              f"{MIN_SCATTER_DOF + 1} periods, else the fits' residual"},
         n_independent=n_per, response_variance=np.einsum("iin->in", cov).real[:, None, :],
-        excited=np.ones(freq.size, dtype=bool), output_covariance=cov, dof=n_per - 1.0,
+        excited=np.ones(freq.size, dtype=bool), output_covariance=cov, dof=dof,
     )

@@ -97,7 +97,15 @@ def test_standardized_errors_and_output_covariance_over_seeds():
     var = np.stack([h.response_variance[:, 0] for h in runs])
     cov = np.stack([h.output_covariance for h in runs])
     h0 = runs[0]
-    np.testing.assert_array_equal(h0.dof, [r["n_periods"] - 1.0 for r in h0.settings["steps"]])
+    # the scatter of the periods from nine periods on, else the residual of the fits
+    # (n − 5 per-period coefficients): both kinds of step are in this record
+    rows = h0.settings["steps"]
+    many = np.array([r["n_periods"] >= frf.stepped.MIN_SCATTER_DOF + 1 for r in rows])
+    assert many.any() and not many.all()
+    assert [r["variance"] for r in rows] == ["scatter" if m else "residual" for m in many]
+    np.testing.assert_array_equal(h0.dof, [r["n_periods"] - 1.0 if m else
+                                           r["samples_used"] - 5.0 * r["n_periods"]
+                                           for r, m in zip(rows, many, strict=True)])
     err = est - g[None]
     z = np.abs(err) ** 2 / var.mean(axis=0)  # χ²(2)/2 = exponential(1)
     assert abs(z.mean() - 1.0) < 4.0 / np.sqrt(z.size) + 0.03
