@@ -27,7 +27,8 @@ step (Pintelon & Schoukens, *System Identification*, 2nd ed., §2.6):
    least-squares fit of [cos, sin, 1] to the step without its first half period (a
    bounded scalar search over the frequency).
 2. **Settling** (:func:`estimate_stepped`). The first ``settle_s`` seconds of
-   each step are skipped; by default max(20 % of the step, 3 periods). The
+   each step are skipped; by default max(20 % of the step, 3 periods), but at most
+   what leaves two whole periods (and at least one period). The
    kept part is cut into its whole periods P (boundaries at rounded multiples
    of fs/f, so a period holds ⌊fs/f⌋ or ⌈fs/f⌉ samples).
 3. **Harmonic estimation**. In each period p, a least-squares fit of
@@ -478,7 +479,8 @@ def estimate_stepped(
         The steps; None: :func:`detect_steps` on u.
     settle_s : float, optional
         Seconds skipped at the start of every step; None: max(``settle_fraction``
-        of the step, ``settle_periods`` periods).
+        of the step, ``settle_periods`` periods), shortened, down to one period, where
+        it would leave fewer than two whole periods.
     settle_fraction, settle_periods
         The default settling rule.
 
@@ -521,8 +523,13 @@ def estimate_stepped(
     rows, skipped, results = [], [], []
     for st in st_list:
         n = st.stop - st.start
-        settle = int(round(settle_s * fs_)) if settle_s is not None else \
-            int(math.ceil(max(settle_fraction * n, settle_periods * fs_ / st.freq_hz)))
+        if settle_s is not None:
+            settle = int(round(settle_s * fs_))
+        else:
+            spp = fs_ / st.freq_hz
+            settle = int(math.ceil(max(settle_fraction * n, settle_periods * spp)))
+            # a short step keeps two whole periods, after at least one period's settling
+            settle = min(settle, max(int(math.ceil(spp)), int(math.floor(n - 2.0 * spp))))
         est = _step_estimate(ua, ya, fs_, st, settle)
         if est is None:
             skipped.append(st.summary())
@@ -558,7 +565,8 @@ def estimate_stepped(
         estimator="stepped",
         settings={"fs": fs_, "steps_detected": detected, "steps": [rows[i] for i in order],
                   "skipped": skipped, "settle_rule": f"{settle_s} s" if settle_s is not None
-                  else f"max({settle_fraction} of the step, {settle_periods} periods)",
+                  else f"max({settle_fraction} of the step, {settle_periods} periods), at most "
+                       "what leaves 2 periods, at least 1 period",
                   "variance": f"scatter of the per-period phasors (dof = periods - 1) from "
                               f"{MIN_SCATTER_DOF + 1} periods, else the fits' residual"},
         n_independent=n_per, response_variance=np.einsum("iin->in", cov).real[:, None, :],
