@@ -31,21 +31,26 @@ step (Pintelon & Schoukens, *System Identification*, 2nd ed., §2.6):
    what leaves two whole periods (and at least one period). The
    kept part is cut into its whole periods P (boundaries at rounded multiples
    of fs/f, so a period holds ⌊fs/f⌋ or ⌈fs/f⌉ samples).
-3. **Harmonic estimation**. In each period p, a least-squares fit of
-   [cos ωt, sin ωt, 1, r, r²] (t from the start of the kept part, ω = 2πf, r the time
-   from the period's centre: the quadratic takes up what a decaying transient leaves)
-   to u and to every y gives the phasors U_p, Y_ip (x ≈ Re(X e^{jωt}) + …). Then
-   Ĝ_i = Ȳ_i / Ū, and from the residuals R_ip = Y_ip − Ĝ_i U_p the noise
-   covariance across outputs Cov(Ĝ_i, Ĝ_j) = Σ_p R_ip conj(R_jp) / ((P − 1) P |Ū|²)
-   with P − 1 degrees of freedom (input noise included to first order, as in
-   :mod:`frf.periodic`) when P − 1 ≥ :data:`MIN_SCATTER_DOF`. A step of fewer
-   periods (the low frequencies of a rig's stepped sine: 2–8 periods) would give a
-   covariance of rank P − 1 < the outputs and a variance of 1–7 dof; its covariance
-   comes from the residual e(t) of the per-period fits instead, as white noise
-   within the step: Σ = e eᵀ / (n − 5P) across [u, y], the mean phasor's
-   covariance Σ · Σ_p (Var a_p + Var b_p) / P² per unit variance (from the fits'
-   Gram matrices), and Cov(Ĝ) = M Σ Mᴴ / |Ū|² with M = [−Ĝ, I] (δĜ_i = (δY_i −
-   Ĝ_i δU)/Ū), dof n − 5P. Steps are independent.
+3. **Harmonic estimation**. One least-squares fit of the kept part of u and of every
+   y: a phasor per period p (cos ωt and sin ωt on that period only; t from the start
+   of the kept part, ω = 2πf) beside a level and the decays e^(−t'/τ) of
+   :data:`TRANSIENT_TAUS_S` (t' from the step's start), common to the step: they
+   take up the free response that the step's start leaves (a level alone left the
+   foreign rig's θp 1e-2 off, against 5e-5), and being smooth over the step they take
+   little from the sinusoid (a polynomial per period would: a quadratic per period
+   raises its cosine term's variance 13-fold). This gives U_p, Y_ip
+   (x ≈ Re(X_p e^{jωt}) + …), Ĝ_i = Ȳ_i / Ū, and from the residuals
+   R_ip = Y_ip − Ĝ_i U_p the noise covariance across outputs
+   Cov(Ĝ_i, Ĝ_j) = Σ_p R_ip conj(R_jp) / ((P − 1) P |Ū|²) with P − 1 degrees of
+   freedom (input noise included to first order, as in :mod:`frf.periodic`) when
+   P − 1 ≥ :data:`MIN_SCATTER_DOF`. A step of fewer periods (the low frequencies of
+   a rig's stepped sine: 2–8 periods) would give a covariance of rank P − 1 < the
+   outputs and a variance of 1–7 dof; its covariance comes from the residual e(t)
+   of the fit instead, as white noise within the step: Σ = e eᵀ / ν across [u, y]
+   (ν = n − 2P − the level and decays), the mean phasor's covariance Σ · (Var ā +
+   Var b̄) per unit variance (from the fit's normal matrix, where the shared level
+   and decays couple the periods), and Cov(Ĝ) = M Σ Mᴴ / |Ū|² with M = [−Ĝ, I]
+   (δĜ_i = (δY_i − Ĝ_i δU)/Ū), dof ν. Steps are independent.
 4. **Stationarity check**. The mean residual R_ip of the first and of the second
    half of the periods must agree: |difference|² / its variance (from the pooled
    scatter within the halves, ν = P − 2 complex dof) is F(2, 2ν) without a trend,
@@ -82,6 +87,8 @@ GROW_CROSSINGS = 3
 #: Degrees of freedom (periods − 1) from which a step's noise covariance is the scatter of
 #: its per-period phasors; below, the residual of the fits (white noise within the step).
 MIN_SCATTER_DOF = 8
+#: Time constants (s, from a step's start) of the decays fitted beside each step's phasors.
+TRANSIENT_TAUS_S = (0.025, 0.05, 0.1, 0.2, 0.4, 0.8, 1.6, 3.2)
 
 
 @dataclass(frozen=True)
@@ -379,29 +386,58 @@ def _as_steps(steps: Any, n: int) -> list[Step]:
     return out
 
 
-def _period_phasors(x: np.ndarray, bounds: np.ndarray, w: float
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Least-squares fits of [cos, sin, 1, r, r²] per window (r: time from the window's
-    centre), x shape (c, n).
+def _period_phasors(x: np.ndarray, bounds: np.ndarray, w: float, since: float, fs: float
+                    ) -> tuple[np.ndarray, np.ndarray, float, int]:
+    """One least-squares fit of the kept part ``x`` (c, n): a phasor per window (cos and
+    sin on that window only) beside a level and the decays e^(−t/τ) of
+    :data:`TRANSIENT_TAUS_S` (t from the step's start, ``since`` samples before ``x``, w in
+    rad per sample;
+    decays already below 1e-9 dropped), common to all windows.
 
-    The quadratic takes up what a decaying transient leaves in a window, which would
-    otherwise leak into its sine and cosine terms (on the foreign rig's θp it cut the
-    noise-free error from 1e-2 to 6e-5). Returns the phasors X = a − jb (c, P), the
-    residuals (c, n) and, per window, Var(a) + Var(b) per unit white-noise variance (P,).
+    The decays take up the free response the step's start leaves (a level alone left
+    the foreign rig's θp 1e-2 off); being smooth over the whole part they take little
+    from the sinusoid, where a polynomial per window would (a quadratic per period
+    raises the variance of its cosine term 13-fold and makes the phasor's noise
+    non-circular). Returns the phasors X = a − jb (c, P), the residuals (c, n),
+    Var(ā) + Var(b̄) of the mean phasor per unit white-noise variance and the residuals'
+    degrees of freedom.
     """
-    t = np.arange(bounds[-1]) / 1.0
-    mid = np.repeat(0.5 * (bounds[:-1] + bounds[1:] - 1), np.diff(bounds))
-    r = (t - mid) / max(float(np.diff(bounds).max()), 1.0)
-    basis = np.stack([np.cos(w * t), np.sin(w * t), np.ones_like(t), r, r * r - 1.0 / 12.0])
-    starts = bounds[:-1]
-    gram = np.moveaxis(np.add.reduceat(basis[:, None, :] * basis[None, :, :], starts,
-                                       axis=-1), -1, 0)  # (P, 5, 5)
-    rhs = np.add.reduceat(x[:, None, :] * basis[None], starts, axis=-1)  # (c, 5, P)
-    sol = np.linalg.solve(gram[None], np.moveaxis(rhs, -1, 1)[..., None])[..., 0]  # (c, P, 5)
+    n = int(bounds[-1])
+    t = np.arange(n) / 1.0
     period = np.repeat(np.arange(bounds.size - 1), np.diff(bounds))
-    fitted = np.einsum("cnk,kn->cn", sol[:, period, :], basis)
-    inv = np.linalg.inv(gram)
-    return sol[..., 0] - 1j * sol[..., 1], x - fitted, inv[:, 0, 0] + inv[:, 1, 1]
+    P, starts = bounds.size - 1, bounds[:-1]
+    c, s = np.cos(w * t), np.sin(w * t)
+    decays = [np.exp(-(t + since) / (tau * fs)) for tau in TRANSIENT_TAUS_S]
+    nuisance = np.column_stack([np.ones(n), *[d for d in decays if d[0] > 1e-9]])
+    # an orthonormal basis of the level and the decays (close decays are nearly collinear:
+    # directions below 1e-9 of the largest are dropped), projected out of the phasors' fit
+    Un, sv, _ = np.linalg.svd(nuisance / np.linalg.norm(nuisance, axis=0), full_matrices=False)
+    Un = Un[:, sv > 1e-9 * sv[0]]
+
+    def per_period(v: np.ndarray) -> np.ndarray:  # [Σ_p v cos, Σ_p v sin] interleaved
+        out = np.empty((*v.shape[:-1], 2 * P))
+        out[..., 0::2] = np.add.reduceat(v * c, starts, axis=-1)
+        out[..., 1::2] = np.add.reduceat(v * s, starts, axis=-1)
+        return out
+
+    # the phasor columns X (cos and sin on one period each) with the nuisance projected
+    # out: X̃ᵀX̃ = XᵀX − (UᵀX)ᵀ(UᵀX), XᵀX block-diagonal by period
+    xtx = np.zeros((2 * P, 2 * P))
+    i = np.arange(P)
+    cs = np.add.reduceat(c * s, starts)
+    xtx[2 * i, 2 * i] = np.add.reduceat(c * c, starts)
+    xtx[2 * i + 1, 2 * i + 1] = np.add.reduceat(s * s, starts)
+    xtx[2 * i, 2 * i + 1] = xtx[2 * i + 1, 2 * i] = cs
+    ux = per_period(Un.T)  # (k, 2P)
+    gram = xtx - ux.T @ ux
+    ux_sig = Un.T @ x.T  # (k, c)
+    coef = np.linalg.solve(gram, per_period(x).T - ux.T @ ux_sig)  # (2P, c)
+    inv = np.linalg.inv(gram)  # the shared level and decays couple the periods' phasors
+    var_mean = (inv[0::2, 0::2].sum() + inv[1::2, 1::2].sum()) / P**2
+    on_x = c[:, None] * coef[2 * period] + s[:, None] * coef[2 * period + 1]  # X coef
+    res = x.T - Un @ ux_sig - on_x + Un @ (ux @ coef)
+    ab = coef.T.reshape(x.shape[0], P, 2)
+    return ab[..., 0] - 1j * ab[..., 1], res.T, float(var_mean), n - 2 * P - Un.shape[1]
 
 
 def _stationary(r: np.ndarray, Y: np.ndarray) -> bool:
@@ -431,7 +467,8 @@ def _step_estimate(u: np.ndarray, y: np.ndarray, fs: float, st: Step, settle: in
         return None
     bounds = np.round(np.arange(n_per + 1) * spp).astype(int)
     seg = np.vstack([u[s0 : s0 + bounds[-1]], y[s0 : s0 + bounds[-1]].T])
-    ph, res, v = _period_phasors(seg, bounds, 2.0 * np.pi * st.freq_hz / fs)  # (1 + k, P)
+    ph, res, v, res_dof = _period_phasors(seg, bounds, 2.0 * np.pi * st.freq_hz / fs, settle,
+                                          fs)
     U, Y = ph[0], ph[1:]
     ubar = U.mean()
     g = Y.mean(axis=1) / ubar
@@ -443,8 +480,8 @@ def _step_estimate(u: np.ndarray, y: np.ndarray, fs: float, st: Step, settle: in
         # too few periods for their scatter: the residual's (white) noise covariance
         # across the signals, through the least-squares phasor's variance, to first
         # order: δĜ_i = (δY_i − G_i δU) / Ū
-        dof = float(res.shape[1] - 5 * n_per)
-        S = (res @ res.T) / dof * (v.sum() / n_per**2)  # Cov of the mean phasors [U, Y]
+        dof = float(res_dof)
+        S = (res @ res.T) / dof * v  # Cov of the mean phasors [U, Y]
         m = np.concatenate([-g[:, None], np.eye(g.size)], axis=1)  # (k, 1 + k)
         cov = (m @ S @ m.conj().T) / abs(ubar) ** 2
         how = "residual"
@@ -513,7 +550,7 @@ def estimate_stepped(
     >>> h = estimate_stepped(u, y, fs)
     >>> g = 0.1 / (1 - 0.9 * np.exp(-2j * np.pi * h.freq_hz / fs))
     >>> bool(np.allclose(h.response[0, 0], g, rtol=1e-6)), h.dof.tolist()
-    (True, [475.0, 18.0, 38.0])
+    (True, [483.0, 18.0, 38.0])
     >>> [(r["n_periods"], r["variance"]) for r in h.settings["steps"]]
     [(5, 'residual'), (19, 'scatter'), (39, 'scatter')]
     """

@@ -90,6 +90,7 @@ def _noisy_runs(n_seeds, sigma=0.05, shared=0.8):
     return runs, np.stack([truth(b, a, f), truth(b2, a2, f)])
 
 
+@pytest.mark.slow
 def test_standardized_errors_and_output_covariance_over_seeds():
     n_seeds = 80
     runs, g = _noisy_runs(n_seeds)
@@ -97,15 +98,18 @@ def test_standardized_errors_and_output_covariance_over_seeds():
     var = np.stack([h.response_variance[:, 0] for h in runs])
     cov = np.stack([h.output_covariance for h in runs])
     h0 = runs[0]
-    # the scatter of the periods from nine periods on, else the residual of the fits
-    # (n − 5 per-period coefficients): both kinds of step are in this record
+    # the scatter of the periods from nine periods on, else the residual of the fit (n
+    # less two per period, the level and the decays that are not yet gone): both kinds
+    # of step are in this record
     rows = h0.settings["steps"]
     many = np.array([r["n_periods"] >= frf.stepped.MIN_SCATTER_DOF + 1 for r in rows])
     assert many.any() and not many.all()
     assert [r["variance"] for r in rows] == ["scatter" if m else "residual" for m in many]
-    np.testing.assert_array_equal(h0.dof, [r["n_periods"] - 1.0 if m else
-                                           r["samples_used"] - 5.0 * r["n_periods"]
-                                           for r, m in zip(rows, many, strict=True)])
+    np.testing.assert_array_equal(h0.dof[many], [r["n_periods"] - 1.0 for r, m in
+                                                 zip(rows, many, strict=True) if m])
+    free = np.array([r["samples_used"] - 2.0 * r["n_periods"] for r in rows])[~many]
+    n_decays = len(frf.stepped.TRANSIENT_TAUS_S)
+    assert np.all((h0.dof[~many] <= free - 1) & (h0.dof[~many] >= free - 1 - n_decays))
     err = est - g[None]
     z = np.abs(err) ** 2 / var.mean(axis=0)  # χ²(2)/2 = exponential(1)
     assert abs(z.mean() - 1.0) < 4.0 / np.sqrt(z.size) + 0.03
@@ -120,11 +124,18 @@ def test_settling_rule_and_stationarity_flag(caplog):
     pole = np.exp(-1.0 / (3.0 * FS))  # first order, τ = 3 s: still creeping after settling
     b, a = [1.0 - pole], [1.0, -pole]
     u, bounds = stepped_sine([1.0, 3.0, 6.0], min_s=6.0)
+    y = scipy.signal.lfilter(b, a, u)
+    # the creep is a decay the fit takes up beside the phasors: stationary, and right
+    h = frf.estimate_stepped(u, y, FS)
+    assert all(r["stationary"] for r in h.settings["steps"])
+    g = scipy.signal.freqz(b, a, worN=h.freq_hz, fs=FS)[1]
+    assert np.max(np.abs(h.response[0, 0] / g - 1.0)) < 1e-4
+    # a gain that drifts by 20 % over the record is no transient: flagged
     with caplog.at_level(logging.WARNING, logger="frf.stepped"):
-        h = frf.estimate_stepped(u, scipy.signal.lfilter(b, a, u), FS)
+        h = frf.estimate_stepped(u, y * (1.0 + 0.2 * np.arange(u.size) / u.size), FS)
     assert not all(r["stationary"] for r in h.settings["steps"])
     assert "not stationary" in caplog.text
-    for r in h.settings["steps"]:  # default: max(20 % of the step, 3 periods)
+    for r in h.settings["steps"]:  # default: max(20 % of the step, 3 periods) (long steps)
         n = r["stop"] - r["start"]
         assert r["settle_samples"] == int(np.ceil(max(0.2 * n, 3 * FS / r["freq_hz"])))
         assert r["samples_used"] == pytest.approx(r["n_periods"] * FS / r["freq_hz"], abs=1)
