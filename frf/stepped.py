@@ -46,8 +46,11 @@ step (Pintelon & Schoukens, *System Identification*, 2nd ed., §2.6):
    P − 1 ≥ :data:`MIN_SCATTER_DOF`. A step of fewer periods (the low frequencies of
    a rig's stepped sine: 2–8 periods) would give a covariance of rank P − 1 < the
    outputs and a variance of 1–7 dof; its covariance comes from the residual e(t)
-   of the fit instead, as white noise within the step: Σ = e eᵀ / ν across [u, y]
-   (ν = n − 2P − the level and decays), the mean phasor's covariance Σ · (Var ā +
+   of the fit instead: Σ = e eᵀ / ν across [u, y] (ν = n − 2P − the level and
+   decays), each signal's part scaled to its level at ω by an AR(1) fit to its
+   residual, (1 − ρ²)/|1 − ρ e^{−jω}|² (1 for white noise; AR(1) noise of ρ = 0.95,
+   39 times the white level at low frequency, is read within 1.5 times in variance),
+   the mean phasor's covariance Σ · (Var ā +
    Var b̄) per unit variance (from the fit's normal matrix, where the shared level
    and decays couple the periods), and Cov(Ĝ) = M Σ Mᴴ / |Ū|² with M = [−Ĝ, I]
    (δĜ_i = (δY_i − Ĝ_i δU)/Ū), dof ν. Steps are independent.
@@ -85,7 +88,7 @@ AMPLITUDE_DEPTH = 3
 #: one crossing inside the step at its start, two at its end).
 GROW_CROSSINGS = 3
 #: Degrees of freedom (periods − 1) from which a step's noise covariance is the scatter of
-#: its per-period phasors; below, the residual of the fits (white noise within the step).
+#: its per-period phasors; below, the residual of the step's fit (module notes, step 3).
 MIN_SCATTER_DOF = 8
 #: Time constants (s, from a step's start) of the decays fitted beside each step's phasors.
 TRANSIENT_TAUS_S = (0.025, 0.05, 0.1, 0.2, 0.4, 0.8, 1.6, 3.2)
@@ -477,11 +480,18 @@ def _step_estimate(u: np.ndarray, y: np.ndarray, fs: float, st: Step, settle: in
         cov = (r @ r.conj().T) / ((n_per - 1) * n_per * abs(ubar) ** 2)
         dof, how = float(n_per - 1), "scatter"
     else:
-        # too few periods for their scatter: the residual's (white) noise covariance
-        # across the signals, through the least-squares phasor's variance, to first
+        # too few periods for their scatter: the residual's noise covariance across the
+        # signals, through the least-squares phasor's variance, to first
         # order: δĜ_i = (δY_i − G_i δU) / Ū
         dof = float(res_dof)
-        S = (res @ res.T) / dof * v  # Cov of the mean phasors [U, Y]
+        # coloured noise: each signal's white-equivalent level at ω from an AR(1) fit
+        # to its residual, (1 − ρ²) / |1 − ρ e^{−jω}|² (1 for white noise)
+        e2 = np.sum(res * res, axis=1)
+        rho = np.clip(np.sum(res[:, 1:] * res[:, :-1], axis=1) / np.maximum(e2, 1e-300),
+                      -0.999, 0.999)
+        w = 2.0 * np.pi * st.freq_hz / fs
+        col = np.sqrt((1.0 - rho**2) / np.abs(1.0 - rho * np.exp(-1j * w)) ** 2)
+        S = (res @ res.T) / dof * v * np.outer(col, col)  # Cov of the mean phasors [U, Y]
         m = np.concatenate([-g[:, None], np.eye(g.size)], axis=1)  # (k, 1 + k)
         cov = (m @ S @ m.conj().T) / abs(ubar) ** 2
         how = "residual"

@@ -18,7 +18,7 @@ import pytest
 import scipy.signal
 
 import frf
-from tests.foreign.simulator import held_map, simulate
+from tests.foreign.simulator import ar1_noise, held_map, simulate
 
 FS = 1000.0
 F25 = np.geomspace(0.3, 20.0, 25)
@@ -204,3 +204,25 @@ def test_the_foreign_stepped_sine_estimated_per_step():
     for part in (low, ~low):
         m = z2[:, :, part].mean(axis=(0, 2))
         assert np.all(np.abs(m - 1.0) < 4.0 / math.sqrt(z2[:, 0, part].size)), m
+
+
+def test_coloured_noise_on_the_short_steps():
+    """AR(1) noise (ρ = 0.95: 39 times the white level at low frequency): the residual
+    variance of the short steps, corrected by the residual's own AR(1) fit, stays within
+    a factor of two (white-noise arithmetic alone was 40 times too small); the scatter of
+    the longer steps needs no model."""
+    log = simulate("stepped", 3, noise_scale=0.0)
+    u = np.asarray(log.signals["M_mot"])
+    Y0 = np.column_stack([log.signals[n] for n in ("theta_p", "omega_p", "M_tb")])
+    steps = frf.detect_steps(u, log.fs)
+    h0 = frf.estimate_stepped(u, Y0, log.fs, steps=steps)
+    low = np.array([r["variance"] == "residual" for r in h0.settings["steps"]])
+    z2 = []
+    for seed in range(8):
+        rng = np.random.default_rng(seed)
+        Y = Y0 + np.column_stack([ar1_noise(rng, u.size, r) for r in (1e-4, 1e-2, 2.5e-2)])
+        h = frf.estimate_stepped(u, Y, log.fs, steps=steps)
+        z2.append(np.abs(h.response[:, 0] - h0.response[:, 0]) ** 2 / h.response_variance[:, 0])
+    z2 = np.array(z2)
+    assert 0.5 < z2[:, :, low].mean() < 2.0
+    assert abs(z2[:, :, ~low].mean() - 1.0) < 0.3
