@@ -381,8 +381,9 @@ def _print_text(results: list[_Fitted], per_file: bool) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from sysid.cli._common import check_output_dir
-    from sysid.cli.workers import default_jobs, worker_pool
+    from sysid.cli.workers import default_jobs, keep_freed_memory, worker_pool
 
+    keep_freed_memory()
     band, channels = fit_arguments(args)
     if args.jobs is not None and args.jobs < 1:
         raise ParameterError(f"--jobs: expected a number of processes >= 1, got {args.jobs}")

@@ -194,3 +194,35 @@ def test_workers_end_with_a_killed_parent(tmp_path):
     proc.kill()
     proc.communicate(timeout=30)
     assert _none_alive_within(workers, 3.0) == []
+
+
+_ROUNDS = """
+import resource, sys
+import numpy as np
+from sysid.cli.workers import keep_freed_memory
+took = keep_freed_memory() if sys.argv[1] == "keep" else None
+def rounds(n):
+    for _ in range(n):
+        held = [np.ones(3 << 18) for _ in range(10)]  # ten 6-MiB temporaries at once
+        del held
+rounds(2)  # the first rounds fault the pages in either way
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+rounds(20)
+print(took, resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
+def test_kept_freed_memory_is_reused_without_faulting_it_in_again():
+    """Ten 6-MiB temporaries alive at once, twenty times: with the default allocator the
+    rounds fault pages of their 60 MiB (15,360 pages of 4 KiB) in again (measured: a third
+    of them); kept, the freed memory is reused and nothing faults."""
+    out = {}
+    for mode in ("default", "keep"):
+        done = subprocess.run([sys.executable, "-c", _ROUNDS, mode], capture_output=True,
+                              text=True, timeout=120, check=True)
+        took, faults = done.stdout.split()
+        out[mode] = (took, int(faults))
+    assert out["keep"][0] == "True"
+    assert out["default"][1] > 20 * 15_360 // 4  # a quarter of each round's pages, at least
+    assert out["keep"][1] < 20 * 100
