@@ -127,5 +127,29 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_TERMINATED
 
 
+def console(argv: list[str] | None = None) -> None:
+    """The ``sysid`` command (and ``python -m sysid.cli``): :func:`main`, then exit.
+
+    The interpreter's own exit frees every object one by one before the process ends
+    (0.4 s after ``sysid fit`` of the shipped logs: a heap of arrays and figure artists,
+    a tenth of the command). When the command has left no thread but this one, its exit
+    handlers are run and its streams flushed here, and the process ends at once; every
+    output is already written (atomically, and synced). Otherwise, the usual exit.
+    """
+    code = main(argv)
+    if threading.active_count() > 1:
+        sys.exit(code)
+    import atexit
+    import os
+
+    atexit._run_exitfuncs()  # logging's flush, multiprocessing's finalizers, ...
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: what the interpreter reports too
+            code = code or 120
+    os._exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    console()

@@ -1,5 +1,3 @@
-import sys
+from sysid.cli import console
 
-from sysid.cli import main
-
-sys.exit(main())
+console()

@@ -199,3 +199,18 @@ def test_preparing_a_log_does_not_import_the_fitter():
     assert done.returncode == 0, done.stderr
     assert done.stdout.split("\n")[:2] == [
         "[]", "sysid.identification.fitter sysid.identification.result"]
+
+
+def test_the_command_ends_with_its_exit_handlers_run_and_its_output_flushed(tmp_path):
+    """``console`` ends the process without the interpreter's teardown, but only after the
+    exit handlers ran and the streams were flushed; the status is the verb's."""
+    done = _python(f"""
+        import atexit, sys
+        from sysid.cli import console
+        atexit.register(lambda: print("exit handler ran"))
+        print("written before the end", end="")  # no newline: still in the buffer
+        console(["fit", {str(tmp_path / "missing.mcap")!r}])
+    """)
+    assert done.returncode == 2
+    assert done.stdout == "written before the endexit handler ran\n"
+    assert "log not found" in done.stderr
