@@ -1,0 +1,2 @@
+"""The test suite (a package, so that ``tests.*`` imports resolve here first, before any
+``tests`` package that a dependency installs)."""
