@@ -25,15 +25,14 @@ python-control ``hinfsyn``), the closed loop is the lower LFT ``F_l(P, K)``.
 
 from __future__ import annotations
 
-import functools
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from threadpoolctl import ThreadpoolController
 
+from sysid.blas import one_blas_thread
 from sysid.controllers import lmi, riccati
 from sysid.controllers.lft import Disc, closed_loop_check, hinf_norm, lft_matrices
 from sysid.errors import ParameterError, VerificationError
@@ -167,7 +166,7 @@ def hinfsyn(P, nmeas: int, ncon: int, *, method: str = "lmi", region: Disc | Non
     # One BLAS thread: these matrices are small (n ≲ 30), where threads only add
     # synchronization (measured: docs/hinf-reproduction.md), and the rounding, hence γ,
     # then does not depend on the thread count.
-    with _blas().limit(limits=1, user_api="blas"):
+    with one_blas_thread(slycot=True):
         if method == "riccati":
             K, gamma, info = riccati.riccati_hinf(P, nmeas, ncon, region=region,
                                                   rtol=gamma_rtol, gamma_max=gamma_max,
@@ -178,16 +177,6 @@ def hinfsyn(P, nmeas: int, ncon: int, *, method: str = "lmi", region: Disc | Non
         elapsed = time.perf_counter() - t0
         return _verified(P, K, gamma, info, nmeas, ncon, method, region, dt, check_plant,
                          verify_rtol, elapsed)
-
-
-@functools.cache
-def _blas() -> ThreadpoolController:
-    """The BLAS libraries loaded, scanned once: ``threadpool_limits`` reads the process's
-    memory map on every call (6 ms, as long as a whole synthesis of a 3-state plant)."""
-    import scipy.linalg  # noqa: F401 - each bundles its OpenBLAS: loaded before the scan
-    import slycot  # noqa: F401
-
-    return ThreadpoolController()
 
 
 def _verified(P, K, gamma, info, nmeas, ncon, method, region, dt, check_plant, verify_rtol,

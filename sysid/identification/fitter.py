@@ -29,7 +29,6 @@ bounds, identifiability, band) and :func:`_result`.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import weakref
 from collections.abc import Sequence
@@ -40,8 +39,8 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 from scipy.optimize import least_squares
-from threadpoolctl import ThreadpoolController
 
+from sysid.blas import one_blas_thread
 from sysid.errors import FitError
 from sysid.frozen import read_only
 from sysid.identification.data import FitData, SweepKernel, as_fit_data
@@ -1595,20 +1594,10 @@ def fit(
     (2, False)
     """
     settings = with_overrides(options, FitSettings, kwargs, "fit")
-    # one BLAS thread: the products here are small and many, and threads cost more than
-    # they give (the transient terms' 11-column normal equations took 8x longer on two);
-    # and the result is the same however many threads the machine would give BLAS
-    with _blas().limit(limits=1, user_api="blas"):
+    with one_blas_thread():  # small, many products; the same fit on any thread count
         prep = _prepare(data, model, channels, settings)
         search = _multistart(prep)
         x = search.best.log_values
         stats = _statistics_at(prep, x)
         quality = _quality(prep, x)
         return _result(prep, search, stats, quality, _diagnose(prep, x, stats, quality))
-
-
-@functools.cache
-def _blas() -> ThreadpoolController:
-    """The BLAS libraries loaded (numpy's and scipy's), scanned once: ``threadpool_limits``
-    reads the process's memory map on every call (6 ms), and a fit calls itself per log."""
-    return ThreadpoolController()
