@@ -6,14 +6,12 @@ The pipeline of the paper "Robust H∞ Position Controller for Steering Systems"
 (:mod:`sysid.controllers`) → :mod:`sysid.analysis` → figures and report.
 ``docs/architecture.md`` draws the stages and where each lives.
 
-``import sysid`` loads only the errors; every other public name is imported on
-first use (so the command line and ``import sysid`` start without numpy or pandas).
+``import sysid`` loads only the errors (and :mod:`sysid.lazy`); every other public name
+is imported on first use (so the command line and ``import sysid`` start without numpy or
+pandas).
 """
 
 from __future__ import annotations
-
-import importlib
-from typing import Any
 
 from sysid.errors import (
     FitError,
@@ -26,6 +24,7 @@ from sysid.errors import (
     UnstableLoopError,
     VerificationError,
 )
+from sysid.lazy import lazy_names
 
 __version__ = "0.1.0"
 
@@ -63,14 +62,4 @@ __all__ = [
 ]
 
 
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_LAZY})
-
-
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        module = importlib.import_module(_LAZY[name])
-        value = module if module.__name__ == f"sysid.{name}" else getattr(module, name)
-        globals()[name] = value  # later look-ups skip this function
-        return value
-    raise AttributeError(f"module 'sysid' has no attribute {name!r}")
+__getattr__, __dir__ = lazy_names(__name__, _LAZY)

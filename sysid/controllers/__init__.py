@@ -10,8 +10,7 @@ and diagnostics out (``SynthesisDiagnostics``, ...).
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from sysid.lazy import lazy_names
 
 _LAZY = {
     "ClassicalPosition": "sysid.controllers.classical",
@@ -51,11 +50,4 @@ _LAZY = {
 __all__ = sorted(_LAZY)
 
 
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_LAZY})
-
-
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__, __dir__ = lazy_names(__name__, _LAZY)

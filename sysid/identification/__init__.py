@@ -19,50 +19,30 @@ several logs of one system, as ``sysid fit`` fits them, in
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from sysid.lazy import lazy_names
 
 # Imported on first use (name -> the submodule that defines it): preparing a log needs
 # the data and model classes, not the fitter and scipy.optimize behind it, so that
 # ``sysid fit``'s workers start on the logs while the fit stage is still importing.
 _LAZY = {
-    "ChannelData": "data", "FitData": "data", "SweepKernel": "data",
-    "FitDiagnostics": "diagnostics",
-    "DEFAULT_CHANNELS": "fitter", "MIN_COHERENCE": "fitter", "fit": "fitter",
-    "steering_model": "fitter",
-    "GreyBoxModel": "greybox", "MassDamper": "greybox", "ParameterSpec": "greybox",
-    "Sampling": "greybox", "SteeringGreyBox": "greybox", "TwoInertia": "greybox",
-    "FitSettings": "options",
-    "FitResult": "result",
+    "ChannelData": "sysid.identification.data",
+    "FitData": "sysid.identification.data",
+    "SweepKernel": "sysid.identification.data",
+    "FitDiagnostics": "sysid.identification.diagnostics",
+    "DEFAULT_CHANNELS": "sysid.identification.fitter",
+    "MIN_COHERENCE": "sysid.identification.fitter",
+    "fit": "sysid.identification.fitter",
+    "steering_model": "sysid.identification.fitter",
+    "GreyBoxModel": "sysid.identification.greybox",
+    "MassDamper": "sysid.identification.greybox",
+    "ParameterSpec": "sysid.identification.greybox",
+    "Sampling": "sysid.identification.greybox",
+    "SteeringGreyBox": "sysid.identification.greybox",
+    "TwoInertia": "sysid.identification.greybox",
+    "FitSettings": "sysid.identification.options",
+    "FitResult": "sysid.identification.result",
 }
 
-__all__ = [
-    "DEFAULT_CHANNELS",
-    "MIN_COHERENCE",
-    "ChannelData",
-    "FitData",
-    "FitDiagnostics",
-    "FitResult",
-    "FitSettings",
-    "GreyBoxModel",
-    "MassDamper",
-    "ParameterSpec",
-    "Sampling",
-    "SteeringGreyBox",
-    "SweepKernel",
-    "TwoInertia",
-    "fit",
-    "steering_model",
-]
+__all__ = sorted(_LAZY)
 
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_LAZY})
-
-
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        value = getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
-        globals()[name] = value  # later look-ups skip this function
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__, __dir__ = lazy_names(__name__, _LAZY)
