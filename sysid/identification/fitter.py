@@ -125,11 +125,16 @@ class _TransientFit:
         self.scale = [blocks[i].w / blocks[i].norm for i in idx]
         self.norm = [blocks[i].norm for i in idx]
 
-    def terms(self, vals: np.ndarray, errors: list[np.ndarray], shared: bool = False
-              ) -> list[np.ndarray]:
+    def terms(self, vals: np.ndarray, errors: list[np.ndarray], shared: bool = False,
+              whiten: _Whitening | None = None) -> list[np.ndarray]:
         """The fitted terms per channel (unweighted, (k, n_b) each) for the batch ``vals``.
 
         ``errors``: the channels' weighted residuals w·(H_model − H) without them.
+        ``whiten``: weighting "ml", the log's :class:`_Whitening`: the terms are solved in
+        the likelihood's metric, min ‖L⁻¹(r + B v)‖ jointly over the log's channels
+        (``errors`` then holds every block of the log, in ``whiten.idx``'s order), as the
+        parameters are; in any other metric the projected residual would not be the
+        likelihood's.
         ``shared``: one basis, that of ``vals[0]``, for the whole batch (a finite-difference
         stencil around it: the basis moves with the parameters only through the slow
         free-response modes, and its change times the small fitted terms is of second
@@ -151,12 +156,17 @@ class _TransientFit:
             free = [(S[q][:, self.pos[j]] * CV) @ Vi for q in (0, 1)]
             level = np.zeros(free[0].shape[:2] + (m,), dtype=complex)
             level[:, :, j] = self.level[j]
-            B = np.concatenate([*free, level], axis=-1)
-            bases.append(B)
+            bases.append(np.concatenate([*free, level], axis=-1))
+        if whiten is None:
+            D = [self.scale[j][None, :, None] * B for j, B in enumerate(bases)]
+            r = [errors[j] / self.norm[j] for j in range(m)]
+        else:  # the likelihood's metric: the weighted columns whitened as the errors are
+            D, r = whiten.projection_metric(bases, self.idx, self.scale), whiten.apply(errors)
+        for Dj, rj in zip(D, r, strict=True):
             # normal equations of the real least squares min ‖r + D v‖, D = (w/‖wH‖)·B
-            DH = np.ascontiguousarray(np.conj(self.scale[j][None, :, None] * B).transpose(0, 2, 1))
+            DH = np.ascontiguousarray(np.conj(Dj).transpose(0, 2, 1))
             G += np.real(DH @ DH.conj().transpose(0, 2, 1))
-            h += np.real(DH @ (errors[j] / self.norm[j])[..., None])[..., 0]
+            h += np.real(DH @ rj[..., None])[..., 0]
         # the terms' columns are near-collinear (the integrator's free response at the two
         # ends differs from θp's level term by nothing): a pseudo-inverse of the column-scaled
         # normal matrix, eigenvalues below 1e-12 of the largest dropped
@@ -168,6 +178,128 @@ class _TransientFit:
         return [(B @ coef[..., None])[..., 0] for B in bases]
 
 
+class _Whitening:
+    """Weighting "ml": one log's weighted errors whitened jointly per frequency point.
+
+    At point p the estimate's channels c (those of the log's blocks that keep p) have the
+    covariance C_p = Cov(Ĝ_p) of the estimator's noise model
+    (:meth:`~sysid.identification.data.FrfNoise.covariance`; M_p Σ_V M_pᴴ·Σ_j |a_p(j)|²);
+    the blocks' errors are already weighted by w = 1/σ (σ² = diag C_p, floored), so what
+    is left is their correlation R_p = C_p/(σ σᵀ) = L_p L_pᴴ (Cholesky). The whitened
+    error is L_p⁻¹ (w·e)_p, and Σ_p |L_p⁻¹ (w·e)_p|² = Σ_p e_pᴴ C_p⁻¹ e_p (where neither
+    σ nor the correlation's least eigenvalue is floored, :data:`_CORRELATION_FLOOR`), the
+    negative log-likelihood of independent circular Gaussian points up to a constant
+    (the frequency-domain ML cost of Pintelon & Schoukens 2012). The noise is circular
+    (Ĝ is complex-linear in V), so the real 2c×2c covariance of [Re, Im] is
+    ½[[Re C, −Im C], [Im C, Re C]] and its whitening is this complex one (times √2).
+    A channel without an error bound at p (w = 0) is left out of p's correlation. With
+    no correlation across the channels (R_p = I) it is the per-point 1/σ weighting.
+
+    Only the correlation within a point is whitened: the estimates of neighbouring points
+    (the local polynomial method's windows share lines) are correlated too, and the
+    covariance of the fit (the sandwich with ``noise="known"``) takes that in.
+    """
+
+    def __init__(self, blocks: list[_Block], noise: Any, points: list) -> None:
+        self.idx = [i for i, _, _ in points]
+        used = np.unique(np.concatenate([pos for _, pos, _ in points]))
+        self.at = [np.searchsorted(used, pos) for _, pos, _ in points]
+        self.rows = [row for _, _, row in points]
+        n_ch = len(noise.channels)
+        w = np.zeros((n_ch, used.size))
+        for i, at, row in zip(self.idx, self.at, self.rows, strict=True):
+            w[row, at] = blocks[i].w
+        C = _noise_covariance(noise)[:, :, used]
+        T = np.broadcast_to(np.eye(n_ch, dtype=complex), (used.size, n_ch, n_ch)).copy()
+        for rows, pts in _point_patterns(w > 0):
+            if rows.size > 1:
+                T[np.ix_(pts, rows, rows)] = _inverse_cholesky(
+                    np.moveaxis(C[np.ix_(rows, rows, pts)], 2, 0))
+        self.T = read_only(T)
+        self.TH = read_only(np.conj(T).transpose(0, 2, 1))
+        self.shape = (n_ch, used.size)
+
+    def _mix(self, M: np.ndarray, arrays: Sequence[np.ndarray | None]) -> list[np.ndarray]:
+        """M_p applied per point to the blocks' arrays (..., n_b), None a block of zeros."""
+        lead = next(a.shape[:-1] for a in arrays if a is not None)
+        E = np.zeros(lead + self.shape, dtype=complex)
+        for a, at, row in zip(arrays, self.at, self.rows, strict=True):
+            if a is not None:
+                E[..., row, at] = a
+        out = np.einsum("pij,...jp->...ip", M, E)
+        return [out[..., row, at] for at, row in zip(self.at, self.rows, strict=True)]
+
+    def apply(self, arrays: Sequence[np.ndarray | None]) -> list[np.ndarray]:
+        """The whitened arrays L_p⁻¹ a_p, per block of ``idx`` (the point axis last)."""
+        return self._mix(self.T, arrays)
+
+    def adjoint(self, arrays: Sequence[np.ndarray]) -> list[np.ndarray]:
+        """L_p⁻ᴴ a_p: how a whitened error's derivative weighs the weighted errors."""
+        return self._mix(self.TH, arrays)
+
+    def projection_metric(self, bases: Sequence[np.ndarray], idx: Sequence[int],
+                          scale: Sequence[np.ndarray]) -> list[np.ndarray]:
+        """The transient terms' weighted columns (k, n_b, n_terms) of blocks ``idx``, whitened.
+
+        Every block of the log gets its whitened columns (zero before whitening where a
+        block carries no terms), in :attr:`idx`'s order.
+        """
+        where = dict(zip(idx, range(len(idx)), strict=True))
+        cols = [None if i not in where else
+                np.swapaxes(scale[where[i]][None, :, None] * bases[where[i]], 1, 2)
+                for i in self.idx]
+        return [np.swapaxes(c, 1, 2) for c in self.apply(cols)]
+
+
+#: The least eigenvalue of a point's channel correlation the ML whitening trusts, relative
+#: to the largest (weighting "ml"; :func:`_inverse_cholesky`): that of two channels
+#: correlated by 0.98. A correlation estimated from residuals does not resolve more (the
+#: FFb route's local polynomial noise model has 75 dof: the least eigenvalue's relative
+#: spread is about √(2/75) = 16 %), and a rank-deficient one — a noise-free log, whose
+#: residuals are the estimator's approximation error, one source for every channel — would
+#: weigh the channels' differences by 1e6 and more (measured on the foreign rig's
+#: noise-free FFb logs: b_s 3e-3 off at a floor of 1e-12, 7e-4 at this floor, 1e-4 by the
+#: default cost).
+_CORRELATION_FLOOR = 1e-2
+
+
+def _inverse_cholesky(C: np.ndarray) -> np.ndarray:
+    """L⁻¹ with L Lᴴ the correlation of each covariance in the stack C (n, k, k).
+
+    A point whose correlation is nearly singular (its least eigenvalue below
+    :data:`_CORRELATION_FLOOR` of the largest: channels nearly one noise) gets the
+    symmetric whitener of its eigenvalues floored there.
+
+    Examples
+    --------
+    >>> C = np.array([[[4.0, 1.8], [1.8, 1.0]]])  # σ = 2, 1; ρ = 0.9
+    >>> T = _inverse_cholesky(C)[0]
+    >>> R = C[0] / np.outer([2.0, 1.0], [2.0, 1.0])
+    >>> bool(np.allclose(T @ R @ T.conj().T, np.eye(2))), bool(abs(T[0, 1]) == 0)
+    (True, True)
+    """
+    d = np.sqrt(np.maximum(np.real(np.diagonal(C, axis1=1, axis2=2)), 1e-300))
+    R = C / (d[:, :, None] * d[:, None, :])
+    R = 0.5 * (R + np.conj(R).transpose(0, 2, 1))
+    out = np.empty_like(R, dtype=complex)
+    eye = np.eye(R.shape[1])
+    lam, Q = np.linalg.eigh(R)
+    floor = _CORRELATION_FLOOR * np.maximum(lam[:, -1:], 1e-300)
+    for j in range(R.shape[0]):
+        if lam[j, 0] > floor[j, 0]:
+            out[j] = scipy.linalg.solve_triangular(np.linalg.cholesky(R[j]), eye, lower=True)
+        else:
+            out[j] = (Q[j] / np.sqrt(np.maximum(lam[j], floor[j]))) @ Q[j].conj().T
+    return out
+
+
+def _point_patterns(have: np.ndarray):
+    """The sets of channels present at the points (``have`` (n_ch, n_p)): (rows, points)."""
+    k = have.sum(axis=0)
+    for m in {tuple(have[:, p]) for p in np.flatnonzero(k)}:
+        yield np.flatnonzero(m), np.flatnonzero(np.all(have == np.array(m)[:, None], axis=0))
+
+
 class _Problem:
     def __init__(self, model: GreyBoxModel, blocks: list[_Block], n_files: int, *,
                  noises: Sequence[Any] | None = None, ml: bool = False) -> None:
@@ -176,7 +308,7 @@ class _Problem:
         self.n_files = n_files
         # each log's FrfNoise (the "known" noise model and the χ² test read them)
         self.noises: list = list(noises) if noises is not None else [None] * n_files
-        self.ml = ml  # weighting "ml": the cost is the sum of squared weighted errors
+        self.ml = ml  # weighting "ml": the cost is the sum of squared whitened errors
         self.free = model.free_names
         self.free_idx = np.array([model.names.index(n) for n in self.free])
         self.base = np.array([s.initial for s in model.parameters])
@@ -201,6 +333,10 @@ class _Problem:
             free = model.free_response(self.base[None, :], (blocks[idx[0]].channel,))
             if free is not None:
                 self.transients.append(_TransientFit(model, blocks, idx, free[0].shape[-1]))
+        # weighting "ml": each log's errors whitened jointly across its channels per point
+        self.whitening: dict[int, _Whitening] = {} if not ml else {
+            log: _Whitening(blocks, noise, _noise_points(self, log))
+            for log, noise in enumerate(self.noises) if noise is not None}
 
     def full(self, x: np.ndarray) -> np.ndarray:
         x = np.atleast_2d(x)
@@ -234,15 +370,34 @@ class _Problem:
                 out[i] = H[:, k]
         if transient and self.transients:
             for tf in self.transients:
-                errs = [self.blocks[i].w * (out[i] - self.blocks[i].H) for i in tf.idx]
-                for i, T in zip(tf.idx, tf.terms(vals, errs, shared=transient == "shared"),
-                                strict=True):
+                wh = self.whitening.get(self.blocks[tf.idx[0]].index)
+                errs = [self.blocks[i].w * (out[i] - self.blocks[i].H)
+                        for i in (tf.idx if wh is None else wh.idx)]
+                for i, T in zip(tf.idx, tf.terms(vals, errs, shared=transient == "shared",
+                                                 whiten=wh), strict=True):
                     out[i] = out[i] + T
         return out
 
     def errors(self, x: np.ndarray, transient: bool | str = True) -> list[np.ndarray]:
-        return [b.w * (Hm - b.H)
-                for b, Hm in zip(self.blocks, self.predict(x, transient), strict=True)]
+        """The weighted errors w·(H_model − H) per block; weighting "ml": whitened per log."""
+        out = [b.w * (Hm - b.H)
+               for b, Hm in zip(self.blocks, self.predict(x, transient), strict=True)]
+        for wh in self.whitening.values():
+            for i, e in zip(wh.idx, wh.apply([out[i] for i in wh.idx]), strict=True):
+                out[i] = e
+        return out
+
+    def adjoint(self, dE: list[np.ndarray]) -> list[np.ndarray]:
+        """Derivatives of the whitened errors carried back onto the weighted errors (L⁻ᴴ).
+
+        The noise enters the whitened error as L⁻¹ w·δĜ: the score Re Σ conj(d)·e weighs
+        w·δĜ by conj(L⁻ᴴ d), which is what the known-noise covariance of the score needs.
+        """
+        out = list(dE)
+        for wh in self.whitening.values():
+            for i, g in zip(wh.idx, wh.adjoint([dE[i] for i in wh.idx]), strict=True):
+                out[i] = g
+        return out
 
     def costs(self, x: np.ndarray, transient: bool = True) -> np.ndarray:
         """Summed NRMSE (mean over logs) for a batch x (k, n_free).
@@ -480,7 +635,8 @@ def _blocks(model, datasets, channels, band, weighting, min_coherence, min_point
                 if c.coherence is None:
                     raise FitError(f"{d.source}: {ch}: weighting='coherence' needs a coherence")
                 w = np.clip(np.asarray(c.coherence), 0.0, 1.0)
-            else:  # "ml": the inverse noise standard deviation of the estimator's model
+            else:  # "ml": 1/σ of the estimator's noise model; the channels' correlation at
+                # each point is whitened beside it (_Whitening)
                 var = _noise_variance(d, ch, c)
                 if var is None:
                     raise FitError(f"{d.source}: {ch}: weighting='ml' needs the estimator's "
@@ -755,12 +911,9 @@ def _whitened_sum(E: np.ndarray, C: np.ndarray, have: np.ndarray, stat: float) -
     point as one at a time, and summed in the points' order: the same number to the bit);
     a singular point is left out.
     """
-    k = have.sum(axis=0)
     terms = np.zeros(E.shape[1])
     ok = np.zeros(E.shape[1], dtype=bool)
-    for m in {tuple(have[:, p]) for p in np.flatnonzero(k)}:
-        rows = np.flatnonzero(m)
-        pts = np.flatnonzero(np.all(have == np.array(m)[:, None], axis=0))
+    for rows, pts in _point_patterns(have):
         A = np.moveaxis(C[np.ix_(rows, rows, pts)], 2, 0)
         e = E[np.ix_(rows, pts)].T
         try:
@@ -931,7 +1084,7 @@ def _statistics(problem: _Problem, x: np.ndarray, noise: str):
         # the summed NRMSE's score per block is W·Re(dᴴe) with W ∝ 1/‖e‖: to first order in
         # the noise, δ(Re(dᴴe)/‖e‖) = Re(d̃ᴴδe)/‖e‖ with d̃ = d − e·Re(dᴴe)/‖e‖² (the same
         # projection as A's −g gᵀ/‖e‖² term); "ml" has no such term
-        proj = dE if problem.ml else [
+        proj = problem.adjoint(dE) if problem.ml else [
             d - np.real(d @ np.conj(e))[:, None] * e[None, :] / max(float(np.vdot(e, e).real),
                                                                   1e-300)
             for d, e in zip(dE, e0, strict=True)]
@@ -1310,8 +1463,12 @@ def _quality(prep: _Prepared, x: np.ndarray) -> _Quality:
     f_all = np.concatenate([b.freq_hz for b in blocks])
     bare = problem.predict(x[None, :], transient=False) if problem.transients else None
     per_file = np.zeros(len(prep.datasets))
-    for b, Hm in zip(blocks, preds, strict=True):
-        per_file[b.index] += float(np.linalg.norm(b.w * (Hm[0] - b.H))) / b.norm
+    if problem.ml:  # the likelihood's own terms: each log's sum of squared whitened errors
+        for b, e in zip(blocks, problem.errors(x[None, :]), strict=True):
+            per_file[b.index] += float(np.sum(np.abs(e[0]) ** 2))
+    else:
+        for b, Hm in zip(blocks, preds, strict=True):
+            per_file[b.index] += float(np.linalg.norm(b.w * (Hm[0] - b.H))) / b.norm
     return _Quality(preds, bare, rmse, nrmse, npts, (float(f_all.min()), float(f_all.max())),
                     tuple(per_file.tolist()),
                     _transient_summary(problem, preds, bare, prep.datasets))
@@ -1530,6 +1687,22 @@ def fit(
     over the channels c, complex (phase counts), w the weighting (1: the NRMSE of
     ``docs/architecture.md``); several logs: the mean over the logs of each log's J.
     It is minimized in log-parameters within the specs' bounds from several starts.
+
+    ``weighting="ml"``: the cost weighted by the inverse of the estimator's noise
+    covariance (``FitData.noise``), J(θ) = Σ_p e_pᴴ C_p⁻¹ e_p with e_p the errors of a
+    log's channels at frequency point p and C_p their covariance there (across the
+    channels: the indirect route's G = T/(C_r − C_y T) mixes them), each point's
+    errors whitened jointly, L_p⁻¹ e_p with C_p = L_p L_pᴴ (Cholesky; a correlation
+    across the channels whose least eigenvalue lies below 1 % of its largest is floored
+    there, as two channels correlated by 0.98); the record's transient terms are solved
+    in the same metric. It is the maximum-likelihood cost of
+    independent points, the efficient estimator when the points are independent; the
+    estimates of neighbouring points are correlated too (a local polynomial estimate's
+    windows share DFT lines), which the cost leaves out and the covariance
+    (``noise="known"``, the sandwich over the lines) takes in: with a right noise model
+    it is the inverse Fisher information, 2 Re Σ_p J_pᴴ C_p⁻¹ J_p, inverted, but for
+    that correlation. The χ² lack-of-fit statistic is then the cost itself (summed over
+    the logs) where no correlation is floored.
 
     Parameters
     ----------

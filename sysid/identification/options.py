@@ -37,9 +37,10 @@ class FitSettings:
         Fit band; default the data's excitation band, else all points.
     weighting : {None, "none", "ml", "coherence", "relative"}
         None: the paper's summed NRMSE (docs/architecture.md); "ml": maximum
-        likelihood, the sum of squared errors each weighted by the inverse noise
-        variance of its point from the estimator's noise model (``FitData.noise``;
-        the efficient estimator, its weights not taken from the responses they weigh);
+        likelihood, the errors of a log's channels at each point whitened jointly by
+        their covariance from the estimator's noise model (``FitData.noise``), Σ eᴴC⁻¹e
+        (the efficient estimator for independent points, its weights not taken from
+        the responses they weigh);
         "coherence": each point weighted by γ²; "relative": by 1/|H_meas| (relative
         complex error, every frequency counts alike — for responses spanning decades,
         e.g. angle per torque). "error" (weights from the FRF's own random-error

@@ -66,7 +66,11 @@ class FitResult:
         fit grid; all logs together).
     cost : float
         The minimized cost: the (weighted) NRMSE summed over channels, averaged
-        over logs.
+        over logs; with :attr:`weighting` ``"ml"`` the negative log-likelihood
+        Σ_p e_pᴴ C_p⁻¹ e_p (up to a constant), the errors e_p of a log's channels at
+        point p whitened jointly by their estimate's covariance C_p, averaged over
+        logs (about the number of complex points less half the free parameters
+        when the noise model is right).
     band_hz : (float, float)
     channels : tuple of str
     starts_tried, starts_agreeing : int
@@ -502,7 +506,7 @@ class FitResult:
         lines.append(f"{'channel':<16} {'RMSE':>10} {'NRMSE':>8}  unit")
         for ch in self.channels:
             lines.append(f"{ch:<16} {self.rmse[ch]:>10.4g} {self.nrmse[ch]:>8.4f}  {_unit(ch)}")
-        what = "ML: Σ squared errors / noise variance" if self.weighting == "ml" else \
+        what = "ML: Σ eᴴC⁻¹e, channels whitened jointly" if self.weighting == "ml" else \
             "summed NRMSE"
         lines.append(f"cost ({what}) {self.cost:.4f}; band {self.band_hz[0]:g}–"
                      f"{self.band_hz[1]:g} Hz")
