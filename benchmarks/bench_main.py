@@ -77,13 +77,43 @@ def _timed_call(fn) -> tuple[float, float]:
     return time.perf_counter() - t, time.process_time() - c
 
 
+def _adopt_orphans() -> bool:
+    """Make this process the reaper of its descendants' orphans (Linux).
+
+    A process that the command leaves behind as it exits (``sysid fit``'s fork server,
+    which ends on the command's exit, and the workers it forked) is then this process's
+    child, and its CPU time is counted once :func:`_reap_orphans` has waited for it;
+    otherwise the kernel hands it to init and its CPU time is lost to the figures.
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    import ctypes
+
+    pr_set_child_subreaper = 36
+    try:
+        return ctypes.CDLL(None).prctl(pr_set_child_subreaper, 1, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def _reap_orphans() -> None:
+    """Wait for every child left (adopted orphans), so that their CPU time is counted."""
+    while True:
+        try:
+            os.waitpid(-1, 0)
+        except ChildProcessError:
+            return
+
+
 def _timed_subprocess(cmd: list[str], env: dict[str, str]) -> tuple[float, float, int]:
-    """Wall and CPU seconds (user + system of the child and its children), exit status."""
+    """Wall and CPU seconds (user + system of the child and every process below it, also
+    those it left behind, see :func:`_adopt_orphans`), exit status."""
     before = os.times()
     t = time.perf_counter()
     proc = subprocess.run(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
                           stderr=subprocess.PIPE, text=True)
     wall = time.perf_counter() - t
+    _reap_orphans()
     after = os.times()
     cpu = (after.children_user - before.children_user
            + after.children_system - before.children_system)
@@ -165,6 +195,7 @@ def main(argv=None) -> int:
     paths = sorted(DATASETS.glob("*.mcap"))
     if not paths:
         raise SystemExit(f"no logs in {DATASETS}")
+    _adopt_orphans()
     import mcap.reader  # noqa: F401  (imports outside the decode pass's clock)
     import mcap_ros2.decoder  # noqa: F401
 
