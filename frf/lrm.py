@@ -54,36 +54,51 @@ the equation error at the true coefficients is D·V, so θ̂ − θ = X⁺ (D·V
 a_ij(r) = [X⁺]_{n0,i; j,r} D̂(r) (kept in :class:`LocalRational`); a common
 denominator makes Ĝ_i depend on every output's noise through d̂.
 
-**The noise.** The residual e_i(r) ≈ [P_⊥ (D·V)]_i (P_⊥ the residual projector of the
-whole regression); for noise of covariance Σ_V white across the window,
-E Σ_r |e_i(r)|² = σ_i² t_i with t_i = Σ_{r,(j,r')} |P_⊥[(i,r),(j,r')]|² |D̂(r')|² when
-the outputs' variances are equal or the denominator is per output (exact for fixed
-regressors; otherwise the shared na coefficients couple the outputs by a relative
-amount of order na/(k·q)). Σ̂_V[i, j] = S_ij / √(t_i t_j), S_ij = Σ_r e_i conj(e_j),
-each pooled over the ``noise_windows`` disjoint windows k + j(2n + 1) (as in
+**The noise.** Σ̂_V always comes from the regressions with a denominator per output
+(each output's residual then holds only its own noise; with one shared D̂, D̂'s error
+times the other outputs' signal swamps the residual of an output whose SNR is far
+above theirs: on the EPAS's stopped sweep, θp's Σ̂_V came out 10 times its true value,
+up to 30 at some lines). Its residual e_i(r) ≈ [(I − K_i) P (D̂_i·V_i)](r), P the projector
+off the columns of A, K_i = Z̃_i G_i⁻¹ Z̃_iᴴ the part the denominator's columns take; for
+noise of covariance Σ_V white across the window, E Σ_r e_i conj(e_j) = Σ_V[i, j] t_ij with
+t_ij = tr[(I − K_i) P Δ_ij P (I − K_j)ᴴ], Δ_ij = D̂_i conj(D̂_j) (exact for fixed
+regressors; t_ij < √(t_ii t_jj) where the outputs' D̂ differ: that normalization took a
+correlation of 0.6 to 0.5). Σ̂_V[i, j] = S_ij / t_ij, S_ij = Σ_r e_i conj(e_j), each
+pooled over the ``noise_windows`` disjoint windows k + j(2n + 1) (as in
 :mod:`frf.lpm`): the D-weighting of the linearization is undone by t, with D̂ for D.
-The cross terms i ≠ j use the same normalization, an approximation of the same
-order. Degrees of freedom per output q_i = 2n + 1 − (nb + 1) − (nm + 1) − tr(G⁻¹ K_i):
-exactly q = 2n + 1 − (nb + 1) − na − (nm + 1) with a denominator per output (more
-where a window does not determine a direction of D — an output that is a smooth multiple
-of U, a noise-free record in a window narrow against its modes — which the
-minimum-norm solution leaves at zero: N(0) = G·D(0) does not depend on it), about
-na/k less than 2n + 1 − (nb + 1) − (nm + 1) each with a common one (``dof`` of the
-FRF: their mean, pooled). That count overstates how well Σ̂_V is known: with |D̂|
-varying across the window its Satterthwaite degrees of freedom (tr M)²/tr(M²), M the
-weighted residual projector above, are 0.8–1.0 q (computed per window), and the spread
-of Σ̂_V over 100 seeds is 1.2–1.6 times that of a χ² with q degrees of freedom
-(the denominator fits some of the noise, below; the LPM's on the same smooth plant:
-1.0), an effective 0.6–0.8 q. Cov(Ĝ_i, Ĝ_j) =
-Σ_{a,b} Σ_r a_ia(r) Σ̂_V[a, b] conj(a_jb(r)): across outputs. The first-order theory
-takes the regressors as fixed; the denominator's columns −ρ^s Y hold the noise, and
-where G is nearly polynomial across the window they are mostly noise and fit some of
-it: measured (ζ = 0.05 at 11 Hz, 40-s random-input record, 30 seeds), Σ̂_V is 3–7 %
-below the true noise at an SNR of 45 dB (1–3 % with na = 1; the LPM's, na = 0, within
-1 %) and within 5 % at 16 dB; the variance of Ĝ, the estimate's own, agrees with its
-Monte Carlo variance within 2 % at 45 dB and is up to 10 % above it at 16 dB (above
-under the bias section); two outputs sharing noise: the predicted Cov(Ĝ_0, Ĝ_1)
-within 11 % of the Monte Carlo one (100 seeds).
+Degrees of freedom per output q = 2n + 1 − (nb + 1) − na − (nm + 1) (more where a
+window does not determine a direction of D — an output that is a smooth multiple of U,
+a noise-free record in a window narrow against its modes — which the minimum-norm
+solution leaves at zero: N(0) = G·D(0) does not depend on it; ``dof`` of the FRF: their
+mean, pooled). That count overstates how well Σ̂_V is known: with |D̂| varying across
+the window its Satterthwaite degrees of freedom (tr M)²/tr(M²), M the weighted residual
+projector above, are 0.8–1.0 q (computed per window), and the spread of Σ̂_V over 100
+seeds is 1.2–1.6 times that of a χ² with q degrees of freedom (the denominator fits some
+of the noise, below; the LPM's on the same smooth plant: 1.0), an effective 0.6–0.8 q.
+
+**The shared denominator's weighting.** With ``denominator="common"`` the outputs enter
+the shared fit divided by their noise levels √Σ̂_V[i, i] (floored at
+:data:`MIN_NOISE_LEVEL` of the output's RMS across the window): the least squares then
+weighs each output's equation by its noise, as the maximum-likelihood cost would, rather
+than letting the output of largest noise (M_tb's 2.5e-2 N·m beside θp's 1e-4 rad) fix
+D̂. Ĝ, T̂ and the influence are scaled back to the outputs' units.
+
+**Ĝ's covariance.** Cov(Ĝ_i, Ĝ_j) = Σ_{a,b} Σ_r a_ia(r) Σ̂_V[a, b] conj(a_jb(r)): across
+outputs, with the denominator's own first-order noise. With D held at D̂ the influence
+a_k(r) = [A⁺]₀(r) D̂_k(r) is the same for every output sharing D̂
+(:attr:`LocalRational.held_influence`), the form of a noise model whose estimates of all
+outputs are one linear combination of the window's lines; measured (the foreign rig's
+EPAS, a 60-s log sweep stopped at 93 %, sensor noise with ωp and M_tb correlated by
+0.6, 100 seeds, points 25 lines apart): the Monte Carlo variance of Ĝ over the held
+influence's with the true Σ_V 1.01–1.03 on average (the denominator's noise adds 1–3 %),
+with Σ̂_V 0.96–1.00 (Σ̂_V 3–6 % above the true noise), the predicted correlation of ωp
+and M_tb 0.60 against the Monte Carlo 0.61. The first-order theory takes the regressors
+as fixed; the denominator's columns −ρ^s Y hold the noise, and where G is nearly
+polynomial across the window they are mostly noise and fit some of it: measured (ζ =
+0.05 at 11 Hz, 40-s random-input record, 30 seeds), Σ̂_V is 3–7 % below the true noise
+at an SNR of 45 dB (1–3 % with na = 1; the LPM's, na = 0, within 1 %) and within 5 % at
+16 dB; the variance of Ĝ, the estimate's own, agrees with its Monte Carlo variance
+within 2 % at 45 dB and is up to 10 % above it at 16 dB (above under the bias section).
 
 Hand-written because neither scipy nor python-control has a local rational (or any
 local-model) FRF estimator.
@@ -113,6 +128,9 @@ __all__ = ["DEFAULT_ORDERS", "DENOMINATORS", "LocalRational", "local_rational"]
 DEFAULT_ORDERS = (2, 2, 2)
 #: One denominator for all outputs of the input, or one per output (the module notes).
 DENOMINATORS = ("common", "output")
+#: The least noise level a shared denominator's fit weights an output by, relative to the
+#: output's RMS across the window (120 dB: below it, an output is taken as noise-free).
+MIN_NOISE_LEVEL = 1e-6
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,6 +155,11 @@ class LocalRational:
         Σ̂_V at each line: the covariance of the output noise's DFT (pooled).
     denominator : ndarray, shape (n_out, n_freq, 2n + 1)
         D̂_k(r) over each window (the same row for every output with a common one).
+    held_influence : ndarray, shape (n_freq, 2n + 1), or None
+        a_k(r) = [A⁺]₀(r) D̂_k(r): the influence with the denominator held at its
+        estimate, Ĝ_i(k) − G_i(k) ≈ Σ_r a_k(r) V_i(k + r), the same for every output
+        that shares D̂ (the module notes, "The noise model"); None with a denominator
+        per output and more than one output (each output has its own).
     """
 
     frf: FRF
@@ -145,6 +168,7 @@ class LocalRational:
     influence: np.ndarray
     noise_covariance: np.ndarray
     denominator: np.ndarray
+    held_influence: np.ndarray | None = None
 
     @property
     def half_width(self) -> int:
@@ -226,10 +250,15 @@ class _RationalFit:
     resid: np.ndarray  # (g, n_c, w): e = P_⊥ (D̂·Y)
     explained: np.ndarray  # (g, n_c, w): D̂·Y − M̂, the window less its transient
     influence: np.ndarray  # (g, n_c, g, w): a_ij(r)
+    held: np.ndarray  # (n_c, w): a(r) = [A⁺]₀(r) D̂(r), the influence with D held at D̂
     t: np.ndarray  # (g, n_c): E‖e_i‖² / σ²
     q: np.ndarray  # (g, n_c): residual degrees of freedom of each output
     good: np.ndarray  # (n_c,)
     inflation: np.ndarray  # (n_c,)
+    # (k, k, n_c): E Σ_r e_i conj(e_j) / Σ_V[i, j] with a denominator per output, or None
+    t_cross: np.ndarray | None = None
+    # (Z̃ (g, n_c, w, na), G⁻¹ (n_c, na, na)): the denominator's projected columns, or None
+    parts: tuple | None = None
 
 
 def _rational_fit(B: _Basis, Yw: np.ndarray, n: int, orders: tuple[int, int, int]
@@ -286,7 +315,8 @@ def _rational_fit(B: _Basis, Yw: np.ndarray, n: int, orders: tuple[int, int, int
     explained = DY - np.einsum("gcs,rs->gcr", theta[..., m0:],
                                rho[:, None] ** np.arange(nm + 1))
     return _RationalFit(theta[..., 0], theta[..., m0], D, resid, explained,
-                        L * D[None, :, None, :], t, q, good, B.inflation)
+                        L * D[None, :, None, :], alpha * D, t, q, good, B.inflation,
+                        parts=(Zt, Ginv) if na else None)
 
 
 def _checked(orders: Any, half_width: Any, denominator: Any, noise_windows: Any
@@ -327,8 +357,8 @@ def _fit_outputs(Uw: np.ndarray, Yw: np.ndarray, n: int, orders: tuple[int, int,
     if denominator == "common" or Yw.shape[0] == 1:
         fit = _rational_fit(B, Yw, n, orders)
         return _RationalFit(fit.g0, fit.t0, np.broadcast_to(fit.D, Yw.shape), fit.resid,
-                            fit.explained, fit.influence, fit.t, fit.q, fit.good,
-                            fit.inflation)
+                            fit.explained, fit.influence, fit.held, fit.t, fit.q,
+                            fit.good, fit.inflation)
     k, n_c, w = Yw.shape
     # each output its own regression: the outputs as further windows of one output
     tiled = _Basis(*(np.concatenate([x] * k) for x in (B.Q, B.pinv, B.good, B.inflation)))
@@ -336,18 +366,62 @@ def _fit_outputs(Uw: np.ndarray, Yw: np.ndarray, n: int, orders: tuple[int, int,
     influence = np.zeros((k, n_c, k, w), dtype=complex)
     idx = np.arange(k)
     influence[idx, :, idx, :] = fit.influence[0, :, 0, :].reshape(k, n_c, w)
-    return _RationalFit(fit.g0.reshape(k, n_c), fit.t0.reshape(k, n_c),
-                        fit.D.reshape(k, n_c, w), fit.resid.reshape(k, n_c, w),
-                        fit.explained.reshape(k, n_c, w), influence, fit.t.reshape(k, n_c),
+    D = fit.D.reshape(k, n_c, w)
+    return _RationalFit(fit.g0.reshape(k, n_c), fit.t0.reshape(k, n_c), D,
+                        fit.resid.reshape(k, n_c, w), fit.explained.reshape(k, n_c, w),
+                        influence, fit.held.reshape(k, n_c, w), fit.t.reshape(k, n_c),
                         fit.q.reshape(k, n_c), fit.good.reshape(k, n_c).all(axis=0),
-                        fit.inflation[:n_c])
+                        fit.inflation[:n_c], _cross_t(B, D, fit.parts))
+
+
+def _cross_t(B: _Basis, D: np.ndarray, parts: tuple | None) -> np.ndarray:
+    """t_ij (k, k, n_c): E Σ_r e_i(r) conj(e_j(r)) = Σ_V[i, j] t_ij, a denominator per output.
+
+    To first order e_i = (I − K_i) P (D̂_i·V_i), K_i = Z̃_i G_i⁻¹ Z̃_iᴴ, P the projector
+    off A's columns, so with Δ = D̂_i conj(D̂_j): t_ij = tr(PΔ) − tr(G_i⁻¹ Z̃_iᴴ Δ Z̃_i)
+    − tr(G_j⁻¹ Z̃_jᴴ Δ Z̃_j) + tr(G_i⁻¹ Z̃_iᴴ Δ Z̃_j G_j⁻¹ Z̃_jᴴ Z̃_i): below √(t_ii t_jj)
+    where the outputs' D̂ differ, so that normalizing S_ij by √(t_ii t_jj) took 0.6 of a
+    correlation to 0.5.
+    """
+    k, n_c, w = D.shape
+    lev = 1.0 - np.sum(np.abs(B.Q) ** 2, axis=2)  # (n_c, w): diag(P)
+    Delta = D[:, None] * np.conj(D)[None, :]  # (k, k, n_c, w)
+    t = np.einsum("ijcr,cr->ijc", Delta, lev)
+    if parts is None:
+        return np.real(t) + 0j
+    Zt = parts[0].reshape(k, n_c, w, -1)
+    Gi = parts[1].reshape(k, n_c, *parts[1].shape[1:])
+    ZtH = np.conj(Zt)
+    Li = np.einsum("icrs,ijcr,icrt->ijcst", ZtH, Delta, Zt, optimize=True)
+    Rj = np.einsum("jcrs,ijcr,jcrt->ijcst", ZtH, Delta, Zt, optimize=True)
+    Cij = np.einsum("icrs,ijcr,jcrt->ijcst", ZtH, Delta, Zt, optimize=True)
+    Gam = np.einsum("jcrs,icrt->ijcst", ZtH, Zt, optimize=True)  # Z̃_jᴴ Z̃_i
+    t = t - np.einsum("icst,ijcts->ijc", Gi, Li) - np.einsum("jcst,ijcts->ijc", Gi, Rj)
+    return t + np.einsum("icst,ijctu,jcuv,ijcvs->ijc", Gi, Cij, Gi, Gam, optimize=True)
+
+
+def _scaled_fit(Uw: np.ndarray, Yw: np.ndarray, n: int, orders: tuple[int, int, int],
+                scale: np.ndarray) -> _RationalFit:
+    """The shared denominator's regressions of the outputs divided by ``scale`` (k, n_c).
+
+    Ĝ, T̂ and the influence are returned in the outputs' own units; the residuals and
+    the explained part stay those of the scaled outputs (the coherence is their ratio).
+    """
+    f = _fit_outputs(Uw, Yw / scale[..., None], n, orders, "common")
+    ratio = scale[:, :, None, None] / np.moveaxis(scale, 0, 1)[None, :, :, None]
+    return _RationalFit(f.g0 * scale, f.t0 * scale, f.D, f.resid, f.explained,
+                        f.influence * ratio, f.held, f.t, f.q, f.good, f.inflation)
 
 
 def _noise(fit: _RationalFit, windows: int, step: int) -> tuple[np.ndarray, np.ndarray]:
     """Σ̂_V (k, k, n_c) from a regression's residuals, pooled, and its degrees of freedom."""
     S = pooled_sum(np.einsum("icr,jcr->ijc", fit.resid, np.conj(fit.resid)), windows, step)
     t = np.maximum(pooled_sum(fit.t, windows, step), 1e-300)
-    sigma = S / np.sqrt(t[:, None, :] * t[None, :, :])
+    if fit.t_cross is None:
+        sigma = S / np.sqrt(t[:, None, :] * t[None, :, :])
+    else:
+        tc = pooled_sum(fit.t_cross, windows, step)
+        sigma = S / np.where(np.abs(tc) > 0, tc, 1e-300)
     return sigma, np.maximum(pooled_sum(fit.q, windows, step).mean(axis=0), 1.0)
 
 
@@ -438,9 +512,24 @@ def local_rational(
     if 2 * n + 1 - (nb + 1) * (1 + n_o) - na - (nm + 1) < 1:
         raise ShapeError(f"local rational: {n_o} noise input(s) with orders {orders} leave "
                          f"no degree of freedom in {2 * n + 1} lines; widen half_width")
-    fit = _fit_outputs(w.U[lines], w.Yw, n, orders, denominator)
-    sigma, dof = _noise(fit if noise_inputs is None else _fit_outputs(
-        w.noise_inputs[:, lines], w.Yw, n, orders, denominator), windows, 2 * n + 1)
+    step = 2 * n + 1
+    # Σ̂_V from a denominator per output (each output's residual is its own noise), also
+    # with a common one: there D̂'s error times the other outputs' signal swamps their
+    # residuals (the module notes), and the shared fit is weighted by these levels
+    noise_fit = _fit_outputs(w.noise_inputs[:, lines] if n_o else w.U[lines], w.Yw, n,
+                             orders, "output")
+    sigma, dof = _noise(noise_fit, windows, step)
+    if denominator == "common" and w.Yw.shape[0] > 1:
+        # floored at MIN_NOISE_LEVEL of each window's output: a noise-free output (or one
+        # far above the others) would hold the whole of D̂ and hide the others' poles
+        level = np.sqrt(np.maximum(np.real(np.einsum("iic->ic", sigma)), 0.0))
+        rms = np.sqrt(np.mean(np.abs(w.Yw) ** 2, axis=2))
+        scale = np.maximum(level, MIN_NOISE_LEVEL * rms) + 1e-300
+        fit = _scaled_fit(w.U[lines], w.Yw, n, orders, scale)
+    elif n_o:
+        fit = _fit_outputs(w.U[lines], w.Yw, n, orders, denominator)
+    else:
+        fit = noise_fit
     good = fit.good & (fit.inflation <= MAX_VARIANCE_INFLATION) \
         & (w.centres >= MIN_LINE_OVER_HALF_WIDTH * n)
     a = fit.influence
@@ -467,5 +556,6 @@ def local_rational(
             output_names=output_names, input_units=[input_unit] if input_unit else None,
             output_units=output_units, estimator="lrm", settings=settings,
             response_variance=var[:, None, :], output_covariance=cov, dof=dof)
-    return LocalRational(h, w.centres, fit.t0, a, sigma,
-                         np.ascontiguousarray(fit.D))
+    held = fit.held if fit.held.ndim == 2 else fit.held[0] if fit.held.shape[0] == 1 else None
+    return LocalRational(h, w.centres, fit.t0, a, sigma, np.ascontiguousarray(fit.D),
+                         None if held is None else np.ascontiguousarray(held))

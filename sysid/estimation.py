@@ -477,11 +477,16 @@ def _undifference(lp: Any, integrating: np.ndarray, fs: float) -> tuple[Any, np.
 class LpmEstimate:
     """A log's local-model FRF (hold-corrected) and its noise model for the fit.
 
-    ``noise``: channels named by the outputs, mixing κ (the hold correction) or 1; None
-    for the local rational estimate, whose influence differs per output (and reaches
-    across outputs through the common denominator), which :class:`FrfNoise` (one
-    influence per point) does not hold: its per-line variances and cross-output
-    covariances stay in the FRF.
+    ``noise``: channels named by the outputs, mixing κ (the hold correction) or 1. The
+    local rational estimate's with its denominator shared by the outputs (``frf.lrm``):
+    the influence with D held at D̂, a_k(r) = [A⁺]₀(r) D̂_k(r), the same for every
+    output (``LocalRational.held_influence``); the first-order effect of the noise on
+    D̂ itself, which reaches across outputs, is left out (measured on a stopped EPAS
+    sweep: it adds 1–3 % to Var(Ĝ); ``frf.lrm``'s notes). None with one denominator per
+    output (a logged rack torque): each output's influence is its own, which
+    :class:`FrfNoise` (one influence per point) does not hold; the per-line variances and
+    cross-output covariances stay in the FRF, and a fit that needs the noise model
+    (``weighting="ml"``, ``noise="known"``) refuses these data.
     """
 
     frf: frf.FRF
@@ -563,11 +568,12 @@ def _lpm_frf(rec: Recording, method: str, outs: list[str], band: Any, system: st
                 "excited_band_hz": list(band), "band_hz": band_hz, "segment": segment,
                 "sweep": None if sweep is None else sweep.summary(), "estimator": estimator}
     h = dataclasses.replace(h, excited=excited, settings=settings)
-    if estimator == "lrm":
+    influence = lp.influence if estimator == "lpm" else lp.held_influence
+    if influence is None:  # a local rational estimate with one denominator per output
         return LpmEstimate(h, None)
     mixing = (kappa[:, None] * scale[:, :k])[:, :, None] * np.eye(k)[None]
-    noise = FrfNoise(tuple(outs), h.freq_hz, lp.lines - lp.half_width, lp.influence, mixing,
-                     lp.noise_covariance[:k, :k], np.asarray(h.dof), "lpm")
+    noise = FrfNoise(tuple(outs), h.freq_hz, lp.lines - lp.half_width, influence, mixing,
+                     lp.noise_covariance[:k, :k], np.asarray(h.dof), estimator)
     return LpmEstimate(h, noise)
 
 
@@ -951,8 +957,10 @@ def estimate(
         Default by the excitation (the module notes): periodic, stepped, the local
         polynomial method for a closed loop, else the sweep estimator with the
         record's transient fitted. "lrm", the local rational method, only when chosen:
-        its data carry no :class:`FrfNoise` (``FitData.noise`` None; the fit's default
-        HAC covariance needs none).
+        its data carry its :class:`FrfNoise` (the influence with the shared denominator
+        held at its estimate, :class:`LpmEstimate`) unless a rack torque is logged (one
+        denominator per output: ``FitData.noise`` None, and the fit's default HAC
+        covariance needs none).
 
     Returns
     -------
@@ -1154,7 +1162,7 @@ def _closed_loop_estimate(recording: Recording, system: str, i_mot: float, contr
 def _lpm_fit_data(recording: Recording, i_mot: float, band: Any, sampling: Sampling,
                   info: dict[str, Any], estimator: str = "lpm") -> FitData:
     """Open-loop FitData from the local polynomial (or rational) estimate, with its noise
-    model (the polynomial's)."""
+    model (:class:`LpmEstimate`)."""
     rec, segment = _contiguous(recording)
     est = _lpm_frf(rec, "direct", _outputs(rec, None), band, None, i_mot, segment, estimator)
     h = est.frf

@@ -10,13 +10,22 @@ import numpy as np
 import pandas as pd
 import pytest
 import scipy.signal
+import scipy.stats
 
 import frf
 import sysid
 from sysid.cli import main
-from sysid.errors import ParameterError
+from sysid.errors import FitError, ParameterError
 from sysid.estimation import estimate_frf
 from sysid.recording import Recording, RecordingMetadata
+from tests.foreign.simulator import (
+    TABLE_I,
+    Plant,
+    log_sweep,
+    simulate,
+    simulate_open_loop,
+    write_log,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 FS = 1000.0
@@ -75,6 +84,11 @@ def test_sysid_estimate_lrm_recovers_the_shipped_logs_parameters():
     values = result.summary()["parameters"]
     for name in ("b_s", "J_s", "c_tb", "k_tb", "b_p", "J_p"):
         assert values[name]["value"] == pytest.approx(truth[name], rel=3e-4), name
+    # one denominator per output: no FrfNoise, and the fits that need one say so
+    with pytest.raises(FitError, match="weighting='ml' needs the estimator's noise model"):
+        sysid.fit(data, weighting="ml")
+    with pytest.raises(FitError, match="carries no noise model"):
+        sysid.fit(data, noise="known")
 
 
 def test_sysid_frf_cli_takes_lrm(tmp_path, capsys):
@@ -102,3 +116,144 @@ def test_sysid_estimate_lrm_on_a_closed_loop_log_takes_the_indirect_route():
     values = sysid.fit(data).summary()["parameters"]
     for name in ("b_s", "J_s", "c_tb", "k_tb", "b_p", "J_p"):
         assert values[name]["value"] == pytest.approx(truth[name], rel=3e-2), name
+
+
+def _rig_sweep(seconds=60.0):
+    """The foreign rig's EPAS (Table I) under a log sweep 0.3 -> 20 Hz stopped at 93 %,
+    noise-free: M_mot and the states' outputs (its own RK4 simulator, not sysid's)."""
+    plant = Plant(**TABLE_I["epas"])
+    u = log_sweep(0.3, 20.0, seconds, 0.03, FS, stop_fraction=0.93)
+    x = simulate_open_loop(plant, u, FS)
+    return u, {"theta_p": x[:, 2], "omega_p": x[:, 3], "M_tb": plant.torsion_torque(x)}
+
+
+def _log(u, outputs):
+    md = RecordingMetadata(source="mc", format="csv", time_source="fs", start_time_ns=0,
+                           fs_hz=FS, system="epas", experiment="open_loop", i_mot=25.0)
+    return Recording(pd.DataFrame({"M_mot": u, **outputs}, index=np.arange(u.size) / FS), md)
+
+
+def _neighbour_covariance(noise, i, j, lag):
+    """Cov(Ĝ_i(p), Ĝ_j(p + lag)) from FrfNoise's definition: M_p Σ_V M_p'ᴴ times the
+    overlap Σ_l a_p(l) conj(a_p'(l + l_p − l_p')) of the two points' influences."""
+    a, first = noise.influence, noise.first_line
+    p, q = np.arange(a.shape[0] - lag), np.arange(lag, a.shape[0])
+    shift = first[q] - first[p]
+    overlap = np.zeros(p.size, dtype=complex)
+    for m in range(a.shape[1]):
+        mm = m - shift
+        ok = (mm >= 0) & (mm < a.shape[1])
+        overlap[ok] += a[p[ok], m] * np.conj(a[q[ok], mm[ok]])
+    Mi, Mj = noise.mixing[p, i, :], noise.mixing[q, j, :]
+    S = np.moveaxis(noise.source_cov, 2, 0)[p]
+    return np.einsum("ps,pst,pt->p", Mi, S, np.conj(Mj)) * overlap
+
+
+@pytest.mark.slow
+def test_lrm_noise_model_agrees_with_monte_carlo_with_noise_correlated_across_outputs():
+    """120 seeds of sensor noise correlated across the outputs (ωp and M_tb by 0.6, θp and
+    M_tb by −0.3) on the rig's stopped sweep: the sample covariance of Ĝ over the seeds
+    against the mean of FrfNoise.covariance(), at points 25 lines apart (windows that share
+    no line). A variance: M·2·ratio ~ χ²(2(M − 1)) (circular complex normal); a covariance
+    normalized by √(C_ii C_jj): √M |ĉ − c| is Rayleigh, P(> x) = exp(−x²); both at a family
+    level of 1e-3 (Bonferroni). The pooled mean ratio within 4 of its standard errors plus
+    the model's own first-order error (Σ̂_V 2–6 % above the true noise, the denominator's
+    own noise left out of the influence: 1–3 %): 0.05. Neighbouring points (1 and 5 lines
+    apart, their windows sharing 24 and 20 lines) from FrfNoise's influences alike."""
+    u, y0 = _rig_sweep()
+    sd = np.array([1e-4, 1e-2, 2.5e-2])  # the rig's sensor noise (θp, ωp, M_tb)
+    R = np.array([[1.0, 0.0, -0.3], [0.0, 1.0, 0.6], [-0.3, 0.6, 1.0]])
+    L = np.linalg.cholesky(R * np.outer(sd, sd))
+    M = 120
+    rng = np.random.default_rng(7)
+    G, C, lags = [], [], {1: [], 5: []}
+    for m in range(M):
+        e = rng.standard_normal((u.size, 3)) @ L.T
+        d = sysid.estimate(_log(u, {k: v + e[:, i] for i, (k, v) in enumerate(y0.items())}),
+                           estimator="lrm")
+        if m == 0:
+            f, chans = d.freq_hz("G33"), d.noise.channels
+            assert chans == ("G23", "G33", "G43") and d.noise.estimator == "lrm"
+        assert np.array_equal(d.freq_hz("G33"), f)
+        G.append(np.array([d.response(c) for c in chans]))
+        C.append(d.noise.covariance())
+        for lag in lags:
+            lags[lag].append([_neighbour_covariance(d.noise, i, i, lag) for i in range(3)])
+    G, C = np.array(G), np.mean(C, axis=0)
+    Gc = G - G.mean(axis=0)
+    mc = np.einsum("mic,mjc->ijc", Gc, np.conj(Gc)) / (M - 1)
+    sel = np.arange(12, f.size - 12, 25)
+    m_pts, alpha = sel.size, 1e-3
+    assert m_pts >= 15
+    nu = 2 * (M - 1)
+    lo, hi = scipy.stats.chi2.ppf([alpha / (6 * m_pts), 1 - alpha / (6 * m_pts)], nu) / nu
+    x_max = np.sqrt(np.log(6 * m_pts / alpha))
+    se_mean = np.sqrt(1.0 / (M - 1) / m_pts)
+    for i in range(3):
+        ratio = mc[i, i, sel].real / C[i, i, sel].real
+        assert np.all((ratio > lo) & (ratio < hi)), (chans[i], ratio.min(), ratio.max())
+        assert abs(ratio.mean() - 1.0) < 4 * se_mean + 0.05, (chans[i], ratio.mean())
+    for i, j in ((0, 1), (0, 2), (1, 2)):
+        nrm = np.sqrt(C[i, i, sel].real * C[j, j, sel].real)
+        z = np.sqrt(M) * np.abs(mc[i, j, sel] - C[i, j, sel]) / nrm
+        assert z.max() < x_max, (chans[i], chans[j], z.max())
+        assert abs(np.mean((mc[i, j, sel] - C[i, j, sel]) / nrm)) < 4 / np.sqrt(M * m_pts) \
+            + 0.05
+    # the cross terms are there to be tested: ωp and M_tb's estimates correlate
+    assert np.mean(np.abs(C[1, 2, sel]) / np.sqrt(C[1, 1, sel].real * C[2, 2, sel].real)) > 0.4
+    for lag, values in lags.items():
+        pred = np.mean(values, axis=0)  # (3, n_p − lag)
+        for i in range(3):
+            mcl = np.mean(Gc[:, i, sel] * np.conj(Gc[:, i, sel + lag]), axis=0) * M / (M - 1)
+            nrm = np.sqrt(C[i, i, sel].real * C[i, i, sel + lag].real)
+            assert np.all(np.sqrt(M) * np.abs(mcl - pred[i, sel]) / nrm < x_max), (lag, i)
+            rho = np.abs(pred[i, sel]) / nrm
+            assert rho.mean() > (0.5 if lag == 5 else 0.9)  # correlated: it is tested
+
+
+_TABLE_I_FREE = ("b_s", "J_s", "c_tb", "k_tb", "b_p", "J_p")
+
+
+def _rig_fits(seed, noise_scale, directory):
+    """z = (estimate − truth)/SE and the relative error per parameter of one foreign
+    stopped sweep (written as the user's CSV and read back), per (estimator, weighting)."""
+    log = simulate("sweep_stopped", seed, noise_scale)
+    truth = log.truth.parameters()
+    files = write_log(log, directory, stem=f"rig{seed}")
+    rec = sysid.load(files.csv, signals=str(files.signals))
+    out = {}
+    for estimator in ("lrm", "lpm"):
+        data = sysid.estimate(rec, system="epas", i_mot=log.truth.i_mot, estimator=estimator)
+        assert data.noise is not None and data.noise.estimator == estimator
+        for weighting in ("nrmse", "ml"):
+            r = sysid.fit(data, **({"weighting": "ml"} if weighting == "ml" else {}))
+            out[estimator, weighting] = {
+                n: ((r.values[n] - truth[n]) / r.stderr[n], r.values[n] / truth[n] - 1.0)
+                for n in _TABLE_I_FREE}
+    return out
+
+
+@pytest.mark.slow
+def test_lrm_fit_error_bars_on_foreign_stopped_sweeps_beside_the_lpm(tmp_path):
+    """12 seeds of the foreign rig's stopped sweep (``sweep_stopped``: EPAS drawn ±25 %
+    around Table I, 0.1-20 Hz over 120 s cut at 90-95 %): with the LRM's noise model the
+    fit's default error bars ("known": the sandwich over the lines) and the ML fit's cover.
+    Measured on these seeds (coverage of ±1.96 SE, rms z, pooled over the parameters but
+    k_tb): LRM default 0.92, 1.13; LRM ML 0.97, 0.98; LPM default 1.00, 0.95; LPM ML 0.90,
+    1.05. k_tb, the torsion bar's damping, is biased in the LRM's fit: mean z +2.2 (+3.3
+    over 24 seeds), relative errors up to 13 %, against the LPM's −0.1: the linearized
+    least squares' noise bias at the lightly damped resonance (``frf.lrm``'s notes), not
+    its noise model. Noise-free logs: the plant to 1e-5."""
+    fits = [_rig_fits(seed, 1.0, tmp_path) for seed in range(12)]
+    for key in (("lrm", "nrmse"), ("lrm", "ml"), ("lpm", "nrmse"), ("lpm", "ml")):
+        z = np.array([f[key][n][0] for f in fits for n in _TABLE_I_FREE if n != "k_tb"])
+        assert np.all(np.isfinite(z)) and z.size == 60
+        assert np.mean(np.abs(z) <= 1.96) >= 0.85, key
+        assert 0.6 < np.sqrt(np.mean(z**2)) < 1.4, key
+    for weighting in ("nrmse", "ml"):
+        rel = np.array([f["lrm", weighting]["k_tb"][1] for f in fits])
+        assert np.max(np.abs(rel)) < 0.2
+    for seed in (0, 1):
+        clean = _rig_fits(seed, 0.0, tmp_path)
+        for n in _TABLE_I_FREE:
+            assert abs(clean["lrm", "nrmse"][n][1]) < 1e-5, (seed, n)
