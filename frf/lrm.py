@@ -92,7 +92,10 @@ EPAS, a 60-s log sweep stopped at 93 %, sensor noise with ωp and M_tb correlate
 0.6, 100 seeds, points 25 lines apart): the Monte Carlo variance of Ĝ over the held
 influence's with the true Σ_V 1.01–1.03 on average (the denominator's noise adds 1–3 %),
 with Σ̂_V 0.96–1.00 (Σ̂_V 3–6 % above the true noise), the predicted correlation of ωp
-and M_tb 0.60 against the Monte Carlo 0.61. The first-order theory takes the regressors
+and M_tb 0.60 against the Monte Carlo 0.61; the cross-covariances differ from the Monte
+Carlo ones by 0.04–0.11 of √(C_ii C_jj) pooled over the band (its standard error 0.02),
+the same with the full influence: a bias of Σ̂_V's cross terms, not of the held
+denominator. The first-order theory takes the regressors
 as fixed; the denominator's columns −ρ^s Y hold the noise, and where G is nearly
 polynomial across the window they are mostly noise and fit some of it: measured (ζ =
 0.05 at 11 Hz, 40-s random-input record, 30 seeds), Σ̂_V is 3–7 % below the true noise

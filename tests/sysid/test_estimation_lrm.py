@@ -104,18 +104,20 @@ def test_sysid_frf_cli_takes_lrm(tmp_path, capsys):
 
 def test_sysid_estimate_lrm_on_a_closed_loop_log_takes_the_indirect_route():
     """The shipped FFB closed-loop log: the responses from θp,ref by the local rational
-    method, the controller taken out; each parameter within 3 % of the true value (the
-    local polynomial estimate's errors on this log reach 0.5 %, the rational one's 1.8 %
-    on k_tb, 2 of its standard errors)."""
+    method, the controller taken out, its noise model carried through the indirect
+    route; each parameter within 1 % of the true value (the local polynomial estimate's
+    errors on this log reach 0.5 %, the rational one's 0.43 %; 1.8 % on k_tb, 2 of its
+    standard errors, before its shared denominator was weighted by the outputs' noise)."""
     log = ROOT / "datasets" / "ffb_closed_loop_p23_bundled_zstd.mcap"
     truth = tomllib.loads((ROOT / "datasets" / "manifest.toml").read_text()
                           )["files"][log.name]["parameters"]
     data = sysid.estimate(sysid.load(log), estimator="lrm")
     assert data.method == "indirect" and data.info["frf"]["estimator"] == "lrm"
     assert data.info["frf"]["denominator"] == "common"  # no rack torque among the outputs
+    assert data.closed.noise.estimator == "lrm" and data.noise is not None
     values = sysid.fit(data).summary()["parameters"]
     for name in ("b_s", "J_s", "c_tb", "k_tb", "b_p", "J_p"):
-        assert values[name]["value"] == pytest.approx(truth[name], rel=3e-2), name
+        assert values[name]["value"] == pytest.approx(truth[name], rel=1e-2), name
 
 
 def _rig_sweep(seconds=60.0):
@@ -156,10 +158,14 @@ def test_lrm_noise_model_agrees_with_monte_carlo_with_noise_correlated_across_ou
     against the mean of FrfNoise.covariance(), at points 25 lines apart (windows that share
     no line). A variance: M·2·ratio ~ χ²(2(M − 1)) (circular complex normal); a covariance
     normalized by √(C_ii C_jj): √M |ĉ − c| is Rayleigh, P(> x) = exp(−x²); both at a family
-    level of 1e-3 (Bonferroni). The pooled mean ratio within 4 of its standard errors plus
-    the model's own first-order error (Σ̂_V 2–6 % above the true noise, the denominator's
-    own noise left out of the influence: 1–3 %): 0.05. Neighbouring points (1 and 5 lines
-    apart, their windows sharing 24 and 20 lines) from FrfNoise's influences alike."""
+    level of 1e-3 (Bonferroni). The pooled means within 4 of their standard errors plus
+    the model's own error, 0.05: measured on these seeds, the variance ratios 0.98, 0.95,
+    1.01 (Σ̂_V 3–6 % above the true noise; the denominator's own noise, left out of the
+    influence, 1–3 %), the pooled cross-covariance differences 0.11, 0.08, 0.08 of
+    √(C_ii C_jj) (standard error 0.02: a bias of the cross terms of Σ̂_V that the full
+    first-order influence, the denominator's noise included, leaves as it is).
+    Neighbouring points (1 and 5 lines apart, their windows sharing 24 and 20 lines) from
+    FrfNoise's influences alike."""
     u, y0 = _rig_sweep()
     sd = np.array([1e-4, 1e-2, 2.5e-2])  # the rig's sensor noise (θp, ωp, M_tb)
     R = np.array([[1.0, 0.0, -0.3], [0.0, 1.0, 0.6], [-0.3, 0.6, 1.0]])
