@@ -249,8 +249,9 @@ def test_lrm_fit_error_bars_on_foreign_stopped_sweeps_beside_the_lpm(tmp_path):
     1.05. k_tb, the torsion bar's damping, is biased in the LRM's fit: mean z +2.2 (+3.3
     over 24 seeds; +3.7 on these seeds at half the noise), relative errors up to 13 %,
     against the LPM's −0.1; it is not the σ² bias of the linearized least squares (which
-    halves in standard errors with the noise), and it was there before the noise model
-    (mean z +3.1 with the residuals' covariance). Noise-free logs: the plant to 1e-5."""
+    halves in standard errors with the noise), and not the noise model's: with the
+    residuals' HAC covariance (``noise="hac"``) its mean z is +2.3 on these seeds.
+    Noise-free logs: the plant to 1e-5."""
     fits = [_rig_fits(seed, 1.0, tmp_path) for seed in range(12)]
     for key in (("lrm", "nrmse"), ("lrm", "ml"), ("lpm", "nrmse"), ("lpm", "ml")):
         z = np.array([f[key][n][0] for f in fits for n in _TABLE_I_FREE if n != "k_tb"])
