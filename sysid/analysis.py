@@ -16,10 +16,9 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from sysid.controllers.base import Controller
 from sysid.errors import ParameterError
@@ -38,6 +37,10 @@ from sysid.system.loops import (
 from sysid.system.loops import plant_input_loop_gain as plant_input_loop_gain  # its home
 from sysid.system.model import SteeringModel
 from sysid.system.parameters import SteeringParameters
+
+if TYPE_CHECKING:  # the sweeps' tables; pandas is imported when a sweep runs (a fit's
+    # worker imports this module with a controller, and needs no pandas)
+    import pandas as pd
 
 #: |T| at the cut-off: −3 dB.
 HALF_POWER = 1.0 / math.sqrt(2.0)
@@ -741,6 +744,8 @@ def _sweep(
                 "max_real_pole": cl.max_real_pole(),
                 "cutoff_change_pct": 100.0 * (met.cutoff_hz - base) / base,
             })
+    import pandas as pd
+
     return pd.DataFrame(rows)
 
 

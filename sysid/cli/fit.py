@@ -263,7 +263,7 @@ def _prepare_one(path: Path, args: argparse.Namespace, controller, band, progres
 #: needs to arrive in a fit's worker: the fork server of the fits' workers imports it
 #: while the command imports its readers (each worker imported it on its own before, or
 #: this process while the logs loaded: 0.3 s for matplotlib alone).
-_FIT_STAGE = ("sysid.cli.fit", "sysid.identification.pipeline", "sysid.estimation",
+_FIT_STAGE = ("sysid.cli.fit", "sysid.identification.pipeline",
               "sysid.plots.fit", "sysid.plots._ticks", "sysid.io.paramfile", "sysid.io.atomic",
               "matplotlib.backends.backend_agg", "matplotlib.figure", "PIL.PngImagePlugin",
               "PIL.BmpImagePlugin", "PIL.GifImagePlugin", "PIL.JpegImagePlugin",

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -515,8 +516,12 @@ def steering_model(data: Sequence[FitData], *, fit_c_p: bool | None = None) -> S
 
 def _measured(data: Any) -> list[FitData]:
     """The data as FitData; Recordings (alone or in a list) through the estimation stage."""
+    # no Recording can exist before its module is imported: a fit of FitData (a worker
+    # of sysid fit) does not import the readers and pandas for this test
+    Recording = getattr(sys.modules.get("sysid.recording"), "Recording", None)
+    if Recording is None:
+        return as_fit_data(data)
     from sysid.estimation import estimate
-    from sysid.recording import Recording
 
     if isinstance(data, Recording):
         return [estimate(data)]

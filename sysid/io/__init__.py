@@ -25,19 +25,15 @@ Modules
                    line each; an error after a truncation names the truncation first
 """
 
-from sysid.io.api import detect_format, load, load_many
-from sysid.io.signal_map import SignalMap, SignalSpec, default_map, parse_signal_map
-from sysid.recording import Gap, Recording, RecordingMetadata
+from sysid.lazy import lazy_names
 
-__all__ = [
-    "Gap",
-    "Recording",
-    "RecordingMetadata",
-    "SignalMap",
-    "SignalSpec",
-    "default_map",
-    "detect_format",
-    "load",
-    "load_many",
-    "parse_signal_map",
-]
+# resolved on first use: a module of the package (the parameter file's writer, the
+# atomic writer) is imported without the readers and pandas, which a fit does not need
+_HOMES = {
+    **dict.fromkeys(("detect_format", "load", "load_many"), "sysid.io.api"),
+    **dict.fromkeys(("SignalMap", "SignalSpec", "default_map", "parse_signal_map"),
+                    "sysid.io.signal_map"),
+    **dict.fromkeys(("Gap", "Recording", "RecordingMetadata"), "sysid.recording"),
+}
+__getattr__, __dir__ = lazy_names(__name__, _HOMES)
+__all__ = sorted(_HOMES)
