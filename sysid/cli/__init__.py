@@ -103,8 +103,12 @@ def main(argv: list[str] | None = None) -> int:
     through SystemExit), :data:`EXIT_INTERRUPTED` (130) on Ctrl-C and
     :data:`EXIT_TERMINATED` (143) on SIGTERM, each with a one-line reason on stderr.
     """
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+    except KeyboardInterrupt:  # Ctrl-C while the verbs' modules are read
+        sys.stderr.write("sysid: interrupted\n")
+        return EXIT_INTERRUPTED
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING,
         format="sysid: %(levelname)s: %(message)s",

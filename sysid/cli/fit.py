@@ -515,7 +515,12 @@ def _print_text(results: list[_Fitted], per_file: bool) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from sysid.cli._common import check_output_dir
-    from sysid.cli.workers import default_jobs, keep_freed_memory, preload_workers
+    from sysid.cli.workers import (
+        ctrl_c_deferred,
+        default_jobs,
+        keep_freed_memory,
+        preload_workers,
+    )
 
     keep_freed_memory()
     band, channels = fit_arguments(args)
@@ -531,12 +536,13 @@ def run(args: argparse.Namespace) -> int:
         # the fits' workers come from a fork server that imports the fit stage now; the
         # logs' workers fork from here once the readers are imported (each inherits them)
         preload_workers(_FIT_STAGE)
-        import mcap.reader  # noqa: F401 - the systems' hints, and every MCAP load
+        with ctrl_c_deferred():  # imports are not cut in half (workers.ctrl_c_deferred)
+            import mcap.reader  # noqa: F401 - the systems' hints, and every MCAP load
 
-        import frf.excitation  # noqa: F401 - a sweep's band and law (scipy.optimize: 0.3 s)
-        import frf.lpm  # noqa: F401 - the estimators
-        import frf.stepped  # noqa: F401
-        import sysid.identification.prepare  # noqa: F401
+            import frf.excitation  # noqa: F401 - a sweep's band and law (scipy.optimize)
+            import frf.lpm  # noqa: F401 - the estimators
+            import frf.stepped  # noqa: F401
+            import sysid.identification.prepare  # noqa: F401
     weighting = None if args.weighting == "nrmse" else args.weighting
     fit_args = (channels, band, weighting, out_dir)
     total = 3 * len(paths)  # per log: its load and its estimate; then a unit per fit,

@@ -32,13 +32,14 @@ import pickle
 import queue
 import signal
 import sys
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from multiprocessing.reduction import ForkingPickler
 from types import MappingProxyType
 from typing import Any
 
-__all__ = ["StepQueue", "default_jobs", "keep_freed_memory", "preload_workers", "run_steps",
-           "worker_pool"]
+__all__ = ["StepQueue", "ctrl_c_deferred", "default_jobs", "keep_freed_memory",
+           "preload_workers", "run_steps", "worker_pool"]
 
 
 def _mapping_proxy(data: dict) -> MappingProxyType:
@@ -153,8 +154,49 @@ def preload_workers(modules: Sequence[str]) -> bool:
     from multiprocessing import forkserver
 
     multiprocessing.get_context("forkserver").set_forkserver_preload(list(modules))
-    forkserver.ensure_running()
+    # Ctrl-C reaches the terminal's whole process group, and the server would die of it
+    # with a traceback while it imports (it ignores SIGINT only afterwards): it is started
+    # with SIGINT blocked, a mask that survives its exec and that it never lifts (its
+    # workers ignore SIGINT anyway); a Ctrl-C meanwhile waits here until the mask is
+    # lifted. The resource tracker is started first: starting it lifts the mask.
+    from multiprocessing import resource_tracker
+
+    resource_tracker.ensure_running()
+    main = threading.current_thread() is threading.main_thread()
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT}) if main else None
+    try:
+        forkserver.ensure_running()
+    finally:
+        if main:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
     return True
+
+
+@contextlib.contextmanager
+def ctrl_c_deferred() -> Iterator[None]:
+    """Ctrl-C (SIGINT) and SIGTERM within the block take effect when it ends, not inside.
+
+    For what a signal must not cut in half: the start of a fork server's pool (its
+    workers are forked by the server and take the pool's semaphores by name, so a pool
+    left half made leaves a worker that finds them gone, and prints its traceback after
+    the command's one line), a fork (a Ctrl-C in the fork's handlers is swallowed) and
+    imports (an extension module interrupted while it initializes raises ImportError,
+    not KeyboardInterrupt). The signal is raised again once the handlers in place before
+    are back. Main thread only; elsewhere Python delivers no signal anyway.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    hit: list[int] = []
+    kinds = (signal.SIGINT, signal.SIGTERM)
+    previous = {s: signal.signal(s, lambda signum, _frame: hit.append(signum)) for s in kinds}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        for s in dict.fromkeys(hit):
+            signal.raise_signal(s)
 
 
 @contextlib.contextmanager
@@ -171,8 +213,9 @@ def worker_pool(jobs: int, *, preloaded: bool = False) -> Iterator[Any]:
         yield None
         return
     if preloaded and "forkserver" in methods:
-        pool = multiprocessing.get_context("forkserver").Pool(
-            int(jobs), initializer=_init_worker, initargs=(None,))
+        with ctrl_c_deferred():
+            pool = multiprocessing.get_context("forkserver").Pool(
+                int(jobs), initializer=_init_worker, initargs=(None,))
     else:
         # the objects alive now move out of the collector's sight for the fork: the
         # workers' collections then leave the inherited heap alone (they scanned it,
@@ -180,8 +223,9 @@ def worker_pool(jobs: int, *, preloaded: bool = False) -> Iterator[Any]:
         # takes them back
         gc.freeze()
         try:
-            pool = multiprocessing.get_context("fork").Pool(
-                int(jobs), initializer=_init_worker, initargs=(os.getpid(),))
+            with ctrl_c_deferred():
+                pool = multiprocessing.get_context("fork").Pool(
+                    int(jobs), initializer=_init_worker, initargs=(os.getpid(),))
         finally:
             gc.unfreeze()
     try:

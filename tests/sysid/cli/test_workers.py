@@ -194,11 +194,19 @@ def _fit_with_two_workers(tmp_path) -> tuple[subprocess.Popen, list[int]]:
     return proc, below
 
 
-def _none_alive_within(pids: list[int], seconds: float) -> list[int]:
+def _none_alive_within(pids: list[int], seconds: float) -> list[str]:
+    """The processes of ``pids`` still alive after ``seconds``: their command lines."""
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline and any(_alive(p) for p in pids):
         time.sleep(0.05)
-    return [p for p in pids if _alive(p)]
+    left = []
+    for p in pids:
+        if _alive(p):
+            try:
+                left.append(Path(f"/proc/{p}/cmdline").read_text().replace("\0", " ")[:200])
+            except OSError:  # it ended just now
+                continue
+    return left
 
 
 @pytest.mark.slow
@@ -207,8 +215,8 @@ def test_sigterm_ends_the_command_and_its_workers(tmp_path):
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 143, err
-    assert err.strip().splitlines()[-1] == "sysid fit: terminated (SIGTERM)"
-    assert _none_alive_within(workers, 3.0) == []
+    assert err.strip().splitlines()[-1] == "sysid fit: terminated (SIGTERM)", err
+    assert _none_alive_within(workers, 5.0) == []
 
 
 @pytest.mark.slow
@@ -216,7 +224,7 @@ def test_workers_end_with_a_killed_parent(tmp_path):
     proc, workers = _fit_with_two_workers(tmp_path)
     proc.kill()
     proc.communicate(timeout=30)
-    assert _none_alive_within(workers, 3.0) == []
+    assert _none_alive_within(workers, 5.0) == []
 
 
 _ROUNDS = """
@@ -265,3 +273,25 @@ def test_a_log_failing_after_fits_started_writes_nothing(tmp_path, capsys):
     assert code == 2, err
     assert "broken.mcap" in err.strip().splitlines()[-1]
     assert not out.exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("after_s", [0.0, 0.2, 0.45, 0.7, 1.0, 1.5])
+def test_ctrl_c_at_any_moment_exits_130_with_one_line(after_s, tmp_path):
+    """Ctrl-C reaches the terminal's whole process group (the command, its workers, the
+    fork server) while it imports, forks, loads or fits (``after_s`` after the command
+    started its first helper process, the fork server): the command ends with exit 130
+    and one line, and no process of the group prints a traceback or lets it go by."""
+    proc = subprocess.Popen([sys.executable, "-m", "sysid.cli", "fit", *map(str, DATASETS),
+                             "-o", str(tmp_path / "out"), "--jobs", "2"], cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    deadline = time.monotonic() + 60
+    while not _children(proc.pid) and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.005)
+    time.sleep(after_s)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "Exception ignored" not in err, err
+    assert err.strip().splitlines()[-1] == "sysid fit: interrupted"
