@@ -39,6 +39,7 @@ FRF estimator (sdynpy's, the one Python implementation, brings a whole framework
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -242,11 +243,20 @@ def noise_spectrum(
     noise_order: int = DEFAULT_NOISE_ORDER,
     noise_windows: int = DEFAULT_NOISE_WINDOWS,
     noise_inputs: Any = None,
+    known: Any = None,
 ) -> NoiseSpectrum:
     """The noise covariance of :func:`local_polynomial`, without its FRF estimate.
 
     For an estimator that forms its FRF another way but reads its noise from the same
     record (the fit's record response): only the noise regression runs.
+
+    ``known`` (k, n_lines + 2n), complex: a part of the outputs' DFT known from elsewhere,
+    on every line the windows touch (this function's lines and n beyond either end),
+    taken out of the outputs before the regression. A closed loop's plant equation
+    y = G·u + n, with G from the reference and u the logged command: ``known`` = Ĝ·U
+    leaves the sensors' noise n (stationary) and a smooth multiple of the reference
+    that the regression takes out, where the outputs' own noise
+    V = (I + G C_y)⁻¹ n changes its direction over the pooled span.
 
     ``noise_inputs`` (shape (n,) or (n, m)): further measured signals that drive the
     outputs through responses of their own, regressed out with ``u`` (each with its
@@ -267,6 +277,15 @@ def noise_spectrum(
     """
     n = int(half_width)
     w = record_windows(u, y, fs, band, n, noise_inputs)
+    if known is not None:
+        known = np.asarray(known)
+        want = (w.Yw.shape[0], w.centres.size + 2 * n)
+        if known.shape != want or not np.all(np.isfinite(known)):
+            raise ShapeError(f"noise_spectrum: known: expected finite values of shape {want} "
+                             "(the outputs on every line the windows touch), got "
+                             f"{known.shape}")
+        at = w.centres[:, None] - w.centres[0] + np.arange(2 * n + 1)[None, :]
+        w = dataclasses.replace(w, Yw=w.Yw - known[:, at])
     sigma, dof = _window_noise(w, n, int(noise_order), int(noise_windows))
     return NoiseSpectrum(w.centres * w.fs / w.n_fft, w.centres, sigma, dof, n)
 

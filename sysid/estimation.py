@@ -1146,9 +1146,86 @@ def _closed_loop_estimate(recording: Recording, system: str, i_mot: float, contr
         closed = closed.replace(noise=_channel_noise(noise, closed, {
             o: names[(o, REFERENCE)] for o in PLANT_OUTPUTS}))
     nodes = _bin_ratios(recording, h, names) if h.estimator == "sweep" else None
-    return indirect_fit_data(closed, controller_pair(loop.controller, dt=loop.dt,
-                                                     method=loop.method),
-                             loop_channels=STEERING_LOOP_CHANNELS, nodes=nodes)
+    pair = controller_pair(loop.controller, dt=loop.dt, method=loop.method)
+    data = indirect_fit_data(closed, pair, loop_channels=STEERING_LOOP_CHANNELS, nodes=nodes)
+    if noise is not None and data.noise is not None and INPUT in run.names:
+        plant = _loop_noise(run, h, noise, pair)
+        data = data.replace(noise=plant.at(data.channel_data[0].freq_hz,
+                                           tuple(STEERING_LOOP_CHANNELS)))
+    return data
+
+
+def _loop_noise(run: Recording, h: frf.FRF, noise: FrfNoise, pair: Any) -> FrfNoise:
+    """The plant responses' noise model on the indirect route: the sensors' noise.
+
+    In the loop the outputs' noise is V = (I + G C_y)⁻¹ n, n the sensors' (white); the
+    plant estimate Ĝ = T̂/S, S = C_r − C_y T̂, errs by δĜ = (I + G C_y) δT̂ / S = n / U
+    to first order. The local polynomial estimate pools Σ_V over five windows (125
+    lines: 0.3–1.3 Hz at 0.8 Hz on a 120-s log), across which the loop gain changes
+    several-fold: V's covariance is nearly singular (θp's and ωp's noise 0.998 coherent
+    below 2 Hz) with a null direction that turns over the span, so the pooled Σ_V is
+    not small there, and the Jacobian (I + G C_y)/S, large exactly there, made Var(Ĝ)
+    of G23 50 times its Monte Carlo value at 0.8–1.5 Hz (G33 8 times; 26 noise draws of
+    one plant). Here the sensors' noise is estimated itself, from the plant's equation
+    y = G u + n: the outputs less Ĝ·U (Ĝ from the reference at every line the windows
+    touch, U the logged M_mot), regressed on the reference as usual (what Ĝ's own error
+    adds is a smooth multiple of it), pooled (n is stationary); the mixing is D⁻¹/S (D:
+    the difference taken of θp). Regressing the outputs on M_mot instead takes the part
+    of n that the feedback puts into M_mot out with it (G23's variance 0.02 of the
+    Monte Carlo's at 0.8 Hz). Pintelon & Schoukens 2012, §7.2 (first-order
+    propagation); the paper's indirect route G = T/(C_r − C_y T).
+    """
+    import scipy.fft
+
+    from frf.lpm import local_polynomial, noise_spectrum
+
+    outs = list(h.output_names)
+    fs, f = float(run.fs), np.asarray(h.freq_hz, dtype=float)
+    n = int(h.settings["half_width"])
+    df = fs / float(h.settings["n_fft"])
+    integrating = np.array([s in INTEGRATING for s in outs])
+    Yd = _differenced(np.column_stack([_signal(run, s) for s in outs]), integrating)
+    r = _signal(run, REFERENCE)
+    band = tuple(h.settings["excited_band_hz"])
+    centres = np.rint(f / df).astype(int)
+    lines = np.arange(centres[0] - n, centres[-1] + n + 1)
+    # T̂ of the differenced outputs on every line the noise windows touch
+    wide = local_polynomial(r, Yd, fs, band=(band[0] - n * df, band[1] + n * df),
+                            half_width=n, noise_order=None)
+    Td = _nearest_finite(np.asarray(wide.frf.response)[:, 0, :])
+    Td = Td[:, np.abs(lines[:, None] - wide.lines[None, :]).argmin(axis=1)]
+    C_r, C_y = pair(lines * df)
+    T = Td * _integrator_gain(lines * df, fs, integrating)
+    S = C_r - np.sum(np.broadcast_to(np.atleast_2d(C_y), T.shape) * T, axis=0)
+    U = scipy.fft.rfft(_signal(run, INPUT))[lines]
+    ns = noise_spectrum(r, Yd, fs, band=band, half_width=n,
+                        noise_order=int(h.settings["noise_order"]),
+                        noise_windows=int(h.settings["noise_windows"]),
+                        known=Td / S[None, :] * U[None, :])
+    if not np.array_equal(ns.lines, centres):
+        raise FitError(f"{run.metadata.source}: the loop's noise estimate is not on the "
+                       "closed-loop estimate's lines")
+    S = S[n:-n] if n else S  # at the estimate's own lines
+    k = len(outs)
+    mixing = (_integrator_gain(f, fs, integrating).T / S[:, None])[:, :, None] * np.eye(k)[None]
+    return FrfNoise(tuple(outs), f, noise.first_line, noise.influence, mixing, ns.covariance,
+                    ns.dof, noise.estimator)
+
+
+def _nearest_finite(X: np.ndarray) -> np.ndarray:
+    """X (k, n) with each non-finite column replaced by the nearest finite one.
+
+    Examples
+    --------
+    >>> _nearest_finite(np.array([[np.nan, 1.0, np.nan, np.nan, 4.0]])).tolist()
+    [[1.0, 1.0, 1.0, 4.0, 4.0]]
+    """
+    ok = np.all(np.isfinite(X), axis=0)
+    if ok.all() or not ok.any():
+        return X
+    idx = np.flatnonzero(ok)
+    at = np.abs(np.arange(X.shape[1])[:, None] - idx[None, :]).argmin(axis=1)
+    return X[:, idx[at]]
 
 
 def _lpm_fit_data(recording: Recording, i_mot: float, band: Any, sampling: Sampling,

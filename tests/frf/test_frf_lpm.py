@@ -123,6 +123,36 @@ def test_a_second_measured_input_is_regressed_out_of_the_noise():
     assert abs(np.mean(col.covariance[0, 0].real) / level - 1.0) < 4.0 * accuracy
 
 
+def test_a_known_part_of_the_outputs_is_taken_out_before_the_noise_regression():
+    """Y = G u + W + v with W a known spectrum that is no smooth multiple of u (a load's
+    response computed elsewhere): given as ``known``, the estimate is the noise's
+    variance N σ² within its accuracy; without it W counts as noise. A known part that
+    is a smooth multiple of u (G·U itself) leaves the estimate as it was (to 1e-5 here:
+    the resonance is not quite a polynomial across a window)."""
+    b, a, G = _resonance()
+    rng = np.random.default_rng(4)
+    n, sigma = 20_000, 0.01
+    u, load = rng.standard_normal(n), 0.3 * rng.standard_normal(n)
+    v = sigma * rng.standard_normal(n)
+    y = scipy.signal.lfilter(b, a, u) + load + v
+    band = (1.0, 30.0)
+    plain = noise_spectrum(u, y, FS, band=band)
+    m = plain.half_width
+    lines = np.arange(plain.lines[0] - m, plain.lines[-1] + m + 1)
+    W = scipy.fft.rfft(load)[lines][None, :]
+    given = noise_spectrum(u, y, FS, band=band, known=W)
+    level = n * sigma**2
+    q = float(np.median(given.dof)) / 5
+    accuracy = 1.0 / np.sqrt(q * given.lines.size / (2 * m + 1))
+    assert abs(np.mean(given.covariance[0, 0].real) / level - 1.0) < 4.0 * accuracy
+    assert np.median(plain.covariance[0, 0].real) / level > 100.0
+    GU = (G(lines * FS / n) * scipy.fft.rfft(u)[lines])[None, :]
+    same = noise_spectrum(u, y, FS, band=band, known=GU)
+    np.testing.assert_allclose(same.covariance, plain.covariance, rtol=1e-3)
+    with pytest.raises(ShapeError, match="known"):
+        noise_spectrum(u, y, FS, band=band, known=W[:, 1:])
+
+
 def test_bad_windows_and_bands_are_refused():
     u = np.random.default_rng(0).standard_normal(1000)
     with pytest.raises(ShapeError, match="cannot carry"):
