@@ -1156,24 +1156,29 @@ def _closed_loop_estimate(recording: Recording, system: str, i_mot: float, contr
 
 
 def _loop_noise(run: Recording, h: frf.FRF, noise: FrfNoise, pair: Any) -> FrfNoise:
-    """The plant responses' noise model on the indirect route: the sensors' noise.
+    """The plant responses' noise model on the indirect route, line by line.
 
     In the loop the outputs' noise is V = (I + G C_y)⁻¹ n, n the sensors' (white); the
-    plant estimate Ĝ = T̂/S, S = C_r − C_y T̂, errs by δĜ = (I + G C_y) δT̂ / S = n / U
-    to first order. The local polynomial estimate pools Σ_V over five windows (125
-    lines: 0.3–1.3 Hz at 0.8 Hz on a 120-s log), across which the loop gain changes
-    several-fold: V's covariance is nearly singular (θp's and ωp's noise 0.998 coherent
-    below 2 Hz) with a null direction that turns over the span, so the pooled Σ_V is
-    not small there, and the Jacobian (I + G C_y)/S, large exactly there, made Var(Ĝ)
-    of G23 50 times its Monte Carlo value at 0.8–1.5 Hz (G33 8 times; 26 noise draws of
-    one plant). Here the sensors' noise is estimated itself, from the plant's equation
-    y = G u + n: the outputs less Ĝ·U (Ĝ from the reference at every line the windows
-    touch, U the logged M_mot), regressed on the reference as usual (what Ĝ's own error
-    adds is a smooth multiple of it), pooled (n is stationary); the mixing is D⁻¹/S (D:
-    the difference taken of θp). Regressing the outputs on M_mot instead takes the part
-    of n that the feedback puts into M_mot out with it (G23's variance 0.02 of the
-    Monte Carlo's at 0.8 Hz). Pintelon & Schoukens 2012, §7.2 (first-order
-    propagation); the paper's indirect route G = T/(C_r − C_y T).
+    plant estimate Ĝ = T̂/S, S = C_r − C_y T̂, errs by δĜ = (I + G C_y) δT̂ / S. The local
+    polynomial estimate pools Σ_V over five windows (125 lines: 0.3–1.3 Hz at 0.8 Hz on a
+    120-s log), across which the loop gain changes several-fold: V's covariance is
+    nearly singular (θp's and ωp's noise 0.998 coherent below 2 Hz) with a null
+    direction that turns over the span, so the pooled Σ_V is not small there, and the
+    Jacobian (I + G C_y)/S, large exactly there, made Var(Ĝ23) 25–54 times its Monte
+    Carlo value at 0.8–2 Hz (G33 3–8 times; 26 noise draws of one plant) and c_tb's
+    standard error four times its scatter. So the sensors' noise n, which is stationary,
+    is estimated from the plant's equation y = G u + n: the outputs less Ĝ·U (Ĝ from the
+    reference on every line the windows touch, U the logged M_mot) regressed on the
+    reference as usual (what Ĝ's own error adds is a smooth multiple of it) and pooled
+    (``frf.lpm.noise_spectrum(known=)``). Regressing the outputs on M_mot instead takes
+    the part of n that the feedback puts into M_mot out with it (Var(Ĝ23) 0.02 of the
+    Monte Carlo's at 0.8 Hz). From it, Σ_V line by line (``FrfNoise.line_cov``):
+    Σ_V(l) = K Σ_n Kᴴ with K = D (I + G C_y)⁻¹ D⁻¹ at line l (D: the difference taken of
+    θp), and the mixing (I + G C_y) D⁻¹ / S at each point's own line. One Σ_V per
+    window (the sensors' noise through the mixing at the centre) still gave 0.3–0.5 of
+    the scatter below 2 Hz; line by line every band is within 0.85–1.26 (20 draws).
+    Pintelon & Schoukens 2012, §7.2 (first-order propagation); the paper's indirect
+    route G = T/(C_r − C_y T).
     """
     import scipy.fft
 
@@ -1205,11 +1210,21 @@ def _loop_noise(run: Recording, h: frf.FRF, noise: FrfNoise, pair: Any) -> FrfNo
     if not np.array_equal(ns.lines, centres):
         raise FitError(f"{run.metadata.source}: the loop's noise estimate is not on the "
                        "closed-loop estimate's lines")
-    S = S[n:-n] if n else S  # at the estimate's own lines
     k = len(outs)
-    mixing = (_integrator_gain(f, fs, integrating).T / S[:, None])[:, :, None] * np.eye(k)[None]
-    return FrfNoise(tuple(outs), f, noise.first_line, noise.influence, mixing, ns.covariance,
-                    ns.dof, noise.estimator)
+    # the outputs' noise line by line: V_d = D M⁻¹ D⁻¹ n_d (M = I + G C_y, n_d = D n)
+    d = _integrator_gain(lines * df, fs, integrating)  # D⁻¹ per line (k, lines)
+    M = np.eye(k)[:, :, None] \
+        + (T / S)[:, None, :] * np.broadcast_to(np.atleast_2d(C_y), T.shape)[None, :, :]
+    K = np.linalg.solve(np.moveaxis(M, 2, 0) * d.T[:, None, :], np.eye(k)[None]) \
+        * d.T[:, None, :]  # (lines, k, k): D M⁻¹ D⁻¹ = (M D⁻¹)⁻¹ D⁻¹
+    sigma = np.moveaxis(ns.covariance[..., np.clip(np.arange(lines.size) - n, 0, f.size - 1)],
+                        2, 0)
+    line_cov = np.moveaxis(K @ sigma @ np.conj(K).transpose(0, 2, 1), 0, 2)
+    mixing = np.moveaxis(M[..., n:lines.size - n] / S[None, None, n:lines.size - n], 2, 0) \
+        * d.T[n:lines.size - n, None, :]  # (I + G C_y)/S · D⁻¹ at the estimate's lines
+    return FrfNoise(tuple(outs), f, noise.first_line, noise.influence, mixing,
+                    line_cov[..., n:lines.size - n], ns.dof, noise.estimator,
+                    line_cov=line_cov, line_first=int(lines[0]))
 
 
 def _nearest_finite(X: np.ndarray) -> np.ndarray:

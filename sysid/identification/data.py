@@ -156,6 +156,12 @@ class FrfNoise:
         Degrees of freedom of ``source_cov`` (inf: known).
     estimator : str
         What made the estimate ("lpm", "sweep", "periodic", "stepped", ...).
+    line_cov : ndarray, shape (n_sources, n_sources, n_lines), complex, or None
+        Σ_V line by line, lines ``line_first`` … (None: Σ_V constant across each point's
+        window, ``source_cov``). A closed loop's output noise V = (I + G C_y)⁻¹ n turns
+        its direction across a window where the loop gain changes fast.
+    line_first : int
+        The first line of ``line_cov``.
     """
 
     channels: tuple[str, ...]
@@ -166,6 +172,8 @@ class FrfNoise:
     source_cov: np.ndarray
     dof: np.ndarray
     estimator: str = "lpm"
+    line_cov: np.ndarray | None = None
+    line_first: int = 0
 
     def __post_init__(self) -> None:
         n_p = np.asarray(self.freq_hz).size
@@ -180,6 +188,15 @@ class FrfNoise:
         if np.shape(self.source_cov) != (n_src, n_src, n_p):
             raise FitError(f"FrfNoise: source_cov: expected {(n_src, n_src, n_p)}, got "
                            f"{np.shape(self.source_cov)}")
+        if self.line_cov is not None:
+            lc = np.shape(self.line_cov)
+            last = int(np.max(self.first_line)) + np.shape(self.influence)[1] if n_p else 0
+            if (len(lc) != 3 or lc[:2] != (n_src, n_src)
+                    or (n_p and (int(np.min(self.first_line)) < self.line_first
+                                 or last > self.line_first + lc[2]))):
+                raise FitError(f"FrfNoise: line_cov: expected ({n_src}, {n_src}, lines) "
+                               f"covering every window from line {self.line_first}, got {lc}")
+            object.__setattr__(self, "line_cov", read_only(np.asarray(self.line_cov)))
         object.__setattr__(self, "channels", tuple(self.channels))
         for name in ("freq_hz", "first_line", "influence", "mixing", "source_cov", "dof"):
             object.__setattr__(self, name, read_only(np.asarray(getattr(self, name))))
@@ -196,11 +213,18 @@ class FrfNoise:
                    np.broadcast_to(np.asarray(dof, dtype=float), f.shape).copy(), estimator)
 
     def covariance(self) -> np.ndarray:
-        """Cov(Ĝ_p) across the channels at each point, shape (n_channels, n_channels, n_p)."""
-        gain = np.sum(np.abs(self.influence) ** 2, axis=1)
-        S = np.moveaxis(self.source_cov, 2, 0)  # (n_p, s, s)
+        """Cov(Ĝ_p) across the channels at each point, shape (n_channels, n_channels, n_p).
+
+        With ``line_cov``: M_p (Σ_j |a_p(j)|² Σ_V(l_p + j)) M_pᴴ.
+        """
+        if self.line_cov is None:
+            gain = np.sum(np.abs(self.influence) ** 2, axis=1)
+            S = np.moveaxis(self.source_cov, 2, 0) * gain[:, None, None]  # (n_p, s, s)
+        else:
+            at = self.first_line[:, None] - self.line_first + np.arange(self.influence.shape[1])
+            S = np.einsum("pj,stpj->pst", np.abs(self.influence) ** 2, self.line_cov[..., at])
         C = self.mixing @ S @ np.conj(self.mixing).transpose(0, 2, 1)
-        return np.moveaxis(C * gain[:, None, None], 0, 2)
+        return np.moveaxis(C, 0, 2)
 
     def with_mixing(self, mixing: np.ndarray, channels: Sequence[str] | None = None
                     ) -> FrfNoise:

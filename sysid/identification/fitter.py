@@ -676,7 +676,8 @@ def _known_score_cov(problem: _Problem, dE: list[np.ndarray], weights: list[floa
     weighted least-squares sandwich). Neighbouring estimates that share lines are
     correlated through the shared a_p(j); that is what the sum over lines carries.
     ``dE`` are the derivatives of the (projected) weighted errors, so fitted
-    transient terms are accounted for.
+    transient terms are accounted for. Where the noise model has Σ_V line by line
+    (``FrfNoise.line_cov``: a closed loop's output noise) each line takes its own.
     """
     p = dE[0].shape[0]
     B = np.zeros((p, p))
@@ -699,6 +700,8 @@ def _known_score_cov(problem: _Problem, dE: list[np.ndarray], weights: list[floa
             at = noise.first_line - lo + j
             np.add.at(h, (slice(None), slice(None), at), G * noise.influence[None, None, :, j])
             S[..., at] = noise.source_cov  # a line's Σ_V: that of a window holding it
+        if noise.line_cov is not None:
+            S = noise.line_cov[..., lo - noise.line_first: lo - noise.line_first + n_lines]
         B += 0.5 * np.real(np.einsum("asl,stl,btl->ab", h, S, np.conj(h)))
     return B
 

@@ -55,13 +55,13 @@ def _estimate(plant, r, seed):
 
 @pytest.mark.slow
 def test_plant_noise_model_matches_the_scatter_of_the_indirect_estimate():
-    """From 2 Hz up the model's Var(Ĝ) is the Monte Carlo's within its accuracy (16
-    draws, bands of 70-400 correlated points: ±25 %) on every channel. Pooled as the
-    loop's output noise it was 2-7 times too large for G23 at 2-4 Hz and 25-54 times at
-    0.8-2 Hz (G33 3-8 times below 1.5 Hz), the error that made c_tb's standard error
-    four times its scatter. Below 2 Hz, where the loop gain turns fastest across an
-    estimate's window, G23's model is now 0.3-0.5 of the scatter (the first-order
-    mixing at the window's centre): bounded here, so that it cannot grow unseen."""
+    """In every band the model's Var(Ĝ) is the Monte Carlo's within its accuracy (16
+    draws, bands of 80-900 points correlated over 25 lines: ±25 %, ±40 % in the lowest).
+    Pooled as the loop's output noise with one Σ_V per window it was 2-7 times too large
+    for G23 at 2-4 Hz and 25-54 times at 0.8-2 Hz (G33 3-8 times below 1.5 Hz), the
+    error that made c_tb's standard error four times its scatter; the sensors' noise
+    with the mixing taken at the window's centre gave 0.3-0.5 of it below 2 Hz, where
+    the loop gain turns fastest across an estimate's window."""
     plant = _plant()
     r = log_sweep(0.1, 15.0, 120.0, FFB_REFERENCE_RAD, FS)
     runs = [_estimate(plant, r, s) for s in range(DRAWS)]
@@ -73,8 +73,8 @@ def test_plant_noise_model_matches_the_scatter_of_the_indirect_estimate():
     for i, ch in enumerate(d0.noise.channels):
         G = np.array([d.get(ch).response for d in runs])
         mc = np.var(G, axis=0, ddof=1)
-        for lo, hi, band in ((2.0, 4.0, (0.75, 1.33)), (4.0, np.inf, (0.75, 1.33)),
-                             (0.0, 2.0, (0.15, 2.0))):
+        for lo, hi, band in ((0.0, 1.5, (0.6, 1.6)), (1.5, 4.0, (0.75, 1.33)),
+                             (4.0, np.inf, (0.75, 1.33))):
             at = (f >= lo) & (f < hi)
             ratio = float(np.mean(cov[i, at]) / np.mean(mc[at]))
             assert band[0] < ratio < band[1], (ch, lo, hi, ratio)
