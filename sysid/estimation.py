@@ -1190,7 +1190,7 @@ def _loop_noise(run: Recording, h: frf.FRF, noise: FrfNoise, pair: Any) -> FrfNo
     """
     import scipy.fft
 
-    from frf.lpm import local_polynomial, noise_spectrum
+    from frf.lpm import DEFAULT_NOISE_ORDER, local_polynomial, noise_spectrum
 
     outs = list(h.output_names)
     fs, f = float(run.fs), np.asarray(h.freq_hz, dtype=float)
@@ -1212,7 +1212,8 @@ def _loop_noise(run: Recording, h: frf.FRF, noise: FrfNoise, pair: Any) -> FrfNo
     S = C_r - np.sum(np.broadcast_to(np.atleast_2d(C_y), T.shape) * T, axis=0)
     U = scipy.fft.rfft(_signal(run, INPUT))[lines]
     ns = noise_spectrum(r, Yd, fs, band=band, half_width=n,
-                        noise_order=int(h.settings["noise_order"]),
+                        # a local rational estimate has no noise regression of its own
+                        noise_order=int(h.settings.get("noise_order") or DEFAULT_NOISE_ORDER),
                         noise_windows=int(h.settings["noise_windows"]),
                         known=Td / S[None, :] * U[None, :])
     if not np.array_equal(ns.lines, centres):
