@@ -196,7 +196,11 @@ class FrfNoise:
                                  or last > self.line_first + lc[2]))):
                 raise FitError(f"FrfNoise: line_cov: expected ({n_src}, {n_src}, lines) "
                                f"covering every window from line {self.line_first}, got {lc}")
-            object.__setattr__(self, "line_cov", read_only(np.asarray(self.line_cov)))
+            # contiguous, as it arrives in another process (pickle copies): numpy's sums
+            # over a strided view group their terms otherwise, and the covariance moved by
+            # 1e-12 between a serial run and the workers'
+            object.__setattr__(self, "line_cov",
+                               read_only(np.ascontiguousarray(self.line_cov)))
         object.__setattr__(self, "channels", tuple(self.channels))
         for name in ("freq_hz", "first_line", "influence", "mixing", "source_cov", "dof"):
             object.__setattr__(self, name, read_only(np.asarray(getattr(self, name))))
