@@ -1206,7 +1206,7 @@ def _loop_noise(run: Recording, h: frf.FRF, noise: FrfNoise, pair: Any) -> FrfNo
     wide = local_polynomial(r, Yd, fs, band=(band[0] - n * df, band[1] + n * df),
                             half_width=n, noise_order=None)
     Td = _nearest_finite(np.asarray(wide.frf.response)[:, 0, :])
-    Td = Td[:, np.abs(lines[:, None] - wide.lines[None, :]).argmin(axis=1)]
+    Td = Td[:, _nearest(wide.lines, lines)]
     C_r, C_y = pair(lines * df)
     T = Td * _integrator_gain(lines * df, fs, integrating)
     S = C_r - np.sum(np.broadcast_to(np.atleast_2d(C_y), T.shape) * T, axis=0)
@@ -1236,6 +1236,24 @@ def _loop_noise(run: Recording, h: frf.FRF, noise: FrfNoise, pair: Any) -> FrfNo
                     line_cov=line_cov, line_first=int(lines[0]))
 
 
+def _nearest(grid: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """For each of ``at``, the index of the nearest of the increasing ``grid`` (the lower
+    one of two as near): ``np.abs(at[:, None] - grid).argmin(axis=1)``, without the
+    (len(at), len(grid)) table (0.1 s of a closed-loop estimate at 2,000 lines each).
+
+    Examples
+    --------
+    >>> _nearest(np.array([0, 4, 10]), np.array([-3, 2, 3, 7, 12])).tolist()
+    [0, 0, 1, 1, 2]
+    """
+    grid, at = np.asarray(grid), np.asarray(at)
+    if grid.size <= 1:
+        return np.zeros(at.shape, dtype=int)
+    hi = np.clip(np.searchsorted(grid, at), 1, grid.size - 1)
+    lo = hi - 1
+    return np.where(np.abs(at - grid[lo]) <= np.abs(grid[hi] - at), lo, hi)
+
+
 def _nearest_finite(X: np.ndarray) -> np.ndarray:
     """X (k, n) with each non-finite column replaced by the nearest finite one.
 
@@ -1248,7 +1266,7 @@ def _nearest_finite(X: np.ndarray) -> np.ndarray:
     if ok.all() or not ok.any():
         return X
     idx = np.flatnonzero(ok)
-    at = np.abs(np.arange(X.shape[1])[:, None] - idx[None, :]).argmin(axis=1)
+    at = _nearest(idx, np.arange(X.shape[1]))
     return X[:, idx[at]]
 
 

@@ -12,7 +12,6 @@ same as ``sysid frf``), the fit from :func:`sysid.identification.pipeline.fit_lo
 from __future__ import annotations
 
 import argparse
-import contextlib
 import math
 import sys
 from dataclasses import dataclass
@@ -151,17 +150,15 @@ def _fitted(result, written: list[str]) -> _Fitted:
                    written=list(written))
 
 
-def _png(drawn) -> bytes:
-    """The figure as PNG, with a fixed layout (the constrained layout costs more than the
-    drawing)."""
-    import io
+def _save(drawn, target: Path) -> None:
+    """PNG with a fixed layout (the constrained layout costs more than the drawing)."""
+    from sysid.io.atomic import atomic_path
 
     fig = drawn.fig
     fig.set_layout_engine(None)
     fig.subplots_adjust(left=0.07, right=0.99, bottom=0.08, top=0.9, wspace=0.32, hspace=0.12)
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=100)
-    return buffer.getvalue()
+    with atomic_path(target) as tmp:
+        fig.savefig(tmp, format="png", dpi=100)
 
 
 #: Files a fit may write into its directory.
@@ -190,27 +187,21 @@ def _check_outputs(out_dir: Path, logs, per_file: bool) -> None:
             check_output_file(d / name, "-o")
 
 
-def _files(result, directory: Path, stem: str = "fit") -> list[tuple[Path, bytes]]:
-    """What a fit writes into ``directory``: its parameter file and figures, as bytes."""
+def _write(result, directory: Path, stem: str = "fit") -> list[str]:
+    from sysid.io.paramfile import write_parameter_file
     from sysid.plots.fit import plot_fit
 
-    files = [(directory / "parameters.toml",
-              result.to_parameter_file().to_toml().encode("utf-8")),
-             (directory / f"{stem}.png", _png(plot_fit(result)))]
+    directory.mkdir(parents=True, exist_ok=True)
+    write_parameter_file(directory / "parameters.toml", result.to_parameter_file())
+    written = [str(directory / "parameters.toml")]
+    target = directory / f"{stem}.png"
+    _save(plot_fit(result), target)
+    written.append(str(target))
     if result.direct is not None:
-        files.append((directory / f"{stem}_closed_loop.png",
-                      _png(plot_fit(result.direct,
-                                    title=f"{result.system} direct closed-loop fit"))))
-    return files
-
-
-def _write_files(files: list[tuple[Path, bytes]]) -> None:
-    """Each file written atomically (its directory created), in order."""
-    from sysid.io.atomic import write_bytes
-
-    for path, data in files:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        write_bytes(path, data)
+        target = directory / f"{stem}_closed_loop.png"
+        _save(plot_fit(result.direct, title=f"{result.system} direct closed-loop fit"), target)
+        written.append(str(target))
+    return written
 
 
 def _table(result, heading: str) -> str:
@@ -259,163 +250,33 @@ def _prepare_one(path: Path, args: argparse.Namespace, controller, band, progres
         band_hint="pass --force to fit anyway", progress=progress).data
 
 
-#: What the fits, their figures and parameter files import, and what a log's FitData
-#: needs to arrive in a fit's worker: the fork server of the fits' workers imports it
-#: while the command imports its readers (each worker imported it on its own before, or
-#: this process while the logs loaded: 0.3 s for matplotlib alone).
-_FIT_STAGE = ("sysid.cli.fit", "sysid.identification.pipeline",
-              "sysid.plots.fit", "sysid.plots._ticks", "sysid.io.paramfile", "sysid.io.atomic",
-              "matplotlib.backends.backend_agg", "matplotlib.figure", "PIL.PngImagePlugin",
-              "PIL.BmpImagePlugin", "PIL.GifImagePlugin", "PIL.JpegImagePlugin",
-              "PIL.PpmImagePlugin", "frf.closed_loop", "frf.lpm", "frf.periodic", "frf.stepped",
-              "sysid.controllers.classical", "sysid.controllers.controller_file")
+def _import_fit_stage() -> None:
+    """What the fits and their figures import, once, here: the fit stage's workers are
+    forked after it and inherit it (each imported it on its own before: 0.3 s for
+    matplotlib alone, on both cores)."""
+    import sysid.identification.pipeline
+    import sysid.plots.fit  # noqa: F401
+    from sysid.plots.style import import_backend
+
+    import_backend()
 
 
-def _prepare_here(paths: list[Path], args: argparse.Namespace, controller, band,
-                  bar: Progress) -> list:
-    """Every log's FitData, in the order of ``paths``, loaded in this process."""
-    logs = []
-    for p in paths:
-        logs.append(_prepare_one(p, args, controller, band, _log_stages(bar)))
-        bar.advance(1)
-    return logs
+def _prepare(paths: list[Path], args: argparse.Namespace, controller, band, bar: Progress,
+             pool) -> list:
+    """Every log's FitData, in the order of ``paths`` (on ``pool``'s workers, if any; the
+    fit stage imported here meanwhile)."""
+    from sysid.cli.workers import run_steps
 
-
-def _system_hint(path: Path, system: str | None) -> str | None:
-    """The system a log will be fitted as, known before it is loaded (None: not known).
-
-    ``--system``, else the system of an MCAP log's project metadata, read through its
-    summary (a few reads at the end of the file). Only a hint: a fit started on it is
-    used only when the loaded logs group as it said.
-    """
-    if system:
-        return system.lower()
-    if path.suffix.lower() != ".mcap":
-        return None
-    try:
-        from mcap.reader import SeekingReader
-
-        from sysid.io.raw import METADATA_NAME
-
-        with open(path, "rb") as f:
-            reader = SeekingReader(f, validate_crcs=False)
-            summary = reader.get_summary()
-            if summary is None or not summary.metadata_indexes:
-                return None
-            for md in reader.iter_metadata():
-                if md.name == METADATA_NAME:
-                    return (md.metadata.get("system") or "").lower() or None
-    except Exception:  # a log the hint cannot read: the load says what is wrong with it
-        return None
-    return None
-
-
-class _Pooled:
-    """``sysid fit`` on worker pools: each log loaded by a worker, and each fit started as
-    soon as its logs are loaded (on the systems' hints, checked when every log is in),
-    while the other logs still load. Output, errors and files as the serial run's: the
-    steps' stderr and errors reported in the serial order; nothing is written before
-    every log has loaded and every output path was checked; the fits' files written here.
-    """
-
-    def __init__(self, paths: list[Path], args: argparse.Namespace, fit_args: tuple,
-                 bar: Progress) -> None:
-        from sysid.cli.workers import StepQueue
-
-        self.paths, self.args, self.fit_args, self.bar = paths, args, fit_args, bar
-        self.steps = StepQueue()
-        self.logs: dict[int, tuple] = {}  # log index -> (ok, FitData or error, stderr)
-        self.fits: dict[tuple, tuple] = {}  # the logs' indices -> the fit's result
-        self.started: set[tuple] = set()
-        self.reported = 0  # the logs whose stderr and progress were reported, in order
-        self.hints: list[str | None] = []
-
-    def run(self, controller, band, jobs: int) -> list[_Fitted]:
-        from sysid.cli.workers import worker_pool
-
-        self.bar.advance(0, f"loading {len(self.paths)} logs")
-        with worker_pool(jobs) as logs_pool, contextlib.ExitStack() as stack:
-            for i, p in enumerate(self.paths):
-                self.steps.submit(logs_pool, ("log", i), _prepare_one, p, self.args,
-                                  controller, band)
-            self.hints = [_system_hint(p, self.args.system) for p in self.paths]
-            # while the logs load (its workers fork as soon as the fit stage is imported)
-            self.fits_pool = stack.enter_context(worker_pool(jobs, preloaded=True))
-            logs = self._loaded()
-            _check_outputs(self.fit_args[-1], logs, self.args.per_file)
-            groups = self._groups(logs, final=True)
-            self.bar.advance(len(self.paths) - len(groups))
-            for g in groups:
-                self._start(g, logs)
-            return self._fitted(groups)
-
-    def _loaded(self) -> list:
-        """Every log's FitData in order, once all are in (fits started on the way)."""
-        while len(self.logs) < len(self.paths):
-            key, result = self.steps.next()
-            if key[0] == "fit":
-                self.fits[key[1]] = result
-                continue
-            self.logs[key[1]] = result
-            self._report_logs()
-            if all(ok for ok, _, _ in self.logs.values()):
-                loaded = {i: r[1] for i, r in self.logs.items()}
-                for g in self._groups(loaded, final=False):
-                    self._start(g, loaded)
-        return [self.logs[i][1] for i in range(len(self.paths))]
-
-    def _report_logs(self) -> None:
-        """The stderr and progress of the logs in order, as far as they are in; the first
-        that failed raises (after the ones before it)."""
-        while self.reported in self.logs:
-            i = self.reported
-            ok, value, text = self.logs[i]
-            if text:
-                sys.stderr.write(text)
-            if not ok:
-                raise value
-            self.bar.advance(2, f"loaded {self.paths[i].name}")
-            self.reported += 1
-
-    def _groups(self, logs: dict | list, final: bool) -> list[tuple]:
-        """The fits as tuples of log indices: all of them (``final``), else those whose
-        logs the hints say are all loaded, and loaded as the hints said."""
-        have = logs if isinstance(logs, dict) else dict(enumerate(logs))
-        if final or self.args.per_file:
-            keyed = [(i if self.args.per_file else have[i].system, i) for i in sorted(have)]
-        elif None in self.hints or any(have[i].system != self.hints[i] for i in have):
-            return []
-        else:
-            keyed = [(h, i) for i, h in enumerate(self.hints)]
-        groups: dict = {}
-        for k, i in keyed:
-            groups.setdefault(k, []).append(i)
-        return [tuple(g) for g in groups.values() if all(i in have for i in g)]
-
-    def _start(self, group: tuple, logs) -> None:
-        if group not in self.started:
-            self.started.add(group)
-            self.steps.submit(self.fits_pool, ("fit", group), _fit_and_render,
-                              [logs[i] for i in group], self.args.per_file, *self.fit_args)
-
-    def _fitted(self, groups: list[tuple]) -> list[_Fitted]:
-        """The fits in order, their stderr reported and files written as each is in."""
-        done = []
-        for g in groups:
-            while g not in self.fits:
-                key, result = self.steps.next()
-                self.fits[key[1]] = result
-            ok, value, text = self.fits[g]
-            if text:
-                sys.stderr.write(text)
-            if not ok:
-                raise value
-            fitted, files = value
-            _write_files(files)
-            done.append(fitted)
-            self.bar.advance(1, _label([self.logs[i][1] for i in g], self.args.per_file)
-                             + ": done")
-        return done
+    if pool is None:
+        logs = []
+        for p in paths:
+            logs.append(_prepare_one(p, args, controller, band, _log_stages(bar)))
+            bar.advance(1)
+        return logs
+    bar.advance(0, f"loading {len(paths)} logs")
+    return run_steps(pool, _prepare_one, [((p, args, controller, band), {}) for p in paths],
+                     done=lambda i: bar.advance(2, f"loaded {paths[i].name}"),
+                     meanwhile=_import_fit_stage)
 
 
 def _groups(logs: list, per_file: bool) -> list[list]:
@@ -428,32 +289,37 @@ def _groups(logs: list, per_file: bool) -> list[list]:
     return list(groups.values())
 
 
-def _fit_and_render(group: list, per_file: bool, channels, band, weighting: str | None,
-                    out_dir: Path) -> tuple[_Fitted, list[tuple[Path, bytes]]]:
-    """One fit of ``group`` (:func:`~sysid.identification.pipeline.fit_logs`): what the
-    command prints of it, and the files it writes (not yet written)."""
+def _fit_and_write(group: list, per_file: bool, channels, band, weighting: str | None,
+                   out_dir: Path):
+    """One fit of ``group`` (:func:`~sysid.identification.pipeline.fit_logs`), its files
+    written: what the command prints of it."""
     from sysid.identification.pipeline import fit_logs
 
     result = fit_logs(group, channels=channels, band=band, weighting=weighting)
-    files = _files(result, _result_dir(out_dir, result.system, result.files[0], per_file))
-    return _fitted(result, [str(p) for p, _ in files]), files
+    return _fitted(result, _write(result, _result_dir(out_dir, result.system,
+                                                       result.files[0], per_file)))
 
 
-def _label(group: list, per_file: bool) -> str:
-    return (f"fit {Path(group[0].source).name}" if per_file
-            else f"fit {group[0].system} ({len(group)} logs)")
+def _fit(groups: list[list], per_file: bool, channels, band, bar: Progress,
+         weighting: str | None, out_dir: Path, pool) -> list[_Fitted]:
+    """Every group fitted and written, in order."""
+    from sysid.cli.workers import run_steps
 
+    def label(g: list) -> str:
+        return (f"fit {Path(g[0].source).name}" if per_file
+                else f"fit {g[0].system} ({len(g)} logs)")
 
-def _fit_here(groups: list[list], per_file: bool, channels, band, bar: Progress,
-              weighting: str | None, out_dir: Path) -> list[_Fitted]:
-    """Every group fitted and written in this process, in order."""
-    done = []
-    for g in groups:
-        bar.advance(0, _label(g, per_file))
-        fitted, files = _fit_and_render(g, per_file, channels, band, weighting, out_dir)
-        _write_files(files)
-        done.append(fitted)
-        bar.advance(1)
+    steps = [((g, per_file, channels, band, weighting, out_dir), {}) for g in groups]
+    if pool is None:
+        done = []
+        for (a, k), g in zip(steps, groups, strict=True):
+            bar.advance(0, label(g))
+            done.append(_fit_and_write(*a, **k))
+            bar.advance(1)
+    else:
+        bar.advance(0, f"fitting {len(groups)} " + ("logs" if per_file else "systems"))
+        done = run_steps(pool, _fit_and_write, steps,
+                         done=lambda i: bar.advance(1, label(groups[i]) + ": done"))
     return done
 
 
@@ -515,12 +381,7 @@ def _print_text(results: list[_Fitted], per_file: bool) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from sysid.cli._common import check_output_dir
-    from sysid.cli.workers import (
-        ctrl_c_deferred,
-        default_jobs,
-        keep_freed_memory,
-        preload_workers,
-    )
+    from sysid.cli.workers import ctrl_c_deferred, default_jobs, keep_freed_memory, worker_pool
 
     keep_freed_memory()
     band, channels = fit_arguments(args)
@@ -532,30 +393,23 @@ def run(args: argparse.Namespace) -> int:
     paths = _check_paths(args.logs)
     out_dir = check_output_dir(args.output, "-o")
     jobs = default_jobs(len(paths)) if args.jobs is None else min(args.jobs, len(paths))
-    if jobs > 1:
-        # the fits' workers come from a fork server that imports the fit stage now; the
-        # logs' workers fork from here once the readers are imported (each inherits them)
-        preload_workers(_FIT_STAGE)
+    if jobs > 1:  # imported before the workers fork, so that each inherits them
         with ctrl_c_deferred():  # imports are not cut in half (workers.ctrl_c_deferred)
-            import mcap.reader  # noqa: F401 - the systems' hints, and every MCAP load
-
             import frf.excitation  # noqa: F401 - a sweep's band and law (scipy.optimize)
-            import frf.lpm  # noqa: F401 - the estimators
-            import frf.stepped  # noqa: F401
             import sysid.identification.prepare  # noqa: F401
     weighting = None if args.weighting == "nrmse" else args.weighting
-    fit_args = (channels, band, weighting, out_dir)
     total = 3 * len(paths)  # per log: its load and its estimate; then a unit per fit,
     # the units of the logs that share a fit given back when the groups are known
     with Progress(total, "loading") as bar:
-        if jobs > 1:
-            results = _Pooled(paths, args, fit_args, bar).run(controller, band, jobs)
-        else:
-            logs = _prepare_here(paths, args, controller, band, bar)
-            _check_outputs(out_dir, logs, args.per_file)
-            groups = _groups(logs, args.per_file)
-            bar.advance(len(paths) - len(groups))
-            results = _fit_here(groups, args.per_file, channels, band, bar, weighting, out_dir)
+        # two pools: the fits' workers are forked once the fit stage is imported
+        with worker_pool(jobs) as pool:
+            logs = _prepare(paths, args, controller, band, bar, pool)
+        _check_outputs(out_dir, logs, args.per_file)
+        groups = _groups(logs, args.per_file)
+        bar.advance(len(paths) - len(groups))
+        with worker_pool(min(jobs, len(groups))) as pool:
+            results = _fit(groups, args.per_file, channels, band, bar, weighting, out_dir,
+                           pool)
     _warn_failed(results)
     if args.json:
         _print_json(results, args.per_file)

@@ -7,10 +7,6 @@ and :func:`run_steps` hands back their results in the order the steps were given
 serial run returns them. What a step writes on stderr (warnings, log records) is
 collected in its worker and written by the parent, step by step in that order, so the
 output reads as a serial run's; a step's error is raised in the parent as it was raised.
-:class:`StepQueue` hands steps to pools as they become ready (a system's fit once its
-logs are loaded) and returns each as it ends, for a caller that reports them in its own
-order; :func:`preload_workers` starts a fork server that imports a later pool's modules
-while this process works, and ``worker_pool(preloaded=True)`` forks that pool from it.
 
 Why a pool here and not Dask (which ``sysid batch`` uses): these are a handful of steps
 of one command, each a fraction of a second to a few seconds, that share nothing but
@@ -29,7 +25,6 @@ import logging
 import multiprocessing
 import os
 import pickle
-import queue
 import signal
 import sys
 import threading
@@ -38,8 +33,7 @@ from multiprocessing.reduction import ForkingPickler
 from types import MappingProxyType
 from typing import Any
 
-__all__ = ["StepQueue", "ctrl_c_deferred", "default_jobs", "keep_freed_memory",
-           "preload_workers", "run_steps", "worker_pool"]
+__all__ = ["ctrl_c_deferred", "default_jobs", "keep_freed_memory", "run_steps", "worker_pool"]
 
 
 def _mapping_proxy(data: dict) -> MappingProxyType:
@@ -116,17 +110,11 @@ def _die_with(parent: int) -> None:
         os._exit(1)
 
 
-def _init_worker(parent: int | None) -> None:
+def _init_worker(parent: int) -> None:
     # Ctrl-C reaches every process of the terminal's group: the parent alone answers it
     # (and ends the pool); SIGTERM ends a worker as it ends any process
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    if parent is None:  # forked by the fork server (preload_workers), which ends with the
-        # command; as worker_pool does before its fork: the inherited heap out of the
-        # collector's sight, and freed memory kept
-        parent = os.getppid()
-        gc.freeze()
-        keep_freed_memory()
     _die_with(parent)
     # one BLAS thread per worker: the workers fill the cores; OpenBLAS threads of two
     # workers on two cores spin against each other (measured: 30 % more CPU, 12 % more
@@ -135,41 +123,6 @@ def _init_worker(parent: int | None) -> None:
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(limits=1, user_api="blas")
-
-
-def preload_workers(modules: Sequence[str]) -> bool:
-    """Start now, beside this process, the fork server of ``worker_pool(preloaded=True)``,
-    which imports ``modules`` there while this process goes on.
-
-    A fresh interpreter (:mod:`multiprocessing.forkserver`) imports the modules on a core
-    that this process leaves idle while it imports what its first pool needs; the preloaded
-    pool's workers are then forked from it, as they would be from this process after
-    importing the modules here. A fork server forks no process that runs threads, so a
-    preloaded pool may start while another pool (and its threads) runs. The server ends
-    with this process. Returns whether it was started (False where the platform has none;
-    a server already running keeps the modules it was started with).
-    """
-    if "forkserver" not in multiprocessing.get_all_start_methods():  # pragma: no cover
-        return False
-    from multiprocessing import forkserver
-
-    multiprocessing.get_context("forkserver").set_forkserver_preload(list(modules))
-    # Ctrl-C reaches the terminal's whole process group, and the server would die of it
-    # with a traceback while it imports (it ignores SIGINT only afterwards): it is started
-    # with SIGINT blocked, a mask that survives its exec and that it never lifts (its
-    # workers ignore SIGINT anyway); a Ctrl-C meanwhile waits here until the mask is
-    # lifted. The resource tracker is started first: starting it lifts the mask.
-    from multiprocessing import resource_tracker
-
-    resource_tracker.ensure_running()
-    main = threading.current_thread() is threading.main_thread()
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT}) if main else None
-    try:
-        forkserver.ensure_running()
-    finally:
-        if main:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)
-    return True
 
 
 @contextlib.contextmanager
@@ -200,39 +153,34 @@ def ctrl_c_deferred() -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def worker_pool(jobs: int, *, preloaded: bool = False) -> Iterator[Any]:
+def worker_pool(jobs: int) -> Iterator[Any]:
     """A pool of ``jobs`` forked workers (None for ``jobs <= 1``: steps run in-process).
 
-    ``preloaded``: forked by the fork server of :func:`preload_workers` (started if it
-    was not), else by this process. The pool is terminated when the block ends, also on
-    an error, Ctrl-C or SIGTERM of the parent, and a worker ends with its parent when
-    that one is killed (SIGKILL), so that no worker outlives the command.
+    The pool is terminated when the block ends, also on an error, Ctrl-C or SIGTERM of
+    the parent, and a worker ends with its parent when that one is killed (SIGKILL), so
+    that no worker outlives the command.
     """
-    methods = multiprocessing.get_all_start_methods()
-    if jobs <= 1 or "fork" not in methods:
+    if jobs <= 1 or "fork" not in multiprocessing.get_all_start_methods():
         yield None
         return
-    if preloaded and "forkserver" in methods:
-        with ctrl_c_deferred():
-            pool = multiprocessing.get_context("forkserver").Pool(
-                int(jobs), initializer=_init_worker, initargs=(None,))
-    else:
-        # the objects alive now move out of the collector's sight for the fork: the
-        # workers' collections then leave the inherited heap alone (they scanned it,
-        # 0.1-0.15 s of an EPAS fit's 2 s, and touching it copied its pages); the parent
-        # takes them back
-        gc.freeze()
-        try:
-            with ctrl_c_deferred():
-                pool = multiprocessing.get_context("fork").Pool(
-                    int(jobs), initializer=_init_worker, initargs=(os.getpid(),))
-        finally:
-            gc.unfreeze()
+    # the objects alive now move out of the collector's sight for the fork: the workers'
+    # collections then leave the inherited heap alone (they scanned it, 0.1-0.15 s of an
+    # EPAS fit's 2 s, and touching it copied its pages); the parent takes them back
+    made: list[Any] = []
+    gc.freeze()
     try:
-        yield pool
+        # a signal within the fork is raised when the pool exists (ctrl_c_deferred), and
+        # ends it below like any other error of the block
+        with ctrl_c_deferred():
+            made.append(multiprocessing.get_context("fork").Pool(
+                int(jobs), initializer=_init_worker, initargs=(os.getpid(),)))
+        gc.unfreeze()
+        yield made[0]
     finally:
-        pool.terminate()
-        pool.join()
+        gc.unfreeze()  # a second unfreeze does nothing
+        for pool in made:
+            pool.terminate()
+            pool.join()
 
 
 @contextlib.contextmanager
@@ -267,14 +215,17 @@ def _captured(call: tuple[Callable[..., Any], tuple, dict]) -> tuple[bool, Any, 
 
 
 def run_steps(pool: Any, fn: Callable[..., Any], steps: Sequence[tuple[tuple, dict]],
-              done: Callable[[int], None] | None = None) -> list[Any]:
+              done: Callable[[int], None] | None = None,
+              meanwhile: Callable[[], None] | None = None) -> list[Any]:
     """``[fn(*args, **kwargs) for args, kwargs in steps]``, on ``pool``'s workers.
 
     Results come back in the order of ``steps``; ``done(i)`` is called as step i's
     result arrives (in that order). Each step's stderr is written to this process's
     stderr when its result arrives; the first step that raised raises here, after the
     stderr of the steps before it (the steps after it are not waited for). ``pool``
-    None: the steps run here, one after the other.
+    None: the steps run here, one after the other. ``meanwhile()`` runs in this process
+    once the steps are handed out, while the workers run them (e.g. imports that a
+    later pool's workers then inherit); with no pool, not at all.
     """
     if pool is None:
         out = []
@@ -286,6 +237,8 @@ def run_steps(pool: Any, fn: Callable[..., Any], steps: Sequence[tuple[tuple, di
     out = []
     calls = [(fn, tuple(args), dict(kwargs)) for args, kwargs in steps]
     results = pool.imap(_captured, calls)
+    if meanwhile is not None:
+        meanwhile()
     for i, (ok, value, text) in enumerate(results):
         if text:
             sys.stderr.write(text)
@@ -295,37 +248,3 @@ def run_steps(pool: Any, fn: Callable[..., Any], steps: Sequence[tuple[tuple, di
         if done is not None:
             done(i)
     return out
-
-
-class StepQueue:
-    """Steps handed to pools as they become ready; their results taken as they arrive.
-
-    For steps that depend on other steps' results (a system's fit on its logs): each
-    :meth:`submit` runs ``fn(*args, **kwargs)`` on a pool's worker, its stderr captured
-    as :func:`run_steps` does, and :meth:`next` returns ``(key, (ok, value, stderr))``
-    of whichever step ended first; the caller decides the order in which it reports them.
-    """
-
-    def __init__(self) -> None:
-        self._done: queue.SimpleQueue = queue.SimpleQueue()
-        self.pending = 0
-
-    def submit(self, pool: Any, key: Any, fn: Callable[..., Any], *args: Any,
-               **kwargs: Any) -> None:
-        def ended(result: tuple[bool, Any, str]) -> None:  # in the pool's result thread
-            self._done.put((key, result))
-
-        def failed(exc: BaseException) -> None:  # the step or its result did not travel
-            self._done.put((key, (False, exc, "")))
-
-        pool.apply_async(_captured, ((fn, args, kwargs),), callback=ended,
-                         error_callback=failed)
-        self.pending += 1
-
-    def next(self) -> tuple[Any, tuple[bool, Any, str]]:
-        """The next step to end: its key and ``(ok, value or error, stderr)``."""
-        if self.pending == 0:
-            raise LookupError("StepQueue.next: no step is running")
-        key, result = self._done.get()
-        self.pending -= 1
-        return key, result

@@ -53,6 +53,7 @@ __all__ = [
     "figure",
     "format_bode",
     "freq_axis",
+    "import_backend",
     "mag_db",
     "legend",
     "legend_overlap",
@@ -193,6 +194,16 @@ def phase_deg(response: np.ndarray, *, unwrap: bool = True,
 
 
 # -- axes ----------------------------------------------------------------------------------
+def import_backend() -> None:
+    """Import matplotlib's figure and its Agg canvas (PNG) now, not at the first figure.
+
+    For a process that forks workers to draw: they inherit the import (0.3 s) instead of
+    each paying it.
+    """
+    import matplotlib.backends.backend_agg
+    import matplotlib.figure  # noqa: F401
+
+
 def figure(n_rows: int = 1, n_cols: int = 1, *, size: tuple[float, float] | None = None,
            sharex: bool | str = False, height_ratios: Sequence[float] | None = None):
     """A new figure with a grid of axes (constrained layout), without pyplot state.

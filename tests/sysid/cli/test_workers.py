@@ -18,7 +18,7 @@ import pytest
 from threadpoolctl import threadpool_limits
 
 from sysid.cli import main
-from sysid.cli.workers import StepQueue, default_jobs, preload_workers, run_steps, worker_pool
+from sysid.cli.workers import default_jobs, run_steps, worker_pool
 from sysid.errors import FitError
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -81,40 +81,32 @@ def test_a_failing_step_raises_its_own_error_after_the_earlier_steps_output(caps
         run_steps(pool, _raise_unpicklable, [((0,), {})])
 
 
+def _wait_for(path: str) -> bool:
+    """A step that waits (at most 30 s) for ``path`` to appear: whether it did."""
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline:
+        if os.path.exists(path):
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def test_meanwhile_runs_here_while_the_workers_run_the_steps(tmp_path):
+    """The steps wait for a file that only ``meanwhile`` (in this process) writes: they
+    see it only if it ran while they were running, not after their results came back."""
+    flag = tmp_path / "flag"
+    with worker_pool(2) as pool:
+        out = run_steps(pool, _wait_for, [((str(flag),), {})] * 2,
+                        meanwhile=lambda: flag.write_text("here"))
+    assert out == [True, True]
+
+
 def test_one_job_runs_in_process_and_jobs_never_exceed_the_steps():
     with worker_pool(1) as pool:
         assert pool is None
         assert run_steps(pool, _fail_at_two, [((1,), {}), ((0,), {})]) == [1, 0]
     assert default_jobs(1) == 1
     assert 1 <= default_jobs(64) <= len(os.sched_getaffinity(0))
-
-
-def _whose(k: int) -> tuple[int, int]:
-    return k, os.getppid()
-
-
-def test_step_queue_returns_each_step_by_key_as_it_ends_and_errors_as_values():
-    steps = StepQueue()
-    with worker_pool(2) as pool:
-        for k in (0, 1, 2):
-            steps.submit(pool, ("k", k), _fail_at_two, k)
-        got = dict(steps.next() for _ in range(3))
-        with pytest.raises(LookupError, match="no step is running"):
-            steps.next()
-    assert {k for k in got} == {("k", 0), ("k", 1), ("k", 2)}
-    assert got[("k", 0)] == (True, 0, "") and got[("k", 1)] == (True, 1, "")
-    ok, err, _ = got[("k", 2)]
-    assert not ok and isinstance(err, FitError) and str(err) == "step 2 failed"
-
-
-def test_preloaded_workers_come_from_the_fork_server_beside_this_process():
-    assert preload_workers(["colorsys"])  # started, or already running
-    with worker_pool(2) as forked, worker_pool(2, preloaded=True) as preloaded:
-        # the preloaded pool starts while the forked one (and its threads) runs
-        assert run_steps(forked, _whose, [((1,), {})]) == [(1, os.getpid())]
-        (k, parent), = run_steps(preloaded, _whose, [((2,), {})])
-    assert k == 2 and parent != os.getpid()  # a worker of the server, not of this process
-    assert parent in _children(os.getpid())  # the fork server: this process's child
 
 
 def test_jobs_below_one_is_a_usage_error(tmp_path, capsys):
@@ -165,33 +157,18 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
-def _descendants(pid: int) -> list[int]:
-    """Every live process below ``pid``: children, their children, ..."""
-    out, todo = [], [pid]
-    while todo:
-        kids = _children(todo.pop())
-        out += kids
-        todo += kids
-    return out
-
-
 def _fit_with_two_workers(tmp_path) -> tuple[subprocess.Popen, list[int]]:
-    """``sysid fit`` of the shipped logs with --jobs 2, once its two logs' workers and the
-    fork server's fits' workers (grandchildren of the command) have started: every
-    process below the command then."""
+    """``sysid fit`` of the shipped logs with --jobs 2, once both workers have started."""
     proc = subprocess.Popen([sys.executable, "-m", "sysid.cli", "fit", *map(str, DATASETS),
                              "-o", str(tmp_path), "--jobs", "2"], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    below: list[int] = []
+    workers: list[int] = []
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and proc.poll() is None:
-        below = _descendants(proc.pid)
-        if len(below) - len(_children(proc.pid)) >= 2:  # the fits' two workers
-            break
-        time.sleep(0.02)
-    assert proc.poll() is None and len(below) >= 5, \
-        f"the command never started its workers (processes below it: {len(below)})"
-    return proc, below
+    while time.monotonic() < deadline and len(workers) < 2 and proc.poll() is None:
+        workers = _children(proc.pid)
+        time.sleep(0.05)
+    assert len(workers) == 2, "the command never started its two workers"
+    return proc, workers
 
 
 def _none_alive_within(pids: list[int], seconds: float) -> list[str]:
@@ -260,28 +237,18 @@ def test_kept_freed_memory_is_reused_without_faulting_it_in_again():
 
 
 @pytest.mark.slow
-def test_a_log_failing_after_fits_started_writes_nothing(tmp_path, capsys):
-    """--per-file starts each log's fit as soon as that log is loaded; a log that fails
-    later still ends the command with exit 2 and its one error, and nothing is written
-    (the fits' files are written only after every log has loaded)."""
-    broken = tmp_path / "broken.mcap"
-    broken.write_bytes(DATASETS[0].read_bytes()[:4096])  # the magic, then cut short
-    out = tmp_path / "out"
-    code = main(["fit", str(DATASETS[0]), str(DATASETS[1]), str(broken), "--per-file",
-                 "-o", str(out), "--jobs", "2"])
-    err = capsys.readouterr().err
-    assert code == 2, err
-    assert "broken.mcap" in err.strip().splitlines()[-1]
-    assert not out.exists()
-
-
-@pytest.mark.slow
 @pytest.mark.parametrize("after_s", [0.0, 0.2, 0.45, 0.7, 1.0, 1.5])
-def test_ctrl_c_at_any_moment_exits_130_with_one_line(after_s, tmp_path):
-    """Ctrl-C reaches the terminal's whole process group (the command, its workers, the
-    fork server) while it imports, forks, loads or fits (``after_s`` after the command
-    started its first helper process, the fork server): the command ends with exit 130
-    and one line, and no process of the group prints a traceback or lets it go by."""
+@pytest.mark.parametrize(("sig", "code", "line"),
+                         [(signal.SIGINT, 130, "sysid fit: interrupted"),
+                          (signal.SIGTERM, 143, "sysid fit: terminated (SIGTERM)")],
+                         ids=["ctrl-c", "sigterm"])
+def test_a_signal_at_any_moment_exits_with_its_code_and_one_line(sig, code, line, after_s,
+                                                                 tmp_path):
+    """Ctrl-C (to the terminal's whole process group: the command and its workers) or
+    SIGTERM (to the command) while it forks, loads or fits (``after_s`` after its first
+    worker started): the command ends with the signal's exit code and one line, nothing
+    prints a traceback, and no signal goes by (one within a fork was swallowed; one
+    within a pool's start left it unended, and the command hung)."""
     proc = subprocess.Popen([sys.executable, "-m", "sysid.cli", "fit", *map(str, DATASETS),
                              "-o", str(tmp_path / "out"), "--jobs", "2"], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
@@ -290,8 +257,11 @@ def test_ctrl_c_at_any_moment_exits_130_with_one_line(after_s, tmp_path):
     while not _children(proc.pid) and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.005)
     time.sleep(after_s)
-    os.killpg(proc.pid, signal.SIGINT)
+    if sig == signal.SIGINT:
+        os.killpg(proc.pid, sig)
+    else:
+        proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
+    assert proc.returncode == code, err
     assert "Traceback" not in err and "Exception ignored" not in err, err
-    assert err.strip().splitlines()[-1] == "sysid fit: interrupted"
+    assert err.strip().splitlines()[-1] == line
