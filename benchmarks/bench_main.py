@@ -80,10 +80,10 @@ def _timed_call(fn) -> tuple[float, float]:
 def _adopt_orphans() -> bool:
     """Make this process the reaper of its descendants' orphans (Linux).
 
-    A process that the command leaves behind as it exits (``sysid fit``'s fork server,
-    which ends on the command's exit, and the workers it forked) is then this process's
-    child, and its CPU time is counted once :func:`_reap_orphans` has waited for it;
-    otherwise the kernel hands it to init and its CPU time is lost to the figures.
+    A process that the command leaves behind as it exits (a worker that ends just after
+    it) is then this process's child, and its CPU time is counted once
+    :func:`_reap_orphans` has waited for it; otherwise the kernel hands it to init and
+    its CPU time is lost to the figures.
     """
     if not sys.platform.startswith("linux"):
         return False
