@@ -142,7 +142,16 @@ def ctrl_c_deferred() -> Iterator[None]:
         return
     hit: list[int] = []
     kinds = (signal.SIGINT, signal.SIGTERM)
-    previous = {s: signal.signal(s, lambda signum, _frame: hit.append(signum)) for s in kinds}
+    owner = os.getpid()
+
+    def hold(signum: int, _frame: Any) -> None:
+        if os.getpid() != owner:  # a worker forked within the block: the default action
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return
+        hit.append(signum)
+
+    previous = {s: signal.signal(s, hold) for s in kinds}
     try:
         yield
     finally:
