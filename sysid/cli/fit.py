@@ -381,7 +381,7 @@ def _print_text(results: list[_Fitted], per_file: bool) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from sysid.cli._common import check_output_dir
-    from sysid.cli.workers import ctrl_c_deferred, default_jobs, keep_freed_memory, worker_pool
+    from sysid.cli.workers import default_jobs, keep_freed_memory, signals_deferred, worker_pool
 
     keep_freed_memory()
     band, channels = fit_arguments(args)
@@ -394,7 +394,7 @@ def run(args: argparse.Namespace) -> int:
     out_dir = check_output_dir(args.output, "-o")
     jobs = default_jobs(len(paths)) if args.jobs is None else min(args.jobs, len(paths))
     if jobs > 1:  # imported before the workers fork, so that each inherits them
-        with ctrl_c_deferred():  # imports are not cut in half (workers.ctrl_c_deferred)
+        with signals_deferred():  # imports are not cut in half (workers.signals_deferred)
             import frf.excitation  # noqa: F401 - a sweep's band and law (scipy.optimize)
             import sysid.identification.prepare  # noqa: F401
     weighting = None if args.weighting == "nrmse" else args.weighting

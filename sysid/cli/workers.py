@@ -33,7 +33,7 @@ from multiprocessing.reduction import ForkingPickler
 from types import MappingProxyType
 from typing import Any
 
-__all__ = ["ctrl_c_deferred", "default_jobs", "keep_freed_memory", "run_steps", "worker_pool"]
+__all__ = ["default_jobs", "keep_freed_memory", "run_steps", "signals_deferred", "worker_pool"]
 
 
 def _mapping_proxy(data: dict) -> MappingProxyType:
@@ -126,16 +126,15 @@ def _init_worker(parent: int) -> None:
 
 
 @contextlib.contextmanager
-def ctrl_c_deferred() -> Iterator[None]:
+def signals_deferred() -> Iterator[None]:
     """Ctrl-C (SIGINT) and SIGTERM within the block take effect when it ends, not inside.
 
-    For what a signal must not cut in half: the start of a fork server's pool (its
-    workers are forked by the server and take the pool's semaphores by name, so a pool
-    left half made leaves a worker that finds them gone, and prints its traceback after
-    the command's one line), a fork (a Ctrl-C in the fork's handlers is swallowed) and
-    imports (an extension module interrupted while it initializes raises ImportError,
-    not KeyboardInterrupt). The signal is raised again once the handlers in place before
-    are back. Main thread only; elsewhere Python delivers no signal anyway.
+    For what a signal must not cut in half: a fork (a Ctrl-C in the fork's handlers is
+    swallowed, and a SIGTERM while a pool is made left it running) and imports (an
+    extension module interrupted while it initializes raises ImportError, not
+    KeyboardInterrupt). The signal is raised again once the handlers in place before are
+    back; a process forked within the block takes the signal's default action. Main
+    thread only; elsewhere Python delivers no signal anyway.
     """
     if threading.current_thread() is not threading.main_thread():
         yield
@@ -175,19 +174,19 @@ def worker_pool(jobs: int) -> Iterator[Any]:
     # the objects alive now move out of the collector's sight for the fork: the workers'
     # collections then leave the inherited heap alone (they scanned it, 0.1-0.15 s of an
     # EPAS fit's 2 s, and touching it copied its pages); the parent takes them back
-    made: list[Any] = []
+    pool = None
     gc.freeze()
     try:
-        # a signal within the fork is raised when the pool exists (ctrl_c_deferred), and
-        # ends it below like any other error of the block
-        with ctrl_c_deferred():
-            made.append(multiprocessing.get_context("fork").Pool(
-                int(jobs), initializer=_init_worker, initargs=(os.getpid(),)))
-        gc.unfreeze()
-        yield made[0]
+        try:
+            # a signal within the fork is raised once the pool exists, and ends it below
+            with signals_deferred():
+                pool = multiprocessing.get_context("fork").Pool(
+                    int(jobs), initializer=_init_worker, initargs=(os.getpid(),))
+        finally:
+            gc.unfreeze()
+        yield pool
     finally:
-        gc.unfreeze()  # a second unfreeze does nothing
-        for pool in made:
+        if pool is not None:
             pool.terminate()
             pool.join()
 

@@ -29,11 +29,12 @@ from sysid.lazy import lazy_names
 
 # resolved on first use: a module of the package (the parameter file's writer, the
 # atomic writer) is imported without the readers and pandas, which a fit does not need
-_HOMES = {
+_LAZY = {
     **dict.fromkeys(("detect_format", "load", "load_many"), "sysid.io.api"),
     **dict.fromkeys(("SignalMap", "SignalSpec", "default_map", "parse_signal_map"),
                     "sysid.io.signal_map"),
     **dict.fromkeys(("Gap", "Recording", "RecordingMetadata"), "sysid.recording"),
 }
-__getattr__, __dir__ = lazy_names(__name__, _HOMES)
-__all__ = sorted(_HOMES)
+__all__ = sorted(_LAZY)
+
+__getattr__, __dir__ = lazy_names(__name__, _LAZY)
