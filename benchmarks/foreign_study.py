@@ -7,8 +7,13 @@ pipeline exactly as a user would: ``sysid.load(csv, signals=map)`` ->
 (``--via cli``: ``sysid fit CSV --signals MAP --system S --i-mot X [--gains FILE] --json``
 run in-process). Per free parameter z = (estimate − truth)/stderr. Printed per kind: the
 fraction of fits that passed their checks, the coverage of ±1.96 SE per parameter and
-pooled, rms z, mean z, the largest relative error; then a noise-free run of the same seeds
-(largest relative error per parameter: what the method leaves when there is no noise).
+pooled, rms z, mean z, the largest relative error, and the χ² lack-of-fit test over the
+seeds (mean and sd of its standardized statistic, the rate it failed against its level:
+the columns ``chi2_z``, ``chi2_failed``, ``chi2_stat``, ``chi2_mean``, ``chi2_sd`` of the
+table, NaN where the fit has no noise model to test against, and with ``--via cli`` unless
+the command's JSON carries ``diagnostics.lack_of_fit``); then a noise-free run of the
+same seeds (largest relative error per parameter: what the method leaves when there is no
+noise).
 
     python benchmarks/foreign_study.py --seeds 24 --noise 1.0 --workers 2    # every kind
     python benchmarks/foreign_study.py --kinds sweep_stopped,ffb_indirect --seeds 8 --via cli
@@ -34,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import scipy.stats
 
 # Run as ``python benchmarks/foreign_study.py`` the repository root is not on sys.path.
 _ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -43,6 +49,8 @@ if _ROOT not in sys.path:
 from tests.foreign.simulator import KINDS, simulate, write_log  # noqa: E402
 
 PARAMETERS = ("b_s", "J_s", "c_tb", "k_tb", "b_p", "J_p")
+#: Per seed, the fit's χ² lack-of-fit test (``FitResult.diagnostics.lack_of_fit``).
+CHI2_COLUMNS = ("chi2_z", "chi2_failed", "chi2_stat", "chi2_mean", "chi2_sd")
 
 
 def _flags(log, files, band=None) -> list[str]:
@@ -68,7 +76,16 @@ def _fit_api(log, files, band=None) -> tuple:
     r = sysid.fit(data)
     est = {n: (float(r.values[n]), float(r.stderr[n]) if r.stderr.get(n) is not None
                else math.nan) for n in (*PARAMETERS, "c_p") if n in r.values}
-    return est, bool(r.ok), "; ".join(r.reasons)
+    return est, bool(r.ok), "; ".join(r.reasons), _chi2(r.diagnostics.lack_of_fit)
+
+
+def _chi2(lof) -> dict:
+    """The χ² lack-of-fit test's columns: z = (T − mean)/sd, failed, T, mean, sd (NaN: none)."""
+    if lof is None:
+        return dict.fromkeys(CHI2_COLUMNS, math.nan)
+    return {"chi2_z": float(lof.z), "chi2_failed": float(not lof.passed),
+            "chi2_stat": float(lof.statistic), "chi2_mean": float(lof.expected),
+            "chi2_sd": float(lof.std)}
 
 
 def _fit_cli(log, files, out_dir: Path, band=None) -> tuple:
@@ -83,7 +100,12 @@ def _fit_cli(log, files, out_dir: Path, band=None) -> tuple:
     p = {**d["parameters"], **({"c_p": d["c_p"]} if "c_p" in d else {})}
     est = {n: (float(p[n]["value"]), float(p[n]["stderr"]) if p[n].get("stderr") is not None
                else math.nan) for n in (*PARAMETERS, "c_p") if n in p}
-    return est, bool(d["ok"]), "; ".join(d["reasons"])
+    lof = (d.get("diagnostics") or {}).get("lack_of_fit")
+    chi2 = dict.fromkeys(CHI2_COLUMNS, math.nan) if not lof else {
+        "chi2_z": float(lof["z"]), "chi2_failed": float(not lof["passed"]),
+        "chi2_stat": float(lof["statistic"]), "chi2_mean": float(lof["expected"]),
+        "chi2_sd": float(lof["std"])}
+    return est, bool(d["ok"]), "; ".join(d["reasons"]), chi2
 
 
 def trial(kind: str, seed: int, noise_scale: float, via: str = "api", band=None
@@ -102,11 +124,12 @@ def trial(kind: str, seed: int, noise_scale: float, via: str = "api", band=None
     with tempfile.TemporaryDirectory() as d, threadpool_limits(1):
         files = write_log(log, d)
         try:
-            est, ok, reasons = (_fit_api(log, files, band) if via == "api"
-                                else _fit_cli(log, files, Path(d) / "out", band))
+            est, ok, reasons, chi2 = (_fit_api(log, files, band) if via == "api"
+                                      else _fit_cli(log, files, Path(d) / "out", band))
             error = ""
         except Exception as exc:  # a fit that raises is a row of the table, not the end
             est, ok, reasons, error = {}, False, "", f"{type(exc).__name__}: {exc}"
+            chi2 = dict.fromkeys(CHI2_COLUMNS, math.nan)
     rows = []
     truth["c_p"] = 0.0
     for n in (*PARAMETERS, *(["c_p"] if "c_p" in est else [])):
@@ -115,7 +138,7 @@ def trial(kind: str, seed: int, noise_scale: float, via: str = "api", band=None
                      "stderr": se, "z": (value - truth[n]) / se if se else math.nan,
                      "rel_error": value / truth[n] - 1.0 if truth[n] else math.nan,
                      "raised": bool(error),
-                     "ok": ok, "reasons": reasons, "error": error,
+                     "ok": ok, "reasons": reasons, "error": error, **chi2,
                      "cpu_s": time.process_time() - t0})
     return rows
 
@@ -172,6 +195,24 @@ def summarize(df: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(out).T
 
 
+def chi2_line(fits: pd.DataFrame) -> str:
+    """The χ² test over the seeds (one row per seed): mean and sd of z, the rate it failed.
+
+    For a model that holds, z is about standard normal and the test fails at its level
+    (0.01); the binomial 95 % band of the count is printed beside it.
+    """
+    z = fits["chi2_z"].to_numpy(dtype=float)
+    failed = fits["chi2_failed"].to_numpy(dtype=float)
+    have = np.isfinite(z)
+    if not have.any():
+        return "  chi2: no lack-of-fit test (no noise model)"
+    n, k = int(have.sum()), int(np.nansum(failed[have]))
+    hi = int(scipy.stats.binom.ppf(0.975, n, 0.01))
+    sd = float(np.std(z[have], ddof=1)) if n > 1 else math.nan
+    return (f"  chi2: {n} tests, z mean {np.mean(z[have]):.3g} sd {sd:.3g}, "
+            f"failed {k}/{n} ({k / n:.3f}; nominal 0.01, 95 % band 0..{hi})")
+
+
 def _report(kind: str, df: pd.DataFrame, noise_scale: float, out) -> None:
     fits = df.drop_duplicates("seed")
     ok = float(fits["ok"].mean())
@@ -189,6 +230,7 @@ def _report(kind: str, df: pd.DataFrame, noise_scale: float, out) -> None:
             out.write(f"  fitted c_p (truth 0): max |c_p| {cp:.3g} N·m/rad\n")
     else:
         out.write(summarize(df).to_string(float_format=lambda v: f"{v:.3g}") + "\n")
+        out.write(chi2_line(fits) + "\n")
     for msg in sorted(set(fits.loc[fits["raised"], "error"]))[:3]:
         out.write(f"  raised: {msg[:200]}\n")
     for msg in sorted(set(fits.loc[~fits["ok"] & ~fits["raised"], "reasons"]))[:3]:

@@ -225,9 +225,12 @@ class LackOfFit:
     """The χ² test of the residuals against the estimator's noise covariance (noise "known").
 
     T = Σ_p e_pᴴ C_p⁻¹ e_p over the points p of every log (e_p the residual of the
-    log's channels at p, C_p the covariance of its FRF estimate there). For a model
-    that holds, T is a sum of χ²-like terms: mean Σ k_p ν/(ν − k_p) (k_p channels,
-    a covariance estimated on ν degrees of freedom) less half the free parameters,
+    log's channels at p, C_p the covariance of its FRF estimate there), at its minimum
+    over the parameters (the fit's own cost, the summed NRMSE by default, is not T: its
+    estimate can lie far above T's minimum where the noise varies by decades across the
+    band; ``at_estimate`` keeps T there). For a model that holds, T is a sum of
+    χ²-like terms: mean Σ k_p ν/(ν − k_p) (k_p channels, a covariance estimated on ν
+    degrees of freedom) less what the minimum takes, about half the free parameters,
     variance Σ_{p,p'} k |ρ_pp'|² (ρ the correlation of neighbouring estimates that
     share lines). ``z`` is T standardized, ``p_value`` its upper tail (normal: the
     points number in the hundreds), ``dispersion`` T over its mean.
@@ -244,6 +247,9 @@ class LackOfFit:
     std: float
     points: int
     alpha: float = 0.01
+    #: T at the fit's own estimate (None: not recorded); ``statistic`` is T at its minimum
+    #: over the parameters, which the test reads: the fit's cost need not be the χ²
+    at_estimate: float | None = None
 
     @property
     def z(self) -> float:
@@ -271,7 +277,8 @@ class LackOfFit:
     def as_dict(self) -> dict[str, Any]:
         return {"statistic": self.statistic, "expected": self.expected, "std": self.std,
                 "points": self.points, "z": self.z, "p_value": self.p_value,
-                "passed": self.passed, "dispersion": self.dispersion, "alpha": self.alpha}
+                "passed": self.passed, "dispersion": self.dispersion, "alpha": self.alpha,
+                "at_estimate": self.at_estimate}
 
 
 @dataclass(frozen=True)

@@ -942,34 +942,165 @@ def _whitened_sum(E: np.ndarray, C: np.ndarray, have: np.ndarray, stat: float) -
     return stat
 
 
+#: Gauss–Newton steps of the χ² statistic's own minimum (:func:`_chi2_minimum`), and the
+#: decrease, relative to the statistic, below which it is taken as reached.
+_CHI2_STEPS = 8
+_CHI2_RTOL = 1e-10
+
+
 def _lack_of_fit(problem: _Problem, x: np.ndarray) -> LackOfFit | None:
-    """The χ² test of the residuals against the noise model (:class:`LackOfFit`)."""
+    """The χ² test of the residuals against the noise model (:class:`LackOfFit`).
+
+    The statistic is T at its own minimum over the parameters near ``x``
+    (:func:`_chi2_minimum`), not at the fit's estimate: the default cost (the summed
+    NRMSE, section II-B) is not the χ², and on the indirect route, whose noise varies by
+    decades across the band, its estimate lies where T is hundreds above its minimum
+    (measured on the foreign rig's FFb logs: T(θ̂) − min T 90–950, the χ² sd 165; 12 of
+    24 seeds of a right model failed at 0.01). At the minimum T has the mean
+    Σ_p k_p ν/(ν − k_p) − tr(H⁻¹ Cov g) (the second term n_θ/2 for independent points;
+    g, H the gradient and Gauss–Newton Hessian of T/2, Cov g under the noise model, with
+    the overlaps of neighbouring estimates) whatever the cost that found ``x``
+    (Pintelon & Schoukens 2012, §7.2, §19.6, for the cost's χ² distribution).
+    """
     if not any(n is not None for n in problem.noises):
         return None
-    preds = problem.predict(x[None, :])
-    stat = mean = var = 0.0
+    x_min, at_estimate, stat, dof_used = _chi2_minimum(problem, x)
+    mean = var = 0.0
     points = 0
-    for log, noise in enumerate(problem.noises):
+    for noise, E in zip(problem.noises, _chi2_residuals(problem, problem.predict(x_min[None, :])),
+                        strict=True):
         if noise is None:
             continue
-        E = np.full((len(noise.channels), noise.freq_hz.size), np.nan, dtype=complex)
-        for i, pos, row in _noise_points(problem, log):
-            E[row, pos] = preds[i][0] - problem.blocks[i].H
-        have = np.isfinite(E)
-        k = have.sum(axis=0)
-        stat = _whitened_sum(E, _noise_covariance(noise), have, stat)
-        nu = np.asarray(noise.dof, dtype=float)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            infl = np.where(np.isfinite(nu) & (nu > k + 1), nu / (nu - k), 1.0)
-        mean += float(np.sum(k * infl))
-        var += float(np.sum(k))
+        k = np.isfinite(E).sum(axis=0)
+        m, v = _chi2_point_moments(k, np.asarray(noise.dof, dtype=float))
+        mean += float(np.sum(m))
+        var += float(np.sum(v))
         for lag in range(1, noise.influence.shape[1] + 1):
             rho2 = _shared_correlation(noise, lag)
             if rho2.size:
                 var += 2.0 * float(np.sum(np.minimum(k[:-lag], k[lag:]) * rho2))
         points += int(np.count_nonzero(k))
-    mean -= 0.5 * len(problem.free)
-    return LackOfFit(stat, max(mean, 1e-300), math.sqrt(max(var, 1e-300)), points)
+    mean -= dof_used
+    return LackOfFit(stat, max(mean, 1e-300), math.sqrt(max(var, 1e-300)), points,
+                     at_estimate=at_estimate)
+
+
+def _chi2_point_moments(k: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and variance of e_pᴴ Ĉ_p⁻¹ e_p for k_p channels, Ĉ_p estimated on ν_p dof.
+
+    e ~ CN(0, C) and ν Ĉ complex Wishart (ν, C), independent: T (ν − k + 1)/(k ν) is
+    F(2k, 2(ν − k + 1)) (Hotelling's T², complex form), so E T = k ν/(ν − k) and
+    Var T = k ν³/((ν − k)² (ν − k − 1)); k and k for a known covariance (ν = inf) and
+    where ν ≤ k + 1 (no finite moments: the known-covariance ones, as before). A periodic
+    estimate's 7 dof over 3 channels: variance 21.4, not 3 (the χ² spread 2.7 times its
+    value; measured on the foreign rig's multisine logs: sd of z 3.3 over 24 seeds).
+
+    Examples
+    --------
+    >>> m, v = _chi2_point_moments(np.array([3, 3, 2]), np.array([7.0, np.inf, 75.0]))
+    >>> np.round(m, 4).tolist(), np.round(v, 4).tolist()
+    ([5.25, 3.0, 2.0548], [21.4375, 3.0, 2.1991])
+    """
+    k = np.asarray(k, dtype=float)
+    finite = np.isfinite(nu) & (nu > k + 1)
+    n = np.where(finite, nu, k + 2.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mean = np.where(finite, k * n / (n - k), k)
+        var = np.where(finite, k * n**3 / ((n - k) ** 2 * (n - k - 1)), k)
+    return mean, var
+
+
+def _chi2_residuals(problem: _Problem, preds: list[np.ndarray], row: int = 0
+                    ) -> list[np.ndarray | None]:
+    """Per log, the residuals (model − measured) of its noise model's channels at its points
+    (NaN where a channel has no point), from row ``row`` of the batch ``preds``; None for a
+    log without a noise model."""
+    out: list[np.ndarray | None] = []
+    for log, noise in enumerate(problem.noises):
+        if noise is None:
+            out.append(None)
+            continue
+        E = np.full((len(noise.channels), noise.freq_hz.size), np.nan, dtype=complex)
+        for i, pos, r in _noise_points(problem, log):
+            E[r, pos] = preds[i][row] - problem.blocks[i].H
+        out.append(E)
+    return out
+
+
+def _chi2_at(problem: _Problem, x: np.ndarray) -> float:
+    """T(x) = Σ_p e_pᴴ C_p⁻¹ e_p over every log with a noise model."""
+    stat = 0.0
+    for noise, E in zip(problem.noises, _chi2_residuals(problem, problem.predict(x[None, :])),
+                        strict=True):
+        if noise is not None:
+            stat = _whitened_sum(E, _noise_covariance(noise), np.isfinite(E), stat)
+    return stat
+
+
+def _chi2_normal(problem: _Problem, x: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """The gradient g = Re Σ_p J_pᴴ C_p⁻¹ e_p and Hessian H = Re Σ_p J_pᴴ C_p⁻¹ J_p of T/2 at
+    ``x`` (J: central differences in log-parameters), and per block the derivatives of the
+    weighted errors that make the score Σ W Re conj(d)·e of :func:`_known_score_cov` this g."""
+    p = x.size
+    X = np.concatenate([x[None, :], x + _LOG_STEP * np.eye(p), x - _LOG_STEP * np.eye(p)])
+    preds = problem.predict(X, "shared")
+    g, H = np.zeros(p), np.zeros((p, p))
+    d: list[np.ndarray] = [np.zeros((p, b.H.size), dtype=complex) for b in problem.blocks]
+    R = [_chi2_residuals(problem, preds, row) for row in range(2 * p + 1)]
+    for log, noise in enumerate(problem.noises):
+        if noise is None:
+            continue
+        E = R[0][log]
+        J = np.stack([(R[1 + i][log] - R[1 + p + i][log]) / (2 * _LOG_STEP) for i in range(p)])
+        C = _noise_covariance(noise)
+        D = np.zeros_like(J)  # C_p⁻¹ J_p per point
+        for rows, pts in _point_patterns(np.isfinite(E)):
+            A = np.moveaxis(C[np.ix_(rows, rows, pts)], 2, 0)  # (n_pts, r, r)
+            Jp = np.moveaxis(J[:, rows][:, :, pts], 2, 0)  # (n_pts, p, r)
+            try:
+                Dp = np.linalg.solve(A, np.swapaxes(Jp, 1, 2))  # (n_pts, r, p)
+            except np.linalg.LinAlgError:
+                Dp = np.linalg.pinv(A) @ np.swapaxes(Jp, 1, 2)
+            D[np.ix_(np.arange(p), rows, pts)] = np.moveaxis(Dp, 0, 2).transpose(1, 0, 2)
+        have = np.isfinite(E)
+        Dz, Ez, Jz = (np.where(have, a, 0.0) for a in (D, E, J))
+        g += np.real(np.einsum("ncp,cp->n", np.conj(Dz), Ez))
+        H += np.real(np.einsum("ncp,mcp->nm", np.conj(Dz), Jz))
+        for i, pos, r in _noise_points(problem, log):
+            w = problem.blocks[i].w
+            d[i] = np.divide(D[:, r, pos], w[None, :], out=np.zeros((p, pos.size), complex),
+                             where=w[None, :] > 0)
+    return g, 0.5 * (H + H.T), d
+
+
+def _chi2_minimum(problem: _Problem, x: np.ndarray
+                  ) -> tuple[np.ndarray, float, float, float]:
+    """The χ² statistic's minimum near ``x`` by Gauss–Newton within the bounds.
+
+    Returns the parameters there, T at ``x``, T at the minimum, and E[gᵀH⁻¹g] there, the
+    decrease the minimum takes from a right model's T on average: tr(H⁻¹ Cov g), with
+    Cov g under the noise model (:func:`_known_score_cov`; n_θ/2 for independent points).
+    """
+    at_estimate = stat = _chi2_at(problem, x)
+    xk = np.array(x, dtype=float)
+    for step in range(_CHI2_STEPS + 1):
+        g, H, d = _chi2_normal(problem, xk)
+        scale = np.sqrt(np.maximum(np.diag(H), 1e-300))
+        Hinv = np.linalg.pinv(H / np.outer(scale, scale), rcond=1e-12) / np.outer(scale, scale)
+        delta = -Hinv @ g
+        if step == _CHI2_STEPS or float(g @ Hinv @ g) <= _CHI2_RTOL * max(stat, 1.0):
+            break
+        for t in (1.0, 0.5, 0.25, 0.125):
+            trial = np.clip(xk + t * delta, problem.lb, problem.ub)
+            value = _chi2_at(problem, trial)
+            if value < stat:
+                xk, stat = trial, value
+                break
+        else:
+            break
+    B = _known_score_cov(problem, d, [1.0] * len(problem.blocks))
+    return xk, at_estimate, stat, float(np.trace(Hinv @ B))
 
 
 def _sandwich(A: np.ndarray, B: np.ndarray, held: np.ndarray) -> np.ndarray | None:
