@@ -959,12 +959,13 @@ def _lack_of_fit(problem: _Problem, x: np.ndarray) -> LackOfFit | None:
     24 seeds of a right model failed at 0.01). At the minimum T has the mean
     Σ_p k_p ν/(ν − k_p) − tr(H⁻¹ Cov g) (the second term n_θ/2 for independent points;
     g, H the gradient and Gauss–Newton Hessian of T/2, Cov g under the noise model, with
-    the overlaps of neighbouring estimates) whatever the cost that found ``x``
-    (Pintelon & Schoukens 2012, §7.2, §19.6, for the cost's χ² distribution).
+    the overlaps of neighbouring estimates) whatever the cost that found ``x`` (the
+    weighted least-squares cost at its minimum, Pintelon & Schoukens 2012; the fit's own
+    section II-B cost decides the estimate, this test only whether any θ fits the noise).
     """
     if not any(n is not None for n in problem.noises):
         return None
-    x_min, at_estimate, stat, dof_used = _chi2_minimum(problem, x)
+    x_min, at_estimate, stat, taken = _chi2_minimum(problem, x)
     mean = var = 0.0
     points = 0
     for noise, E in zip(problem.noises, _chi2_residuals(problem, problem.predict(x_min[None, :])),
@@ -980,7 +981,7 @@ def _lack_of_fit(problem: _Problem, x: np.ndarray) -> LackOfFit | None:
             if rho2.size:
                 var += 2.0 * float(np.sum(np.minimum(k[:-lag], k[lag:]) * rho2))
         points += int(np.count_nonzero(k))
-    mean -= dof_used
+    mean -= taken
     return LackOfFit(stat, max(mean, 1e-300), math.sqrt(max(var, 1e-300)), points,
                      at_estimate=at_estimate)
 
