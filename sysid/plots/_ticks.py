@@ -97,11 +97,12 @@ class MinorMarks(Artist):
     A log frequency axis of two decades has about twenty minor ticks and none of them
     carries a label; matplotlib builds a Tick for each (two marks, two labels, a grid
     line: five artists with their properties), and that was a fifth of the time a fit
-    figure took to draw (0.50 → 0.39 s of CPU for the EPAS fit figure). This artist draws the same marks and grid lines, with the
-    properties of the axis's own minor tick, as one marker line and one grid line per
-    axis, and the axis's minor locator (an :class:`InViewLocator` with ``marks_draw``) returns
-    no location while it stands in. Where a minor tick would carry a label (an axis of
-    less than about a decade), the axis draws its ticks itself.
+    figure took to draw (0.50 → 0.39 s of CPU for the EPAS fit figure). This artist
+    draws the same marks and grid lines, with the properties of the axis's own minor
+    tick, as one marker line and one grid line per axis, and the axis's minor locator
+    (an :class:`InViewLocator` with ``marks_draw``) returns no location while it stands
+    in. Where a minor tick would carry a label (an axis of less than about a decade),
+    the axis draws its ticks itself.
 
     Drawn before the axis (the same z-order, added before it): no minor mark or grid
     line shares a pixel with a major one, so the pixels are those of matplotlib's ticks.
