@@ -295,10 +295,12 @@ def _inverse_cholesky(C: np.ndarray) -> np.ndarray:
 
 
 def _point_patterns(have: np.ndarray):
-    """The sets of channels present at the points (``have`` (n_ch, n_p)): (rows, points)."""
-    k = have.sum(axis=0)
-    for m in {tuple(have[:, p]) for p in np.flatnonzero(k)}:
-        yield np.flatnonzero(m), np.flatnonzero(np.all(have == np.array(m)[:, None], axis=0))
+    """The sets of channels present at the points (``have`` (n_ch, n_p)): (rows, points),
+    each set once, its points in order (a point with no channel in none)."""
+    bits = np.left_shift(1, np.arange(have.shape[0], dtype=np.int64))
+    code = bits @ np.asarray(have, dtype=np.int64)  # each point's set as one integer
+    for c in np.unique(code[code > 0]):
+        yield np.flatnonzero(c & bits), np.flatnonzero(code == c)
 
 
 class _Problem:
@@ -309,6 +311,7 @@ class _Problem:
         self.n_files = n_files
         # each log's FrfNoise (the "known" noise model and the χ² test read them)
         self.noises: list = list(noises) if noises is not None else [None] * n_files
+        self.noise_points: dict[int, list] = {}  # _noise_points, per log
         self.ml = ml  # weighting "ml": the cost is the sum of squared whitened errors
         self.free = model.free_names
         self.free_idx = np.array([model.names.index(n) for n in self.free])
@@ -812,7 +815,10 @@ def _shared_bins(kernel: SweepKernel | None) -> int:
 
 
 def _noise_points(problem: _Problem, log: int):
-    """Per block of one log: (block index, the noise model's point of each block point, row)."""
+    """Per block of one log: (block index, the noise model's point of each block point, row);
+    found once per problem (the χ² minimum asks for them at every step)."""
+    if log in problem.noise_points:
+        return problem.noise_points[log]
     noise = problem.noises[log]
     out = []
     for i, b in enumerate(problem.blocks):
@@ -822,7 +828,18 @@ def _noise_points(problem: _Problem, log: int):
             raise FitError(f"{b.channel}: not a channel of the data's noise model "
                            f"{noise.channels}")
         out.append((i, noise.positions(b.freq_hz), noise.channels.index(b.channel)))
+    problem.noise_points[log] = out
     return out
+
+
+def _add_at(a: np.ndarray, at: np.ndarray, values: np.ndarray) -> None:
+    """``a[..., at] += values``, also where ``at`` repeats an index (``np.add.at``); with
+    distinct indices the plain indexed sum, which adds the same numbers (and is 3-5 times
+    faster)."""
+    if at.size < 2 or np.all(np.diff(at) > 0):
+        a[..., at] += values
+    else:
+        np.add.at(a, (Ellipsis, at), values)
 
 
 def _known_score_cov(problem: _Problem, dE: list[np.ndarray], weights: list[float]
@@ -850,8 +867,7 @@ def _known_score_cov(problem: _Problem, dE: list[np.ndarray], weights: list[floa
         for i, pos, row in _noise_points(problem, log):
             b = problem.blocks[i]
             coef = weights[i] * b.w[None, :] * np.conj(dE[i])  # (p, n_b)
-            np.add.at(G, (slice(None), slice(None), pos),
-                      coef[:, None, :] * noise.mixing[pos, row, :].T[None])
+            _add_at(G, pos, coef[:, None, :] * noise.mixing[pos, row, :].T[None])
         W = noise.influence.shape[1]
         lo = int(noise.first_line.min())
         n_lines = int(noise.first_line.max()) + W - lo
@@ -859,7 +875,7 @@ def _known_score_cov(problem: _Problem, dE: list[np.ndarray], weights: list[floa
         S = np.zeros((n_src, n_src, n_lines), dtype=complex)
         for j in range(W):
             at = noise.first_line - lo + j
-            np.add.at(h, (slice(None), slice(None), at), G * noise.influence[None, None, :, j])
+            _add_at(h, at, G * noise.influence[None, None, :, j])
             S[..., at] = noise.source_cov  # a line's Σ_V: that of a window holding it
         if noise.line_cov is not None:
             S = noise.line_cov[..., lo - noise.line_first: lo - noise.line_first + n_lines]
@@ -937,8 +953,8 @@ def _whitened_sum(E: np.ndarray, C: np.ndarray, have: np.ndarray, stat: float) -
         for j, p in enumerate(pts):
             terms[p] = float(np.real(np.conj(e[j]) @ x[j]))
             ok[p] = True
-    for p in np.flatnonzero(ok):
-        stat += float(terms[p])
+    for t in terms[ok].tolist():  # one by one, in the points' order
+        stat += t
     return stat
 
 
