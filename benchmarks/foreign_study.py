@@ -13,6 +13,7 @@ pooled, rms z, mean z, the largest relative error; then a noise-free run of the 
     python benchmarks/foreign_study.py --seeds 24 --noise 1.0 --workers 2    # every kind
     python benchmarks/foreign_study.py --kinds sweep_stopped,ffb_indirect --seeds 8 --via cli
     python benchmarks/foreign_study.py --seeds 4 --noise-free-seeds 2
+    python benchmarks/foreign_study.py --seeds 24 --weighting ml --noise-free-seeds 4
 
 :func:`run_study` returns the per-seed, per-parameter table (a DataFrame) for tests.
 """
@@ -43,12 +44,14 @@ if _ROOT not in sys.path:
 from tests.foreign.simulator import KINDS, simulate, write_log  # noqa: E402
 
 PARAMETERS = ("b_s", "J_s", "c_tb", "k_tb", "b_p", "J_p")
+#: The costs the study can fit with (``sysid fit --weighting``).
+WEIGHTINGS = ("nrmse", "ml")
 
 
-def _flags(log, files, band=None) -> list[str]:
+def _flags(log, files, band=None, weighting="nrmse") -> list[str]:
     """The ``sysid fit`` flags a user needs for this log (no metadata in a CSV)."""
     flags = ["--signals", str(files.signals), "--system", log.system,
-             "--i-mot", repr(log.truth.i_mot)]
+             "--i-mot", repr(log.truth.i_mot), "--weighting", weighting]
     if files.gains is not None:
         flags += ["--gains", str(files.gains)]
     if band is not None:
@@ -56,7 +59,7 @@ def _flags(log, files, band=None) -> list[str]:
     return flags
 
 
-def _fit_api(log, files, band=None) -> tuple:
+def _fit_api(log, files, band=None, weighting="nrmse") -> tuple:
     import sysid
 
     rec = sysid.load(files.csv, signals=str(files.signals))
@@ -65,18 +68,19 @@ def _fit_api(log, files, band=None) -> tuple:
         controller = sysid.controllers.from_spec(tomllib.loads(files.gains.read_text()))
     data = sysid.estimate(rec, system=log.system, i_mot=log.truth.i_mot,
                           controller=controller, closed_loop=controller is not None, band=band)
-    r = sysid.fit(data)
+    r = sysid.fit(data, weighting=None if weighting == "nrmse" else weighting)
     est = {n: (float(r.values[n]), float(r.stderr[n]) if r.stderr.get(n) is not None
                else math.nan) for n in (*PARAMETERS, "c_p") if n in r.values}
     return est, bool(r.ok), "; ".join(r.reasons)
 
 
-def _fit_cli(log, files, out_dir: Path, band=None) -> tuple:
+def _fit_cli(log, files, out_dir: Path, band=None, weighting="nrmse") -> tuple:
     from sysid.cli import main
 
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(io.StringIO()):
-        rc = main(["fit", str(files.csv), *_flags(log, files, band), "-o", str(out_dir), "--json"])
+        rc = main(["fit", str(files.csv), *_flags(log, files, band, weighting),
+                   "-o", str(out_dir), "--json"])
     if rc:
         raise RuntimeError(f"sysid fit exited with {rc}")
     d = json.loads(buf.getvalue())
@@ -86,9 +90,12 @@ def _fit_cli(log, files, out_dir: Path, band=None) -> tuple:
     return est, bool(d["ok"]), "; ".join(d["reasons"])
 
 
-def trial(kind: str, seed: int, noise_scale: float, via: str = "api", band=None
-          ) -> list[dict]:
+def trial(kind: str, seed: int, noise_scale: float, via: str = "api", band=None,
+          weighting: str = "nrmse") -> list[dict]:
     """One seed of one kind: a row per parameter (a failed fit: rows with its message).
+
+    ``weighting``: the fit's cost, "nrmse" (the paper's summed NRMSE, the default) or
+    "ml" (weighted by the inverse of the estimator's noise covariance; ``--weighting``).
 
     The rig has no rack (M_d = 0): where the model fits a rack stiffness c_p, it gets a
     row too, truth 0 (its relative error undefined).
@@ -97,13 +104,14 @@ def trial(kind: str, seed: int, noise_scale: float, via: str = "api", band=None
 
     t0 = time.process_time()
     log = simulate(kind, seed, noise_scale)
-    base = {"kind": kind, "seed": seed, "noise_scale": noise_scale, "redraws": log.redraws}
+    base = {"kind": kind, "seed": seed, "noise_scale": noise_scale, "weighting": weighting,
+            "redraws": log.redraws}
     truth = log.truth.parameters()
     with tempfile.TemporaryDirectory() as d, threadpool_limits(1):
         files = write_log(log, d)
         try:
-            est, ok, reasons = (_fit_api(log, files, band) if via == "api"
-                                else _fit_cli(log, files, Path(d) / "out", band))
+            est, ok, reasons = (_fit_api(log, files, band, weighting) if via == "api"
+                                else _fit_cli(log, files, Path(d) / "out", band, weighting))
             error = ""
         except Exception as exc:  # a fit that raises is a row of the table, not the end
             est, ok, reasons, error = {}, False, "", f"{type(exc).__name__}: {exc}"
@@ -125,9 +133,11 @@ def _trial_args(args: tuple) -> list[dict]:
 
 
 def run_study(kind: str, seeds, noise_scale: float = 1.0, *, first_seed: int = 0,
-              workers: int = 1, via: str = "api", band: tuple[float, float] | None = None
-              ) -> pd.DataFrame:
+              workers: int = 1, via: str = "api", band: tuple[float, float] | None = None,
+              weighting: str = "nrmse") -> pd.DataFrame:
     """Per seed and parameter: truth, estimate, stderr, z, relative error, ok, messages.
+
+    ``weighting``: "nrmse" (default) or "ml", passed to the fit (``--weighting``).
 
     ``band``: the fit band in Hz (``sysid.estimate(band=)``, ``--band``); default the one the
     pipeline detects.
@@ -140,7 +150,9 @@ def run_study(kind: str, seeds, noise_scale: float = 1.0, *, first_seed: int = 0
         raise ValueError(f"kind: expected one of {tuple(KINDS)}, got {kind!r}")
     seed_list = list(range(first_seed, first_seed + seeds)) if isinstance(seeds, int) \
         else list(seeds)
-    jobs = [(kind, s, noise_scale, via, band) for s in seed_list]
+    if weighting not in WEIGHTINGS:
+        raise ValueError(f"weighting: expected one of {WEIGHTINGS}, got {weighting!r}")
+    jobs = [(kind, s, noise_scale, via, band, weighting) for s in seed_list]
     if workers > 1:
         with ProcessPoolExecutor(workers) as pool:
             rows = [r for rs in pool.map(_trial_args, jobs) for r in rs]
@@ -176,7 +188,8 @@ def _report(kind: str, df: pd.DataFrame, noise_scale: float, out) -> None:
     fits = df.drop_duplicates("seed")
     ok = float(fits["ok"].mean())
     raised = int(fits["raised"].sum())
-    out.write(f"\n{kind}: noise x{noise_scale:g}, {len(fits)} seeds, fits ok {ok:.2f}, "
+    out.write(f"\n{kind}: noise x{noise_scale:g}, weighting {fits['weighting'].iloc[0]}, "
+              f"{len(fits)} seeds, fits ok {ok:.2f}, "
               f"raised {raised}, FFb redraws {int(fits['redraws'].sum())}, "
               f"CPU {fits['cpu_s'].sum():.0f} s\n")
     if noise_scale == 0.0:
@@ -206,6 +219,8 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--via", choices=("api", "cli"), default="api")
     ap.add_argument("--band", metavar="F0,F1", help="fit band, Hz (default: detected)")
+    ap.add_argument("--weighting", choices=WEIGHTINGS, default="nrmse",
+                    help="the fit's cost: the summed NRMSE, or ml (inverse noise covariance)")
     ap.add_argument("--csv", help="write the per-seed table here")
     args = ap.parse_args(argv)
     kinds = [k for k in args.kinds.split(",") if k]
@@ -220,7 +235,7 @@ def main(argv=None) -> int:
                           and tables[-1]["kind"].iloc[0] == kind):
                 continue
             df = run_study(kind, n, scale, first_seed=args.first_seed, workers=args.workers,
-                           via=args.via, band=band)
+                           via=args.via, band=band, weighting=args.weighting)
             _report(kind, df, scale, sys.stdout)
             sys.stdout.flush()
             tables.append(df)

@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
+import scipy.special
 from scipy.optimize import least_squares
 
 from sysid.blas import one_blas_thread
@@ -184,7 +185,8 @@ class _Whitening:
 
     At point p the estimate's channels c (those of the log's blocks that keep p) have the
     covariance C_p = Cov(Ĝ_p) of the estimator's noise model
-    (:meth:`~sysid.identification.data.FrfNoise.covariance`; M_p Σ_V M_pᴴ·Σ_j |a_p(j)|²);
+    (:meth:`~sysid.identification.data.FrfNoise.covariance`; M_p Σ_V M_pᴴ·Σ_j |a_p(j)|²;
+    pooled with its neighbours' where it has few dof, :func:`_weighting_covariance`);
     the blocks' errors are already weighted by w = 1/σ (σ² = diag C_p, floored), so what
     is left is their correlation R_p = C_p/(σ σᵀ) = L_p L_pᴴ (Cholesky). The whitened
     error is L_p⁻¹ (w·e)_p, and Σ_p |L_p⁻¹ (w·e)_p|² = Σ_p e_pᴴ C_p⁻¹ e_p (where neither
@@ -210,7 +212,7 @@ class _Whitening:
         w = np.zeros((n_ch, used.size))
         for i, at, row in zip(self.idx, self.at, self.rows, strict=True):
             w[row, at] = blocks[i].w
-        C = _noise_covariance(noise)[:, :, used]
+        C = _weighting_covariance(noise)[:, :, used]
         T = np.broadcast_to(np.eye(n_ch, dtype=complex), (used.size, n_ch, n_ch)).copy()
         for rows, pts in _point_patterns(w > 0):
             if rows.size > 1:
@@ -591,12 +593,15 @@ def _variance_shape(cd, H: np.ndarray, noise: str = "auto") -> np.ndarray | None
 
 
 def _noise_variance(d: FitData, channel: str, c: Any) -> np.ndarray | None:
-    """Var(Ĝ) of a channel's points from the data's noise model (None: it has none)."""
+    """Var(Ĝ) of a channel's points that the "ml" weighting takes (None: no noise model).
+
+    The noise model's, pooled over neighbouring points where it has few degrees of
+    freedom (:func:`_weighting_covariance`).
+    """
     if d.noise is None or channel not in d.noise.channels:
         return None
-    at = d.noise.at(c.freq_hz)
-    i = at.channels.index(channel)
-    return np.real(at.covariance()[i, i])
+    i = d.noise.channels.index(channel)
+    return np.real(_weighting_covariance(d.noise)[i, i, d.noise.positions(c.freq_hz)])
 
 
 def _blocks(model, datasets, channels, band, weighting, min_coherence, min_points,
@@ -910,6 +915,88 @@ def _noise_covariance(noise: Any) -> np.ndarray:
     if "cov" not in parts:
         parts["cov"] = read_only(noise.covariance())
     return parts["cov"]
+
+
+#: Degrees of freedom a point's noise covariance needs before the "ml" weighting takes it
+#: alone (:func:`_weighting_covariance`); fewer, and its neighbours' are pooled in. With ν
+#: dof a sample variance is off by √(1/ν) (16 % at 40), and the inverse of a k×k sample
+#: covariance is E[Ĉ⁻¹] = C⁻¹·ν/(ν − k) (Wishart; 1.08 at 40 for three channels). The
+#: local polynomial noise models have 45-78 and are left alone; a periodic estimate over
+#: 7 periods has 6: weighted by those alone, the whitening took spurious correlations of
+#: |ρ| ≈ 0.35 between independent sensors for real (measured on the foreign rig's odd
+#: multisines, 24 seeds: rms z 1.85, coverage 0.77, b_s's spread 2.6x the NRMSE fit's).
+ML_POOLED_DOF = 40.0
+
+
+def _pooled_window(nu: np.ndarray, p: int, want: float) -> slice:
+    """The fewest points around p (alternately right, left) whose dof sum to ``want``.
+
+    Examples
+    --------
+    >>> _pooled_window(np.full(9, 6.0), 4, 20.0), _pooled_window(np.full(9, 6.0), 0, 20.0)
+    (slice(3, 7, None), slice(0, 4, None))
+    """
+    lo = hi = p
+    total = float(nu[p])
+    while total < want and (lo > 0 or hi < nu.size - 1):
+        if hi < nu.size - 1 and (hi - p <= p - lo or lo == 0):
+            hi += 1
+            total += float(nu[hi])
+        else:
+            lo -= 1
+            total += float(nu[lo])
+    return slice(lo, hi + 1)
+
+
+def _weighting_covariance(noise: Any) -> np.ndarray:
+    """The covariance the "ml" weighting whitens by: the noise model's, pooled where thin.
+
+    A point whose covariance has fewer than :data:`ML_POOLED_DOF` dof takes its
+    neighbours' on the noise model's grid (the fewest that sum to that many): their
+    correlation across the channels averaged, weighted by dof (the sensors' noise, whose
+    direction changes smoothly in frequency), and each channel's log-variance, less its
+    sample bias E[log(σ̂²/σ²)] = ψ(ν) − log ν, fitted by a dof-weighted line in log f
+    and read at the point (a spectrum smooth in frequency, its slope kept: a stepped
+    sine's variance falls as its steps hold more periods). A weight from the point's own
+    few-dof noise sample would weigh it by its own noise (the sample maximum-likelihood
+    estimator's loss, Pintelon & Schoukens 2012, §10.3) and the covariance that takes it
+    as known would be too small. The standard errors keep the noise model itself: the
+    sandwich of the cost with it (``noise="known"``) is right for any fixed weighting.
+    Computed once per noise model.
+    """
+    parts = _noise_parts(noise)
+    if "ml_cov" in parts:
+        return parts["ml_cov"]
+    C = _noise_covariance(noise)
+    nu = np.asarray(noise.dof, dtype=float)
+    thin = np.flatnonzero(np.isfinite(nu) & (nu < ML_POOLED_DOF))
+    if thin.size == 0:
+        parts["ml_cov"] = C
+        return C
+    var = np.real(np.diagonal(C, axis1=0, axis2=1)).T  # (k, n_p)
+    good = np.all(np.isfinite(var) & (var > 0), axis=0) & np.all(np.isfinite(C), axis=(0, 1))
+    d = np.sqrt(np.where(good, var, 1.0))
+    R = C / (d[:, None, :] * d[None, :, :])
+    w = np.where(good & ~np.isnan(nu), np.minimum(np.nan_to_num(nu, posinf=1e6), 1e6), 0.0)
+    logf = np.log(np.maximum(np.asarray(noise.freq_hz, dtype=float), 1e-300))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        logv = np.log(np.where(good, var, 1.0)) - np.where(
+            good, scipy.special.digamma(np.maximum(w, 1.0)) - np.log(np.maximum(w, 1.0)), 0.0)
+    out = np.array(C)
+    for p in thin:
+        if not good[p]:
+            continue
+        q = _pooled_window(np.where(good, nu, 0.0), int(p), ML_POOLED_DOF)
+        wq = w[q]
+        Rp = np.einsum("ijq,q->ij", R[:, :, q], wq) / wq.sum()
+        x = logf[q] - logf[p]
+        X = np.column_stack([wq, wq * x])
+        coef = np.linalg.lstsq(X.T @ np.column_stack([np.ones_like(x), x]), X.T @ logv[:, q].T,
+                               rcond=None)[0]
+        dp = np.exp(0.5 * coef[0])  # the line at x = 0, per channel
+        out[:, :, p] = Rp * dp[:, None] * dp[None, :]
+    parts["ml_cov"] = read_only(out)
+    return parts["ml_cov"]
 
 
 def _whitened_sum(E: np.ndarray, C: np.ndarray, have: np.ndarray, stat: float) -> float:
@@ -1710,7 +1797,10 @@ def fit(
     (``noise="known"``, the sandwich over the lines) takes in: with a right noise model
     it is the inverse Fisher information, 2 Re Σ_p J_pᴴ C_p⁻¹ J_p, inverted, but for
     that correlation. The χ² lack-of-fit statistic is then the cost itself (summed over
-    the logs) where no correlation is floored.
+    the logs) where no correlation is floored. A noise model estimated with few degrees
+    of freedom at a point (below ``ML_POOLED_DOF``, 40: a periodic estimate over 7
+    periods has 6) weighs that point by its neighbours' pooled with it, not by its own
+    noise sample; the standard errors stay the sandwich with the noise model itself.
 
     Parameters
     ----------
