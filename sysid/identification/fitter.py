@@ -925,7 +925,12 @@ def _noise_covariance(noise: Any) -> np.ndarray:
 #: 7 periods has 6: weighted by those alone, the whitening took spurious correlations of
 #: |ρ| ≈ 0.35 between independent sensors for real (measured on the foreign rig's odd
 #: multisines, 24 seeds: rms z 1.85, coverage 0.77, b_s's spread 2.6x the NRMSE fit's).
-ML_POOLED_DOF = 40.0
+ML_THIN_DOF = 40.0
+#: The dof a thin point's weighting covariance is pooled up to: its own sample is then a
+#: twentieth of its weight, a correlation across channels resolved to about ±0.09. The
+#: foreign rig's multisines (24 seeds): pooled to 40, rms z 1.12, coverage 0.91, b_s's
+#: spread 1.16x the NRMSE fit's; to 120, 1.04, 0.965, 1.05x.
+ML_POOLED_DOF = 120.0
 
 
 def _pooled_window(nu: np.ndarray, p: int, want: float) -> slice:
@@ -951,8 +956,9 @@ def _pooled_window(nu: np.ndarray, p: int, want: float) -> slice:
 def _weighting_covariance(noise: Any) -> np.ndarray:
     """The covariance the "ml" weighting whitens by: the noise model's, pooled where thin.
 
-    A point whose covariance has fewer than :data:`ML_POOLED_DOF` dof takes its
-    neighbours' on the noise model's grid (the fewest that sum to that many): their
+    A point whose covariance has fewer than :data:`ML_THIN_DOF` dof takes its
+    neighbours' on the noise model's grid (the fewest that sum to :data:`ML_POOLED_DOF`
+    with it): their
     correlation across the channels averaged, weighted by dof (the sensors' noise, whose
     direction changes smoothly in frequency), and each channel's log-variance, less its
     sample bias E[log(σ̂²/σ²)] = ψ(ν) − log ν, fitted by a dof-weighted line in log f
@@ -969,7 +975,7 @@ def _weighting_covariance(noise: Any) -> np.ndarray:
         return parts["ml_cov"]
     C = _noise_covariance(noise)
     nu = np.asarray(noise.dof, dtype=float)
-    thin = np.flatnonzero(np.isfinite(nu) & (nu < ML_POOLED_DOF))
+    thin = np.flatnonzero(np.isfinite(nu) & (nu < ML_THIN_DOF))
     if thin.size == 0:
         parts["ml_cov"] = C
         return C
@@ -1798,9 +1804,9 @@ def fit(
     it is the inverse Fisher information, 2 Re Σ_p J_pᴴ C_p⁻¹ J_p, inverted, but for
     that correlation. The χ² lack-of-fit statistic is then the cost itself (summed over
     the logs) where no correlation is floored. A noise model estimated with few degrees
-    of freedom at a point (below ``ML_POOLED_DOF``, 40: a periodic estimate over 7
-    periods has 6) weighs that point by its neighbours' pooled with it, not by its own
-    noise sample; the standard errors stay the sandwich with the noise model itself.
+    of freedom at a point (below 40: a periodic estimate over 7 periods has 6) weighs
+    that point by its neighbours' pooled with it (up to 120 dof), not by its own noise
+    sample; the standard errors stay the sandwich with the noise model itself.
 
     Parameters
     ----------
