@@ -1466,9 +1466,12 @@ def _prepare(data: Any, model: Any, channels: Sequence[str] | None,
         # the record's independent DFT lines) matches the true noise within 0.9-1.2 and
         # covers on 120-s sweeps, but on 60-s sweeps its b_s, b_p errors came out up to 2.2
         # times the HAC's and the z-scores' spread 0.67 over 20 seeds (bars too wide); on a
-        # stepped sine read as a record it fails the χ² test by far. noise="known" asks
-        noise = "known" if carried and all(d.noise.estimator != "sweep" for d in datasets) \
-            else "hac"
+        # stepped sine read as a record it fails the χ² test by far. noise="known" asks.
+        # Weighting "ml" takes it there too: its weights are that noise model's, and the
+        # HAC of its whitened residuals came out too small (foreign rig, one stopped-sweep
+        # plant, 40 noise draws: sd z 1.12-1.33 with the HAC, 1.00-1.14 with it)
+        noise = "known" if carried and (settings.weighting == "ml" or all(
+            d.noise.estimator != "sweep" for d in datasets)) else "hac"
     elif noise == "known" and not carried:
         raise FitError("noise='known': a log carries no noise model of its estimator "
                        "(FitData.noise); use noise='hac'")

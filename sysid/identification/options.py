@@ -68,7 +68,7 @@ class FitSettings:
     noise : {"auto", "known", "hac", "residual", "frf", "constant"}
         Noise model behind the standard errors. "known" ("auto" when every log
         carries one, ``FitData.noise``, and none is the record's response, estimator
-        "sweep"): the estimator's own noise covariance, lines
+        "sweep", or the weighting is "ml"): the estimator's own noise covariance, lines
         shared between neighbouring estimates included; the sandwich of the cost
         with it, tested by a χ² lack-of-fit test and widened by the misfit when that
         fails. "hac" ("auto" otherwise): the

@@ -1,4 +1,4 @@
-"""weighting="ml" on a noise model estimated with few degrees of freedom (a periodic FRF).
+"""weighting="ml" and the noise model behind it: few degrees of freedom, the record's response.
 
 A periodic estimate over P periods has, per line, the sample covariance of its periods
 with ν = P − 1 degrees of freedom. Whitened by that alone, each point is weighted by its
@@ -11,6 +11,9 @@ the covariance of the fit stays the sandwich with the noise model itself, right 
 fixed weighting. The hand value: with the true C, the estimate's covariance is the inverse
 Fisher information F = 2 Re Σ_p J_pᴴ C_p⁻¹ J_p of the log-parameters, J from the
 mass-damper's closed form.
+
+The standard errors of an ML fit are the sandwich with the noise model on every route,
+the record's response ("sweep") included, whose default is otherwise the residuals' HAC.
 """
 
 import math
@@ -75,3 +78,26 @@ def test_ml_bars_cover_with_a_six_dof_sample_noise_model():
     assert np.all(np.abs(np.mean(z**2, axis=0) - 1.0) < 3.5 * math.sqrt(2.0 / n)), z
     assert np.all(np.mean(np.abs(z) <= 1.96, axis=0) >= 0.88)
     np.testing.assert_allclose(x.std(axis=0, ddof=1), _fisher_sd(), rtol=0.2)
+
+
+def test_ml_on_the_records_response_takes_the_noise_model_for_its_bars():
+    """A noise model labelled as the record's response: the default fit keeps the HAC,
+    the ML fit the noise model, whose sandwich for independent points with a known
+    covariance is the inverse Fisher information (by hand)."""
+    rng = np.random.default_rng(4)
+    sig = 0.05 * np.abs(_response(M, B))
+    z = (rng.standard_normal((2, F_HZ.size)) + 1j * rng.standard_normal((2, F_HZ.size)))
+    H = _response(M, B) + sig * z / math.sqrt(2.0)
+    C = np.zeros((2, 2, F_HZ.size), dtype=complex)
+    C[0, 0], C[1, 1] = sig[0] ** 2, sig[1] ** 2
+    noise = FrfNoise.independent(("x", "v"), F_HZ, C, np.inf, "sweep")
+    data = FitData.from_arrays(F_HZ, {"x": H[0], "v": H[1]}).replace(noise=noise)
+    assert fit(data, model=MD, n_random=0).diagnostics.noise_model == "hac"
+    r = fit(data, model=MD, weighting="ml", n_random=0)
+    assert r.diagnostics.noise_model == "known"
+    m, b = r.values["m"], r.values["b"]
+    v = 1.0 / (m * S + b)
+    dv = np.stack([-m * S * v**2, -b * v**2])
+    J = np.stack([dv / S, dv], axis=1)
+    Fi = 2.0 * np.real(np.einsum("apn,pn,bpn->ab", np.conj(J), 1.0 / sig**2, J))
+    np.testing.assert_allclose(r.log_covariance(), np.linalg.inv(Fi), rtol=1e-5, atol=1e-14)
