@@ -103,6 +103,30 @@ at an SNR of 45 dB (1–3 % with na = 1; the LPM's, na = 0, within 1 %) and with
 16 dB; the variance of Ĝ, the estimate's own, agrees with its Monte Carlo variance
 within 2 % at 45 dB and is up to 10 % above it at 16 dB (above under the bias section).
 
+**The band's edges.** A direction of the shared denominator is fitted only where its
+projected signal (the columns −ρ^s Y off A's span, the outputs in units of their noise)
+holds at least :data:`MIN_DENOMINATOR_SNR` times the noise's energy; elsewhere the
+minimum-norm d̂ leaves it at zero (N/D there is the local polynomial model). Where a
+sweep passes a line near the record's start or end, U(k + r) is nearly smooth in r, the
+input's columns nearly those of the transient (the variance inflation rises towards its
+limit), and little of ρ^s Y is left off A's span: there the Gram of the projected
+columns, in noise units, is the noise's own (its eigenvalues 0.9–1.6 where the noise
+alone gives about 1). d̂ is then a ratio of the noise's quadratic forms, whose mean is
+not zero and does not depend on the noise level (the regressors' noise correlates with
+the equation's), so that Ĝ = α·(D̂ Y) gets a bias that does not fall with the noise: in
+standard errors it grows as the noise falls. Measured (the foreign rig's EPAS, a 120-s log
+sweep 0.1–20 Hz stopped at 14 Hz, one plant, 60 noise seeds): with every direction the
+condition number allows fitted, the mean of Ĝ − G grew over the top 0.85 Hz of the
+resolved band (inflation 1.1–2.0) to 0.7 σ_G on θp, 0.35 on ωp and 1.6 on M_tb in its
+top 0.35 Hz at the rig's noise, 1.2, 0.6 and 2.8 at half of it (5–23 Monte Carlo
+standard errors), and nothing below; with this rule, within 0.1 σ_G (about one
+standard error) on every line at both levels, the variance of Ĝ within 5 % of its Monte
+Carlo one, and the same to
+0.01 σ_G with the limit at 3 or 30 (the directions are either far above the noise or at
+it). On that plant the modes are wide against the 0.22-Hz window: 70–80 % of the windows
+fit no direction of D (55 % at a tenth of the noise). A denominator per output
+(``denominator="output"``, and a single output) is fitted as before.
+
 Hand-written because neither scipy nor python-control has a local rational (or any
 local-model) FRF estimator.
 """
@@ -134,6 +158,9 @@ DENOMINATORS = ("common", "output")
 #: The least noise level a shared denominator's fit weights an output by, relative to the
 #: output's RMS across the window (120 dB: below it, an output is taken as noise-free).
 MIN_NOISE_LEVEL = 1e-6
+#: The least projected signal energy, in units of the noise's, of a direction of a shared
+#: denominator that the fit estimates (the module notes, "The band's edges").
+MIN_DENOMINATOR_SNR = 10.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -264,12 +291,14 @@ class _RationalFit:
     parts: tuple | None = None
 
 
-def _rational_fit(B: _Basis, Yw: np.ndarray, n: int, orders: tuple[int, int, int]
-                  ) -> _RationalFit:
+def _rational_fit(B: _Basis, Yw: np.ndarray, n: int, orders: tuple[int, int, int],
+                  noise_units: bool = False) -> _RationalFit:
     """The linearized local rational regressions of every window, D shared by the g outputs.
 
     ``B`` the windows' shared columns (:func:`_basis`), ``Yw`` (g, n_c, w) the outputs'
-    DFT over each window.
+    DFT over each window; ``noise_units``: the outputs are divided by their noise levels
+    (unit noise variance per line), and a direction of D needs a projected signal above
+    :data:`MIN_DENOMINATOR_SNR` times the noise's to be fitted.
     """
     nb, na, nm = orders
     g, n_c, w = Yw.shape
@@ -280,8 +309,13 @@ def _rational_fit(B: _Basis, Yw: np.ndarray, n: int, orders: tuple[int, int, int
     lev = 1.0 - np.sum(np.abs(B.Q) ** 2, axis=2)  # (n_c, w): diag(P)
     good = B.good.copy()
     if na:
-        Z = -Yw[..., None] * (rho[:, None] ** np.arange(1, na + 1))[None, None]  # (g,n_c,w,na)
-        zs = np.maximum(np.sqrt(np.mean(np.abs(Z) ** 2, axis=(0, 2))), 1e-300)  # (n_c, na)
+        powers = rho[:, None] ** np.arange(1, na + 1)
+        Z = -Yw[..., None] * powers[None, None]  # (g, n_c, w, na)
+        if noise_units:  # each column's noise norm: E‖P ρ^s V‖² = g Σ_r ρ^2s P_rr
+            zs = np.sqrt(g * (lev @ powers**2))
+        else:
+            zs = np.sqrt(np.mean(np.abs(Z) ** 2, axis=(0, 2)))  # (n_c, na)
+        zs = np.maximum(zs, 1e-300)
         Z = Z / zs[None, :, None, :]
         Zt = _project(B.Q, Z)
         ZtH = np.conj(Zt).swapaxes(-1, -2)  # (g, n_c, na, w)
@@ -290,7 +324,13 @@ def _rational_fit(B: _Basis, Yw: np.ndarray, n: int, orders: tuple[int, int, int
         # a direction of D that the columns of A already explain (an output that is a
         # smooth multiple of U) is not identified, and N(0) = G·D(0) does not depend on it:
         # the minimum-norm d leaves it at zero (Z's columns are scaled to g·w in the Gram)
-        kept = lam > g * w / MAX_CONDITION**2
+        if noise_units:
+            # ... nor is one whose projected signal is not well above the noise (the Gram's
+            # noise part is about the identity in these units): fitted, D̂ would follow the
+            # noise there, a bias of Ĝ that does not fall with the noise (the module notes)
+            kept = (lam > lam[:, -1:] / MAX_CONDITION**2) & (lam > MIN_DENOMINATOR_SNR)
+        else:
+            kept = lam > g * w / MAX_CONDITION**2
         Ginv = (V * np.where(kept, 1.0 / np.maximum(lam, 1e-300), 0.0)[:, None, :]) \
             @ np.conj(V).transpose(0, 2, 1)
         dsc = (Ginv @ (ZtH @ Yw[..., None]).sum(axis=0))[..., 0]  # (n_c, na)
@@ -350,7 +390,7 @@ def _checked(orders: Any, half_width: Any, denominator: Any, noise_windows: Any
 
 
 def _fit_outputs(Uw: np.ndarray, Yw: np.ndarray, n: int, orders: tuple[int, int, int],
-                 denominator: str) -> _RationalFit:
+                 denominator: str, noise_units: bool = False) -> _RationalFit:
     """The regressions of every output: one denominator shared, or one per output.
 
     ``Uw`` (n_c, w) the input's DFT over each window, or (n_in, n_c, w) with further
@@ -358,7 +398,7 @@ def _fit_outputs(Uw: np.ndarray, Yw: np.ndarray, n: int, orders: tuple[int, int,
     """
     B = _basis(Uw, np.arange(-n, n + 1) / n, orders[0], orders[2])
     if denominator == "common" or Yw.shape[0] == 1:
-        fit = _rational_fit(B, Yw, n, orders)
+        fit = _rational_fit(B, Yw, n, orders, noise_units)
         return _RationalFit(fit.g0, fit.t0, np.broadcast_to(fit.D, Yw.shape), fit.resid,
                             fit.explained, fit.influence, fit.held, fit.t, fit.q,
                             fit.good, fit.inflation)
@@ -410,7 +450,7 @@ def _scaled_fit(Uw: np.ndarray, Yw: np.ndarray, n: int, orders: tuple[int, int, 
     Ĝ, T̂ and the influence are returned in the outputs' own units; the residuals and
     the explained part stay those of the scaled outputs (the coherence is their ratio).
     """
-    f = _fit_outputs(Uw, Yw / scale[..., None], n, orders, "common")
+    f = _fit_outputs(Uw, Yw / scale[..., None], n, orders, "common", noise_units=True)
     ratio = scale[:, :, None, None] / np.moveaxis(scale, 0, 1)[None, :, :, None]
     return _RationalFit(f.g0 * scale, f.t0 * scale, f.D, f.resid, f.explained,
                         f.influence * ratio, f.held, f.t, f.q, f.good, f.inflation)

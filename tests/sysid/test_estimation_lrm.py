@@ -19,6 +19,7 @@ from sysid.errors import FitError, ParameterError
 from sysid.estimation import estimate_frf
 from sysid.recording import Recording, RecordingMetadata
 from tests.foreign.simulator import (
+    NOISE_RMS,
     TABLE_I,
     Plant,
     log_sweep,
@@ -135,6 +136,14 @@ def _log(u, outputs):
     return Recording(pd.DataFrame({"M_mot": u, **outputs}, index=np.arange(u.size) / FS), md)
 
 
+def _log_of(signals, i_mot):
+    """The foreign log's signals as an EPAS open-loop Recording of gear ratio ``i_mot``."""
+    md = RecordingMetadata(source="mc", format="csv", time_source="fs", start_time_ns=0,
+                           fs_hz=FS, system="epas", experiment="open_loop", i_mot=i_mot)
+    n = len(signals["M_mot"])
+    return Recording(pd.DataFrame(dict(signals), index=np.arange(n) / FS), md)
+
+
 def _neighbour_covariance(noise, i, j, lag):
     """Cov(Ĝ_i(p), Ĝ_j(p + lag)) from FrfNoise's definition: M_p Σ_V M_p'ᴴ times the
     overlap Σ_l a_p(l) conj(a_p'(l + l_p − l_p')) of the two points' influences."""
@@ -244,20 +253,23 @@ def test_lrm_fit_error_bars_on_foreign_stopped_sweeps_beside_the_lpm(tmp_path):
     """12 seeds of the foreign rig's stopped sweep (``sweep_stopped``: EPAS drawn ±25 %
     around Table I, 0.1-20 Hz over 120 s cut at 90-95 %): with the LRM's noise model the
     fit's default error bars ("known": the sandwich over the lines) and the ML fit's cover.
-    Measured on these seeds (coverage of ±1.96 SE, rms z, pooled over the parameters but
-    k_tb): LRM default 0.92, 1.13; LRM ML 0.97, 0.98; LPM default 1.00, 0.95; LPM ML 0.90,
-    1.05. k_tb, the torsion bar's damping, is biased in the LRM's fit: mean z +2.2 (+3.3
-    over 24 seeds; +3.7 on these seeds at half the noise), relative errors up to 13 %,
-    against the LPM's −0.1; it is not the σ² bias of the linearized least squares (which
-    halves in standard errors with the noise), and not the noise model's: with the
-    residuals' HAC covariance (``noise="hac"``) its mean z is +2.3 on these seeds.
+    Measured on these seeds (coverage of ±1.96 SE, rms z, pooled over the six parameters):
+    LRM default 0.96, 0.95; LRM ML 0.96, 1.00; LPM default 1.00, 0.94; LPM ML 0.90, 1.07.
+    k_tb, the torsion bar's damping: mean z −0.15 (LRM default), −0.25 (LRM ML), −0.14 and
+    −0.29 (LPM), relative errors up to 10 % and 17 %. Before the shared denominator needed
+    its signal above the noise (``frf.lrm``'s notes, "The band's edges"), the LRM's k_tb
+    had mean z +2.2 and +2.0 (+3.7 and +3.6 at half the noise), from a bias of Ĝ at the top
+    0.85 Hz of the band that did not fall with the noise
+    (``test_lrm_frf_is_unbiased_at_the_top_of_a_stopped_sweeps_band``).
     Noise-free logs: the plant to 1e-5."""
     fits = [_rig_fits(seed, 1.0, tmp_path) for seed in range(12)]
     for key in (("lrm", "nrmse"), ("lrm", "ml"), ("lpm", "nrmse"), ("lpm", "ml")):
-        z = np.array([f[key][n][0] for f in fits for n in _TABLE_I_FREE if n != "k_tb"])
-        assert np.all(np.isfinite(z)) and z.size == 60
+        z = np.array([f[key][n][0] for f in fits for n in _TABLE_I_FREE])
+        assert np.all(np.isfinite(z)) and z.size == 72
         assert np.mean(np.abs(z) <= 1.96) >= 0.85, key
         assert 0.6 < np.sqrt(np.mean(z**2)) < 1.4, key
+        k_tb = np.array([f[key]["k_tb"][0] for f in fits])
+        assert abs(np.mean(k_tb)) < 0.6, (key, np.mean(k_tb))
     for weighting in ("nrmse", "ml"):
         rel = np.array([f["lrm", weighting]["k_tb"][1] for f in fits])
         assert np.max(np.abs(rel)) < 0.2
@@ -265,3 +277,51 @@ def test_lrm_fit_error_bars_on_foreign_stopped_sweeps_beside_the_lpm(tmp_path):
         clean = _rig_fits(seed, 0.0, tmp_path)
         for n in _TABLE_I_FREE:
             assert abs(clean["lrm", "nrmse"][n][1]) < 1e-5, (seed, n)
+
+
+def _with_noise(log, scale, rng):
+    """The signals of a noise-free foreign log with fresh white sensor noise of ``scale``."""
+    sig = {k: np.asarray(v, dtype=float) for k, v in log.signals.items()}
+    for name, rms in NOISE_RMS.items():
+        sig[name] = sig[name] + rng.standard_normal(sig[name].size) * (rms * scale)
+    return sig
+
+
+@pytest.mark.slow  # about 40 s: 61 local rational estimates of a 112-s log
+def test_lrm_frf_is_unbiased_at_the_top_of_a_stopped_sweeps_band():
+    """One plant of the foreign rig's stopped sweep (seed 0: the sweep cut at 13.8 Hz, the
+    resolved band 0.86-9.35 Hz), 30 noise seeds at the rig's noise and at half of it: the
+    mean over the seeds of (Ĝ − Ĝ₀)/σ̂_G averaged over the top 0.85 Hz of the band (Ĝ₀ the
+    estimate of the noise-free log; the lines where the input is nearly collinear with the
+    transient, the variance inflation 1.1-2.0) within 4 of its Monte Carlo standard errors
+    plus 0.15, per channel. Measured before the shared denominator needed its signal above
+    the noise there: θp 0.42, ωp 0.21, M_tb 1.01 σ_G at the rig's noise (standard errors
+    0.06), the bias in σ_G growing as the noise falls (``frf.lrm``'s notes, "The band's
+    edges")."""
+    clean = simulate("sweep_stopped", 0, 0.0)
+    i_mot = clean.truth.i_mot
+
+    def estimate(sig):
+        return sysid.estimate(_log_of(sig, i_mot), system="epas", i_mot=i_mot, estimator="lrm")
+
+    chans = ("G23", "G33", "G43")
+    d0 = estimate({k: np.asarray(v, dtype=float) for k, v in clean.signals.items()})
+    f = d0.freq_hz("G33")
+    G0 = np.array([d0.response(c) for c in chans])
+    top = f >= f[-1] - 0.85
+    assert 60 < top.sum() < 120 and 9.0 < f[-1] < 9.6
+    rng = np.random.default_rng(11)
+    for scale in (1.0, 0.5):
+        x = []
+        for _ in range(30):
+            d = estimate(_with_noise(clean, scale, rng))
+            assert np.array_equal(d.freq_hz("G33"), f)
+            G = np.array([d.response(c) for c in chans])
+            sd = np.sqrt(np.real(np.diagonal(d.noise.covariance(), axis1=0, axis2=1)).T)
+            x.append(np.mean((G - G0)[:, top] / sd[:, top], axis=1))
+        x = np.array(x)  # (seeds, channels): each seed's mean normalized error at the top
+        se = np.sqrt(np.sum(np.abs(x - x.mean(axis=0)) ** 2, axis=0) / (x.shape[0] - 1)
+                     / x.shape[0])
+        bias = np.abs(x.mean(axis=0))
+        assert np.all(se > 0.02), (scale, se)  # the noise is there to be measured
+        assert np.all(bias < 4 * se + 0.15), (scale, bias, se)
