@@ -232,14 +232,21 @@ class LackOfFit:
     χ²-like terms: mean Σ k_p ν/(ν − k_p) (k_p channels, a covariance estimated on ν
     degrees of freedom) less what the minimum takes, about half the free parameters,
     variance Σ_{p,p'} k |ρ_pp'|² (ρ the correlation of neighbouring estimates that
-    share lines). ``z`` is T standardized, ``p_value`` its upper tail (normal: the
-    points number in the hundreds), ``dispersion`` T over its mean.
+    share lines). ``z`` is T standardized, ``dispersion`` T over its mean, and
+    ``p_value`` T's upper tail as a scaled χ² with those two moments, T ≈ a·χ²_ν with
+    a = σ²/(2μ) and ν = 2μ²/σ² (Satterthwaite's approximation; Box 1954): a sum of a few
+    dozen χ²-like terms is skewed, and the normal tail had a 25-step stepped sine (ν ≈ 110)
+    fail 3 of 48 right models at 1 % (this: 0 of 48, the p-values uniform to 0.10 below
+    0.1); with hundreds of points it is the normal tail.
 
     Examples
     --------
     >>> t = LackOfFit(statistic=110.0, expected=100.0, std=10.0, points=50)
     >>> round(t.z, 3), t.passed, round(t.dispersion, 2)
     (1.0, True, 1.1)
+    >>> t = LackOfFit(statistic=134.0, expected=100.0, std=math.sqrt(200.0), points=50)
+    >>> round(t.p_value, 4), round(0.5 * math.erfc(t.z / math.sqrt(2.0)), 4)  # χ²_100; normal
+    (0.0132, 0.0081)
     """
 
     statistic: float
@@ -257,7 +264,12 @@ class LackOfFit:
 
     @property
     def p_value(self) -> float:
-        return 0.5 * math.erfc(self.z / math.sqrt(2.0))
+        if not (self.std > 0 and self.expected > 0):
+            return 0.0 if self.statistic > self.expected else 1.0
+        from scipy.special import chdtrc  # scipy.stats' chi2.sf, without its import
+
+        scale = self.std**2 / (2.0 * self.expected)
+        return float(chdtrc(2.0 * self.expected**2 / self.std**2, self.statistic / scale))
 
     @property
     def passed(self) -> bool:

@@ -15,9 +15,11 @@ import math
 import numpy as np
 import pytest
 import scipy.optimize
+import scipy.stats
 
 from sysid.identification import FitData, MassDamper, fit
 from sysid.identification.data import FrfNoise
+from sysid.identification.diagnostics import LackOfFit
 
 M, B = 2.5, 4.0
 F_HZ = np.logspace(-1, 1, 60)
@@ -112,3 +114,17 @@ def test_false_alarms_at_the_nominal_level_and_a_model_error_still_fails():
     for seed in range(5):
         lof = fit(_data(seed, C, model_error=1e-3), model=MD, n_random=0).diagnostics.lack_of_fit
         assert not lof.passed, (seed, lof.z)
+
+
+@pytest.mark.parametrize(("expected", "std", "statistic"),
+                         [(100.0, math.sqrt(200.0), 134.0), (79.0, 10.6, 104.8),
+                          (3500.0, 180.0, 3400.0), (20.0, 9.0, 45.0)])
+def test_p_value_is_the_scaled_chi2_tail_of_the_two_moments(expected, std, statistic):
+    """T ≈ a·χ²_ν with the statistic's mean and variance: scipy.stats' chi2 tail (a second
+    implementation) at T/a with ν = 2μ²/σ²; where the points are many, the normal tail."""
+    t = LackOfFit(statistic=statistic, expected=expected, std=std, points=25)
+    a, nu = std**2 / (2.0 * expected), 2.0 * expected**2 / std**2
+    assert t.p_value == pytest.approx(scipy.stats.chi2.sf(statistic / a, nu), rel=1e-9)
+    if nu > 500:
+        assert t.p_value == pytest.approx(scipy.stats.norm.sf(t.z), rel=0.05)
+    assert t.passed == (t.p_value >= t.alpha)
