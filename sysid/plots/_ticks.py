@@ -135,6 +135,6 @@ class MinorMarks(Artist):
             if template.get_visible():
                 line = Line2D(x, y)
                 line.update_from(template)
-                line.set_figure(self.axis.get_figure(root=False))
+                line.set_figure(self.axis.axes.figure)
                 line.draw(renderer)
         self.stale = False
