@@ -104,12 +104,8 @@ def _fit_cli(log, files, out_dir: Path, band=None, weighting="nrmse") -> tuple:
     p = {**d["parameters"], **({"c_p": d["c_p"]} if "c_p" in d else {})}
     est = {n: (float(p[n]["value"]), float(p[n]["stderr"]) if p[n].get("stderr") is not None
                else math.nan) for n in (*PARAMETERS, "c_p") if n in p}
-    lof = (d.get("diagnostics") or {}).get("lack_of_fit")
-    chi2 = dict.fromkeys(CHI2_COLUMNS, math.nan) if not lof else {
-        "chi2_z": float(lof["z"]), "chi2_failed": float(not lof["passed"]),
-        "chi2_stat": float(lof["statistic"]), "chi2_mean": float(lof["expected"]),
-        "chi2_sd": float(lof["std"])}
-    return est, bool(d["ok"]), "; ".join(d["reasons"]), chi2
+    # the command's JSON carries no χ² test: its columns stay NaN
+    return est, bool(d["ok"]), "; ".join(d["reasons"]), _chi2(None)
 
 
 def trial(kind: str, seed: int, noise_scale: float, via: str = "api", band=None,
