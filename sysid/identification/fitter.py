@@ -1074,14 +1074,13 @@ def _lack_of_fit(problem: _Problem, x: np.ndarray) -> LackOfFit | None:
     """
     if not any(n is not None for n in problem.noises):
         return None
-    x_min, at_estimate, stat, taken = _chi2_minimum(problem, x)
+    at_estimate, stat, taken, have = _chi2_minimum(problem, x)
     mean = var = 0.0
     points = 0
-    for noise, E in zip(problem.noises, _chi2_residuals(problem, problem.predict(x_min[None, :])),
-                        strict=True):
+    for noise, present in zip(problem.noises, have, strict=True):
         if noise is None:
             continue
-        k = np.isfinite(E).sum(axis=0)
+        k = present.sum(axis=0)
         m, v = _chi2_point_moments(k, np.asarray(noise.dof, dtype=float))
         mean += float(np.sum(m))
         var += float(np.sum(v))
@@ -1148,16 +1147,18 @@ def _chi2_at(problem: _Problem, x: np.ndarray) -> float:
 
 
 def _chi2_normal(problem: _Problem, x: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+                 ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], list[np.ndarray | None]]:
     """The gradient g = Re Σ_p J_pᴴ C_p⁻¹ e_p and Hessian H = Re Σ_p J_pᴴ C_p⁻¹ J_p of T/2 at
-    ``x`` (J: central differences in log-parameters), and per block the derivatives of the
-    weighted errors that make the score Σ W Re conj(d)·e of :func:`_known_score_cov` this g."""
+    ``x`` (J: central differences in log-parameters), per block the derivatives of the
+    weighted errors that make the score Σ W Re conj(d)·e of :func:`_known_score_cov` this g,
+    and per log the channels with a finite residual at each point (None: no noise model)."""
     p = x.size
     X = np.concatenate([x[None, :], x + _LOG_STEP * np.eye(p), x - _LOG_STEP * np.eye(p)])
     preds = problem.predict(X, "shared")
     g, H = np.zeros(p), np.zeros((p, p))
     d: list[np.ndarray] = [np.zeros((p, b.H.size), dtype=complex) for b in problem.blocks]
     R = [_chi2_residuals(problem, preds, row) for row in range(2 * p + 1)]
+    present = [None if E is None else np.isfinite(E) for E in R[0]]
     for log, noise in enumerate(problem.noises):
         if noise is None:
             continue
@@ -1165,7 +1166,8 @@ def _chi2_normal(problem: _Problem, x: np.ndarray
         J = np.stack([(R[1 + i][log] - R[1 + p + i][log]) / (2 * _LOG_STEP) for i in range(p)])
         C = _noise_covariance(noise)
         D = np.zeros_like(J)  # C_p⁻¹ J_p per point
-        for rows, pts in _point_patterns(np.isfinite(E)):
+        have = present[log]
+        for rows, pts in _point_patterns(have):
             A = np.moveaxis(C[np.ix_(rows, rows, pts)], 2, 0)  # (n_pts, r, r)
             Jp = np.moveaxis(J[:, rows][:, :, pts], 2, 0)  # (n_pts, p, r)
             try:
@@ -1173,7 +1175,6 @@ def _chi2_normal(problem: _Problem, x: np.ndarray
             except np.linalg.LinAlgError:
                 Dp = np.linalg.pinv(A) @ np.swapaxes(Jp, 1, 2)
             D[np.ix_(np.arange(p), rows, pts)] = np.moveaxis(Dp, 0, 2).transpose(1, 0, 2)
-        have = np.isfinite(E)
         Dz, Ez, Jz = (np.where(have, a, 0.0) for a in (D, E, J))
         g += np.real(np.einsum("ncp,cp->n", np.conj(Dz), Ez))
         H += np.real(np.einsum("ncp,mcp->nm", np.conj(Dz), Jz))
@@ -1181,21 +1182,22 @@ def _chi2_normal(problem: _Problem, x: np.ndarray
             w = problem.blocks[i].w
             d[i] = np.divide(D[:, r, pos], w[None, :], out=np.zeros((p, pos.size), complex),
                              where=w[None, :] > 0)
-    return g, 0.5 * (H + H.T), d
+    return g, 0.5 * (H + H.T), d, present
 
 
 def _chi2_minimum(problem: _Problem, x: np.ndarray
-                  ) -> tuple[np.ndarray, float, float, float]:
+                  ) -> tuple[float, float, float, list[np.ndarray | None]]:
     """The χ² statistic's minimum near ``x`` by Gauss–Newton within the bounds.
 
-    Returns the parameters there, T at ``x``, T at the minimum, and E[gᵀH⁻¹g] there, the
-    decrease the minimum takes from a right model's T on average: tr(H⁻¹ Cov g), with
-    Cov g under the noise model (:func:`_known_score_cov`; n_θ/2 for independent points).
+    Returns T at ``x``, T at the minimum, E[gᵀH⁻¹g] there (the decrease the minimum takes
+    from a right model's T on average: tr(H⁻¹ Cov g), with Cov g under the noise model,
+    :func:`_known_score_cov`; n_θ/2 for independent points), and per log the channels with
+    a finite residual at each point there (:func:`_chi2_normal`'s, at the minimum).
     """
     at_estimate = stat = _chi2_at(problem, x)
     xk = np.array(x, dtype=float)
     for step in range(_CHI2_STEPS + 1):
-        g, H, d = _chi2_normal(problem, xk)
+        g, H, d, present = _chi2_normal(problem, xk)
         scale = np.sqrt(np.maximum(np.diag(H), 1e-300))
         Hinv = np.linalg.pinv(H / np.outer(scale, scale), rcond=1e-12) / np.outer(scale, scale)
         delta = -Hinv @ g
@@ -1210,7 +1212,7 @@ def _chi2_minimum(problem: _Problem, x: np.ndarray
         else:
             break
     B = _known_score_cov(problem, d, [1.0] * len(problem.blocks))
-    return xk, at_estimate, stat, float(np.trace(Hinv @ B))
+    return at_estimate, stat, float(np.trace(Hinv @ B)), present
 
 
 def _sandwich(A: np.ndarray, B: np.ndarray, held: np.ndarray) -> np.ndarray | None:
