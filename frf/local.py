@@ -20,7 +20,7 @@ import scipy.fft
 from frf.errors import ShapeError
 from frf.inputs import as_record
 
-__all__ = ["RecordWindows", "pooled", "pooled_sum", "record_windows"]
+__all__ = ["RecordDFT", "RecordWindows", "pooled", "pooled_sum", "record_dft", "record_windows"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,18 +56,99 @@ class RecordWindows:
         return np.vstack([self.U[None], self.others])
 
 
+@dataclass(frozen=True, eq=False)
+class RecordDFT:
+    """One record's DFTs, for several local estimates of the same record.
+
+    A record of a length with a large prime factor (150001 samples: 3 · 31 · 1613) has a
+    DFT 15 times slower than one of 150000 (1 ms); an estimate and the noise estimates of
+    one closed-loop record read it three times. :func:`record_dft` makes it once.
+
+    Attributes
+    ----------
+    U : ndarray, shape (n_lines,)
+        The input's DFT.
+    V : ndarray, shape (k, n_lines)
+        The outputs' DFTs.
+    others : ndarray, shape (n_o, n_lines)
+        The further inputs' DFTs.
+    sums : ndarray, shape (1 + k + n_o,)
+        Each signal's sum (its DC line, summed directly): what :func:`record_windows`
+        checks the DFTs against, so that a record's DFTs are not taken for another's.
+    """
+
+    U: np.ndarray
+    V: np.ndarray
+    others: np.ndarray
+    sums: np.ndarray
+
+
+def _sums(x: np.ndarray, Y: np.ndarray, o: np.ndarray | None) -> np.ndarray:
+    parts = [x[:, None], Y] + ([] if o is None else [o])
+    return np.concatenate([np.sum(p, axis=0) for p in parts])
+
+
+def _others(others: Any, N: int, who: str) -> np.ndarray | None:
+    if others is None:
+        return None
+    o = np.asarray(others, dtype=float)
+    o = o[:, None] if o.ndim == 1 else o
+    if o.ndim != 2 or o.shape[0] != N or not np.all(np.isfinite(o)):
+        raise ShapeError(f"{who}: noise_inputs: expected finite (n,) or (n, m) "
+                         f"with n = {N} samples, got shape {np.shape(others)}")
+    return o
+
+
+def record_dft(u: Any, y: Any, fs: float, others: Any = None,
+               who: str = "local polynomial") -> RecordDFT:
+    """The DFTs of a record (input ``u``, outputs ``y``, further inputs ``others``) that
+    :func:`record_windows` and the local estimators take as ``dft``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> u, y = np.sin(np.arange(1000.0)), np.zeros(1000)
+    >>> dft = record_dft(u, y, 100.0)
+    >>> w = record_windows(u, y, 100.0, (1.0, 10.0), 3, dft=dft)
+    >>> bool(np.array_equal(w.U, dft.U)), w.Yw.shape
+    (True, (1, 91, 7))
+    """
+    x, Y, _ = as_record(u, y, fs)
+    o = _others(others, x.size, who)
+    Uo = np.zeros((0, x.size // 2 + 1), dtype=complex) if o is None \
+        else scipy.fft.rfft(o, axis=0).T
+    return RecordDFT(scipy.fft.rfft(x), scipy.fft.rfft(Y, axis=0).T, Uo, _sums(x, Y, o))
+
+
+def _check_dft(dft: RecordDFT, x: np.ndarray, Y: np.ndarray, o: np.ndarray | None,
+               who: str) -> None:
+    """``dft`` is of this record: its lines' count, its signals' count and DC lines."""
+    want = (x.size // 2 + 1, Y.shape[1], 0 if o is None else o.shape[1])
+    got = (dft.U.size, dft.V.shape[0], dft.others.shape[0])
+    sums = _sums(x, Y, o)
+    dc = np.concatenate([dft.U[:1], dft.V[:, 0], dft.others[:, 0]]).real
+    scale = np.concatenate([[np.sum(np.abs(x))], np.sum(np.abs(Y), axis=0)]
+                           + ([] if o is None else [np.sum(np.abs(o), axis=0)]))
+    if got != want or not np.all(np.abs(dc - sums) <= 1e-9 * np.maximum(scale, 1e-300)):
+        raise ShapeError(f"{who}: dft: not the DFTs of this record (lines, outputs, further "
+                         f"inputs {got} against {want}, or another signal's sums)")
+
+
 def record_windows(u: Any, y: Any, fs: float, band: Any, n: int, others: Any = None,
-                   who: str = "local polynomial") -> RecordWindows:
+                   who: str = "local polynomial", dft: RecordDFT | None = None
+                   ) -> RecordWindows:
     """The record's DFTs and the windows of 2n + 1 lines around every line of the band.
 
     ``band`` (f_lo, f_hi) in Hz or None (every line with a full window, DC excluded);
-    ``others`` further inputs (n,) or (n, m); ``who`` names the estimator in errors.
+    ``others`` further inputs (n,) or (n, m); ``who`` names the estimator in errors;
+    ``dft`` the record's DFTs from :func:`record_dft` of the same ``u``, ``y`` and
+    ``others`` (else they are made here).
 
     Raises
     ------
     ShapeError
-        ``others`` is not (n,) or (n, m) and finite, or no line of the band has a full
-        window.
+        ``others`` is not (n,) or (n, m) and finite, no line of the band has a full
+        window, or ``dft`` is not of this record.
 
     Examples
     --------
@@ -78,17 +159,12 @@ def record_windows(u: Any, y: Any, fs: float, band: Any, n: int, others: Any = N
     """
     x, Y, fs_ = as_record(u, y, fs)  # (n,), (n, k)
     N = x.size
-    U = scipy.fft.rfft(x)
-    if others is None:
-        Uo = np.zeros((0, U.size), dtype=complex)
+    o = _others(others, N, who)
+    if dft is None:
+        dft = record_dft(x, Y, fs_, o, who)
     else:
-        o = np.asarray(others, dtype=float)
-        o = o[:, None] if o.ndim == 1 else o
-        if o.ndim != 2 or o.shape[0] != N or not np.all(np.isfinite(o)):
-            raise ShapeError(f"{who}: noise_inputs: expected finite (n,) or (n, m) "
-                             f"with n = {N} samples, got shape {np.shape(others)}")
-        Uo = scipy.fft.rfft(o, axis=0).T
-    V = scipy.fft.rfft(Y, axis=0).T  # (k, n_lines)
+        _check_dft(dft, x, Y, o, who)
+    U, V, Uo = dft.U, dft.V, dft.others  # (n_lines,), (k, n_lines), (n_o, n_lines)
     k_lo, k_hi = n + 1, U.size - 1 - n
     if band is not None:
         k_lo = max(k_lo, math.ceil(float(band[0]) * N / fs_))

@@ -47,7 +47,7 @@ import numpy as np
 
 from frf.errors import ShapeError
 from frf.frequency_response import FRF
-from frf.local import RecordWindows, pooled, record_windows
+from frf.local import RecordDFT, RecordWindows, pooled, record_windows
 
 __all__ = ["DEFAULT_HALF_WIDTH", "DEFAULT_NOISE_ORDER", "DEFAULT_NOISE_WINDOWS", "DEFAULT_ORDER",
            "LocalPolynomial", "NoiseSpectrum", "local_polynomial", "noise_spectrum"]
@@ -244,6 +244,7 @@ def noise_spectrum(
     noise_windows: int = DEFAULT_NOISE_WINDOWS,
     noise_inputs: Any = None,
     known: Any = None,
+    dft: RecordDFT | None = None,
 ) -> NoiseSpectrum:
     """The noise covariance of :func:`local_polynomial`, without its FRF estimate.
 
@@ -257,6 +258,9 @@ def noise_spectrum(
     leaves the sensors' noise n (stationary) and a smooth multiple of the reference
     that the regression takes out, where the outputs' own noise
     V = (I + G C_y)⁻¹ n changes its direction over the pooled span.
+
+    ``dft``: the record's DFTs (:func:`frf.local.record_dft` of ``u``, ``y`` and
+    ``noise_inputs``), when another estimate of the same record has made them.
 
     ``noise_inputs`` (shape (n,) or (n, m)): further measured signals that drive the
     outputs through responses of their own, regressed out with ``u`` (each with its
@@ -276,7 +280,7 @@ def noise_spectrum(
     True
     """
     n = int(half_width)
-    w = record_windows(u, y, fs, band, n, noise_inputs)
+    w = record_windows(u, y, fs, band, n, noise_inputs, dft=dft)
     if known is not None:
         known = np.asarray(known)
         want = (w.Yw.shape[0], w.centres.size + 2 * n)
@@ -305,6 +309,7 @@ def local_polynomial(
     output_names: Any = None,
     input_unit: str = "",
     output_units: Any = None,
+    dft: RecordDFT | None = None,
 ) -> LocalPolynomial:
     """The FRF of one record by the Local Polynomial Method (the module notes).
 
@@ -335,6 +340,9 @@ def local_polynomial(
         Ĝ stays the response to ``u``.
     input_name, output_names, input_unit, output_units : optional
         Names and units carried into the FRF.
+    dft : RecordDFT, optional
+        The record's DFTs (:func:`frf.local.record_dft` of ``u``, ``y`` and
+        ``noise_inputs``), when another estimate of the same record has made them.
 
     Returns
     -------
@@ -368,7 +376,7 @@ def local_polynomial(
     if order < 0 or n < 1 or q < 1:
         raise ShapeError(f"local polynomial: 2n + 1 = {2 * n + 1} lines cannot carry "
                          f"{n_par} coefficients (order {order}); widen half_width")
-    w = record_windows(u, y, fs, band, n, noise_inputs)
+    w = record_windows(u, y, fs, band, n, noise_inputs, dft=dft)
     fs_, N, U, centres, Yw = w.fs, w.n_fft, w.U, w.centres, w.Yw
     fit = _local_fit(U, Yw, centres, n, order)
     resid, good, influence = fit.resid, fit.good, fit.influence

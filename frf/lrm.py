@@ -140,7 +140,7 @@ import numpy as np
 
 from frf.errors import FRFError, ShapeError
 from frf.frequency_response import FRF
-from frf.local import pooled_sum, record_windows
+from frf.local import RecordDFT, pooled_sum, record_windows
 from frf.lpm import (
     DEFAULT_HALF_WIDTH,
     DEFAULT_NOISE_WINDOWS,
@@ -483,6 +483,7 @@ def local_rational(
     output_names: Any = None,
     input_unit: str = "",
     output_units: Any = None,
+    dft: RecordDFT | None = None,
 ) -> LocalRational:
     """The FRF of one record by the Local Rational Method (the module notes).
 
@@ -515,6 +516,9 @@ def local_rational(
         T̂ and the influence stay those of ``u`` alone.
     input_name, output_names, input_unit, output_units : optional
         Names and units carried into the FRF.
+    dft : RecordDFT, optional
+        The record's DFTs (:func:`frf.local.record_dft` of ``u``, ``y`` and
+        ``noise_inputs``), when another estimate of the same record has made them.
 
     Returns
     -------
@@ -548,7 +552,7 @@ def local_rational(
     ('lrm', (2, 2, 2), 17)
     """
     orders, n, windows = _checked(orders, half_width, denominator, noise_windows)
-    w = record_windows(u, y, fs, band, n, noise_inputs, who="local rational")
+    w = record_windows(u, y, fs, band, n, noise_inputs, who="local rational", dft=dft)
     lines = w.centres[:, None] + np.arange(-n, n + 1)[None, :]
     nb, na, nm = orders
     n_o = w.others.shape[0]

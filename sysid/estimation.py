@@ -494,7 +494,7 @@ class LpmEstimate:
 
 
 def _local_model(u: np.ndarray, Y: np.ndarray, fs: float, band: Any, estimator: str,
-                 m_d: np.ndarray | None, **names: Any) -> Any:
+                 m_d: np.ndarray | None, dft: Any = None, **names: Any) -> Any:
     """``frf.local_polynomial`` or ``frf.local_rational`` of the (differenced) outputs.
 
     The local rational estimate takes one denominator for the plant's outputs (they share
@@ -504,18 +504,18 @@ def _local_model(u: np.ndarray, Y: np.ndarray, fs: float, band: Any, estimator: 
     if estimator == "lrm":
         from frf.lrm import local_rational
 
-        return local_rational(u, Y, fs, band=band, noise_inputs=m_d,
+        return local_rational(u, Y, fs, band=band, noise_inputs=m_d, dft=dft,
                               denominator="common" if m_d is None else "output", **names)
     from frf.lpm import local_polynomial
 
-    return local_polynomial(u, Y, fs, band=band, noise_inputs=m_d, **names)
+    return local_polynomial(u, Y, fs, band=band, noise_inputs=m_d, dft=dft, **names)
 
 
 def _lpm_frf(rec: Recording, method: str, outs: list[str], band: Any, system: str | None,
-             i_mot: float | None, segment: dict | None, estimator: str = "lpm"
-             ) -> LpmEstimate:
+             i_mot: float | None, segment: dict | None, estimator: str = "lpm",
+             dft: Any = None) -> LpmEstimate:
     """The local polynomial (or rational) estimate of :func:`estimate_frf` (direct or
-    reference method)."""
+    reference method); ``dft`` the record's DFTs (:func:`_reference_dft`) if made before."""
 
     fs = float(rec.fs)
     units = dict(rec.metadata.units)
@@ -547,7 +547,7 @@ def _lpm_frf(rec: Recording, method: str, outs: list[str], band: Any, system: st
     Yd = _differenced(Y if m_d is None else np.column_stack([Y, m_d]), integrating)
     # the rack torque is regressed out of the noise (_record_noise: its random part drives
     # the outputs through G·(Z − 1), no smooth multiple of u)
-    lp = _local_model(u, Yd, fs, band, estimator, m_d, input_name=excitation,
+    lp = _local_model(u, Yd, fs, band, estimator, m_d, dft, input_name=excitation,
                       output_names=outs + ([_NET_RACK] if gear else []),
                       input_unit=units.get(excitation, ""),
                       output_units=[units.get(s, "") for s in outs]
@@ -1126,8 +1126,10 @@ def _closed_loop_estimate(recording: Recording, system: str, i_mot: float, contr
     kw = opts.frf_options(estimator)
     noise = None
     if estimator in LOCAL_ESTIMATORS:
+        # the record's DFTs once: the estimate and the loop's noise estimates read them
+        dft = _reference_dft(run)
         est = _lpm_frf(run, "reference", list(PLANT_OUTPUTS), opts.band, system, i_mot,
-                       segment, estimator)
+                       segment, estimator, dft)
         h, noise = est.frf, est.noise
     else:
         h = estimate_frf(recording, method="reference", outputs=PLANT_OUTPUTS, **kw)
@@ -1157,13 +1159,30 @@ def _closed_loop_estimate(recording: Recording, system: str, i_mot: float, contr
     pair = controller_pair(loop.controller, dt=loop.dt, method=loop.method)
     data = indirect_fit_data(closed, pair, loop_channels=STEERING_LOOP_CHANNELS, nodes=nodes)
     if noise is not None and data.noise is not None and INPUT in run.names:
-        plant = _loop_noise(run, h, noise, pair)
+        plant = _loop_noise(run, h, noise, pair, dft)
         data = data.replace(noise=plant.at(data.channel_data[0].freq_hz,
                                            tuple(STEERING_LOOP_CHANNELS)))
     return data
 
 
-def _loop_noise(run: Recording, h: frf.FRF, noise: FrfNoise, pair: Any) -> FrfNoise:
+def _reference_record(run: Recording, outs: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    """θp,ref and the (differenced) outputs ``outs`` of a closed-loop run: the record of
+    its local estimates."""
+    integrating = np.array([s in INTEGRATING for s in outs])
+    return _signal(run, REFERENCE), _differenced(
+        np.column_stack([_signal(run, s) for s in outs]), integrating)
+
+
+def _reference_dft(run: Recording) -> Any:
+    """The DFTs of :func:`_reference_record` for the plant's outputs (a record of a
+    length with a large prime factor takes 15 times a round one's DFT time)."""
+    from frf.local import record_dft
+
+    return record_dft(*_reference_record(run, PLANT_OUTPUTS), float(run.fs))
+
+
+def _loop_noise(run: Recording, h: frf.FRF, noise: FrfNoise, pair: Any,
+                dft: Any = None) -> FrfNoise:
     """The plant responses' noise model on the indirect route, line by line.
 
     In the loop the outputs' noise is V = (I + G C_y)⁻¹ n, n the sensors' (white); the
@@ -1197,14 +1216,13 @@ def _loop_noise(run: Recording, h: frf.FRF, noise: FrfNoise, pair: Any) -> FrfNo
     n = int(h.settings["half_width"])
     df = fs / float(h.settings["n_fft"])
     integrating = np.array([s in INTEGRATING for s in outs])
-    Yd = _differenced(np.column_stack([_signal(run, s) for s in outs]), integrating)
-    r = _signal(run, REFERENCE)
+    r, Yd = _reference_record(run, outs)
     band = tuple(h.settings["excited_band_hz"])
     centres = np.rint(f / df).astype(int)
     lines = np.arange(centres[0] - n, centres[-1] + n + 1)
     # T̂ of the differenced outputs on every line the noise windows touch
     wide = local_polynomial(r, Yd, fs, band=(band[0] - n * df, band[1] + n * df),
-                            half_width=n, noise_order=None)
+                            half_width=n, noise_order=None, dft=dft)
     Td = _nearest_finite(np.asarray(wide.frf.response)[:, 0, :])
     Td = Td[:, _nearest(wide.lines, lines)]
     C_r, C_y = pair(lines * df)
@@ -1215,7 +1233,7 @@ def _loop_noise(run: Recording, h: frf.FRF, noise: FrfNoise, pair: Any) -> FrfNo
                         # a local rational estimate has no noise regression of its own
                         noise_order=int(h.settings.get("noise_order") or DEFAULT_NOISE_ORDER),
                         noise_windows=int(h.settings["noise_windows"]),
-                        known=Td / S[None, :] * U[None, :])
+                        known=Td / S[None, :] * U[None, :], dft=dft)
     if not np.array_equal(ns.lines, centres):
         raise FitError(f"{run.metadata.source}: the loop's noise estimate is not on the "
                        "closed-loop estimate's lines")

@@ -6,7 +6,9 @@ import scipy.fft
 import scipy.signal
 
 from frf.errors import ShapeError
+from frf.local import record_dft
 from frf.lpm import MAX_VARIANCE_INFLATION, local_polynomial, noise_spectrum
+from frf.lrm import local_rational
 
 FS = 100.0
 
@@ -121,6 +123,42 @@ def test_a_second_measured_input_is_regressed_out_of_the_noise():
     col = noise_spectrum(u, y0 - 0.3 * scipy.signal.lfilter(b2, a2, d)
                          + scipy.signal.lfilter(b2, a2, dc) + v, FS, band=band, noise_inputs=dc)
     assert abs(np.mean(col.covariance[0, 0].real) / level - 1.0) < 4.0 * accuracy
+
+
+def test_one_records_dfts_made_once_give_the_same_estimates():
+    """An estimate from the record's DFTs made before (record_dft) is the estimate that
+    makes them itself, to the bit, for the LPM, its noise spectrum and the LRM (the DFTs
+    are the same function of the same arrays); the DFTs of another record are refused,
+    whether another output, a differenced copy or a missing further input."""
+    b, a, _ = _resonance()
+    rng = np.random.default_rng(5)
+    n = 6_007  # a prime: a length whose DFT is slow, the case the shared DFTs are for
+    u, d = rng.standard_normal(n), rng.standard_normal(n)
+    y = np.column_stack([scipy.signal.lfilter(b, a, u), 2.0 * u]) \
+        + 0.01 * rng.standard_normal((n, 2))
+    band = (2.0, 20.0)
+    dft = record_dft(u, y, FS, d)
+    pairs = [
+        (local_polynomial(u, y, FS, band=band, noise_inputs=d),
+         local_polynomial(u, y, FS, band=band, noise_inputs=d, dft=dft)),
+        (local_rational(u, y, FS, band=band, noise_inputs=d),
+         local_rational(u, y, FS, band=band, noise_inputs=d, dft=dft)),
+    ]
+    for own, shared in pairs:
+        for field in ("response", "response_variance", "output_covariance", "coherence"):
+            assert np.array_equal(getattr(own.frf, field), getattr(shared.frf, field),
+                                  equal_nan=True), field
+    own = noise_spectrum(u, y, FS, band=band, noise_inputs=d)
+    shared = noise_spectrum(u, y, FS, band=band, noise_inputs=d, dft=dft)
+    assert np.array_equal(own.covariance, shared.covariance)
+    assert np.array_equal(own.dof, shared.dof)
+    with pytest.raises(ShapeError, match="not the DFTs of this record"):
+        local_polynomial(u, y[:, ::-1], FS, band=band, noise_inputs=d, dft=dft)
+    with pytest.raises(ShapeError, match="not the DFTs of this record"):
+        noise_spectrum(u, np.diff(y, axis=0, prepend=0.0), FS, band=band, noise_inputs=d,
+                       dft=dft)
+    with pytest.raises(ShapeError, match="not the DFTs of this record"):
+        local_polynomial(u, y, FS, band=band, dft=dft)
 
 
 def test_a_known_part_of_the_outputs_is_taken_out_before_the_noise_regression():
