@@ -45,3 +45,21 @@ def terminal_stderr(monkeypatch):
         return fake
 
     return replace
+
+
+@pytest.fixture
+def ctrl_c_delivered():
+    """SIGINT at Python's default for the commands this test starts, as in a terminal.
+
+    A shell starts a background job (``cmd &``) with SIGINT ignored, and the commands a
+    test starts inherit that: Python then leaves SIGINT ignored, as a background job's
+    should, and Ctrl-C reaches nothing. The tests of Ctrl-C run the command as a terminal
+    does, whichever way the suite was started.
+    """
+    import signal
+
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)

@@ -107,7 +107,8 @@ def test_sigterm_checkpoints_exits_143_and_leaves_no_worker(fleet, tmp_path):
 
 
 @pytest.mark.slow
-def test_ctrl_c_to_the_process_group_exits_130_without_a_traceback(fleet, tmp_path):
+def test_ctrl_c_to_the_process_group_exits_130_without_a_traceback(fleet, tmp_path,
+                                                                  ctrl_c_delivered):
     out = tmp_path / "c.parquet"
     proc, err = _start(fleet, out, "--workers", "2")
     _wait_rows(proc, out, 1)

@@ -243,7 +243,7 @@ def test_kept_freed_memory_is_reused_without_faulting_it_in_again():
                           (signal.SIGTERM, 143, "sysid fit: terminated (SIGTERM)")],
                          ids=["ctrl-c", "sigterm"])
 def test_a_signal_at_any_moment_exits_with_its_code_and_one_line(sig, code, line, after_s,
-                                                                 tmp_path):
+                                                                 tmp_path, ctrl_c_delivered):
     """Ctrl-C (to the terminal's whole process group: the command and its workers) or
     SIGTERM (to the command) while it forks, loads or fits (``after_s`` after its first
     worker started): the command ends with the signal's exit code and one line, nothing
