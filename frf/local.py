@@ -72,20 +72,22 @@ class RecordDFT:
         The outputs' DFTs.
     others : ndarray, shape (n_o, n_lines)
         The further inputs' DFTs.
-    sums : ndarray, shape (1 + k + n_o,)
-        Each signal's sum (its DC line, summed directly): what :func:`record_windows`
-        checks the DFTs against, so that a record's DFTs are not taken for another's.
     """
 
     U: np.ndarray
     V: np.ndarray
     others: np.ndarray
-    sums: np.ndarray
 
 
-def _sums(x: np.ndarray, Y: np.ndarray, o: np.ndarray | None) -> np.ndarray:
-    parts = [x[:, None], Y] + ([] if o is None else [o])
-    return np.concatenate([np.sum(p, axis=0) for p in parts])
+def _signals(x: np.ndarray, Y: np.ndarray, o: np.ndarray | None) -> list[np.ndarray]:
+    """The record's signals as columns: the input, the outputs, the further inputs."""
+    return [x[:, None], Y] + ([] if o is None else [o])
+
+
+def _dft(x: np.ndarray, Y: np.ndarray, o: np.ndarray | None) -> RecordDFT:
+    Uo = np.zeros((0, x.size // 2 + 1), dtype=complex) if o is None \
+        else scipy.fft.rfft(o, axis=0).T
+    return RecordDFT(scipy.fft.rfft(x), scipy.fft.rfft(Y, axis=0).T, Uo)
 
 
 def _others(others: Any, N: int, who: str) -> np.ndarray | None:
@@ -114,24 +116,26 @@ def record_dft(u: Any, y: Any, fs: float, others: Any = None,
     (True, (1, 91, 7))
     """
     x, Y, _ = as_record(u, y, fs)
-    o = _others(others, x.size, who)
-    Uo = np.zeros((0, x.size // 2 + 1), dtype=complex) if o is None \
-        else scipy.fft.rfft(o, axis=0).T
-    return RecordDFT(scipy.fft.rfft(x), scipy.fft.rfft(Y, axis=0).T, Uo, _sums(x, Y, o))
+    return _dft(x, Y, _others(others, x.size, who))
 
 
 def _check_dft(dft: RecordDFT, x: np.ndarray, Y: np.ndarray, o: np.ndarray | None,
                who: str) -> None:
-    """``dft`` is of this record: its lines' count, its signals' count and DC lines."""
+    """``dft`` is of this record: its lines' count, its signals' count, and each signal's DC
+    line against the signal's sum (to rounding), so that a record's DFTs are not taken for
+    another's (another output, a differenced copy)."""
     want = (x.size // 2 + 1, Y.shape[1], 0 if o is None else o.shape[1])
     got = (dft.U.size, dft.V.shape[0], dft.others.shape[0])
-    sums = _sums(x, Y, o)
-    dc = np.concatenate([dft.U[:1], dft.V[:, 0], dft.others[:, 0]]).real
-    scale = np.concatenate([[np.sum(np.abs(x))], np.sum(np.abs(Y), axis=0)]
-                           + ([] if o is None else [np.sum(np.abs(o), axis=0)]))
-    if got != want or not np.all(np.abs(dc - sums) <= 1e-9 * np.maximum(scale, 1e-300)):
+    if got != want:
         raise ShapeError(f"{who}: dft: not the DFTs of this record (lines, outputs, further "
-                         f"inputs {got} against {want}, or another signal's sums)")
+                         f"inputs {got} against {want})")
+    cols = _signals(x, Y, o)
+    sums = np.concatenate([np.sum(c, axis=0) for c in cols])
+    scale = np.concatenate([np.sum(np.abs(c), axis=0) for c in cols])
+    dc = np.concatenate([dft.U[:1], dft.V[:, 0], dft.others[:, 0]]).real
+    if not np.all(np.abs(dc - sums) <= 1e-9 * np.maximum(scale, 1e-300)):
+        raise ShapeError(f"{who}: dft: not the DFTs of this record (a DC line differs from "
+                         "its signal's sum)")
 
 
 def record_windows(u: Any, y: Any, fs: float, band: Any, n: int, others: Any = None,
@@ -161,7 +165,7 @@ def record_windows(u: Any, y: Any, fs: float, band: Any, n: int, others: Any = N
     N = x.size
     o = _others(others, N, who)
     if dft is None:
-        dft = record_dft(x, Y, fs_, o, who)
+        dft = _dft(x, Y, o)
     else:
         _check_dft(dft, x, Y, o, who)
     U, V, Uo = dft.U, dft.V, dft.others  # (n_lines,), (k, n_lines), (n_o, n_lines)
