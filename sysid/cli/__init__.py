@@ -49,6 +49,19 @@ def _raise_terminated(signum: int, frame: Any) -> None:
     raise Terminated(signum)
 
 
+def _interrupt_behind(exc: BaseException) -> BaseException | None:
+    """The Ctrl-C or SIGTERM behind ``exc``, if any: a signal inside an extension module's
+    initialization surfaces as that import's ImportError ("initialization failed"), the
+    signal's exception as its cause."""
+    seen: set[int] = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        if isinstance(exc, KeyboardInterrupt | Terminated):
+            return exc
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
 @contextlib.contextmanager
 def _sigterm_raises() -> Iterator[None]:
     """While the block runs, SIGTERM raises :class:`Terminated` in the main thread (the
@@ -118,8 +131,14 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
-        with _sigterm_raises():
-            return int(args.func(args) or 0)
+        try:
+            with _sigterm_raises():
+                return int(args.func(args) or 0)
+        except ImportError as exc:
+            interrupt = _interrupt_behind(exc)
+            if interrupt is None:
+                raise
+            raise interrupt from exc
     except (SysidError, ValueError, OSError) as exc:
         sys.stderr.write(f"sysid {args.verb}: error: {_reason(exc)}\n")
         return 2

@@ -253,12 +253,16 @@ def _prepare_one(path: Path, args: argparse.Namespace, controller, band, progres
 def _import_fit_stage() -> None:
     """What the fits and their figures import, once, here: the fit stage's workers are
     forked after it and inherit it (each imported it on its own before: 0.3 s for
-    matplotlib alone, on both cores)."""
-    import sysid.identification.pipeline
-    import sysid.plots.fit  # noqa: F401
-    from sysid.plots.style import import_backend
+    matplotlib alone, on both cores). A signal takes effect after the imports: inside an
+    extension module's initialization it became an ImportError (workers.signals_deferred)."""
+    from sysid.cli.workers import signals_deferred
 
-    import_backend()
+    with signals_deferred():
+        import sysid.identification.pipeline
+        import sysid.plots.fit  # noqa: F401
+        from sysid.plots.style import import_backend
+
+        import_backend()
 
 
 def _prepare(paths: list[Path], args: argparse.Namespace, controller, band, bar: Progress,

@@ -11,6 +11,8 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
+
 import sysid.cli
 
 #: Modules that building the parser, ``--help`` and a usage error must not import.
@@ -147,6 +149,37 @@ def test_ctrl_c_exits_130_with_one_line(monkeypatch, capsys, tmp_path):
     code = sysid.cli.main(["simulate", "--system", "epas", "-o", str(tmp_path / "x.mcap")])
     assert code == 130
     assert capsys.readouterr().err == "sysid simulate: interrupted\n"
+
+
+@pytest.mark.parametrize(("signal_exc", "code", "line"),
+                         [(KeyboardInterrupt, 130, "sysid simulate: interrupted\n"),
+                          (sysid.cli.Terminated, 143, "sysid simulate: terminated (SIGTERM)\n")])
+def test_a_signal_inside_an_extensions_import_exits_as_the_signal(monkeypatch, capsys,
+                                                                  tmp_path, signal_exc,
+                                                                  code, line):
+    """A signal while an extension module initializes surfaces as that import's
+    ImportError, the signal's exception its cause (matplotlib's _backend_agg under
+    SIGTERM: exit 1 and a traceback): the command exits as the signal's, with one line;
+    an ImportError of its own still propagates."""
+    import sysid.cli.simulate
+
+    def importing(args):
+        try:
+            raise signal_exc()
+        except BaseException as exc:
+            raise ImportError("initialization failed") from exc
+
+    monkeypatch.setattr(sysid.cli.simulate, "run", importing)
+    out = str(tmp_path / "x.mcap")
+    assert sysid.cli.main(["simulate", "--system", "epas", "-o", out]) == code
+    assert capsys.readouterr().err == line
+
+    def missing(args):
+        raise ImportError("No module named 'nothing'")
+
+    monkeypatch.setattr(sysid.cli.simulate, "run", missing)
+    with pytest.raises(ImportError, match="nothing"):
+        sysid.cli.main(["simulate", "--system", "epas", "-o", out])
 
 
 def test_sigterm_exits_143_with_one_line_and_restores_the_handler():
